@@ -1,0 +1,131 @@
+"""The Python API: load a spec, monitor recorded traces, simulate input sequences.
+
+The command line is a thin layer over these functions.  Every error is a
+:class:`hypercheck.errors.HypercheckError` carrying a span; render it with
+``err.render(path, source)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import core as C
+from .check import check
+from .errors import HypercheckError, InputDataError
+from .parse import parse
+from .traceio import SignalSet
+
+
+class SpecFileError(HypercheckError):
+    """The spec file itself cannot be read."""
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """A checked spec with the text it came from (for error rendering)."""
+
+    spec: C.Spec
+    source: str
+    path: str
+
+
+def loads(text: str, path: str = "<spec>") -> C.Spec:
+    """The checked core spec of ``text``."""
+    return check(parse(text, path), path)
+
+
+def read_spec_text(path: str | Path) -> str:
+    """The text of a spec file; raises :class:`SpecFileError` if it cannot be read."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = getattr(e, "strerror", None) or str(e)
+        raise SpecFileError(f"cannot read spec file: {reason}") from None
+
+
+def load(path: str | Path) -> C.Spec:
+    """The checked core spec in the file at ``path``."""
+    return loads(read_spec_text(path), str(path))
+
+
+@dataclass(frozen=True)
+class MonitorOutcome:
+    """Verdict of a HyperSTL formula over a finite trace set."""
+
+    spec: C.Spec
+    traces: SignalSet
+    robustness: float
+    satisfied: bool
+    choices: tuple  # monitor.Choice, one per quantifier along the critical path
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def verdict(self) -> str:
+        return "holds" if self.satisfied else "violated"
+
+
+def monitor(spec: C.Spec, traces: SignalSet) -> MonitorOutcome:
+    """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them)."""
+    from .monitor import evaluate_trace_set
+    from .simulate import state_bound_violations
+
+    if spec.body is None:
+        raise InputDataError("the spec has no formula to monitor")
+    T = traces.values.shape[1]
+    need = C.depth(spec.body) + 1
+    if T < need:
+        raise InputDataError(
+            f"the traces have {T} samples but the formula looks {need - 1} steps ahead: it needs at least {need}"
+        )
+    if not np.isfinite(traces.values).all():
+        raise InputDataError("the traces contain values that are not finite (nan or inf)")
+    res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
+    warnings = tuple(state_bound_violations(spec.system, traces.values))
+    return MonitorOutcome(spec, traces, float(res.robustness), bool(res.satisfied), tuple(res.choices), warnings)
+
+
+@dataclass(frozen=True)
+class SimulationOutcome:
+    spec: C.Spec
+    traces: SignalSet  # states, (n, N+1, nx)
+    inputs: SignalSet  # (n, N, nu)
+    warnings: tuple[str, ...] = ()
+
+
+def initial_states(spec: C.Spec, n: int, x0: SignalSet | None) -> np.ndarray:
+    """The (n, nx) initial states: the spec's point, or ``x0`` checked against the initial set."""
+    init = spec.system.init
+    if x0 is None:
+        if not init.is_point:
+            raise InputDataError(
+                "the system's initial set is not a single point: give the initial states with --x0 FILE"
+            )
+        return np.tile(np.array(init.lo, dtype=float), (n, 1))
+    vals = x0.values[:, 0, :]
+    if len(vals) != n:
+        raise InputDataError(f"the initial-states file has {len(vals)} traces but the inputs file has {n}")
+    lo, hi = np.array(init.lo), np.array(init.hi)
+    bad = np.nonzero(((vals < lo - 1e-9) | (vals > hi + 1e-9)).any(axis=1))[0]
+    if init.A:
+        A, b = np.array(init.A), np.array(init.b)
+        bad = np.union1d(bad, np.nonzero((vals @ A.T > b + 1e-9).any(axis=1))[0])
+    if len(bad):
+        raise InputDataError(f"initial state of trace {x0.ids[bad[0]]} is outside the system's initial set")
+    return vals
+
+
+def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> SimulationOutcome:
+    """Roll the input sequences out on the spec's system (inputs must respect their domains)."""
+    from . import simulate as sim
+
+    problems = sim.check_inputs(spec.system, inputs.values)
+    if problems:
+        raise InputDataError("inputs outside their declared domains: " + "; ".join(problems))
+    n = inputs.values.shape[0]
+    states = sim.simulate(spec.system, initial_states(spec, n, x0), inputs.values)
+    warnings = list(sim.state_bound_violations(spec.system, states))
+    traces = SignalSet(inputs.ids, spec.system.state_names, states)
+    return SimulationOutcome(spec, traces, inputs, tuple(warnings))

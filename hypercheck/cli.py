@@ -1,0 +1,163 @@
+"""The ``hypercheck`` command: the only place that prints and exits.
+
+Exit codes: 0 holds / ok, 1 violated, 2 bad input (spec or data file),
+3 unknown or solver limit, 4 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+
+from . import __version__, api
+from .errors import HypercheckError
+from .summary import spec_summary
+from .traceio import format_csv, read_signals, write_signals
+
+EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own usage errors are bad input too
+        self.print_usage(sys.stderr)
+        print(f"hypercheck: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
+    p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common(sp):
+        sp.add_argument("spec", help="the .hstl spec file")
+        sp.add_argument("--json", action="store_true", help="print the result as one JSON document")
+        sp.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+        sp.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+
+    c = sub.add_parser("check", help="parse and check a spec, print its summary")
+    common(c)
+    m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
+    common(m)
+    m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
+    s = sub.add_parser("simulate", help="roll input sequences out on the system")
+    common(s)
+    s.add_argument("--inputs", required=True, metavar="FILE", help="CSV or .npz input sequences")
+    s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
+    s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
+    return p
+
+
+def _console(args):
+    from rich.console import Console
+
+    return Console(quiet=args.quiet, highlight=False, soft_wrap=False)
+
+
+def _load(args):
+    source = api.read_spec_text(args.spec)
+    try:
+        return api.loads(source, args.spec), source
+    except HypercheckError as e:
+        e.source = source  # rendered by main with the spec's own text
+        raise
+
+
+def _cmd_check(args) -> int:
+    spec, _ = _load(args)
+    if args.json:
+        print(json.dumps({"status": "ok", **spec_summary(spec)}, indent=2))
+    else:
+        from .report import check_report
+
+        check_report(spec, _console(args))
+    return EXIT_OK
+
+
+def _read_set(paths, columns, kind):
+    from .traceio import SignalSet
+    import numpy as np
+
+    sets = [read_signals(p, columns, kind) for p in paths]
+    if len({s.values.shape[1] for s in sets}) > 1:
+        from .errors import InputDataError
+
+        raise InputDataError(f"the {kind} files have traces of different lengths")
+    ids = []
+    for p, s in zip(paths, sets):
+        ids += [f"{p}:{i}" if len(paths) > 1 else i for i in s.ids]
+    return SignalSet(tuple(ids), tuple(columns), np.concatenate([s.values for s in sets]))
+
+
+def _cmd_monitor(args) -> int:
+    spec, _ = _load(args)
+    traces = _read_set(args.traces, spec.system.state_names, "traces")
+    out = api.monitor(spec, traces)
+    if args.json:
+        print(json.dumps({
+            "verdict": out.verdict,
+            "certainty": "exact",
+            "robustness": out.robustness,
+            "traces": len(traces.ids),
+            "samples": int(traces.values.shape[1]),
+            "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
+                         "trace": traces.ids[c.trace], "role": c.role} for c in out.choices],
+            "warnings": list(out.warnings),
+        }, indent=2))
+    else:
+        from .report import monitor_report
+
+        monitor_report(out, _console(args))
+    return EXIT_OK if out.satisfied else EXIT_VIOLATED
+
+
+def _cmd_simulate(args) -> int:
+    spec, _ = _load(args)
+    inputs = read_signals(args.inputs, spec.system.input_names, "inputs")
+    x0 = read_signals(args.x0, spec.system.state_names, "initial states") if args.x0 else None
+    out = api.simulate(spec, inputs, x0)
+    if args.output:
+        write_signals(args.output, out.traces, out.inputs)
+    if args.json:
+        print(json.dumps({
+            "traces": {tid: out.traces.values[i].tolist() for i, tid in enumerate(out.traces.ids)},
+            "states": list(out.traces.columns),
+            "warnings": list(out.warnings),
+        }))
+    else:
+        from .report import simulate_report
+
+        simulate_report(out, args.output, _console(args))
+        if not args.output and not args.quiet:
+            sys.stdout.write(format_csv(out.traces, out.inputs))
+    return EXIT_OK
+
+
+COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except HypercheckError as e:
+        print(e.render(args.spec, getattr(e, "source", None)), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("hypercheck: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - a bug must still end in a clear message and exit code
+        if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
+            traceback.print_exc()
+        print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
+              "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def run() -> None:
+    """Console-script entry point."""
+    raise SystemExit(main())

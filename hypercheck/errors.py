@@ -1,0 +1,91 @@
+"""The project's one error family, and compiler-style rendering of it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """A source range: 1-based line and column of its first and last character."""
+
+    line: int
+    column: int
+    end_line: int
+    end_column: int  # exclusive, as lark reports it
+
+    @staticmethod
+    def of(meta) -> "Span | None":
+        """The span of a lark ``meta`` or token, or None if it has no position."""
+        line = getattr(meta, "line", None)
+        if line is None:
+            return None
+        return Span(line, meta.column, meta.end_line or line, meta.end_column or meta.column + 1)
+
+
+class HypercheckError(Exception):
+    """Base class: a message, and where in the spec it applies (if anywhere)."""
+
+    kind = "error"
+
+    def __init__(self, message: str, span: Span | None = None, hint: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.span = span
+        self.hint = hint
+
+    def render(self, path: str = "<spec>", source: str | None = None) -> str:
+        """``path:line:col: error: message``, the source line with a caret, and the hint."""
+        if self.span is None:
+            head = f"{path}: error: {self.message}"
+            return head + (f"\n  hint: {self.hint}" if self.hint else "")
+        sp = self.span
+        out = [f"{path}:{sp.line}:{sp.column}: error: {self.message}"]
+        lines = source.splitlines() if source is not None else []
+        if 1 <= sp.line <= len(lines):
+            text = lines[sp.line - 1].expandtabs(1)
+            width = 1
+            if sp.end_line == sp.line and sp.end_column > sp.column:
+                width = sp.end_column - sp.column
+            width = max(1, min(width, len(text) - sp.column + 1))
+            out.append(f"  {text}")
+            out.append("  " + " " * (sp.column - 1) + "^" + "~" * (width - 1))
+        if self.hint:
+            out.append(f"  hint: {self.hint}")
+        return "\n".join(out)
+
+
+class SpecSyntaxError(HypercheckError):
+    """The text does not follow the grammar."""
+
+
+class SpecError(HypercheckError):
+    """The text parses but does not make sense (unknown name, bad interval, ...)."""
+
+
+class SpecErrors(HypercheckError):
+    """Several independent spec errors found in one pass, in source order."""
+
+    def __init__(self, errors: list[HypercheckError]):
+        errors = sorted(errors, key=lambda e: (e.span.line, e.span.column) if e.span else (0, 0))
+        super().__init__(errors[0].message, errors[0].span, errors[0].hint)
+        self.errors = errors
+
+    def render(self, path: str = "<spec>", source: str | None = None) -> str:
+        parts = [e.render(path, source) for e in self.errors]
+        n = len(self.errors)
+        if n > 1:
+            parts.append(f"{n} errors")
+        return "\n".join(parts)
+
+
+class InputDataError(HypercheckError):
+    """A traces or inputs file that cannot be used with this spec."""
+
+
+class EncodingError(HypercheckError):
+    """A spec the encoder cannot express (e.g. outside the supported fragment)."""
+
+
+class SolverError(HypercheckError):
+    """The solver failed in a way that is not a verdict."""

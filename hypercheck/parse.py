@@ -1,0 +1,372 @@
+"""Text to surface AST: the one grammar file, loaded once, and a Transformer that keeps spans."""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+import lark
+from lark import Token, Transformer, v_args
+
+from . import ast as A
+from .errors import Span, SpecSyntaxError
+
+GRAMMAR_NAME = "hyperstl.lark"
+
+
+def grammar_path() -> Path:
+    """Where the grammar is: inside the installed package, else the checkout's ``grammar/``."""
+    try:
+        packaged = resources.files("hypercheck") / "grammar" / GRAMMAR_NAME
+        if packaged.is_file():
+            return Path(str(packaged))
+    except (ModuleNotFoundError, FileNotFoundError):  # pragma: no cover - resources quirk
+        pass
+    checkout = Path(__file__).resolve().parent.parent / "grammar" / GRAMMAR_NAME
+    if checkout.is_file():
+        return checkout
+    raise FileNotFoundError(
+        f"hypercheck's grammar {GRAMMAR_NAME} is missing: looked inside the package and at {checkout}"
+    )
+
+
+@functools.lru_cache(maxsize=1)
+def _parser() -> lark.Lark:
+    return lark.Lark(
+        grammar_path().read_text(encoding="utf-8"),
+        parser="lalr",
+        lexer="contextual",
+        propagate_positions=True,
+        maybe_placeholders=True,
+    )
+
+
+def _sp(x) -> Span | None:
+    return Span.of(x)
+
+
+def _name(tok: Token) -> A.Name:
+    return A.Name(str(tok), span=_sp(tok))
+
+
+@v_args(meta=True)
+class _ToAst(Transformer):
+    """Builds ``ast`` nodes; each carries the span of the text it came from."""
+
+    # ------------------------------------------------------------ top level
+    def start(self, meta, items):
+        return A.SpecFile(tuple(items), span=_sp(meta))
+
+    def system(self, meta, ch):
+        return A.SystemDecl(_name(ch[0]), tuple(ch[1:]), span=_sp(meta))
+
+    def state_decl(self, meta, ch):
+        return A.StateDecl(tuple(ch), span=_sp(meta))
+
+    def state_item(self, meta, ch):
+        return A.StateItem(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def input_decl(self, meta, ch):
+        return A.InputDecl(tuple(ch), span=_sp(meta))
+
+    def input_real(self, meta, ch):
+        return A.InputItem(_name(ch[0]), "real", ch[1], span=_sp(meta))
+
+    def input_int(self, meta, ch):
+        return A.InputItem(_name(ch[0]), "int", ch[1], span=_sp(meta))
+
+    def input_set(self, meta, ch):
+        return A.InputItem(_name(ch[0]), "set", None, tuple(ch[1:]), span=_sp(meta))
+
+    def param_decl(self, meta, ch):
+        return A.ParamDecl(tuple(ch), span=_sp(meta))
+
+    def param_item(self, meta, ch):
+        return A.ParamItem(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def next_decl(self, meta, ch):
+        return A.Update(_name(ch[0]), ch[1], False, span=_sp(meta))
+
+    def der_decl(self, meta, ch):
+        return A.Update(_name(ch[0]), ch[1], True, span=_sp(meta))
+
+    def step_decl(self, meta, ch):
+        method = _name(ch[1]) if len(ch) > 1 and ch[1] is not None else None
+        return A.StepDecl(ch[0], method, span=_sp(meta))
+
+    def init_decl(self, meta, ch):
+        return A.InitDecl(tuple(ch), span=_sp(meta))
+
+    def init_point(self, meta, ch):
+        return A.InitPoint(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def init_box(self, meta, ch):
+        return A.InitBox(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def init_constraint(self, meta, ch):
+        return A.InitConstraint(ch[0], str(ch[1]), ch[2], span=_sp(meta))
+
+    def output_decl(self, meta, ch):
+        return A.OutputDecl(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def horizon_decl(self, meta, ch):
+        return A.HorizonDecl(ch[0], span=_sp(meta))
+
+    def tolerance_decl(self, meta, ch):
+        return A.ToleranceDecl(ch[0], span=_sp(meta))
+
+    def option_decl(self, meta, ch):
+        return A.OptionDecl(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def expect_decl(self, meta, ch):
+        return A.ExpectDecl(_name(ch[0]), span=_sp(meta))
+
+    def region_decl(self, meta, ch):
+        return A.RegionDecl(_name(ch[0]), ch[1], span=_sp(meta))
+
+    def box(self, meta, ch):
+        out = _name(ch[0]) if isinstance(ch[0], Token) else None
+        ivs = tuple(c for c in ch if isinstance(c, A.Interval))
+        return A.Box(out, ivs, span=_sp(meta))
+
+    def polytope(self, meta, ch):
+        out = _name(ch[0]) if isinstance(ch[0], Token) else None
+        rows = tuple(c for c in ch if isinstance(c, A.PolyRow))
+        return A.Polytope(out, rows, span=_sp(meta))
+
+    def union(self, meta, ch):
+        return A.Union_(tuple(_name(t) for t in ch), span=_sp(meta))
+
+    def poly_row(self, meta, ch):
+        return A.PolyRow(tuple(ch[:-1]), ch[-1], span=_sp(meta))
+
+    def define_decl(self, meta, ch):
+        params = tuple(_name(t) for t in ch[1:-1] if t is not None)
+        return A.DefineDecl(_name(ch[0]), params, ch[-1], span=_sp(meta))
+
+    def formula_decl(self, meta, ch):
+        return A.FormulaDecl(tuple(ch[:-1]), ch[-1], span=_sp(meta))
+
+    def quantifier(self, meta, ch):
+        return A.QuantifierDecl(str(ch[0]), tuple(_name(t) for t in ch[1:]), span=_sp(meta))
+
+    def objective_decl(self, meta, ch):
+        return A.ObjectiveDecl(str(ch[0]), ch[1], span=_sp(meta))
+
+    def interval(self, meta, ch):
+        return A.Interval(ch[0], ch[1], span=_sp(meta))
+
+    # ------------------------------------------------------------ expansions
+    def expansion(self, meta, ch):
+        kind, (names, is_tuple), source, body = str(ch[0]), ch[1], ch[2], ch[3]
+        return A.Expansion(kind, names, is_tuple, source, body, span=_sp(meta))
+
+    def binder_name(self, meta, ch):
+        return (_name(ch[0]),), False
+
+    def binder_tuple(self, meta, ch):
+        return tuple(_name(t) for t in ch), True
+
+    def list_literal(self, meta, ch):
+        return A.ListLit(tuple(c for c in ch if c is not None), span=_sp(meta))
+
+    def list_call(self, meta, ch):
+        return A.ListCall(str(ch[0]), tuple(ch[1:]), span=_sp(meta))
+
+    # ------------------------------------------------------------ logic
+    def iff(self, meta, ch):
+        return A.Iff(ch[0], ch[1], span=_sp(meta))
+
+    def implies(self, meta, ch):
+        return A.Implies(ch[0], ch[1], span=_sp(meta))
+
+    def disj(self, meta, ch):
+        return A.Or(tuple(ch), span=_sp(meta))
+
+    def conj(self, meta, ch):
+        return A.And(tuple(ch), span=_sp(meta))
+
+    def until(self, meta, ch):
+        return A.Until(ch[1], ch[0], ch[2], span=_sp(meta))
+
+    def not_(self, meta, ch):
+        return A.Not(ch[0], span=_sp(meta))
+
+    def eventually(self, meta, ch):
+        return A.Eventually(ch[0], ch[1], span=_sp(meta))
+
+    def always(self, meta, ch):
+        return A.Always(ch[0], ch[1], span=_sp(meta))
+
+    def compare(self, meta, ch):
+        return A.Compare(tuple(str(t) for t in ch[1::2]), tuple(ch[0::2]), span=_sp(meta))
+
+    def member(self, meta, ch):
+        return A.Member(ch[0], ch[1], False, span=_sp(meta))
+
+    def not_member(self, meta, ch):
+        return A.Member(ch[0], ch[1], True, span=_sp(meta))
+
+    def region_name(self, meta, ch):
+        return _name(ch[0])
+
+    def region_inline(self, meta, ch):
+        return ch[0]
+
+    # ------------------------------------------------------------ arithmetic
+    def _arith(self, op, meta, ch):
+        return A.Arith(op, ch[0], ch[1], span=_sp(meta))
+
+    def add(self, meta, ch):
+        return self._arith("+", meta, ch)
+
+    def sub(self, meta, ch):
+        return self._arith("-", meta, ch)
+
+    def mul(self, meta, ch):
+        return self._arith("*", meta, ch)
+
+    def div(self, meta, ch):
+        return self._arith("/", meta, ch)
+
+    def pow(self, meta, ch):
+        return self._arith("^", meta, ch)
+
+    def neg(self, meta, ch):
+        return A.Neg(ch[0], span=_sp(meta))
+
+    def number(self, meta, ch):
+        return A.Number(float(ch[0]), span=_sp(meta))
+
+    def name(self, meta, ch):
+        return _name(ch[0])
+
+    def true(self, meta, ch):
+        return A.BoolLit(True, span=_sp(meta))
+
+    def false(self, meta, ch):
+        return A.BoolLit(False, span=_sp(meta))
+
+    def trace_ref(self, meta, ch):
+        return A.TraceRef(_name(ch[0]), _name(ch[1]), span=_sp(meta))
+
+    def call(self, meta, ch):
+        return A.Call(_name(ch[0]), tuple(c for c in ch[1:] if c is not None), span=_sp(meta))
+
+    def index(self, meta, ch):
+        return A.Index(ch[0], ch[1], span=_sp(meta))
+
+    def tuple(self, meta, ch):
+        return A.Tuple(tuple(ch), span=_sp(meta))
+
+
+_TRANSFORMER = _ToAst()
+
+# Common mistakes, recognised by the parser state they leave it in (lark's
+# match_examples), each with the hint it deserves.
+_EXAMPLES: dict[str, list[str]] = {
+    "an interval needs a lower and an upper bound: [a, b]": [
+        "formula F[0] true",
+        "formula G[3] true",
+        "formula F[0,] true",
+        "formula true U[2] true",
+        "system s state x in [0] end",
+        "system s input u in [1] end",
+    ],
+    "write the quantified trace variable followed by '.', e.g. 'exists a. ...'": [
+        "formula exists a true",
+        "formula forall b F[0,1] true",
+    ],
+    "formulas compare with '==' (and '<=', '>=', '<', '>', '!='); '=' only defines names": [
+        "formula exists a. a.x = 1",
+        "formula exists a. F[0,1] a.x = 1",
+    ],
+    "interval bounds are separated by ',': [a, b]": [
+        "formula F[0:5] true",
+        "formula F[0;5] true",
+    ],
+    "a system ends with 'end'": [
+        "system s state x in [0, 1]",
+        "system s state x in [0, 1] next x = x",
+    ],
+    "an expansion needs ':' before its body, e.g. 'any R in [A, B]: a.p in R'": [
+        "formula any R in [A, B] true",
+        "formula all (R, S) in zip([A], [B]) true",
+    ],
+}
+
+
+def _describe_expected(expected: set[str], terminals) -> str:
+    names = []
+    for t in sorted(expected):
+        if t == "$END":
+            names.append("end of file")
+            continue
+        term = terminals.get(t) if terminals else None
+        pat = getattr(term, "pattern", None)
+        if pat is not None and type(pat).__name__ == "PatternStr":
+            names.append(f"'{pat.value}'")
+        elif t == "NAME":
+            names.append("a name")
+        elif t == "NUMBER":
+            names.append("a number")
+        elif t == "CMP_OP":
+            names.append("a comparison")
+        else:
+            names.append(t.lower())
+    if len(names) > 8:
+        names = names[:8] + ["..."]
+    return ", ".join(names)
+
+
+def _end_position(text: str) -> tuple[int, int]:
+    lines = text.split("\n")
+    # Point at the last non-blank character: "unexpected end of file" is about what came before.
+    for i in range(len(lines) - 1, -1, -1):
+        if lines[i].strip():
+            return i + 1, len(lines[i].rstrip()) + 1
+    return 1, 1
+
+
+def parse(text: str, path: str = "<spec>") -> A.SpecFile:
+    """The AST of ``text``; raises :class:`SpecSyntaxError` with position and hint."""
+    parser = _parser()
+    try:
+        tree = parser.parse(text)
+    except lark.UnexpectedInput as e:
+        raise _syntax_error(e, text, parser) from None
+    try:
+        return _TRANSFORMER.transform(tree)
+    except lark.exceptions.VisitError as e:  # keep our own error's span, drop lark's wrapper
+        if isinstance(e.orig_exc, SpecSyntaxError):
+            raise e.orig_exc from None
+        raise
+
+
+def _syntax_error(e: lark.UnexpectedInput, text: str, parser: lark.Lark) -> SpecSyntaxError:
+    hint = None
+    try:
+        hint = e.match_examples(parser.parse, _EXAMPLES, use_accepts=True)
+    except Exception:  # noqa: BLE001 - a hint is optional; never let it mask the real error
+        hint = None
+    terminals = {t.name: t for t in parser.terminals}
+    if isinstance(e, lark.UnexpectedToken):
+        tok = e.token
+        if tok.type == "$END":
+            line, col = _end_position(text)
+            msg = "unexpected end of file"
+            span = Span(line, col, line, col + 1)
+        else:
+            msg = f"unexpected '{tok}'"
+            span = Span.of(tok)
+        expected = _describe_expected(set(e.accepts or e.expected), terminals)
+        if expected:
+            msg += f"; expected {expected}"
+        return SpecSyntaxError(msg, span, hint)
+    if isinstance(e, lark.UnexpectedCharacters):
+        ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else "?"
+        span = Span(e.line, e.column, e.line, e.column + 1)
+        return SpecSyntaxError(f"unexpected character {ch!r}", span, hint)
+    line, col = _end_position(text)
+    return SpecSyntaxError("unexpected end of file", Span(line, col, line, col + 1), hint)

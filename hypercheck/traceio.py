@@ -1,0 +1,162 @@
+"""Reading and writing trace and input files (CSV or ``.npz``).
+
+CSV layout, one row per trace and time step::
+
+    trace,t,px,py,th
+    0,0,0.5,6.5,0.785
+    0,1,...
+
+``trace`` is any label (rows of one trace need not be adjacent), ``t`` runs
+0..T-1 without gaps, and there is one column per state (traces files) or per
+input (inputs files); other columns are ignored.  ``.npz`` files hold an array
+``traces`` of shape (n, T, nx) (or ``inputs``, (n, N, nu)) and optionally
+``ids``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputDataError, Span
+
+
+@dataclass(frozen=True)
+class SignalSet:
+    """Signals of several traces: ``values[i, t, k]`` is column ``columns[k]`` of trace ``ids[i]`` at ``t``."""
+
+    ids: tuple[str, ...]
+    columns: tuple[str, ...]
+    values: np.ndarray
+
+
+class DataFileError(InputDataError):
+    """A problem in a data file; carries the file's own path and text for rendering."""
+
+    def __init__(self, path: str, message: str, line: int | None = None, hint: str | None = None,
+                 text: str | None = None):
+        super().__init__(message, Span(line, 1, line, 2) if line else None, hint)
+        self.path = path
+        self.text = text
+
+    def render(self, path: str = "", source: str | None = None) -> str:  # noqa: ARG002 - own file
+        return super().render(self.path, self.text)
+
+
+def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> SignalSet:
+    """The signals in a CSV or .npz file, with exactly ``columns`` (in that order)."""
+    path = Path(path)
+    try:
+        if path.suffix == ".npz":
+            return _read_npz(path, columns, kind)
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise DataFileError(str(path), f"cannot read {kind} file: {e.strerror or e}") from None
+    return _read_csv(str(path), text, columns, kind)
+
+
+def _read_npz(path: Path, columns, kind) -> SignalSet:
+    key = "traces" if kind == "traces" else "inputs"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if key not in z:
+                raise DataFileError(str(path), f"the .npz file has no array '{key}' (it has: {', '.join(z.files)})")
+            values = np.asarray(z[key], dtype=float)
+            ids = tuple(str(i) for i in z["ids"]) if "ids" in z else tuple(str(i) for i in range(len(values)))
+    except (OSError, ValueError) as e:
+        raise DataFileError(str(path), f"cannot read {kind} file: {e}") from None
+    if values.ndim == 2:
+        values = values[None]
+    if values.ndim != 3 or values.shape[2] != len(columns):
+        raise DataFileError(str(path), f"array '{key}' has shape {values.shape}; expected (n, T, {len(columns)})"
+                            f" for columns {', '.join(columns)}")
+    if len(ids) != len(values):
+        raise DataFileError(str(path), f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")
+    return SignalSet(ids, tuple(columns), values)
+
+
+def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or not any(c.strip() for c in rows[0]):
+        raise DataFileError(path, f"the {kind} file is empty", text=text)
+    header = [c.strip() for c in rows[0]]
+    need = ["trace", "t", *columns]
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise DataFileError(path, f"missing column(s) {', '.join(missing)}", 1,
+                            f"the header must name: {', '.join(need)}", text)
+    pos = {c: header.index(c) for c in need}
+    data: dict[str, dict[int, list[float]]] = {}
+    order: list[str] = []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) < len(header):
+            raise DataFileError(path, f"row has {len(row)} fields but the header has {len(header)}", lineno, text=text)
+        tid = row[pos["trace"]].strip()
+        try:
+            t = int(row[pos["t"]])
+        except ValueError:
+            raise DataFileError(path, f"time step {row[pos['t']]!r} is not a whole number", lineno, text=text) from None
+        vals = []
+        for c in columns:
+            try:
+                vals.append(float(row[pos[c]]))
+            except ValueError:
+                raise DataFileError(path, f"value {row[pos[c]]!r} of column '{c}' is not a number", lineno,
+                                    text=text) from None
+        if tid not in data:
+            data[tid] = {}
+            order.append(tid)
+        if t in data[tid]:
+            raise DataFileError(path, f"trace {tid} has time step {t} twice", lineno, text=text)
+        data[tid][t] = vals
+    if not order:
+        raise DataFileError(path, f"the {kind} file has a header but no rows", text=text)
+    lengths = {}
+    for tid in order:
+        steps = sorted(data[tid])
+        if steps != list(range(len(steps))):
+            gap = next(i for i, s in enumerate(steps) if s != i)
+            raise DataFileError(path, f"trace {tid} is missing time step {gap} (steps must run 0, 1, 2, ...)",
+                                text=text)
+        lengths[tid] = len(steps)
+    if len(set(lengths.values())) > 1:
+        desc = ", ".join(f"{k}: {v}" for k, v in list(lengths.items())[:5])
+        raise DataFileError(path, f"traces have different lengths ({desc})", text=text)
+    values = np.array([[data[tid][t] for t in range(lengths[tid])] for tid in order], dtype=float)
+    return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)))
+
+
+def write_signals(path: str | Path, sig: SignalSet, extra: SignalSet | None = None) -> None:
+    """Write ``sig`` (and optionally ``extra`` columns, e.g. inputs, padded with blanks) as CSV or .npz."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        arrays = {"traces": sig.values, "ids": np.array(sig.ids)}
+        if extra is not None:
+            arrays["inputs"] = extra.values
+        np.savez(path, **arrays)
+        return
+    path.write_text(format_csv(sig, extra), encoding="utf-8")
+
+
+def format_csv(sig: SignalSet, extra: SignalSet | None = None) -> str:
+    """``sig`` (and ``extra``'s columns, blank where it is shorter) as CSV text."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = list(sig.columns) + (list(extra.columns) if extra is not None else [])
+    w.writerow(["trace", "t", *cols])
+    for i, tid in enumerate(sig.ids):
+        for t in range(sig.values.shape[1]):
+            row = [tid, t, *(repr(float(v)) for v in sig.values[i, t])]
+            if extra is not None:
+                if t < extra.values.shape[1]:
+                    row += [repr(float(v)) for v in extra.values[i, t]]
+                else:
+                    row += [""] * len(extra.columns)
+            w.writerow(row)
+    return buf.getvalue()
