@@ -116,32 +116,32 @@ class _Checker:
         return True
 
     # ------------------------------------------------------------ constants
-    def const(self, n: A.Node, what: str = "value") -> float:
-        """The value of a constant expression (numbers, params, pi, arithmetic, math functions)."""
-        e = self.scalar(n, env={}, allow=frozenset())
+    def const(self, n: A.Node, what: str = "value", env: dict[str, "Value"] | None = None) -> float:
+        """The value of a constant expression (numbers, params, pi, bound numbers, arithmetic, math functions)."""
+        e = self.scalar(n, env=env or {}, allow=frozenset())
         v = evaluate_const(e) if not isinstance(e, C.Const) else e.value
         if not math.isfinite(v):
             self.fail(f"{what} is not a finite number", n.span)
         return v
 
-    def const_int(self, n: A.Node, what: str, minimum: int | None = 0) -> int:
-        v = self.const(n, what)
+    def const_int(self, n: A.Node, what: str, minimum: int | None = 0, env=None) -> int:
+        v = self.const(n, what, env)
         if not float(v).is_integer():
             self.fail(f"{what} must be a whole number of steps, not {v:g}", n.span)
         if minimum is not None and v < minimum:
             self.fail(f"{what} must be at least {minimum}, not {v:g}", n.span)
         return int(v)
 
-    def interval(self, iv: A.Interval, what: str) -> tuple[float, float]:
-        lo = self.const(iv.lo, f"lower bound of {what}")
-        hi = self.const(iv.hi, f"upper bound of {what}")
+    def interval(self, iv: A.Interval, what: str, env=None) -> tuple[float, float]:
+        lo = self.const(iv.lo, f"lower bound of {what}", env)
+        hi = self.const(iv.hi, f"upper bound of {what}", env)
         if lo > hi:
             self.fail(f"empty interval for {what}: lower bound {lo:g} is greater than upper bound {hi:g}", iv.span)
         return lo, hi
 
-    def time_interval(self, iv: A.Interval) -> tuple[int, int]:
-        lo = self.const_int(iv.lo, "an interval's lower bound")
-        hi = self.const_int(iv.hi, "an interval's upper bound")
+    def time_interval(self, iv: A.Interval, env) -> tuple[int, int]:
+        lo = self.const_int(iv.lo, "an interval's lower bound", env=env)
+        hi = self.const_int(iv.hi, "an interval's upper bound", env=env)
         if lo > hi:
             self.fail(
                 f"interval [{lo}, {hi}] is empty: its lower bound is greater than its upper bound",
@@ -206,7 +206,7 @@ class _Checker:
                 if not isinstance(base, A.TraceRef) or not trace_ok:
                     self.fail("only a trace's output can be indexed, e.g. a.pos[0]", n.span)
                 vec = self.trace_vector(base, env)
-                k = self.const_int(idx, "an index")
+                k = self.const_int(idx, "an index", env=env)
                 if k >= len(vec):
                     self.fail(f"index {k} is out of range: '{expr_text(base)}' has {len(vec)} components", idx.span)
                 return vec[k]
@@ -466,7 +466,7 @@ class _Checker:
     def region(self, r: A.Region, name: str, env: dict[str, Value] | None = None) -> C.Region:
         match r:
             case A.Box(out, ivs):
-                bounds = [self.interval(iv, f"region {name}") for iv in ivs]
+                bounds = [self.interval(iv, f"region {name}", env) for iv in ivs]
                 region = C.Region(name, len(ivs), "box", out.id if out else None,
                                   tuple(b[0] for b in bounds), tuple(b[1] for b in bounds))
             case A.Polytope(out, rows):
@@ -475,8 +475,8 @@ class _Checker:
                     self.fail(f"the rows of polytope {name} have different lengths ({sorted(dims)})", r.span)
                 A_rows, b = [], []
                 for row in rows:
-                    coefs = [self.const(c, "a polytope coefficient") for c in row.coefs]
-                    bound = self.const(row.bound, "a polytope bound")
+                    coefs = [self.const(c, "a polytope coefficient", env) for c in row.coefs]
+                    bound = self.const(row.bound, "a polytope bound", env)
                     norm = math.sqrt(sum(c * c for c in coefs))
                     if norm == 0.0:
                         self.fail("a polytope row needs a non-zero coefficient", row.span)
@@ -531,13 +531,13 @@ class _Checker:
                 a, b = self.formulas((l, r), env, stack)
                 return C.Or((C.And((a, b)), C.And((C.Not(a), C.Not(b)))))
             case A.Eventually(iv, a):
-                lo, hi = self.time_interval(iv)
+                lo, hi = self.time_interval(iv, env)
                 return C.Eventually(lo, hi, self.formula(a, env, stack))
             case A.Always(iv, a):
-                lo, hi = self.time_interval(iv)
+                lo, hi = self.time_interval(iv, env)
                 return C.Always(lo, hi, self.formula(a, env, stack))
             case A.Until(iv, l, r):
-                lo, hi = self.time_interval(iv)
+                lo, hi = self.time_interval(iv, env)
                 a, b = self.formulas((l, r), env, stack)
                 return C.Until(lo, hi, a, b)
             case A.Compare():
@@ -711,7 +711,7 @@ class _Checker:
                             args[1], (A.ListLit, A.ListCall)):
                         self.fail(f"{fn}(list, k) takes a list and a count", src.span)
                     items = self.list_values(args[0], env)
-                    k = self.const_int(args[1], f"the count of {fn}")
+                    k = self.const_int(args[1], f"the count of {fn}", env=env)
                     if k > len(items):
                         self.fail(f"{fn} of {len(items)} elements taken {k} at a time is empty", args[1].span)
                     gen = itertools.combinations if fn == "combinations" else itertools.permutations
@@ -943,8 +943,6 @@ class _Checker:
                     self.attempt(self.fail, f"the formula looks {d} steps ahead but the horizon is {horizon}"
                                  f" (it exceeds the horizon by {d - horizon})", fd.body.span,
                                  f"raise the horizon to at least {d} or shorten the intervals")
-                unused = [q.name for i, q in enumerate(prefix) if i not in C.traces_used(body)]
-                del unused  # quantifying an unused trace is legal; reports may mention it later
         if self.tolerance is None and self.tolerance_needed_at is not None:
             self.attempt(self.fail, "'==' between real values needs a tolerance", self.tolerance_needed_at,
                          "add e.g. 'tolerance 0.01' to the spec")

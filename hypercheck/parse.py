@@ -322,7 +322,7 @@ def _describe_expected(expected: set[str], terminals) -> str:
 
 def _end_position(text: str) -> tuple[int, int]:
     lines = text.split("\n")
-    # Point at the last non-blank character: "unexpected end of file" is about what came before.
+    # Point just past the last non-blank character: "unexpected end of file" is about what came before.
     for i in range(len(lines) - 1, -1, -1):
         if lines[i].strip():
             return i + 1, len(lines[i].rstrip()) + 1

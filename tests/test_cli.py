@@ -1,0 +1,139 @@
+"""The command line: check, monitor and simulate end to end, exit codes and JSON."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hypercheck.cli import main
+from hypercheck.traceio import SignalSet, read_signals, write_signals
+
+ROOT = Path(__file__).resolve().parent.parent
+EX = ROOT / "specs" / "examples"
+WALKER = EX / "grid_walker.hstl"
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_check_prints_a_summary(capsys):
+    code, out, err = run(capsys, "check", ROOT / "specs/paper/pre_opacity.hstl")
+    assert code == 0 and err == ""
+    assert "exists a. exists b." in out and "formula depth  41 steps" in out
+
+
+def test_check_json(capsys):
+    code, out, _ = run(capsys, "check", ROOT / "specs/paper/distinguishability.hstl", "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["status"] == "ok"
+    assert doc["formula"]["prefix"] == "exists a. forall b." and doc["formula"]["alternations"] == 1
+    assert doc["system"]["states"][2] == {"name": "th", "bounds": [-np.pi, np.pi]}
+
+
+def test_check_every_shipped_spec(capsys):
+    for path in sorted((ROOT / "specs").rglob("*.hstl")):
+        code, _, err = run(capsys, "check", path, "-q")
+        assert code == 0, (path, err)
+
+
+def test_monitor_holds_and_names_the_traces(capsys):
+    code, out, err = run(capsys, "monitor", WALKER, "--traces", EX / "walker_traces.csv", "--json")
+    doc = json.loads(out)
+    assert code == 0, err
+    assert doc["verdict"] == "holds" and doc["certainty"] == "exact"
+    assert [c["variable"] for c in doc["choices"]] == ["a", "b"]
+    assert doc["choices"][1] == {"quantifier": "exists", "variable": "b", "trace": "up", "role": "witness"}
+
+
+def test_monitor_violated_exits_1(capsys, tmp_path):
+    # Without the trace that reaches 3, 'exists b. F[0,6] b.x >= 3' fails.
+    sig = read_signals(EX / "walker_traces.csv", ("x",), "traces")
+    keep = [i for i, t in enumerate(sig.ids) if t != "up"]
+    path = tmp_path / "two.csv"
+    write_signals(path, SignalSet(tuple(sig.ids[i] for i in keep), sig.columns, sig.values[keep]))
+    code, out, _ = run(capsys, "monitor", WALKER, "--traces", path)
+    assert code == 1 and "violated" in out
+
+
+def _all_walker_runs(tmp_path) -> Path:
+    """Every input sequence of the walker (3^6 of them), written as an inputs file."""
+    seqs = np.array(list(itertools.product([-1.0, 0.0, 1.0], repeat=6)))[:, :, None]
+    path = tmp_path / "all_inputs.npz"
+    np.savez(path, inputs=seqs)
+    return path
+
+
+def test_simulate_then_monitor_the_whole_system(capsys, tmp_path):
+    # The walker's input set is finite: simulating every input sequence gives the
+    # system's whole trace set, so monitoring it decides the formula on the system.
+    inputs = _all_walker_runs(tmp_path)
+    traces = tmp_path / "all_traces.npz"
+    code, _, err = run(capsys, "simulate", WALKER, "--inputs", inputs, "-o", traces, "-q")
+    assert code == 0, err
+    with np.load(traces) as z:
+        assert z["traces"].shape == (729, 7, 1)
+        # Independent check of the rollouts: x[t] is the running sum of the steps.
+        seqs = np.load(inputs)["inputs"]
+        assert np.array_equal(z["traces"][:, 1:, 0], np.cumsum(seqs[:, :, 0], axis=1))
+    code, out, _ = run(capsys, "monitor", WALKER, "--traces", traces, "--json")
+    assert code == 0 and json.loads(out)["verdict"] == "holds"
+
+
+def test_simulate_writes_csv_with_inputs(capsys, tmp_path):
+    out_path = tmp_path / "up.csv"
+    code, out, _ = run(capsys, "simulate", WALKER, "--inputs", EX / "walker_inputs.csv", "-o", out_path)
+    assert code == 0 and "wrote" in out
+    lines = out_path.read_text().splitlines()
+    assert lines[0] == "trace,t,x,step"
+    assert [float(line.split(",")[2]) for line in lines[1:]] == [0, 1, 2, 3, 3, 2, 1]
+
+
+def test_simulate_with_initial_states(capsys, tmp_path):
+    spec = EX / "double_integrator.hstl"
+    inputs = tmp_path / "u.csv"
+    inputs.write_text("trace,t,a\n" + "".join(f"k,{t},1\n" for t in range(20)))
+    x0 = tmp_path / "x0.csv"
+    x0.write_text("trace,t,p,v\nk,0,0.5,0\n")
+    code, out, err = run(capsys, "simulate", spec, "--inputs", inputs, "--x0", x0, "--json")
+    assert code == 0, err
+    p = np.array(json.loads(out)["traces"]["k"])[:, 0]
+    # constant unit acceleration from rest, sampled exactly: p(t) = 0.5 + (0.5 t)^2 / 2
+    t = np.arange(21) * 0.5
+    assert p == pytest.approx(0.5 + t**2 / 2)
+
+
+def test_simulate_needs_initial_states_for_an_initial_set(capsys, tmp_path):
+    inputs = tmp_path / "u.csv"
+    inputs.write_text("trace,t,a\n" + "".join(f"k,{t},0\n" for t in range(20)))
+    code, _, err = run(capsys, "simulate", EX / "double_integrator.hstl", "--inputs", inputs)
+    assert code == 2 and "--x0" in err
+
+
+def test_missing_spec_file(capsys, tmp_path):
+    code, out, err = run(capsys, "check", tmp_path / "nope.hstl")
+    assert code == 2 and out == ""
+    assert err.startswith(f"{tmp_path / 'nope.hstl'}: error: cannot read spec file")
+
+
+def test_usage_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as ei:
+        main(["monitor", str(WALKER)])
+    assert ei.value.code == 2
+    assert "--traces" in capsys.readouterr().err
+
+
+def test_module_entry_point_and_version():
+    out = subprocess.run([sys.executable, "-m", "hypercheck", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("hypercheck ")
+    bad = subprocess.run([sys.executable, "-m", "hypercheck", "check", str(ROOT / "tests/test_cli.py")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and ": error: " in bad.stderr
