@@ -1,0 +1,647 @@
+"""Exact, vectorised monitor for core HyperSTL formulas: the project's reference semantics.
+
+Discrete time, integer intervals, the seed paper's conventions:
+
+* ``Atom``: robustness ``min_k e_k(t)``; true iff every row is ``>= 0``
+  (``> 0`` when strict).  ``BoolConst``: ``+inf``/``-inf``, ``True``/``False``.
+* ``Not``: ``-rho`` / not; ``And``: min / all; ``Or``: max / any.
+* ``Eventually[a,b]``: max over ``[t+a, t+b]``; ``Always[a,b]``: min.
+* ``Until[a,b](l, r)`` at ``t``: max over ``t'`` in ``[t+a, t+b]`` of
+  ``min(r(t'), min over t'' in [t+a, t'] of l(t''))`` -- the left side is only
+  required from ``t+a`` on (not from ``t`` as in Maler--Nickovic).
+
+A signal has ``T`` samples; a subformula's signal is defined at
+``t = 0 .. T-1-depth(sub)``, and n-ary nodes truncate their children to the
+shortest.
+
+Every operator is a min, a max or a negation, so the Boolean semantics is the
+same computation on ``bool`` arrays (``np.minimum``/``np.maximum`` are and/or
+there, ``np.logical_not`` is the negation).  One implementation of each temporal
+algorithm therefore serves both semantics, and the Boolean one is exact (it is
+not the sign of the robustness, which cannot tell ``x >= 0`` from ``x > 0`` at
+``x == 0``).
+
+Cost: atoms and n-ary nodes are elementwise; ``Eventually``/``Always`` are
+van Herk / Gil--Werman sliding windows, O(L) whatever the window; ``Until`` is an
+O(L log L) doubling scan.  No Python loop runs over time steps or traces.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .core import (
+    Always,
+    And,
+    Atom,
+    Binary,
+    BoolConst,
+    Const,
+    Eventually,
+    Expr,
+    Formula,
+    Not,
+    Or,
+    Quantifier,
+    Unary,
+    Until,
+    Var,
+    depth,
+    traces_used,
+)
+from .expr import evaluate
+
+__all__ = [
+    "Choice",
+    "TraceSetResult",
+    "evaluate_trace_set",
+    "robustness",
+    "satisfaction",
+    "sliding_max",
+    "sliding_min",
+]
+
+
+# ---------------------------------------------------------------------------
+# Sliding windows
+
+
+def _extremes(dtype: np.dtype) -> tuple[object, object]:
+    """``(bottom, top)``: the identities of max and min for ``dtype``."""
+    if dtype == np.bool_:
+        return False, True
+    if np.issubdtype(dtype, np.floating):
+        return -np.inf, np.inf
+    if np.issubdtype(dtype, np.integer):
+        info = np.iinfo(dtype)
+        return info.min, info.max
+    raise TypeError(f"sliding windows need a real or boolean array, not {dtype}")
+
+
+def _check_interval(lo: int, hi: int) -> None:
+    if not (isinstance(lo, (int, np.integer)) and isinstance(hi, (int, np.integer))):
+        raise ValueError(f"interval bounds must be integers, got [{lo!r}, {hi!r}]")
+    if lo < 0 or hi < lo:
+        raise ValueError(f"interval [{lo}, {hi}] must satisfy 0 <= lo <= hi")
+
+
+def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.ndarray:
+    """``out[..., t] = op-reduction of x[..., t+lo .. t+hi]``, length ``L - hi``."""
+    _check_interval(lo, hi)
+    if x.ndim == 0:
+        raise ValueError("sliding window over a 0-d array")
+    L = x.shape[-1]
+    m = L - hi
+    if m < 0:
+        raise ValueError(f"window [{lo}, {hi}] needs at least {hi} samples, got {L}")
+    w = hi - lo + 1
+    y = x[..., lo:]
+    if w == 1 or m == 0:
+        return np.array(y[..., :m])
+    # van Herk / Gil-Werman: cut y into blocks of w.  A window [t, t+w-1]
+    # meets at most two blocks, and equals (t .. end of t's block) joined with
+    # (start of (t+w-1)'s block .. t+w-1), so it is
+    # op(suffix-scan[t], prefix-scan[t+w-1]).  Both pieces lie inside the
+    # window, so the pad (the op's identity) never reaches the output.
+    n = y.shape[-1]
+    nb = -(-n // w)
+    batch = x.shape[:-1]
+    buf = np.full(batch + (nb * w,), pad, dtype=x.dtype)
+    buf[..., :n] = y
+    blocks = buf.reshape(batch + (nb, w))
+    suffix = op.accumulate(blocks[..., ::-1], axis=-1)[..., ::-1].reshape(batch + (nb * w,))
+    prefix = op.accumulate(blocks, axis=-1).reshape(batch + (nb * w,))
+    return op(suffix[..., :m], prefix[..., w - 1 : w - 1 + m])
+
+
+def sliding_max(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """``out[..., t] = max(x[..., t+lo .. t+hi])`` along the last axis, length ``L - hi``.
+
+    O(L) whatever the window (van Herk / Gil--Werman).  Works for float,
+    integer and bool arrays (max of bools is "any").
+    """
+    x = np.asarray(x)
+    return _sliding(x, lo, hi, np.maximum, _extremes(x.dtype)[0])
+
+
+def sliding_min(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """``out[..., t] = min(x[..., t+lo .. t+hi])`` along the last axis, length ``L - hi``.
+
+    O(L) whatever the window (van Herk / Gil--Werman).  Works for float,
+    integer and bool arrays (min of bools is "all").
+    """
+    x = np.asarray(x)
+    return _sliding(x, lo, hi, np.minimum, _extremes(x.dtype)[1])
+
+
+# ---------------------------------------------------------------------------
+# Until
+
+
+def _until(r1: np.ndarray, r2: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Seed-convention ``r1 U[a,b] r2`` (robustness or bool), length ``min(L1, L2) - b``.
+
+    With ``s = t + a`` and ``w = b - a``::
+
+        U(s) = max_{k in 0..w} min(r2(s+k), P_s(k)),   P_s(k) = min_{j in 0..k} r1(s+j)
+             = min(F(s), S(s)),                        F(s) = max_{k in 0..w} r2(s+k)
+
+    where ``S(s)`` is the same max over *all* ``k >= 0`` with ``s+k <= L-1``
+    (the until unbounded to the end of the signal).  Proof: ``U <= F`` and
+    ``U <= S`` term by term.  Conversely let ``k2`` attain ``S``; if ``k2 <= w``
+    then ``S <= U``.  Otherwise let ``k1 <= w`` attain ``F``; ``P_s`` is
+    non-increasing, so the ``k1`` term ``min(F, P_s(k1)) >= min(F, P_s(k2))
+    >= min(F, S)``, hence ``U >= min(F, S)``.
+
+    ``S`` satisfies ``S(s) = min(r1(s), max(r2(s), S(s+1)))`` with
+    ``S(L) = -inf``; that step is the clamp ``x -> min(max(x, lo_s), hi_s)``
+    with ``lo_s = min(r1(s), r2(s)) <= hi_s = r1(s)`` (when ``r2 > r1`` both
+    sides are ``r1``).  Clamps are closed under composition::
+
+        c_{l1,h1} o c_{l2,h2} = c_{c1(l2), c1(h2)}
+
+    (``c2`` maps ``x`` into ``[l2, h2]`` monotonically, and ``c1`` restricted
+    there is the clamp to ``[c1(l2), c1(h2)]``), so the suffix compositions
+    ``C_s = c_s o c_{s+1} o ... o c_{L-1}`` come from a Hillis--Steele doubling
+    scan in ceil(log2 L) vectorised passes, and ``S(s) = C_s(-inf)`` is simply
+    the composed ``lo``.  Booleans work unchanged (clamp on {False, True}).
+    """
+    _check_interval(a, b)
+    L = min(r1.shape[-1], r2.shape[-1])
+    m = L - b
+    if m < 0:
+        raise ValueError(f"until interval [{a}, {b}] needs at least {b} samples, got {L}")
+    r1 = r1[..., :L]
+    r2 = r2[..., :L]
+    F = _sliding(r2, a, b, np.maximum, _extremes(r2.dtype)[0])
+    # S is only needed from s = a on, and S(s) depends on samples >= s only.
+    x1 = r1[..., a:]
+    x2 = r2[..., a:]
+    lo = np.minimum(x1, x2)
+    hi = np.array(np.broadcast_to(x1, lo.shape))
+    n = L - a
+    d = 1
+    while d < n:
+        # C[s] covers s .. s+d-1; compose with C[s+d] (the next d steps).
+        # Entries with s+d >= n already reach the end: they compose with the
+        # identity, i.e. stay.  Compute both new arrays before writing either.
+        l1, h1 = lo[..., :-d], hi[..., :-d]
+        new_lo = np.minimum(np.maximum(lo[..., d:], l1), h1)
+        if 2 * d < n:  # the last pass only needs lo
+            new_hi = np.minimum(np.maximum(hi[..., d:], l1), h1)
+            hi[..., :-d] = new_hi
+            del new_hi
+        lo[..., :-d] = new_lo
+        del new_lo, l1, h1
+        d *= 2
+    return np.minimum(F, lo[..., :m])
+
+
+# ---------------------------------------------------------------------------
+# Formula evaluation
+
+
+class _Signals:
+    """The per-prefix-position signals (float64, ``(*batch_q, T, nx)``) and the atom lookup."""
+
+    def __init__(self, signals: Sequence[np.ndarray | None], T: int):
+        self.signals = list(signals)
+        self.T = T
+
+    def lookup(self, v: Var) -> np.ndarray:
+        if v.kind != "x":
+            raise ValueError(
+                f"formula atoms may only use state variables (kind 'x'); got {v} "
+                "(inputs, kind 'u', have no place in a formula)"
+            )
+        if v.trace is None:
+            raise ValueError(f"variable {v} in a formula has no trace position")
+        if not 0 <= v.trace < len(self.signals) or self.signals[v.trace] is None:
+            raise ValueError(
+                f"variable {v} refers to trace position {v.trace}, but only "
+                f"{len(self.signals)} signal(s) were given"
+            )
+        s = self.signals[v.trace]
+        if not 0 <= v.index < s.shape[-1]:
+            raise ValueError(f"variable {v}: state index out of range for nx = {s.shape[-1]}")
+        return s[..., v.index]
+
+
+def _eval(f: Formula, sig: _Signals, boolean: bool) -> np.ndarray:
+    """The signal of ``f``: shape ``(*b, T - depth(f))`` with ``b`` broadcastable to the batch.
+
+    Float64 robustness, or bool truth when ``boolean``.  The batch part is the
+    broadcast of the signals the subformula actually uses, so single-trace
+    subformulas stay small inside a multi-trace grid.
+    """
+    T = sig.T
+    match f:
+        case BoolConst(value):
+            if boolean:
+                return np.full(T, bool(value))
+            return np.full(T, np.inf if value else -np.inf)
+        case Atom(_, rows, strict):
+            acc = None
+            for row in rows:
+                # Rows are user arithmetic: a log/sqrt/division may go out of
+                # domain; the resulting nan/inf is the honest value, not an error.
+                with np.errstate(all="ignore"):
+                    v = np.asarray(evaluate(row, sig.lookup), dtype=np.float64)
+                if v.ndim == 0:
+                    v = np.full(T, v)
+                if boolean:
+                    v = v > 0 if strict else v >= 0
+                acc = v if acc is None else (np.logical_and if boolean else np.minimum)(acc, v)
+            if acc is None:  # an empty conjunction of rows
+                return _eval(BoolConst(True), sig, boolean)
+            # May be a view of the input (a bare variable row): nothing here
+            # writes into a child's result, and the public entry points copy.
+            return acc
+        case Not(arg):
+            r = _eval(arg, sig, boolean)
+            return np.logical_not(r) if boolean else np.negative(r)
+        case And(args) | Or(args):
+            if not args:
+                return _eval(BoolConst(isinstance(f, And)), sig, boolean)
+            op = np.minimum if isinstance(f, And) else np.maximum
+            acc = _eval(args[0], sig, boolean)
+            for g in args[1:]:
+                r = _eval(g, sig, boolean)
+                L = min(acc.shape[-1], r.shape[-1])
+                acc = op(acc[..., :L], r[..., :L])
+                del r
+            return acc
+        case Eventually(lo, hi, arg):
+            r = _eval(arg, sig, boolean)
+            return _sliding(r, lo, hi, np.maximum, _extremes(r.dtype)[0])
+        case Always(lo, hi, arg):
+            r = _eval(arg, sig, boolean)
+            return _sliding(r, lo, hi, np.minimum, _extremes(r.dtype)[1])
+        case Until(lo, hi, left, right):
+            r1 = _eval(left, sig, boolean)
+            r2 = _eval(right, sig, boolean)
+            return _until(r1, r2, lo, hi)
+    raise TypeError(f"not a core formula: {f!r}")
+
+
+def _prepare(signals: Sequence[np.ndarray]) -> tuple[list[np.ndarray], int, tuple[int, ...]]:
+    """``(float64 signals, T, broadcast batch shape)``, validated."""
+    sigs = [np.asarray(s, dtype=np.float64) for s in signals]
+    if not sigs:
+        raise ValueError("at least one signal is needed (it fixes the number of samples T)")
+    for q, s in enumerate(sigs):
+        if s.ndim < 2:
+            raise ValueError(f"signal {q} has shape {s.shape}; expected (*batch, T, nx)")
+    Ts = {s.shape[-2] for s in sigs}
+    if len(Ts) != 1:
+        raise ValueError(f"signals have different numbers of samples: {sorted(Ts)}")
+    try:
+        batch = np.broadcast_shapes(*(s.shape[:-2] for s in sigs))
+    except ValueError as exc:
+        raise ValueError(
+            f"signal batch shapes {[s.shape[:-2] for s in sigs]} do not broadcast"
+        ) from exc
+    return sigs, Ts.pop(), batch
+
+
+def _evaluate_signals(f: Formula, signals: Sequence[np.ndarray], boolean: bool) -> np.ndarray:
+    sigs, T, batch = _prepare(signals)
+    d = depth(f)
+    if T < d:
+        raise ValueError(f"formula depth {d} needs at least {d} samples, got T = {T}")
+    r = _eval(f, _Signals(sigs, T), boolean)
+    return np.array(np.broadcast_to(r, batch + (T - d,)))
+
+
+def robustness(f: Formula, signals: Sequence[np.ndarray]) -> np.ndarray:
+    """Robustness of ``f`` at every ``t``: float array ``(*batch, T - depth(f))``.
+
+    ``signals[q]`` (shape ``(*batch_q, T, nx)``) is the trace bound to prefix
+    position ``q``; the batch shapes broadcast against each other, e.g.
+    ``(n, 1, T, nx)`` and ``(1, n, T, nx)`` evaluate all ``n*n`` pairs.
+    """
+    return _evaluate_signals(f, signals, boolean=False)
+
+
+def satisfaction(f: Formula, signals: Sequence[np.ndarray]) -> np.ndarray:
+    """Boolean truth of ``f`` at every ``t``: bool array ``(*batch, T - depth(f))``.
+
+    Exact Boolean semantics (not the sign of :func:`robustness`); arguments
+    as for :func:`robustness`.
+    """
+    return _evaluate_signals(f, signals, boolean=True)
+
+
+# ---------------------------------------------------------------------------
+# Memory estimate (array elements), used to size trace-set chunks
+
+
+def _allocates(e: Expr) -> int:
+    return 0 if isinstance(e, (Const, Var)) else 1
+
+
+def _expr_temps(e: Expr) -> int:
+    """Peak number of atom-sized temporaries alive while numpy evaluates ``e``."""
+    match e:
+        case Const() | Var():
+            return 0  # constants are scalars, variables are views
+        case Unary(_, a):
+            return max(_expr_temps(a), _allocates(a) + 1)
+        case Binary(_, a, b):
+            ha = _allocates(a)
+            return max(_expr_temps(a), ha + _expr_temps(b), ha + _allocates(b) + 1)
+    raise TypeError(f"not a core expression: {e!r}")
+
+
+def _footprint(f: Formula, lens: Sequence[int], T: int) -> tuple[int, int, frozenset[int], int]:
+    """``(peak elements, result elements, traces used, depth)`` of evaluating ``f``.
+
+    ``lens[q]`` is the length of prefix position ``q``'s batch axis.  A rough
+    but deliberately generous count of the arrays :func:`_eval` keeps alive at
+    once (it follows the evaluation order there).
+    """
+
+    def batch(used: frozenset[int]) -> int:
+        return math.prod(lens[q] for q in used)
+
+    def window_cost(B: int, L: int, lo: int, hi: int) -> int:
+        # padded copy, two scans (plus a reversed copy), output
+        return 4 * B * (L - lo + hi - lo + 1)
+
+    match f:
+        case BoolConst():
+            return T, T, frozenset(), 0
+        case Atom(_, rows):
+            used = traces_used(f)
+            size = batch(used) * T
+            temps = max((_expr_temps(r) for r in rows), default=0)
+            return size * (temps + 3), size, used, 0
+        case Not(a):
+            p, s, u, d = _footprint(a, lens, T)
+            return max(p, 2 * s), s, u, d
+        case And(args) | Or(args):
+            peak, acc, used, d = T, T, frozenset(), 0
+            for i, g in enumerate(args):
+                p, s, u, dg = _footprint(g, lens, T)
+                used |= u
+                d = max(d, dg)
+                new = batch(used) * (T - d)
+                held = acc if i else 0
+                peak = max(peak, held + p, held + s + new)
+                acc = new if i else s
+            return peak, acc, used, d
+        case Eventually(lo, hi, a) | Always(lo, hi, a):
+            p, s, u, d = _footprint(a, lens, T)
+            B, L = batch(u), T - d
+            out = B * max(L - hi, 0)
+            return max(p, s + window_cost(B, L, lo, hi) + out), out, u, d + hi
+        case Until(lo, hi, left, right):
+            p1, s1, u1, d1 = _footprint(left, lens, T)
+            p2, s2, u2, d2 = _footprint(right, lens, T)
+            u = u1 | u2
+            B, L = batch(u), T - max(d1, d2)
+            out = B * max(L - hi, 0)
+            F = batch(u2) * max(L - hi, 0)
+            scan = 7 * B * max(L - lo, 0)
+            peak = max(
+                p1,
+                s1 + p2,
+                s1 + s2 + window_cost(batch(u2), L, lo, hi) + F,
+                s1 + s2 + F + scan,
+            )
+            return peak, out, u, max(d1, d2) + hi
+    raise TypeError(f"not a core formula: {f!r}")
+
+
+# ---------------------------------------------------------------------------
+# Trace sets
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The trace chosen for one quantifier on the critical path.
+
+    ``role``: ``'witness'`` (an exists that holds: a satisfying trace),
+    ``'best'`` (an exists that fails: the most robust trace), ``'worst'`` (a
+    forall that holds: the least robust trace), ``'counterexample'`` (a forall
+    that fails: a violating trace).
+    """
+
+    quantifier: Quantifier
+    trace: int
+    role: str
+
+
+@dataclass(frozen=True)
+class TraceSetResult:
+    """The quantified formula over a finite trace set, with the critical choices."""
+
+    robustness: float
+    satisfied: bool
+    choices: tuple[Choice, ...]
+
+
+def _quantify(kind: str, R: np.ndarray, B: np.ndarray, axis: int = 0):
+    """``(robustness, truth)`` reduced over ``axis`` by the quantifier ``kind``."""
+    if kind == "exists":
+        return R.max(axis=axis), B.any(axis=axis)
+    return R.min(axis=axis), B.all(axis=axis)
+
+
+def _choose(q: Quantifier, R: np.ndarray, B: np.ndarray) -> Choice:
+    """The :class:`Choice` for quantifier ``q`` given its per-trace sub-results (lowest index on ties)."""
+    # Filtering by the Boolean result (rather than by the sign of R) keeps the
+    # choice right when robustness is 0 and when rows are nan.
+    if q.kind == "exists":
+        if B.any():
+            idx = np.flatnonzero(B)
+            return Choice(q, int(idx[np.argmax(R[idx])]), "witness")
+        return Choice(q, int(np.argmax(R)), "best")
+    if B.all():
+        return Choice(q, int(np.argmin(R)), "worst")
+    idx = np.flatnonzero(~B)
+    return Choice(q, int(idx[np.argmin(R[idx])]), "counterexample")
+
+
+class _TraceSet:
+    """Chunked evaluation of a body over tuples of one trace set.
+
+    ``m[q]`` is the length of prefix position ``q``'s axis: ``n``, or 1 for a
+    position the body never mentions (its value does not depend on the trace,
+    and a quantifier over a non-empty set of equal values is a no-op, so a
+    size-1 axis reduces to the right value and the choice is trace 0).
+    """
+
+    def __init__(self, prefix: Sequence[Quantifier], body: Formula, traces: np.ndarray, budget: int):
+        self.prefix = tuple(prefix)
+        self.body = body
+        self.traces = traces
+        self.k = len(prefix)
+        self.n, self.T = traces.shape[0], traces.shape[1]
+        self.used = traces_used(body)
+        self.m = [self.n if q in self.used else 1 for q in range(self.k)]
+        self.budget = budget
+
+    def _lens(self, fixed: tuple[int, ...], count: int) -> list[int]:
+        l = len(fixed)
+        return [1] * l + [count] * (l < self.k) + self.m[l + 1 :]
+
+    def _cost(self, fixed: tuple[int, ...], count: int) -> int:
+        lens = self._lens(fixed, count)
+        peak = _footprint(self.body, lens, self.T)[0]
+        return peak + 2 * math.prod(lens)  # plus the t = 0 grids kept
+
+    def _max_chunk(self, fixed: tuple[int, ...]) -> int:
+        """The largest chunk of position ``len(fixed)`` that fits the budget (0 if none)."""
+        m = self.m[len(fixed)]
+        if self._cost(fixed, m) <= self.budget:
+            return m
+        if self._cost(fixed, 1) > self.budget:
+            return 0
+        lo, hi = 1, m  # cost(lo) fits, cost(hi) does not
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if self._cost(fixed, mid) <= self.budget:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    def grid(self, fixed: tuple[int, ...], start: int = 0, stop: int = 1):
+        """``(R, B)`` of the body at ``t = 0``: shape ``(stop-start, m[l+1], ..., m[k-1])``.
+
+        Positions ``< l = len(fixed)`` are the fixed traces, position ``l``
+        ranges over ``start:stop``, later ones over everything (``()`` when
+        every position is fixed).
+        """
+        l, k = len(fixed), self.k
+        sigs: list[np.ndarray | None] = []
+        shape: list[int] = []
+        for q in range(k):
+            if q < l:
+                sl = slice(fixed[q], fixed[q] + 1)
+            elif q == l:
+                sl = slice(start, stop)
+            else:
+                sl = slice(0, self.n)
+            length = sl.stop - sl.start
+            if q not in self.used:
+                length = 1
+                sigs.append(None)  # never looked up: the body does not use q
+            else:
+                # Trace axis at batch position q: (1, .., len, .., 1, T, nx).
+                sub = self.traces[sl]
+                sigs.append(sub.reshape((1,) * q + (length,) + (1,) * (k - q - 1) + sub.shape[1:]))
+            shape.append(length)
+        sig = _Signals(sigs, self.T)
+        out = []
+        for boolean in (False, True):
+            r = _eval(self.body, sig, boolean)[..., 0]
+            out.append(np.array(np.broadcast_to(r, tuple(shape))).reshape(tuple(shape[l:])))
+            del r
+        return out[0], out[1]
+
+    def reduce_inner(self, R: np.ndarray, B: np.ndarray, l: int):
+        """Per-trace sub-results of position ``l``: reduce axes ``l+1 .. k-1``, innermost first."""
+        for q in range(self.k - 1, l, -1):
+            R, B = _quantify(self.prefix[q].kind, R, B, axis=q - l)
+        return R, B
+
+    def vector(self, fixed: tuple[int, ...]):
+        """``(R, B, grid)``: sub-results for each trace of position ``len(fixed)``.
+
+        ``grid`` is the whole remaining ``(R, B)`` grid when it was computed in
+        one piece (so deeper choices need no re-evaluation), else ``None``.
+        """
+        l = len(fixed)
+        m = self.m[l]
+        c = self._max_chunk(fixed)
+        if c >= m:
+            R, B = self.grid(fixed, 0, m)
+            Rv, Bv = self.reduce_inner(R, B, l)
+            return Rv, Bv, (R, B)
+        Rv = np.empty(m)
+        Bv = np.empty(m, dtype=bool)
+        if c >= 1:
+            for start in range(0, m, c):
+                stop = min(start + c, m)
+                R, B = self.grid(fixed, start, stop)
+                Rv[start:stop], Bv[start:stop] = self.reduce_inner(R, B, l)
+                del R, B
+        else:  # even one trace of this position is too big: split the next one
+            for i in range(m):
+                Rv[i], Bv[i] = self.value(fixed + (i,))
+        return Rv, Bv, None
+
+    def value(self, fixed: tuple[int, ...]):
+        """``(robustness, truth)`` of the quantifiers from ``len(fixed)`` on, outer traces fixed."""
+        l = len(fixed)
+        if l == self.k:
+            return self.grid(fixed)
+        Rv, Bv, _ = self.vector(fixed)
+        return _quantify(self.prefix[l].kind, Rv, Bv)
+
+
+def evaluate_trace_set(
+    prefix: Sequence[Quantifier],
+    body: Formula,
+    traces: np.ndarray,
+    *,
+    memory_budget: int = 2**27,
+) -> TraceSetResult:
+    """Robustness, truth and critical choices of ``prefix . body`` over a finite trace set.
+
+    ``traces`` has shape ``(n, T, nx)``; every quantifier ranges over all ``n``
+    traces (a tuple may repeat a trace).  Quantifiers reduce innermost first:
+    exists is max / any, forall is min / all.  The body is evaluated over the
+    whole tuple grid by broadcasting, in chunks of the outermost positions so
+    that about ``memory_budget`` array elements at most are alive at once
+    (never less than one tuple); min and max are exact, so the chunked result
+    is identical to the unchunked one.
+    """
+    traces = np.asarray(traces, dtype=np.float64)
+    if traces.ndim != 3:
+        raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
+    n, T, _ = traces.shape
+    if n == 0:
+        raise ValueError("the trace set is empty: quantifiers need at least one trace")
+    for q in prefix:
+        if q.kind not in ("exists", "forall"):
+            raise ValueError(f"unknown quantifier kind {q.kind!r}")
+    d = depth(body)
+    if T - 1 < d:
+        raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
+    used = traces_used(body)
+    if used and max(used) >= len(prefix):
+        raise ValueError(
+            f"the body refers to trace position {max(used)}, but the prefix has only "
+            f"{len(prefix)} quantifier(s)"
+        )
+    # The value at t = 0 looks at samples 0 .. depth only.
+    ts = _TraceSet(prefix, body, np.ascontiguousarray(traces[:, : d + 1]), memory_budget)
+
+    if not prefix:
+        R, B = ts.grid(())
+        return TraceSetResult(float(R), bool(B), ())
+
+    choices: list[Choice] = []
+    fixed: tuple[int, ...] = ()
+    sub = None  # the remaining (R, B) grid, when it is already in memory
+    top = None
+    for l, q in enumerate(prefix):
+        if sub is not None:
+            Rv, Bv = ts.reduce_inner(sub[0], sub[1], l)
+        else:
+            Rv, Bv, sub = ts.vector(fixed)
+        if top is None:
+            top = _quantify(q.kind, Rv, Bv)
+        c = _choose(q, Rv, Bv)
+        choices.append(c)
+        fixed += (c.trace,)
+        if sub is not None:
+            sub = (sub[0][c.trace], sub[1][c.trace])
+    return TraceSetResult(float(top[0]), bool(top[1]), tuple(choices))
