@@ -106,6 +106,7 @@ def _cmd_monitor(args) -> int:
             "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
                          "trace": traces.ids[c.trace], "role": c.role} for c in out.choices],
             "warnings": list(out.warnings),
+            "robust": out.robustness != 0 and (out.robustness > 0) == out.satisfied,
         }, indent=2))
     else:
         from .report import monitor_report

@@ -106,6 +106,9 @@ def monitor_report(outcome, console: Console) -> None:
         ("robustness", _fmt(outcome.robustness)),
     ]
     console.print(Panel(_kv_table(rows), title="hypercheck monitor", expand=False))
+    note = boundary_note(outcome)
+    if note:
+        console.print(f"[yellow]note:[/] {note}")
     if outcome.choices:
         t = Table(title="critical path of the quantifiers")
         t.add_column("quantifier")
@@ -116,6 +119,15 @@ def monitor_report(outcome, console: Console) -> None:
         console.print(t)
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
+
+
+def boundary_note(outcome) -> str | None:
+    """A warning when the verdict does not have a robust margin (robustness 0 or of the other sign)."""
+    r = outcome.robustness
+    if r == 0 or (r > 0) != outcome.satisfied:
+        return (f"robustness is {_fmt(r)}: the verdict rests on a boundary case (a predicate holds with"
+                " equality), so an arbitrarily small change of the traces can flip it")
+    return None
 
 
 def simulate_report(outcome, out_path: str | None, console: Console) -> None:

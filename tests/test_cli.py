@@ -137,3 +137,14 @@ def test_module_entry_point_and_version():
     bad = subprocess.run([sys.executable, "-m", "hypercheck", "check", str(ROOT / "tests/test_cli.py")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and ": error: " in bad.stderr
+
+
+def test_monitor_flags_a_verdict_without_margin(capsys, tmp_path):
+    # Every walker trace starts at x = 0, so 'a.x >= 0' holds with robustness exactly 0.
+    spec = tmp_path / "edge.hstl"
+    spec.write_text(WALKER.read_text().split("region TWO")[0] + "formula forall a. a.x >= 0\n")
+    code, out, _ = run(capsys, "monitor", spec, "--traces", EX / "walker_traces.csv", "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["verdict"] == "holds" and doc["robustness"] == 0 and doc["robust"] is False
+    code, out, _ = run(capsys, "monitor", spec, "--traces", EX / "walker_traces.csv")
+    assert "rests on a boundary case" in out
