@@ -7,6 +7,7 @@ The command line is a thin layer over these functions.  Every error is a
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from . import core as C
 from .check import check
-from .errors import HypercheckError, InputDataError
+from .errors import HypercheckError, InputDataError, SpecError
 from .parse import parse
 from .traceio import SignalSet
 
@@ -32,15 +33,29 @@ class Loaded:
     path: str
 
 
+# Parsing, checking and printing recurse over the syntax tree; deeply nested
+# expressions (a sum of hundreds of terms) need more than Python's default.
+_RECURSION_LIMIT = 20_000
+
+
 def loads(text: str, path: str = "<spec>") -> C.Spec:
     """The checked core spec of ``text``."""
-    return check(parse(text, path), path)
+    text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
+    try:
+        return check(parse(text, path), path)
+    except RecursionError:
+        raise SpecError("the spec nests expressions too deeply to be processed", None,
+                        "split long sums or deep nestings into parameters or definitions") from None
+    finally:
+        sys.setrecursionlimit(old)
 
 
 def read_spec_text(path: str | Path) -> str:
     """The text of a spec file; raises :class:`SpecFileError` if it cannot be read."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as e:
         reason = getattr(e, "strerror", None) or str(e)
         raise SpecFileError(f"cannot read spec file: {reason}") from None
@@ -49,6 +64,15 @@ def read_spec_text(path: str | Path) -> str:
 def load(path: str | Path) -> C.Spec:
     """The checked core spec in the file at ``path``."""
     return loads(read_spec_text(path), str(path))
+
+
+def _data_error(sig: SignalSet, message: str) -> InputDataError:
+    """An error about a data file, located at the file when it is known."""
+    from .traceio import DataFileError
+
+    if sig.source:
+        return DataFileError(sig.source, message)
+    return InputDataError(message)
 
 
 @dataclass(frozen=True)
@@ -77,13 +101,12 @@ def monitor(spec: C.Spec, traces: SignalSet) -> MonitorOutcome:
     T = traces.values.shape[1]
     need = C.depth(spec.body) + 1
     if T < need:
-        raise InputDataError(
-            f"the traces have {T} samples but the formula looks {need - 1} steps ahead: it needs at least {need}"
-        )
+        raise _data_error(traces, f"the traces have {T} samples but the formula looks {need - 1} steps ahead:"
+                                  f" it needs at least {need}")
     if not np.isfinite(traces.values).all():
-        raise InputDataError("the traces contain values that are not finite (nan or inf)")
+        raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
     res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
-    warnings = tuple(state_bound_violations(spec.system, traces.values))
+    warnings = tuple(state_bound_violations(spec.system, traces.values, labels=traces.ids))
     return MonitorOutcome(spec, traces, float(res.robustness), bool(res.satisfied), tuple(res.choices), warnings)
 
 
@@ -106,14 +129,14 @@ def initial_states(spec: C.Spec, n: int, x0: SignalSet | None) -> np.ndarray:
         return np.tile(np.array(init.lo, dtype=float), (n, 1))
     vals = x0.values[:, 0, :]
     if len(vals) != n:
-        raise InputDataError(f"the initial-states file has {len(vals)} traces but the inputs file has {n}")
+        raise _data_error(x0, f"the initial-states file has {len(vals)} traces but the inputs file has {n}")
     lo, hi = np.array(init.lo), np.array(init.hi)
     bad = np.nonzero(((vals < lo - 1e-9) | (vals > hi + 1e-9)).any(axis=1))[0]
     if init.A:
         A, b = np.array(init.A), np.array(init.b)
         bad = np.union1d(bad, np.nonzero((vals @ A.T > b + 1e-9).any(axis=1))[0])
     if len(bad):
-        raise InputDataError(f"initial state of trace {x0.ids[bad[0]]} is outside the system's initial set")
+        raise _data_error(x0, f"initial state of trace {x0.ids[bad[0]]} is outside the system's initial set")
     return vals
 
 
@@ -121,11 +144,11 @@ def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> Si
     """Roll the input sequences out on the spec's system (inputs must respect their domains)."""
     from . import simulate as sim
 
-    problems = sim.check_inputs(spec.system, inputs.values)
+    problems = sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
-        raise InputDataError("inputs outside their declared domains: " + "; ".join(problems))
+        raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
     n = inputs.values.shape[0]
     states = sim.simulate(spec.system, initial_states(spec, n, x0), inputs.values)
-    warnings = list(sim.state_bound_violations(spec.system, states))
+    warnings = list(sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)
     return SimulationOutcome(spec, traces, inputs, tuple(warnings))

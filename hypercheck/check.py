@@ -19,7 +19,7 @@ import numpy as np
 
 from . import ast as A
 from . import core as C
-from .errors import HypercheckError, Span, SpecError, SpecErrors
+from .errors import HypercheckError, Span, SpecError, SpecErrors, SpecWarning
 from .expr import evaluate_const, linear_form, substitute, variables
 from .printer import expr_text, region_text
 
@@ -72,7 +72,9 @@ def _describe(v: Value) -> str:
 
 
 def _suggest(name: str, candidates) -> str | None:
-    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    # Short names differ by a larger fraction for one typo ('A7' vs 'A1' scores 0.5).
+    cutoff = 0.5 if len(name) <= 3 else 0.6
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=cutoff)
     return f"did you mean '{close[0]}'?" if close else None
 
 
@@ -90,6 +92,9 @@ class _Checker:
         self.defines: dict[str, A.DefineDecl] = {}
         self.tolerance: float | None = None
         self.tolerance_needed_at: Span | None = None
+        self.failed: set[str] = set()  # declared names whose declaration had an error
+        self.used_defines: set[str] = set()
+        self.warnings: list[SpecWarning] = []
 
     # ------------------------------------------------------------ errors
     def fail(self, message: str, span: Span | None, hint: str | None = None):
@@ -256,6 +261,8 @@ class _Checker:
         v = env[t]
         if not isinstance(v, TraceVal):
             self.fail(f"'{t}' is {_describe(v)}, not a trace variable", ref.trace.span)
+        if f in self.failed:
+            raise _Abort  # a failed output: already reported
         if f in self.states:
             return (C.Var("x", self.states[f], v.index),)
         if f in self.outputs:
@@ -346,6 +353,8 @@ class _Checker:
                         exprs = [self.attempt(self.scalar, c, {}, frozenset({"x"})) for c in comps]
                         if all(e is not None for e in exprs):
                             self.outputs[name.id] = tuple(exprs)
+                        else:
+                            self.failed.add(name.id)
         if len(kinds) > 1:
             self.attempt(self.fail, "the system mixes 'next' (discrete-time) and 'der' (continuous-time) updates",
                          sd.name.span)
@@ -504,6 +513,8 @@ class _Checker:
         return region
 
     def region_by_name(self, n: A.Name, env: dict[str, Value]) -> C.Region:
+        if n.id in self.failed and n.id not in env:
+            raise _Abort  # its own error is already reported; do not add "unknown region"
         if n.id in env:
             v = env[n.id]
             if isinstance(v, RegionVal):
@@ -690,6 +701,7 @@ class _Checker:
                 self.fail(f"'{f}(...)' is a number, not a formula", n.span, "compare it, e.g. sin(a.th) >= 0")
             self.fail(f"unknown definition '{f}'", n.func.span, _suggest(f, self.defines))
         d = self.defines[f]
+        self.used_defines.add(f)
         if f in stack:
             cycle = " -> ".join(stack[stack.index(f):] + (f,))
             self.fail(f"recursive definition: {cycle}", n.span, "definitions are expanded in place and cannot recurse")
@@ -911,6 +923,8 @@ class _Checker:
                     r = self.attempt(self.region, it.region, it.name.id)
                     if r is not None:
                         self.regions[it.name.id] = r
+                    else:
+                        self.failed.add(it.name.id)
             elif isinstance(it, A.DefineDecl):
                 if self.declare(it.name, "definition"):
                     if len({p.id for p in it.params}) != len(it.params):
@@ -935,7 +949,7 @@ class _Checker:
             if not prefix:
                 self.attempt(self.fail, "the formula has no quantifier prefix", fd.span,
                              "start it with e.g. 'exists a.' and refer to states as a.x")
-            if system is not None or not systems:
+            if systems:  # check the formula even when the system had errors: its names are known
                 body = self.attempt(self.formula, fd.body, env)
             if body is not None:
                 d = C.depth(body)
@@ -948,14 +962,18 @@ class _Checker:
                          "add e.g. 'tolerance 0.01' to the spec")
         objective = None
         od = (by_kind.get(A.ObjectiveDecl) or [None])[0]
-        if od is not None and (system is not None):
+        for name, d in self.defines.items():
+            if name not in self.used_defines:
+                self.warnings.append(SpecWarning(
+                    f"definition '{name}' is never used, so its body was not checked", d.name.span))
+        if od is not None and systems:
             objective = self.attempt(self.objective, od, env, body)
         if self.errors:
             raise SpecErrors(self.errors)
         assert system is not None
         return C.Spec(system=system, horizon=horizon, tolerance=self.tolerance, prefix=tuple(prefix), body=body,
                       objective=objective, options=options, expect=expect, regions=tuple(self.regions.values()),
-                      path=self.path)
+                      warnings=tuple(self.warnings), path=self.path)
 
     def options(self, decls: list[A.OptionDecl]) -> C.Options:
         values = {}

@@ -60,10 +60,14 @@ def _console(args):
 def _load(args):
     source = api.read_spec_text(args.spec)
     try:
-        return api.loads(source, args.spec), source
+        spec = api.loads(source, args.spec)
     except HypercheckError as e:
         e.source = source  # rendered by main with the spec's own text
         raise
+    if not args.quiet:
+        for w in spec.warnings:
+            print(w.render(args.spec, source), file=sys.stderr)
+    return spec, source
 
 
 def _cmd_check(args) -> int:
@@ -85,11 +89,14 @@ def _read_set(paths, columns, kind):
     if len({s.values.shape[1] for s in sets}) > 1:
         from .errors import InputDataError
 
-        raise InputDataError(f"the {kind} files have traces of different lengths")
+        desc = ", ".join(f"{p}: {s.values.shape[1]} samples" for p, s in zip(paths, sets))
+        raise InputDataError(f"the {kind} files have traces of different lengths ({desc})")
+    if len(sets) == 1:
+        return sets[0]
     ids = []
     for p, s in zip(paths, sets):
-        ids += [f"{p}:{i}" if len(paths) > 1 else i for i in s.ids]
-    return SignalSet(tuple(ids), tuple(columns), np.concatenate([s.values for s in sets]))
+        ids += [f"{p}:{i}" for i in s.ids]
+    return SignalSet(tuple(ids), tuple(columns), np.concatenate([s.values for s in sets]), ", ".join(map(str, paths)))
 
 
 def _cmd_monitor(args) -> int:

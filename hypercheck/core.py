@@ -328,6 +328,7 @@ class Spec:
     options: Options = Options()
     expect: str | None = None
     regions: tuple[Region, ...] = ()
+    warnings: tuple = field(default=(), compare=False)  # errors.SpecWarning, in source order
     path: str = field(default="<spec>", compare=False)
 
     @property

@@ -37,13 +37,14 @@ class HypercheckError(Exception):
     def render(self, path: str = "<spec>", source: str | None = None) -> str:
         """``path:line:col: error: message``, the source line with a caret, and the hint."""
         if self.span is None:
-            head = f"{path}: error: {self.message}"
+            head = f"{path}: {self.kind}: {self.message}"
             return head + (f"\n  hint: {self.hint}" if self.hint else "")
         sp = self.span
-        out = [f"{path}:{sp.line}:{sp.column}: error: {self.message}"]
-        lines = source.splitlines() if source is not None else []
+        out = [f"{path}:{sp.line}:{sp.column}: {self.kind}: {self.message}"]
+        # Lines as the parser counts them: only "\n" ends a line (not form feeds or U+2028).
+        lines = source.split("\n") if source is not None else []
         if 1 <= sp.line <= len(lines):
-            text = lines[sp.line - 1].expandtabs(1)
+            text = lines[sp.line - 1].rstrip("\r").expandtabs(1)
             width = 1
             if sp.end_line == sp.line and sp.end_column > sp.column:
                 width = sp.end_column - sp.column
@@ -67,7 +68,11 @@ class SpecErrors(HypercheckError):
     """Several independent spec errors found in one pass, in source order."""
 
     def __init__(self, errors: list[HypercheckError]):
-        errors = sorted(errors, key=lambda e: (e.span.line, e.span.column) if e.span else (0, 0))
+        # A definition's body is checked at each call: report each mistake once.
+        unique: dict = {}
+        for e in errors:
+            unique.setdefault((e.span, e.message), e)
+        errors = sorted(unique.values(), key=lambda e: (e.span.line, e.span.column) if e.span else (0, 0))
         super().__init__(errors[0].message, errors[0].span, errors[0].hint)
         self.errors = errors
 
@@ -77,6 +82,12 @@ class SpecErrors(HypercheckError):
         if n > 1:
             parts.append(f"{n} errors")
         return "\n".join(parts)
+
+
+class SpecWarning(HypercheckError):
+    """Not an error: something in the spec a user probably wants to know about."""
+
+    kind = "warning"
 
 
 class InputDataError(HypercheckError):

@@ -263,38 +263,85 @@ class _ToAst(Transformer):
 
 _TRANSFORMER = _ToAst()
 
-# Common mistakes, recognised by the parser state they leave it in (lark's
-# match_examples), each with the hint it deserves.
+# Common mistakes, recognised by the LALR state they leave the parser in, each
+# with the hint it deserves.  (lark's
+# match_examples compares whole parser stacks, so an example would only match
+# a mistake made at the same nesting depth; the state alone is context-free.)
 _EXAMPLES: dict[str, list[str]] = {
     "an interval needs a lower and an upper bound: [a, b]": [
         "formula F[0] true",
-        "formula G[3] true",
+        "formula exists a. F[0] true",
+        "formula exists a. G[3] a.x >= 0",
         "formula F[0,] true",
-        "formula true U[2] true",
+        "formula exists a. F[0,] true",
+        "formula exists a. a.x >= 0 U[2] true",
         "system s state x in [0] end",
         "system s input u in [1] end",
+        "system s state x in [0, 1], y in [0] end",
     ],
     "write the quantified trace variable followed by '.', e.g. 'exists a. ...'": [
         "formula exists a true",
         "formula forall b F[0,1] true",
-    ],
-    "formulas compare with '==' (and '<=', '>=', '<', '>', '!='); '=' only defines names": [
-        "formula exists a. a.x = 1",
-        "formula exists a. F[0,1] a.x = 1",
+        "formula exists a, b G[0,1] true",
+        "formula exists a. forall b F[0,1] true",
     ],
     "interval bounds are separated by ',': [a, b]": [
         "formula F[0:5] true",
+        "formula exists a. F[0:5] true",
+        "formula exists a. G[0;5] true",
         "formula F[0;5] true",
-    ],
-    "a system ends with 'end'": [
-        "system s state x in [0, 1]",
-        "system s state x in [0, 1] next x = x",
     ],
     "an expansion needs ':' before its body, e.g. 'any R in [A, B]: a.p in R'": [
         "formula any R in [A, B] true",
+        "formula exists a. any R in [A, B] true",
+        "formula exists a. any R in [A] true",
+        "formula exists a. any R in [] true",
         "formula all (R, S) in zip([A], [B]) true",
+        "formula exists a. all R in combinations([A, B], 1) true",
     ],
 }
+
+# Hints that follow from what the parser expected rather than from one state.
+_HINT_EQ = "formulas compare with '==' (and '<=', '>=', '<', '>', '!='); '=' only defines names"
+_HINT_END = "a system ends with 'end'"
+_HINT_UNICODE = {"\u2265": ">=", "\u2264": "<=", "\u2260": "!=", "\u00ac": "!", "\u2227": "&", "\u2228": "|",
+                 "\u2192": "->", "\u2194": "<->", "\u2200": "forall", "\u2203": "exists"}
+
+
+@functools.lru_cache(maxsize=1)
+def _example_states() -> dict[int, str]:
+    parser = _parser()
+    table: dict[int, str] = {}
+    for hint, examples in _EXAMPLES.items():
+        for ex in examples:
+            try:
+                parser.parse(ex)
+            except lark.UnexpectedToken as e:
+                table.setdefault(e.state.position, hint)
+            except lark.UnexpectedInput:  # pragma: no cover - every example is a token-level mistake
+                pass
+    return table
+
+
+def _hint_for(e: lark.UnexpectedInput, text: str) -> str | None:
+    if isinstance(e, lark.UnexpectedCharacters):
+        ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else ""
+        if ch in _HINT_UNICODE:
+            return f"write '{_HINT_UNICODE[ch]}' instead of '{ch}'"
+        return None
+    if not isinstance(e, lark.UnexpectedToken):
+        return None
+    expected = set(e.accepts or e.expected)
+    state = getattr(e, "state", None)
+    if state is not None:
+        hint = _example_states().get(state.position)
+        if hint:
+            return hint
+    if str(e.token) == "=" and "CMP_OP" in expected:
+        return _HINT_EQ
+    if "END" in expected and e.token.type != "END":
+        return _HINT_END
+    return None
 
 
 def _describe_expected(expected: set[str], terminals) -> str:
@@ -345,11 +392,7 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
 
 
 def _syntax_error(e: lark.UnexpectedInput, text: str, parser: lark.Lark) -> SpecSyntaxError:
-    hint = None
-    try:
-        hint = e.match_examples(parser.parse, _EXAMPLES, use_accepts=True)
-    except Exception:  # noqa: BLE001 - a hint is optional; never let it mask the real error
-        hint = None
+    hint = _hint_for(e, text)
     terminals = {t.name: t for t in parser.terminals}
     if isinstance(e, lark.UnexpectedToken):
         tok = e.token

@@ -380,11 +380,16 @@ def simulate(system: System, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
 # Validity checks
 
 
-def _where(idx: tuple[int, ...]) -> str:
-    """``'trace b, t=k'`` for an index ``(*batch, t)``; the trace part is dropped when unbatched."""
+def _where(idx: tuple[int, ...], labels=None) -> str:
+    """``'trace b, t=k'`` for an index ``(*batch, t)``; the trace part is dropped when unbatched.
+
+    With ``labels`` (one per trace of a single batch axis) the trace is named by its label.
+    """
     *lead, t = (int(i) for i in idx)
     if not lead:
         return f"t={t}"
+    if labels is not None and len(lead) == 1:
+        return f"trace {labels[lead[0]]}, t={t}"
     b = lead[0] if len(lead) == 1 else tuple(lead)
     return f"trace {b}, t={t}"
 
@@ -393,7 +398,8 @@ def _fmt(v: float) -> str:
     return f"{float(v):.6g}"
 
 
-def check_inputs(system: System, inputs: np.ndarray, *, atol: float = 1e-9, examples: int = 3) -> list[str]:
+def check_inputs(system: System, inputs: np.ndarray, *, atol: float = 1e-9, examples: int = 3,
+                 labels=None) -> list[str]:
     """Human-readable problems with ``inputs (..., N, nu)`` against the input declarations; empty if none.
 
     One line per input and kind of problem, with a count and the first
@@ -410,7 +416,7 @@ def check_inputs(system: System, inputs: np.ndarray, *, atol: float = 1e-9, exam
         idx = np.argwhere(mask)
         if len(idx) == 0:
             return
-        shown = ", ".join(f"{_fmt(vals[tuple(i)])} at {_where(tuple(i))}" for i in idx[:examples])
+        shown = ", ".join(f"{_fmt(vals[tuple(i)])} at {_where(tuple(i), labels)}" for i in idx[:examples])
         more = ", ..." if len(idx) > examples else ""
         problems.append(f"input {name!r}: {len(idx)} value(s) {what}: {shown}{more}")
 
@@ -438,7 +444,7 @@ def check_inputs(system: System, inputs: np.ndarray, *, atol: float = 1e-9, exam
 
 
 def state_bound_violations(
-    system: System, traces: np.ndarray, *, atol: float = 1e-9, limit: int = 10
+    system: System, traces: np.ndarray, *, atol: float = 1e-9, limit: int = 10, labels=None
 ) -> list[str]:
     """Messages for the first ``limit`` state entries of ``traces (..., N+1, nx)`` outside their bounds; empty if none.
 
@@ -459,7 +465,7 @@ def state_bound_violations(
         decl = system.states[k]
         v = x[tuple(i)]
         why = "not finite" if not np.isfinite(v) else f"outside [{_fmt(decl.lo)}, {_fmt(decl.hi)}]"
-        out.append(f"{_where(tuple(pos))}: state {decl.name!r} = {_fmt(v)} {why}")
+        out.append(f"{_where(tuple(pos), labels)}: state {decl.name!r} = {_fmt(v)} {why}")
     if len(idx) > limit:
         out.append(f"... and {len(idx) - limit} more state bound violation(s)")
     return out

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +33,7 @@ class SignalSet:
     ids: tuple[str, ...]
     columns: tuple[str, ...]
     values: np.ndarray
+    source: str | None = None  # the file(s) it was read from, for messages
 
 
 class DataFileError(InputDataError):
@@ -76,7 +78,11 @@ def _read_npz(path: Path, columns, kind) -> SignalSet:
                             f" for columns {', '.join(columns)}")
     if len(ids) != len(values):
         raise DataFileError(str(path), f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")
-    return SignalSet(ids, tuple(columns), values)
+    if not np.isfinite(values).all():
+        i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
+        raise DataFileError(str(path), f"value {values[i, t, k]} of column '{columns[k]}' (trace {ids[i]}, t={t})"
+                            " is not finite")
+    return SignalSet(ids, tuple(columns), values, str(path))
 
 
 def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
@@ -91,6 +97,7 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
                             f"the header must name: {', '.join(need)}", text)
     pos = {c: header.index(c) for c in need}
     data: dict[str, dict[int, list[float]]] = {}
+    lines: dict[str, dict[int, int]] = {}
     order: list[str] = []
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
@@ -105,16 +112,21 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
         vals = []
         for c in columns:
             try:
-                vals.append(float(row[pos[c]]))
+                v = float(row[pos[c]])
             except ValueError:
                 raise DataFileError(path, f"value {row[pos[c]]!r} of column '{c}' is not a number", lineno,
                                     text=text) from None
+            if not math.isfinite(v):
+                raise DataFileError(path, f"value {row[pos[c]].strip()!r} of column '{c}' is not finite", lineno,
+                                    text=text)
+            vals.append(v)
         if tid not in data:
             data[tid] = {}
             order.append(tid)
         if t in data[tid]:
             raise DataFileError(path, f"trace {tid} has time step {t} twice", lineno, text=text)
         data[tid][t] = vals
+        lines.setdefault(tid, {})[t] = lineno
     if not order:
         raise DataFileError(path, f"the {kind} file has a header but no rows", text=text)
     lengths = {}
@@ -122,14 +134,17 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
         steps = sorted(data[tid])
         if steps != list(range(len(steps))):
             gap = next(i for i, s in enumerate(steps) if s != i)
+            after = lines[tid][steps[gap]]  # the first row past the gap
             raise DataFileError(path, f"trace {tid} is missing time step {gap} (steps must run 0, 1, 2, ...)",
-                                text=text)
+                                after, text=text)
         lengths[tid] = len(steps)
     if len(set(lengths.values())) > 1:
         desc = ", ".join(f"{k}: {v}" for k, v in list(lengths.items())[:5])
-        raise DataFileError(path, f"traces have different lengths ({desc})", text=text)
+        odd = next(k for k in order if lengths[k] != lengths[order[0]])
+        last = lines[odd][lengths[odd] - 1]
+        raise DataFileError(path, f"traces have different lengths ({desc})", last, text=text)
     values = np.array([[data[tid][t] for t in range(lengths[tid])] for tid in order], dtype=float)
-    return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)))
+    return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)), path)
 
 
 def write_signals(path: str | Path, sig: SignalSet, extra: SignalSet | None = None) -> None:

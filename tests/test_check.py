@@ -349,3 +349,22 @@ def test_monitor_traces_see_robustness_of_core(tmp_path):
     s = spec("exists a. F[0, 2] a.pos in B")
     sig = np.array([[[0, 0], [5.5, 5.5], [9, 9]]], dtype=float)
     assert robustness(s.body, [sig])[..., 0] == pytest.approx(0.5)
+
+
+def test_unused_definition_is_a_warning_not_silence():
+    text = SYSTEM + "define lost(r) = F[0, 5] (r.pos in Nowhere)\nformula exists a. a.px >= 0\n"
+    s = loads(text)
+    (w,) = s.warnings
+    assert w.message == "definition 'lost' is never used, so its body was not checked"
+    assert w.span.line == line_of(text, "define lost")
+    assert w.render("t.hstl", text).startswith(f"t.hstl:{w.span.line}:8: warning: ")
+
+
+def test_cli_prints_warnings_on_stderr(tmp_path, capsys):
+    from hypercheck.cli import main
+
+    p = tmp_path / "w.hstl"
+    p.write_text(SYSTEM + "define lost(r) = r.px >= 0\nformula exists a. a.px >= 0\n")
+    assert main(["check", str(p)]) == 0
+    err = capsys.readouterr().err
+    assert ": warning: definition 'lost' is never used" in err

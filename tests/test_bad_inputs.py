@@ -1,0 +1,351 @@
+"""The bad-input corpus (tests/bad/*.hstl) run through the real command line.
+
+Every corpus file is a small spec with one (or a few) deliberate mistakes.  Its
+first comment lines say what the checker must report::
+
+    # xfail: <reason>                 (optional, first line: a known bug; strict xfail)
+    # expect: 14:22: unknown region   (line:col and a substring of the message)
+    # expect: -: the spec has no system   (an error without a position)
+    # expect-hint: did you mean       (optional: a substring of the hint of the
+                                       error on the preceding '# expect:' line)
+
+One ``# expect:`` line per error, in the order the errors are printed (source
+order; errors without a position first).  The run must exit with 2, print
+nothing on stdout, print exactly the expected errors on stderr (each with the
+quoted source line and a caret under the reported column), a trailing
+"N errors" line when there are several, and never a traceback.
+
+The bulk runs in-process through ``hypercheck.cli.main`` (fast); a handful of
+files also go through ``python -m hypercheck`` in a subprocess to prove the
+real entry point behaves the same.  Data-file errors (``monitor --traces``,
+``simulate --inputs``) use the fixtures under ``tests/bad/data/``.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from hypercheck import cli
+
+HERE = Path(__file__).resolve().parent
+BAD = HERE / "bad"
+DATA = BAD / "data"
+CORPUS = sorted(BAD.glob("*.hstl"))
+GOOD_WALKER = DATA / "good_walker.hstl"  # depth-6 formula over one state x; inputs: step in {-1, 0, 1}
+GOOD_TRACES = DATA / "good_traces.csv"
+GOOD_INPUTS = DATA / "good_inputs.csv"
+GOOD_CART = DATA / "good_cart.hstl"  # real-valued input a in [-1, 1]
+
+EXPECT_RE = re.compile(r"^#\s*expect:\s*(?:(?P<line>\d+):(?P<col>\d+)|(?P<none>-))\s*:\s*(?P<msg>.+?)\s*$")
+HINT_RE = re.compile(r"^#\s*expect-hint:\s*(?P<hint>.+?)\s*$")
+XFAIL_RE = re.compile(r"^#\s*xfail:\s*(?P<reason>.+?)\s*$")
+
+
+@dataclass
+class Expect:
+    line: int | None
+    col: int | None
+    message: str
+    hints: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Case:
+    path: Path
+    expects: list[Expect]
+    xfail: str | None
+    text: str
+
+
+def parse_case(path: Path) -> Case:
+    text = path.read_text(encoding="utf-8")
+    expects: list[Expect] = []
+    xfail = None
+    for i, raw in enumerate(text.split("\n")):
+        if not raw.startswith("#"):
+            break  # the header is the leading block of comment lines
+        if m := XFAIL_RE.match(raw):
+            assert i == 0, f"{path.name}: '# xfail:' must be the first line"
+            xfail = m["reason"]
+        elif m := EXPECT_RE.match(raw):
+            if m["none"]:
+                expects.append(Expect(None, None, m["msg"]))
+            else:
+                expects.append(Expect(int(m["line"]), int(m["col"]), m["msg"]))
+        elif m := HINT_RE.match(raw):
+            assert expects, f"{path.name}: '# expect-hint:' before any '# expect:'"
+            expects[-1].hints.append(m["hint"])
+        elif re.match(r"#\s*(expect|xfail)[\w-]*\s*:", raw):
+            raise AssertionError(f"{path.name}: malformed header line {raw!r}")
+    return Case(path, expects, xfail, text)
+
+
+def _corpus_params():
+    params = []
+    for p in CORPUS:
+        case = parse_case(p)
+        marks = [pytest.mark.xfail(strict=True, reason=case.xfail)] if case.xfail else []
+        params.append(pytest.param(case, id=p.stem, marks=marks))
+    return params
+
+
+def run_inprocess(capsys, argv: list[str]) -> tuple[int, str, str]:
+    capsys.readouterr()  # drop anything printed before
+    try:
+        rc = cli.main(argv)
+    except SystemExit as e:  # argparse usage errors exit through SystemExit
+        rc = e.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def run_subprocess(argv: list[str]) -> tuple[int, str, str]:
+    proc = subprocess.run([sys.executable, "-m", "hypercheck", *argv], capture_output=True, text=True,
+                          timeout=60, cwd=HERE.parent)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def _error_line_re(path: str) -> re.Pattern:
+    return re.compile(rf"^{re.escape(path)}(?::(?P<line>\d+):(?P<col>\d+))?: error: (?P<msg>.*)$")
+
+
+def assert_reports(case: Case, rc: int, out: str, err: str, path: str | None = None) -> None:
+    """The run reported exactly ``case.expects``, rendered compiler-style, with exit code 2."""
+    path = path or str(case.path)
+    assert "Traceback" not in out + err, err
+    assert "internal error" not in err, err
+    assert rc == 2, f"exit code {rc}, stderr:\n{err}"
+    assert out == "", f"stdout should be empty, got:\n{out}"
+    lines = err.rstrip("\n").split("\n")
+    head = _error_line_re(path)
+    starts = [i for i, ln in enumerate(lines) if head.match(ln)]
+    assert len(starts) == len(case.expects), (
+        f"expected {len(case.expects)} error(s), got {len(starts)}:\n{err}")
+    source_lines = case.text.split("\n")
+    for k, (exp, i) in enumerate(zip(case.expects, starts)):
+        m = head.match(lines[i])
+        end = starts[k + 1] if k + 1 < len(starts) else len(lines)
+        block = lines[i:end]
+        if exp.line is None:
+            assert m["line"] is None, f"error {k + 1} should have no position:\n{err}"
+        else:
+            assert (int(m["line"]), int(m["col"])) == (exp.line, exp.col), (
+                f"error {k + 1} at {m['line']}:{m['col']}, expected {exp.line}:{exp.col}:\n{err}")
+            # The quoted source line is the file's own line; the caret sits under the column.
+            assert len(block) >= 3, f"error {k + 1} has no source line and caret:\n{err}"
+            quoted = source_lines[exp.line - 1].expandtabs(1)
+            assert block[1] == "  " + quoted, f"quoted line {block[1]!r}, file line {quoted!r}"
+            caret = block[2]
+            assert re.fullmatch(r" *\^~*", caret), f"not a caret line: {caret!r}"
+            assert caret.index("^") == exp.col - 1 + 2, f"caret at {caret.index('^') - 1}, column {exp.col}"
+        assert exp.message in m["msg"], f"error {k + 1}: {exp.message!r} not in {m['msg']!r}"
+        hints = [ln[len("  hint: "):] for ln in block if ln.startswith("  hint: ")]
+        for h in exp.hints:
+            assert any(h in x for x in hints), f"error {k + 1}: hint {h!r} not in {hints!r}"
+    if len(case.expects) > 1:
+        assert lines[-1] == f"{len(case.expects)} errors", f"no '{len(case.expects)} errors' line:\n{err}"
+    else:
+        assert not re.search(r"^\d+ errors$", err, re.M), err
+
+
+# ---------------------------------------------------------------------------- the corpus itself
+
+
+def test_corpus_is_non_trivial():
+    assert len(CORPUS) >= 40, f"only {len(CORPUS)} corpus files"
+    for p in CORPUS:
+        case = parse_case(p)
+        assert case.expects, f"{p.name} has no '# expect:' line"
+        for e in case.expects:
+            if e.line is not None:
+                assert 1 <= e.line <= len(case.text.split("\n")), f"{p.name}: line {e.line} is past the end"
+
+
+@pytest.mark.parametrize("case", _corpus_params())
+def test_check_reports_expected_errors(case, capsys):
+    rc, out, err = run_inprocess(capsys, ["check", str(case.path)])
+    assert_reports(case, rc, out, err)
+
+
+@pytest.mark.parametrize("case", [c for c in _corpus_params() if not c.marks])
+def test_monitor_rejects_bad_spec_the_same_way(case, capsys):
+    rc, out, err = run_inprocess(capsys, ["monitor", str(case.path), "--traces", str(GOOD_TRACES)])
+    assert_reports(case, rc, out, err)
+
+
+# A few files through the real entry point: a syntax error, a semantic error with
+# a hint, several errors, an error without a position, one on a tab-indented line.
+SUBPROCESS_SAMPLE = ["syntax_unexpected_eof", "unknown_region", "three_errors", "missing_system", "syntax_after_tab"]
+
+
+@pytest.mark.parametrize("name", SUBPROCESS_SAMPLE)
+def test_real_entry_point(name):
+    case = parse_case(BAD / f"{name}.hstl")
+    assert not case.xfail
+    rel = f"tests/bad/{name}.hstl"  # relative path: the message repeats it as given
+    rc, out, err = run_subprocess(["check", rel])
+    assert_reports(case, rc, out, err, path=rel)
+
+
+def test_real_entry_point_monitor_bad_spec():
+    case = parse_case(BAD / "interval_reversed.hstl")
+    rc, out, err = run_subprocess(["monitor", str(case.path), "--traces", str(GOOD_TRACES)])
+    assert_reports(case, rc, out, err)
+
+
+def test_missing_spec_file(capsys, tmp_path):
+    missing = tmp_path / "nope.hstl"
+    rc, out, err = run_inprocess(capsys, ["check", str(missing)])
+    assert rc == 2 and out == ""
+    assert err.startswith(f"{missing}: error: cannot read spec file"), err
+    assert "Traceback" not in err
+
+
+# ---------------------------------------------------------------------------- data files
+
+
+def test_good_fixtures_are_good(capsys):
+    """The fixtures the bad data files are paired with work, so failures below are the data's."""
+    rc, out, err = run_inprocess(capsys, ["check", str(GOOD_WALKER)])
+    assert rc == 0, err
+    rc, out, err = run_inprocess(capsys, ["check", str(GOOD_CART)])
+    assert rc == 0, err
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES)])
+    assert rc in (0, 1) and err == "", err
+    rc, out, err = run_inprocess(capsys, ["simulate", str(GOOD_WALKER), "--inputs", str(GOOD_INPUTS)])
+    assert rc == 0 and err == "", err
+
+
+@dataclass(frozen=True)
+class BadData:
+    file: str
+    message: str
+    line: int | None  # the CSV line the message must point at
+    xfail: str | None = None
+
+
+BAD_TRACES = [
+    BadData("traces_missing_column.csv", "missing column(s) x", 1),
+    BadData("traces_not_a_number.csv", "value 'abc' of column 'x' is not a number", 5),
+    BadData("traces_time_not_integer.csv", "time step '1.5' is not a whole number", 3),
+    BadData("traces_short_row.csv", "row has 2 fields but the header has 3", 4),
+    BadData("traces_duplicate_step.csv", "trace up has time step 2 twice", 5),
+    BadData("traces_gap_in_t.csv", "trace up is missing time step 3", 5),
+    BadData("traces_different_lengths.csv", "traces have different lengths", 14),
+    BadData("traces_too_few_samples.csv", "the traces have 4 samples but the formula looks 6 steps ahead", None),
+    BadData("traces_not_finite.csv", "not finite", 4),
+]
+
+
+def _data_id(d: BadData) -> str:
+    return d.file.removesuffix(".csv")
+
+
+@pytest.mark.parametrize("bad", BAD_TRACES, ids=_data_id)
+def test_monitor_bad_traces_exit_2(bad, capsys):
+    """Every bad traces file is bad input: exit 2, a message, nothing on stdout, no traceback."""
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(DATA / bad.file)])
+    assert rc == 2, err
+    assert out == ""
+    assert "Traceback" not in err and "internal error" not in err
+    assert ": error: " in err and bad.message in err, err
+
+
+@pytest.mark.parametrize(
+    "bad", [pytest.param(b, marks=[pytest.mark.xfail(strict=True, reason=b.xfail)] if b.xfail else [])
+            for b in BAD_TRACES], ids=_data_id)
+def test_monitor_bad_traces_names_file_and_line(bad, capsys):
+    """The message is located in the CSV: ``path:line:1: error: ...`` and the quoted row."""
+    path = DATA / bad.file
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    first = err.split("\n")[0]
+    if bad.line is None:
+        assert first.startswith(f"{path}: error: ") or first.startswith(f"{path}:"), err
+    else:
+        assert first.startswith(f"{path}:{bad.line}:1: error: "), err
+        row = path.read_text(encoding="utf-8").split("\n")[bad.line - 1]
+        assert err.split("\n")[1] == "  " + row, err
+    assert bad.message in first, err
+
+
+def test_monitor_traces_files_of_different_lengths_exit_2(capsys):
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES),
+                                          str(DATA / "traces_short.csv")])
+    assert rc == 2 and out == "", err
+    assert "different lengths" in err and "Traceback" not in err
+
+
+def test_monitor_traces_files_of_different_lengths_names_files(capsys):
+    short = DATA / "traces_short.csv"
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES), str(short)])
+    assert str(short) in err, err
+
+
+def test_monitor_missing_traces_file(capsys, tmp_path):
+    missing = tmp_path / "nope.csv"
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(missing)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{missing}: error: cannot read traces file"), err
+
+
+@pytest.mark.parametrize("bad", ["traces_not_a_number.csv", "traces_gap_in_t.csv", "traces_too_few_samples.csv"])
+def test_real_entry_point_monitor_bad_traces(bad):
+    rc, out, err = run_subprocess(["monitor", str(GOOD_WALKER), "--traces", str(DATA / bad)])
+    assert rc == 2 and out == "", err
+    assert "Traceback" not in out + err and ": error: " in err, err
+
+
+SIMULATE_BAD = [
+    (GOOD_CART, "inputs_out_of_bounds.csv", "input 'a'", "outside [-1, 1]"),
+    (GOOD_WALKER, "inputs_out_of_bounds_set.csv", "input 'step'", "outside [-1, 1]"),
+    (GOOD_WALKER, "inputs_not_in_set.csv", "input 'step'", "not in {-1, 0, 1}: 0.5"),
+    (GOOD_WALKER, "inputs_missing_column.csv", "missing column(s) step", ""),
+]
+
+
+@pytest.mark.parametrize("spec,inputs,what,detail", SIMULATE_BAD, ids=[s[1].removesuffix(".csv") for s in SIMULATE_BAD])
+def test_simulate_bad_inputs_exit_2(spec, inputs, what, detail, capsys):
+    rc, out, err = run_inprocess(capsys, ["simulate", str(spec), "--inputs", str(DATA / inputs)])
+    assert rc == 2, err
+    assert out == "", out
+    assert "Traceback" not in err and ": error: " in err, err
+    assert what in err and detail in err, err
+
+
+def test_real_entry_point_simulate_bad_inputs():
+    rc, out, err = run_subprocess(["simulate", str(GOOD_WALKER), "--inputs", str(DATA / "inputs_not_in_set.csv")])
+    assert rc == 2 and out == "", err
+    assert "Traceback" not in out + err and "input 'step'" in err, err
+
+
+def test_simulate_bad_inputs_names_file_and_trace(capsys):
+    path = DATA / "inputs_not_in_set.csv"
+    rc, out, err = run_inprocess(capsys, ["simulate", str(GOOD_WALKER), "--inputs", str(path)])
+    assert rc == 2
+    assert err.startswith(f"{path}:"), err
+    assert "trace up" in err, err
+
+
+# ---------------------------------------------------------------------------- command-line usage
+
+
+@pytest.mark.parametrize("argv", [["check"], ["monitor", str(GOOD_WALKER)], ["simulate", str(GOOD_WALKER)],
+                                  ["frobnicate", str(GOOD_WALKER)]], ids=["no-spec", "no-traces", "no-inputs",
+                                                                          "unknown-command"])
+def test_usage_errors_exit_2(argv, capsys):
+    rc, out, err = run_inprocess(capsys, argv)
+    assert rc == 2, err
+    assert "hypercheck: error:" in err and "Traceback" not in err
+
+
+def test_spec_with_byte_order_mark_is_accepted(capsys, tmp_path):
+    spec = tmp_path / "bom.hstl"
+    spec.write_bytes(b"\xef\xbb\xbf" + GOOD_WALKER.read_bytes())
+    rc, out, err = run_inprocess(capsys, ["check", str(spec)])
+    assert rc == 0, err
