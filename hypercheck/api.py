@@ -118,25 +118,31 @@ class SimulationOutcome:
     warnings: tuple[str, ...] = ()
 
 
-def initial_states(spec: C.Spec, n: int, x0: SignalSet | None) -> np.ndarray:
+def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> np.ndarray:
     """The (n, nx) initial states: the spec's point, or ``x0`` checked against the initial set."""
     init = spec.system.init
+    n = len(ids)
     if x0 is None:
         if not init.is_point:
             raise InputDataError(
                 "the system's initial set is not a single point: give the initial states with --x0 FILE"
             )
         return np.tile(np.array(init.lo, dtype=float), (n, 1))
-    vals = x0.values[:, 0, :]
-    if len(vals) != n:
-        raise _data_error(x0, f"the initial-states file has {len(vals)} traces but the inputs file has {n}")
+    if len(x0.ids) != n:
+        raise _data_error(x0, f"the initial-states file has {len(x0.ids)} traces but the inputs file has {n}")
+    if set(x0.ids) != set(ids):
+        missing = sorted(set(ids) - set(x0.ids))
+        raise _data_error(x0, f"the initial-states file has no row for trace(s) {', '.join(missing[:5])}")
+    # Matched by label, not by position.
+    where = {tid: i for i, tid in enumerate(x0.ids)}
+    vals = x0.values[[where[t] for t in ids], 0, :]
     lo, hi = np.array(init.lo), np.array(init.hi)
     bad = np.nonzero(((vals < lo - 1e-9) | (vals > hi + 1e-9)).any(axis=1))[0]
     if init.A:
         A, b = np.array(init.A), np.array(init.b)
         bad = np.union1d(bad, np.nonzero((vals @ A.T > b + 1e-9).any(axis=1))[0])
     if len(bad):
-        raise _data_error(x0, f"initial state of trace {x0.ids[bad[0]]} is outside the system's initial set")
+        raise _data_error(x0, f"initial state of trace {ids[bad[0]]} is outside the system's initial set")
     return vals
 
 
@@ -148,7 +154,64 @@ def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> Si
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
     n = inputs.values.shape[0]
-    states = sim.simulate(spec.system, initial_states(spec, n, x0), inputs.values)
+    states = sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
     warnings = list(sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)
     return SimulationOutcome(spec, traces, inputs, tuple(warnings))
+
+
+class UnsupportedSpec(HypercheckError):
+    """A valid spec that this command cannot decide."""
+
+
+@dataclass(frozen=True)
+class SynthOutcome:
+    """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'."""
+
+    spec: C.Spec
+    status: str  # "plan" | "infeasible" | "unknown"
+    how: str
+    message: str
+    inputs: np.ndarray | None  # (n_traces, N, nu): index 0 is the plan, the others its witnesses
+    traces: np.ndarray | None  # (n_traces, N+1, nx), simulated on the true dynamics
+    robustness: float | None  # the monitor's value on the true traces
+    cost: float | None
+    solves: tuple
+    linearised: bool
+    big_m: tuple[float, float]
+    seconds: dict
+
+    @property
+    def milp_size(self) -> dict:
+        return self.solves[-1].size if self.solves else {}
+
+
+def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
+          iterations: int | None = None) -> SynthOutcome:
+    """A control plan for an exists-only formula (SolvePlan of the seed paper)."""
+    import time
+
+    from .plan import solve_plan
+
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to plan for")
+    if any(q.kind != "exists" for q in spec.prefix):
+        raise UnsupportedSpec(
+            "synth plans for exists-only prefixes; this formula alternates quantifiers",
+            None, "quantifier alternation (counterexample-guided synthesis) is not available yet")
+    t0 = time.perf_counter()
+    out = solve_plan(spec, time_limit=time_limit, mip_gap=mip_gap, iterations=iterations)
+    total = time.perf_counter() - t0
+    cand = out.candidate if out.status == "plan" else None
+    seconds = {
+        "encode": sum(r.encode_seconds for r in out.solves),
+        "solve": sum(r.seconds for r in out.solves),
+        "total": total,
+    }
+    seconds["validate"] = max(0.0, total - seconds["encode"] - seconds["solve"])
+    return SynthOutcome(
+        spec, out.status, out.how, out.message,
+        None if cand is None else cand.inputs, None if cand is None else cand.traces,
+        None if cand is None else cand.robustness, None if cand is None else cand.cost,
+        tuple(out.solves), out.linearised, out.big_m, seconds,
+    )

@@ -26,6 +26,11 @@ from .printer import expr_text, region_text
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "abs")
 CONSTANTS = {"pi": math.pi}
 METHODS = ("euler", "rk4", "zoh")
+OBJECTIVE_NAMES = ("robustness", "pathlength", "effort", "inf")
+# Names the lexer always reads as keywords in an expression, so a declaration of
+# one could never be referred to.  (F, G, any, all are keywords only where a
+# formula can start: a region called G works after 'in', as stlpy's examples have it.)
+KEYWORDS = frozenset({"true", "false"})
 OPTION_NAMES = {f.name for f in fields(C.Options)}
 
 
@@ -109,7 +114,11 @@ class _Checker:
             return default
 
     def declare(self, name: A.Name, kind: str) -> bool:
-        if name.id in CONSTANTS or name.id in MATH_FUNCS:
+        if name.id in KEYWORDS:
+            article = "an" if kind[0] in "aeiou" else "a"
+            self.attempt(self.fail, f"'{name.id}' is a keyword and cannot name {article} {kind}", name.span)
+            return False
+        if name.id in CONSTANTS or name.id in MATH_FUNCS or name.id in OBJECTIVE_NAMES:
             self.attempt(self.fail, f"'{name.id}' is a built-in name and cannot be redefined", name.span)
             return False
         if name.id in self.declared:
@@ -129,10 +138,10 @@ class _Checker:
             self.fail(f"{what} is not a finite number", n.span)
         return v
 
-    def const_int(self, n: A.Node, what: str, minimum: int | None = 0, env=None) -> int:
+    def const_int(self, n: A.Node, what: str, minimum: int | None = 0, env=None, unit: str = " of steps") -> int:
         v = self.const(n, what, env)
         if not float(v).is_integer():
-            self.fail(f"{what} must be a whole number of steps, not {v:g}", n.span)
+            self.fail(f"{what} must be a whole number{unit}, not {v:g}", n.span)
         if minimum is not None and v < minimum:
             self.fail(f"{what} must be at least {minimum}, not {v:g}", n.span)
         return int(v)
@@ -183,9 +192,10 @@ class _Checker:
                 if i in CONSTANTS:
                     return C.Const(CONSTANTS[i])
                 if i in self.states or i in self.outputs:
-                    hint = f"refer to a trace's state as e.g. 'a.{i}'" if trace_ok else None
+                    what = "state" if i in self.states else "output"
+                    hint = f"refer to a trace's {what} as e.g. 'a.{i}'" if trace_ok else None
                     where = "here" if not trace_ok else "without a trace variable"
-                    self.fail(f"state '{i}' cannot be used {where}", n.span, hint)
+                    self.fail(f"{what} '{i}' cannot be used {where}", n.span, hint)
                 if i in self.inputs:
                     self.fail(f"input '{i}' cannot be used here", n.span)
                 if i in self.regions:
@@ -211,7 +221,7 @@ class _Checker:
                 if not isinstance(base, A.TraceRef) or not trace_ok:
                     self.fail("only a trace's output can be indexed, e.g. a.pos[0]", n.span)
                 vec = self.trace_vector(base, env)
-                k = self.const_int(idx, "an index", env=env)
+                k = self.const_int(idx, "an index", env=env, unit="")
                 if k >= len(vec):
                     self.fail(f"index {k} is out of range: '{expr_text(base)}' has {len(vec)} components", idx.span)
                 return vec[k]
@@ -298,7 +308,9 @@ class _Checker:
             if isinstance(it, A.StateDecl):
                 for s in it.items:
                     if self.declare(s.name, "state"):
-                        lo, hi = self.attempt(self.interval, s.interval, f"state '{s.name.id}'", default=(0.0, 0.0))
+                        # After a bad interval, unbounded: no cascade of "outside its bounds" errors.
+                        lo, hi = self.attempt(self.interval, s.interval, f"state '{s.name.id}'",
+                                              default=(-math.inf, math.inf))
                         self.states[s.name.id] = len(state_decls)
                         state_decls.append(C.StateDecl(s.name.id, lo, hi))
             elif isinstance(it, A.InputDecl):
@@ -411,7 +423,8 @@ class _Checker:
         n = len(states)
         lo = [s.lo for s in states]
         hi = [s.hi for s in states]
-        given = [False] * n
+        given = [False] * n  # has an initial value: a point, an interval or a constraint
+        pinned = [False] * n  # given as a point or an interval (at most once)
         rows: list[tuple[float, ...]] = []
         rhs: list[float] = []
         ok = True
@@ -422,7 +435,7 @@ class _Checker:
                         if name.id not in self.states:
                             self.fail(f"'{name.id}' is not a state", name.span, _suggest(name.id, self.states))
                         i = self.states[name.id]
-                        if given[i]:
+                        if pinned[i]:
                             self.fail(f"the initial value of '{name.id}' is given twice", it.span)
                         if isinstance(it, A.InitPoint):
                             a = b = self.const(value, f"the initial value of '{name.id}'")
@@ -433,7 +446,7 @@ class _Checker:
                             shown = f"{a:g}" if a == b else f"[{a:g}, {b:g}]"
                             self.fail(f"initial value {shown} of '{name.id}' is outside its bounds"
                                       f" [{s.lo:g}, {s.hi:g}]", value.span)
-                        lo[i], hi[i], given[i] = a, b, True
+                        lo[i], hi[i], given[i], pinned[i] = a, b, True, True
                     case A.InitConstraint(l, op, r):
                         if op in ("==", "!="):
                             self.fail("an initial-set constraint must be an inequality (<= or >=)", it.span,
@@ -493,6 +506,11 @@ class _Checker:
                     A_rows.append(tuple(c / norm for c in coefs))
                     b.append(bound / norm)
                 region = C.Region(name, dims.pop(), "polytope", out.id if out else None, A=tuple(A_rows), b=tuple(b))
+                from .backend import lp_feasible_point
+
+                k = region.dim
+                if lp_feasible_point(np.array(A_rows), np.array(b), np.full(k, -np.inf), np.full(k, np.inf)) is None:
+                    self.fail(f"polytope {name} is empty: no point satisfies all its rows", r.span)
             case A.Union_(names):
                 members = []
                 for m in names:
@@ -689,6 +707,9 @@ class _Checker:
             self.fail(f"unknown name '{n.id}'", n.span, _suggest(n.id, list(env) + list(self.regions)))
         if isinstance(n, (A.Box, A.Polytope, A.Union_)):
             return RegionVal(self.region(n, region_text(n), env))
+        if isinstance(n, (A.TraceRef, A.Index)):
+            self.fail(f"'{expr_text(n)}' is a signal; definition arguments and list elements are trace variables,"
+                      " regions or numbers", n.span)
         e = self.scalar(n, env, frozenset(), trace_ok=False)
         if variables(e):  # pragma: no cover - scalar() with no spaces allowed cannot return variables
             self.fail("expected a constant", n.span)
@@ -723,7 +744,7 @@ class _Checker:
                             args[1], (A.ListLit, A.ListCall)):
                         self.fail(f"{fn}(list, k) takes a list and a count", src.span)
                     items = self.list_values(args[0], env)
-                    k = self.const_int(args[1], f"the count of {fn}", env=env)
+                    k = self.const_int(args[1], f"the count of {fn}", env=env, unit="")
                     if k > len(items):
                         self.fail(f"{fn} of {len(items)} elements taken {k} at a time is empty", args[1].span)
                     gen = itertools.combinations if fn == "combinations" else itertools.permutations
@@ -836,7 +857,11 @@ class _Checker:
             case A.Call(A.Name("robustness"), args):
                 if len(args) != 1:
                     self.fail("robustness(...) takes one formula", n.span)
-                return C.ObjectiveTerm(coef, K.ROBUSTNESS, formula=self.formula(args[0], env))
+                sub = self.formula(args[0], env)
+                if self.horizon and C.depth(sub) > self.horizon:
+                    self.fail(f"this formula looks {C.depth(sub)} steps ahead but the horizon is {self.horizon}",
+                              args[0].span)
+                return C.ObjectiveTerm(coef, K.ROBUSTNESS, formula=sub)
             case A.Call(A.Name("pathlength" | "effort") as f, args):
                 if not 1 <= len(args) <= 2:
                     self.fail(f"{f.id}(signal) or {f.id}(signal, norm) with norm 1 or inf", n.span)
@@ -875,6 +900,9 @@ class _Checker:
         v = env.get(n.id)
         if not isinstance(v, TraceVal):
             self.fail(f"'{n.id}' is not a quantified trace variable", n.span)
+        if self.prefix_kinds[v.index] != "exists":
+            self.fail(f"the objective can only measure existentially quantified traces; '{n.id}' is universal",
+                      n.span, "a plan's cost is about the traces it chooses, not the ones it must withstand")
         return v
 
     # ------------------------------------------------------------ the whole spec
@@ -931,6 +959,8 @@ class _Checker:
                         self.attempt(self.fail, f"definition '{it.name.id}' repeats a parameter name", it.span)
                     self.defines[it.name.id] = it
         prefix: list[C.Quantifier] = []
+        self.prefix_kinds = []
+        self.horizon = horizon
         env: dict[str, Value] = {}
         body = None
         fd = (by_kind.get(A.FormulaDecl) or [None])[0]
@@ -942,11 +972,13 @@ class _Checker:
                         continue
                     if nm.id in self.declared:
                         kind, _ = self.declared[nm.id]
-                        self.attempt(self.fail, f"trace variable '{nm.id}' has the name of a {kind}", nm.span)
+                        article = "an" if kind[0] in "aeiou" else "a"
+                        self.attempt(self.fail, f"trace variable '{nm.id}' has the name of {article} {kind}", nm.span)
                         continue
                     env[nm.id] = TraceVal(len(prefix), nm.id)
                     prefix.append(C.Quantifier(q.kind, nm.id))
-            if not prefix:
+                    self.prefix_kinds.append(q.kind)
+            if not fd.prefix:
                 self.attempt(self.fail, "the formula has no quantifier prefix", fd.span,
                              "start it with e.g. 'exists a.' and refer to states as a.x")
             if systems:  # check the formula even when the system had errors: its names are known
@@ -957,9 +989,6 @@ class _Checker:
                     self.attempt(self.fail, f"the formula looks {d} steps ahead but the horizon is {horizon}"
                                  f" (it exceeds the horizon by {d - horizon})", fd.body.span,
                                  f"raise the horizon to at least {d} or shorten the intervals")
-        if self.tolerance is None and self.tolerance_needed_at is not None:
-            self.attempt(self.fail, "'==' between real values needs a tolerance", self.tolerance_needed_at,
-                         "add e.g. 'tolerance 0.01' to the spec")
         objective = None
         od = (by_kind.get(A.ObjectiveDecl) or [None])[0]
         for name, d in self.defines.items():
@@ -968,6 +997,9 @@ class _Checker:
                     f"definition '{name}' is never used, so its body was not checked", d.name.span))
         if od is not None and systems:
             objective = self.attempt(self.objective, od, env, body)
+        if self.tolerance is None and self.tolerance_needed_at is not None:
+            self.attempt(self.fail, "'==' between real values needs a tolerance", self.tolerance_needed_at,
+                         "add e.g. 'tolerance 0.01' to the spec")
         if self.errors:
             raise SpecErrors(self.errors)
         assert system is not None

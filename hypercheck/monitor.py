@@ -311,8 +311,8 @@ def _prepare(signals: Sequence[np.ndarray]) -> tuple[list[np.ndarray], int, tupl
 def _evaluate_signals(f: Formula, signals: Sequence[np.ndarray], boolean: bool) -> np.ndarray:
     sigs, T, batch = _prepare(signals)
     d = depth(f)
-    if T < d:
-        raise ValueError(f"formula depth {d} needs at least {d} samples, got T = {T}")
+    if T < d + 1:
+        raise ValueError(f"formula depth {d} needs at least {d + 1} samples, got T = {T}")
     r = _eval(f, _Signals(sigs, T), boolean)
     return np.array(np.broadcast_to(r, batch + (T - d,)))
 

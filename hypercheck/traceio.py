@@ -68,11 +68,11 @@ def _read_npz(path: Path, columns, kind) -> SignalSet:
             if key not in z:
                 raise DataFileError(str(path), f"the .npz file has no array '{key}' (it has: {', '.join(z.files)})")
             values = np.asarray(z[key], dtype=float)
+            if values.ndim == 2:  # one trace
+                values = values[None]
             ids = tuple(str(i) for i in z["ids"]) if "ids" in z else tuple(str(i) for i in range(len(values)))
     except (OSError, ValueError) as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e}") from None
-    if values.ndim == 2:
-        values = values[None]
     if values.ndim != 3 or values.shape[2] != len(columns):
         raise DataFileError(str(path), f"array '{key}' has shape {values.shape}; expected (n, T, {len(columns)})"
                             f" for columns {', '.join(columns)}")
