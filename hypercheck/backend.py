@@ -6,6 +6,9 @@ Every solver status is mapped explicitly to the project's own :class:`SolveStatu
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from enum import Enum
 
 import numpy as np
@@ -42,6 +45,24 @@ def _status(res) -> SolveStatus:
     return st
 
 
+@contextlib.contextmanager
+def _native_stdout_silenced():
+    """Silence writes to file descriptor 1 (HiGHS prints debug lines from C++ even with disp=False)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. embedded): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def lp_feasible_point(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
     """A point with ``A x <= b`` and ``lo <= x <= hi``, or None when there is none.
 
@@ -58,3 +79,65 @@ def lp_feasible_point(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarr
     if st is SolveStatus.INFEASIBLE:
         return None
     raise SolverError(f"could not decide whether the initial set is empty: {st.value} ({res.message})")
+
+
+class MILPResult:
+    """What the solver said: status, the solution (if one was found), objective and bound."""
+
+    def __init__(self, status: SolveStatus, x: np.ndarray | None, objective: float | None,
+                 bound: float | None, gap: float | None, seconds: float, message: str, nodes: int | None):
+        self.status = status
+        self.x = x
+        self.objective = objective
+        self.bound = bound
+        self.gap = gap
+        self.seconds = seconds
+        self.message = message
+        self.nodes = nodes
+
+    @property
+    def has_solution(self) -> bool:
+        return self.x is not None
+
+    def __repr__(self) -> str:  # pragma: no cover - debugging aid
+        return f"MILPResult({self.status.value}, obj={self.objective}, bound={self.bound}, {self.seconds:.3f}s)"
+
+
+def solve_milp(problem, *, time_limit: float | None = None, mip_gap: float = 1e-4) -> MILPResult:
+    """Solve a :class:`hypercheck.milp.MILP` with HiGHS through ``scipy.optimize.milp``."""
+    import time
+
+    options = {"disp": False, "mip_rel_gap": float(mip_gap), "presolve": True}
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
+    start = time.perf_counter()
+
+    def run(opts, scale=1.0):
+        constraints = ()
+        if problem.n_rows:
+            constraints = optimize.LinearConstraint(problem.A * scale, problem.row_lo * scale,
+                                                    problem.row_hi * scale)
+        with _native_stdout_silenced():
+            return optimize.milp(
+                problem.c, integrality=problem.integrality, bounds=optimize.Bounds(problem.lb, problem.ub),
+                constraints=constraints, options=opts,
+            )
+
+    # HiGHS (1.12, in scipy 1.17) sometimes finishes a small, well-posed MIP with "Solve error":
+    # its final solution violates a row by 1e-6 and it refuses it.  The same model without
+    # presolve, or with its rows scaled (an equivalent model), takes another path and solves.
+    attempts = [(options, 1.0), ({**options, "presolve": False}, 1.0), (options, 2.0), (options, 3.0)]
+    for opts, scale in attempts:
+        res = run(opts, scale)
+        status = _status(res)
+        if status is not SolveStatus.NUMERICAL:
+            break
+    seconds = time.perf_counter() - start
+    x = None if res.x is None else np.asarray(res.x)
+    obj = None if res.fun is None else float(res.fun) + problem.c0
+    bound = getattr(res, "mip_dual_bound", None)
+    bound = None if bound is None or not np.isfinite(bound) else float(bound) + problem.c0
+    gap = getattr(res, "mip_gap", None)
+    nodes = getattr(res, "mip_node_count", None)
+    return MILPResult(status, x, obj, bound, None if gap is None else float(gap), seconds, str(res.message),
+                      None if nodes is None else int(nodes))

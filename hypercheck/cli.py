@@ -43,6 +43,13 @@ def _parser() -> argparse.ArgumentParser:
     m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
     common(m)
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
+    y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
+    common(y)
+    y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv or .json)")
+    y.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
+    y.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
+    y.add_argument("--iterations", type=int, metavar="K", help="linearisation iterations (overrides the spec)")
+    y.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
     s = sub.add_parser("simulate", help="roll input sequences out on the system")
     common(s)
     s.add_argument("--inputs", required=True, metavar="FILE", help="CSV or .npz input sequences")
@@ -52,9 +59,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _console(args):
-    from rich.console import Console
+    from .report import make_console
 
-    return Console(quiet=args.quiet, highlight=False, soft_wrap=False)
+    return make_console(quiet=args.quiet)
 
 
 def _load(args):
@@ -144,7 +151,62 @@ def _cmd_simulate(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate}
+def synth_document(out) -> dict:
+    """The JSON document of a synthesis outcome (schema in docs/json.md)."""
+    spec = out.spec
+    names = spec.trace_names
+    doc = {
+        "command": "synth",
+        "spec": spec.path,
+        "verdict": out.status,
+        "how": out.how,
+        "message": out.message,
+        "robustness": out.robustness,
+        "objective": out.cost,
+        "milp": {**out.milp_size, "big_m_max": out.big_m[0], "big_m_median": out.big_m[1]},
+        "linearised": out.linearised,
+        "solves": [{"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
+                    "binaries": r.size.get("binaries"), "value": r.value, "true_robustness": r.true_robustness,
+                    "accepted": r.accepted} for r in out.solves],
+        "seconds": out.seconds,
+        "states": list(spec.system.state_names),
+        "inputs": list(spec.system.input_names),
+    }
+    if out.inputs is not None:
+        doc["plan"] = {"trace": names[0], "inputs": out.inputs[0].tolist()}
+        doc["traces"] = {n: {"states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
+                         for i, n in enumerate(names)}
+    return doc
+
+
+def _write_plan(path: str, out) -> None:
+    from pathlib import Path
+
+    from .traceio import SignalSet
+
+    if Path(path).suffix == ".json":
+        Path(path).write_text(json.dumps(synth_document(out), indent=2), encoding="utf-8")
+        return
+    names = out.spec.trace_names
+    write_signals(path, SignalSet(names, out.spec.system.state_names, out.traces),
+                  SignalSet(names, out.spec.system.input_names, out.inputs))
+
+
+def _cmd_synth(args) -> int:
+    spec, _ = _load(args)
+    out = api.synth(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations)
+    if args.out and out.inputs is not None:
+        _write_plan(args.out, out)
+    if args.json:
+        print(json.dumps(synth_document(out), indent=2))
+    else:
+        from .report import synth_report
+
+        synth_report(out, _console(args), verbose=args.verbose)
+    return {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED}.get(out.status, EXIT_UNKNOWN)
+
+
+COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -160,3 +160,77 @@ def to_text(e: Expr, name: Callable[[Var], str]) -> str:
         raise TypeError(f"not a core expression: {x!r}")
 
     return go(e, 0)
+
+
+def _mul(a: Expr, b: Expr) -> Expr:
+    if isinstance(a, Const) and a.value == 0.0 or isinstance(b, Const) and b.value == 0.0:
+        return Const(0.0)
+    if isinstance(a, Const) and a.value == 1.0:
+        return b
+    if isinstance(b, Const) and b.value == 1.0:
+        return a
+    return Binary("*", a, b)
+
+
+def _add(a: Expr, b: Expr) -> Expr:
+    if isinstance(a, Const) and a.value == 0.0:
+        return b
+    if isinstance(b, Const) and b.value == 0.0:
+        return a
+    return Binary("+", a, b)
+
+
+def _sub(a: Expr, b: Expr) -> Expr:
+    if isinstance(b, Const) and b.value == 0.0:
+        return a
+    if isinstance(a, Const) and a.value == 0.0:
+        return Unary("neg", b)
+    return Binary("-", a, b)
+
+
+def derivative(e: Expr, v: Var) -> Expr:
+    """The exact partial derivative of ``e`` with respect to ``v`` (symbolic, lightly simplified)."""
+    match e:
+        case Const():
+            return Const(0.0)
+        case Var():
+            return Const(1.0 if e == v else 0.0)
+        case Unary(op, a):
+            da = derivative(a, v)
+            if isinstance(da, Const) and da.value == 0.0:
+                return Const(0.0)
+            outer = {
+                "neg": Const(-1.0),
+                "sin": Unary("cos", a),
+                "cos": Unary("neg", Unary("sin", a)),
+                "tan": Binary("+", Const(1.0), Binary("^", Unary("tan", a), Const(2.0))),
+                "exp": Unary("exp", a),
+                "log": Binary("/", Const(1.0), a),
+                "sqrt": Binary("/", Const(0.5), Unary("sqrt", a)),
+                # d|a| = sign(a) da; at a = 0 this gives 0, a valid subgradient.
+                "abs": _sign(a),
+            }[op]
+            return _mul(outer, da)
+        case Binary(op, a, b):
+            da, db = derivative(a, v), derivative(b, v)
+            if op == "+":
+                return _add(da, db)
+            if op == "-":
+                return _sub(da, db)
+            if op == "*":
+                return _add(_mul(da, b), _mul(a, db))
+            if op == "/":
+                # (da b - a db) / b^2
+                return Binary("/", _sub(_mul(da, b), _mul(a, db)), Binary("^", b, Const(2.0)))
+            if op == "^":
+                if not variables(b):
+                    k = evaluate_const(b)
+                    return _mul(_mul(Const(k), Binary("^", a, Const(k - 1.0))), da)
+                # a^b = exp(b log a)
+                return _mul(e, _add(_mul(db, Unary("log", a)), _mul(b, Binary("/", da, a))))
+    raise TypeError(f"not a core expression: {e!r}")
+
+
+def _sign(a: Expr) -> Expr:
+    """sign(a) in the core's operators: a / (|a| + tiny), which is 0 at a = 0 and +-1 elsewhere."""
+    return Binary("/", a, Binary("+", Unary("abs", a), Const(1e-300)))

@@ -10,8 +10,13 @@ from . import core as C
 from .summary import alternation_depth, count_nodes, prefix_text
 
 
+def make_console(quiet: bool = False, width: int | None = None, file=None) -> Console:
+    """The console reports print to (colour follows the terminal and NO_COLOR)."""
+    return Console(quiet=quiet, highlight=False, soft_wrap=False, width=width, file=file)
+
+
 def _fmt(v: float) -> str:
-    return f"{v:.6g}"
+    return f"{v + 0.0:.6g}"  # + 0.0 turns -0.0 into 0.0
 
 
 def _kv_table(rows: list[tuple[str, str]]) -> Table:
@@ -136,3 +141,61 @@ def simulate_report(outcome, out_path: str | None, console: Console) -> None:
     console.print(f"simulated {n} trace(s) of {T - 1} steps" + (f"; wrote {out_path}" if out_path else ""))
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
+
+
+_VERDICT_STYLE = {"plan": "green", "infeasible": "red", "unknown": "yellow"}
+_HOW = {
+    "witness": "a plan validated on the true dynamics by the monitor",
+    "boundary": "validated, but with robustness 0 (not robust)",
+    "proved": "proved by the exact MILP (linear dynamics, affine predicates)",
+    "linearisation": "sequential linearisation found no plan: not a proof",
+    "boundary-unknown": "the best robustness is 0 within the solver's tolerance",
+}
+
+
+def synth_report(outcome, console: Console, verbose: bool = False) -> None:
+    """Print the synthesis verdict, the MILP size, the solves and the plan's inputs."""
+    spec = outcome.spec
+    style = _VERDICT_STYLE.get(outcome.status, "white")
+    size = outcome.milp_size
+    rows = [
+        ("spec", spec.path),
+        ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
+        ("prefix", prefix_text(spec.prefix)),
+        ("horizon", str(spec.horizon)),
+        ("verdict", f"[{style}]{outcome.status}[/]: {outcome.message}"),
+        ("how", _HOW.get(outcome.how, outcome.how)),
+    ]
+    if outcome.robustness is not None:
+        rows.append(("robustness", f"{_fmt(outcome.robustness)} (true dynamics, monitor)"))
+    if outcome.cost is not None:
+        obj = spec.objective
+        value = -outcome.cost if obj.sense_was_max else outcome.cost
+        rows.append(("objective", f"{_fmt(value)} ({'maximised' if obj.sense_was_max else 'minimised'})"))
+    if size:
+        rows.append(("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
+                             + (f", big-M max {_fmt(outcome.big_m[0])}" if outcome.big_m[0] else "")))
+    rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)"))
+    sec = outcome.seconds
+    rows.append(("time", f"{sec['total']:.3f} s (encode {sec['encode']:.3f}, solve {sec['solve']:.3f},"
+                         f" validate {sec['validate']:.3f})"))
+    console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
+    if verbose or len(outcome.solves) > 1:
+        t = Table(title="solves")
+        for col in ("phase", "status", "binaries", "solver value", "true robustness", "accepted", "time (s)"):
+            t.add_column(col)
+        for r in outcome.solves:
+            t.add_row(r.phase, r.status, str(r.size.get("binaries", "")),
+                      "" if r.value is None else _fmt(r.value),
+                      "" if r.true_robustness is None else _fmt(r.true_robustness),
+                      "" if r.accepted is None else ("yes" if r.accepted else "no"), f"{r.seconds:.3f}")
+        console.print(t)
+    if outcome.inputs is not None:
+        names = spec.system.input_names
+        t = Table(title=f"plan for {spec.prefix[0].name}: inputs per step")
+        t.add_column("t", justify="right")
+        for n in names:
+            t.add_column(n, justify="right")
+        for k, u in enumerate(outcome.inputs[0]):
+            t.add_row(str(k), *(_fmt(v) for v in u))
+        console.print(t)

@@ -1,0 +1,164 @@
+"""A small mixed-integer linear program form, built from vectorised blocks.
+
+The encoder adds variables and rows in blocks of numpy index arrays (never one
+row at a time); :meth:`Builder.build` assembles one sparse matrix.  Variable
+groups are named so that a decoder can map a solution vector back to traces
+without the encoder's indices leaking out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass(frozen=True)
+class MILP:
+    """``minimise c.x + c0`` s.t. ``row_lo <= A x <= row_hi``, ``lb <= x <= ub``, integrality."""
+
+    c: np.ndarray
+    c0: float
+    A: sp.csr_matrix
+    row_lo: np.ndarray
+    row_hi: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    integrality: np.ndarray  # 0 continuous, 1 integer
+    groups: dict[str, np.ndarray] = field(default_factory=dict)  # name -> variable indices (any shape)
+    big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M used, for reports
+
+    @property
+    def n_vars(self) -> int:
+        return len(self.c)
+
+    @property
+    def n_rows(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_integer(self) -> int:
+        return int(self.integrality.sum())
+
+    @property
+    def n_binary(self) -> int:
+        # Integer variables within [0, 1], including those fixed to 0 by the bounds.
+        return int(((self.integrality == 1) & (self.lb >= 0) & (self.ub <= 1)).sum())
+
+    def size(self) -> dict[str, int]:
+        return {"variables": self.n_vars, "binaries": self.n_binary, "integers": self.n_integer - self.n_binary,
+                "rows": self.n_rows, "nonzeros": int(self.A.nnz)}
+
+
+class Builder:
+    """Accumulates variables, rows (as COO triplets) and objective coefficients."""
+
+    def __init__(self):
+        self._lb: list[np.ndarray] = []
+        self._ub: list[np.ndarray] = []
+        self._int: list[np.ndarray] = []
+        self.n = 0
+        self._rows_i: list[np.ndarray] = []
+        self._rows_j: list[np.ndarray] = []
+        self._rows_v: list[np.ndarray] = []
+        self._row_lo: list[np.ndarray] = []
+        self._row_hi: list[np.ndarray] = []
+        self.m = 0
+        self._obj: dict[int, float] = {}
+        self.c0 = 0.0
+        self.groups: dict[str, np.ndarray] = {}
+        self.big_ms: list[np.ndarray] = []
+        self._lb_cache: np.ndarray | None = None
+        self._ub_cache: np.ndarray | None = None
+        self._ub_mods: list[tuple[np.ndarray, float]] = []
+        self._int_mods: list[np.ndarray] = []
+
+    # ------------------------------------------------------------ variables
+    def add_vars(self, shape, lb, ub, integer: bool = False, name: str | None = None) -> np.ndarray:
+        """Indices (of the given shape) of new variables with these bounds."""
+        shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+        k = int(np.prod(shape)) if shape else 1
+        idx = np.arange(self.n, self.n + k).reshape(shape)
+        self.n += k
+        self._lb.append(np.broadcast_to(np.asarray(lb, dtype=float), shape).reshape(-1).copy())
+        self._ub.append(np.broadcast_to(np.asarray(ub, dtype=float), shape).reshape(-1).copy())
+        self._int.append(np.full(k, 1 if integer else 0, dtype=np.int8))
+        self._lb_cache = self._ub_cache = None
+        if name is not None:
+            self.groups[name] = idx
+        return idx
+
+    def binaries(self, shape, name: str | None = None) -> np.ndarray:
+        return self.add_vars(shape, 0.0, 1.0, integer=True, name=name)
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._lb_cache is None:
+            self._lb_cache = np.concatenate(self._lb) if self._lb else np.zeros(0)
+            self._ub_cache = np.concatenate(self._ub) if self._ub else np.zeros(0)
+        return self._lb_cache, self._ub_cache
+
+    def bounds_of(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lb, ub = self._bounds()
+        return lb[idx], ub[idx]
+
+    def tighten_ub(self, idx, ub: float) -> None:
+        """Lower the upper bound of variables ``idx`` to ``ub`` (applied when the MILP is built)."""
+        self._ub_mods.append((np.asarray(idx).reshape(-1), float(ub)))
+
+    def set_integer(self, idx) -> None:
+        """Make variables ``idx`` integer (applied when the MILP is built)."""
+        self._int_mods.append(np.asarray(idx).reshape(-1))
+
+    # ------------------------------------------------------------ rows
+    def add_rows(self, cols: np.ndarray, vals: np.ndarray, lo, hi) -> np.ndarray:
+        """Rows ``lo <= sum_k vals[r,k] x[cols[r,k]] <= hi``; ``cols``/``vals`` are (rows, k) arrays.
+
+        A column index of -1 marks an unused slot (rows of different lengths in one block).
+        """
+        cols = np.atleast_2d(np.asarray(cols, dtype=np.int64))
+        vals = np.broadcast_to(np.asarray(vals, dtype=float), cols.shape)
+        r = cols.shape[0]
+        if r == 0:
+            return np.zeros(0, dtype=np.int64)
+        rows = np.broadcast_to(np.arange(self.m, self.m + r)[:, None], cols.shape)
+        keep = (cols >= 0) & (vals != 0.0)
+        self._rows_i.append(rows[keep])
+        self._rows_j.append(cols[keep])
+        self._rows_v.append(vals[keep])
+        self._row_lo.append(np.broadcast_to(np.asarray(lo, dtype=float), (r,)).copy())
+        self._row_hi.append(np.broadcast_to(np.asarray(hi, dtype=float), (r,)).copy())
+        out = np.arange(self.m, self.m + r)
+        self.m += r
+        return out
+
+    def add_objective(self, idx, coef) -> None:
+        idx = np.asarray(idx).reshape(-1)
+        coef = np.broadcast_to(np.asarray(coef, dtype=float), idx.shape)
+        for i, c in zip(idx.tolist(), coef.tolist()):
+            self._obj[i] = self._obj.get(i, 0.0) + c
+
+    def build(self) -> MILP:
+        lb, ub = self._bounds()
+        lb, ub = lb.copy(), ub.copy()
+        for idx, v in self._ub_mods:
+            ub[idx] = np.minimum(ub[idx], v)
+            lb[idx] = np.minimum(lb[idx], ub[idx])  # a forced-off indicator: [0, 0]
+        integrality = np.concatenate(self._int) if self._int else np.zeros(0, dtype=np.int8)
+        for idx in self._int_mods:
+            integrality[idx] = 1
+        c = np.zeros(self.n)
+        for i, v in self._obj.items():
+            c[i] = v
+        if self._rows_i:
+            A = sp.csr_matrix(
+                (np.concatenate(self._rows_v), (np.concatenate(self._rows_i), np.concatenate(self._rows_j))),
+                shape=(self.m, self.n),
+            )
+            row_lo, row_hi = np.concatenate(self._row_lo), np.concatenate(self._row_hi)
+        else:
+            A = sp.csr_matrix((0, self.n))
+            row_lo = row_hi = np.zeros(0)
+        ms = np.concatenate(self.big_ms) if self.big_ms else np.zeros(0)
+        big = (float(ms.max()), float(np.median(ms))) if len(ms) else (0.0, 0.0)
+        return MILP(c, self.c0, A, row_lo, row_hi, lb, ub, integrality, dict(self.groups), big)

@@ -1,0 +1,317 @@
+"""SolvePlan: exact agreement with brute force on integer systems, known optima, sizes, nonlinear plans."""
+
+from __future__ import annotations
+
+import itertools
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hypercheck import api
+from hypercheck.core import depth
+from hypercheck.encode import Instance, encode
+from hypercheck.monitor import evaluate_trace_set
+from hypercheck.plan import solve_plan
+from hypercheck.simulate import simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# ---------------------------------------------------------------------------- brute force
+
+SYSTEMS = {
+    "walk": ("""
+system walk
+  state x in [-10, 10]
+  input u in {-1, 0, 1}
+  next x = x + u
+  init x = 0
+  output p = x
+end
+""", ["x"], 1),
+    # Tight state bounds: input sequences that leave them are not traces of the system.
+    "fenced": ("""
+system fenced
+  state x in [-1, 2]
+  input u in int [-1, 1]
+  next x = x + u
+  init x = 0
+  output p = x
+end
+""", ["x"], 1),
+    # A finite set that is not a run of consecutive integers (one-hot encoding).
+    "jumpy": ("""
+system jumpy
+  state x in [-20, 20]
+  input u in {-2, 0, 3}
+  next x = x + u
+  init x = 1
+  output p = x
+end
+""", ["x"], 1),
+    "plane": ("""
+system plane
+  state x in [-10, 10], y in [-10, 10]
+  input ux in {-1, 0, 1}, uy in {-1, 0, 1}
+  next x = x + ux
+  next y = y + uy - ux
+  init x = 0, y = 0
+  output p = (x, y)
+end
+""", ["x", "y"], 2),
+}
+
+
+def _all_traces(spec) -> np.ndarray:
+    """Every trace of the system over the horizon: all input sequences, minus those leaving the state bounds."""
+    sysm = spec.system
+    choices = []
+    for u in sysm.inputs:
+        choices.append(list(u.values) if u.domain == "set" else list(range(int(u.lo), int(u.hi) + 1)))
+    per_step = list(itertools.product(*choices))
+    seqs = np.array(list(itertools.product(per_step, repeat=spec.horizon)), dtype=float)
+    traces = simulate(sysm, np.array(sysm.init.lo), seqs)
+    lo = np.array([s.lo for s in sysm.states])
+    hi = np.array([s.hi for s in sysm.states])
+    ok = ((traces >= lo) & (traces <= hi)).all(axis=(1, 2))
+    return traces[ok]
+
+
+class _Gen:
+    """Random formula text over trace variables with integer-valued states."""
+
+    def __init__(self, rng: random.Random, traces: list[str], states: list[str], dim: int, horizon: int):
+        self.r, self.traces, self.states, self.dim, self.N = rng, traces, states, dim, horizon
+
+    def const(self) -> str:
+        # Mostly half-integers (robustness never exactly 0), sometimes integers (boundary cases).
+        v = self.r.randint(-3, 3) + (0.5 if self.r.random() < 0.8 else 0.0)
+        return f"({v})" if v < 0 else str(v)
+
+    def atom(self) -> str:
+        r = self.r
+        a = r.choice(self.traces)
+        s = r.choice(self.states)
+        k = r.randrange(6 if len(self.traces) > 1 else 4)
+        op = r.choice(["<=", ">=", "<", ">"])
+        if k == 0:
+            return f"{a}.{s} {op} {self.const()}"
+        if k == 1:
+            s2 = r.choice(self.states)
+            return f"{a}.{s} + {a}.{s2} {op} {self.const()}"
+        if k == 2:
+            lo = r.randint(-3, 2) - 0.5
+            hi = lo + r.randint(1, 3)
+            box = " x ".join(f"[{lo}, {hi}]" for _ in range(self.dim))
+            return f"{a}.p {'not in' if r.random() < 0.3 else 'in'} box({box})"
+        if k == 3:
+            return f"2 * {a}.{s} - {a}.{r.choice(self.states)} {op} {self.const()}"
+        b = r.choice([t for t in self.traces if t != a])
+        if k == 4:
+            return f"{a}.{s} - {b}.{s} {op} {self.const()}"
+        return f"{a}.p {'==' if r.random() < 0.7 else '!='} {b}.p"
+
+    def formula(self, budget: int, size: int) -> str:
+        r = self.r
+        if size <= 1 or budget <= 0 and r.random() < 0.5:
+            return self.atom()
+        k = r.randrange(9)
+        if k == 0:
+            return f"!({self.formula(budget, size - 1)})"
+        if k in (1, 2):
+            op = "&" if k == 1 else "|"
+            return f"({self.formula(budget, size // 2)}) {op} ({self.formula(budget, size // 2)})"
+        if k == 3:
+            return f"({self.formula(budget, size // 2)}) -> ({self.formula(budget, size // 2)})"
+        if k == 4:
+            return f"({self.formula(budget, size // 2)}) <-> ({self.formula(budget, size // 2)})"
+        if budget <= 0:
+            return self.atom()
+        lo = r.randint(0, budget)
+        hi = r.randint(lo, budget)
+        rest = budget - hi
+        if k in (5, 6):
+            op = "F" if k == 5 else "G"
+            return f"{op}[{lo}, {hi}] ({self.formula(rest, size - 1)})"
+        return f"({self.formula(rest, size // 2)}) U[{lo}, {hi}] ({self.formula(rest, size // 2)})"
+
+
+def _cases():
+    rng = random.Random(20261213)
+    cases = []
+    for i in range(160):
+        name = rng.choice(list(SYSTEMS))
+        text, states, dim = SYSTEMS[name]
+        n_traces = 1 if dim == 2 else rng.choice([1, 1, 2])
+        horizon = {1: rng.choice([3, 4, 5]), 2: 3}[dim] if n_traces == 1 else rng.choice([3, 4])
+        traces = ["a", "b"][:n_traces]
+        gen = _Gen(rng, traces, states, dim, horizon)
+        body = gen.formula(horizon, rng.randint(1, 6))
+        prefix = " ".join(f"exists {t}." for t in traces)
+        spec = (text + f"horizon {horizon}\ntolerance 0.5\nformula {prefix} {body}\nmaximize robustness\n")
+        cases.append(pytest.param(spec, id=f"{i}-{name}-{n_traces}"))
+    return cases
+
+
+@pytest.mark.parametrize("text", _cases())
+def test_exists_only_agrees_with_brute_force(text):
+    spec = api.loads(text)
+    assert depth(spec.body) <= spec.horizon
+    traces = _all_traces(spec)
+    truth = evaluate_trace_set(spec.prefix, spec.body, traces)
+    out = solve_plan(spec)
+    best = truth.robustness
+    if best > 1e-9:
+        assert out.status == "plan", (out.message, best)
+        # maximize robustness: the MILP optimum is the true optimum over all traces.
+        assert out.candidate.robustness == pytest.approx(best, abs=1e-6)
+        assert out.candidate.satisfied
+    elif best < -1e-9:
+        assert out.status == "infeasible" and out.how == "proved", (out.message, best)
+    else:
+        # Robustness 0 at best: a plan is acceptable only if the monitor says it satisfies.
+        assert out.status in ("plan", "unknown"), out.message
+        if out.status == "plan":
+            assert out.candidate.satisfied and truth.satisfied
+    if out.status == "plan":
+        cand = out.candidate
+        # The plan's inputs are in the input domain, and its traces are real rollouts.
+        sysm = spec.system
+        for k, u in enumerate(sysm.inputs):
+            allowed = u.values if u.domain == "set" else range(int(u.lo), int(u.hi) + 1)
+            assert set(cand.inputs[:, :, k].ravel()) <= set(float(v) for v in allowed)
+        assert np.array_equal(cand.traces, simulate(sysm, cand.x0, cand.inputs))
+
+
+# ---------------------------------------------------------------------------- double integrator
+
+DI = """
+system di
+  state px in [0, 10], py in [0, 10], vx in [-1, 1], vy in [-1, 1]
+  input ux in [-0.5, 0.5], uy in [-0.5, 0.5]
+  next px = px + vx
+  next py = py + vy
+  next vx = vx + ux
+  next vy = vy + uy
+  init px = {x0}, py = {y0}, vx = 0, vy = 0
+  output pos = (px, py)
+end
+horizon {T}
+region G = box(pos: [7, 8] x [8, 9])
+region O = box(pos: [3, 5] x [4, 6])
+region T1 = box(pos: [1, 2] x [6, 7])
+region T2 = box(pos: [7, 8] x [4.5, 5.5])
+"""
+
+
+def di(formula: str, T: int = 10, x0=(1, 2), extra: str = "maximize robustness") -> api.C.Spec:
+    return api.loads(DI.format(T=T, x0=x0[0], y0=x0[1]) + f"formula exists a. {formula}\n{extra}\n")
+
+
+def test_reach_avoid_matches_the_known_optimum():
+    # stlpy's ReachAvoid (T=10) has optimal robustness 0.5 (see shared/peers/stlpy-benchmarks.md).
+    out = solve_plan(di("G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"))
+    assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
+    # The solver's margin is the true robustness of its plan (linear dynamics: exact).
+    assert -out.solves[0].value == pytest.approx(out.candidate.robustness, abs=1e-6)
+
+
+def test_either_or_task():
+    f = ("F[0, 15] (G[0, 5] (a.pos in T1) | G[0, 5] (a.pos in T2)) & G[0, 20] (a.pos not in O) & "
+         "F[0, 20] (a.pos in G)")
+    out = solve_plan(di(f, T=20, x0=(2, 2)))
+    # stlpy's EitherOr (T=20) optimum is 0.5 too.
+    assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
+
+
+def test_multi_target_task():
+    f = "(F[0, 25] (a.pos in T1)) & (F[0, 25] (a.pos in T2)) & (F[0, 25] (a.pos in G)) & G[0, 25] (a.pos not in O)"
+    out = solve_plan(di(f, T=25, x0=(5, 2)))
+    assert out.status == "plan" and out.candidate.robustness > 0 and out.candidate.satisfied
+    tr = out.candidate.traces[0]
+    for lo, hi in (((1, 6), (2, 7)), ((7, 4.5), (8, 5.5)), ((7, 8), (8, 9))):
+        assert (((tr[:, :2] >= lo) & (tr[:, :2] <= hi)).all(axis=1)).any()
+
+
+def test_unreachable_goal_is_proved_infeasible():
+    # From (1, 2) at rest with |a| <= 0.5, four steps cover at most 0.5+1+1+1 = 3 (velocity capped at 1).
+    out = solve_plan(di("F[0, 4] (a.pos in G)", T=4))
+    assert out.status == "infeasible" and out.how == "proved"
+    # The claim is about all plans: check it against a coarse sweep of bang-bang plans.
+    spec = di("F[0, 4] (a.pos in G)", T=4)
+    corners = np.array(list(itertools.product([-0.5, 0.5], repeat=8))).reshape(-1, 4, 2)
+    traces = simulate(spec.system, np.array(spec.system.init.lo), corners)
+    assert not ((traces[:, :, 0] >= 7) & (traces[:, :, 1] >= 8)).any()
+
+
+def test_cost_objective_keeps_the_plan_valid_and_shortens_it():
+    f = "G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"
+    robust = solve_plan(di(f))
+    short = solve_plan(di(f, extra="minimize pathlength(a.pos) - 0.01 * robustness"))
+    assert short.status == "plan" and short.candidate.satisfied and short.candidate.robustness > 0
+    length = lambda c: np.abs(np.diff(c.traces[0][:, :2], axis=0)).sum()  # noqa: E731
+    assert length(short.candidate) <= length(robust.candidate) + 1e-6
+    assert short.candidate.cost == pytest.approx(length(short.candidate) - 0.01 * short.candidate.robustness)
+
+
+def test_initial_set_gives_each_trace_its_own_start():
+    text = """
+system cart
+  state p in [0, 10], v in [-2, 2]
+  input a in [-1, 1]
+  next p = p + v
+  next v = v + a
+  init p in [0, 4], v = 0
+end
+horizon 3
+formula exists x. exists y. G[0, 3] (x.p - y.p >= 3)
+maximize robustness
+"""
+    out = solve_plan(api.loads(text))
+    assert out.status == "plan"
+    x0 = out.candidate.x0
+    assert 0 <= x0[1, 0] and x0[0, 0] <= 4 and x0[0, 0] - x0[1, 0] >= 3
+
+
+# ---------------------------------------------------------------------------- encoding size
+
+
+def _binaries(spec) -> int:
+    enc = encode(spec, len(spec.prefix), [Instance(tuple(range(len(spec.prefix))))])
+    return enc.milp.n_binary
+
+
+def test_encoding_size_is_pinned():
+    # F[0,10] over a box: 11 alternatives -> 10 binaries (the last indicator is continuous),
+    # one indicator per box, not one per face.
+    assert _binaries(di("F[0, 10] (a.pos in G)")) == 10
+    # Avoiding a box at 11 steps: 4 faces -> 3 binaries per step.
+    assert _binaries(di("G[0, 10] (a.pos not in O)")) == 33
+    # A conjunction or G at the top level costs nothing; a single-step F neither.
+    assert _binaries(di("G[0, 10] (a.pos in box(pos: [0, 10] x [0, 10])) & F[3, 3] (a.pos in G)")) == 0
+    # A box in a disjunction: one binary for the two alternatives.
+    assert _binaries(di("F[5, 5] (a.pos in G | a.pos in T2)")) == 1
+    # Shared subformula: G[0,2] F[0,3] p requests p at times 0..5 under several indicators,
+    # encoded once per time (plus 3 binaries per F window of 4).
+    assert _binaries(di("G[0, 2] F[0, 3] (a.pos in G)")) == 9
+
+
+# ---------------------------------------------------------------------------- nonlinear
+
+
+def test_unicycle_single_trace_task_of_the_seed():
+    text = (ROOT / "specs/paper/pre_opacity.hstl").read_text()
+    system = text.split("\nhorizon")[0]
+    regions = "\n".join(line for line in text.splitlines() if line.startswith("region"))
+    spec = api.loads(system + "horizon 41\n" + regions + "\nformula exists a. F[9, 11] (a.pos in A1) & "
+                     "G[22, 23] (a.pos in A2) & F[40, 41] (a.pos in DEST)\nmaximize robustness\n")
+    out = solve_plan(spec)
+    assert out.status == "plan" and out.linearised
+    c = out.candidate
+    assert c.satisfied and c.robustness > 0
+    # Re-simulate independently with plain loops over the unicycle equations.
+    x = list(spec.system.init.lo)
+    for v, om in c.inputs[0]:
+        x = [x[0] + 0.5 * v * np.cos(x[2]), x[1] + 0.5 * v * np.sin(x[2]), x[2] + 0.5 * om]
+    assert np.allclose(x, c.traces[0][-1])
