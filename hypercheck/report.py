@@ -192,7 +192,7 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(t)
     if outcome.inputs is not None:
         names = spec.system.input_names
-        t = Table(title=f"plan for {spec.prefix[0].name}: inputs per step")
+        t = Table(title=f"plan for {spec.prefix[0].name}", caption="inputs per step")
         t.add_column("t", justify="right")
         for n in names:
             t.add_column(n, justify="right")

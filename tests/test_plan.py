@@ -315,3 +315,24 @@ def test_unicycle_single_trace_task_of_the_seed():
     for v, om in c.inputs[0]:
         x = [x[0] + 0.5 * v * np.cos(x[2]), x[1] + 0.5 * v * np.sin(x[2]), x[2] + 0.5 * om]
     assert np.allclose(x, c.traces[0][-1])
+
+
+def test_pre_opacity_two_traces_of_the_seed():
+    spec = api.load(ROOT / "specs/paper/pre_opacity.hstl")
+    out = solve_plan(spec)
+    assert out.status == "plan" and out.linearised
+    c = out.candidate
+    assert c.satisfied and c.robustness > 0
+    # Independent check of the hyperproperty on the two true traces: whenever a is in A4
+    # four steps later (t <= 37), b is within the tolerance of a now and out of A4 for 4 steps.
+    a, b = c.traces[0][:, :2], c.traces[1][:, :2]
+    in_a4 = lambda p: (p[..., 0] >= 8) & (p[..., 0] <= 10) & (p[..., 1] >= 2.5) & (p[..., 1] <= 4.5)  # noqa: E731
+    for t in range(38):
+        if in_a4(a[t + 4]):
+            assert np.abs(a[t] - b[t]).max() <= 0.01
+            assert not in_a4(b[t:t + 5]).any()
+    # Both traces do the task (the literal formula may hold vacuously: a need not enter A4).
+    box = lambda p, x0, x1, y0, y1: (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)  # noqa: E731
+    for p in (a, b):
+        assert box(p[9:12], 0, 2, 8, 10).any() and box(p[22:24], 4, 6, 4, 6).all()
+        assert (box(p[40:42], 8, 10, 8, 10) | in_a4(p[40:42]) | box(p[40:42], 8, 10, 0, 2)).any()

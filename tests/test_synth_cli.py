@@ -1,0 +1,94 @@
+"""`hypercheck synth`: exit codes, the plan file, JSON, and refusing what it cannot decide."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hypercheck.cli import main
+from hypercheck.traceio import read_signals
+
+DI = """
+system di
+  state px in [0, 10], py in [0, 10], vx in [-1, 1], vy in [-1, 1]
+  input ux in [-0.5, 0.5], uy in [-0.5, 0.5]
+  next px = px + vx
+  next py = py + vy
+  next vx = vx + ux
+  next vy = vy + uy
+  init px = 1, py = 2, vx = 0, vy = 0
+  output pos = (px, py)
+end
+region G = box(pos: [7, 8] x [8, 9])
+region O = box(pos: [3, 5] x [4, 6])
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "spec.hstl"
+    p.write_text(text)
+    return p
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_plan_exit_0_json_and_plan_file(tmp_path, capsys):
+    spec = write(tmp_path, DI + "horizon 10\nformula exists a, b. G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"
+                 " & F[0, 10] (b.pos in G) & G[0, 10] (a.px - b.px <= 1 & b.px - a.px <= 1)\nmaximize robustness\n")
+    out_csv = tmp_path / "plan.csv"
+    code, out, err = run(capsys, "synth", spec, "--json", "--out", out_csv)
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["verdict"] == "plan" and doc["how"] == "witness" and doc["robustness"] > 0
+    assert doc["milp"]["binaries"] > 0 and doc["milp"]["big_m_max"] > 0
+    assert set(doc["traces"]) == {"a", "b"} and len(doc["plan"]["inputs"]) == 10
+    # The plan file holds both traces with their inputs; its states are the inputs' rollout.
+    sig = read_signals(out_csv, ("px", "py", "vx", "vy"), "traces")
+    assert sig.ids == ("a", "b") and sig.values.shape == (2, 11, 4)
+    u = np.array(doc["plan"]["inputs"])
+    vel = np.cumsum(np.vstack([[0, 0], u]), axis=0)[:-1]
+    assert np.allclose(sig.values[0, 1:, :2], np.array([1, 2]) + np.cumsum(vel, axis=0))
+
+
+def test_plan_json_file(tmp_path, capsys):
+    spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
+    out_json = tmp_path / "plan.json"
+    code, _, _ = run(capsys, "synth", spec, "-q", "--out", out_json)
+    assert code == 0
+    doc = json.loads(out_json.read_text())
+    assert doc["verdict"] == "plan" and np.array(doc["traces"]["a"]["states"])[:, 0].max() >= 2
+
+
+def test_infeasible_exit_1_and_no_plan(tmp_path, capsys):
+    spec = write(tmp_path, DI + "horizon 4\nformula exists a. F[0, 4] (a.pos in G)\n")
+    out_csv = tmp_path / "plan.csv"
+    code, out, _ = run(capsys, "synth", spec, "--out", out_csv)
+    assert code == 1 and "infeasible" in out and "proved by the exact MILP" in out
+    assert not out_csv.exists()
+
+
+def test_report_shows_plan_table(tmp_path, capsys):
+    spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
+    code, out, _ = run(capsys, "synth", spec)
+    assert code == 0 and "plan for a" in out and "inputs per step" in out and "MILP" in out
+
+
+def test_forall_prefix_is_refused_with_a_clear_message(tmp_path, capsys):
+    spec = write(tmp_path, DI + "horizon 4\nformula forall a. F[0, 4] (a.px >= 0)\n")
+    code, out, err = run(capsys, "synth", spec)
+    assert code == 2 and out == ""
+    assert "synth plans for exists-only prefixes" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("flag, value", [("--time-limit", "5"), ("--mip-gap", "0.01")])
+def test_solver_options_from_the_command_line(tmp_path, capsys, flag, value):
+    spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
+    code, out, _ = run(capsys, "synth", spec, flag, value, "--json")
+    assert code == 0 and json.loads(out)["verdict"] == "plan"
