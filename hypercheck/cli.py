@@ -152,7 +152,7 @@ def _cmd_simulate(args) -> int:
 
 
 def synth_document(out) -> dict:
-    """The JSON document of a synthesis outcome (schema in docs/json.md)."""
+    """The JSON document of a synthesis outcome."""
     spec = out.spec
     names = spec.trace_names
     doc = {
