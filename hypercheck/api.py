@@ -166,52 +166,192 @@ class UnsupportedSpec(HypercheckError):
 
 @dataclass(frozen=True)
 class SynthOutcome:
-    """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'."""
+    """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
+
+    ``names``/``inputs``/``traces`` hold the plan (index 0, the first quantified trace) and the
+    companion traces found with it: the other existential witnesses and, for alternating
+    prefixes, the counterexamples of the last round.
+    """
 
     spec: C.Spec
     status: str  # "plan" | "infeasible" | "unknown"
-    how: str
+    how: str  # "witness", "proved", "no counterexample found", "linearisation", ...
     message: str
-    inputs: np.ndarray | None  # (n_traces, N, nu): index 0 is the plan, the others its witnesses
-    traces: np.ndarray | None  # (n_traces, N+1, nx), simulated on the true dynamics
-    robustness: float | None  # the monitor's value on the true traces
+    names: tuple[str, ...]
+    inputs: np.ndarray | None  # (k, N, nu)
+    traces: np.ndarray | None  # (k, N+1, nx), simulated on the true dynamics
+    robustness: float | None  # the monitor's value of the body on the traces (all positions known)
     cost: float | None
     solves: tuple
     linearised: bool
     big_m: tuple[float, float]
     seconds: dict
+    iterations: tuple = ()  # cegis.Iteration
+    reasons: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def milp_size(self) -> dict:
         return self.solves[-1].size if self.solves else {}
 
 
+@dataclass(frozen=True)
+class VerifyOutcome:
+    """Does the system satisfy the formula: holds, violated, or unknown, and how that is known."""
+
+    spec: C.Spec
+    verdict: str  # "holds" | "violated" | "unknown"
+    certainty: str  # "proved" | "witness" | "no counterexample found" | "unknown"
+    message: str
+    names: tuple[str, ...]
+    inputs: np.ndarray | None  # the witness (holds, exists first) or counterexample (violated, forall first)
+    traces: np.ndarray | None
+    solves: tuple
+    linearised: bool
+    seconds: dict
+    iterations: tuple = ()
+    reasons: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+
+def _arrays(spec, witness):
+    positions = sorted(witness)
+    names = tuple(spec.prefix[q].name for q in positions)
+    if not positions:
+        return names, None, None
+    return (names, np.array([witness[q].inputs for q in positions]), np.array([witness[q].states for q in positions]))
+
+
+def _timings(engine, total):
+    enc = sum(r.encode_seconds for r in engine.solves)
+    sol = sum(r.seconds for r in engine.solves)
+    return {"encode": enc, "solve": sol, "other": max(0.0, total - enc - sol), "total": total}
+
+
+def _body_robustness(spec, witness) -> float | None:
+    """The body's robustness on the witness traces, when every position is known."""
+    from .monitor import robustness
+
+    if set(witness) != set(range(len(spec.prefix))):
+        return None
+    sig = [witness[q].states[None] for q in range(len(spec.prefix))]
+    return float(robustness(spec.body, sig)[0, 0])
+
+
+def _engine(spec, objective, time_limit, mip_gap, iterations, max_iterations):
+    from .cegis import Cegis
+
+    return Cegis(spec, objective=objective, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
+                 max_iterations=max_iterations)
+
+
 def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
-          iterations: int | None = None) -> SynthOutcome:
-    """A control plan for an exists-only formula (SolvePlan of the seed paper)."""
+          iterations: int | None = None, max_iterations: int | None = None) -> SynthOutcome:
+    """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
     import time
 
-    from .plan import solve_plan
+    from .cegis import blocks_of
+    from .plan import is_nonlinear
 
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
-    if any(q.kind != "exists" for q in spec.prefix):
+    if spec.prefix[0].kind != "exists":
         raise UnsupportedSpec(
-            "synth plans for exists-only prefixes; this formula alternates quantifiers",
-            None, "quantifier alternation (counterexample-guided synthesis) is not available yet")
+            "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
+            "use 'hypercheck verify' to check whether the system satisfies it")
     t0 = time.perf_counter()
-    out = solve_plan(spec, time_limit=time_limit, mip_gap=mip_gap, iterations=iterations)
+    eng = _engine(spec, spec.objective, time_limit, mip_gap, iterations, max_iterations)
+    d = eng.exists(blocks_of(spec.prefix), {}, spec.body, objective=spec.objective)
     total = time.perf_counter() - t0
-    cand = out.candidate if out.status == "plan" else None
-    seconds = {
-        "encode": sum(r.encode_seconds for r in out.solves),
-        "solve": sum(r.seconds for r in out.solves),
-        "total": total,
-    }
-    seconds["validate"] = max(0.0, total - seconds["encode"] - seconds["solve"])
-    return SynthOutcome(
-        spec, out.status, out.how, out.message,
-        None if cand is None else cand.inputs, None if cand is None else cand.traces,
-        None if cand is None else cand.robustness, None if cand is None else cand.cost,
-        tuple(out.solves), out.linearised, out.big_m, seconds,
-    )
+    linearised = is_nonlinear(spec, spec.body)
+    alternating = len(blocks_of(spec.prefix)) > 1
+    names, inputs, traces = _arrays(spec, d.witness)
+    rob = _body_robustness(spec, d.witness) if d.witness else None
+    warnings: tuple[str, ...] = ()
+    if d.value is True:
+        warnings = _vacuity(spec, blocks_of(spec.prefix), d.witness)
+        if d.exact:
+            status, how = "plan", ("proved" if alternating else "witness")
+            message = "plan found" + (": no counterexample exists" if alternating else "")
+        else:
+            status, how = "unknown", "no counterexample found"
+            message = "candidate plan: no counterexample found, but that is not a proof"
+    elif d.value is False:
+        if d.exact:
+            status, how, message = "infeasible", "proved", "infeasible: no plan satisfies the formula"
+        else:
+            status, how, message = "unknown", "linearisation", "no plan found; " + "; ".join(d.reasons)
+    else:
+        status, how = "unknown", "linearisation" if linearised else "unknown"
+        message = "no verdict: " + "; ".join(d.reasons)
+    if status == "plan" and rob is not None and rob <= 0:
+        how = "boundary"
+        message += " (robustness 0: it holds only on a boundary, not robustly)"
+    cost = None
+    if inputs is not None and spec.objective is not None:
+        cost = _cost(spec, d.witness)
+    return SynthOutcome(spec, status, how, message, names, inputs, traces, rob, cost, tuple(eng.solves), linearised,
+                        _last_big_m(eng), _timings(eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
+
+
+def _vacuity(spec, blocks, witness) -> tuple[str, ...]:
+    """Vacuity warnings judged on the first block's traces (the others depend on choices made later)."""
+    from .vacuity import vacuous_implications
+
+    first = set(blocks[0].positions) if len(blocks) > 1 else set(witness)
+    return tuple(vacuous_implications(spec.body, {q: t.states for q, t in witness.items() if q in first}))
+
+
+def _last_big_m(eng):
+    return eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
+
+
+def _cost(spec, witness) -> float | None:
+    from .encode import Instance
+    from .plan import Candidate, objective_value
+
+    positions = sorted(witness)
+    cand = Candidate(np.array([witness[q].inputs for q in positions]), np.array([witness[q].x0 for q in positions]),
+                     np.array([witness[q].states for q in positions]), _body_robustness(spec, witness) or 0.0, True)
+    src = tuple(positions.index(q) if q in witness else np.zeros(0) for q in range(len(spec.prefix)))
+    return objective_value(spec.objective, cand, Instance(src))
+
+
+def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
+           iterations: int | None = None, max_iterations: int | None = None) -> VerifyOutcome:
+    """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
+    import time
+
+    from .cegis import blocks_of
+    from .plan import is_nonlinear
+
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to verify")
+    t0 = time.perf_counter()
+    eng = _engine(spec, None, time_limit, mip_gap, iterations, max_iterations)
+    blocks = blocks_of(spec.prefix)
+    starts_exists = blocks[0].kind == "exists"
+    d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body, 0)
+    total = time.perf_counter() - t0
+    linearised = is_nonlinear(spec, spec.body)
+    names, inputs, traces = _arrays(spec, d.witness)
+    warnings: tuple[str, ...] = ()
+    if d.value is None:
+        verdict, certainty, message = "unknown", "unknown", "no verdict: " + "; ".join(d.reasons)
+    elif not d.exact:
+        verdict, certainty = "unknown", "no counterexample found"
+        message = ("no counterexample found (not proved): " if d.value else "no witness found: ") + "; ".join(d.reasons)
+    else:
+        verdict = "holds" if d.value else "violated"
+        # A verdict shown by concrete traces alone (a witness of an exists-only formula, a
+        # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
+        # trace exists is 'proved'.
+        by_traces = len(blocks) == 1 and (d.value == starts_exists)
+        certainty = "witness" if by_traces else "proved"
+        message = {("holds", True): "the system satisfies the formula: a witness",
+                   ("violated", False): "the system violates the formula: a counterexample"}.get(
+            (verdict, starts_exists), f"the system {'satisfies' if d.value else 'violates'} the formula")
+    if d.value is not None and d.witness and d.value == starts_exists:
+        warnings = _vacuity(spec, blocks, d.witness)
+    return VerifyOutcome(spec, verdict, certainty, message, names, inputs, traces, tuple(eng.solves), linearised,
+                         _timings(eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)

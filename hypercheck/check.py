@@ -555,7 +555,7 @@ class _Checker:
                 return C.Or(self.formulas(args, env, stack))
             case A.Implies(l, r):
                 a, b = self.formulas((l, r), env, stack)
-                return C.Or((C.Not(a), b))
+                return C.Or((C.Not(a), b), implication=self.label(l, env))
             case A.Iff(l, r):
                 a, b = self.formulas((l, r), env, stack)
                 return C.Or((C.And((a, b)), C.And((C.Not(a), C.Not(b)))))

@@ -43,13 +43,23 @@ def _parser() -> argparse.ArgumentParser:
     m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
     common(m)
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
+    def solver_options(sp):
+        sp.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
+        sp.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
+        sp.add_argument("--iterations", type=int, metavar="K",
+                        help="linearisation iterations (overrides option lin_iterations)")
+        sp.add_argument("--max-iterations", type=int, metavar="K",
+                        help="CEGIS iterations (overrides option max_iterations)")
+        sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
+
     y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
     common(y)
     y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv or .json)")
-    y.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
-    y.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
-    y.add_argument("--iterations", type=int, metavar="K", help="linearisation iterations (overrides the spec)")
-    y.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
+    solver_options(y)
+    v = sub.add_parser("verify", help="check whether the system satisfies the formula (any prefix)")
+    common(v)
+    v.add_argument("--out", metavar="FILE", help="write the witness or counterexample traces (.csv or .json)")
+    solver_options(v)
     s = sub.add_parser("simulate", help="roll input sequences out on the system")
     common(s)
     s.add_argument("--inputs", required=True, metavar="FILE", help="CSV or .npz input sequences")
@@ -154,7 +164,7 @@ def _cmd_simulate(args) -> int:
 def synth_document(out) -> dict:
     """The JSON document of a synthesis outcome."""
     spec = out.spec
-    names = spec.trace_names
+    names = out.names
     doc = {
         "command": "synth",
         "spec": spec.path,
@@ -169,6 +179,9 @@ def synth_document(out) -> dict:
                     "binaries": r.size.get("binaries"), "value": r.value, "true_robustness": r.true_robustness,
                     "accepted": r.accepted} for r in out.solves],
         "seconds": out.seconds,
+        "iterations": [_iteration_doc(it) for it in out.iterations],
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
         "states": list(spec.system.state_names),
         "inputs": list(spec.system.input_names),
     }
@@ -179,22 +192,68 @@ def synth_document(out) -> dict:
     return doc
 
 
+def _iteration_doc(it) -> dict:
+    return {"level": it.level, "round": it.round, "candidate_robustness": it.candidate_robustness,
+            "counterexample_robustness": it.counterexample_robustness, "source": it.source,
+            "seconds": it.seconds, "note": it.note}
+
+
+def verify_document(out) -> dict:
+    """The JSON document of a verification outcome."""
+    doc = {
+        "command": "verify",
+        "spec": out.spec.path,
+        "verdict": out.verdict,
+        "certainty": out.certainty,
+        "message": out.message,
+        "linearised": out.linearised,
+        "solves": len(out.solves),
+        "seconds": out.seconds,
+        "iterations": [_iteration_doc(it) for it in out.iterations],
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
+        "states": list(out.spec.system.state_names),
+        "inputs": list(out.spec.system.input_names),
+    }
+    if out.traces is not None:
+        doc["traces"] = {n: {"states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
+                         for i, n in enumerate(out.names)}
+    return doc
+
+
 def _write_plan(path: str, out) -> None:
     from pathlib import Path
 
     from .traceio import SignalSet
 
     if Path(path).suffix == ".json":
-        Path(path).write_text(json.dumps(synth_document(out), indent=2), encoding="utf-8")
+        doc = verify_document(out) if hasattr(out, "verdict") else synth_document(out)
+        Path(path).write_text(json.dumps(doc, indent=2), encoding="utf-8")
         return
-    names = out.spec.trace_names
+    names = out.names
     write_signals(path, SignalSet(names, out.spec.system.state_names, out.traces),
                   SignalSet(names, out.spec.system.input_names, out.inputs))
 
 
+def _cmd_verify(args) -> int:
+    spec, _ = _load(args)
+    out = api.verify(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
+                     max_iterations=args.max_iterations)
+    if args.out and out.inputs is not None:
+        _write_plan(args.out, out)
+    if args.json:
+        print(json.dumps(verify_document(out), indent=2))
+    else:
+        from .report import verify_report
+
+        verify_report(out, _console(args), verbose=args.verbose)
+    return {"holds": EXIT_OK, "violated": EXIT_VIOLATED}.get(out.verdict, EXIT_UNKNOWN)
+
+
 def _cmd_synth(args) -> int:
     spec, _ = _load(args)
-    out = api.synth(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations)
+    out = api.synth(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
+                    max_iterations=args.max_iterations)
     if args.out and out.inputs is not None:
         _write_plan(args.out, out)
     if args.json:
@@ -206,7 +265,8 @@ def _cmd_synth(args) -> int:
     return {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED}.get(out.status, EXIT_UNKNOWN)
 
 
-COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth}
+COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth,
+            "verify": _cmd_verify}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -106,6 +106,9 @@ class And:
 @dataclass(frozen=True, slots=True)
 class Or:
     args: tuple["Formula", ...]
+    # Set when this disjunction is a desugared implication ``p -> q`` (args[0] is Not(p)):
+    # the premise's source text, so reports can say when an implication holds vacuously.
+    implication: str = field(default="", compare=False)
 
 
 @dataclass(frozen=True, slots=True)

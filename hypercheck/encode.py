@@ -17,7 +17,8 @@ with the refinements that make it small:
   bound over the variable bounds (state bounds intersected with intervals
   propagated through the dynamics); rows that always hold are dropped, rows
   that can never hold force their indicator to 0;
-* rows over fixed traces (counterexamples, given signals) are constants.
+* rows over fixed traces only (counterexamples, given signals) are constants:
+  they need no variables, only a bound on the margin where they must hold.
 
 Robustness is a margin variable ``rho``: every atom row must be ``>= rho``
 when its indicator is 1.  In ``shared`` mode one margin serves all rows, so
@@ -71,6 +72,7 @@ class Margins:
     mode: Literal["shared", "split"] = "shared"
     region_floor: float | None = None  # lower bound of the (shared or region) margin
     equal_floor: float | None = None  # split mode: lower bound of the equality margin
+    cap: float | None = None  # upper bound of the margins: any plan with this margin will do
 
 
 @dataclass
@@ -464,17 +466,8 @@ class _Encoder:
 
     def _atom(self, atom: C.Atom, t: np.ndarray, ind: np.ndarray, inst: Instance):
         equal = atom.kind is C.AtomKind.EQUAL
-        held = np.ones(len(t), dtype=bool)
         for row in atom.rows:
-            blk = self._row(row, t, ind, inst, equal)
-            if blk is None:
-                continue
-            if isinstance(blk, np.ndarray):  # a constant row: where it fails, the atom cannot hold
-                held &= blk
-                continue
-            self.blocks.append(blk)
-        if not held.all():
-            self._forbid(ind[~held], f"an atom over fixed traces is false ({atom.label})")
+            self.blocks.append(self._row(row, t, ind, inst, equal))
 
     def _row(self, row: C.Expr, t, ind, inst: Instance, equal: bool):
         lf = linear_form(row)
@@ -513,7 +506,11 @@ class _Encoder:
                 raise EncodingError("a predicate is not finite at the linearisation point (e.g. log or sqrt"
                                     " outside its domain)")
         if not terms:
-            return const > 0  # robustly satisfied or not: a constant
+            # A constant row (all its traces fixed): it still bounds the margin, rho <= const
+            # where it must hold, so it is judged exactly like any other row (not by its sign,
+            # which would disagree with a margin allowed to be 0).
+            z = np.zeros((n, 0))
+            return _RowBlock(z.astype(np.int64), z, const, const.copy(), const.copy(), ind.copy(), equal)
         cols = np.stack([self.x_cols[d][t, i] for d, i, _ in terms], axis=1)
         vals = np.stack([c for _, _, c in terms], axis=1)
         lo_v = np.stack([self.x_lo[d][t, i] for d, i, _ in terms], axis=1)
@@ -536,12 +533,16 @@ class _Encoder:
             return float(vals.max()) if len(vals) else default
 
         rho_hi = max(top(hi_all, 1.0), 1e-6)
+        if self.margins.cap is not None:
+            rho_hi = min(rho_hi, self.margins.cap)
         rho_lo = min(-top([-x for x in lo_all], -1.0), -1e-6) if lo_all else -1.0
         r_floor = self.margins.region_floor
         rho = self.b.add_vars(1, r_floor if r_floor is not None else rho_lo, rho_hi, name="rho")
         rho_e = rho
         if eq_split and hi_eq:
             e_hi = max(top(hi_eq, 1.0), 1e-6)
+            if self.margins.cap is not None:
+                e_hi = min(e_hi, self.margins.cap)
             e_floor = self.margins.equal_floor
             rho_e = self.b.add_vars(1, e_floor if e_floor is not None else rho_lo, e_hi, name="rho_eq")
         for blk in blocks:
@@ -568,10 +569,10 @@ class _Encoder:
     # ------------------------------------------------------------ objective
     def objective(self, phase_one: bool):
         rho = self.b.groups["rho"]
-        if phase_one or self.spec.objective is None:
+        if phase_one or self.user_objective is None:
             self.b.add_objective(rho, -1.0)
             return
-        obj = self.spec.objective
+        obj = self.user_objective
         K = C.ObjectiveTermKind
         for term in obj.terms:
             if term.kind is K.ROBUSTNESS:
@@ -600,7 +601,7 @@ class _Encoder:
 
     def _decision_of(self, trace: int) -> int | None:
         src = self.instances[0].sources[trace]
-        return int(src) if isinstance(src, (int, np.integer)) else None
+        return int(src) if isinstance(src, (int, np.integer)) else None  # a fixed trace: a constant
 
     def _norm_term(self, term, d, rows):
         N = self.N
@@ -634,14 +635,19 @@ class _Encoder:
         self.b.add_rows(c, np.concatenate([np.ones((n, 1)), vals], axis=1), 0.0, np.inf)
 
 
+_SPEC_OBJECTIVE = object()
+
+
 def encode(spec: C.Spec, n_decision: int, instances, *, body: C.Formula | None = None,
-           reference: Reference | None = None, margins: Margins = Margins(), phase_one: bool = True) -> Encoding:
+           reference: Reference | None = None, margins: Margins = Margins(), phase_one: bool = True,
+           objective=_SPEC_OBJECTIVE) -> Encoding:
     """The MILP asking the decision traces to satisfy every instance of the body.
 
     Raises :class:`NeedsLinearisation` when the dynamics or a predicate is
     nonlinear and no ``reference`` is given.
     """
     enc = _Encoder(spec, body if body is not None else spec.body, n_decision, instances, reference, margins)
+    enc.user_objective = spec.objective if objective is _SPEC_OBJECTIVE else objective
     enc.dynamics()
     enc.formula()
     enc.emit_rows()
@@ -649,23 +655,15 @@ def encode(spec: C.Spec, n_decision: int, instances, *, body: C.Formula | None =
     return Encoding(enc.b.build(), n_decision, spec.horizon, spec.system, enc.infeasible, enc.linearised, enc.notes)
 
 
-def needs_linearisation(spec: C.Spec) -> bool:
-    """True when the dynamics or any predicate row is not affine."""
-    if discrete_affine_model(spec.system) is None:
-        return True
-
-    def walk(f) -> bool:
-        match f:
-            case C.Atom(_, rows):
-                return any(linear_form(r) is None for r in rows)
-            case C.Not(a):
-                return walk(a)
-            case C.And(args) | C.Or(args):
-                return any(walk(a) for a in args)
-            case C.Eventually(_, _, a) | C.Always(_, _, a):
-                return walk(a)
-            case C.Until(_, _, a, b):
-                return walk(a) or walk(b)
-        return False
-
-    return spec.body is not None and walk(spec.body)
+def formula_is_affine(f: C.Formula) -> bool:
+    """True when every atom row of ``f`` is affine in the states."""
+    match f:
+        case C.Atom(_, rows):
+            return all(linear_form(r) is not None for r in rows)
+        case C.Not(a) | C.Eventually(_, _, a) | C.Always(_, _, a):
+            return formula_is_affine(a)
+        case C.And(args) | C.Or(args):
+            return all(formula_is_affine(a) for a in args)
+        case C.Until(_, _, a, b):
+            return formula_is_affine(a) and formula_is_affine(b)
+    return True

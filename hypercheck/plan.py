@@ -28,7 +28,7 @@ import numpy as np
 
 from . import core as C
 from .backend import MILPResult, SolveStatus, solve_milp
-from .encode import Encoding, Instance, Margins, Reference, encode, needs_linearisation
+from .encode import Encoding, Instance, Margins, Reference, encode
 from .monitor import robustness as monitor_robustness
 from .monitor import satisfaction as monitor_satisfaction
 from .simulate import simulate
@@ -80,6 +80,7 @@ class SolveRecord:
     true_robustness: float | None = None
     accepted: bool | None = None
     note: str = ""
+    big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M of this MILP
 
 
 @dataclass
@@ -147,9 +148,8 @@ def _within_bounds(system: C.System, traces: np.ndarray, tol: float = 1e-7) -> b
     return bool(np.isfinite(traces).all() and (traces >= lo - tol).all() and (traces <= hi + tol).all())
 
 
-def objective_value(spec: C.Spec, cand: Candidate, instance: Instance) -> float | None:
-    """The spec's objective evaluated on the true traces (robustness taken from the monitor)."""
-    obj = spec.objective
+def objective_value(obj: C.Objective | None, cand: Candidate, instance: Instance) -> float | None:
+    """The objective evaluated on the true traces (robustness taken from the monitor)."""
     if obj is None:
         return None
     from .expr import evaluate
@@ -176,8 +176,11 @@ def objective_value(spec: C.Spec, cand: Candidate, instance: Instance) -> float 
 
 
 class _Planner:
-    def __init__(self, spec: C.Spec, body: C.Formula, n_dec: int, instances, time_limit, mip_gap):
+    def __init__(self, spec: C.Spec, body: C.Formula, n_dec: int, instances, time_limit, mip_gap,
+                 objective: C.Objective | None, margin_cap: float | None = None):
         self.spec = spec
+        self.objective = objective
+        self.margin_cap = margin_cap
         self.body = body
         self.n_dec = n_dec
         self.instances = instances
@@ -188,7 +191,7 @@ class _Planner:
 
     def _solve(self, phase: str, **kw) -> tuple[Encoding, MILPResult]:
         t0 = time.perf_counter()
-        enc = encode(self.spec, self.n_dec, self.instances, body=self.body, **kw)
+        enc = encode(self.spec, self.n_dec, self.instances, body=self.body, objective=self.objective, **kw)
         t_enc = time.perf_counter() - t0
         self.big_m = enc.milp.big_m
         if enc.infeasible:
@@ -197,13 +200,14 @@ class _Planner:
             return enc, MILPResult(SolveStatus.INFEASIBLE, None, None, None, None, 0.0, enc.infeasible, 0)
         res = solve_milp(enc.milp, time_limit=self.time_limit, mip_gap=self.mip_gap)
         value = None if res.objective is None else res.objective
-        self.solves.append(SolveRecord(phase, res.status.value, res.seconds, t_enc, enc.milp.size(), value))
+        self.solves.append(SolveRecord(phase, res.status.value, res.seconds, t_enc, enc.milp.size(), value,
+                                       big_m=enc.milp.big_m))
         return enc, res
 
     def _candidate(self, enc: Encoding, res: MILPResult) -> Candidate:
         dec = enc.decode(res.x)
         cand = validate(self.spec, self.body, self.instances, dec["u"], dec["x0"])
-        cand.cost = objective_value(self.spec, cand, self.instances[0])
+        cand.cost = objective_value(self.objective, cand, self.instances[0])
         rec = self.solves[-1]
         rec.true_robustness = cand.robustness
         return cand
@@ -214,7 +218,7 @@ class _Planner:
     def linear(self) -> PlanOutcome:
         # A margin of at least 0: rows that cannot reach 0 within the bounds are pruned at
         # encoding time, and an infeasible MILP proves that no plan has robustness >= 0.
-        enc, res = self._solve("max robustness", margins=Margins("shared", 0.0), phase_one=True)
+        enc, res = self._solve("max robustness", margins=Margins("shared", 0.0, cap=self.margin_cap), phase_one=True)
         if res.status is SolveStatus.INFEASIBLE:
             why = enc.infeasible or "no plan reaches robustness 0 (the MILP is infeasible)"
             return self._out("infeasible", "proved", f"infeasible: {why}")
@@ -272,7 +276,7 @@ class _Planner:
             x0 = p if p is not None else x0
         u = np.broadcast_to((lo + hi) / 2, (self.n_dec, N, nu)).copy()
         cur = validate(self.spec, self.body, self.instances, u, np.tile(x0, (self.n_dec, 1)))
-        cur.cost = objective_value(self.spec, cur, self.instances[0])
+        cur.cost = objective_value(self.objective, cur, self.instances[0])
         width = np.where(hi > lo, hi - lo, 1.0)
         s_lo = np.array([x.lo for x in sysm.states])
         s_hi = np.array([x.hi for x in sysm.states])
@@ -290,7 +294,7 @@ class _Planner:
         self._sqp_margins = (Margins("split", None, tol / 2) if _has_equality(self.body) and tol
                              else Margins("shared"))
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
-        more_robust = self.spec.objective is not None and not optimise_cost
+        more_robust = self.objective is not None and not optimise_cost
         small_steps = rejected = 0
         for it in range(iterations):
             factor = radius / width
@@ -365,7 +369,7 @@ class _Planner:
 
         'maximize robustness' is exactly phase 1, unless equalities cap the shared margin.
         """
-        obj = self.spec.objective
+        obj = self.objective
         if obj is None:
             return False
         only_robustness = all(t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.formula is None and t.coef < 0
@@ -376,24 +380,40 @@ class _Planner:
         return PlanOutcome(status, how, message, cand, self.solves, linearised, self.big_m)
 
 
+def solve_instances(spec: C.Spec, body: C.Formula, n_dec: int, instances, *, objective: C.Objective | None,
+                    time_limit: float | None = None, mip_gap: float | None = None,
+                    iterations: int | None = None, margin_cap: float | None = None) -> PlanOutcome:
+    """Inputs for ``n_dec`` decision traces that satisfy ``body`` in every instance.
+
+    ``margin_cap`` bounds the margin from above: the solver may stop at any plan reaching it
+    (a plan is a plan; it is exact all the same, and far faster when margins tie).
+    """
+    planner = _Planner(spec, body, n_dec, list(instances),
+                       time_limit if time_limit is not None else spec.options.time_limit,
+                       mip_gap if mip_gap is not None else spec.options.mip_gap, objective, margin_cap)
+    if is_nonlinear(spec, body):
+        return planner.nonlinear(iterations if iterations is not None else spec.options.lin_iterations)
+    return planner.linear()
+
+
 def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,
                time_limit: float | None = None, mip_gap: float | None = None,
-               iterations: int | None = None) -> PlanOutcome:
+               iterations: int | None = None, use_objective: bool = True) -> PlanOutcome:
     """Inputs for the prefix's free traces that satisfy ``body`` (default: the spec's) with the fixed ones."""
     body = body if body is not None else spec.body
     if body is None:
         raise ValueError("the spec has no formula")
     n_dec = len(spec.prefix) - len(fixed or {})
-    instances = _instances(spec, n_dec, fixed)
-    planner = _Planner(spec, body, n_dec, instances,
-                       time_limit if time_limit is not None else spec.options.time_limit,
-                       mip_gap if mip_gap is not None else spec.options.mip_gap)
-    if needs_linearisation(spec) or discrete_nonlinear(spec):
-        return planner.nonlinear(iterations if iterations is not None else spec.options.lin_iterations)
-    return planner.linear()
+    return solve_instances(spec, body, n_dec, _instances(spec, n_dec, fixed),
+                           objective=spec.objective if use_objective else None,
+                           time_limit=time_limit, mip_gap=mip_gap, iterations=iterations)
 
 
-def discrete_nonlinear(spec: C.Spec) -> bool:
+def is_nonlinear(spec: C.Spec, body: C.Formula) -> bool:
+    """True when the dynamics or a predicate row of ``body`` is not affine (planning linearises)."""
+    from .encode import formula_is_affine
     from .simulate import discrete_affine_model
 
-    return discrete_affine_model(spec.system) is None
+    return discrete_affine_model(spec.system) is None or not formula_is_affine(body)
+
+

@@ -149,6 +149,7 @@ _HOW = {
     "boundary": "validated, but with robustness 0 (not robust)",
     "proved": "proved by the exact MILP (linear dynamics, affine predicates)",
     "linearisation": "sequential linearisation found no plan: not a proof",
+    "no counterexample found": "NOT proved: falsification/linearisation found no counterexample to the plan",
     "boundary-unknown": "the best robustness is 0 within the solver's tolerance",
 }
 
@@ -178,8 +179,14 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
     rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)"))
     sec = outcome.seconds
     rows.append(("time", f"{sec['total']:.3f} s (encode {sec['encode']:.3f}, solve {sec['solve']:.3f},"
-                         f" validate {sec['validate']:.3f})"))
+                         f" other {sec['other']:.3f})"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
+    for r in outcome.reasons:
+        console.print(f"[yellow]note:[/] {r}")
+    for w in outcome.warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    if outcome.iterations:
+        console.print(_iterations_table(outcome.iterations))
     if verbose or len(outcome.solves) > 1:
         t = Table(title="solves")
         for col in ("phase", "status", "binaries", "solver value", "true robustness", "accepted", "time (s)"):
@@ -199,3 +206,51 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
         for k, u in enumerate(outcome.inputs[0]):
             t.add_row(str(k), *(_fmt(v) for v in u))
         console.print(t)
+
+
+def _iterations_table(iterations) -> Table:
+    t = Table(title="CEGIS iterations")
+    for col in ("level", "round", "candidate robustness", "counterexample robustness", "source", "time (s)", "note"):
+        t.add_column(col)
+    for it in iterations:
+        t.add_row(str(it.level), str(it.round),
+                  "" if it.candidate_robustness is None else _fmt(it.candidate_robustness),
+                  "" if it.counterexample_robustness is None else _fmt(it.counterexample_robustness),
+                  it.source, f"{it.seconds:.3f}", it.note)
+    return t
+
+
+_VERIFY_STYLE = {"holds": "green", "violated": "red", "unknown": "yellow"}
+_CERTAINTY = {
+    "proved": "proved: exact MILP decisions throughout (linear dynamics, affine predicates)",
+    "witness": "shown by traces re-simulated on the true dynamics and checked by the monitor",
+    "no counterexample found": "NOT proved: falsification or linearisation found no counterexample",
+    "unknown": "undecided",
+}
+
+
+def verify_report(outcome, console: Console, verbose: bool = False) -> None:
+    """Print the model-checking verdict, how certain it is, and the witness or counterexample."""
+    spec = outcome.spec
+    style = _VERIFY_STYLE.get(outcome.verdict, "white")
+    rows = [
+        ("spec", spec.path),
+        ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
+        ("prefix", prefix_text(spec.prefix)),
+        ("horizon", str(spec.horizon)),
+        ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
+        ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
+        ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.iterations)} CEGIS round(s)"),
+        ("time", f"{outcome.seconds['total']:.3f} s (encode {outcome.seconds['encode']:.3f},"
+                 f" solve {outcome.seconds['solve']:.3f}, other {outcome.seconds['other']:.3f})"),
+    ]
+    console.print(Panel(_kv_table(rows), title="hypercheck verify", expand=False))
+    for r in outcome.reasons:
+        console.print(f"[yellow]note:[/] {r}")
+    for w in outcome.warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    if outcome.iterations and (verbose or len(outcome.iterations) > 0):
+        console.print(_iterations_table(outcome.iterations))
+    if outcome.traces is not None:
+        role = "witness" if outcome.verdict == "holds" else "counterexample"
+        console.print(f"{role} traces: {', '.join(outcome.names)} (write them with --out FILE)")

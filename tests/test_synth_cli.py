@@ -84,7 +84,7 @@ def test_forall_prefix_is_refused_with_a_clear_message(tmp_path, capsys):
     spec = write(tmp_path, DI + "horizon 4\nformula forall a. F[0, 4] (a.px >= 0)\n")
     code, out, err = run(capsys, "synth", spec)
     assert code == 2 and out == ""
-    assert "synth plans for exists-only prefixes" in err and "Traceback" not in err
+    assert "starts with 'forall'" in err and "hypercheck verify" in err and "Traceback" not in err
 
 
 @pytest.mark.parametrize("flag, value", [("--time-limit", "5"), ("--mip-gap", "0.01")])

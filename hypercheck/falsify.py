@@ -1,0 +1,155 @@
+"""Falsification by differential evolution: the cheap first try at a counterexample.
+
+The universally quantified traces' inputs are parametrised by a few control
+points per input (linear interpolation over the horizon; integer and
+finite-set inputs are rounded to their domain), plus their initial state when
+the initial set is a box.  Differential evolution minimises the body's true
+robustness (simulated on the true dynamics, computed by the monitor) over the
+whole population in one vectorised call.  Traces that leave the state bounds
+are not traces of the system: they get a positive penalty, never count.
+
+A result is only returned after the monitor confirms it on the true dynamics:
+the Boolean semantics is false and the traces stay within the bounds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import core as C
+from .backend import minimise_de
+from .monitor import robustness as monitor_robustness
+from .monitor import satisfaction as monitor_satisfaction
+from .simulate import simulate
+
+CONTROL_POINTS = 6
+POPULATION = 30
+GENERATIONS = 40
+
+
+@dataclass
+class Falsified:
+    """A confirmed counterexample: inputs and initial states of the free positions, their traces."""
+
+    inputs: np.ndarray  # (n_free, N, nu)
+    x0: np.ndarray  # (n_free, nx)
+    traces: np.ndarray  # (n_free, N+1, nx)
+    robustness: float  # the body's true robustness (< 0 or Boolean false)
+    evaluations: int
+
+
+class _Param:
+    """Decision vector <-> input sequences and initial states of the free traces."""
+
+    def __init__(self, system: C.System, N: int, n_free: int):
+        self.sys, self.N, self.n_free = system, N, n_free
+        self.nu, self.nx = len(system.inputs), len(system.states)
+        self.K = max(1, min(N, CONTROL_POINTS))
+        knots = np.linspace(0, max(N - 1, 0), self.K)
+        t = np.arange(N)
+        W = np.zeros((N, self.K))
+        for i in range(N):  # linear interpolation weights between neighbouring knots
+            if self.K == 1:
+                W[i, 0] = 1.0
+                continue
+            j = min(int(np.searchsorted(knots, t[i], side="right")) - 1, self.K - 2)
+            w = (t[i] - knots[j]) / (knots[j + 1] - knots[j])
+            W[i, j], W[i, j + 1] = 1 - w, w
+        self.W, self.knots = W, knots
+        init = system.init
+        self.free_x0 = [i for i in range(self.nx) if init.hi[i] > init.lo[i]] if not init.A else []
+        self.per = self.K * self.nu + len(self.free_x0)
+        self.D = n_free * self.per
+
+    def bounds(self) -> np.ndarray:
+        lo = np.array([u.lo for u in self.sys.inputs])
+        hi = np.array([u.hi for u in self.sys.inputs])
+        one = np.concatenate([np.repeat(lo, self.K), np.array(self.sys.init.lo)[self.free_x0]])
+        two = np.concatenate([np.repeat(hi, self.K), np.array(self.sys.init.hi)[self.free_x0]])
+        return np.stack([np.tile(one, self.n_free), np.tile(two, self.n_free)], axis=1)
+
+    def decode(self, X: np.ndarray):
+        """Inputs (S, n_free, N, nu) and initial states (S, n_free, nx) of a population X (D, S)."""
+        S = X.shape[1]
+        Z = X.T.reshape(S, self.n_free, self.per)
+        ctrl = Z[:, :, : self.K * self.nu].reshape(S, self.n_free, self.nu, self.K)
+        u = np.einsum("tk,sfik->sfti", self.W, ctrl)
+        for k, decl in enumerate(self.sys.inputs):
+            if decl.domain == "int":
+                u[..., k] = np.clip(np.round(u[..., k]), decl.lo, decl.hi)
+            elif decl.domain == "set":
+                vals = np.array(decl.values)
+                u[..., k] = vals[np.argmin(np.abs(u[..., k][..., None] - vals), axis=-1)]
+        x0 = np.broadcast_to(np.array(self.sys.init.lo, dtype=float), (S, self.n_free, self.nx)).copy()
+        if self.free_x0:
+            x0[:, :, self.free_x0] = Z[:, :, self.K * self.nu:]
+        return u, x0
+
+    def encode(self, inputs: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """The decision vector (D,) closest to given input sequences (n_free, N, nu) and starts."""
+        parts = []
+        for f in range(self.n_free):
+            idx = np.clip(np.round(self.knots).astype(int), 0, max(self.N - 1, 0))
+            ctrl = inputs[f][idx].T.reshape(-1) if self.N else np.zeros(self.K * self.nu)
+            parts.append(np.concatenate([ctrl, x0[f][self.free_x0]]))
+        return np.concatenate(parts)
+
+
+def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int],
+            seeds: list[tuple[np.ndarray, np.ndarray]] = (), seed: int = 0,
+            generations: int = GENERATIONS) -> Falsified | None:
+    """A confirmed assignment of the ``free`` positions that makes ``body`` false, or None.
+
+    ``fixed`` maps the other prefix positions to their state trajectories;
+    ``seeds`` are (inputs (n_free, N, nu), x0 (n_free, nx)) to start the population from.
+    """
+    sysm, N = spec.system, spec.horizon
+    n_pos = len(spec.prefix)
+    par = _Param(sysm, N, len(free))
+    if par.D == 0:
+        return None
+    lo_s = np.array([s.lo for s in sysm.states])
+    hi_s = np.array([s.hi for s in sysm.states])
+
+    def rollout(X):
+        u, x0 = par.decode(X)
+        S = u.shape[0]
+        tr = simulate(sysm, x0.reshape(S * len(free), -1), u.reshape(S * len(free), N, -1))
+        return u, x0, tr.reshape(S, len(free), N + 1, -1)
+
+    def signals(traces):
+        out = []
+        for q in range(n_pos):
+            if q in fixed:
+                out.append(np.asarray(fixed[q], dtype=float)[None])
+            else:
+                out.append(traces[:, free.index(q)])
+        return out
+
+    def value(X):
+        _, _, tr = rollout(X)
+        with np.errstate(all="ignore"):
+            r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
+            viol = (np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)).sum(axis=(1, 2, 3))
+        viol = np.where(np.isfinite(viol), viol, 1e6)
+        return np.where(viol > 1e-9, np.maximum(r, 0.0) + 1.0 + viol, r)
+
+    rng = np.random.default_rng(seed)
+    bounds = par.bounds()
+    S = int(min(max(POPULATION, 2 * par.D), 80))
+    init = bounds[:, 0] + rng.random((S, par.D)) * (bounds[:, 1] - bounds[:, 0])
+    for i, (u, x0) in enumerate(list(seeds)[: S // 2]):
+        init[i] = np.clip(par.encode(u, x0), bounds[:, 0], bounds[:, 1])
+    integrality = None
+    x_best, f_best, nfev = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed,
+                                       integrality=integrality, stop_below=0.0)
+    u, x0, tr = rollout(x_best[:, None])
+    sig = signals(tr)
+    r = float(monitor_robustness(body, sig)[0, 0])
+    holds = bool(monitor_satisfaction(body, sig)[0, 0])
+    inside = bool(np.isfinite(tr).all() and (tr >= lo_s - 1e-9).all() and (tr <= hi_s + 1e-9).all())
+    if holds or not inside:
+        return None
+    return Falsified(u[0], x0[0], tr[0], r, nfev)

@@ -1,0 +1,193 @@
+"""Quantifier alternation: verify and synth agree with brute force on finite systems, whatever the prefix."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from hypercheck import api
+from hypercheck.cegis import blocks_of
+from hypercheck.falsify import falsify
+from hypercheck.monitor import evaluate_trace_set, satisfaction
+
+from test_plan import SYSTEMS, _all_traces, _Gen  # noqa: E402 - shared brute-force machinery
+
+
+def _prefixes(rng: random.Random, names: list[str]) -> str:
+    return " ".join(f"{rng.choice(['exists', 'forall'])} {t}." for t in names)
+
+
+def _cases(n_cases: int, seed: int):
+    rng = random.Random(seed)
+    out = []
+    for i in range(n_cases):
+        # One-dimensional systems for several traces: a forall-exists pair can need a round per
+        # trace of the system (CEGIS rules out one candidate at a time), so keep those spaces small.
+        name = rng.choice(["walk", "fenced", "jumpy", "plane"])
+        text, states, dim = SYSTEMS[name]
+        n = rng.choice([1, 2, 2, 3]) if dim == 1 else 1
+        horizon = rng.choice([3, 3, 4])
+        traces = ["a", "b", "c"][:n]
+        body = _Gen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 6))
+        spec = text + f"horizon {horizon}\ntolerance 0.5\nformula {_prefixes(rng, traces)} {body}\n"
+        out.append(pytest.param(spec, id=f"{i}-{name}-{n}"))
+    return out
+
+
+@pytest.mark.parametrize("text", _cases(300, 20261213))
+def test_verify_agrees_with_brute_force(text):
+    spec = api.loads(text)
+    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    out = api.verify(spec)
+    if out.verdict == "unknown":
+        # The one honest reason here: a subproblem's best robustness is exactly 0 (an integer
+        # constant against integer states), where robust and Boolean semantics part ways.
+        assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
+        assert _has_integer_constant(text)
+        return
+    assert out.verdict == ("holds" if truth.satisfied else "violated"), (out.message, out.reasons)
+    assert out.certainty in ("proved", "witness")
+    if out.traces is not None and out.verdict == "violated" and spec.prefix[0].kind == "forall":
+        # The counterexample is a real trace of the system for the first universal block.
+        first = blocks_of(spec.prefix)[0].positions
+        assert len(out.names) >= len(first)
+
+
+def _has_integer_constant(text: str) -> bool:
+    import re
+
+    formula = text.split("formula", 1)[1]
+    return bool(re.search(r"(?<![\d.\[])(-?\d+\.0)(?![\d])", formula))
+
+
+@pytest.mark.parametrize("text", [c for c in _cases(120, 7) if "formula exists" in c.values[0]])
+def test_synth_agrees_with_brute_force(text):
+    spec = api.loads(text)
+    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    out = api.synth(spec)
+    if out.status == "unknown":
+        assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
+        assert _has_integer_constant(text)
+        return
+    assert out.status == ("plan" if truth.satisfied else "infeasible"), out.message
+    if out.status == "plan":
+        # The plan for the first trace, put back into the formula, must satisfy the rest of it
+        # over every trace of the system (brute force over the remaining quantifiers).
+        traces = _all_traces(spec)
+        plan = out.traces[0]
+        rest = spec.prefix[1:]
+        if rest:
+            assert _quantified_with_first_fixed(spec, plan, traces)
+        else:
+            assert bool(satisfaction(spec.body, [plan[None]])[0, 0])
+
+
+def _quantified_with_first_fixed(spec, plan, traces) -> bool:
+    """Brute-force truth of the prefix's remaining quantifiers with position 0 fixed to ``plan``."""
+    import itertools
+
+    rest = spec.prefix[1:]
+    k = len(rest)
+    n = len(traces)
+    grid = list(itertools.product(range(n), repeat=k))
+    sat = {}
+    for tup in grid:
+        sig = [plan[None]] + [traces[i][None] for i in tup]
+        sat[tup] = bool(satisfaction(spec.body, sig)[0, 0])
+
+    def value(level: int, chosen: tuple) -> bool:
+        if level == k:
+            return sat[chosen]
+        vals = (value(level + 1, chosen + (i,)) for i in range(n))
+        return any(vals) if rest[level].kind == "exists" else all(vals)
+
+    return value(0, ())
+
+
+WALK = """
+system walk
+  state x in [-10, 10]
+  input u in {-1, 0, 1}
+  next x = x + u
+  init x = 0
+end
+horizon 3
+"""
+
+
+@pytest.mark.parametrize("formula, holds", [
+    # exists-forall-exists: a plan a such that every b has a c between them at the end.
+    ("exists a. forall b. exists c. F[3, 3] (c.x - a.x >= -0.5 & c.x - b.x <= 0.5)", True),
+    ("exists a. forall b. exists c. F[3, 3] (c.x - b.x >= 2.5)", False),
+    # forall-exists-forall
+    ("forall a. exists b. forall c. F[0, 3] (b.x - a.x >= 0.5 | c.x - a.x <= 3.5)", True),
+    ("forall a. exists b. forall c. G[1, 3] (b.x - c.x >= 0.5)", False),
+])
+def test_alternation_depth_two_and_three(formula, holds):
+    spec = api.loads(WALK + f"formula {formula}\n")
+    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    assert truth.satisfied == holds  # the expected value is itself checked by brute force
+    out = api.verify(spec)
+    assert out.verdict == ("holds" if holds else "violated") and out.certainty == "proved"
+    assert out.iterations  # decided by the CEGIS loop, not by a single solve
+
+
+def test_inner_alternation_runs_its_own_loop():
+    # exists a. forall b. exists c: checking a candidate a against 'forall b. exists c' is itself a
+    # CEGIS loop (on the dual 'exists b. forall c. not ...'), one level down.
+    spec = api.loads(WALK + "formula exists a. forall b. exists c. F[3, 3] (c.x - a.x >= -0.5 & c.x - b.x <= 0.5)\n")
+    out = api.verify(spec)
+    assert out.verdict == "holds" and any(it.level >= 1 for it in out.iterations)
+
+
+DI = """
+system di
+  state px in [0, 10], vx in [-1, 1]
+  input ux in [-0.5, 0.5]
+  next px = px + vx
+  next vx = vx + ux
+  init px = 1, vx = 0
+end
+horizon 6
+"""
+
+
+def test_falsification_finds_a_known_counterexample_on_a_linear_system():
+    # 'forall a. G[0,6] a.px <= 4' fails: full thrust reaches px = 1 + 0.5*(1+2+2+...) > 4.
+    spec = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 4)\n")
+    found = falsify(spec, spec.body, {}, [0], seed=0)
+    assert found is not None and found.robustness < 0
+    assert found.traces[0][:, 0].max() > 4
+    out = api.verify(spec)
+    assert out.verdict == "violated" and out.certainty == "witness"
+    assert out.iterations == () and out.traces[0][:, 0].max() > 4
+
+
+def test_falsification_finds_a_counterexample_on_the_unicycle():
+    text = (api.read_spec_text("specs/paper/pre_opacity.hstl")).split("\nhorizon")[0]
+    spec = api.loads(text + "\nhorizon 10\nformula forall a. G[0, 10] (a.px <= 2)\n")
+    found = falsify(spec, spec.body, {}, [0], seed=1)
+    assert found is not None and found.traces[0][:, 0].max() > 2
+    out = api.verify(spec)
+    assert out.verdict == "violated" and out.certainty == "witness"
+
+
+def test_no_counterexample_on_a_nonlinear_system_is_not_a_proof():
+    text = (api.read_spec_text("specs/paper/pre_opacity.hstl")).split("\nhorizon")[0]
+    spec = api.loads(text + "\nhorizon 6\nformula forall a. G[0, 6] (a.px <= 4)\n")
+    out = api.verify(spec)
+    # It does hold (0.5 + 6 * 0.5 < 4), but only falsification and linearisation looked at it.
+    assert out.verdict == "unknown" and out.certainty == "no counterexample found"
+    assert out.reasons
+
+
+def test_vacuity_warning_fires_on_a_plan_that_avoids_the_premise():
+    spec = api.loads(DI + "formula exists a. F[0, 6] (a.px >= 2) & G[0, 6] (a.px >= 5 -> a.vx <= 0)\n")
+    out = api.synth(spec)
+    assert out.status == "plan"
+    if out.traces[0][:, 0].max() < 5:
+        assert any("holds vacuously" in w and "a.px >= 5" in w for w in out.warnings)
+    forced = api.loads(DI + "formula exists a. F[0, 6] (a.px >= 5.5) & G[0, 6] (a.px >= 5 -> a.vx <= 1)\n")
+    assert not api.synth(forced).warnings
