@@ -21,9 +21,10 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+import falsify_bench  # noqa: E402
 import plan_bench  # noqa: E402
 
-SECTIONS = [plan_bench]
+SECTIONS = [plan_bench, falsify_bench]
 
 
 def machine() -> str:

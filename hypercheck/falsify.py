@@ -128,7 +128,10 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
                 out.append(traces[:, free.index(q)])
         return out
 
+    evaluated = [0]
+
     def value(X):
+        evaluated[0] += X.shape[1]
         _, _, tr = rollout(X)
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
@@ -142,9 +145,9 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     init = bounds[:, 0] + rng.random((S, par.D)) * (bounds[:, 1] - bounds[:, 0])
     for i, (u, x0) in enumerate(list(seeds)[: S // 2]):
         init[i] = np.clip(par.encode(u, x0), bounds[:, 0], bounds[:, 1])
-    integrality = None
-    x_best, f_best, nfev = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed,
-                                       integrality=integrality, stop_below=0.0)
+    integrality = None  # integer inputs are rounded in decode(); DE itself searches a box
+    x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed,
+                               integrality=integrality, stop_below=0.0)
     u, x0, tr = rollout(x_best[:, None])
     sig = signals(tr)
     r = float(monitor_robustness(body, sig)[0, 0])
@@ -152,4 +155,4 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     inside = bool(np.isfinite(tr).all() and (tr >= lo_s - 1e-9).all() and (tr <= hi_s + 1e-9).all())
     if holds or not inside:
         return None
-    return Falsified(u[0], x0[0], tr[0], r, nfev)
+    return Falsified(u[0], x0[0], tr[0], r, evaluated[0])

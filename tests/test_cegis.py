@@ -191,3 +191,16 @@ def test_vacuity_warning_fires_on_a_plan_that_avoids_the_premise():
         assert any("holds vacuously" in w and "a.px >= 5" in w for w in out.warnings)
     forced = api.loads(DI + "formula exists a. F[0, 6] (a.px >= 5.5) & G[0, 6] (a.px >= 5 -> a.vx <= 1)\n")
     assert not api.synth(forced).warnings
+
+
+def test_distinguishability_literal_is_vacuous_and_the_reach_variant_is_not():
+    literal = api.synth(api.load("specs/paper/distinguishability.hstl"))
+    assert literal.inputs is not None and any("holds vacuously" in w for w in literal.warnings)
+    reach = api.synth(api.load("specs/paper/distinguishability_reach.hstl"))
+    # Nonlinear dynamics: no counterexample found is all that can be said, and it is said.
+    assert reach.status in ("plan", "unknown") and reach.inputs is not None
+    if reach.status == "unknown":
+        assert reach.how == "no counterexample found"
+    a = reach.traces[0]
+    in_a3 = (a[:, 0] >= 8) & (a[:, 0] <= 10) & (a[:, 1] >= 8) & (a[:, 1] <= 10)
+    assert in_a3[40:42].any() and not reach.warnings
