@@ -136,10 +136,18 @@ def validate(spec: C.Spec, body: C.Formula, instances, inputs: np.ndarray, x0: n
         r = float(monitor_robustness(body, [s[None] for s in sigs])[0, 0])
         b = bool(monitor_satisfaction(body, [s[None] for s in sigs])[0, 0])
         rob, sat = min(rob, r), sat and b
-    in_bounds = _within_bounds(spec.system, traces)
-    if not in_bounds:
-        sat = False
-    return Candidate(inputs, x0, traces, rob if np.isfinite(rob) or not instances else rob, sat and np.isfinite(rob))
+    # A plan is a trace of the system only if it starts in the initial set and stays in the bounds.
+    sat = sat and _within_bounds(spec.system, traces) and _in_initial_set(spec.system, x0) and not np.isnan(rob)
+    return Candidate(inputs, x0, traces, rob, sat)
+
+
+def _in_initial_set(system: C.System, x0: np.ndarray, tol: float = 1e-7) -> bool:
+    init = system.init
+    x0 = np.atleast_2d(x0)
+    ok = (x0 >= np.array(init.lo) - tol).all() and (x0 <= np.array(init.hi) + tol).all()
+    if init.A:
+        ok = ok and bool((x0 @ np.array(init.A).T <= np.array(init.b) + tol).all())
+    return bool(ok)
 
 
 def _within_bounds(system: C.System, traces: np.ndarray, tol: float = 1e-7) -> bool:
