@@ -23,12 +23,13 @@ def _cases(n_cases: int, seed: int):
     rng = random.Random(seed)
     out = []
     for i in range(n_cases):
-        # One-dimensional systems for several traces: a forall-exists pair can need a round per
-        # trace of the system (CEGIS rules out one candidate at a time), so keep those spaces small.
+        # A forall-exists pair can need a CEGIS round per trace of the system (each counterexample
+        # rules out one candidate), so the two-dimensional system gets two traces only over a short
+        # horizon (81 traces).
         name = rng.choice(["walk", "fenced", "jumpy", "plane"])
         text, states, dim = SYSTEMS[name]
-        n = rng.choice([1, 2, 2, 3]) if dim == 1 else 1
-        horizon = rng.choice([3, 3, 4])
+        n = rng.choice([1, 2, 2, 3]) if dim == 1 else rng.choice([1, 2])
+        horizon = 2 if dim == 2 and n == 2 else rng.choice([3, 3, 4])
         traces = ["a", "b", "c"][:n]
         body = _Gen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 6))
         spec = text + f"horizon {horizon}\ntolerance 0.5\nformula {_prefixes(rng, traces)} {body}\n"
