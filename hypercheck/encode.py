@@ -43,6 +43,7 @@ from .milp import MILP, Builder
 from .simulate import discrete_affine_model
 
 ONE = -1  # the indicator of something that must hold
+_SLACK = 1e-9  # relative widening of computed bounds (rounding), never a change of meaning
 _INF_BOUND = 1e9  # bounds beyond this are treated as absent when computing big-M
 
 
@@ -105,7 +106,8 @@ class Encoding:
             x = np.array(sol[g[f"x{d}"]], dtype=float)
             us.append(u)
             xs.append(x)
-            x0s.append(x[0])
+            # The solver's start can sit a feasibility tolerance outside the initial box.
+            x0s.append(np.clip(x[0], self.system.init.lo, self.system.init.hi))
         out = {"u": np.array(us), "x0": np.array(x0s), "x_model": np.array(xs)}
         out["rho"] = float(sol[g["rho"]][0])
         out["rho_eq"] = float(sol[g["rho_eq"]][0]) if "rho_eq" in g else out["rho"]
@@ -303,10 +305,16 @@ class _Encoder:
                 um, ur = (ulo_t[t] + uhi_t[t]) / 2, (uhi_t[t] - ulo_t[t]) / 2
                 mid = A[t] @ m + B[t] @ um + c[t]
                 rad = np.abs(A[t]) @ r + np.abs(B[t]) @ ur
-                lo[t + 1] = np.maximum(mid - rad, s_lo_t[t + 1])
-                hi[t + 1] = np.minimum(mid + rad, s_hi_t[t + 1])
-            if (lo > hi + 1e-9).any():
-                t_bad = int(np.argmax((lo > hi + 1e-9).any(axis=1)))
+                # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
+                # proof): the interval arithmetic rounds differently from the simulator, and a
+                # bound a few ulps inside a true trajectory would cut it off.  A linearisation
+                # proves nothing, so its bounds stay as computed.
+                slack = _SLACK * (1.0 + np.abs(mid) + rad) if model is not None else 0.0
+                lo[t + 1] = np.maximum(mid - rad - slack, s_lo_t[t + 1])
+                hi[t + 1] = np.minimum(mid + rad + slack, s_hi_t[t + 1])
+            gap = lo - hi
+            if (gap > _SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any():
+                t_bad = int(np.argmax((gap > _SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any(axis=1)))
                 self.infeasible = (f"no trace stays within the state bounds up to step {t_bad}"
                                    + (" (under the linearisation)" if model is None else ""))
                 hi = np.maximum(hi, lo)
@@ -549,7 +557,8 @@ class _Encoder:
             m_var = rho_e if (eq_split and blk.equal) else rho
             m_lo, m_hi = self.b.bounds_of(m_var)
             m_lo, m_hi = float(m_lo[0]), float(m_hi[0])
-            impossible = blk.hi < m_lo - 1e-12
+            # Relative tolerance: the row bounds carry the rounding of interval arithmetic.
+            impossible = blk.hi < m_lo - _SLACK * (1.0 + np.abs(blk.hi) + np.abs(blk.const))
             if impossible.any():
                 self._forbid(blk.ind[impossible], "a predicate cannot reach the required margin within the bounds")
             keep = (blk.lo < m_hi) & ~impossible  # rows that can fail under the margin's range

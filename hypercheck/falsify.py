@@ -6,7 +6,8 @@ finite-set inputs are rounded to their domain), plus their initial state when
 the initial set is a box.  Differential evolution minimises the body's true
 robustness (simulated on the true dynamics, computed by the monitor) over the
 whole population in one vectorised call.  Traces that leave the state bounds
-are not traces of the system: they get a positive penalty, never count.
+or start outside the initial set are not traces of the system: they get a
+positive penalty and never count.
 
 A result is only returned after the monitor confirms it on the true dynamics:
 the Boolean semantics is false and the traces stay within the bounds.
@@ -59,7 +60,8 @@ class _Param:
             W[i, j], W[i, j + 1] = 1 - w, w
         self.W, self.knots = W, knots
         init = system.init
-        self.free_x0 = [i for i in range(self.nx) if init.hi[i] > init.lo[i]] if not init.A else []
+        # Initial states inside the box are searched; a polytope's rows are a penalty (see value()).
+        self.free_x0 = [i for i in range(self.nx) if init.hi[i] > init.lo[i]]
         self.per = self.K * self.nu + len(self.free_x0)
         self.D = n_free * self.per
 
@@ -130,12 +132,21 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
 
     evaluated = [0]
 
+    A0 = np.array(sysm.init.A) if sysm.init.A else None
+    b0 = np.array(sysm.init.b) if sysm.init.A else None
+
+    def init_violation(x0):  # (S, n_free, nx) -> (S,): how far the starts are outside the polytope
+        if A0 is None:
+            return np.zeros(x0.shape[0])
+        return np.maximum(np.einsum("rk,sfk->sfr", A0, x0) - b0, 0.0).sum(axis=(1, 2))
+
     def value(X):
         evaluated[0] += X.shape[1]
-        _, _, tr = rollout(X)
+        _, x0, tr = rollout(X)
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
             viol = (np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)).sum(axis=(1, 2, 3))
+            viol = viol + init_violation(x0)
         viol = np.where(np.isfinite(viol), viol, 1e6)
         return np.where(viol > 1e-9, np.maximum(r, 0.0) + 1.0 + viol, r)
 
@@ -152,7 +163,9 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     sig = signals(tr)
     r = float(monitor_robustness(body, sig)[0, 0])
     holds = bool(monitor_satisfaction(body, sig)[0, 0])
+    # A counterexample must be a trace of the system: within the bounds, from the initial set.
     inside = bool(np.isfinite(tr).all() and (tr >= lo_s - 1e-9).all() and (tr <= hi_s + 1e-9).all())
-    if holds or not inside:
+    starts_ok = bool(init_violation(x0)[0] <= 1e-9)
+    if holds or not inside or not starts_ok:
         return None
     return Falsified(u[0], x0[0], tr[0], r, evaluated[0])

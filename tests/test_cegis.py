@@ -205,3 +205,46 @@ def test_distinguishability_literal_is_vacuous_and_the_reach_variant_is_not():
     a = reach.traces[0]
     in_a3 = (a[:, 0] >= 8) & (a[:, 0] <= 10) & (a[:, 1] >= 8) & (a[:, 1] <= 10)
     assert in_a3[40:42].any() and not reach.warnings
+
+
+POLY = """
+system s
+  state x in [0, 1], y in [0, 1]
+  input u in [-0.01, 0.01]
+  next x = x
+  next y = y
+  init x in [0, 1], y in [0, 1], x + y >= 1.5
+  output p = (x, y)
+end
+"""
+
+
+def test_counterexamples_start_in_a_polytope_initial_set():
+    # Every initial state has x + y >= 1.5: a start at the box's corner (0, 0) is no trace.
+    holds = api.loads(POLY + "horizon 2\nformula forall a. G[0, 2] (a.x + a.y >= 1)\n")
+    spec_found = falsify(holds, holds.body, {}, [0], seed=0)
+    assert spec_found is None
+    assert api.verify(holds).verdict != "violated"
+    plan = api.loads(POLY + "horizon 1\nformula exists a. forall b. a.x + a.y <= b.x + b.y + 0.6\n")
+    out = api.synth(plan)
+    assert out.status != "infeasible"
+    if out.status == "plan":
+        assert out.traces[0][0].sum() <= 1.5 + 0.6 + 1e-9
+
+
+def test_bounds_rounding_does_not_cut_off_a_true_trajectory():
+    # u = 1, 1, 1 meets the threshold exactly on the true dynamics (robustness 0): the interval
+    # bounds must not be a few ulps too tight and turn this into a proof of infeasibility.
+    text = """
+system s
+  state x in [-1e8, 1e8]
+  input u in [0, 1]
+  next x = 0.7 * x + 0.3 * u
+  init x = 3333333.3
+  output p = x
+end
+horizon 3
+formula exists a. F[3, 3] (a.x >= 1143333.9788999998)
+"""
+    out = api.synth(api.loads(text))
+    assert out.status != "infeasible"
