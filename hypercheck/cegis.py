@@ -134,10 +134,11 @@ class Cegis:
                 else:
                     src.append(inst[q].states)
             insts.append(Instance(tuple(src)))
-        # A counterexample search or a candidate on a finite input space needs any solution, not
-        # the most robust one: proving a margin optimal is where the time goes when margins tie.
-        # Candidates on continuous inputs keep the full margin (robust to the counterexamples).
-        cap = None if robust and not self.finite else MARGIN_CAP
+        # Without an objective (counterexample searches, verify) any solution will do, not the
+        # most robust one: proving a margin optimal is where the time goes when margins tie.
+        # Plans for synth (an objective) and candidates on continuous inputs (robust to the
+        # counterexamples so far) keep the full margin.
+        cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
         out = solve_instances(self.spec, body, n_dec, insts, objective=objective, time_limit=self.time_limit,
                               mip_gap=self.mip_gap, iterations=self.lin_iterations, margin_cap=cap)
         self.milp_calls += len(out.solves)

@@ -92,3 +92,11 @@ def test_solver_options_from_the_command_line(tmp_path, capsys, flag, value):
     spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
     code, out, _ = run(capsys, "synth", spec, flag, value, "--json")
     assert code == 0 and json.loads(out)["verdict"] == "plan"
+
+
+def test_synth_maximises_robustness_to_the_known_optimum(capsys):
+    # stlpy's ReachAvoid optimum is 0.5; a plan that merely satisfies the formula is not enough
+    # when the spec says 'maximize robustness'.
+    root = Path(__file__).resolve().parent.parent
+    code, out, _ = run(capsys, "synth", root / "specs/stlpy/reach_avoid.hstl", "--json")
+    assert code == 0 and abs(json.loads(out)["robustness"] - 0.5) < 1e-6
