@@ -132,6 +132,14 @@ def solve_milp(problem, *, time_limit: float | None = None, mip_gap: float = 1e-
         status = _status(res)
         if status is not SolveStatus.NUMERICAL:
             break
+    if status is SolveStatus.INFEASIBLE and options.get("presolve", True):
+        # 'Infeasible' becomes a proof in the verdicts, and HiGHS's known wrong answers on small
+        # MIPs come mostly from presolve: a second opinion without presolve must agree.  If it
+        # finds a solution instead, that solution is used (and validated like any other).
+        second = run({**options, "presolve": False})
+        second_status = _status(second)
+        if second_status is not SolveStatus.INFEASIBLE:
+            res, status = second, second_status
     seconds = time.perf_counter() - start
     x = None if res.x is None else np.asarray(res.x)
     obj = None if res.fun is None else float(res.fun) + problem.c0

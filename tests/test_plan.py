@@ -336,3 +336,27 @@ def test_pre_opacity_two_traces_of_the_seed():
     for p in (a, b):
         assert box(p[9:12], 0, 2, 8, 10).any() and box(p[22:24], 4, 6, 4, 6).all()
         assert (box(p[40:42], 8, 10, 8, 10) | in_a4(p[40:42]) | box(p[40:42], 8, 10, 0, 2)).any()
+
+
+def test_an_infeasible_answer_needs_a_second_opinion(monkeypatch):
+    # If HiGHS with presolve says 'infeasible' but without presolve finds a solution, the
+    # solution wins: 'infeasible' is a proof in the verdicts, so it must not rest on one path.
+    from types import SimpleNamespace
+
+    from hypercheck import backend
+
+    spec = di("F[0, 10] (a.pos in G)")
+    enc = encode(spec, 1, [Instance((0,))])
+    real = backend.optimize.milp
+    calls = []
+
+    def flaky(*args, options=None, **kw):
+        calls.append(options.get("presolve"))
+        if options.get("presolve", True):
+            return SimpleNamespace(status=2, message="infeasible (simulated presolve bug)", x=None, fun=None)
+        return real(*args, options=options, **kw)
+
+    monkeypatch.setattr(backend.optimize, "milp", flaky)
+    res = backend.solve_milp(enc.milp)
+    assert calls == [True, False]
+    assert res.status.value == "optimal" and res.x is not None
