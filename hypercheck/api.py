@@ -24,15 +24,6 @@ class SpecFileError(HypercheckError):
     """The spec file itself cannot be read."""
 
 
-@dataclass(frozen=True)
-class Loaded:
-    """A checked spec with the text it came from (for error rendering)."""
-
-    spec: C.Spec
-    source: str
-    path: str
-
-
 # Parsing, checking and printing recurse over the syntax tree; deeply nested
 # expressions (a sum of hundreds of terms) need more than Python's default.
 _RECURSION_LIMIT = 20_000
@@ -153,7 +144,6 @@ def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> Si
     problems = sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
-    n = inputs.values.shape[0]
     states = sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
     warnings = list(sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)

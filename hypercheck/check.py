@@ -573,7 +573,7 @@ class _Checker:
                 return self.compare(n, env)
             case A.Member(subject, reg, negated):
                 return self.member(subject, reg, negated, env, n)
-            case A.Call(f, args):
+            case A.Call():
                 return self.call(n, env, stack)
             case A.Expansion():
                 return self.expansion(n, env, stack)

@@ -221,48 +221,45 @@ def verify_document(out) -> dict:
     return doc
 
 
-def _write_plan(path: str, out) -> None:
+def _write_traces(path: str, out, document) -> None:
+    """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
     from pathlib import Path
 
     from .traceio import SignalSet
 
     if Path(path).suffix == ".json":
-        doc = verify_document(out) if hasattr(out, "verdict") else synth_document(out)
-        Path(path).write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        Path(path).write_text(json.dumps(document(out), indent=2), encoding="utf-8")
         return
-    names = out.names
-    write_signals(path, SignalSet(names, out.spec.system.state_names, out.traces),
-                  SignalSet(names, out.spec.system.input_names, out.inputs))
+    write_signals(path, SignalSet(out.names, out.spec.system.state_names, out.traces),
+                  SignalSet(out.names, out.spec.system.input_names, out.inputs))
+
+
+def _run_solver(args, solve, document, report, verdict_of, exits) -> int:
+    """The shared body of synth and verify: solve, write --out, print JSON or the report."""
+    spec, _ = _load(args)
+    out = solve(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
+                max_iterations=args.max_iterations)
+    if args.out and out.inputs is not None:
+        _write_traces(args.out, out, document)
+    if args.json:
+        print(json.dumps(document(out), indent=2))
+    else:
+        report(out, _console(args), verbose=args.verbose)
+    return exits.get(verdict_of(out), EXIT_UNKNOWN)
 
 
 def _cmd_verify(args) -> int:
-    spec, _ = _load(args)
-    out = api.verify(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
-                     max_iterations=args.max_iterations)
-    if args.out and out.inputs is not None:
-        _write_plan(args.out, out)
-    if args.json:
-        print(json.dumps(verify_document(out), indent=2))
-    else:
-        from .report import verify_report
+    from .report import verify_report
 
-        verify_report(out, _console(args), verbose=args.verbose)
-    return {"holds": EXIT_OK, "violated": EXIT_VIOLATED}.get(out.verdict, EXIT_UNKNOWN)
+    return _run_solver(args, api.verify, verify_document, verify_report, lambda o: o.verdict,
+                       {"holds": EXIT_OK, "violated": EXIT_VIOLATED})
 
 
 def _cmd_synth(args) -> int:
-    spec, _ = _load(args)
-    out = api.synth(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
-                    max_iterations=args.max_iterations)
-    if args.out and out.inputs is not None:
-        _write_plan(args.out, out)
-    if args.json:
-        print(json.dumps(synth_document(out), indent=2))
-    else:
-        from .report import synth_report
+    from .report import synth_report
 
-        synth_report(out, _console(args), verbose=args.verbose)
-    return {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED}.get(out.status, EXIT_UNKNOWN)
+    return _run_solver(args, api.synth, synth_document, synth_report, lambda o: o.status,
+                       {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED})
 
 
 COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth,

@@ -30,7 +30,7 @@ otherwise cap the region margin too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -86,7 +86,6 @@ class Encoding:
     system: C.System
     infeasible: str | None = None  # set when the bounds alone make the formula false
     linearised: bool = False
-    notes: list[str] = field(default_factory=list)
 
     def decode(self, sol: np.ndarray) -> dict:
         """Inputs (rounded to their domains), initial states and margins of a solution vector."""
@@ -123,7 +122,7 @@ def nnf(f: C.Formula, neg: bool = False) -> C.Formula:
     match f:
         case C.BoolConst(v):
             return C.BoolConst(v != neg)
-        case C.Atom(kind, rows, strict, label):
+        case C.Atom(_, rows, strict, label):
             if not neg:
                 return f
             parts = tuple(C.Atom(C.AtomKind.COMPARE, (C.Unary("neg", r),), not strict, f"!({label})") for r in rows)
@@ -257,7 +256,6 @@ class _Encoder:
         self.b = Builder()
         self.blocks: list[_RowBlock] = []
         self.infeasible: str | None = None
-        self.notes: list[str] = []
         self.linearised = False
 
     # ------------------------------------------------------------ dynamics and variables
@@ -661,7 +659,7 @@ def encode(spec: C.Spec, n_decision: int, instances, *, body: C.Formula | None =
     enc.formula()
     enc.emit_rows()
     enc.objective(phase_one)
-    return Encoding(enc.b.build(), n_decision, spec.horizon, spec.system, enc.infeasible, enc.linearised, enc.notes)
+    return Encoding(enc.b.build(), n_decision, spec.horizon, spec.system, enc.infeasible, enc.linearised)
 
 
 def formula_is_affine(f: C.Formula) -> bool:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from . import core as C
-from .expr import to_text
 
 
 def alternation_depth(prefix: tuple[C.Quantifier, ...]) -> int:
@@ -13,48 +12,6 @@ def alternation_depth(prefix: tuple[C.Quantifier, ...]) -> int:
 
 def prefix_text(prefix: tuple[C.Quantifier, ...]) -> str:
     return " ".join(f"{q.kind} {q.name}." for q in prefix)
-
-
-def var_namer(spec: C.Spec):
-    """A function naming core variables as the user wrote them (``a.px``, ``v``)."""
-    states, inputs = spec.system.state_names, spec.system.input_names
-    traces = spec.trace_names
-
-    def name(v: C.Var) -> str:
-        base = states[v.index] if v.kind == "x" else inputs[v.index]
-        return base if v.trace is None else f"{traces[v.trace]}.{base}"
-
-    return name
-
-
-def formula_text(f: C.Formula, spec: C.Spec) -> str:
-    """The core formula as text (after expansion and desugaring)."""
-    name = var_namer(spec)
-
-    def go(g: C.Formula) -> str:
-        match g:
-            case C.BoolConst(v):
-                return "true" if v else "false"
-            case C.Atom(kind, rows, strict, label):
-                if label:
-                    return f"({label})"
-                op = ">" if strict else ">="
-                return "(" + " & ".join(f"{to_text(r, name)} {op} 0" for r in rows) + ")"
-            case C.Not(a):
-                return "!" + go(a)
-            case C.And(args):
-                return "(" + " & ".join(go(a) for a in args) + ")"
-            case C.Or(args):
-                return "(" + " | ".join(go(a) for a in args) + ")"
-            case C.Eventually(lo, hi, a):
-                return f"F[{lo},{hi}] {go(a)}"
-            case C.Always(lo, hi, a):
-                return f"G[{lo},{hi}] {go(a)}"
-            case C.Until(lo, hi, a, b):
-                return f"({go(a)} U[{lo},{hi}] {go(b)})"
-        raise TypeError(g)
-
-    return go(f)
 
 
 def count_nodes(f: C.Formula) -> dict[str, int]:

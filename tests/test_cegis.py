@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import random
 
-import numpy as np
 import pytest
 
 from hypercheck import api
-from hypercheck.cegis import blocks_of
 from hypercheck.falsify import falsify
 from hypercheck.monitor import evaluate_trace_set, satisfaction
 
@@ -50,10 +48,13 @@ def test_verify_agrees_with_brute_force(text):
         return
     assert out.verdict == ("holds" if truth.satisfied else "violated"), (out.message, out.reasons)
     assert out.certainty in ("proved", "witness")
-    if out.traces is not None and out.verdict == "violated" and spec.prefix[0].kind == "forall":
-        # The counterexample is a real trace of the system for the first universal block.
-        first = blocks_of(spec.prefix)[0].positions
-        assert len(out.names) >= len(first)
+    starts_exists = spec.prefix[0].kind == "exists"
+    if out.traces is not None and (out.verdict == "holds") == starts_exists:
+        # The reported trace for the first position is a witness (exists first, holds) or a
+        # counterexample (forall first, violated): with it fixed, brute force over the rest of
+        # the prefix must agree.
+        assert out.names[0] == spec.prefix[0].name
+        assert _quantified_with_first_fixed(spec, out.traces[0], _all_traces(spec)) == starts_exists
 
 
 def _has_integer_constant(text: str) -> bool:
@@ -188,8 +189,9 @@ def test_vacuity_warning_fires_on_a_plan_that_avoids_the_premise():
     spec = api.loads(DI + "formula exists a. F[0, 6] (a.px >= 2) & G[0, 6] (a.px >= 5 -> a.vx <= 0)\n")
     out = api.synth(spec)
     assert out.status == "plan"
-    if out.traces[0][:, 0].max() < 5:
-        assert any("holds vacuously" in w and "a.px >= 5" in w for w in out.warnings)
+    # The warning fires exactly when the plan never reaches the premise.
+    premise_never = out.traces[0][:, 0].max() < 5
+    assert premise_never == any("holds vacuously" in w and "a.px >= 5" in w for w in out.warnings)
     forced = api.loads(DI + "formula exists a. F[0, 6] (a.px >= 5.5) & G[0, 6] (a.px >= 5 -> a.vx <= 1)\n")
     assert not api.synth(forced).warnings
 

@@ -236,7 +236,6 @@ def test_continuous_time_and_init_sets():
 
 
 def test_objective_is_linear_in_its_terms():
-    s = spec("exists a. a.pos in A", "\n").__class__  # noqa: F841 - keep the helper's system
     text = SYSTEM + "formula exists a. F[0, 10] a.pos in A\nmaximize 2 * robustness - (pathlength(a.pos) + effort(a.vx, inf)) / 4\n"
     obj = loads(text).objective
     K = C.ObjectiveTermKind
