@@ -293,8 +293,10 @@ class _Encoder:
             if self.ref is not None and self.ref.state_radius is not None:
                 # The linearisation is only trusted near the reference: states that enter the
                 # dynamics nonlinearly stay within the trust region (from step 1 on).
-                s_lo_t = np.maximum(s_lo, self.ref.x[d] - self.ref.state_radius)
-                s_hi_t = np.minimum(s_hi, self.ref.x[d] + self.ref.state_radius)
+                # A reference that leaves the state bounds is pulled back into them first.
+                centre = np.clip(self.ref.x[d], s_lo, s_hi)
+                s_lo_t = np.maximum(s_lo, centre - self.ref.state_radius)
+                s_hi_t = np.minimum(s_hi, centre + self.ref.state_radius)
             else:
                 s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
                 s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))

@@ -20,6 +20,7 @@ monitor before it is returned; a plan that fails that check is never a witness.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -30,6 +31,7 @@ from . import core as C
 from .backend import MILPResult, SolveStatus, solve_milp
 from .encode import Encoding, Instance, Margins, Reference, encode
 from .monitor import robustness as monitor_robustness
+from .progress import Event, emit
 from .monitor import satisfaction as monitor_satisfaction
 from .simulate import simulate
 
@@ -185,7 +187,10 @@ def objective_value(obj: C.Objective | None, cand: Candidate, instance: Instance
 
 class _Planner:
     def __init__(self, spec: C.Spec, body: C.Formula, n_dec: int, instances, time_limit, mip_gap,
-                 objective: C.Objective | None, margin_cap: float | None = None):
+                 objective: C.Objective | None, margin_cap: float | None = None, seeding: bool = True,
+                 start: np.ndarray | None = None):
+        self.seeding = seeding
+        self.start = start  # first inputs of the decision traces for the linearisation
         self.spec = spec
         self.objective = objective
         self.margin_cap = margin_cap
@@ -218,6 +223,7 @@ class _Planner:
         cand.cost = objective_value(self.objective, cand, self.instances[0])
         rec = self.solves[-1]
         rec.true_robustness = cand.robustness
+        emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
         return cand
 
 
@@ -283,6 +289,11 @@ class _Planner:
                                   np.array(sysm.init.hi))
             x0 = p if p is not None else x0
         u = np.broadcast_to((lo + hi) / 2, (self.n_dec, N, nu)).copy()
+        if self.start is not None:
+            u = np.array(self.start, dtype=float)
+        seed = self._seed(iterations, x0) if self.seeding else None
+        if seed is not None:
+            u = seed
         cur = validate(self.spec, self.body, self.instances, u, np.tile(x0, (self.n_dec, 1)))
         cur.cost = objective_value(self.objective, cur, self.instances[0])
         width = np.where(hi > lo, hi - lo, 1.0)
@@ -372,6 +383,69 @@ class _Planner:
                          f"no plan found in {iterations} linearisation iterations (best true robustness"
                          f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
 
+    def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
+        """A first reference for several decision traces: each trace's own conjuncts planned alone.
+
+        Linearising the joint problem around constant inputs is poor for a multi-trace body; the
+        conjuncts that mention one decision trace only (each trace's task) are planned for that
+        trace by itself, and a trace without such conjuncts starts on the first trace's plan
+        (companions usually have to stay near it).  The seed is only a reference: the joint
+        problem is then linearised around it and its result validated as always.
+        """
+        if self.n_dec < 2 or len(self.instances) != 1:
+            return None
+        conj = self.body.args if isinstance(self.body, C.And) else (self.body,)
+        src = self.instances[0].sources
+        own: dict[int, list[C.Formula]] = {}
+        for g in conj:
+            decs = {src[q] for q in C.traces_used(g) if isinstance(src[q], (int, np.integer))}
+            fixed = [q for q in C.traces_used(g) if not isinstance(src[q], (int, np.integer))]
+            if len(decs) == 1 and not fixed:
+                own.setdefault(int(next(iter(decs))), []).append(g)
+        if not own:
+            return None
+        sysm = self.spec.system
+        N, nx = self.spec.horizon, len(sysm.states)
+        dummy = np.zeros((N + 1, nx))
+        plans: dict[int, np.ndarray] = {}
+        solved: list[tuple[frozenset, np.ndarray]] = []
+        for d, gs in sorted(own.items()):
+            position = next(q for q in range(len(src)) if isinstance(src[q], (int, np.integer)) and src[q] == d)
+            # Conjuncts up to renaming the trace: a trace whose own conjuncts an earlier trace's
+            # plan already covers (pre-opacity's companion has the plan's task) starts on that plan.
+            key = frozenset(_rename_trace(g, position, -1) for g in gs)
+            earlier = next((u for k, u in solved if key <= k), None)
+            if earlier is not None:
+                plans[d] = earlier
+                continue
+            sub = C.And(tuple(gs)) if len(gs) > 1 else gs[0]
+            inst = Instance(tuple(0 if q == position else dummy for q in range(len(src))))
+            sub_planner = _Planner(self.spec, sub, 1, [inst], self.time_limit, self.mip_gap, None, seeding=False)
+            out = sub_planner.nonlinear(iterations)
+            self.solves.extend(_relabel(r, f"seed {d + 1}") for r in sub_planner.solves)
+            if out.candidate is None:
+                continue
+            plans[d] = out.candidate.inputs[0]
+            solved.append((key, plans[d]))
+        if not plans:
+            return None
+        first = plans[min(plans)]
+        seed = np.stack([plans.get(d, first) for d in range(self.n_dec)])
+        if 0 not in plans:
+            return seed
+        # Then the other traces against the first one's plan, held fixed: with the first trace
+        # known, the body is a much smaller problem (its premises about that trace are constants).
+        fixed0 = simulate(sysm, x0[None], seed[:1])[0]
+        inst = Instance(tuple(fixed0 if (isinstance(q, (int, np.integer)) and q == 0)
+                              else (q - 1 if isinstance(q, (int, np.integer)) else q) for q in src))
+        rest = _Planner(self.spec, self.body, self.n_dec - 1, [inst], self.time_limit, self.mip_gap, None,
+                        seeding=False, start=seed[1:])
+        out = rest.nonlinear(iterations)
+        self.solves.extend(_relabel(r, "seed others") for r in rest.solves)
+        if out.candidate is not None:
+            seed[1:] = out.candidate.inputs
+        return seed
+
     def _needs_second_phase_spec(self) -> bool:
         """Whether phase 1 (max of one shared margin) leaves something to optimise.
 
@@ -386,6 +460,39 @@ class _Planner:
 
     def _out(self, status, how, message, cand=None, linearised=False) -> PlanOutcome:
         return PlanOutcome(status, how, message, cand, self.solves, linearised, self.big_m)
+
+
+def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:
+    rec.phase = f"{prefix}: {rec.phase}"
+    return rec
+
+
+def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
+    """``f`` with trace position ``old`` renamed to ``new`` (a key for equal per-trace tasks)."""
+    from .expr import substitute
+
+    def ex(e):
+        return substitute(e, lambda v: C.Var(v.kind, v.index, new) if v.trace == old else v)
+
+    def go(g):
+        match g:
+            case C.Atom():
+                return dataclasses.replace(g, rows=tuple(ex(r) for r in g.rows))
+            case C.Not(a):
+                return C.Not(go(a))
+            case C.And(args):
+                return C.And(tuple(go(a) for a in args))
+            case C.Or(args):
+                return dataclasses.replace(g, args=tuple(go(a) for a in args))
+            case C.Eventually(a_, b_, h):
+                return C.Eventually(a_, b_, go(h))
+            case C.Always(a_, b_, h):
+                return C.Always(a_, b_, go(h))
+            case C.Until(a_, b_, l_, r_):
+                return C.Until(a_, b_, go(l_), go(r_))
+        return g
+
+    return go(f)
 
 
 def solve_instances(spec: C.Spec, body: C.Formula, n_dec: int, instances, *, objective: C.Objective | None,

@@ -196,17 +196,22 @@ def test_vacuity_warning_fires_on_a_plan_that_avoids_the_premise():
     assert not api.synth(forced).warnings
 
 
-def test_distinguishability_literal_is_vacuous_and_the_reach_variant_is_not():
+def _in_a3(a):
+    return (a[:, 0] >= 8) & (a[:, 0] <= 10) & (a[:, 1] >= 8) & (a[:, 1] <= 10)
+
+
+def test_distinguishability_vacuity_warning_matches_the_plan_and_the_reach_variant_is_not_vacuous():
     literal = api.synth(api.load("specs/paper/distinguishability.hstl"))
-    assert literal.inputs is not None and any("holds vacuously" in w for w in literal.warnings)
+    assert literal.inputs is not None
+    # The premise F[2, 2] (a.pos in A3) under G[0, 39] is true somewhere iff a is in A3 at a step in 2..41.
+    premise_never = not _in_a3(literal.traces[0])[2:42].any()
+    assert premise_never == any("holds vacuously" in w for w in literal.warnings)
     reach = api.synth(api.load("specs/paper/distinguishability_reach.hstl"))
     # Nonlinear dynamics: no counterexample found is all that can be said, and it is said.
     assert reach.status in ("plan", "unknown") and reach.inputs is not None
     if reach.status == "unknown":
         assert reach.how == "no counterexample found"
-    a = reach.traces[0]
-    in_a3 = (a[:, 0] >= 8) & (a[:, 0] <= 10) & (a[:, 1] >= 8) & (a[:, 1] <= 10)
-    assert in_a3[40:42].any() and not reach.warnings
+    assert _in_a3(reach.traces[0])[40:42].any() and not reach.warnings
 
 
 POLY = """
