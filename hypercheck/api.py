@@ -1,6 +1,12 @@
-"""The Python API: load a spec, monitor recorded traces, simulate input sequences.
+"""The Python API: load a spec, then synth, verify, monitor or simulate.
 
-The command line is a thin layer over these functions.  Every error is a
+    import hypercheck
+    spec = hypercheck.load("specs/stlpy/reach_avoid.hstl")
+    out = hypercheck.synth(spec)
+    out.status, out.robustness, out.inputs      # "plan", 0.5, array (1, N, nu)
+    out.report(); out.plot("plan.png"); out.to_dict()
+
+The command line is a thin layer over these functions (docs/api.md).  Every error is a
 :class:`hypercheck.errors.HypercheckError` carrying a span; render it with
 ``err.render(path, source)``.
 """
@@ -8,7 +14,8 @@ The command line is a thin layer over these functions.  Every error is a
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +42,12 @@ def loads(text: str, path: str = "<spec>") -> C.Spec:
     old = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
     try:
-        return check(parse(text, path), path)
+        t0 = time.perf_counter()
+        tree = parse(text, path)
+        t1 = time.perf_counter()
+        spec = check(tree, path)
+        spec.front_seconds.update(parse=t1 - t0, check=time.perf_counter() - t1)
+        return spec
     except RecursionError:
         raise SpecError("the spec nests expressions too deeply to be processed", None,
                         "split long sums or deep nestings into parameters or definitions") from None
@@ -66,9 +78,37 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
     return InputDataError(message)
 
 
+class _Presentable:
+    """What every outcome can do besides hold data: a JSON document, a report, a picture."""
+
+    _command = ""
+
+    def to_dict(self) -> dict:
+        """The outcome as the JSON document ``--json`` prints (schema in docs/json.md)."""
+        from . import results
+
+        return getattr(results, f"{self._command}_document")(self)
+
+    def report(self, console=None, verbose: bool = False) -> None:
+        """Print the terminal report (to stdout, or to the given rich console)."""
+        from . import report as R
+
+        console = console if console is not None else R.make_console()
+        fn = getattr(R, f"{self._command}_report")
+        fn(self, console, verbose=verbose)
+
+    def plot(self, path: str | Path) -> Path:
+        """Draw the traces and the spec's regions to ``path`` (.png, .svg or .pdf); needs matplotlib."""
+        from .plot import plot_outcome
+
+        return plot_outcome(self, self._command, path)
+
+
 @dataclass(frozen=True)
-class MonitorOutcome:
+class MonitorOutcome(_Presentable):
     """Verdict of a HyperSTL formula over a finite trace set."""
+
+    _command = "monitor"
 
     spec: C.Spec
     traces: SignalSet
@@ -76,16 +116,30 @@ class MonitorOutcome:
     satisfied: bool
     choices: tuple  # monitor.Choice, one per quantifier along the critical path
     warnings: tuple[str, ...] = ()
+    seconds: dict = field(default_factory=dict)
 
     @property
     def verdict(self) -> str:
         return "holds" if self.satisfied else "violated"
 
 
-def monitor(spec: C.Spec, traces: SignalSet) -> MonitorOutcome:
-    """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them)."""
+def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
+    """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them).
+
+    ``traces`` is a :class:`SignalSet` (as read from CSV or .npz) or an array of states of shape
+    (traces, samples, states), whose traces are then named 0, 1, ...
+    """
     from .monitor import evaluate_trace_set
     from .simulate import state_bound_violations
+
+    if not isinstance(traces, SignalSet):
+        arr = np.asarray(traces, dtype=float)
+        nx = len(spec.system.states)
+        if arr.ndim == 2:
+            arr = arr[None]
+        if arr.ndim != 3 or arr.shape[2] != nx:
+            raise InputDataError(f"the traces must have shape (traces, samples, {nx}), not {arr.shape}")
+        traces = SignalSet(tuple(str(i) for i in range(len(arr))), spec.system.state_names, arr)
 
     if spec.body is None:
         raise InputDataError("the spec has no formula to monitor")
@@ -96,9 +150,16 @@ def monitor(spec: C.Spec, traces: SignalSet) -> MonitorOutcome:
                                   f" it needs at least {need}")
     if not np.isfinite(traces.values).all():
         raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
+    t0 = time.perf_counter()
     res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
+    t_mon = time.perf_counter() - t0
     warnings = tuple(state_bound_violations(spec.system, traces.values, labels=traces.ids))
-    return MonitorOutcome(spec, traces, float(res.robustness), bool(res.satisfied), tuple(res.choices), warnings)
+    seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
+               "monitor": t_mon}
+    seconds["other"] = time.perf_counter() - t0 - t_mon
+    seconds["total"] = seconds["parse"] + seconds["check"] + time.perf_counter() - t0
+    return MonitorOutcome(spec, traces, float(res.robustness), bool(res.satisfied), tuple(res.choices), warnings,
+                          seconds)
 
 
 @dataclass(frozen=True)
@@ -155,13 +216,15 @@ class UnsupportedSpec(HypercheckError):
 
 
 @dataclass(frozen=True)
-class SynthOutcome:
+class SynthOutcome(_Presentable):
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
 
     ``names``/``inputs``/``traces`` hold the plan (index 0, the first quantified trace) and the
     companion traces found with it: the other existential witnesses and, for alternating
     prefixes, the counterexamples of the last round.
     """
+
+    _command = "synth"
 
     spec: C.Spec
     status: str  # "plan" | "infeasible" | "unknown"
@@ -186,8 +249,10 @@ class SynthOutcome:
 
 
 @dataclass(frozen=True)
-class VerifyOutcome:
+class VerifyOutcome(_Presentable):
     """Does the system satisfy the formula: holds, violated, or unknown, and how that is known."""
+
+    _command = "verify"
 
     spec: C.Spec
     verdict: str  # "holds" | "violated" | "unknown"
@@ -212,10 +277,17 @@ def _arrays(spec, witness):
     return (names, np.array([witness[q].inputs for q in positions]), np.array([witness[q].states for q in positions]))
 
 
-def _timings(engine, total):
+def _timings(spec, engine, total):
+    """Seconds per phase; 'total' is all of them, reading the spec included."""
     enc = sum(r.encode_seconds for r in engine.solves)
     sol = sum(r.seconds for r in engine.solves)
-    return {"encode": enc, "solve": sol, "other": max(0.0, total - enc - sol), "total": total}
+    val = sum(r.validate_seconds for r in engine.solves)
+    de = engine.falsify_seconds
+    front = spec.front_seconds
+    return {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0),
+            "encode": enc, "solve": sol, "validate": val, "falsify": de,
+            "other": max(0.0, total - enc - sol - val - de),
+            "total": front.get("parse", 0.0) + front.get("check", 0.0) + total}
 
 
 def _body_robustness(spec, witness) -> float | None:
@@ -281,7 +353,7 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     if inputs is not None and spec.objective is not None:
         cost = _cost(spec, d.witness)
     return SynthOutcome(spec, status, how, message, names, inputs, traces, rob, cost, tuple(eng.solves), linearised,
-                        _last_big_m(eng), _timings(eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
+                        _last_big_m(eng), _timings(spec, eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
 
 
 def _vacuity(spec, blocks, witness) -> tuple[str, ...]:
@@ -344,4 +416,4 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     if d.value is not None and d.witness and d.value == starts_exists:
         warnings = _vacuity(spec, blocks, d.witness)
     return VerifyOutcome(spec, verdict, certainty, message, names, inputs, traces, tuple(eng.solves), linearised,
-                         _timings(eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
+                         _timings(spec, eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)

@@ -109,6 +109,7 @@ class Cegis:
         self.max_iterations = 100_000 if finite else (max_iterations or spec.options.max_iterations)
         self.iterations: list[Iteration] = []
         self.solves: list = []  # every SolveRecord, in order
+        self.falsify_seconds = 0.0  # time in differential evolution
         self.milp_calls = 0
         self.de_evaluations = 0
         self.seed = spec.options.seed
@@ -242,7 +243,9 @@ class Cegis:
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         seeds = []
+        t_de = time.perf_counter()
         found = falsify(self.spec, body, fixed_states, b0, seeds, seed=self.seed)
+        self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = {q: Trace(found.inputs[i], found.x0[i], found.traces[i]) for i, q in enumerate(b0)}
             self.de_evaluations += found.evaluations

@@ -14,6 +14,7 @@ import traceback
 
 from . import __version__, api
 from .errors import HypercheckError
+from .results import monitor_document, synth_document, verify_document
 from .summary import spec_summary
 from .traceio import format_csv, read_signals, write_signals
 
@@ -43,6 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
     common(m)
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
+    m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
+    m.add_argument("-v", "--verbose", action="store_true", help="list every trace's verdict")
     def solver_options(sp):
         sp.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
         sp.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
@@ -51,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--max-iterations", type=int, metavar="K",
                         help="CEGIS iterations (overrides option max_iterations)")
         sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
+        sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
+                                                      " (.png, .svg or .pdf)")
 
     y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
     common(y)
@@ -65,6 +70,13 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--inputs", required=True, metavar="FILE", help="CSV or .npz input sequences")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
     s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
+    t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
+    t.add_argument("paths", nargs="*", default=["specs"], metavar="PATH", help="spec files or folders (default: specs)")
+    t.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="run N specs in parallel processes")
+    t.add_argument("--json", action="store_true", help="print the results as one JSON document")
+    t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
+    t.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the specs)")
+    t.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     return p
 
 
@@ -117,25 +129,25 @@ def _read_set(paths, columns, kind):
 
 
 def _cmd_monitor(args) -> int:
+    if args.plot:
+        from .plot import check_path
+
+        check_path(args.plot)
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     out = api.monitor(spec, traces)
+    if args.plot:
+        from .plot import plot_outcome
+
+        plot_outcome(out, "monitor", args.plot)
     if args.json:
-        print(json.dumps({
-            "verdict": out.verdict,
-            "certainty": "exact",
-            "robustness": out.robustness,
-            "traces": len(traces.ids),
-            "samples": int(traces.values.shape[1]),
-            "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
-                         "trace": traces.ids[c.trace], "role": c.role} for c in out.choices],
-            "warnings": list(out.warnings),
-            "robust": out.robustness != 0 and (out.robustness > 0) == out.satisfied,
-        }, indent=2))
+        print(json.dumps(monitor_document(out), indent=2))
     else:
         from .report import monitor_report
 
-        monitor_report(out, _console(args))
+        monitor_report(out, _console(args), verbose=args.verbose)
+        if args.plot:
+            _console(args).print(f"wrote {args.plot}")
     return EXIT_OK if out.satisfied else EXIT_VIOLATED
 
 
@@ -161,66 +173,6 @@ def _cmd_simulate(args) -> int:
     return EXIT_OK
 
 
-def synth_document(out) -> dict:
-    """The JSON document of a synthesis outcome."""
-    spec = out.spec
-    names = out.names
-    doc = {
-        "command": "synth",
-        "spec": spec.path,
-        "verdict": out.status,
-        "how": out.how,
-        "message": out.message,
-        "robustness": out.robustness,
-        "objective": out.cost,
-        "milp": {**out.milp_size, "big_m_max": out.big_m[0], "big_m_median": out.big_m[1]},
-        "linearised": out.linearised,
-        "solves": [{"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
-                    "binaries": r.size.get("binaries"), "value": r.value, "true_robustness": r.true_robustness,
-                    "accepted": r.accepted} for r in out.solves],
-        "seconds": out.seconds,
-        "iterations": [_iteration_doc(it) for it in out.iterations],
-        "reasons": list(out.reasons),
-        "warnings": list(out.warnings),
-        "states": list(spec.system.state_names),
-        "inputs": list(spec.system.input_names),
-    }
-    if out.inputs is not None:
-        doc["plan"] = {"trace": names[0], "inputs": out.inputs[0].tolist()}
-        doc["traces"] = {n: {"states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
-                         for i, n in enumerate(names)}
-    return doc
-
-
-def _iteration_doc(it) -> dict:
-    return {"level": it.level, "round": it.round, "candidate_robustness": it.candidate_robustness,
-            "counterexample_robustness": it.counterexample_robustness, "source": it.source,
-            "seconds": it.seconds, "note": it.note}
-
-
-def verify_document(out) -> dict:
-    """The JSON document of a verification outcome."""
-    doc = {
-        "command": "verify",
-        "spec": out.spec.path,
-        "verdict": out.verdict,
-        "certainty": out.certainty,
-        "message": out.message,
-        "linearised": out.linearised,
-        "solves": len(out.solves),
-        "seconds": out.seconds,
-        "iterations": [_iteration_doc(it) for it in out.iterations],
-        "reasons": list(out.reasons),
-        "warnings": list(out.warnings),
-        "states": list(out.spec.system.state_names),
-        "inputs": list(out.spec.system.input_names),
-    }
-    if out.traces is not None:
-        doc["traces"] = {n: {"states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
-                         for i, n in enumerate(out.names)}
-    return doc
-
-
 def _write_traces(path: str, out, document) -> None:
     """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
     from pathlib import Path
@@ -234,35 +186,78 @@ def _write_traces(path: str, out, document) -> None:
                   SignalSet(out.names, out.spec.system.input_names, out.inputs))
 
 
-def _run_solver(args, solve, document, report, verdict_of, exits) -> int:
-    """The shared body of synth and verify: solve, write --out, print JSON or the report."""
+def _run_solver(args, command, solve, document, report, verdict_of, exits) -> int:
+    """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
+    if args.plot:
+        from .plot import check_path
+
+        check_path(args.plot)  # a bad picture name is refused before the solving starts
     spec, _ = _load(args)
-    out = solve(spec, time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
-                max_iterations=args.max_iterations)
+    console = _console(args)
+    kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
+              max_iterations=args.max_iterations)
+    from .report import live_progress
+
+    with live_progress(console, enabled=not (args.json or args.quiet)):
+        out = solve(spec, **kw)
     if args.out and out.inputs is not None:
         _write_traces(args.out, out, document)
+    wrote = None
+    if args.plot and out.traces is not None:
+        from .plot import plot_outcome
+
+        wrote = plot_outcome(out, command, args.plot)
     if args.json:
         print(json.dumps(document(out), indent=2))
     else:
-        report(out, _console(args), verbose=args.verbose)
+        report(out, console, verbose=args.verbose)
+        if args.plot:
+            console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
     return exits.get(verdict_of(out), EXIT_UNKNOWN)
 
 
 def _cmd_verify(args) -> int:
     from .report import verify_report
 
-    return _run_solver(args, api.verify, verify_document, verify_report, lambda o: o.verdict,
+    return _run_solver(args, "verify", api.verify, verify_document, verify_report, lambda o: o.verdict,
                        {"holds": EXIT_OK, "violated": EXIT_VIOLATED})
 
 
 def _cmd_synth(args) -> int:
     from .report import synth_report
 
-    return _run_solver(args, api.synth, synth_document, synth_report, lambda o: o.status,
+    return _run_solver(args, "synth", api.synth, synth_document, synth_report, lambda o: o.status,
                        {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED})
 
 
-COMMANDS = {"check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth,
+def _cmd_test(args) -> int:
+    from .regress import collect, run_all
+    from .report import regression_report
+
+    if args.jobs < 1:
+        raise api.UnsupportedSpec(f"-j needs at least 1 job, not {args.jobs}")
+    files = collect(args.paths)
+    from .report import make_console
+
+    console = make_console()  # --quiet trims the table, it does not silence the summary
+    from .report import live_regression
+
+    import time
+
+    t0 = time.perf_counter()
+    with live_regression(console, len(files), enabled=not (args.json or args.quiet)) as tick:
+        results = run_all(files, jobs=args.jobs, time_limit=args.time_limit, on_result=tick)
+    wall = time.perf_counter() - t0
+    if args.json:
+        from .regress import regression_document
+
+        print(json.dumps({**regression_document(results), "wall_seconds": wall}, indent=2))
+    else:
+        regression_report(results, console, quiet=args.quiet, wall=wall)
+    return EXIT_OK if all(r.passed for r in results) else EXIT_VIOLATED
+
+
+COMMANDS = {"test": _cmd_test, "check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth,
             "verify": _cmd_verify}
 
 
@@ -272,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command](args)
     except HypercheckError as e:
-        print(e.render(args.spec, getattr(e, "source", None)), file=sys.stderr)
+        print(e.render(getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck",
+                       getattr(e, "source", None)), file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("hypercheck: interrupted", file=sys.stderr)

@@ -293,7 +293,7 @@ class Objective:
     sense_was_max: bool = False
 
 
-EXPECT_VALUES = ("sat", "unsat", "holds", "violated", "unknown")
+EXPECT_VALUES = ("sat", "unsat", "candidate", "holds", "violated", "unknown")
 
 
 @dataclass(frozen=True, slots=True)
@@ -333,6 +333,8 @@ class Spec:
     regions: tuple[Region, ...] = ()
     warnings: tuple = field(default=(), compare=False)  # errors.SpecWarning, in source order
     path: str = field(default="<spec>", compare=False)
+    # Seconds spent reading the spec: {"parse": ..., "check": ...} (filled by api.loads).
+    front_seconds: dict = field(default_factory=dict, compare=False)
 
     @property
     def trace_names(self) -> tuple[str, ...]:

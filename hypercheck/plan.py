@@ -83,6 +83,7 @@ class SolveRecord:
     accepted: bool | None = None
     note: str = ""
     big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M of this MILP
+    validate_seconds: float = 0.0  # decoding, re-simulation and the monitor's check of its plan
 
 
 @dataclass
@@ -218,8 +219,10 @@ class _Planner:
         return enc, res
 
     def _candidate(self, enc: Encoding, res: MILPResult) -> Candidate:
+        t0 = time.perf_counter()
         dec = enc.decode(res.x)
         cand = validate(self.spec, self.body, self.instances, dec["u"], dec["x0"])
+        self.solves[-1].validate_seconds = time.perf_counter() - t0
         cand.cost = objective_value(self.objective, cand, self.instances[0])
         rec = self.solves[-1]
         rec.true_robustness = cand.robustness

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import time
+
 from rich.console import Console
 from rich.panel import Panel
 from rich.table import Table
@@ -98,7 +101,7 @@ def _objective_text(spec: C.Spec) -> str:
     return ("maximize " if obj.sense_was_max else "minimize ") + " ".join(parts)
 
 
-def monitor_report(outcome, console: Console) -> None:
+def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
     """Print the verdict over the trace set, its robustness and the traces behind each quantifier."""
     spec = outcome.spec
     sig = outcome.traces
@@ -124,6 +127,8 @@ def monitor_report(outcome, console: Console) -> None:
         console.print(t)
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
+    if verbose:
+        console.print(timings_table(outcome.seconds))
 
 
 def boundary_note(outcome) -> str | None:
@@ -176,10 +181,9 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
     if size:
         rows.append(("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
                              + (f", big-M max {_fmt(outcome.big_m[0])}" if outcome.big_m[0] else "")))
-    rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)"))
-    sec = outcome.seconds
-    rows.append(("time", f"{sec['total']:.3f} s (encode {sec['encode']:.3f}, solve {sec['solve']:.3f},"
-                         f" other {sec['other']:.3f})"))
+    rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)"
+                           + (f", {len(outcome.iterations)} CEGIS round(s)" if outcome.iterations else "")))
+    rows.append(("time", f"{_total(outcome.seconds):.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
     for r in outcome.reasons:
         console.print(f"[yellow]note:[/] {r}")
@@ -197,15 +201,28 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
                       "" if r.true_robustness is None else _fmt(r.true_robustness),
                       "" if r.accepted is None else ("yes" if r.accepted else "no"), f"{r.seconds:.3f}")
         console.print(t)
+    console.print(timings_table(outcome.seconds))
     if outcome.inputs is not None:
-        names = spec.system.input_names
-        t = Table(title=f"plan for {spec.prefix[0].name}", caption="inputs per step")
-        t.add_column("t", justify="right")
-        for n in names:
-            t.add_column(n, justify="right")
-        for k, u in enumerate(outcome.inputs[0]):
-            t.add_row(str(k), *(_fmt(v) for v in u))
-        console.print(t)
+        console.print(_plan_table(spec, outcome.names[0], outcome.inputs[0], verbose,
+                                  "plan" if outcome.status == "plan" else "candidate plan (not verified)"))
+
+
+def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
+    """The plan's inputs per step; long plans show their first and last steps unless verbose."""
+    names = spec.system.input_names
+    N = len(inputs)
+    shown = list(range(N)) if verbose or N <= 12 else list(range(5)) + [None] + list(range(N - 5, N))
+    caption = "inputs per step" + ("" if len(shown) == N else f"; {N - 10} steps elided (--verbose shows all)")
+    t = Table(title=f"{what} for {name}", caption=caption)
+    t.add_column("t", justify="right")
+    for n in names:
+        t.add_column(n, justify="right")
+    for k in shown:
+        if k is None:
+            t.add_row("...", *("..." for _ in names))
+        else:
+            t.add_row(str(k), *(_fmt(v) for v in inputs[k]))
+    return t
 
 
 def _iterations_table(iterations) -> Table:
@@ -241,16 +258,113 @@ def verify_report(outcome, console: Console, verbose: bool = False) -> None:
         ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
         ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.iterations)} CEGIS round(s)"),
-        ("time", f"{outcome.seconds['total']:.3f} s (encode {outcome.seconds['encode']:.3f},"
-                 f" solve {outcome.seconds['solve']:.3f}, other {outcome.seconds['other']:.3f})"),
+        ("time", f"{_total(outcome.seconds):.3f} s"),
     ]
+    size = outcome.solves[-1].size if outcome.solves else {}
+    if size:
+        rows.insert(-2, ("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
+                                 " (the last one solved)"))
     console.print(Panel(_kv_table(rows), title="hypercheck verify", expand=False))
     for r in outcome.reasons:
         console.print(f"[yellow]note:[/] {r}")
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
-    if outcome.iterations and (verbose or len(outcome.iterations) > 0):
+    if outcome.iterations:
         console.print(_iterations_table(outcome.iterations))
+    console.print(timings_table(outcome.seconds))
     if outcome.traces is not None:
-        role = "witness" if outcome.verdict == "holds" else "counterexample"
-        console.print(f"{role} traces: {', '.join(outcome.names)} (write them with --out FILE)")
+        from .results import trace_roles
+
+        roles = trace_roles(outcome, "verify")
+        console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, roles))
+                      + " (write them with --out FILE, draw them with --plot FILE)")
+        if verbose and outcome.inputs is not None:
+            for n, u in zip(outcome.names, outcome.inputs):
+                console.print(_plan_table(outcome.spec, n, u, True, "inputs"))
+
+
+_PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "other")
+
+
+def timings_table(seconds: dict) -> Table:
+    """Seconds per phase, with each phase's share of the total (parse and check included)."""
+    total = sum(seconds.get(k, 0.0) for k in _PHASES)
+    t = Table(title="phase timings")
+    t.add_column("phase")
+    t.add_column("seconds", justify="right")
+    t.add_column("share", justify="right")
+    for k in _PHASES:
+        if k in seconds and (seconds[k] > 0 or k in ("parse", "check", "encode", "solve")):
+            t.add_row(k, f"{seconds[k]:.3f}", f"{100 * seconds[k] / total:.0f}%" if total > 0 else "")
+    t.add_row("[bold]total[/]", f"[bold]{total:.3f}[/]", "")
+    return t
+
+
+def _total(seconds: dict) -> float:
+    return sum(seconds.get(k, 0.0) for k in _PHASES)
+
+
+@contextlib.contextmanager
+def live_progress(console: Console, enabled: bool = True):
+    """A status line (iteration, best robustness, elapsed) while the solver runs; only on a terminal."""
+    from .progress import listening
+
+    if not (enabled and console.is_terminal) or console.quiet:
+        yield
+        return
+    t0 = time.perf_counter()
+    state = {"solves": 0, "best": None}
+    with console.status("solving ...") as status:
+        def show(event):
+            state["solves"] += 1
+            if event.best is not None and (state["best"] is None or event.best > state["best"]):
+                state["best"] = event.best
+            best = "" if state["best"] is None else f", best true robustness {_fmt(state['best'])}"
+            status.update(f"{event.phase} (solve {state['solves']}{best}, {time.perf_counter() - t0:.1f} s)")
+
+        with listening(show):
+            yield
+
+
+@contextlib.contextmanager
+def live_regression(console: Console, n: int, enabled: bool = True):
+    """A status line counting finished specs; yields the per-result callback."""
+    if not (enabled and console.is_terminal) or console.quiet:
+        yield None
+        return
+    done = {"n": 0, "bad": 0}
+    with console.status(f"0/{n} specs") as status:
+        def tick(r):
+            done["n"] += 1
+            done["bad"] += not r.passed
+            status.update(f"{done['n']}/{n} specs, {done['bad']} not passing (last: {r.path})")
+
+        yield tick
+
+
+_STATUS_STYLE = {"pass": "green", "FAIL": "bold red", "error": "bold red", "skipped": "dim"}
+
+
+def regression_report(results, console: Console, quiet: bool = False, wall: float | None = None) -> None:
+    """One row per spec (verdict, expected, time, status) and a summary line."""
+    t = Table(title="hypercheck test")
+    longest = max((len(r.path) for r in results), default=4)
+    t.add_column("spec", no_wrap=True, overflow="ellipsis", min_width=min(longest, 36))
+    for col, just in (("cmd", "left"), ("got", "left"), ("expected", "left"), ("time", "right"), ("status", "left")):
+        t.add_column(col, justify=just, no_wrap=True, min_width=len(col))
+    for r in results:
+        if quiet and r.passed:
+            continue
+        st = _STATUS_STYLE.get(r.status, "white")
+        t.add_row(r.path, r.command or "", r.got or "", r.expected or "", f"{r.seconds:.2f} s", f"[{st}]{r.status}[/]")
+    if t.rows:
+        console.print(t)
+    for r in results:
+        if r.status == "error" or (r.status == "FAIL" and r.message):
+            console.print(f"[bold red]{r.status}[/] {r.path}: {r.message}", markup=True, highlight=False)
+    n = {k: sum(r.status == k for r in results) for k in ("pass", "FAIL", "error", "skipped")}
+    ok = n["FAIL"] == 0 and n["error"] == 0
+    verdict = "[green]all as expected[/]" if ok else "[bold red]MISMATCH[/]"
+    console.print(f"{verdict}: {n['pass']} passed, {n['FAIL']} failed, {n['error']} errors, {n['skipped']} skipped"
+                  f" ({sum(r.seconds for r in results):.1f} s of spec time"
+                  + (f", {wall:.1f} s wall)" if wall is not None else ")"))

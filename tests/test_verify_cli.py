@@ -36,7 +36,7 @@ def test_holds_proved_exit_0(capsys, tmp_path):
 def test_violated_with_counterexample_file(capsys, tmp_path):
     cex = tmp_path / "cex.csv"
     code, out, _ = run(capsys, tmp_path, "forall a. G[0, 4] (a.x >= -3.5)", "--out", cex)
-    assert code == 1 and "violated" in out and "counterexample traces: a" in out
+    assert code == 1 and "violated" in out and "a (counterexample)" in out
     sig = read_signals(cex, ("x",), "traces")
     assert sig.ids == ("a",) and sig.values[0, :, 0].min() < -3.5
 

@@ -1,0 +1,136 @@
+"""``hypercheck test``: run a folder of specs and compare each verdict with its ``expect`` clause.
+
+Which command runs is decided by the expectation:
+
+* ``sat``, ``unsat``, ``candidate`` -- ``synth`` (a validated plan, a proof that none
+  exists, or a plan for which no counterexample was found but nothing is proved);
+* ``holds``, ``violated`` -- ``verify``;
+* ``unknown`` -- ``synth`` for an exists-prefixed formula, ``verify`` otherwise.
+
+A spec without an ``expect`` clause (or without a formula) is listed as skipped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+from .errors import HypercheckError
+
+
+class NoSpecs(HypercheckError):
+    """The paths name no spec files."""
+
+
+@dataclass(frozen=True)
+class Result:
+    path: str
+    expected: str | None
+    got: str | None  # the verdict in the expectation's vocabulary
+    command: str | None
+    status: str  # "pass", "FAIL", "error", "skipped"
+    seconds: float
+    message: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return self.status in ("pass", "skipped")
+
+
+def collect(paths) -> list[str]:
+    """Every ``.hstl`` file under the paths, in a stable order (files named directly are kept)."""
+    out: list[str] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out += sorted(str(f) for f in p.rglob("*.hstl"))
+        elif p.is_file():
+            out.append(str(p))
+        else:
+            raise NoSpecs(f"no such file or folder: {p}")
+    if not out:
+        raise NoSpecs("no .hstl spec files under " + ", ".join(map(str, paths)))
+    return list(dict.fromkeys(out))
+
+
+_SYNTH_WORDS = {"plan": "sat", "infeasible": "unsat"}
+
+
+def synth_word(out) -> str:
+    """A synthesis outcome in the expectation vocabulary: sat, unsat, candidate or unknown."""
+    if out.status in _SYNTH_WORDS:
+        return _SYNTH_WORDS[out.status]
+    return "candidate" if out.how == "no counterexample found" and out.inputs is not None else "unknown"
+
+
+def run_one(path: str, time_limit: float | None = None) -> Result:
+    """Run one spec as its expectation asks; never raises for a bad spec (that is an 'error' row)."""
+    from . import api
+
+    t0 = time.perf_counter()
+    expected = command = None
+    try:
+        spec = api.load(path)
+        expected = spec.expect
+        if expected is None or spec.body is None:
+            why = "no 'expect' clause" if expected is None else "no formula"
+            return Result(path, expected, None, None, "skipped", time.perf_counter() - t0, why)
+        exists_first = spec.prefix[0].kind == "exists"
+        if expected in ("sat", "unsat", "candidate") or (expected == "unknown" and exists_first):
+            command = "synth"
+            if not exists_first:
+                raise api.UnsupportedSpec(f"'expect {expected}' asks for synth, but the formula starts with"
+                                          " 'forall'; expect holds or violated instead")
+            out = api.synth(spec, time_limit=time_limit)
+            got = synth_word(out)
+        else:
+            command = "verify"
+            out = api.verify(spec, time_limit=time_limit)
+            got = out.verdict
+        status = "pass" if got == expected else "FAIL"
+        return Result(path, expected, got, command, status, time.perf_counter() - t0, out.message)
+    except HypercheckError as e:
+        try:
+            source = Path(path).read_text(encoding="utf-8-sig")
+        except OSError:
+            source = None
+        return Result(path, expected, None, command, "error", time.perf_counter() - t0, e.render(path, source))
+    except Exception as e:  # noqa: BLE001 - one broken spec must not stop the others
+        return Result(path, expected, None, command, "error", time.perf_counter() - t0,
+                      f"internal error: {type(e).__name__}: {e}")
+
+
+def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
+            on_result: Callable[[Result], None] | None = None) -> list[Result]:
+    """Results in the order of ``files``; ``jobs`` > 1 runs them in that many worker processes."""
+    results: dict[str, Result] = {}
+    if jobs <= 1 or len(files) <= 1:
+        for f in files:
+            results[f] = run_one(f, time_limit)
+            if on_result:
+                on_result(results[f])
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # 'spawn': workers start clean (no copy of this process's threads or solver state).
+        with ProcessPoolExecutor(max_workers=min(jobs, len(files)), mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_one, f, time_limit): f for f in files}
+            for fut in as_completed(futures):
+                r = fut.result()
+                results[futures[fut]] = r
+                if on_result:
+                    on_result(r)
+    return [results[f] for f in files]
+
+
+def regression_document(results: list[Result]) -> dict:
+    from .results import SCHEMA
+
+    counts = {s: sum(r.status == s for r in results) for s in ("pass", "FAIL", "error", "skipped")}
+    return {"schema": SCHEMA, "command": "test", "passed": all(r.passed for r in results),
+            "counts": {"pass": counts["pass"], "fail": counts["FAIL"], "error": counts["error"],
+                       "skipped": counts["skipped"]},
+            "seconds": sum(r.seconds for r in results),
+            "results": [{**asdict(r), "status": r.status.lower()} for r in results]}

@@ -1,0 +1,165 @@
+"""Outcomes as plain JSON documents (``--json``, ``--out FILE.json``, ``outcome.to_dict()``).
+
+The schema is documented in ``docs/json.md``; ``SCHEMA`` changes only when a
+field is removed or changes meaning (new fields may be added within a version).
+"""
+
+from __future__ import annotations
+
+import math
+
+SCHEMA = "hypercheck-result/1"
+
+def synth_certainty(out) -> str:
+    """How a synthesis outcome is known: proved, witness, no counterexample found, or unknown."""
+    if out.status == "infeasible":
+        return "proved"
+    if out.status == "plan":
+        return "proved" if out.how == "proved" else "witness"
+    return "no counterexample found" if out.how == "no counterexample found" else "unknown"
+
+
+def _num(v):
+    """A float for JSON: None for missing, and non-finite values as None too (JSON has no inf)."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _iteration(it) -> dict:
+    return {"level": it.level, "round": it.round, "candidate_robustness": _num(it.candidate_robustness),
+            "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source,
+            "seconds": it.seconds, "note": it.note}
+
+
+def _solve(r) -> dict:
+    return {"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
+            "validate_seconds": r.validate_seconds, "variables": r.size.get("variables"),
+            "binaries": r.size.get("binaries"), "rows": r.size.get("rows"), "value": _num(r.value),
+            "true_robustness": _num(r.true_robustness), "accepted": r.accepted}
+
+
+def trace_roles(out, command: str) -> list[str]:
+    """The role of each trace of an outcome.
+
+    ``plan`` (synth's first trace), ``witness`` (an existential trace that, with the plan,
+    satisfies the formula), ``counterexample`` (a universal trace that violates it), and
+    ``sample`` (a universal trace the plan was checked against: the last counterexample it
+    handles, or the choice made when the universal quantifiers were relaxed).
+    """
+    spec = out.spec
+    verdict = getattr(out, "verdict", None)
+    roles = []
+    for i, name in enumerate(out.names):
+        kind = spec.prefix[spec.trace_names.index(name)].kind
+        if command == "synth":
+            roles.append("plan" if i == 0 else ("witness" if kind == "exists" else "sample"))
+        elif verdict == "violated":
+            roles.append("counterexample" if kind == "forall" else "sample")
+        else:
+            roles.append("witness" if kind == "exists" else "sample")
+    return roles
+
+
+def _traces(out, command: str) -> dict:
+    if out.traces is None:
+        return {}
+    return {n: {"role": role, "states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
+            for i, (n, role) in enumerate(zip(out.names, trace_roles(out, command)))}
+
+
+def _head(out, command: str) -> dict:
+    spec = out.spec
+    return {
+        "schema": SCHEMA,
+        "command": command,
+        "spec": spec.path,
+        "system": spec.system.name,
+        "prefix": [{"quantifier": q.kind, "trace": q.name} for q in spec.prefix],
+        "horizon": spec.horizon,
+        "expect": spec.expect,
+    }
+
+
+def _milp(out) -> dict | None:
+    size = out.solves[-1].size if out.solves else {}
+    if not size:
+        return None
+    big = out.solves[-1].big_m
+    return {"variables": size.get("variables"), "binaries": size.get("binaries"), "rows": size.get("rows"),
+            "big_m_max": big[0], "big_m_median": big[1]}
+
+
+def synth_document(out) -> dict:
+    """The JSON document of a synthesis outcome."""
+    doc = _head(out, "synth")
+    doc.update({
+        "verdict": out.status,
+        "certainty": synth_certainty(out),
+        "how": out.how,
+        "message": out.message,
+        "robustness": _num(out.robustness),
+        "robust": out.robustness is not None and out.robustness > 0,
+        "objective": _num(_user_objective(out)),
+        "linearised": out.linearised,
+        "milp": _milp(out),
+        "solves": [_solve(r) for r in out.solves],
+        "iterations": [_iteration(it) for it in out.iterations],
+        "timings": dict(out.seconds),
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
+        "states": list(out.spec.system.state_names),
+        "inputs": list(out.spec.system.input_names),
+        "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
+        "traces": _traces(out, "synth"),
+    })
+    return doc
+
+
+def _user_objective(out):
+    """The objective in the spec's own sense (a maximised objective is reported as its maximum)."""
+    if out.cost is None or out.spec.objective is None:
+        return None
+    return -out.cost if out.spec.objective.sense_was_max else out.cost
+
+
+def verify_document(out) -> dict:
+    """The JSON document of a verification outcome."""
+    doc = _head(out, "verify")
+    doc.update({
+        "verdict": out.verdict,
+        "certainty": out.certainty,
+        "message": out.message,
+        "linearised": out.linearised,
+        "milp": _milp(out),
+        "solves": [_solve(r) for r in out.solves],
+        "iterations": [_iteration(it) for it in out.iterations],
+        "timings": dict(out.seconds),
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
+        "states": list(out.spec.system.state_names),
+        "inputs": list(out.spec.system.input_names),
+        "traces": _traces(out, "verify"),
+    })
+    return doc
+
+
+def monitor_document(out) -> dict:
+    """The JSON document of a monitoring outcome (exact over the given traces)."""
+    sig = out.traces
+    doc = _head(out, "monitor")
+    doc.update({
+        "verdict": out.verdict,
+        "certainty": "exact",
+        "robustness": _num(out.robustness),
+        "robust": out.robustness != 0 and (out.robustness > 0) == out.satisfied,
+        "trace_count": len(sig.ids),
+        "samples": int(sig.values.shape[1]),
+        "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
+                     "trace": sig.ids[c.trace], "role": c.role} for c in out.choices],
+        "timings": dict(out.seconds),
+        "warnings": list(out.warnings),
+        "states": list(out.spec.system.state_names),
+    })
+    return doc
