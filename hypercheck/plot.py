@@ -35,6 +35,8 @@ def _pyplot():
 
         matplotlib.use("Agg")  # files only; never a window
         import matplotlib.pyplot as plt
+
+        matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text (searchable, editable)
     except ImportError:
         raise PlotError("plotting needs matplotlib, which is not installed", None,
                         "install it with: pip install 'hypercheck[plot]'") from None
@@ -143,6 +145,18 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
             if r.kind == "union" and all(any(m.name == s.name for s in spec.regions) for m in r.members):
                 continue  # drawn through its members already
             _draw_region(ax, r, box, _REGION_COLOURS[k % len(_REGION_COLOURS)])
+        comp = _component_names(spec, out_name, exprs)
+        # One-dimensional regions over a plotted component are bands across the picture.
+        for k, r in enumerate(r for r in spec.regions if r.dim == 1 and r.kind == "box" and r.output in comp[:2]):
+            colour = _REGION_COLOURS[(k + 3) % len(_REGION_COLOURS)]
+            if r.output == comp[0]:
+                ax.axvspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0)
+                ax.annotate(r.name, (r.lo[0], box[1][1]), textcoords="offset points", xytext=(3, -3), ha="left",
+                            va="top", fontsize=9, weight="bold", color="#222222")
+            else:
+                ax.axhspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0)
+                ax.annotate(r.name, (box[0][0], r.hi[0]), textcoords="offset points", xytext=(3, -3), ha="left",
+                            va="top", fontsize=9, weight="bold", color="#222222")
         for i in order:
             y, st = ys[i], _STYLE.get(roles[i], _STYLE["trace"])
             lab = labels.get(i) or (f"{names[i]} ({roles[i]})" if roles[i] != "trace"
@@ -161,8 +175,8 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
         _mark_steps(ax, ys, roles)
         ax.set_xlim(*box[0])
         ax.set_ylim(*box[1])
-        ax.set_aspect("equal", adjustable="box")
-        comp = _component_names(spec, out_name, exprs)
+        if out_name:  # a declared output (a position, say): both axes in the same units
+            ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel(comp[0])
         ax.set_ylabel(comp[1])
     else:

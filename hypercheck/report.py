@@ -212,8 +212,8 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     names = spec.system.input_names
     N = len(inputs)
     shown = list(range(N)) if verbose or N <= 12 else list(range(5)) + [None] + list(range(N - 5, N))
-    caption = "inputs per step" + ("" if len(shown) == N else f"; {N - 10} steps elided (--verbose shows all)")
-    t = Table(title=f"{what} for {name}", caption=caption)
+    caption = None if len(shown) == N else f"{N - 10} steps elided (--verbose shows all)"
+    t = Table(title=f"inputs of {name} ({what}) per step", caption=caption, min_width=len(what) + len(name) + 22)
     t.add_column("t", justify="right")
     for n in names:
         t.add_column(n, justify="right")
@@ -279,8 +279,8 @@ def verify_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, roles))
                       + " (write them with --out FILE, draw them with --plot FILE)")
         if verbose and outcome.inputs is not None:
-            for n, u in zip(outcome.names, outcome.inputs):
-                console.print(_plan_table(outcome.spec, n, u, True, "inputs"))
+            for n, u, r in zip(outcome.names, outcome.inputs, roles):
+                console.print(_plan_table(outcome.spec, n, u, True, r))
 
 
 _PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "other")

@@ -1,0 +1,336 @@
+"""Reports, JSON documents, plots, the regression runner and the Python API (issue 5).
+
+Golden reports are rendered from real outcomes whose timings are replaced by
+fixed numbers (everything else in them is deterministic: integer systems with a
+unique optimal plan).  Regenerate with ``HYPERCHECK_UPDATE_GOLDEN=1`` and read
+the diff before committing it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hypercheck import api
+from hypercheck.cli import main
+from hypercheck.report import make_console
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = Path(__file__).parent / "golden"
+SCHEMA = json.loads((ROOT / "docs" / "result.schema.json").read_text())
+
+# A 1-D walker with a unique best plan (three steps up) and a counterexample-friendly forall.
+WALKER = """
+system walker
+  state x in [-5, 5]
+  input u in int [-1, 1]
+  next x = x + u
+  init x = 0
+end
+horizon 3
+"""
+SYNTH_SPEC = WALKER + "formula exists a. G[3, 3] (a.x >= 2.5)\nmaximize robustness\nexpect sat\n"
+# Only u = -1, -1, -1 reaches x = -3: the counterexample is unique.
+VERIFY_SPEC = WALKER + "formula forall a. G[0, 3] (a.x >= -2.5)\nexpect violated\n"
+
+
+# ------------------------------------------------------------------ a small JSON Schema checker
+
+def _check(doc, schema, path="$", root=SCHEMA):
+    """Errors of ``doc`` against the subset of JSON Schema that docs/result.schema.json uses."""
+    if "$ref" in schema:
+        name = schema["$ref"].removeprefix("#/$defs/")
+        return _check(doc, root["$defs"][name], path, root)
+    if "oneOf" in schema:
+        ok = [s for s in schema["oneOf"] if not _check(doc, s, path, root)]
+        return [] if len(ok) == 1 else [f"{path}: matches {len(ok)} of the oneOf alternatives"]
+    errs = []
+    if "const" in schema and doc != schema["const"]:
+        return [f"{path}: {doc!r} is not {schema['const']!r}"]
+    if "enum" in schema and doc not in schema["enum"]:
+        return [f"{path}: {doc!r} not in {schema['enum']}"]
+    if "type" in schema:
+        types = schema["type"] if isinstance(schema["type"], list) else [schema["type"]]
+        is_ = {"null": doc is None, "boolean": isinstance(doc, bool),
+               "integer": isinstance(doc, int) and not isinstance(doc, bool),
+               "number": isinstance(doc, (int, float)) and not isinstance(doc, bool),
+               "string": isinstance(doc, str), "array": isinstance(doc, list), "object": isinstance(doc, dict)}
+        if not any(is_[t] for t in types):
+            return [f"{path}: {type(doc).__name__} is not {types}"]
+    if isinstance(doc, dict):
+        for k in schema.get("required", []):
+            if k not in doc:
+                errs.append(f"{path}: missing '{k}'")
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties", True)
+        for k, v in doc.items():
+            if k in props:
+                errs += _check(v, props[k], f"{path}.{k}", root)
+            elif extra is False:
+                errs.append(f"{path}: unexpected '{k}'")
+            elif isinstance(extra, dict):
+                errs += _check(v, extra, f"{path}.{k}", root)
+    if isinstance(doc, list) and "items" in schema:
+        for i, v in enumerate(doc):
+            errs += _check(v, schema["items"], f"{path}[{i}]", root)
+    return errs
+
+
+def test_the_schema_checker_rejects_what_it_should():
+    doc = {"schema": "hypercheck-result/1", "command": "monitor"}
+    assert _check(doc, SCHEMA)  # required fields missing
+    assert _check(1.5, {"type": "integer"}) and not _check(2, {"type": "number"})
+    assert _check(True, {"type": "number"}) and _check({"a": 1}, {"type": "object", "additionalProperties": False})
+
+
+# ------------------------------------------------------------------ golden reports
+
+def _fixed_times(out):
+    """The outcome with every timing replaced by a fixed number (the rest is deterministic)."""
+    secs = {k: 0.001 for k in out.seconds}
+    secs["total"] = 0.001 * (len(secs) - 1)
+    changes = {"seconds": secs}
+    if hasattr(out, "solves"):
+        solves = []
+        for r in out.solves:
+            r = dataclasses.replace(r, seconds=0.002, encode_seconds=0.001, validate_seconds=0.001)
+            solves.append(r)
+        changes["solves"] = tuple(solves)
+    if getattr(out, "iterations", None):
+        changes["iterations"] = tuple(dataclasses.replace(it, seconds=0.003) for it in out.iterations)
+    spec = dataclasses.replace(out.spec, path="walker.hstl")
+    return dataclasses.replace(out, spec=spec, **changes)
+
+
+def _render(out, **kw) -> str:
+    buf = io.StringIO()
+    out.report(make_console(width=100, file=buf), **kw)
+    return buf.getvalue()
+
+
+def _golden(name: str, text: str):
+    f = GOLDEN / name
+    if os.environ.get("HYPERCHECK_UPDATE_GOLDEN"):
+        f.write_text(text, encoding="utf-8")
+    assert text == f.read_text(encoding="utf-8"), f"report differs from {f}; set HYPERCHECK_UPDATE_GOLDEN=1 to update"
+
+
+def test_synth_report_golden():
+    out = api.synth(api.loads(SYNTH_SPEC, "walker.hstl"))
+    assert out.status == "plan" and out.inputs[0].ravel().tolist() == [1, 1, 1]
+    _golden("synth_walker.txt", _render(_fixed_times(out)))
+
+
+def test_verify_report_golden():
+    out = api.verify(api.loads(VERIFY_SPEC, "walker.hstl"))
+    assert out.verdict == "violated"
+    assert out.inputs[0].ravel().tolist() == [-1, -1, -1]
+    text = _render(_fixed_times(out), verbose=True)
+    _golden("verify_walker.txt", text)
+
+
+def test_monitor_report_golden():
+    spec = api.loads(WALKER + "formula forall a. exists b. G[0, 3] (b.x >= a.x)\n", "walker.hstl")
+    traces = np.array([[[0], [1], [2], [3]], [[0], [-1], [-1], [0]], [[0], [0], [1], [1]]], dtype=float)
+    out = api.monitor(spec, traces)
+    assert out.satisfied and out.robustness == 0  # b = a itself gives 0 everywhere
+    _golden("monitor_walker.txt", _render(_fixed_times(out), verbose=True))
+
+
+def test_reports_respect_no_color(tmp_path):
+    spec = tmp_path / "w.hstl"
+    spec.write_text(SYNTH_SPEC)
+    env = {**os.environ, "FORCE_COLOR": "1", "COLUMNS": "100"}
+    env.pop("NO_COLOR", None)
+    cmd = [sys.executable, "-m", "hypercheck", "synth", str(spec)]
+    coloured = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    plain = subprocess.run(cmd, capture_output=True, text=True, env={**env, "NO_COLOR": "1"})
+    assert coloured.returncode == plain.returncode == 0
+    assert "\x1b[32m" in coloured.stdout  # the green verdict
+    assert "\x1b[3" not in plain.stdout.replace("\x1b[3m", "")  # no foreground colour at all (italic aside)
+
+
+def test_quiet_prints_nothing_and_keeps_the_exit_code(tmp_path, capsys):
+    spec = tmp_path / "w.hstl"
+    spec.write_text(VERIFY_SPEC)
+    assert main(["verify", str(spec), "-q"]) == 1
+    assert capsys.readouterr().out == ""
+
+
+def test_live_progress_listens_only_on_a_terminal():
+    from hypercheck import progress
+    from hypercheck.report import live_progress
+
+    seen = []
+    with live_progress(make_console(file=io.StringIO())):
+        seen.append(progress._listener.get())
+    term = make_console(file=io.StringIO())
+    term._force_terminal = True
+    with live_progress(term):
+        seen.append(progress._listener.get())
+        progress.emit(progress.Event("solve", "linearised 1", -0.5, 0.1))  # must not raise
+    with live_progress(term, enabled=False):
+        seen.append(progress._listener.get())
+    assert seen[0] is None and callable(seen[1]) and seen[2] is None
+
+
+# ------------------------------------------------------------------ JSON documents
+
+def _json(argv, capsys):
+    code = main(argv + ["--json"])
+    return code, json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("spec,command,code,verdict", [
+    (SYNTH_SPEC, "synth", 0, "plan"),
+    (WALKER + "formula exists a. G[3, 3] (a.x >= 3.5)\n", "synth", 1, "infeasible"),
+    (VERIFY_SPEC, "verify", 1, "violated"),
+    (WALKER + "formula exists a. forall b. G[0, 3] (a.x >= b.x - 3)\n", "verify", 0, "holds"),
+])
+def test_json_documents_follow_the_schema_and_round_trip(tmp_path, capsys, spec, command, code, verdict):
+    f = tmp_path / "s.hstl"
+    f.write_text(spec)
+    got, doc = _json([command, str(f)], capsys)
+    assert got == code and doc["verdict"] == verdict
+    assert _check(doc, SCHEMA) == []
+    assert json.loads(json.dumps(doc)) == doc
+    # The same document from the API, and its arrays are the outcome's arrays.
+    out = getattr(api, command)(api.load(f))
+    again = out.to_dict()
+    assert again["verdict"] == verdict and set(again) == set(doc)
+    for name, tr in again["traces"].items():
+        i = out.names.index(name)
+        assert np.array_equal(np.array(tr["states"]), out.traces[i])
+        assert np.array_equal(np.array(tr["inputs"]).reshape(out.inputs[i].shape), out.inputs[i])
+
+
+def test_monitor_and_test_documents_follow_the_schema(capsys):
+    code, doc = _json(["monitor", "specs/examples/grid_walker.hstl", "--traces",
+                       "specs/examples/walker_traces.csv"], capsys)
+    assert code == 0 and _check(doc, SCHEMA) == [] and doc["trace_count"] == 3
+    code, doc = _json(["test", "specs/stlpy/reach_avoid.hstl"], capsys)
+    assert code == 0 and _check(doc, SCHEMA) == [] and doc["counts"]["pass"] == 1
+
+
+def test_every_schema_field_is_documented():
+    text = (ROOT / "docs" / "json.md").read_text()
+    missing = set()
+    for name, d in SCHEMA["$defs"].items():
+        for k in d["properties"]:
+            if f"`{k}`" not in text:
+                missing.add(f"{name}.{k}")
+    assert not missing, f"fields of docs/result.schema.json not described in docs/json.md: {sorted(missing)}"
+
+
+# ------------------------------------------------------------------ plots
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("spec", ["specs/paper/pre_opacity.hstl", "specs/paper/distinguishability_reach.hstl",
+                                  "specs/stlpy/either_or.hstl", "specs/examples/double_integrator.hstl"])
+def test_case_study_plots_are_written(tmp_path, spec):
+    out = api.synth(api.load(spec))
+    assert out.traces is not None
+    png = out.plot(tmp_path / "p.png")
+    assert png.read_bytes()[:8] == PNG and png.stat().st_size > 10_000
+    svg = out.plot(tmp_path / "p.svg").read_text()
+    # Every region of the spec is drawn and labelled, and every trace is in the legend.
+    for r in out.spec.regions:
+        if r.kind != "union":
+            assert f">{r.name}<" in svg
+    for n in out.names:
+        assert f">{n} (" in svg
+
+
+def test_plot_of_a_one_dimensional_output_and_of_a_monitor_run(tmp_path):
+    out = api.verify(api.loads(VERIFY_SPEC, "w.hstl"))
+    svg = out.plot(tmp_path / "cx.svg").read_text()
+    assert "time step" in svg and "(counterexample)" in svg
+    code = main(["monitor", "specs/examples/grid_walker.hstl", "--traces", "specs/examples/walker_traces.csv",
+                 "--plot", str(tmp_path / "m.png"), "-q"])
+    assert code == 0 and (tmp_path / "m.png").read_bytes()[:8] == PNG
+
+
+def test_plot_refuses_an_unknown_file_type_before_solving(tmp_path, capsys):
+    f = tmp_path / "s.hstl"
+    f.write_text(SYNTH_SPEC)
+    assert main(["synth", str(f), "--plot", str(tmp_path / "p.jpeg")]) == 2
+    assert "must end in .png, .svg, .pdf" in capsys.readouterr().err
+    assert not (tmp_path / "p.jpeg").exists()
+
+
+def test_no_plot_without_traces(tmp_path, capsys):
+    f = tmp_path / "s.hstl"
+    f.write_text(WALKER + "formula exists a. G[3, 3] (a.x >= 3.5)\n")
+    assert main(["synth", str(f), "--plot", str(tmp_path / "p.png")]) == 1
+    assert "no traces to plot" in capsys.readouterr().out and not (tmp_path / "p.png").exists()
+
+
+# ------------------------------------------------------------------ regression runner
+
+def _suite(tmp_path, expect_a="sat", expect_b="violated"):
+    d = tmp_path / "suite"
+    (d / "sub").mkdir(parents=True)
+    (d / "a.hstl").write_text(SYNTH_SPEC.replace("expect sat", f"expect {expect_a}"))
+    (d / "sub" / "b.hstl").write_text(VERIFY_SPEC.replace("expect violated", f"expect {expect_b}"))
+    (d / "sub" / "c.hstl").write_text(WALKER + "formula exists a. F[0, 3] (a.x >= 1)\n")  # no expectation
+    return d
+
+
+def test_runner_passes_a_correct_suite(tmp_path, capsys):
+    assert main(["test", str(_suite(tmp_path))]) == 0
+    out = capsys.readouterr().out
+    assert "2 passed, 0 failed, 0 errors, 1 skipped" in out
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_runner_fails_on_a_wrong_expectation(tmp_path, capsys, jobs):
+    d = _suite(tmp_path, expect_a="unsat")
+    code, doc = _json(["test", str(d), "-j", jobs], capsys)
+    assert code == 1 and doc["passed"] is False
+    rows = {Path(r["path"]).name: r for r in doc["results"]}
+    assert rows["a.hstl"]["status"] == "fail" and rows["a.hstl"]["got"] == "sat"
+    assert rows["b.hstl"]["status"] == "pass" and rows["c.hstl"]["status"] == "skipped"
+    assert [Path(r["path"]).name for r in doc["results"]] == ["a.hstl", "b.hstl", "c.hstl"]  # stable order
+
+
+def test_runner_reports_a_broken_spec_as_an_error(tmp_path, capsys):
+    d = _suite(tmp_path)
+    (d / "bad.hstl").write_text("system s\n  state x in [0, 1\nend\n")
+    assert main(["test", str(d)]) == 1
+    out = capsys.readouterr().out
+    assert "error" in out and "bad.hstl:" in out
+    assert main(["test", str(tmp_path / "nowhere")]) == 2
+
+
+def test_runner_over_the_shipped_specs(capsys):
+    """Every spec under specs/ gives the verdict its file states."""
+    code = main(["test", "specs", "-j", "2", "-q"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "all as expected" in out
+
+
+# ------------------------------------------------------------------ Python API
+
+def test_python_api_round_trip(tmp_path):
+    import hypercheck
+
+    spec = hypercheck.loads(SYNTH_SPEC)
+    out = hypercheck.synth(spec)
+    assert out.status == "plan" and out.inputs.shape == (1, 3, 1) and out.traces.shape == (1, 4, 1)
+    assert out.robustness == pytest.approx(0.5)
+    assert out.to_dict()["plan"]["inputs"] == [[1.0], [1.0], [1.0]]
+    mon = api.monitor(spec, out.traces)  # an array is accepted as a trace set
+    assert mon.satisfied and mon.robustness == pytest.approx(out.robustness)
+    with pytest.raises(api.InputDataError):
+        api.monitor(spec, np.zeros((2, 4, 3)))
