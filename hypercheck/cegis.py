@@ -171,7 +171,10 @@ class Cegis:
                 return Decision(True, True, self._traces(solved, b0))
             if out.status == "infeasible":
                 return Decision(False, out.how == "proved", reasons=[] if out.how == "proved" else [out.message])
-            return Decision(None, False, reasons=[out.message])
+            # No verdict; the best traces tried are kept so that reports can show what was reached
+            # (they are labelled candidates: they do not satisfy the formula).
+            best = self._traces(solved, b0) if out.candidate is not None else {}
+            return Decision(None, False, best, reasons=[out.message])
         b1 = list(blocks[1].positions)
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()

@@ -21,8 +21,22 @@ _STYLE = {
     "witness": dict(color="#2a9d4b", lw=1.5, ls="--", zorder=4),
     "counterexample": dict(color="#c0392b", lw=1.5, ls=":", zorder=4),
     "sample": dict(color="#8e5ea2", lw=1.2, ls="-.", zorder=3),
+    "candidate": dict(color="#e67e22", lw=1.6, ls="--", zorder=4),
     "trace": dict(color="#7f7f7f", lw=0.8, ls="-", zorder=2, alpha=0.6),
 }
+
+
+_CANDIDATE_COLOURS = ("#e67e22", "#b9770e", "#f5b041", "#a04000")
+
+
+def _style(roles, i) -> dict:
+    """The line style of trace ``i``; several candidates get shades of one colour, the first boldest."""
+    st = dict(_STYLE.get(roles[i], _STYLE["trace"]))
+    if roles[i] == "candidate":
+        k = sum(r == "candidate" for r in roles[:i])
+        st["color"] = _CANDIDATE_COLOURS[k % len(_CANDIDATE_COLOURS)]
+        st["lw"] = 2.2 if k == 0 else 1.4
+    return st
 
 
 class PlotError(HypercheckError):
@@ -158,7 +172,7 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
                 ax.annotate(r.name, (box[0][0], r.hi[0]), textcoords="offset points", xytext=(3, -3), ha="left",
                             va="top", fontsize=9, weight="bold", color="#222222")
         for i in order:
-            y, st = ys[i], _STYLE.get(roles[i], _STYLE["trace"])
+            y, st = ys[i], _style(roles, i)
             lab = labels.get(i) or (f"{names[i]} ({roles[i]})" if roles[i] != "trace"
                                     else ("traces" if "trace" not in labelled else None))
             same = [names[j] for j in range(len(names)) if j != i and roles[i] != "trace"
@@ -168,7 +182,7 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
             labelled.add(roles[i])
             ax.plot(y[:, 0], y[:, 1], label=lab, **st)
             if roles[i] != "trace":
-                ax.plot(y[:, 0], y[:, 1], "o", ms=2.6 if roles[i] == "plan" else 2.0, color=st["color"],
+                ax.plot(y[:, 0], y[:, 1], "o", ms=2.6 if roles[i] in ("plan", "candidate") else 2.0, color=st["color"],
                         zorder=st["zorder"])
                 ax.plot(y[0, 0], y[0, 1], "s", ms=6, color=st["color"], zorder=7)
                 ax.plot(y[-1, 0], y[-1, 1], "*", ms=9, color=st["color"], zorder=7)
@@ -186,7 +200,7 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
                 ax.axhspan(r.lo[0], r.hi[0], alpha=0.2, color="#f4d35e", zorder=0)
                 ax.text(t[-1], (r.lo[0] + r.hi[0]) / 2, f" {r.name}", va="center", fontsize=8)
         for i in order:
-            st = _STYLE.get(roles[i], _STYLE["trace"])
+            st = _style(roles, i)
             lab = labels.get(i) or (f"{names[i]} ({roles[i]})" if roles[i] != "trace"
                                     else ("traces" if "trace" not in labelled else None))
             labelled.add(roles[i])
@@ -220,7 +234,7 @@ def _view_box(spec, ys):
 
 def _mark_steps(ax, ys, roles):
     """Label every fifth time step along the plan (or the first highlighted trace)."""
-    for want in ("plan", "witness", "counterexample", "sample"):
+    for want in ("plan", "candidate", "witness", "counterexample", "sample"):
         idx = [i for i, r in enumerate(roles) if r == want]
         if idx:
             y = ys[idx[0]]
@@ -273,7 +287,10 @@ def plot_outcome(out, command: str, path) -> Path:
         rob = out.robustness
     else:
         verdict, how, rob = out.verdict, out.certainty, None
-    sub = f"{verdict} ({how})" + (f", robustness {rob:.4g}" if rob is not None else "")
-    if command == "synth" and out.status != "plan":
-        sub += "; the traces are a candidate, not a verified plan" if out.how != "no counterexample found" else ""
-    return plot_traces(spec, list(out.names), out.traces, roles, path, Path(spec.path).name, sub)
+    sub = (verdict if how == verdict else f"{verdict} ({how})") + (f", robustness {rob:.4g}" if rob is not None else "")
+    if "candidate" in roles:
+        sub += "\nbest candidate reached; it does NOT satisfy the formula"
+    labels = {}
+    if command == "synth" and out.how == "no counterexample found":
+        labels[0] = f"{out.names[0]} (plan, not proved)"
+    return plot_traces(spec, list(out.names), out.traces, roles, path, Path(spec.path).name, sub, labels)

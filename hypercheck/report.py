@@ -177,11 +177,13 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
     if outcome.cost is not None:
         obj = spec.objective
         value = -outcome.cost if obj.sense_was_max else outcome.cost
-        rows.append(("objective", f"{_fmt(value)} ({'maximised' if obj.sense_was_max else 'minimised'})"))
+        rows.append(("objective", f"{_fmt(value)} ({'maximised' if obj.sense_was_max else 'minimised'})"
+                                  + ("" if outcome.status == "plan" else ", of the candidate")))
     if size:
         rows.append(("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
                              + (f", big-M max {_fmt(outcome.big_m[0])}" if outcome.big_m[0] else "")))
-    rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)"
+    rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)" + ("" if verbose or len(outcome.solves) < 2
+                                                                  else " (-v lists them)")
                            + (f", {len(outcome.iterations)} CEGIS round(s)" if outcome.iterations else "")))
     rows.append(("time", f"{_total(outcome.seconds):.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
@@ -191,10 +193,10 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(f"[yellow]warning:[/] {w}")
     if outcome.iterations:
         console.print(_iterations_table(outcome.iterations))
-    if verbose or len(outcome.solves) > 1:
+    if verbose:
         t = Table(title="solves")
         for col in ("phase", "status", "binaries", "solver value", "true robustness", "accepted", "time (s)"):
-            t.add_column(col)
+            t.add_column(col, no_wrap=col == "phase")
         for r in outcome.solves:
             t.add_row(r.phase, r.status, str(r.size.get("binaries", "")),
                       "" if r.value is None else _fmt(r.value),
@@ -203,8 +205,9 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(t)
     console.print(timings_table(outcome.seconds))
     if outcome.inputs is not None:
-        console.print(_plan_table(spec, outcome.names[0], outcome.inputs[0], verbose,
-                                  "plan" if outcome.status == "plan" else "candidate plan (not verified)"))
+        what = ("plan" if outcome.status == "plan" else "candidate plan, not proved"
+                if outcome.how == "no counterexample found" else "best candidate, does NOT satisfy the formula")
+        console.print(_plan_table(spec, outcome.names[0], outcome.inputs[0], verbose, what))
 
 
 def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
@@ -212,8 +215,10 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     names = spec.system.input_names
     N = len(inputs)
     shown = list(range(N)) if verbose or N <= 12 else list(range(5)) + [None] + list(range(N - 5, N))
-    caption = None if len(shown) == N else f"{N - 10} steps elided (--verbose shows all)"
-    t = Table(title=f"inputs of {name} ({what}) per step", caption=caption, min_width=len(what) + len(name) + 22)
+    notes = ([] if len(what) <= 14 else [what]) + ([] if len(shown) == N else [f"{N - 10} steps elided"
+                                                                              " (--verbose shows all)"])
+    title = f"inputs of {name} ({what})" if len(what) <= 14 else f"inputs of {name}"
+    t = Table(title=title, caption="; ".join(notes) or None, min_width=len(title) + 2)
     t.add_column("t", justify="right")
     for n in names:
         t.add_column(n, justify="right")

@@ -43,13 +43,18 @@ def _solve(r) -> dict:
 def trace_roles(out, command: str) -> list[str]:
     """The role of each trace of an outcome.
 
-    ``plan`` (synth's first trace), ``witness`` (an existential trace that, with the plan,
+    ``candidate`` (every trace of an undecided run: the best reached, not satisfying the
+    formula), ``plan`` (synth's first trace), ``witness`` (an existential trace that, with the plan,
     satisfies the formula), ``counterexample`` (a universal trace that violates it), and
     ``sample`` (a universal trace the plan was checked against: the last counterexample it
     handles, or the choice made when the universal quantifiers were relaxed).
     """
     spec = out.spec
     verdict = getattr(out, "verdict", None)
+    undecided = (verdict == "unknown" and out.certainty != "no counterexample found") if command == "verify" \
+        else (out.status == "unknown" and out.how != "no counterexample found")
+    if undecided:  # the best traces an undecided search reached: they do not satisfy the formula
+        return ["candidate"] * len(out.names)
     roles = []
     for i, name in enumerate(out.names):
         kind = spec.prefix[spec.trace_names.index(name)].kind

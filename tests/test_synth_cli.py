@@ -77,7 +77,7 @@ def test_infeasible_exit_1_and_no_plan(tmp_path, capsys):
 def test_report_shows_plan_table(tmp_path, capsys):
     spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
     code, out, _ = run(capsys, "synth", spec)
-    assert code == 0 and "inputs of a (plan) per step" in out and "MILP" in out
+    assert code == 0 and "inputs of a (plan)" in out and "MILP" in out
 
 
 def test_forall_prefix_is_refused_with_a_clear_message(tmp_path, capsys):
