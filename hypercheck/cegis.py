@@ -159,6 +159,14 @@ class Cegis:
                 res[q] = Trace(c.inputs[d], c.x0[d], c.traces[d])
         return res
 
+    def _record(self, it: Iteration) -> None:
+        """Keep a CEGIS round for the report and tell a progress listener about it."""
+        from .progress import Event, emit
+
+        self.iterations.append(it)
+        emit(Event("round", f"CEGIS level {it.level} round {it.round} ({it.source})", it.candidate_robustness,
+                   it.seconds))
+
     # ------------------------------------------------------------ exists
     def exists(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
                objective=None) -> Decision:
@@ -182,7 +190,7 @@ class Cegis:
         solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective)
         first = solved[0]
         if first.status != "plan":
-            self.iterations.append(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
+            self._record(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
                                              f"relaxed problem: {first.status}"))
             if first.status == "infeasible":
                 return Decision(False, first.how == "proved",
@@ -198,17 +206,17 @@ class Cegis:
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
             if check.value is None:
-                self.iterations.append(Iteration(level, rnd, cand_rob, None, "none", time.perf_counter() - t0,
+                self._record(Iteration(level, rnd, cand_rob, None, "none", time.perf_counter() - t0,
                                                  "the counterexample check could not decide"))
                 return Decision(None, False, candidate, reasons=check.reasons)
             if check.value:
                 exact = exact and check.exact
                 reasons += check.reasons
-                self.iterations.append(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
+                self._record(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
                                                  "no counterexample" + ("" if check.exact else " found (not proved)")))
                 return Decision(True, exact, {**candidate, **companions}, reasons)
             cex = {q: check.witness[q] for q in b1}
-            self.iterations.append(Iteration(level, rnd, cand_rob, check.robustness, check.source,
+            self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source,
                                              time.perf_counter() - t0))
             if any(all(cex[q].same_as(u[q]) for q in b1) for u in domain):
                 # With more than one alternation after this block the relaxed re-solve cannot

@@ -311,21 +311,23 @@ def _total(seconds: dict) -> float:
 
 @contextlib.contextmanager
 def live_progress(console: Console, enabled: bool = True):
-    """A status line (iteration, best robustness, elapsed) while the solver runs; only on a terminal."""
+    """A status line (the latest solve or CEGIS round, its robustness, counts, elapsed) on terminals only."""
     from .progress import listening
 
     if not (enabled and console.is_terminal) or console.quiet:
         yield
         return
     t0 = time.perf_counter()
-    state = {"solves": 0, "best": None}
+    state = {"solves": 0, "rounds": 0}
     with console.status("solving ...") as status:
         def show(event):
-            state["solves"] += 1
-            if event.best is not None and (state["best"] is None or event.best > state["best"]):
-                state["best"] = event.best
-            best = "" if state["best"] is None else f", best true robustness {_fmt(state['best'])}"
-            status.update(f"{event.phase} (solve {state['solves']}{best}, {time.perf_counter() - t0:.1f} s)")
+            # Each event's robustness is of the formula its own solve was for (a counterexample
+            # search maximises the negated body's), so it is shown per event, not as a running best.
+            state["solves"] += event.kind == "solve"
+            state["rounds"] += event.kind == "round"
+            rob = "" if event.best is None else f": true robustness {_fmt(event.best)}"
+            rounds = f", {state['rounds']} CEGIS round(s)" if state["rounds"] else ""
+            status.update(f"{event.phase}{rob} ({state['solves']} solve(s){rounds}, {time.perf_counter() - t0:.1f} s)")
 
         with listening(show):
             yield
