@@ -235,10 +235,22 @@ def test_every_schema_field_is_documented():
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.parametrize("spec", ["specs/paper/pre_opacity.hstl", "specs/paper/distinguishability_reach.hstl",
-                                  "specs/stlpy/either_or.hstl", "specs/examples/double_integrator.hstl"])
-def test_case_study_plots_are_written(tmp_path, spec):
-    out = api.synth(api.load(spec))
+# The two case studies that end undecided run on a small budget here: their picture is the
+# candidate reached, and drawing it is what is tested (their verdicts are in the runner test).
+SMALL = {"iterations": 2, "time_limit": 2.0}
+
+
+@pytest.mark.parametrize("spec,kw", [
+    ("specs/paper/pre_opacity.hstl", {}),
+    ("specs/paper/pre_opacity_visit.hstl", SMALL),
+    ("specs/paper/anonymity3.hstl", SMALL),
+    ("specs/paper/distinguishability.hstl", {}),
+    ("specs/paper/distinguishability_reach.hstl", {}),
+    ("specs/stlpy/either_or.hstl", {}),
+    ("specs/examples/double_integrator.hstl", {}),
+])
+def test_case_study_plots_are_written(tmp_path, spec, kw):
+    out = api.synth(api.load(spec), **kw)
     assert out.traces is not None
     png = out.plot(tmp_path / "p.png")
     assert png.read_bytes()[:8] == PNG and png.stat().st_size > 10_000
