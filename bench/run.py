@@ -1,7 +1,11 @@
 """Run every benchmark and write docs/performance.md.
 
     python bench/run.py            # all sections, full run counts
-    python bench/run.py --quick    # one run each (a smoke test of the scripts)
+    python bench/run.py --quick    # one run each, small sizes (a smoke test of the scripts)
+
+It needs the benchmark requirements (the peers are never runtime dependencies):
+
+    python -m pip install -e ".[plot]" -r bench/requirements.txt
 
 Benchmarks are never timed tests: machines here are shared and noisy, so the
 figures are medians over repeated runs in one process, next to the baselines
@@ -21,10 +25,29 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+import casestudy_bench  # noqa: E402
 import falsify_bench  # noqa: E402
+import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
+import stlpy_bench  # noqa: E402
 
-SECTIONS = [plan_bench, falsify_bench]
+
+def _stlpy_section(quick: bool) -> str:
+    table, _ = stlpy_bench.run(quick)
+    text, points = stlpy_bench.sweep(quick)
+    img = ROOT / "docs" / "img" / "scaling.png"
+    stlpy_bench.plot_sweep(points, img)
+    return table + "\n\n" + text + "\n\n![solve time vs horizon](img/scaling.png)"
+
+
+# (name, function of quick) in the order of docs/performance.md
+SECTIONS = [
+    ("stlpy", _stlpy_section),
+    ("case studies", casestudy_bench.run),
+    ("monitor", monitor_bench.run),
+    ("planning", plan_bench.run),
+    ("falsification", falsify_bench.run),
+]
 
 
 def machine() -> str:
@@ -35,10 +58,13 @@ def machine() -> str:
             f" numpy {numpy.__version__}, scipy {scipy.__version__} (HiGHS through scipy.optimize.milp)")
 
 
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one run per case")
     ap.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
+    ap.add_argument("--only", nargs="+", metavar="SECTION", choices=[x[0] for x in SECTIONS],
+                    help="run only these sections (the file then holds only them)")
     args = ap.parse_args(argv)
     parts = [
         "# Performance",
@@ -47,9 +73,10 @@ def main(argv=None) -> int:
         "Do not edit by hand: re-run the command.",
         "",
     ]
-    for section in SECTIONS:
-        print(f"running {section.__name__} ...", file=sys.stderr)
-        parts += [section.run(quick=args.quick), ""]
+    chosen = [x for x in SECTIONS if not args.only or x[0] in args.only]
+    for name, fn in chosen:
+        print(f"running {name} ...", file=sys.stderr, flush=True)
+        parts += [fn(args.quick), ""]
     notes = HERE / "notes.md"
     if notes.exists():
         parts += [notes.read_text().strip(), ""]

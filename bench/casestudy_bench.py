@@ -1,0 +1,57 @@
+"""The seed paper's case studies end to end (api.synth, as `hypercheck synth` runs them).
+
+Five runs each in this process: the median and spread of the wall time, the
+median time per phase, the CEGIS rounds and MILP solves, and the verdict.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# spec, label, target seconds (issue 6), what the target is about
+CASES = [
+    ("specs/paper/pre_opacity.hstl", "pre-opacity (literal)", 5.0),
+    ("specs/paper/pre_opacity_visit.hstl", "pre-opacity, must visit A4", 5.0),
+    ("specs/paper/anonymity3.hstl", "3-anonymity", 20.0),
+    ("specs/paper/distinguishability.hstl", "distinguishability (literal)", 10.0),
+    ("specs/paper/distinguishability_reach.hstl", "distinguishability, must end in A3", 10.0),
+]
+PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "other")
+
+
+def run(quick: bool = False, runs: int = 5) -> str:
+    from hypercheck import api
+    from hypercheck.regress import synth_word
+
+    runs = 1 if quick else runs
+    lines = ["## The seed case studies end to end", "",
+             f"`api.synth` on each spec, {runs} run(s) in this process; times in seconds (median, min-max);"
+             " phases are medians. `verdict` is in the words of `expect` (`candidate`: a plan with no counterexample"
+             " found, not proved).", "",
+             "| case | verdict | total s | " + " | ".join(PHASES) + " | MILP solves | CEGIS rounds | target | met |",
+             "|---|---|---|" + "---|" * len(PHASES) + "---|---|---|---|"]
+    for path, label, target in CASES:
+        totals, phases, outs = [], {p: [] for p in PHASES}, []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            spec = api.load(ROOT / path)
+            out = api.synth(spec)
+            totals.append(time.perf_counter() - t0)
+            for p in PHASES:
+                phases[p].append(out.seconds.get(p, 0.0))
+            outs.append(out)
+        out = outs[-1]
+        verdicts = sorted({synth_word(o) for o in outs})
+        med = statistics.median(totals)
+        decided = synth_word(out) == "sat"
+        met = ("met" if med < target else "**missed**") if decided else \
+            ("met (time), verdict not proved" if synth_word(out) == "candidate" and med < target
+             else "**missed**: no plan found")
+        lines.append(f"| {label} | {'/'.join(verdicts)} | {med:.2f} ({min(totals):.2f}-{max(totals):.2f}) | "
+                     + " | ".join(f"{statistics.median(phases[p]):.3f}" for p in PHASES)
+                     + f" | {len(out.solves)} | {len(out.iterations)} | < {target:g} | {met} |")
+    return "\n".join(lines)

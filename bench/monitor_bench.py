@@ -1,0 +1,170 @@
+"""Monitoring: hypercheck's monitor vs RTAMT on single traces, and HyperSTL over trace sets.
+
+Single-trace part: RTAMT's discrete-time offline monitor (standard semantics)
+and hypercheck's monitor compute the whole robustness signal of the same
+formula over the same signal, in this process; the table gives the median of
+the runs and checks that the two robustness values at time 0 are equal.
+
+Until: RTAMT's is Maler-Nickovic's (phi on [t, t')), hypercheck's the seed
+paper's (phi on [t, t']).  They coincide when psi <= phi at every sample (then
+min(phi(t'), psi(t')) = psi(t')), so the until row uses phi = x >= -0.5 and
+psi = x >= 0.9, for which that holds.
+
+Trace-set part: HyperSTL with two and three trace quantifiers over n recorded
+traces of 100 steps; every tuple of traces is evaluated (vectorised, in chunks
+of bounded memory).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+SIZES = (1_000, 10_000, 100_000, 1_000_000)
+# (label, hypercheck body, RTAMT formula)
+FORMULAS = [
+    ("G[0,10] x >= 0.2", "G[0, 10] (a.x >= 0.2)", "always[0:10](x >= 0.2)"),
+    ("F[0,100] x >= 0.9", "F[0, 100] (a.x >= 0.9)", "eventually[0:100](x >= 0.9)"),
+    ("G[0,50] F[0,20] x >= 0.5", "G[0, 50] (F[0, 20] (a.x >= 0.5))", "always[0:50](eventually[0:20](x >= 0.5))"),
+    ("G[0,20] (x >= -0.5 U[0,20] x >= 0.9)", "G[0, 20] ((a.x >= -0.5) U[0, 20] (a.x >= 0.9))",
+     "always[0:20]((x >= -0.5) until[0:20] (x >= 0.9))"),
+]
+WINDOWS = (10, 100, 1_000, 10_000)
+
+SYSTEM = """system s
+  state x in [-10, 10]
+  input u in [-1, 1]
+  next x = x + u
+  init x = 0
+end
+"""
+
+
+def _spec(body: str, horizon: int):
+    from hypercheck import api
+
+    return api.loads(SYSTEM + f"horizon {horizon}\nformula exists a. {body}\n", "<bench>")
+
+
+def _signal(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    return np.sin(t * 0.013) + 0.3 * np.sin(t * 0.17) + 0.05 * rng.standard_normal(n)
+
+
+def _time_hypercheck(spec, x: np.ndarray, runs: int):
+    from hypercheck.monitor import robustness
+
+    sig = [x[None, :, None]]
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        r = robustness(spec.body, sig)
+        times.append(time.perf_counter() - t0)
+    return times, float(r[0, 0])
+
+
+def _time_rtamt(formula: str, x: np.ndarray, runs: int):
+    import rtamt
+
+    times = []
+    value = None
+    data = {"time": list(range(len(x))), "x": x.tolist()}
+    for _ in range(runs):
+        spec = rtamt.StlDiscreteTimeOfflineSpecification()
+        spec.declare_var("x", "float")
+        spec.spec = formula
+        spec.parse()
+        t0 = time.perf_counter()
+        out = spec.evaluate(data)
+        times.append(time.perf_counter() - t0)
+        value = float(out[0][1])
+    return times, value
+
+
+def single_trace(quick: bool = False, rtamt_budget: float = 60.0) -> str:
+    sizes = SIZES[:2] if quick else SIZES
+    lines = ["## Monitoring one trace: hypercheck vs RTAMT", "",
+             f"RTAMT {_version('rtamt')} (`StlDiscreteTimeOfflineSpecification`), both computing the whole robustness"
+             " signal; medians over the runs (3, or 1 where RTAMT takes more than 10 s); `agree` compares the"
+             " robustness at time 0 exactly (==).", "",
+             "| formula | samples | hypercheck s | RTAMT s | speed-up | robustness at 0 | agree |",
+             "|---|---|---|---|---|---|---|"]
+    for label, body, formula in FORMULAS:
+        skip_rtamt = False
+        for n in sizes:
+            x = _signal(n)
+            spec = _spec(body, n - 1)
+            runs = 1 if quick else 3
+            ht, hv = _time_hypercheck(spec, x, runs)
+            if skip_rtamt:
+                lines.append(f"| {label} | {n:,} | {statistics.median(ht):.4f} | not run (RTAMT over"
+                             f" {rtamt_budget:g} s at the previous size) | | {hv:.6g} | |")
+                continue
+            rt, rv = _time_rtamt(formula, x, 1)
+            if rt[0] < 10 and not quick:
+                rt += _time_rtamt(formula, x, 2)[0]
+            skip_rtamt = rt[0] * 10 > rtamt_budget
+            speed = statistics.median(rt) / statistics.median(ht)
+            lines.append(f"| {label} | {n:,} | {statistics.median(ht):.4f} | {statistics.median(rt):.3f} |"
+                         f" {speed:,.0f}x | {hv:.6g} | {'yes' if hv == rv else f'**NO** (RTAMT {rv:.6g})'} |")
+    # Window independence: the same formula with growing windows over 1e5 (1e4 quick) samples.
+    n = 10_000 if quick else 100_000
+    x = _signal(n)
+    lines += ["", f"Window length vs time, `G[0,w] F[0,w] x >= 0.5` over {n:,} samples (hypercheck only;"
+              " van Herk/Gil-Werman sliding min/max):", "", "| w | hypercheck s (median of 5) |", "|---|---|"]
+    for w in WINDOWS:
+        if 2 * w >= n:
+            continue
+        spec = _spec(f"G[0, {w}] (F[0, {w}] (a.x >= 0.5))", n - 1)
+        ht, _ = _time_hypercheck(spec, x, 1 if quick else 5)
+        lines.append(f"| {w:,} | {statistics.median(ht):.4f} |")
+    return "\n".join(lines)
+
+
+TRACESET = [
+    ("forall a. exists b. G[0,20] |a.x - b.x| <= 0.5 & F[0,50] b.x >= 1", 2,
+     "formula forall a. exists b. G[0, 20] (b.x - a.x <= 0.5 & a.x - b.x <= 0.5) & F[0, 50] (b.x >= 1)"),
+    ("forall a. exists b. exists c. G[0,20] (b.x - a.x <= 0.5 & c.x - a.x >= -0.5) & F[0,50] (b.x >= 1 & c.x <= -1)",
+     3, "formula forall a. exists b. exists c. G[0, 20] (b.x - a.x <= 0.5 & c.x - a.x >= -0.5)"
+        " & F[0, 50] (b.x >= 1 & c.x <= -1)"),
+]
+COUNTS = (100, 300, 1_000, 3_000, 10_000)
+
+
+def trace_sets(quick: bool = False, budget: float = 120.0) -> str:
+    from hypercheck import api
+    from hypercheck.monitor import evaluate_trace_set
+
+    lines = ["## HyperSTL over trace sets", "",
+             "n recorded traces of 100 steps (random walks); each quantifier ranges over all n, so a k-trace"
+             " formula evaluates n^k tuples, vectorised over tuple blocks of bounded memory. A size is not run"
+             f" when the previous one took more than {budget / 10:g} s (the next would exceed about {budget:g} s).",
+             "", "| formula | traces | tuples | seconds | ns per tuple-step | robustness |", "|---|---|---|---|---|---|"]
+    rng = np.random.default_rng(0)
+    for label, k, formula in TRACESET:
+        spec = api.loads(SYSTEM + "horizon 99\n" + formula + "\n", "<bench>")
+        last = 0.0
+        for n in COUNTS[:2] if quick else COUNTS:
+            if last * (COUNTS[1] / COUNTS[0]) ** k > budget and last > budget / 10:
+                lines.append(f"| {label} | {n:,} | {n ** k:.1e} | not run | | |")
+                continue
+            X = np.cumsum(rng.uniform(-0.3, 0.3, (n, 100, 1)), axis=1)
+            t0 = time.perf_counter()
+            res = evaluate_trace_set(spec.prefix, spec.body, X)
+            last = time.perf_counter() - t0
+            lines.append(f"| {label} | {n:,} | {n ** k:.1e} | {last:.3f} | {1e9 * last / (n ** k * 100):.2f} |"
+                         f" {res.robustness:.4g} |")
+    return "\n".join(lines)
+
+
+def _version(pkg):
+    from importlib.metadata import version
+
+    return version(pkg)
+
+
+def run(quick: bool = False) -> str:
+    return single_trace(quick) + "\n\n" + trace_sets(quick)
