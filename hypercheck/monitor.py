@@ -230,60 +230,73 @@ class _Signals:
             raise ValueError(f"variable {v}: state index out of range for nx = {s.shape[-1]}")
         return s[..., v.index]
 
+    def prefix(self, L: int) -> "_Signals":
+        """The first ``L`` samples of every signal (views, no copies)."""
+        if L >= self.T:
+            return self
+        return _Signals([None if s is None else s[..., :L, :] for s in self.signals], L)
 
-def _eval(f: Formula, sig: _Signals, boolean: bool) -> np.ndarray:
-    """The signal of ``f``: shape ``(*b, T - depth(f))`` with ``b`` broadcastable to the batch.
+
+def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None) -> np.ndarray:
+    """The signal of ``f`` at ``t = 0 .. need-1``: shape ``(*b, need)``, ``b`` broadcastable to the batch.
+
+    ``need`` defaults to every time with a value, ``T - depth(f)``.  A bounded
+    operator's value at ``t`` looks at its operands on ``[t, t + hi]`` only, so
+    each operand is evaluated at ``need + hi`` times and each atom on as many
+    samples as are asked of it (a monitor that wants ``t = 0`` alone reads a
+    ``G[0, 20]`` operand on 21 samples, whatever the trace length).
 
     Float64 robustness, or bool truth when ``boolean``.  The batch part is the
     broadcast of the signals the subformula actually uses, so single-trace
     subformulas stay small inside a multi-trace grid.
     """
-    T = sig.T
+    if need is None:
+        need = sig.T - depth(f)
     match f:
         case BoolConst(value):
             if boolean:
-                return np.full(T, bool(value))
-            return np.full(T, np.inf if value else -np.inf)
+                return np.full(need, bool(value))
+            return np.full(need, np.inf if value else -np.inf)
         case Atom(_, rows, strict):
             acc = None
+            part = sig.prefix(need)
             for row in rows:
                 # Rows are user arithmetic: a log/sqrt/division may go out of
                 # domain; the resulting nan/inf is the honest value, not an error.
                 with np.errstate(all="ignore"):
-                    v = np.asarray(evaluate(row, sig.lookup), dtype=np.float64)
+                    v = np.asarray(evaluate(row, part.lookup), dtype=np.float64)
                 if v.ndim == 0:
-                    v = np.full(T, v)
+                    v = np.full(need, v)
                 if boolean:
                     v = v > 0 if strict else v >= 0
                 acc = v if acc is None else (np.logical_and if boolean else np.minimum)(acc, v)
             if acc is None:  # an empty conjunction of rows
-                return _eval(BoolConst(True), sig, boolean)
+                return _eval(BoolConst(True), sig, boolean, need)
             # May be a view of the input (a bare variable row): nothing here
             # writes into a child's result, and the public entry points copy.
             return acc
         case Not(arg):
-            r = _eval(arg, sig, boolean)
+            r = _eval(arg, sig, boolean, need)
             return np.logical_not(r) if boolean else np.negative(r)
         case And(args) | Or(args):
             if not args:
-                return _eval(BoolConst(isinstance(f, And)), sig, boolean)
+                return _eval(BoolConst(isinstance(f, And)), sig, boolean, need)
             op = np.minimum if isinstance(f, And) else np.maximum
-            acc = _eval(args[0], sig, boolean)
+            acc = _eval(args[0], sig, boolean, need)
             for g in args[1:]:
-                r = _eval(g, sig, boolean)
-                L = min(acc.shape[-1], r.shape[-1])
-                acc = op(acc[..., :L], r[..., :L])
+                r = _eval(g, sig, boolean, need)
+                acc = op(acc, r)
                 del r
             return acc
         case Eventually(lo, hi, arg):
-            r = _eval(arg, sig, boolean)
+            r = _eval(arg, sig, boolean, need + hi)
             return _sliding(r, lo, hi, np.maximum, _extremes(r.dtype)[0])
         case Always(lo, hi, arg):
-            r = _eval(arg, sig, boolean)
+            r = _eval(arg, sig, boolean, need + hi)
             return _sliding(r, lo, hi, np.minimum, _extremes(r.dtype)[1])
         case Until(lo, hi, left, right):
-            r1 = _eval(left, sig, boolean)
-            r2 = _eval(right, sig, boolean)
+            r1 = _eval(left, sig, boolean, need + hi)
+            r2 = _eval(right, sig, boolean, need + hi)
             return _until(r1, r2, lo, hi)
     raise TypeError(f"not a core formula: {f!r}")
 
@@ -538,12 +551,16 @@ class _TraceSet:
                 sigs.append(sub.reshape((1,) * q + (length,) + (1,) * (k - q - 1) + sub.shape[1:]))
             shape.append(length)
         sig = _Signals(sigs, self.T)
-        out = []
-        for boolean in (False, True):
-            r = _eval(self.body, sig, boolean)[..., 0]
-            out.append(np.array(np.broadcast_to(r, tuple(shape))).reshape(tuple(shape[l:])))
-            del r
-        return out[0], out[1]
+        R = np.array(np.broadcast_to(_eval(self.body, sig, False, 1)[..., 0], tuple(shape))).reshape(tuple(shape[l:]))
+        # Where the robustness is neither 0 nor nan its sign is the truth value (min, max and
+        # negation preserve 'r > 0 => true, r < 0 => false' from the atoms up), so the exact
+        # Boolean pass is only needed for grids with a boundary case or an undefined value.
+        if np.isnan(R).any() or (R == 0).any():
+            B = np.array(np.broadcast_to(_eval(self.body, sig, True, 1)[..., 0], tuple(shape)))
+            B = B.reshape(tuple(shape[l:]))
+        else:
+            B = R > 0
+        return R, B
 
     def reduce_inner(self, R: np.ndarray, B: np.ndarray, l: int):
         """Per-trace sub-results of position ``l``: reduce axes ``l+1 .. k-1``, innermost first."""

@@ -721,3 +721,21 @@ def test_errors():
         evaluate_trace_set((E,), atom(x(0, 1)), traces)
     # T - 1 == depth is fine
     assert evaluate_trace_set((E,), Always(0, 2, atom(x(0))), traces).satisfied
+
+
+def test_trace_set_truth_at_boundaries_and_nan_is_exact():
+    """The trace-set evaluator takes the truth from the robustness's sign only where that is
+    non-zero and defined; at 0 and at nan it runs the Boolean semantics."""
+    traces = np.array([[[0.0], [2.0]], [[1.0], [3.0]]])  # two traces, two samples
+    fa, ex = Quantifier("forall", "a"), Quantifier("exists", "a")
+    strict, weak = atom(x(0), strict=True), atom(x(0))
+    r = evaluate_trace_set((fa,), strict, traces)
+    assert r.robustness == 0 and r.satisfied is False  # x > 0 fails on the trace at 0
+    r = evaluate_trace_set((fa,), weak, traces)
+    assert r.robustness == 0 and r.satisfied is True
+    r = evaluate_trace_set((ex,), Not(weak), traces)
+    assert r.robustness == 0 and r.satisfied is False
+    # sqrt of a negative number: nan robustness; the Boolean semantics decides (nan >= 0 is false).
+    nan_atom = Atom(AtomKind.COMPARE, (Unary("sqrt", sub(C(-1.0), x(0))),))
+    r = evaluate_trace_set((ex,), nan_atom, traces)
+    assert math.isnan(r.robustness) and r.satisfied is False
