@@ -31,8 +31,8 @@ from . import core as C
 from .backend import MILPResult, SolveStatus, solve_milp
 from .encode import Encoding, Instance, Margins, Reference, encode
 from .monitor import robustness as monitor_robustness
-from .progress import Event, emit
 from .monitor import satisfaction as monitor_satisfaction
+from .progress import Event, emit
 from .simulate import simulate
 
 EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
