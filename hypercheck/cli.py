@@ -45,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     common(m)
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
-    m.add_argument("-v", "--verbose", action="store_true", help="list every trace's verdict")
+    m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     def solver_options(sp):
         sp.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
         sp.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
@@ -200,8 +200,18 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
 
     with live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
+    skipped_out = False
     if args.out and out.inputs is not None:
-        _write_traces(args.out, out, document)
+        from pathlib import Path
+
+        from .results import trace_roles
+
+        # A CSV has no column for a role: the best traces of an undecided run (which do not
+        # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
+        if Path(args.out).suffix != ".json" and "candidate" in trace_roles(out, command):
+            skipped_out = True
+        else:
+            _write_traces(args.out, out, document)
     wrote = None
     if args.plot and out.traces is not None:
         from .plot import plot_outcome
@@ -211,6 +221,9 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
         print(json.dumps(document(out), indent=2))
     else:
         report(out, console, verbose=args.verbose)
+        if skipped_out:
+            console.print(f"[yellow]note:[/] {args.out} not written: no plan, only candidates that do not satisfy"
+                          " the formula (use a .json file to keep them, marked as candidates)")
         if args.plot:
             console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
     return exits.get(verdict_of(out), EXIT_UNKNOWN)

@@ -346,3 +346,15 @@ def test_python_api_round_trip(tmp_path):
     assert mon.satisfied and mon.robustness == pytest.approx(out.robustness)
     with pytest.raises(api.InputDataError):
         api.monitor(spec, np.zeros((2, 4, 3)))
+
+
+def test_candidates_of_an_undecided_run_are_not_written_as_a_plan_csv(tmp_path, capsys):
+    out = tmp_path / "plan.csv"
+    code = main(["synth", "specs/paper/anonymity3.hstl", "--iterations", "1", "--time-limit", "2", "--out", str(out)])
+    text = " ".join(capsys.readouterr().out.split())  # the report wraps long lines
+    assert code == 3 and not out.exists() and "not written" in text
+    doc = tmp_path / "plan.json"
+    assert main(["synth", "specs/paper/anonymity3.hstl", "--iterations", "1", "--time-limit", "2", "--out",
+                 str(doc), "-q"]) == 3
+    roles = {t["role"] for t in json.loads(doc.read_text())["traces"].values()}
+    assert roles == {"candidate"}
