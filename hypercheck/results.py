@@ -96,6 +96,22 @@ def _milp(out) -> dict | None:
             "big_m_max": big[0], "big_m_median": big[1]}
 
 
+def _solver_fields(out, command: str) -> dict:
+    """The fields synth and verify documents share: how the run went and the traces it gives."""
+    return {
+        "linearised": out.linearised,
+        "milp": _milp(out),
+        "solves": [_solve(r) for r in out.solves],
+        "iterations": [_iteration(it) for it in out.iterations],
+        "timings": dict(out.seconds),
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
+        "states": list(out.spec.system.state_names),
+        "inputs": list(out.spec.system.input_names),
+        "traces": _traces(out, command),
+    }
+
+
 def synth_document(out) -> dict:
     """The JSON document of a synthesis outcome."""
     doc = _head(out, "synth")
@@ -107,17 +123,8 @@ def synth_document(out) -> dict:
         "robustness": _num(out.robustness),
         "robust": out.robustness is not None and out.robustness > 0,
         "objective": _num(_user_objective(out)),
-        "linearised": out.linearised,
-        "milp": _milp(out),
-        "solves": [_solve(r) for r in out.solves],
-        "iterations": [_iteration(it) for it in out.iterations],
-        "timings": dict(out.seconds),
-        "reasons": list(out.reasons),
-        "warnings": list(out.warnings),
-        "states": list(out.spec.system.state_names),
-        "inputs": list(out.spec.system.input_names),
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
-        "traces": _traces(out, "synth"),
+        **_solver_fields(out, "synth"),
     })
     return doc
 
@@ -132,21 +139,8 @@ def _user_objective(out):
 def verify_document(out) -> dict:
     """The JSON document of a verification outcome."""
     doc = _head(out, "verify")
-    doc.update({
-        "verdict": out.verdict,
-        "certainty": out.certainty,
-        "message": out.message,
-        "linearised": out.linearised,
-        "milp": _milp(out),
-        "solves": [_solve(r) for r in out.solves],
-        "iterations": [_iteration(it) for it in out.iterations],
-        "timings": dict(out.seconds),
-        "reasons": list(out.reasons),
-        "warnings": list(out.warnings),
-        "states": list(out.spec.system.state_names),
-        "inputs": list(out.spec.system.input_names),
-        "traces": _traces(out, "verify"),
-    })
+    doc.update({"verdict": out.verdict, "certainty": out.certainty, "message": out.message,
+                **_solver_fields(out, "verify")})
     return doc
 
 
