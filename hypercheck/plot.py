@@ -58,10 +58,15 @@ def _pyplot():
 
 
 def check_path(path: str | Path) -> Path:
-    """The plot path, refused before any solving if its type is not one matplotlib writes here."""
+    """The plot path, refused before any solving if its type is not one written here or matplotlib is missing."""
+    import importlib.util
+
     p = Path(path)
     if p.suffix.lower() not in FORMATS:
         raise PlotError(f"cannot plot to '{p}': the file must end in {', '.join(FORMATS)}")
+    if importlib.util.find_spec("matplotlib") is None:  # say so before a long solve, not after it
+        raise PlotError("plotting needs matplotlib, which is not installed", None,
+                        "install it with: pip install 'hypercheck[plot]'")
     return p
 
 

@@ -358,3 +358,15 @@ def test_candidates_of_an_undecided_run_are_not_written_as_a_plan_csv(tmp_path, 
                  str(doc), "-q"]) == 3
     roles = {t["role"] for t in json.loads(doc.read_text())["traces"].values()}
     assert roles == {"candidate"}
+
+
+def test_missing_matplotlib_is_reported_before_solving(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    f = tmp_path / "s.hstl"
+    f.write_text(SYNTH_SPEC)
+    assert main(["synth", str(f), "--plot", str(tmp_path / "p.png")]) == 2
+    err = capsys.readouterr().err
+    assert "needs matplotlib" in err and "hypercheck[plot]" in err and "Traceback" not in err
