@@ -28,6 +28,16 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"needs a whole number of at least 1, not '{text}'")
+    return n
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
     p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
@@ -72,7 +82,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
     t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
     t.add_argument("paths", nargs="*", default=["specs"], metavar="PATH", help="spec files or folders (default: specs)")
-    t.add_argument("-j", "--jobs", type=int, default=1, metavar="N", help="run N specs in parallel processes")
+    t.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
+                   help="run N specs in parallel processes")
     t.add_argument("--json", action="store_true", help="print the results as one JSON document")
     t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
     t.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the specs)")
@@ -247,8 +258,6 @@ def _cmd_test(args) -> int:
     from .regress import collect, run_all
     from .report import regression_report
 
-    if args.jobs < 1:
-        raise api.UnsupportedSpec(f"-j needs at least 1 job, not {args.jobs}")
     files = collect(args.paths)
     from .report import make_console
 

@@ -185,7 +185,7 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
     rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)" + ("" if verbose or len(outcome.solves) < 2
                                                                   else " (-v lists them)")
                            + (f", {len(outcome.iterations)} CEGIS round(s)" if outcome.iterations else "")))
-    rows.append(("time", f"{_total(outcome.seconds):.3f} s"))
+    rows.append(("time", f"{outcome.seconds['total']:.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
     for r in outcome.reasons:
         console.print(f"[yellow]note:[/] {r}")
@@ -263,7 +263,7 @@ def verify_report(outcome, console: Console, verbose: bool = False) -> None:
         ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
         ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.iterations)} CEGIS round(s)"),
-        ("time", f"{_total(outcome.seconds):.3f} s"),
+        ("time", f"{outcome.seconds['total']:.3f} s"),
     ]
     size = outcome.solves[-1].size if outcome.solves else {}
     if size:
@@ -293,7 +293,7 @@ _PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor"
 
 def timings_table(seconds: dict) -> Table:
     """Seconds per phase, with each phase's share of the total (parse and check included)."""
-    total = sum(seconds.get(k, 0.0) for k in _PHASES)
+    total = seconds["total"]
     t = Table(title="phase timings")
     t.add_column("phase")
     t.add_column("seconds", justify="right")
@@ -303,10 +303,6 @@ def timings_table(seconds: dict) -> Table:
             t.add_row(k, f"{seconds[k]:.3f}", f"{100 * seconds[k] / total:.0f}%" if total > 0 else "")
     t.add_row("[bold]total[/]", f"[bold]{total:.3f}[/]", "")
     return t
-
-
-def _total(seconds: dict) -> float:
-    return sum(seconds.get(k, 0.0) for k in _PHASES)
 
 
 @contextlib.contextmanager

@@ -370,3 +370,9 @@ def test_missing_matplotlib_is_reported_before_solving(tmp_path, capsys, monkeyp
     assert main(["synth", str(f), "--plot", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err
     assert "needs matplotlib" in err and "hypercheck[plot]" in err and "Traceback" not in err
+
+
+def test_runner_refuses_a_job_count_below_one(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["test", "specs/stlpy", "-j", "0"])
+    assert e.value.code == 2 and "at least 1" in capsys.readouterr().err
