@@ -25,7 +25,7 @@ PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "other")
 
 def run(quick: bool = False, runs: int = 5) -> str:
     from hypercheck import api
-    from hypercheck.regress import synth_word
+    from hypercheck.cli.regress import synth_word
 
     runs = 1 if quick else runs
     lines = ["## The seed case studies end to end", "",

@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 from hypercheck import api
-from hypercheck.falsify import falsify
-from hypercheck.plan import solve_plan
+from hypercheck.solve.falsify import falsify
+from hypercheck.solve.plan import solve_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 

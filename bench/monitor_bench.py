@@ -55,7 +55,7 @@ def _signal(n: int, seed: int = 0) -> np.ndarray:
 
 
 def _time_hypercheck(spec, x: np.ndarray, runs: int):
-    from hypercheck.monitor import robustness
+    from hypercheck.semantics.monitor import robustness
 
     sig = [x[None, :, None]]
     times = []
@@ -136,7 +136,7 @@ COUNTS = (100, 300, 1_000, 3_000, 10_000)
 
 def trace_sets(quick: bool = False, budget: float = 120.0) -> str:
     from hypercheck import api
-    from hypercheck.monitor import evaluate_trace_set
+    from hypercheck.semantics.monitor import evaluate_trace_set
 
     lines = ["## HyperSTL over trace sets", "",
              "n recorded traces of 100 steps (random walks); each quantifier ranges over all n, so a k-trace"

@@ -68,8 +68,8 @@ def hypercheck_spec(file: str, T: int):
 
 def hypercheck_milp(spec):
     """Phase 1 of SolvePlan as it runs in synth: (MILP, Python-side encode seconds)."""
-    from hypercheck.encode import Margins, encode
-    from hypercheck.plan import _instances
+    from hypercheck.solve.encode import Margins, encode
+    from hypercheck.solve.plan import _instances
 
     t0 = time.perf_counter()
     enc = encode(spec, 1, _instances(spec, 1, None), margins=Margins("shared", 0.0), phase_one=True)
@@ -163,7 +163,7 @@ def solve_mps_on_highs(path: Path, time_limit: float) -> dict:
 # ------------------------------------------------------------------ one comparison
 
 def compare(name, file, make, x0, bounds, T, time_limit, runs):
-    from hypercheck.plan import solve_plan
+    from hypercheck.solve.plan import solve_plan
 
     spec = hypercheck_spec(file, T)
     hc, st, enc_times, build_times, e2e = [], [], [], [], []

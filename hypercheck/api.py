@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from . import core as C
-from .check import check
+from .lang.check import check
 from .errors import HypercheckError, InputDataError, SpecError
-from .parse import parse
+from .lang.parse import parse
 from .traceio import SignalSet
 
 
@@ -85,13 +85,13 @@ class _Presentable:
 
     def to_dict(self) -> dict:
         """The outcome as the JSON document ``--json`` prints (schema in docs/json.md)."""
-        from . import results
+        from .present import results
 
         return getattr(results, f"{self._command}_document")(self)
 
     def report(self, console=None, verbose: bool = False) -> None:
         """Print the terminal report (to stdout, or to the given rich console)."""
-        from . import report as R
+        from .present import report as R
 
         console = console if console is not None else R.make_console()
         fn = getattr(R, f"{self._command}_report")
@@ -99,7 +99,7 @@ class _Presentable:
 
     def plot(self, path: str | Path) -> Path:
         """Draw the traces and the spec's regions to ``path`` (.png, .svg or .pdf); needs matplotlib."""
-        from .plot import plot_outcome
+        from .present.plot import plot_outcome
 
         return plot_outcome(self, self._command, path)
 
@@ -129,8 +129,8 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
     ``traces`` is a :class:`SignalSet` (as read from CSV or .npz) or an array of states of shape
     (traces, samples, states), whose traces are then named 0, 1, ...
     """
-    from .monitor import evaluate_trace_set
-    from .simulate import state_bound_violations
+    from .semantics.monitor import evaluate_trace_set
+    from .semantics.simulate import state_bound_violations
 
     if not isinstance(traces, SignalSet):
         arr = np.asarray(traces, dtype=float)
@@ -200,7 +200,7 @@ def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> 
 
 def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> SimulationOutcome:
     """Roll the input sequences out on the spec's system (inputs must respect their domains)."""
-    from . import simulate as sim
+    from .semantics import simulate as sim
 
     problems = sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
@@ -292,7 +292,7 @@ def _timings(spec, engine, total):
 
 def _body_robustness(spec, witness) -> float | None:
     """The body's robustness on the witness traces, when every position is known."""
-    from .monitor import robustness
+    from .semantics.monitor import robustness
 
     if set(witness) != set(range(len(spec.prefix))):
         return None
@@ -301,7 +301,7 @@ def _body_robustness(spec, witness) -> float | None:
 
 
 def _engine(spec, objective, time_limit, mip_gap, iterations, max_iterations):
-    from .cegis import Cegis
+    from .solve.cegis import Cegis
 
     return Cegis(spec, objective=objective, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
                  max_iterations=max_iterations)
@@ -312,8 +312,8 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
     import time
 
-    from .cegis import blocks_of
-    from .plan import is_nonlinear
+    from .solve.cegis import blocks_of
+    from .solve.plan import is_nonlinear
 
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
@@ -358,7 +358,7 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
 
 def _vacuity(spec, blocks, witness) -> tuple[str, ...]:
     """Vacuity warnings judged on the first block's traces (the others depend on choices made later)."""
-    from .vacuity import vacuous_implications
+    from .semantics.vacuity import vacuous_implications
 
     first = set(blocks[0].positions) if len(blocks) > 1 else set(witness)
     return tuple(vacuous_implications(spec.body, {q: t.states for q, t in witness.items() if q in first}))
@@ -369,8 +369,8 @@ def _last_big_m(eng):
 
 
 def _cost(spec, witness) -> float | None:
-    from .encode import Instance
-    from .plan import Candidate, objective_value
+    from .solve.encode import Instance
+    from .solve.plan import Candidate, objective_value
 
     positions = sorted(witness)
     cand = Candidate(np.array([witness[q].inputs for q in positions]), np.array([witness[q].x0 for q in positions]),
@@ -384,8 +384,8 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
     import time
 
-    from .cegis import blocks_of
-    from .plan import is_nonlinear
+    from .solve.cegis import blocks_of
+    from .solve.plan import is_nonlinear
 
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to verify")

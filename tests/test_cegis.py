@@ -7,8 +7,8 @@ import random
 import pytest
 
 from hypercheck import api
-from hypercheck.falsify import falsify
-from hypercheck.monitor import evaluate_trace_set, satisfaction
+from hypercheck.solve.falsify import falsify
+from hypercheck.semantics.monitor import evaluate_trace_set, satisfaction
 
 from test_plan import SYSTEMS, _all_traces, _Gen  # noqa: E402 - shared brute-force machinery
 

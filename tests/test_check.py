@@ -11,7 +11,7 @@ import pytest
 from hypercheck import core as C
 from hypercheck.api import loads
 from hypercheck.errors import SpecErrors
-from hypercheck.expr import evaluate
+from hypercheck.core.expr import evaluate
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -343,7 +343,7 @@ def test_non_finite_constants():
 
 def test_monitor_traces_see_robustness_of_core(tmp_path):
     # A smoke test that the checked core is directly usable by the monitor.
-    from hypercheck.monitor import robustness
+    from hypercheck.semantics.monitor import robustness
 
     s = spec("exists a. F[0, 2] a.pos in B")
     sig = np.array([[[0, 0], [5.5, 5.5], [9, 9]]], dtype=float)

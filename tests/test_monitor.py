@@ -1,4 +1,4 @@
-"""Tests for hypercheck.monitor against independent references.
+"""Tests for hypercheck.semantics.monitor against independent references.
 
 The reference here is deliberately naive: plain Python recursion on
 ``(formula, trace tuple, t)`` straight from the definitions, scalar
@@ -35,8 +35,8 @@ from hypercheck.core import (
     Var,
     depth,
 )
-from hypercheck.expr import evaluate
-from hypercheck.monitor import (
+from hypercheck.core.expr import evaluate
+from hypercheck.semantics.monitor import (
     Choice,
     TraceSetResult,
     evaluate_trace_set,

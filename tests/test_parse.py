@@ -8,10 +8,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hypercheck import ast as A
+from hypercheck.lang import syntax as A
 from hypercheck.errors import SpecSyntaxError
-from hypercheck.parse import grammar_path, parse
-from hypercheck.printer import to_text
+from hypercheck.lang.parse import grammar_path, parse
+from hypercheck.lang.printer import to_text
 
 ROOT = Path(__file__).resolve().parent.parent
 

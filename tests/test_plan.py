@@ -11,10 +11,10 @@ import pytest
 
 from hypercheck import api
 from hypercheck.core import depth
-from hypercheck.encode import Instance, encode
-from hypercheck.monitor import evaluate_trace_set
-from hypercheck.plan import solve_plan
-from hypercheck.simulate import simulate
+from hypercheck.solve.encode import Instance, encode
+from hypercheck.semantics.monitor import evaluate_trace_set
+from hypercheck.solve.plan import solve_plan
+from hypercheck.semantics.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -343,7 +343,7 @@ def test_an_infeasible_answer_needs_a_second_opinion(monkeypatch):
     # solution wins: 'infeasible' is a proof in the verdicts, so it must not rest on one path.
     from types import SimpleNamespace
 
-    from hypercheck import backend
+    from hypercheck.solve.backends import scipy_highs as backend
 
     spec = di("F[0, 10] (a.pos in G)")
     enc = encode(spec, 1, [Instance((0,))])

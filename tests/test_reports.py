@@ -21,7 +21,7 @@ import pytest
 
 from hypercheck import api
 from hypercheck.cli import main
-from hypercheck.report import make_console
+from hypercheck.present.report import make_console
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).parent / "golden"
@@ -166,8 +166,8 @@ def test_quiet_prints_nothing_and_keeps_the_exit_code(tmp_path, capsys):
 
 
 def test_live_progress_listens_only_on_a_terminal():
-    from hypercheck import progress
-    from hypercheck.report import live_progress
+    from hypercheck.solve import progress
+    from hypercheck.present.report import live_progress
 
     seen = []
     with live_progress(make_console(file=io.StringIO())):

@@ -1,4 +1,4 @@
-"""Tests for hypercheck.simulate against independent references (plain loops, scipy, closed forms)."""
+"""Tests for hypercheck.semantics.simulate against independent references (plain loops, scipy, closed forms)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from hypercheck.core import Binary, Const, InitSet, InputDecl, StateDecl, System, Unary, Var
-from hypercheck.simulate import (
+from hypercheck.semantics.simulate import (
     DynamicsError,
     affine_model,
     check_inputs,

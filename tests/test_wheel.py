@@ -32,7 +32,7 @@ def test_wheel_installs_and_parses_outside_the_checkout(tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
     probe = (
-        "import hypercheck, hypercheck.parse as p, hypercheck.api as api;"
+        "import hypercheck, hypercheck.lang.parse as p, hypercheck.api as api;"
         "print(hypercheck.__file__); print(p.grammar_path());"
         f"print(api.load({str(spec)!r}).system.name)"
     )

@@ -1,12 +1,54 @@
-"""Numerical evaluation and analysis of core expressions (no ``eval``: a tree walk)."""
+"""Core expressions: the nodes (numbered state/input variables, constants, operators) and their algebra.
+
+Evaluation is a tree walk (never ``eval``); ``linear_form``, ``substitute``, ``derivative`` and
+``to_text`` analyse and rewrite expressions for the checker, encoder and reports.
+"""
 
 from __future__ import annotations
 
-from typing import Callable
+from dataclasses import dataclass
+from typing import Callable, Literal, Union
 
 import numpy as np
 
-from .core import Binary, Const, Expr, Unary, Var
+
+@dataclass(frozen=True, slots=True)
+class Const:
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class Var:
+    """State (``kind='x'``) or input (``kind='u'``) component ``index``.
+
+    ``trace`` is the position of the trace variable in the quantifier prefix
+    for expressions inside formulas, and ``None`` inside the system dynamics.
+    """
+
+    kind: Literal["x", "u"]
+    index: int
+    trace: int | None = None
+
+
+UNARY_OPS = ("neg", "sin", "cos", "tan", "exp", "log", "sqrt", "abs")
+BINARY_OPS = ("+", "-", "*", "/", "^")
+
+
+@dataclass(frozen=True, slots=True)
+class Unary:
+    op: str  # one of UNARY_OPS
+    arg: "Expr"
+
+
+@dataclass(frozen=True, slots=True)
+class Binary:
+    op: str  # one of BINARY_OPS
+    left: "Expr"
+    right: "Expr"
+
+
+Expr = Union[Const, Var, Unary, Binary]
+
 
 _UNARY = {
     "neg": np.negative,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import core as C
+from .. import core as C
 
 
 def alternation_depth(prefix: tuple[C.Quantifier, ...]) -> int:

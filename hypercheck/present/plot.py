@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import core as C
-from .errors import HypercheckError
+from .. import core as C
+from ..errors import HypercheckError
 
 FORMATS = (".png", ".svg", ".pdf")
 
@@ -83,7 +83,7 @@ def _output_of(spec: C.Spec) -> tuple[str, tuple[C.Expr, ...]]:
 
 def output_values(exprs, states: np.ndarray) -> np.ndarray:
     """(T, k) values of the output expressions along one trace of states (T, nx)."""
-    from .expr import evaluate
+    from ..core.expr import evaluate
 
     T = states.shape[0]
     return np.stack([np.broadcast_to(evaluate(e, lambda v: states[:, v.index]), (T,)) for e in exprs], axis=1)
@@ -250,7 +250,7 @@ def _mark_steps(ax, ys, roles):
 
 
 def _component_names(spec, out_name, exprs):
-    from .expr import to_text
+    from ..core.expr import to_text
 
     names = spec.system.state_names
     comp = []

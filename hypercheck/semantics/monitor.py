@@ -34,7 +34,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .core import (
+from ..core import (
     Always,
     And,
     Atom,
@@ -53,7 +53,7 @@ from .core import (
     depth,
     traces_used,
 )
-from .expr import evaluate
+from ..core.expr import evaluate
 
 __all__ = [
     "Choice",

@@ -14,7 +14,7 @@ from enum import Enum
 import numpy as np
 from scipy import optimize
 
-from .errors import SolverError
+from ...errors import SolverError
 
 
 class SolveStatus(Enum):

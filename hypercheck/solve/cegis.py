@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import core as C
+from .. import core as C
 from .encode import Instance
 from .falsify import falsify
 from .plan import PlanOutcome, solve_instances

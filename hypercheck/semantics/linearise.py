@@ -12,8 +12,8 @@ import functools
 
 import numpy as np
 
-from .core import Expr, System, Var
-from .expr import derivative, evaluate
+from ..core import Expr, System, Var
+from ..core.expr import derivative, evaluate
 
 
 @functools.lru_cache(maxsize=64)

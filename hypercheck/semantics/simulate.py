@@ -29,8 +29,8 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
-from . import expr as _expr
-from .core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
+from ..core import expr as _expr
+from ..core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
 
 __all__ = [
     "DynamicsError",

@@ -9,8 +9,8 @@ from pathlib import Path
 import lark
 from lark import Token, Transformer, v_args
 
-from . import ast as A
-from .errors import Span, SpecSyntaxError
+from . import syntax as A
+from ..errors import Span, SpecSyntaxError
 
 GRAMMAR_NAME = "hyperstl.lark"
 
@@ -23,7 +23,7 @@ def grammar_path() -> Path:
             return Path(str(packaged))
     except (ModuleNotFoundError, FileNotFoundError):  # pragma: no cover - resources quirk
         pass
-    checkout = Path(__file__).resolve().parent.parent / "grammar" / GRAMMAR_NAME
+    checkout = Path(__file__).resolve().parents[2] / "grammar" / GRAMMAR_NAME
     if checkout.is_file():
         return checkout
     raise FileNotFoundError(

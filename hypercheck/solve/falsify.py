@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import core as C
-from .backend import minimise_de
-from .monitor import robustness as monitor_robustness
-from .monitor import satisfaction as monitor_satisfaction
-from .simulate import simulate
+from .. import core as C
+from .backends.scipy_highs import minimise_de
+from ..semantics.monitor import robustness as monitor_robustness
+from ..semantics.monitor import satisfaction as monitor_satisfaction
+from ..semantics.simulate import simulate
 
 CONTROL_POINTS = 6
 POPULATION = 30

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import core as C
+from .. import core as C
 from .monitor import satisfaction
 
 

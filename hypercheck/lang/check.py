@@ -17,10 +17,10 @@ from typing import Union
 
 import numpy as np
 
-from . import ast as A
-from . import core as C
-from .errors import HypercheckError, Span, SpecError, SpecErrors, SpecWarning
-from .expr import evaluate_const, linear_form, substitute, variables
+from . import syntax as A
+from .. import core as C
+from ..errors import HypercheckError, Span, SpecError, SpecErrors, SpecWarning
+from ..core.expr import evaluate_const, linear_form, substitute, variables
 from .printer import expr_text, region_text
 
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "abs")
@@ -476,7 +476,7 @@ class _Checker:
         if not ok:
             raise _Abort
         if rows:
-            from .backend import lp_feasible_point
+            from ..solve.backends.scipy_highs import lp_feasible_point
 
             if lp_feasible_point(np.array(rows), np.array(rhs), np.array(lo), np.array(hi)) is None:
                 span = next((it.span for it in items if isinstance(it, A.InitConstraint)), sd.name.span)
@@ -506,7 +506,7 @@ class _Checker:
                     A_rows.append(tuple(c / norm for c in coefs))
                     b.append(bound / norm)
                 region = C.Region(name, dims.pop(), "polytope", out.id if out else None, A=tuple(A_rows), b=tuple(b))
-                from .backend import lp_feasible_point
+                from ..solve.backends.scipy_highs import lp_feasible_point
 
                 k = region.dim
                 if lp_feasible_point(np.array(A_rows), np.array(b), np.full(k, -np.inf), np.full(k, np.inf)) is None:

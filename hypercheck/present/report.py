@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.panel import Panel
 from rich.table import Table
 
-from . import core as C
+from .. import core as C
 from .summary import alternation_depth, count_nodes, prefix_text
 
 
@@ -308,7 +308,7 @@ def timings_table(seconds: dict) -> Table:
 @contextlib.contextmanager
 def live_progress(console: Console, enabled: bool = True):
     """A status line (the latest solve or CEGIS round, its robustness, counts, elapsed) on terminals only."""
-    from .progress import listening
+    from ..solve.progress import listening
 
     if not (enabled and console.is_terminal) or console.quiet:
         yield

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import ast as A
+from . import syntax as A
 
 # Precedence levels of the grammar, lowest first.
 EXPANSION, IFF, IMPLIES, DISJ, CONJ, UNTIL, PREFIX, COMPARE, SUM, PRODUCT, NEG, POWER, PRIMARY = range(13)

@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
-from .errors import HypercheckError
+from ..errors import HypercheckError
 
 
 class NoSpecs(HypercheckError):
@@ -66,7 +66,7 @@ def synth_word(out) -> str:
 
 def run_one(path: str, time_limit: float | None = None) -> Result:
     """Run one spec as its expectation asks; never raises for a bad spec (that is an 'error' row)."""
-    from . import api
+    from .. import api
 
     t0 = time.perf_counter()
     expected = command = None
@@ -126,7 +126,7 @@ def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
 
 
 def regression_document(results: list[Result]) -> dict:
-    from .results import SCHEMA
+    from ..present.results import SCHEMA
 
     counts = {s: sum(r.status == s for r in results) for s in ("pass", "FAIL", "error", "skipped")}
     return {"schema": SCHEMA, "command": "test", "passed": all(r.passed for r in results),

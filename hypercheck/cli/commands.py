@@ -12,11 +12,12 @@ import os
 import sys
 import traceback
 
-from . import __version__, api
-from .errors import HypercheckError
-from .results import monitor_document, synth_document, verify_document
-from .summary import spec_summary
-from .traceio import format_csv, read_signals, write_signals
+from .. import __version__
+from .. import api
+from ..errors import HypercheckError
+from ..present.results import monitor_document, synth_document, verify_document
+from ..present.summary import spec_summary
+from ..traceio import format_csv, read_signals, write_signals
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
@@ -92,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _console(args):
-    from .report import make_console
+    from ..present.report import make_console
 
     return make_console(quiet=args.quiet)
 
@@ -115,19 +116,19 @@ def _cmd_check(args) -> int:
     if args.json:
         print(json.dumps({"status": "ok", **spec_summary(spec)}, indent=2))
     else:
-        from .report import check_report
+        from ..present.report import check_report
 
         check_report(spec, _console(args))
     return EXIT_OK
 
 
 def _read_set(paths, columns, kind):
-    from .traceio import SignalSet
+    from ..traceio import SignalSet
     import numpy as np
 
     sets = [read_signals(p, columns, kind) for p in paths]
     if len({s.values.shape[1] for s in sets}) > 1:
-        from .errors import InputDataError
+        from ..errors import InputDataError
 
         desc = ", ".join(f"{p}: {s.values.shape[1]} samples" for p, s in zip(paths, sets))
         raise InputDataError(f"the {kind} files have traces of different lengths ({desc})")
@@ -141,20 +142,20 @@ def _read_set(paths, columns, kind):
 
 def _cmd_monitor(args) -> int:
     if args.plot:
-        from .plot import check_path
+        from ..present.plot import check_path
 
         check_path(args.plot)
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     out = api.monitor(spec, traces)
     if args.plot:
-        from .plot import plot_outcome
+        from ..present.plot import plot_outcome
 
         plot_outcome(out, "monitor", args.plot)
     if args.json:
         print(json.dumps(monitor_document(out), indent=2))
     else:
-        from .report import monitor_report
+        from ..present.report import monitor_report
 
         monitor_report(out, _console(args), verbose=args.verbose)
         if args.plot:
@@ -176,7 +177,7 @@ def _cmd_simulate(args) -> int:
             "warnings": list(out.warnings),
         }))
     else:
-        from .report import simulate_report
+        from ..present.report import simulate_report
 
         simulate_report(out, args.output, _console(args))
         if not args.output and not args.quiet:
@@ -188,7 +189,7 @@ def _write_traces(path: str, out, document) -> None:
     """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
     from pathlib import Path
 
-    from .traceio import SignalSet
+    from ..traceio import SignalSet
 
     if Path(path).suffix == ".json":
         Path(path).write_text(json.dumps(document(out), indent=2), encoding="utf-8")
@@ -200,14 +201,14 @@ def _write_traces(path: str, out, document) -> None:
 def _run_solver(args, command, solve, document, report, verdict_of, exits) -> int:
     """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
     if args.plot:
-        from .plot import check_path
+        from ..present.plot import check_path
 
         check_path(args.plot)  # a bad picture name is refused before the solving starts
     spec, _ = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
               max_iterations=args.max_iterations)
-    from .report import live_progress
+    from ..present.report import live_progress
 
     with live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
@@ -215,7 +216,7 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
     if args.out and out.inputs is not None:
         from pathlib import Path
 
-        from .results import trace_roles
+        from ..present.results import trace_roles
 
         # A CSV has no column for a role: the best traces of an undecided run (which do not
         # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
@@ -225,7 +226,7 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
             _write_traces(args.out, out, document)
     wrote = None
     if args.plot and out.traces is not None:
-        from .plot import plot_outcome
+        from ..present.plot import plot_outcome
 
         wrote = plot_outcome(out, command, args.plot)
     if args.json:
@@ -241,14 +242,14 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
 
 
 def _cmd_verify(args) -> int:
-    from .report import verify_report
+    from ..present.report import verify_report
 
     return _run_solver(args, "verify", api.verify, verify_document, verify_report, lambda o: o.verdict,
                        {"holds": EXIT_OK, "violated": EXIT_VIOLATED})
 
 
 def _cmd_synth(args) -> int:
-    from .report import synth_report
+    from ..present.report import synth_report
 
     return _run_solver(args, "synth", api.synth, synth_document, synth_report, lambda o: o.status,
                        {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED})
@@ -256,13 +257,13 @@ def _cmd_synth(args) -> int:
 
 def _cmd_test(args) -> int:
     from .regress import collect, run_all
-    from .report import regression_report
+    from ..present.report import regression_report
 
     files = collect(args.paths)
-    from .report import make_console
+    from ..present.report import make_console
 
     console = make_console()  # --quiet trims the table, it does not silence the summary
-    from .report import live_regression
+    from ..present.report import live_regression
 
     import time
 

@@ -27,13 +27,13 @@ from typing import Literal
 
 import numpy as np
 
-from . import core as C
-from .backend import MILPResult, SolveStatus, solve_milp
+from .. import core as C
+from .backends.scipy_highs import MILPResult, SolveStatus, solve_milp
 from .encode import Encoding, Instance, Margins, Reference, encode
-from .monitor import robustness as monitor_robustness
-from .monitor import satisfaction as monitor_satisfaction
+from ..semantics.monitor import robustness as monitor_robustness
+from ..semantics.monitor import satisfaction as monitor_satisfaction
 from .progress import Event, emit
-from .simulate import simulate
+from ..semantics.simulate import simulate
 
 EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
@@ -41,7 +41,7 @@ INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each i
 
 def _nonlinear_states(system: C.System) -> np.ndarray:
     """Which states the one-step map depends on nonlinearly (their linearisation needs a trust region)."""
-    from .expr import derivative, variables
+    from ..core.expr import derivative, variables
 
     nx = len(system.states)
     out = np.zeros(nx, dtype=bool)
@@ -163,7 +163,7 @@ def objective_value(obj: C.Objective | None, cand: Candidate, instance: Instance
     """The objective evaluated on the true traces (robustness taken from the monitor)."""
     if obj is None:
         return None
-    from .expr import evaluate
+    from ..core.expr import evaluate
 
     K = C.ObjectiveTermKind
     total = obj.constant
@@ -286,7 +286,7 @@ class _Planner:
         hi = np.array([u.hi for u in sysm.inputs])
         x0 = np.array([(a + b) / 2 for a, b in zip(sysm.init.lo, sysm.init.hi)])
         if sysm.init.A:
-            from .backend import lp_feasible_point
+            from .backends.scipy_highs import lp_feasible_point
 
             p = lp_feasible_point(np.array(sysm.init.A), np.array(sysm.init.b), np.array(sysm.init.lo),
                                   np.array(sysm.init.hi))
@@ -472,7 +472,7 @@ def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:
 
 def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
     """``f`` with trace position ``old`` renamed to ``new`` (a key for equal per-trace tasks)."""
-    from .expr import substitute
+    from ..core.expr import substitute
 
     def ex(e):
         return substitute(e, lambda v: C.Var(v.kind, v.index, new) if v.trace == old else v)
@@ -530,7 +530,7 @@ def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, 
 def is_nonlinear(spec: C.Spec, body: C.Formula) -> bool:
     """True when the dynamics or a predicate row of ``body`` is not affine (planning linearises)."""
     from .encode import formula_is_affine
-    from .simulate import discrete_affine_model
+    from ..semantics.simulate import discrete_affine_model
 
     return discrete_affine_model(spec.system) is None or not formula_is_affine(body)
 

@@ -35,12 +35,12 @@ from typing import Literal
 
 import numpy as np
 
-from . import core as C
-from .errors import EncodingError
-from .expr import derivative, evaluate, linear_form, variables
-from .linearise import linearise_rollout
+from .. import core as C
+from ..errors import EncodingError
+from ..core.expr import derivative, evaluate, linear_form, variables
+from ..semantics.linearise import linearise_rollout
 from .milp import MILP, Builder
-from .simulate import discrete_affine_model
+from ..semantics.simulate import discrete_affine_model
 
 ONE = -1  # the indicator of something that must hold
 _SLACK = 1e-9  # relative widening of computed bounds (rounding), never a change of meaning

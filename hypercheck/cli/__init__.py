@@ -1,0 +1,5 @@
+"""The command line (``hypercheck``) and the regression runner (``hypercheck test``): the only code that prints and exits."""
+
+from .commands import main, run
+
+__all__ = ["main", "run"]

@@ -1,0 +1,155 @@
+"""The checked system and spec: what a ``.hstl`` file means once the checker is done with it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Literal
+
+from .expr import Expr
+from .formula import Formula
+
+
+@dataclass(frozen=True, slots=True)
+class StateDecl:
+    name: str
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True, slots=True)
+class InputDecl:
+    """An input with its bounds; ``domain`` says which values inside them are allowed.
+
+    ``real``: the whole interval; ``int``: the integers in it; ``set``: exactly
+    ``values`` (sorted, and ``lo``/``hi`` are their min and max).
+    """
+
+    name: str
+    lo: float
+    hi: float
+    domain: Literal["real", "int", "set"] = "real"
+    values: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class InitSet:
+    """Box ``lo <= x0 <= hi`` intersected with ``A x0 <= b`` (``lo == hi`` pins a state)."""
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    A: tuple[tuple[float, ...], ...] = ()
+    b: tuple[float, ...] = ()
+
+    @property
+    def is_point(self) -> bool:
+        return not self.A and all(l == h for l, h in zip(self.lo, self.hi))
+
+
+@dataclass(frozen=True, slots=True)
+class Output:
+    name: str
+    exprs: tuple[Expr, ...]  # over Var(kind='x', trace=None)
+
+
+@dataclass(frozen=True, slots=True)
+class System:
+    """``x[t+1] = update(x[t], u[t])`` (discrete) or ``dx/dt = update(x, u)`` (continuous)."""
+
+    name: str
+    states: tuple[StateDecl, ...]
+    inputs: tuple[InputDecl, ...]
+    update: tuple[Expr, ...]  # one per state, over Var(trace=None)
+    init: InitSet
+    outputs: tuple[Output, ...] = ()
+    time: Literal["discrete", "continuous"] = "discrete"
+    step: float | None = None  # sampling period, continuous time only
+    method: Literal["euler", "rk4", "zoh"] | None = None
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(u.name for u in self.inputs)
+
+
+@dataclass(frozen=True, slots=True)
+class Quantifier:
+    kind: Literal["exists", "forall"]
+    name: str
+
+
+class ObjectiveTermKind(Enum):
+    ROBUSTNESS = "robustness"  # robustness of ``formula`` (the body when None)
+    PATHLENGTH = "pathlength"  # sum over t of ||y[t+1]-y[t]|| for the rows in ``exprs``
+    EFFORT = "effort"  # sum over t of ||u[t]|| for the inputs in ``inputs``
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectiveTerm:
+    coef: float
+    kind: ObjectiveTermKind
+    trace: int | None = None
+    norm: Literal["1", "inf"] = "1"
+    exprs: tuple[Expr, ...] = ()  # PATHLENGTH: the output rows (Var with trace set)
+    inputs: tuple[int, ...] = ()  # EFFORT: input indices
+    formula: Formula | None = None  # ROBUSTNESS of a subformula
+
+
+@dataclass(frozen=True, slots=True)
+class Objective:
+    """Always stated as a minimisation: ``maximize f`` is stored as ``minimize -f``."""
+
+    terms: tuple[ObjectiveTerm, ...]
+    constant: float = 0.0
+    sense_was_max: bool = False
+
+
+EXPECT_VALUES = ("sat", "unsat", "candidate", "holds", "violated", "unknown")
+
+
+@dataclass(frozen=True, slots=True)
+class Options:
+    time_limit: float | None = None  # seconds per solver call
+    max_iterations: int = 30  # CEGIS iterations
+    lin_iterations: int = 20  # sequential-linearisation iterations
+    mip_gap: float = 1e-4
+    seed: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Region:
+    """A named region of an output space: a box, a polytope ``A y <= b``, or a union of regions."""
+
+    name: str
+    dim: int
+    kind: Literal["box", "polytope", "union"]
+    output: str | None = None  # the output it was declared over, if any
+    lo: tuple[float, ...] = ()
+    hi: tuple[float, ...] = ()
+    A: tuple[tuple[float, ...], ...] = ()  # rows normalised to unit Euclidean norm
+    b: tuple[float, ...] = ()
+    members: tuple["Region", ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class Spec:
+    system: System
+    horizon: int  # traces are x[0..horizon], inputs u[0..horizon-1]
+    tolerance: float | None
+    prefix: tuple[Quantifier, ...]
+    body: Formula | None  # None when the spec has no 'formula'
+    objective: Objective | None = None
+    options: Options = Options()
+    expect: str | None = None
+    regions: tuple[Region, ...] = ()
+    warnings: tuple = field(default=(), compare=False)  # errors.SpecWarning, in source order
+    path: str = field(default="<spec>", compare=False)
+    # Seconds spent reading the spec: {"parse": ..., "check": ...} (filled by api.loads).
+    front_seconds: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def trace_names(self) -> tuple[str, ...]:
+        return tuple(q.name for q in self.prefix)

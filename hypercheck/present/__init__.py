@@ -1,0 +1,1 @@
+"""Rendering outcomes: JSON documents, terminal reports (rich), pictures (matplotlib) and spec summaries."""

@@ -1,0 +1,1 @@
+"""Solver backends: the only code that imports ``scipy.optimize``."""
