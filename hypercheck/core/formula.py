@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Union
 
-from .expr import Binary, Expr, Unary, Var
+from .expr import Expr
 
 
 class AtomKind(Enum):
@@ -81,53 +81,3 @@ class Until:
 
 
 Formula = Union[BoolConst, Atom, Not, And, Or, Eventually, Always, Until]
-
-
-def depth(f: Formula) -> int:
-    """Number of steps after ``t`` that ``f`` at ``t`` looks at."""
-    match f:
-        case BoolConst() | Atom():
-            return 0
-        case Not(arg):
-            return depth(arg)
-        case And(args) | Or(args):
-            return max((depth(a) for a in args), default=0)
-        case Eventually(_, hi, arg) | Always(_, hi, arg):
-            return hi + depth(arg)
-        case Until(_, hi, left, right):
-            return hi + max(depth(left), depth(right))
-    raise TypeError(f"not a core formula: {f!r}")
-
-
-def traces_used(f: Formula) -> frozenset[int]:
-    """Trace-prefix positions that the formula's atoms refer to."""
-    out: set[int] = set()
-
-    def expr(e: Expr) -> None:
-        match e:
-            case Var(_, _, trace) if trace is not None:
-                out.add(trace)
-            case Unary(_, a):
-                expr(a)
-            case Binary(_, a, b):
-                expr(a)
-                expr(b)
-
-    def walk(g: Formula) -> None:
-        match g:
-            case Atom(_, rows):
-                for r in rows:
-                    expr(r)
-            case Not(a):
-                walk(a)
-            case And(args) | Or(args):
-                for a in args:
-                    walk(a)
-            case Eventually(_, _, a) | Always(_, _, a):
-                walk(a)
-            case Until(_, _, a, b):
-                walk(a)
-                walk(b)
-
-    walk(f)
-    return frozenset(out)

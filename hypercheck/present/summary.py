@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .. import core as C
+from ..core.walk import fold
 
 
 def alternation_depth(prefix: tuple[C.Quantifier, ...]) -> int:
@@ -16,29 +17,20 @@ def prefix_text(prefix: tuple[C.Quantifier, ...]) -> str:
 
 def count_nodes(f: C.Formula) -> dict[str, int]:
     """How many atoms and operators the core formula has (a measure of its size)."""
-    counts = {"atoms": 0, "temporal": 0, "boolean": 0}
 
-    def go(g):
-        match g:
+    def per_kind(node: C.Formula, kids: tuple[dict, ...]) -> dict:
+        # Summed per parent: a subformula shared by two parents counts twice, as a tree walk would.
+        total = {k: sum(d[k] for d in kids) for k in ("atoms", "temporal", "boolean")}
+        match node:
             case C.Atom():
-                counts["atoms"] += 1
-            case C.Not(a):
-                counts["boolean"] += 1
-                go(a)
-            case C.And(args) | C.Or(args):
-                counts["boolean"] += 1
-                for a in args:
-                    go(a)
-            case C.Eventually(_, _, a) | C.Always(_, _, a):
-                counts["temporal"] += 1
-                go(a)
-            case C.Until(_, _, a, b):
-                counts["temporal"] += 1
-                go(a)
-                go(b)
+                total["atoms"] += 1
+            case C.Not() | C.And() | C.Or():
+                total["boolean"] += 1
+            case C.Eventually() | C.Always() | C.Until():
+                total["temporal"] += 1
+        return total
 
-    go(f)
-    return counts
+    return fold(f, per_kind)
 
 
 def spec_summary(spec: C.Spec) -> dict:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import core as C
+from ..core.walk import children
 from .monitor import satisfaction
 
 
@@ -12,22 +13,13 @@ def _requests(f: C.Formula, times: frozenset[int], out: list) -> None:
     """Collect (implication node, times at which it is evaluated) along the formula."""
     if not times:
         return
-    match f:
-        case C.Or(args, implication) if implication:
-            out.append((f, times))
-            for a in args:
-                _requests(a, times, out)
-        case C.Not(a):
-            _requests(a, times, out)
-        case C.And(args) | C.Or(args):
-            for a in args:
-                _requests(a, times, out)
-        case C.Eventually(lo, hi, a) | C.Always(lo, hi, a):
-            _requests(a, frozenset(t + k for t in times for k in range(lo, hi + 1)), out)
-        case C.Until(lo, hi, a, b):
-            shifted = frozenset(t + k for t in times for k in range(lo, hi + 1))
-            _requests(a, shifted, out)
-            _requests(b, shifted, out)
+    if isinstance(f, C.Or) and f.implication:
+        out.append((f, times))
+    if isinstance(f, (C.Eventually, C.Always, C.Until)):
+        # A temporal operator evaluates its operands on [t + lo, t + hi].
+        times = frozenset(t + k for t in times for k in range(f.lo, f.hi + 1))
+    for child in children(f):
+        _requests(child, times, out)
 
 
 def vacuous_implications(body: C.Formula, traces: dict[int, np.ndarray]) -> list[str]:

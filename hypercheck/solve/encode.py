@@ -36,6 +36,8 @@ from typing import Literal
 import numpy as np
 
 from .. import core as C
+from ..core.normal import nnf, simplify
+from ..core.walk import atoms, children
 from ..errors import EncodingError
 from ..core.expr import derivative, evaluate, linear_form, variables
 from ..semantics.linearise import linearise_rollout
@@ -113,98 +115,6 @@ class Encoding:
         return out
 
 
-# ---------------------------------------------------------------------------
-# Negation normal form and simplification
-
-
-def nnf(f: C.Formula, neg: bool = False) -> C.Formula:
-    """``f`` (negated when ``neg``) with negations only inside atom rows."""
-    match f:
-        case C.BoolConst(v):
-            return C.BoolConst(v != neg)
-        case C.Atom(_, rows, strict, label):
-            if not neg:
-                return f
-            parts = tuple(C.Atom(C.AtomKind.COMPARE, (C.Unary("neg", r),), not strict, f"!({label})") for r in rows)
-            return parts[0] if len(parts) == 1 else C.Or(parts)
-        case C.Not(a):
-            return nnf(a, not neg)
-        case C.And(args):
-            parts = tuple(nnf(a, neg) for a in args)
-            return C.Or(parts) if neg else C.And(parts)
-        case C.Or(args):
-            parts = tuple(nnf(a, neg) for a in args)
-            return C.And(parts) if neg else C.Or(parts)
-        case C.Eventually(lo, hi, a):
-            return C.Always(lo, hi, nnf(a, True)) if neg else C.Eventually(lo, hi, nnf(a))
-        case C.Always(lo, hi, a):
-            return C.Eventually(lo, hi, nnf(a, True)) if neg else C.Always(lo, hi, nnf(a))
-        case C.Until(lo, hi, a, b):
-            if not neg:
-                return C.Until(lo, hi, nnf(a), nnf(b))
-            # not(a U[lo,hi] b) at t: for every t' in [t+lo, t+hi], b fails at t' or a fails
-            # somewhere in [t+lo, t'].
-            na, nb = nnf(a, True), nnf(b, True)
-            return C.And(tuple(
-                C.Or((C.Eventually(lo + k, lo + k, nb), C.Eventually(lo, lo + k, na))) for k in range(hi - lo + 1)
-            ))
-    raise TypeError(f"not a core formula: {f!r}")
-
-
-def simplify(f: C.Formula) -> C.Formula:
-    """``f`` with constants folded and nested conjunctions/disjunctions flattened."""
-    match f:
-        case C.And(args) | C.Or(args):
-            is_and = isinstance(f, C.And)
-            out: list[C.Formula] = []
-            for a in args:
-                s = simplify(a)
-                if isinstance(s, C.BoolConst):
-                    if s.value != is_and:  # False in And, True in Or
-                        return C.BoolConst(not is_and)
-                    continue
-                if isinstance(s, type(f)):
-                    out.extend(s.args)
-                else:
-                    out.append(s)
-            seen: dict = {}
-            for a in out:
-                seen.setdefault(a, None)
-            out = list(seen)
-            if not out:
-                return C.BoolConst(is_and)
-            return out[0] if len(out) == 1 else type(f)(tuple(out))
-        case C.Eventually(lo, hi, a) | C.Always(lo, hi, a):
-            s = simplify(a)
-            if isinstance(s, C.BoolConst):
-                return s
-            return type(f)(lo, hi, s)
-        case C.Until(lo, hi, a, b):
-            sa, sb = simplify(a), simplify(b)
-            if isinstance(sb, C.BoolConst) and not sb.value:
-                return sb
-            if isinstance(sa, C.BoolConst) and sa.value:
-                return simplify(C.Eventually(lo, hi, sb))
-            return C.Until(lo, hi, sa, sb)
-        case C.Not(a):
-            s = simplify(a)
-            if isinstance(s, C.BoolConst):
-                return C.BoolConst(not s.value)
-            return C.Not(s)
-    return f
-
-
-def _children(f: C.Formula) -> tuple[C.Formula, ...]:
-    match f:
-        case C.And(args) | C.Or(args):
-            return args
-        case C.Eventually(_, _, a) | C.Always(_, _, a):
-            return (a,)
-        case C.Until(_, _, a, b):
-            return (a, b)
-    return ()
-
-
 def _topological(root: C.Formula) -> list[C.Formula]:
     """Distinct subformulas (by value), every node before its children."""
     order: list[C.Formula] = []
@@ -220,7 +130,7 @@ def _topological(root: C.Formula) -> list[C.Formula]:
             continue
         state[node] = 1
         stack.append((node, True))
-        for ch in _children(node):
+        for ch in children(node):
             if ch not in state:
                 stack.append((ch, False))
     order.reverse()
@@ -666,13 +576,4 @@ def encode(spec: C.Spec, n_decision: int, instances, *, body: C.Formula | None =
 
 def formula_is_affine(f: C.Formula) -> bool:
     """True when every atom row of ``f`` is affine in the states."""
-    match f:
-        case C.Atom(_, rows):
-            return all(linear_form(r) is not None for r in rows)
-        case C.Not(a) | C.Eventually(_, _, a) | C.Always(_, _, a):
-            return formula_is_affine(a)
-        case C.And(args) | C.Or(args):
-            return all(formula_is_affine(a) for a in args)
-        case C.Until(_, _, a, b):
-            return formula_is_affine(a) and formula_is_affine(b)
-    return True
+    return all(linear_form(r) is not None for a in atoms(f) for r in a.rows)

@@ -28,6 +28,8 @@ from typing import Literal
 import numpy as np
 
 from .. import core as C
+from ..core.expr import substitute
+from ..core.walk import atoms, map_atoms
 from .backends.scipy_highs import MILPResult, SolveStatus, solve_milp
 from .encode import Encoding, Instance, Margins, Reference, encode
 from ..semantics.monitor import robustness as monitor_robustness
@@ -102,16 +104,7 @@ class PlanOutcome:
 
 
 def _has_equality(f: C.Formula) -> bool:
-    match f:
-        case C.Atom(kind):
-            return kind is C.AtomKind.EQUAL
-        case C.Not(a) | C.Eventually(_, _, a) | C.Always(_, _, a):
-            return _has_equality(a)
-        case C.And(args) | C.Or(args):
-            return any(_has_equality(a) for a in args)
-        case C.Until(_, _, a, b):
-            return _has_equality(a) or _has_equality(b)
-    return False
+    return any(a.kind is C.AtomKind.EQUAL for a in atoms(f))
 
 
 def _instances(spec: C.Spec, n_dec: int, fixed: dict[int, np.ndarray] | None):
@@ -472,30 +465,11 @@ def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:
 
 def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
     """``f`` with trace position ``old`` renamed to ``new`` (a key for equal per-trace tasks)."""
-    from ..core.expr import substitute
 
-    def ex(e):
-        return substitute(e, lambda v: C.Var(v.kind, v.index, new) if v.trace == old else v)
+    def var(v: C.Var) -> C.Var:
+        return C.Var(v.kind, v.index, new) if v.trace == old else v
 
-    def go(g):
-        match g:
-            case C.Atom():
-                return dataclasses.replace(g, rows=tuple(ex(r) for r in g.rows))
-            case C.Not(a):
-                return C.Not(go(a))
-            case C.And(args):
-                return C.And(tuple(go(a) for a in args))
-            case C.Or(args):
-                return dataclasses.replace(g, args=tuple(go(a) for a in args))
-            case C.Eventually(a_, b_, h):
-                return C.Eventually(a_, b_, go(h))
-            case C.Always(a_, b_, h):
-                return C.Always(a_, b_, go(h))
-            case C.Until(a_, b_, l_, r_):
-                return C.Until(a_, b_, go(l_), go(r_))
-        return g
-
-    return go(f)
+    return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(substitute(r, var) for r in a.rows)))
 
 
 def solve_instances(spec: C.Spec, body: C.Formula, n_dec: int, instances, *, objective: C.Objective | None,
