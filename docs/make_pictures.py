@@ -40,7 +40,7 @@ def main() -> None:
         if out.traces is None:
             print(f"{rel}: {out.status}, no traces to draw")
             continue
-        png = out.plot(out_dir / f"{name}.png")
+        png = api.plot(out, out_dir / f"{name}.png")
         rob = "" if out.robustness is None else f", robustness {out.robustness:.4g}"
         print(f"{rel}: {out.status} ({out.how}){rob}, {out.seconds['total']:.1f} s -> {png.relative_to(ROOT)}")
 

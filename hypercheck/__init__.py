@@ -2,17 +2,14 @@
 
 The Python API is :mod:`hypercheck.api` (docs/api.md)::
 
-    from hypercheck import api
-    spec = api.load("spec.hstl")                  # or api.loads(text)
-    out = api.synth(spec)                         # api.verify(spec), api.monitor(spec, traces)
-    out.report(); out.plot("out.png"); out.to_dict()
-
-``load``, ``loads``, ``synth`` and ``verify`` are also importable from the package
-itself (``monitor`` and ``simulate`` are not: those names are submodules).
+    import hypercheck
+    spec = hypercheck.load("spec.hstl")           # or hypercheck.loads(text)
+    out = hypercheck.synth(spec)                  # verify(spec), monitor(spec, traces), simulate(spec, inputs)
+    print(hypercheck.report(out)); hypercheck.plot(out, "out.png"); hypercheck.to_dict(out)
 """
 
 __version__ = "0.1.0"
 
-from .api import load, loads, synth, verify  # noqa: E402
+from .api import load, loads, monitor, plot, report, simulate, synth, to_dict, verify  # noqa: E402
 
-__all__ = ["load", "loads", "synth", "verify", "__version__"]
+__all__ = ["load", "loads", "synth", "verify", "monitor", "simulate", "report", "plot", "to_dict", "__version__"]

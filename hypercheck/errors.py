@@ -100,3 +100,7 @@ class EncodingError(HypercheckError):
 
 class SolverError(HypercheckError):
     """The solver failed in a way that is not a verdict."""
+
+
+class UnsupportedSpec(HypercheckError):
+    """A valid spec that this command cannot decide (e.g. synth of a forall-prefixed formula)."""

@@ -161,7 +161,7 @@ def test_falsification_finds_a_known_counterexample_on_a_linear_system():
     spec = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 4)\n")
     found = falsify(spec, spec.body, {}, [0], seed=0)
     assert found is not None and found.robustness < 0
-    assert found.traces[0][:, 0].max() > 4
+    assert found.states[0][:, 0].max() > 4
     out = api.verify(spec)
     assert out.verdict == "violated" and out.certainty == "witness"
     assert out.iterations == () and out.traces[0][:, 0].max() > 4
@@ -171,7 +171,7 @@ def test_falsification_finds_a_counterexample_on_the_unicycle():
     text = (api.read_spec_text("specs/paper/pre_opacity.hstl")).split("\nhorizon")[0]
     spec = api.loads(text + "\nhorizon 10\nformula forall a. G[0, 10] (a.px <= 2)\n")
     found = falsify(spec, spec.body, {}, [0], seed=1)
-    assert found is not None and found.traces[0][:, 0].max() > 2
+    assert found is not None and found.states[0][:, 0].max() > 2
     out = api.verify(spec)
     assert out.verdict == "violated" and out.certainty == "witness"
 

@@ -11,7 +11,9 @@ import pytest
 
 from hypercheck import api
 from hypercheck.core import depth
-from hypercheck.solve.encode import Instance, encode
+from hypercheck.solve.encode import encode
+from hypercheck.solve.limits import Limits
+from hypercheck.solve.problem import Decision, Instance, Problem
 from hypercheck.semantics.monitor import evaluate_trace_set
 from hypercheck.solve.plan import solve_plan
 from hypercheck.semantics.simulate import simulate
@@ -168,7 +170,7 @@ def test_exists_only_agrees_with_brute_force(text):
         assert out.candidate.robustness == pytest.approx(best, abs=1e-6)
         assert out.candidate.satisfied
     elif best < -1e-9:
-        assert out.status == "infeasible" and out.how == "proved", (out.message, best)
+        assert out.status == "infeasible" and out.exact, (out.message, best)
     else:
         # Robustness 0 at best: a plan is acceptable only if the monitor says it satisfies.
         assert out.status in ("plan", "unknown"), out.message
@@ -181,7 +183,7 @@ def test_exists_only_agrees_with_brute_force(text):
         for k, u in enumerate(sysm.inputs):
             allowed = u.values if u.domain == "set" else range(int(u.lo), int(u.hi) + 1)
             assert set(cand.inputs[:, :, k].ravel()) <= set(float(v) for v in allowed)
-        assert np.array_equal(cand.traces, simulate(sysm, cand.x0, cand.inputs))
+        assert np.array_equal(cand.states, simulate(sysm, cand.x0, cand.inputs))
 
 
 # ---------------------------------------------------------------------------- double integrator
@@ -229,7 +231,7 @@ def test_multi_target_task():
     f = "(F[0, 25] (a.pos in T1)) & (F[0, 25] (a.pos in T2)) & (F[0, 25] (a.pos in G)) & G[0, 25] (a.pos not in O)"
     out = solve_plan(di(f, T=25, x0=(5, 2)))
     assert out.status == "plan" and out.candidate.robustness > 0 and out.candidate.satisfied
-    tr = out.candidate.traces[0]
+    tr = out.candidate.states[0]
     for lo, hi in (((1, 6), (2, 7)), ((7, 4.5), (8, 5.5)), ((7, 8), (8, 9))):
         assert (((tr[:, :2] >= lo) & (tr[:, :2] <= hi)).all(axis=1)).any()
 
@@ -237,7 +239,7 @@ def test_multi_target_task():
 def test_unreachable_goal_is_proved_infeasible():
     # From (1, 2) at rest with |a| <= 0.5, four steps cover at most 0.5+1+1+1 = 3 (velocity capped at 1).
     out = solve_plan(di("F[0, 4] (a.pos in G)", T=4))
-    assert out.status == "infeasible" and out.how == "proved"
+    assert out.status == "infeasible" and out.exact
     # The claim is about all plans: check it against a coarse sweep of bang-bang plans.
     spec = di("F[0, 4] (a.pos in G)", T=4)
     corners = np.array(list(itertools.product([-0.5, 0.5], repeat=8))).reshape(-1, 4, 2)
@@ -250,7 +252,7 @@ def test_cost_objective_keeps_the_plan_valid_and_shortens_it():
     robust = solve_plan(di(f))
     short = solve_plan(di(f, extra="minimize pathlength(a.pos) - 0.01 * robustness"))
     assert short.status == "plan" and short.candidate.satisfied and short.candidate.robustness > 0
-    length = lambda c: np.abs(np.diff(c.traces[0][:, :2], axis=0)).sum()  # noqa: E731
+    length = lambda c: np.abs(np.diff(c.states[0][:, :2], axis=0)).sum()  # noqa: E731
     assert length(short.candidate) <= length(robust.candidate) + 1e-6
     assert short.candidate.cost == pytest.approx(length(short.candidate) - 0.01 * short.candidate.robustness)
 
@@ -278,7 +280,8 @@ maximize robustness
 
 
 def _binaries(spec) -> int:
-    enc = encode(spec, len(spec.prefix), [Instance(tuple(range(len(spec.prefix))))])
+    n = len(spec.prefix)
+    enc = encode(Problem(spec, spec.body, n, (Instance(tuple(Decision(q) for q in range(n))),)))
     return enc.milp.n_binary
 
 
@@ -314,7 +317,7 @@ def test_unicycle_single_trace_task_of_the_seed():
     x = list(spec.system.init.lo)
     for v, om in c.inputs[0]:
         x = [x[0] + 0.5 * v * np.cos(x[2]), x[1] + 0.5 * v * np.sin(x[2]), x[2] + 0.5 * om]
-    assert np.allclose(x, c.traces[0][-1])
+    assert np.allclose(x, c.states[0][-1])
 
 
 def test_pre_opacity_two_traces_of_the_seed():
@@ -325,7 +328,7 @@ def test_pre_opacity_two_traces_of_the_seed():
     assert c.satisfied and c.robustness > 0
     # Independent check of the hyperproperty on the two true traces: whenever a is in A4
     # four steps later (t <= 37), b is within the tolerance of a now and out of A4 for 4 steps.
-    a, b = c.traces[0][:, :2], c.traces[1][:, :2]
+    a, b = c.states[0][:, :2], c.states[1][:, :2]
     in_a4 = lambda p: (p[..., 0] >= 8) & (p[..., 0] <= 10) & (p[..., 1] >= 2.5) & (p[..., 1] <= 4.5)  # noqa: E731
     for t in range(38):
         if in_a4(a[t + 4]):
@@ -346,7 +349,7 @@ def test_an_infeasible_answer_needs_a_second_opinion(monkeypatch):
     from hypercheck.solve.backends import scipy_highs as backend
 
     spec = di("F[0, 10] (a.pos in G)")
-    enc = encode(spec, 1, [Instance((0,))])
+    enc = encode(Problem(spec, spec.body, 1, (Instance((Decision(0),)),)))
     real = backend.optimize.milp
     calls = []
 
@@ -357,6 +360,6 @@ def test_an_infeasible_answer_needs_a_second_opinion(monkeypatch):
         return real(*args, options=options, **kw)
 
     monkeypatch.setattr(backend.optimize, "milp", flaky)
-    res = backend.solve_milp(enc.milp)
+    res = backend.ScipyHighs().solve(enc.milp, Limits.of(spec.options))
     assert calls == [True, False]
     assert res.status.value == "optimal" and res.x is not None

@@ -112,7 +112,7 @@ def _fixed_times(out):
 
 def _render(out, **kw) -> str:
     buf = io.StringIO()
-    out.report(make_console(width=100, file=buf), **kw)
+    api.report(out, make_console(width=100, file=buf), **kw)
     return buf.getvalue()
 
 
@@ -204,7 +204,7 @@ def test_json_documents_follow_the_schema_and_round_trip(tmp_path, capsys, spec,
     assert json.loads(json.dumps(doc)) == doc
     # The same document from the API, and its arrays are the outcome's arrays.
     out = getattr(api, command)(api.load(f))
-    again = out.to_dict()
+    again = api.to_dict(out)
     assert again["verdict"] == verdict and set(again) == set(doc)
     for name, tr in again["traces"].items():
         i = out.names.index(name)
@@ -252,9 +252,9 @@ SMALL = {"iterations": 2, "time_limit": 2.0}
 def test_case_study_plots_are_written(tmp_path, spec, kw):
     out = api.synth(api.load(spec), **kw)
     assert out.traces is not None
-    png = out.plot(tmp_path / "p.png")
+    png = api.plot(out, tmp_path / "p.png")
     assert png.read_bytes()[:8] == PNG and png.stat().st_size > 10_000
-    svg = out.plot(tmp_path / "p.svg").read_text()
+    svg = api.plot(out, tmp_path / "p.svg").read_text()
     # Every region of the spec is drawn and labelled, and every trace is in the legend.
     for r in out.spec.regions:
         if r.kind != "union":
@@ -265,7 +265,7 @@ def test_case_study_plots_are_written(tmp_path, spec, kw):
 
 def test_plot_of_a_one_dimensional_output_and_of_a_monitor_run(tmp_path):
     out = api.verify(api.loads(VERIFY_SPEC, "w.hstl"))
-    svg = out.plot(tmp_path / "cx.svg").read_text()
+    svg = api.plot(out, tmp_path / "cx.svg").read_text()
     assert "time step" in svg and "(counterexample)" in svg
     code = main(["monitor", "specs/examples/grid_walker.hstl", "--traces", "specs/examples/walker_traces.csv",
                  "--plot", str(tmp_path / "m.png"), "-q"])
@@ -341,7 +341,7 @@ def test_python_api_round_trip(tmp_path):
     out = hypercheck.synth(spec)
     assert out.status == "plan" and out.inputs.shape == (1, 3, 1) and out.traces.shape == (1, 4, 1)
     assert out.robustness == pytest.approx(0.5)
-    assert out.to_dict()["plan"]["inputs"] == [[1.0], [1.0], [1.0]]
+    assert hypercheck.to_dict(out)["plan"]["inputs"] == [[1.0], [1.0], [1.0]]
     mon = api.monitor(spec, out.traces)  # an array is accepted as a trace set
     assert mon.satisfied and mon.robustness == pytest.approx(out.robustness)
     with pytest.raises(api.InputDataError):

@@ -10,14 +10,19 @@ import argparse
 import json
 import os
 import sys
+import time
 import traceback
+from pathlib import Path
 
-from .. import __version__
-from .. import api
-from ..errors import HypercheckError
-from ..present.results import monitor_document, synth_document, verify_document
+from .. import __version__, api
+from ..errors import HypercheckError, InputDataError
+from ..present import report as R
+from ..present.plot import check_path, plot_outcome
+from ..present.results import document
 from ..present.summary import spec_summary
-from ..traceio import format_csv, read_signals, write_signals
+from ..solve.verdict import SynthStatus, TraceRole, Verdict
+from ..traceio import SignalSet, format_csv, read_signals, write_signals
+from .regress import collect, regression_document, run_all
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
@@ -93,9 +98,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _console(args):
-    from ..present.report import make_console
-
-    return make_console(quiet=args.quiet)
+    return R.make_console(quiet=args.quiet)
 
 
 def _load(args):
@@ -116,20 +119,15 @@ def _cmd_check(args) -> int:
     if args.json:
         print(json.dumps({"status": "ok", **spec_summary(spec)}, indent=2))
     else:
-        from ..present.report import check_report
-
-        check_report(spec, _console(args))
+        R.check_report(spec, _console(args))
     return EXIT_OK
 
 
 def _read_set(paths, columns, kind):
-    from ..traceio import SignalSet
     import numpy as np
 
     sets = [read_signals(p, columns, kind) for p in paths]
     if len({s.values.shape[1] for s in sets}) > 1:
-        from ..errors import InputDataError
-
         desc = ", ".join(f"{p}: {s.values.shape[1]} samples" for p, s in zip(paths, sets))
         raise InputDataError(f"the {kind} files have traces of different lengths ({desc})")
     if len(sets) == 1:
@@ -142,22 +140,16 @@ def _read_set(paths, columns, kind):
 
 def _cmd_monitor(args) -> int:
     if args.plot:
-        from ..present.plot import check_path
-
         check_path(args.plot)
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     out = api.monitor(spec, traces)
     if args.plot:
-        from ..present.plot import plot_outcome
-
-        plot_outcome(out, "monitor", args.plot)
+        plot_outcome(out, args.plot)
     if args.json:
-        print(json.dumps(monitor_document(out), indent=2))
+        print(json.dumps(document(out), indent=2))
     else:
-        from ..present.report import monitor_report
-
-        monitor_report(out, _console(args), verbose=args.verbose)
+        R.monitor_report(out, _console(args), verbose=args.verbose)
         if args.plot:
             _console(args).print(f"wrote {args.plot}")
     return EXIT_OK if out.satisfied else EXIT_VIOLATED
@@ -177,20 +169,14 @@ def _cmd_simulate(args) -> int:
             "warnings": list(out.warnings),
         }))
     else:
-        from ..present.report import simulate_report
-
-        simulate_report(out, args.output, _console(args))
+        R.simulate_report(out, args.output, _console(args))
         if not args.output and not args.quiet:
             sys.stdout.write(format_csv(out.traces, out.inputs))
     return EXIT_OK
 
 
-def _write_traces(path: str, out, document) -> None:
+def _write_traces(path: str, out) -> None:
     """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
-    from pathlib import Path
-
-    from ..traceio import SignalSet
-
     if Path(path).suffix == ".json":
         Path(path).write_text(json.dumps(document(out), indent=2), encoding="utf-8")
         return
@@ -198,41 +184,31 @@ def _write_traces(path: str, out, document) -> None:
                   SignalSet(out.names, out.spec.system.input_names, out.inputs))
 
 
-def _run_solver(args, command, solve, document, report, verdict_of, exits) -> int:
+def _run_solver(args, solve, verdict_of, exits) -> int:
     """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
     if args.plot:
-        from ..present.plot import check_path
-
         check_path(args.plot)  # a bad picture name is refused before the solving starts
     spec, _ = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
               max_iterations=args.max_iterations)
-    from ..present.report import live_progress
-
-    with live_progress(console, enabled=not (args.json or args.quiet)):
+    with R.live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
     skipped_out = False
     if args.out and out.inputs is not None:
-        from pathlib import Path
-
-        from ..present.results import trace_roles
-
         # A CSV has no column for a role: the best traces of an undecided run (which do not
         # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
-        if Path(args.out).suffix != ".json" and "candidate" in trace_roles(out, command):
+        if Path(args.out).suffix != ".json" and TraceRole.CANDIDATE in out.roles:
             skipped_out = True
         else:
-            _write_traces(args.out, out, document)
+            _write_traces(args.out, out)
     wrote = None
     if args.plot and out.traces is not None:
-        from ..present.plot import plot_outcome
-
-        wrote = plot_outcome(out, command, args.plot)
+        wrote = plot_outcome(out, args.plot)
     if args.json:
         print(json.dumps(document(out), indent=2))
     else:
-        report(out, console, verbose=args.verbose)
+        R.report(out, console, verbose=args.verbose)
         if skipped_out:
             console.print(f"[yellow]note:[/] {args.out} not written: no plan, only candidates that do not satisfy"
                           " the formula (use a .json file to keep them, marked as candidates)")
@@ -242,41 +218,26 @@ def _run_solver(args, command, solve, document, report, verdict_of, exits) -> in
 
 
 def _cmd_verify(args) -> int:
-    from ..present.report import verify_report
-
-    return _run_solver(args, "verify", api.verify, verify_document, verify_report, lambda o: o.verdict,
-                       {"holds": EXIT_OK, "violated": EXIT_VIOLATED})
+    return _run_solver(args, api.verify, lambda o: o.verdict,
+                       {Verdict.HOLDS: EXIT_OK, Verdict.VIOLATED: EXIT_VIOLATED})
 
 
 def _cmd_synth(args) -> int:
-    from ..present.report import synth_report
-
-    return _run_solver(args, "synth", api.synth, synth_document, synth_report, lambda o: o.status,
-                       {"plan": EXIT_OK, "infeasible": EXIT_VIOLATED})
+    return _run_solver(args, api.synth, lambda o: o.status,
+                       {SynthStatus.PLAN: EXIT_OK, SynthStatus.INFEASIBLE: EXIT_VIOLATED})
 
 
 def _cmd_test(args) -> int:
-    from .regress import collect, run_all
-    from ..present.report import regression_report
-
     files = collect(args.paths)
-    from ..present.report import make_console
-
-    console = make_console()  # --quiet trims the table, it does not silence the summary
-    from ..present.report import live_regression
-
-    import time
-
+    console = R.make_console()  # --quiet trims the table, it does not silence the summary
     t0 = time.perf_counter()
-    with live_regression(console, len(files), enabled=not (args.json or args.quiet)) as tick:
+    with R.live_regression(console, len(files), enabled=not (args.json or args.quiet)) as tick:
         results = run_all(files, jobs=args.jobs, time_limit=args.time_limit, on_result=tick)
     wall = time.perf_counter() - t0
     if args.json:
-        from .regress import regression_document
-
         print(json.dumps({**regression_document(results), "wall_seconds": wall}, indent=2))
     else:
-        regression_report(results, console, quiet=args.quiet, wall=wall)
+        R.regression_report(results, console, quiet=args.quiet, wall=wall)
     return EXIT_OK if all(r.passed for r in results) else EXIT_VIOLATED
 
 

@@ -17,7 +17,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
+from .. import api
 from ..errors import HypercheckError
+from ..present.results import SCHEMA
+from ..solve.verdict import Expect, command_for, expect_word
 
 
 class NoSpecs(HypercheckError):
@@ -27,8 +30,8 @@ class NoSpecs(HypercheckError):
 @dataclass(frozen=True)
 class Result:
     path: str
-    expected: str | None
-    got: str | None  # the verdict in the expectation's vocabulary
+    expected: Expect | None
+    got: Expect | None  # the verdict in the expectation's vocabulary
     command: str | None
     status: str  # "pass", "FAIL", "error", "skipped"
     seconds: float
@@ -54,20 +57,8 @@ def collect(paths) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-_SYNTH_WORDS = {"plan": "sat", "infeasible": "unsat"}
-
-
-def synth_word(out) -> str:
-    """A synthesis outcome in the expectation vocabulary: sat, unsat, candidate or unknown."""
-    if out.status in _SYNTH_WORDS:
-        return _SYNTH_WORDS[out.status]
-    return "candidate" if out.how == "no counterexample found" and out.inputs is not None else "unknown"
-
-
 def run_one(path: str, time_limit: float | None = None) -> Result:
     """Run one spec as its expectation asks; never raises for a bad spec (that is an 'error' row)."""
-    from .. import api
-
     t0 = time.perf_counter()
     expected = command = None
     try:
@@ -77,17 +68,16 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
             why = "no 'expect' clause" if expected is None else "no formula"
             return Result(path, expected, None, None, "skipped", time.perf_counter() - t0, why)
         exists_first = spec.prefix[0].kind == "exists"
-        if expected in ("sat", "unsat", "candidate") or (expected == "unknown" and exists_first):
-            command = "synth"
+        command = command_for(expected, exists_first)
+        if command == "synth":
             if not exists_first:
                 raise api.UnsupportedSpec(f"'expect {expected}' asks for synth, but the formula starts with"
                                           " 'forall'; expect holds or violated instead")
             out = api.synth(spec, time_limit=time_limit)
-            got = synth_word(out)
+            got = expect_word(out.status, out.certainty, out.inputs is not None)
         else:
-            command = "verify"
             out = api.verify(spec, time_limit=time_limit)
-            got = out.verdict
+            got = Expect(out.verdict.value)
         status = "pass" if got == expected else "FAIL"
         return Result(path, expected, got, command, status, time.perf_counter() - t0, out.message)
     except HypercheckError as e:
@@ -126,8 +116,6 @@ def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
 
 
 def regression_document(results: list[Result]) -> dict:
-    from ..present.results import SCHEMA
-
     counts = {s: sum(r.status == s for r in results) for s in ("pass", "FAIL", "error", "skipped")}
     return {"schema": SCHEMA, "command": "test", "passed": all(r.passed for r in results),
             "counts": {"pass": counts["pass"], "fail": counts["FAIL"], "error": counts["error"],

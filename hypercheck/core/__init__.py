@@ -19,13 +19,13 @@ a sliding max/min than for an until with a constant-true left side.
 from .expr import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, Unary, Var
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
 from .walk import depth, traces_used
-from .spec import (EXPECT_VALUES, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
+from .spec import (EXPECT_VALUES, Expect, Word, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
                    Output, Quantifier, Region, Spec, StateDecl, System)
 
 __all__ = [
     "BINARY_OPS", "UNARY_OPS", "Binary", "Const", "Expr", "Unary", "Var",
     "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until", "depth",
     "traces_used",
-    "EXPECT_VALUES", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind", "Options", "Output",
+    "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind", "Options", "Output",
     "Quantifier", "Region", "Spec", "StateDecl", "System",
 ]

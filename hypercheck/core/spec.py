@@ -107,7 +107,25 @@ class Objective:
     sense_was_max: bool = False
 
 
-EXPECT_VALUES = ("sat", "unsat", "candidate", "holds", "violated", "unknown")
+class Word(str, Enum):
+    """A word of the vocabulary: a string enum that prints, formats and serialises as its value."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class Expect(Word):
+    """The verdicts an ``expect`` clause can ask for (``solve.verdict`` holds the rules that use them)."""
+
+    SAT = "sat"  # synth finds a validated plan
+    UNSAT = "unsat"  # synth proves that none exists
+    CANDIDATE = "candidate"  # synth finds a plan but cannot prove it (no counterexample found)
+    HOLDS = "holds"  # verify
+    VIOLATED = "violated"  # verify
+    UNKNOWN = "unknown"  # synth for an exists-prefixed formula, verify otherwise
+
+
+EXPECT_VALUES = tuple(e.value for e in Expect)
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,7 +161,7 @@ class Spec:
     body: Formula | None  # None when the spec has no 'formula'
     objective: Objective | None = None
     options: Options = Options()
-    expect: str | None = None
+    expect: Expect | None = None
     regions: tuple[Region, ...] = ()
     warnings: tuple = field(default=(), compare=False)  # errors.SpecWarning, in source order
     path: str = field(default="<spec>", compare=False)

@@ -476,9 +476,7 @@ class _Checker:
         if not ok:
             raise _Abort
         if rows:
-            from ..solve.backends.scipy_highs import lp_feasible_point
-
-            if lp_feasible_point(np.array(rows), np.array(rhs), np.array(lo), np.array(hi)) is None:
+            if self.is_empty(np.array(rows), np.array(rhs), np.array(lo), np.array(hi)):
                 span = next((it.span for it in items if isinstance(it, A.InitConstraint)), sd.name.span)
                 self.fail("the initial set is empty: no state satisfies all the init constraints within the bounds",
                           span)
@@ -506,10 +504,8 @@ class _Checker:
                     A_rows.append(tuple(c / norm for c in coefs))
                     b.append(bound / norm)
                 region = C.Region(name, dims.pop(), "polytope", out.id if out else None, A=tuple(A_rows), b=tuple(b))
-                from ..solve.backends.scipy_highs import lp_feasible_point
-
                 k = region.dim
-                if lp_feasible_point(np.array(A_rows), np.array(b), np.full(k, -np.inf), np.full(k, np.inf)) is None:
+                if self.is_empty(np.array(A_rows), np.array(b), np.full(k, -np.inf), np.full(k, np.inf)):
                     self.fail(f"polytope {name} is empty: no point satisfies all its rows", r.span)
             case A.Union_(names):
                 members = []
@@ -944,7 +940,7 @@ class _Checker:
             if ex.value.id not in C.EXPECT_VALUES:
                 self.attempt(self.fail, f"unknown expectation '{ex.value.id}'", ex.value.span,
                              "choose one of: " + ", ".join(C.EXPECT_VALUES))
-            expect = ex.value.id
+            expect = C.Expect(ex.value.id) if ex.value.id in C.EXPECT_VALUES else None
         for it in items:
             if isinstance(it, A.RegionDecl):
                 if self.declare(it.name, "region"):
@@ -1033,9 +1029,11 @@ class _Checker:
         return C.Options(**values)
 
 
-def check(spec: A.SpecFile, path: str = "<spec>") -> C.Spec:
+def check(spec: A.SpecFile, path: str = "<spec>", *, is_empty) -> C.Spec:
     """The core spec of a parsed one; raises :class:`SpecErrors` listing every problem found."""
-    return _Checker(spec, path).run()
+    c = _Checker(spec, path)
+    c.is_empty = is_empty
+    return c.run()
 
 
 def load_text(text: str, path: str = "<spec>") -> C.Spec:

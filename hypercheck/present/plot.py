@@ -12,6 +12,10 @@ import numpy as np
 
 from .. import core as C
 from ..errors import HypercheckError
+from ..core.expr import evaluate, to_text
+from ..semantics.monitor import ChoiceRole
+from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.verdict import How, TraceRole
 
 FORMATS = (".png", ".svg", ".pdf")
 
@@ -83,8 +87,6 @@ def _output_of(spec: C.Spec) -> tuple[str, tuple[C.Expr, ...]]:
 
 def output_values(exprs, states: np.ndarray) -> np.ndarray:
     """(T, k) values of the output expressions along one trace of states (T, nx)."""
-    from ..core.expr import evaluate
-
     T = states.shape[0]
     return np.stack([np.broadcast_to(evaluate(e, lambda v: states[:, v.index]), (T,)) for e in exprs], axis=1)
 
@@ -250,8 +252,6 @@ def _mark_steps(ax, ys, roles):
 
 
 def _component_names(spec, out_name, exprs):
-    from ..core.expr import to_text
-
     names = spec.system.state_names
     comp = []
     for k, e in enumerate(exprs):
@@ -262,21 +262,20 @@ def _component_names(spec, out_name, exprs):
     return comp
 
 
-def plot_outcome(out, command: str, path) -> Path:
+def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Path:
     """The picture of a synth, verify or monitor outcome."""
-    from .results import synth_certainty, trace_roles
-
     spec = out.spec
-    if command == "monitor":
+    if isinstance(out, MonitorOutcome):
         sig = out.traces
-        roles = ["trace"] * len(sig.ids)
+        roles: list[str] = ["trace"] * len(sig.ids)
         # The monitor's critical path: witness / counterexample decide the verdict; best / worst
         # are the extreme traces of a quantifier that did not decide it.
-        as_role = {"witness": "witness", "counterexample": "counterexample", "best": "sample", "worst": "sample"}
+        as_role = {ChoiceRole.WITNESS: TraceRole.WITNESS, ChoiceRole.COUNTEREXAMPLE: TraceRole.COUNTEREXAMPLE,
+                   ChoiceRole.BEST: TraceRole.SAMPLE, ChoiceRole.WORST: TraceRole.SAMPLE}
         notes: dict[int, list[str]] = {}
-        rank = {"trace": 0, "sample": 1, "counterexample": 2, "witness": 2}
+        rank = {"trace": 0, TraceRole.SAMPLE: 1, TraceRole.COUNTEREXAMPLE: 2, TraceRole.WITNESS: 2}
         for c in out.choices:
-            r = as_role.get(c.role, "sample")
+            r = as_role[c.role]
             if rank[r] >= rank[roles[c.trace]]:
                 roles[c.trace] = r
             notes.setdefault(c.trace, []).append(f"{c.quantifier.name}: {c.role}")
@@ -285,17 +284,19 @@ def plot_outcome(out, command: str, path) -> Path:
         return plot_traces(spec, list(sig.ids), sig.values, roles, path, title,
                            f"robustness {out.robustness:.4g}", labels)
     if out.traces is None:
+        command = "synth" if isinstance(out, SynthOutcome) else "verify"
         raise PlotError(f"nothing to plot: the {command} outcome has no traces ({out.message})")
-    roles = trace_roles(out, command)
-    if command == "synth":
-        verdict, how = out.status, synth_certainty(out)
-        rob = out.robustness
+    roles = list(out.roles)
+    if isinstance(out, SynthOutcome):
+        verdict, rob = out.status, out.robustness
     else:
-        verdict, how, rob = out.verdict, out.certainty, None
-    sub = (verdict if how == verdict else f"{verdict} ({how})") + (f", robustness {rob:.4g}" if rob is not None else "")
-    if "candidate" in roles:
+        verdict, rob = out.verdict, None
+    how = out.certainty
+    sub = (f"{verdict}" if how == verdict else f"{verdict} ({how})") + (f", robustness {rob:.4g}" if rob is not None
+                                                                      else "")
+    if TraceRole.CANDIDATE in roles:
         sub += "\nbest candidate reached; it does NOT satisfy the formula"
     labels = {}
-    if command == "synth" and out.how == "no counterexample found":
+    if isinstance(out, SynthOutcome) and out.how is How.NOT_PROVED:
         labels[0] = f"{out.names[0]} (plan, not proved)"
     return plot_traces(spec, list(out.names), out.traces, roles, path, Path(spec.path).name, sub, labels)

@@ -10,12 +10,16 @@ from rich.panel import Panel
 from rich.table import Table
 
 from .. import core as C
+from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.progress import listening
+from ..solve.verdict import Certainty, How, SynthStatus, Verdict
 from .summary import alternation_depth, count_nodes, prefix_text
 
 
-def make_console(quiet: bool = False, width: int | None = None, file=None) -> Console:
-    """The console reports print to (colour follows the terminal and NO_COLOR)."""
-    return Console(quiet=quiet, highlight=False, soft_wrap=False, width=width, file=file)
+def make_console(quiet: bool = False, width: int | None = None, file=None, color: bool = True) -> Console:
+    """The console reports print to (colour follows the terminal and NO_COLOR; ``color=False``: never)."""
+    return Console(quiet=quiet, highlight=False, soft_wrap=False, width=width, file=file,
+                   **({} if color else {"color_system": None}))
 
 
 def _fmt(v: float) -> str:
@@ -105,7 +109,7 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
     """Print the verdict over the trace set, its robustness and the traces behind each quantifier."""
     spec = outcome.spec
     sig = outcome.traces
-    verdict = "[green]holds[/]" if outcome.satisfied else "[red]violated[/]"
+    verdict = f"[{_VERIFY_STYLE[outcome.verdict]}]{outcome.verdict}[/]"
     rows = [
         ("spec", spec.path),
         ("formula", prefix_text(spec.prefix) + " ..."),
@@ -148,14 +152,14 @@ def simulate_report(outcome, out_path: str | None, console: Console) -> None:
         console.print(f"[yellow]warning:[/] {w}")
 
 
-_VERDICT_STYLE = {"plan": "green", "infeasible": "red", "unknown": "yellow"}
+_VERDICT_STYLE = {SynthStatus.PLAN: "green", SynthStatus.INFEASIBLE: "red", SynthStatus.UNKNOWN: "yellow"}
 _HOW = {
-    "witness": "a plan validated on the true dynamics by the monitor",
-    "boundary": "validated, but with robustness 0 (not robust)",
-    "proved": "proved by the exact MILP (linear dynamics, affine predicates)",
-    "linearisation": "sequential linearisation found no plan: not a proof",
-    "no counterexample found": "NOT proved: falsification/linearisation found no counterexample to the plan",
-    "boundary-unknown": "the best robustness is 0 within the solver's tolerance",
+    How.WITNESS: "a plan validated on the true dynamics by the monitor",
+    How.BOUNDARY: "validated, but with robustness 0 (not robust)",
+    How.PROVED: "proved by the exact MILP (linear dynamics, affine predicates)",
+    How.LINEARISATION: "sequential linearisation found no plan: not a proof",
+    How.NOT_PROVED: "NOT proved: falsification/linearisation found no counterexample to the plan",
+    How.UNKNOWN: "unknown",
 }
 
 
@@ -174,11 +178,10 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
     ]
     if outcome.robustness is not None:
         rows.append(("robustness", f"{_fmt(outcome.robustness)} (true dynamics, monitor)"))
-    if outcome.cost is not None:
-        obj = spec.objective
-        value = -outcome.cost if obj.sense_was_max else outcome.cost
-        rows.append(("objective", f"{_fmt(value)} ({'maximised' if obj.sense_was_max else 'minimised'})"
-                                  + ("" if outcome.status == "plan" else ", of the candidate")))
+    if outcome.objective is not None:
+        rows.append(("objective", f"{_fmt(outcome.objective)}"
+                                  f" ({'maximised' if spec.objective.sense_was_max else 'minimised'})"
+                                  + ("" if outcome.status is SynthStatus.PLAN else ", of the candidate")))
     if size:
         rows.append(("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
                              + (f", big-M max {_fmt(outcome.big_m[0])}" if outcome.big_m[0] else "")))
@@ -205,8 +208,8 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(t)
     console.print(timings_table(outcome.seconds))
     if outcome.inputs is not None:
-        what = ("plan" if outcome.status == "plan" else "candidate plan, not proved"
-                if outcome.how == "no counterexample found" else "best candidate, does NOT satisfy the formula")
+        what = ("plan" if outcome.status is SynthStatus.PLAN else "candidate plan, not proved"
+                if outcome.how is How.NOT_PROVED else "best candidate, does NOT satisfy the formula")
         console.print(_plan_table(spec, outcome.names[0], outcome.inputs[0], verbose, what))
 
 
@@ -242,12 +245,12 @@ def _iterations_table(iterations) -> Table:
     return t
 
 
-_VERIFY_STYLE = {"holds": "green", "violated": "red", "unknown": "yellow"}
+_VERIFY_STYLE = {Verdict.HOLDS: "green", Verdict.VIOLATED: "red", Verdict.UNKNOWN: "yellow"}
 _CERTAINTY = {
-    "proved": "proved: exact MILP decisions throughout (linear dynamics, affine predicates)",
-    "witness": "shown by traces re-simulated on the true dynamics and checked by the monitor",
-    "no counterexample found": "NOT proved: falsification or linearisation found no counterexample",
-    "unknown": "undecided",
+    Certainty.PROVED: "proved: exact MILP decisions throughout (linear dynamics, affine predicates)",
+    Certainty.WITNESS: "shown by traces re-simulated on the true dynamics and checked by the monitor",
+    Certainty.NOT_PROVED: "NOT proved: falsification or linearisation found no counterexample",
+    Certainty.UNKNOWN: "undecided",
 }
 
 
@@ -278,14 +281,25 @@ def verify_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(_iterations_table(outcome.iterations))
     console.print(timings_table(outcome.seconds))
     if outcome.traces is not None:
-        from .results import trace_roles
-
-        roles = trace_roles(outcome, "verify")
+        roles = outcome.roles
         console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, roles))
                       + " (write them with --out FILE, draw them with --plot FILE)")
         if verbose and outcome.inputs is not None:
             for n, u, r in zip(outcome.names, outcome.inputs, roles):
                 console.print(_plan_table(outcome.spec, n, u, True, r))
+
+
+def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome, console: Console, verbose: bool = False) -> None:
+    """Print the report of any outcome."""
+    match outcome:
+        case SynthOutcome():
+            synth_report(outcome, console, verbose)
+        case VerifyOutcome():
+            verify_report(outcome, console, verbose)
+        case MonitorOutcome():
+            monitor_report(outcome, console, verbose)
+        case _:
+            raise TypeError(f"not an outcome: {type(outcome).__name__}")
 
 
 _PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "other")
@@ -308,8 +322,6 @@ def timings_table(seconds: dict) -> Table:
 @contextlib.contextmanager
 def live_progress(console: Console, enabled: bool = True):
     """A status line (the latest solve or CEGIS round, its robustness, counts, elapsed) on terminals only."""
-    from ..solve.progress import listening
-
     if not (enabled and console.is_terminal) or console.quiet:
         yield
         return

@@ -1,4 +1,4 @@
-"""Outcomes as plain JSON documents (``--json``, ``--out FILE.json``, ``outcome.to_dict()``).
+"""Outcomes as plain JSON documents (``--json``, ``--out FILE.json``, ``api.to_dict(outcome)``).
 
 The schema is documented in ``docs/json.md``; ``SCHEMA`` changes only when a
 field is removed or changes meaning (new fields may be added within a version).
@@ -8,15 +8,9 @@ from __future__ import annotations
 
 import math
 
-SCHEMA = "hypercheck-result/1"
+from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 
-def synth_certainty(out) -> str:
-    """How a synthesis outcome is known: proved, witness, no counterexample found, or unknown."""
-    if out.status == "infeasible":
-        return "proved"
-    if out.status == "plan":
-        return "proved" if out.how == "proved" else "witness"
-    return "no counterexample found" if out.how == "no counterexample found" else "unknown"
+SCHEMA = "hypercheck-result/1"
 
 
 def _num(v):
@@ -40,38 +34,11 @@ def _solve(r) -> dict:
             "true_robustness": _num(r.true_robustness), "accepted": r.accepted}
 
 
-def trace_roles(out, command: str) -> list[str]:
-    """The role of each trace of an outcome.
-
-    ``candidate`` (every trace of an undecided run: the best reached, not satisfying the
-    formula), ``plan`` (synth's first trace), ``witness`` (an existential trace that, with the plan,
-    satisfies the formula), ``counterexample`` (a universal trace that violates it), and
-    ``sample`` (a universal trace the plan was checked against: the last counterexample it
-    handles, or the choice made when the universal quantifiers were relaxed).
-    """
-    spec = out.spec
-    verdict = getattr(out, "verdict", None)
-    undecided = (verdict == "unknown" and out.certainty != "no counterexample found") if command == "verify" \
-        else (out.status == "unknown" and out.how != "no counterexample found")
-    if undecided:  # the best traces an undecided search reached: they do not satisfy the formula
-        return ["candidate"] * len(out.names)
-    roles = []
-    for i, name in enumerate(out.names):
-        kind = spec.prefix[spec.trace_names.index(name)].kind
-        if command == "synth":
-            roles.append("plan" if i == 0 else ("witness" if kind == "exists" else "sample"))
-        elif verdict == "violated":
-            roles.append("counterexample" if kind == "forall" else "sample")
-        else:
-            roles.append("witness" if kind == "exists" else "sample")
-    return roles
-
-
-def _traces(out, command: str) -> dict:
+def _traces(out) -> dict:
     if out.traces is None:
         return {}
     return {n: {"role": role, "states": out.traces[i].tolist(), "inputs": out.inputs[i].tolist()}
-            for i, (n, role) in enumerate(zip(out.names, trace_roles(out, command)))}
+            for i, (n, role) in enumerate(zip(out.names, out.roles))}
 
 
 def _head(out, command: str) -> dict:
@@ -96,7 +63,7 @@ def _milp(out) -> dict | None:
             "big_m_max": big[0], "big_m_median": big[1]}
 
 
-def _solver_fields(out, command: str) -> dict:
+def _solver_fields(out) -> dict:
     """The fields synth and verify documents share: how the run went and the traces it gives."""
     return {
         "linearised": out.linearised,
@@ -108,7 +75,7 @@ def _solver_fields(out, command: str) -> dict:
         "warnings": list(out.warnings),
         "states": list(out.spec.system.state_names),
         "inputs": list(out.spec.system.input_names),
-        "traces": _traces(out, command),
+        "traces": _traces(out),
     }
 
 
@@ -117,30 +84,23 @@ def synth_document(out) -> dict:
     doc = _head(out, "synth")
     doc.update({
         "verdict": out.status,
-        "certainty": synth_certainty(out),
+        "certainty": out.certainty,
         "how": out.how,
         "message": out.message,
         "robustness": _num(out.robustness),
         "robust": out.robustness is not None and out.robustness > 0,
-        "objective": _num(_user_objective(out)),
+        "objective": _num(out.objective),
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
-        **_solver_fields(out, "synth"),
+        **_solver_fields(out),
     })
     return doc
-
-
-def _user_objective(out):
-    """The objective in the spec's own sense (a maximised objective is reported as its maximum)."""
-    if out.cost is None or out.spec.objective is None:
-        return None
-    return -out.cost if out.spec.objective.sense_was_max else out.cost
 
 
 def verify_document(out) -> dict:
     """The JSON document of a verification outcome."""
     doc = _head(out, "verify")
     doc.update({"verdict": out.verdict, "certainty": out.certainty, "message": out.message,
-                **_solver_fields(out, "verify")})
+                **_solver_fields(out)})
     return doc
 
 
@@ -150,7 +110,7 @@ def monitor_document(out) -> dict:
     doc = _head(out, "monitor")
     doc.update({
         "verdict": out.verdict,
-        "certainty": "exact",
+        "certainty": out.certainty,
         "robustness": _num(out.robustness),
         "robust": out.robustness != 0 and (out.robustness > 0) == out.satisfied,
         "trace_count": len(sig.ids),
@@ -162,3 +122,15 @@ def monitor_document(out) -> dict:
         "states": list(out.spec.system.state_names),
     })
     return doc
+
+
+def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome) -> dict:
+    """The JSON document of any outcome."""
+    match out:
+        case SynthOutcome():
+            return synth_document(out)
+        case VerifyOutcome():
+            return verify_document(out)
+        case MonitorOutcome():
+            return monitor_document(out)
+    raise TypeError(f"not an outcome: {type(out).__name__}")

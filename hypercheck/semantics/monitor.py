@@ -50,6 +50,7 @@ from ..core import (
     Unary,
     Until,
     Var,
+    Word,
     depth,
     traces_used,
 )
@@ -57,6 +58,7 @@ from ..core.expr import evaluate
 
 __all__ = [
     "Choice",
+    "ChoiceRole",
     "TraceSetResult",
     "evaluate_trace_set",
     "robustness",
@@ -434,6 +436,15 @@ def _footprint(f: Formula, lens: Sequence[int], T: int) -> tuple[int, int, froze
 # Trace sets
 
 
+class ChoiceRole(Word):
+    """Why a quantifier's trace is on the critical path."""
+
+    WITNESS = "witness"  # an exists that holds: a satisfying trace
+    BEST = "best"  # an exists that fails: the most robust trace
+    WORST = "worst"  # a forall that holds: the least robust trace
+    COUNTEREXAMPLE = "counterexample"  # a forall that fails: a violating trace
+
+
 @dataclass(frozen=True)
 class Choice:
     """The trace chosen for one quantifier on the critical path.
@@ -446,7 +457,7 @@ class Choice:
 
     quantifier: Quantifier
     trace: int
-    role: str
+    role: ChoiceRole
 
 
 @dataclass(frozen=True)
@@ -472,12 +483,12 @@ def _choose(q: Quantifier, R: np.ndarray, B: np.ndarray) -> Choice:
     if q.kind == "exists":
         if B.any():
             idx = np.flatnonzero(B)
-            return Choice(q, int(idx[np.argmax(R[idx])]), "witness")
-        return Choice(q, int(np.argmax(R)), "best")
+            return Choice(q, int(idx[np.argmax(R[idx])]), ChoiceRole.WITNESS)
+        return Choice(q, int(np.argmax(R)), ChoiceRole.BEST)
     if B.all():
-        return Choice(q, int(np.argmin(R)), "worst")
+        return Choice(q, int(np.argmin(R)), ChoiceRole.WORST)
     idx = np.flatnonzero(~B)
-    return Choice(q, int(idx[np.argmin(R[idx])]), "counterexample")
+    return Choice(q, int(idx[np.argmin(R[idx])]), ChoiceRole.COUNTEREXAMPLE)
 
 
 class _TraceSet:

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import scipy.linalg
 
 from ..core import expr as _expr
 from ..core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
+from .traces import TOLERANCE, Trace, input_problems, outside_state_bounds
 
 __all__ = [
     "DynamicsError",
@@ -41,6 +41,7 @@ __all__ = [
     "simulate",
     "check_inputs",
     "state_bound_violations",
+    "rollout",
 ]
 
 METHODS = ("euler", "rk4", "zoh")
@@ -137,6 +138,8 @@ def _discrete_from(model_affine, time: str, h: float | None, method: str | None)
     Z = np.eye(nx + nu + 1)
     with np.errstate(all="ignore"):
         if method == "zoh":
+            import scipy.linalg  # only the exact zero-order hold needs it; most runs never pay its import
+
             if not np.isfinite(M).all():
                 raise DynamicsError("zoh: the affine dynamics have non-finite coefficients")
             P = scipy.linalg.expm(M * h)
@@ -376,6 +379,14 @@ def simulate(system: System, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     return traces
 
 
+def rollout(system: System, x0: np.ndarray, inputs: np.ndarray) -> tuple[Trace, ...]:
+    """One :class:`Trace` per row of ``x0 (k, nx)`` and ``inputs (k, N, nu)``, simulated on the true dynamics."""
+    x0 = np.asarray(x0, dtype=np.float64)
+    inputs = np.asarray(inputs, dtype=np.float64)
+    states = simulate(system, x0, inputs)
+    return tuple(Trace(inputs[i], x0[i], states[i]) for i in range(len(states)))
+
+
 # ---------------------------------------------------------------------------
 # Validity checks
 
@@ -398,67 +409,42 @@ def _fmt(v: float) -> str:
     return f"{float(v):.6g}"
 
 
-def check_inputs(system: System, inputs: np.ndarray, *, atol: float = 1e-9, examples: int = 3,
+def check_inputs(system: System, inputs: np.ndarray, *, atol: float = TOLERANCE, examples: int = 3,
                  labels=None) -> list[str]:
     """Human-readable problems with ``inputs (..., N, nu)`` against the input declarations; empty if none.
 
-    One line per input and kind of problem, with a count and the first
-    ``examples`` offending entries: non-finite values, values outside
-    ``[lo - atol, hi + atol]``, and -- among finite in-bounds values -- non-integers
-    for domain ``'int'`` and values farther than ``atol`` from every member of
-    ``values`` for domain ``'set'``.
+    One line per input and kind of problem (those of :func:`traces.input_problems`),
+    with a count and the first ``examples`` offending entries.
     """
     nu = len(system.inputs)
     u = _as_float(inputs, "inputs", nu, 2)
     problems: list[str] = []
-
-    def report(vals: np.ndarray, mask: np.ndarray, name: str, what: str) -> None:
+    for j, kind, mask in input_problems(system, u, atol):
         idx = np.argwhere(mask)
         if len(idx) == 0:
-            return
+            continue
+        decl = system.inputs[j]
+        what = {"outside": f"outside [{_fmt(decl.lo)}, {_fmt(decl.hi)}]",
+                "not in the set": "not in {" + ", ".join(_fmt(v) for v in decl.values) + "}"}.get(kind, kind)
+        vals = u[..., j]
         shown = ", ".join(f"{_fmt(vals[tuple(i)])} at {_where(tuple(i), labels)}" for i in idx[:examples])
         more = ", ..." if len(idx) > examples else ""
-        problems.append(f"input {name!r}: {len(idx)} value(s) {what}: {shown}{more}")
-
-    # inf - inf in the integrality/membership distances is harmless (those
-    # entries are already reported as non-finite and masked out).
-    with np.errstate(invalid="ignore"):
-        for j, decl in enumerate(system.inputs):
-            vals = u[..., j]
-            finite = np.isfinite(vals)
-            report(vals, ~finite, decl.name, "not finite")
-            inside = finite & (vals >= decl.lo - atol) & (vals <= decl.hi + atol)
-            report(vals, finite & ~inside, decl.name, f"outside [{_fmt(decl.lo)}, {_fmt(decl.hi)}]")
-            if decl.domain == "int":
-                off = np.abs(vals - np.round(vals)) > atol
-                report(vals, inside & off, decl.name, "not integer")
-            elif decl.domain == "set":
-                allowed = np.asarray(decl.values, dtype=np.float64)
-                if allowed.size:
-                    off = np.abs(vals[..., None] - allowed).min(axis=-1) > atol
-                else:
-                    off = np.ones(vals.shape, dtype=bool)
-                listed = "{" + ", ".join(_fmt(v) for v in allowed) + "}"
-                report(vals, inside & off, decl.name, f"not in {listed}")
+        problems.append(f"input {decl.name!r}: {len(idx)} value(s) {what}: {shown}{more}")
     return problems
 
 
 def state_bound_violations(
-    system: System, traces: np.ndarray, *, atol: float = 1e-9, limit: int = 10, labels=None
+    system: System, traces: np.ndarray, *, atol: float = TOLERANCE, limit: int = 10, labels=None
 ) -> list[str]:
     """Messages for the first ``limit`` state entries of ``traces (..., N+1, nx)`` outside their bounds; empty if none.
 
     Ordered by trace, then time, then state; a final line counts the rest.
     Non-finite entries (nan, +-inf from an overflowing simulation) always count
-    as violations, even against infinite bounds.
+    as violations, even against infinite bounds (:func:`traces.outside_state_bounds`).
     """
     nx = len(system.states)
     x = _as_float(traces, "traces", nx, 2)
-    lo = np.array([s.lo for s in system.states], dtype=np.float64)
-    hi = np.array([s.hi for s in system.states], dtype=np.float64)
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(x) | (x < lo - atol) | (x > hi + atol)
-    idx = np.argwhere(bad)
+    idx = np.argwhere(outside_state_bounds(system, x, atol))
     out = []
     for i in idx[:limit]:
         *pos, k = (int(j) for j in i)

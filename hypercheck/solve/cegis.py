@@ -19,7 +19,7 @@ decides ``E B0 . rest . body`` given concrete traces for the earlier positions:
 * otherwise by duality: ``A B0 . rest . phi`` holds iff
   ``E B0 . dual(rest) . !phi`` does not.
 
-Every decision records whether it is exact, and why not when it is not.
+Every answer records whether it is exact, and why not when it is not.
 """
 
 from __future__ import annotations
@@ -27,14 +27,19 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from .. import core as C
-from .encode import Instance
+from ..semantics.traces import Trace
+from . import backends
+from .backends import SolverBackend
 from .falsify import falsify
-from .plan import PlanOutcome, solve_instances
+from .limits import Limits
+from .plan import PlanOutcome, SolveRecord, is_nonlinear, solve_instances
+from .problem import Decision, Fixed, Instance, Problem
+from .progress import Event, emit
+from .verdict import SynthStatus
 
 MARGIN_CAP = 1e-3  # see Cegis._solve
+COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
 
 
 @dataclass(frozen=True)
@@ -59,19 +64,7 @@ def _dual(blocks: list[Block]) -> list[Block]:
     return [Block(flip[b.kind], b.positions) for b in blocks]
 
 
-@dataclass
-class Trace:
-    """A concrete trace for one prefix position."""
-
-    inputs: np.ndarray  # (N, nu)
-    x0: np.ndarray  # (nx,)
-    states: np.ndarray  # (N+1, nx), on the true dynamics
-
-    def same_as(self, other: "Trace") -> bool:
-        return bool(np.allclose(self.inputs, other.inputs, atol=1e-9) and np.allclose(self.x0, other.x0, atol=1e-9))
-
-
-@dataclass
+@dataclass(frozen=True)
 class Iteration:
     """One round of a CEGIS loop, for reports."""
 
@@ -84,43 +77,43 @@ class Iteration:
     note: str = ""
 
 
-@dataclass
-class Decision:
-    value: bool | None  # None: unknown
+@dataclass(frozen=True)
+class Answer:
+    """The decision of one (sub)formula, and what it rests on."""
+
+    value: bool | None  # None: undecided
     exact: bool
     witness: dict[int, Trace] = field(default_factory=dict)  # traces of the first block (and companions)
-    reasons: list[str] = field(default_factory=list)  # why the decision is not exact (or not made)
+    reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
     source: str = ""  # how a counterexample check decided: "DE", "MILP", "linearised MILP", "recursion"
     robustness: float | None = None  # a counterexample's robustness of the body
+    cost: float | None = None  # the objective of the witness's plan, as the planner measured it
 
 
 class Cegis:
-    def __init__(self, spec: C.Spec, *, objective: C.Objective | None = None, time_limit=None, mip_gap=None,
-                 lin_iterations=None, max_iterations=None):
+    """Algorithm 2 over one spec, under one budget; keeps every solve and round for the report."""
+
+    def __init__(self, spec: C.Spec, limits: Limits, backend: SolverBackend | None = None):
         self.spec = spec
-        self.objective = objective
-        self.time_limit = time_limit
-        self.mip_gap = mip_gap
-        self.lin_iterations = lin_iterations
-        finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point
+        self.limits = limits
+        self.backend = backend or backends.get()
+        # Whether any solve of this spec linearises (the negated body is affine iff the body is).
+        self.linearised = is_nonlinear(spec, spec.body)
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends
         # with an exact answer; the cap only guards against the unexpected.
-        self.finite = finite
-        self.max_iterations = 100_000 if finite else (max_iterations or spec.options.max_iterations)
+        self.finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point
+        self.max_iterations = 100_000 if self.finite else limits.max_iterations
         self.iterations: list[Iteration] = []
-        self.solves: list = []  # every SolveRecord, in order
+        self.solves: list[SolveRecord] = []
         self.falsify_seconds = 0.0  # time in differential evolution
-        self.milp_calls = 0
-        self.de_evaluations = 0
-        self.seed = spec.options.seed
 
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective,
-               robust: bool = False) -> tuple[PlanOutcome, list]:
+               robust: bool = False) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
-        Each instance maps positions to a Trace (fixed) or to the string "copy" (a fresh
-        decision trace for that instance); positions in ``free`` are shared decisions.
+        Each instance maps positions to a Trace (fixed) or to :data:`COPY` (a fresh decision
+        trace for that instance); positions in ``free`` are shared decisions.
         """
         n_dec = len(free)
         insts = []
@@ -128,147 +121,137 @@ class Cegis:
             src = []
             for q in range(len(self.spec.prefix)):
                 if q in free:
-                    src.append(free.index(q))
-                elif inst.get(q) == "copy":
-                    src.append(n_dec)
+                    src.append(Decision(free.index(q)))
+                elif inst.get(q) == COPY:
+                    src.append(Decision(n_dec))
                     n_dec += 1
                 else:
-                    src.append(inst[q].states)
+                    src.append(Fixed(inst[q].states))
             insts.append(Instance(tuple(src)))
         # Without an objective (counterexample searches, verify) any solution will do, not the
         # most robust one: proving a margin optimal is where the time goes when margins tie.
         # Plans for synth (an objective) and candidates on continuous inputs (robust to the
         # counterexamples so far) keep the full margin.
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
-        out = solve_instances(self.spec, body, n_dec, insts, objective=objective, time_limit=self.time_limit,
-                              mip_gap=self.mip_gap, iterations=self.lin_iterations, margin_cap=cap)
-        self.milp_calls += len(out.solves)
+        problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap)
+        out = solve_instances(problem, self.limits, self.backend)
         self.solves.extend(out.solves)
-        return out, insts
+        return out, tuple(insts)
 
     @staticmethod
-    def _traces(solved: tuple[PlanOutcome, list], positions: list[int], instance: int = 0) -> dict[int, Trace]:
+    def _traces(solved: tuple[PlanOutcome, tuple[Instance, ...]], positions: list[int],
+                instance: int = 0) -> dict[int, Trace]:
         """Traces of the given positions in a solved plan (from its instance ``instance``)."""
         out, insts = solved
         c = out.candidate
         inst = insts[instance]
-        res = {}
-        for q in positions:
-            d = inst.sources[q]
-            if isinstance(d, (int, np.integer)):
-                res[q] = Trace(c.inputs[d], c.x0[d], c.traces[d])
-        return res
+        return {q: c.traces[inst.sources[q].index] for q in positions if isinstance(inst.sources[q], Decision)}
 
     def _record(self, it: Iteration) -> None:
         """Keep a CEGIS round for the report and tell a progress listener about it."""
-        from .progress import Event, emit
-
         self.iterations.append(it)
         emit(Event("round", f"CEGIS level {it.level} round {it.round} ({it.source})", it.candidate_robustness,
                    it.seconds))
 
     # ------------------------------------------------------------ exists
     def exists(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
-               objective=None) -> Decision:
+               objective: C.Objective | None = None) -> Answer:
         """Decide ``E blocks[0] . blocks[1:] . body`` with ``fixed`` traces for earlier positions."""
         b0 = list(blocks[0].positions)
         if len(blocks) == 1:
             solved = self._solve(body, b0, [dict(fixed)], objective)
             out = solved[0]
-            if out.status == "plan":
-                return Decision(True, True, self._traces(solved, b0))
-            if out.status == "infeasible":
-                return Decision(False, out.how == "proved", reasons=[] if out.how == "proved" else [out.message])
+            if out.status is SynthStatus.PLAN:
+                return Answer(True, True, self._traces(solved, b0), cost=out.candidate.cost)
+            if out.status is SynthStatus.INFEASIBLE:
+                return Answer(False, out.exact, reasons=() if out.exact else (out.message,))
             # No verdict; the best traces tried are kept so that reports can show what was reached
             # (they are labelled candidates: they do not satisfy the formula).
-            best = self._traces(solved, b0) if out.candidate is not None else {}
-            return Decision(None, False, best, reasons=[out.message])
+            if out.candidate is None:
+                return Answer(None, False, reasons=(out.message,))
+            return Answer(None, False, self._traces(solved, b0), (out.message,), cost=out.candidate.cost)
         b1 = list(blocks[1].positions)
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()
         # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula).
         solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective)
         first = solved[0]
-        if first.status != "plan":
+        if first.status is not SynthStatus.PLAN:
             self._record(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
-                                             f"relaxed problem: {first.status}"))
-            if first.status == "infeasible":
-                return Decision(False, first.how == "proved",
-                                reasons=[] if first.how == "proved" else [first.message])
-            return Decision(None, False, reasons=[first.message])
+                                   f"relaxed problem: {first.status}"))
+            if first.status is SynthStatus.INFEASIBLE:
+                return Answer(False, first.exact, reasons=() if first.exact else (first.message,))
+            return Answer(None, False, reasons=(first.message,))
         candidate = self._traces(solved, b0)
         companions = self._traces(solved, b1 + later)
+        cost = first.candidate.cost
         domain: list[dict[int, Trace]] = [{q: companions[q] for q in b1}]
         exact = True
-        reasons: list[str] = []
+        reasons: tuple[str, ...] = ()
         cand_rob = first.candidate.robustness
         for rnd in range(1, self.max_iterations + 1):
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
             if check.value is None:
                 self._record(Iteration(level, rnd, cand_rob, None, "none", time.perf_counter() - t0,
-                                                 "the counterexample check could not decide"))
-                return Decision(None, False, candidate, reasons=check.reasons)
+                                       "the counterexample check could not decide"))
+                return Answer(None, False, candidate, check.reasons, cost=cost)
             if check.value:
                 exact = exact and check.exact
                 reasons += check.reasons
                 self._record(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
-                                                 "no counterexample" + ("" if check.exact else " found (not proved)")))
-                return Decision(True, exact, {**candidate, **companions}, reasons)
+                                       "no counterexample" + ("" if check.exact else " found (not proved)")))
+                return Answer(True, exact, {**candidate, **companions}, reasons, cost=cost)
             cex = {q: check.witness[q] for q in b1}
-            self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source,
-                                             time.perf_counter() - t0))
+            self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source, time.perf_counter() - t0))
             if any(all(cex[q].same_as(u[q]) for q in b1) for u in domain):
                 # With more than one alternation after this block the relaxed re-solve cannot
                 # exclude a counterexample it has seen: stop rather than loop.
-                return Decision(None, False, candidate,
-                                reasons=["a counterexample repeated: the candidate solve relaxes the quantifiers"
-                                         " after the next block, so it cannot exclude it"])
+                return Answer(None, False, candidate,
+                              ("a counterexample repeated: the candidate solve relaxes the quantifiers"
+                               " after the next block, so it cannot exclude it",), cost=cost)
             domain.append(cex)
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
-            instances = [{**fixed, **u, **{q: "copy" for q in later}} for u in domain]
-            t0 = time.perf_counter()
+            instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
             solved = self._solve(body, b0, instances, objective, robust=True)
             nxt = solved[0]
-            if nxt.status == "infeasible":
-                return Decision(False, exact and nxt.how == "proved",
-                                reasons=reasons + ([] if nxt.how == "proved" else [nxt.message]))
-            if nxt.status != "plan":
-                return Decision(None, False, candidate, reasons=reasons + [nxt.message])
+            if nxt.status is SynthStatus.INFEASIBLE:
+                return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))
+            if nxt.status is not SynthStatus.PLAN:
+                return Answer(None, False, candidate, reasons + (nxt.message,), cost=cost)
             candidate = self._traces(solved, b0)
             companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}
             cand_rob = nxt.candidate.robustness
-        return Decision(None, False, candidate,
-                        reasons=[f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
-                                 " (option max_iterations)"])
+            cost = nxt.candidate.cost
+        return Answer(None, False, candidate,
+                      (f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
+                       " (option max_iterations)",), cost=cost)
 
     # ------------------------------------------------------------ forall
-    def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int) -> Decision:
+    def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0) -> Answer:
         """Decide ``A blocks[0] . blocks[1:] . body``; when false, ``witness`` is a counterexample."""
         b0 = list(blocks[0].positions)
         if len(blocks) > 1:
             d = self.exists(_dual(blocks), fixed, C.Not(body), level)
             if d.value is None:
-                return Decision(None, False, reasons=d.reasons)
-            return Decision(not d.value, d.exact, d.witness if d.value else {}, d.reasons, source="recursion")
+                return Answer(None, False, reasons=d.reasons)
+            return Answer(not d.value, d.exact, d.witness if d.value else {}, d.reasons, source="recursion")
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
-        seeds = []
         t_de = time.perf_counter()
-        found = falsify(self.spec, body, fixed_states, b0, seeds, seed=self.seed)
+        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed)
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
-            witness = {q: Trace(found.inputs[i], found.x0[i], found.traces[i]) for i, q in enumerate(b0)}
-            self.de_evaluations += found.evaluations
-            return Decision(False, True, witness, source="DE", robustness=found.robustness)
+            witness = dict(zip(b0, found.traces))
+            return Answer(False, True, witness, source="DE", robustness=found.robustness)
         solved = self._solve(C.Not(body), b0, [dict(fixed)], None)
         out = solved[0]
-        if out.status == "plan":
-            return Decision(False, True, self._traces(solved, b0),
-                            source="linearised MILP" if out.linearised else "MILP",
-                            robustness=-out.candidate.robustness)
-        if out.status == "infeasible" and out.how == "proved":
-            return Decision(True, True, source="MILP")
+        if out.status is SynthStatus.PLAN:
+            return Answer(False, True, self._traces(solved, b0),
+                          source="linearised MILP" if out.linearised else "MILP",
+                          robustness=-out.candidate.robustness)
+        if out.status is SynthStatus.INFEASIBLE and out.exact:
+            return Answer(True, True, source="MILP")
         why = ("no counterexample found by differential evolution or sequential linearisation"
                if out.linearised else f"no counterexample found by differential evolution; the MILP: {out.message}")
-        return Decision(True, False, reasons=[why], source="none")
+        return Answer(True, False, reasons=(why,), source="none")

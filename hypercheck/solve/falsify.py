@@ -10,35 +10,25 @@ or start outside the initial set are not traces of the system: they get a
 positive penalty and never count.
 
 A result is only returned after the monitor confirms it on the true dynamics:
-the Boolean semantics is false and the traces stay within the bounds.
+the Boolean semantics is false and the traces are traces of the system
+(``semantics.traces.is_trace``, the same test a plan passes).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .. import core as C
-from .backends.scipy_highs import minimise_de
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
-from ..semantics.simulate import simulate
+from ..semantics.simulate import rollout, simulate
+from ..semantics.traces import TOLERANCE, are_traces, init_excess
+from .backends.scipy_de import minimise_de
+from .problem import Candidate
 
 CONTROL_POINTS = 6
 POPULATION = 30
 GENERATIONS = 40
-
-
-@dataclass
-class Falsified:
-    """A confirmed counterexample: inputs and initial states of the free positions, their traces."""
-
-    inputs: np.ndarray  # (n_free, N, nu)
-    x0: np.ndarray  # (n_free, nx)
-    traces: np.ndarray  # (n_free, N+1, nx)
-    robustness: float  # the body's true robustness (< 0 or Boolean false)
-    evaluations: int
 
 
 class _Param:
@@ -89,33 +79,22 @@ class _Param:
             x0[:, :, self.free_x0] = Z[:, :, self.K * self.nu:]
         return u, x0
 
-    def encode(self, inputs: np.ndarray, x0: np.ndarray) -> np.ndarray:
-        """The decision vector (D,) closest to given input sequences (n_free, N, nu) and starts."""
-        parts = []
-        for f in range(self.n_free):
-            idx = np.clip(np.round(self.knots).astype(int), 0, max(self.N - 1, 0))
-            ctrl = inputs[f][idx].T.reshape(-1) if self.N else np.zeros(self.K * self.nu)
-            parts.append(np.concatenate([ctrl, x0[f][self.free_x0]]))
-        return np.concatenate(parts)
 
-
-def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int],
-            seeds: list[tuple[np.ndarray, np.ndarray]] = (), seed: int = 0,
-            generations: int = GENERATIONS) -> Falsified | None:
+def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *, seed: int = 0,
+            generations: int = GENERATIONS) -> Candidate | None:
     """A confirmed assignment of the ``free`` positions that makes ``body`` false, or None.
 
-    ``fixed`` maps the other prefix positions to their state trajectories;
-    ``seeds`` are (inputs (n_free, N, nu), x0 (n_free, nx)) to start the population from.
+    ``fixed`` maps the other prefix positions to their state trajectories.  The result's
+    traces are the free positions' (in the order of ``free``), traces of the system whose
+    body is false on the true dynamics.
     """
     sysm, N = spec.system, spec.horizon
     n_pos = len(spec.prefix)
     par = _Param(sysm, N, len(free))
     if par.D == 0:
         return None
-    lo_s = np.array([s.lo for s in sysm.states])
-    hi_s = np.array([s.hi for s in sysm.states])
 
-    def rollout(X):
+    def rollout_population(X):
         u, x0 = par.decode(X)
         S = u.shape[0]
         tr = simulate(sysm, x0.reshape(S * len(free), -1), u.reshape(S * len(free), N, -1))
@@ -130,42 +109,32 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
                 out.append(traces[:, free.index(q)])
         return out
 
-    evaluated = [0]
-
-    A0 = np.array(sysm.init.A) if sysm.init.A else None
-    b0 = np.array(sysm.init.b) if sysm.init.A else None
-
-    def init_violation(x0):  # (S, n_free, nx) -> (S,): how far the starts are outside the polytope
-        if A0 is None:
-            return np.zeros(x0.shape[0])
-        return np.maximum(np.einsum("rk,sfk->sfr", A0, x0) - b0, 0.0).sum(axis=(1, 2))
+    lo_s = np.array([s.lo for s in sysm.states])
+    hi_s = np.array([s.hi for s in sysm.states])
 
     def value(X):
-        evaluated[0] += X.shape[1]
-        _, x0, tr = rollout(X)
+        _, x0, tr = rollout_population(X)
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
-            viol = (np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)).sum(axis=(1, 2, 3))
-            viol = viol + init_violation(x0)
+            # How far each candidate is from being a trace of the system: beyond the tolerance that
+            # decides it, so that what the search finds is what is_trace accepts.
+            out = np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)
+            viol = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
+            viol = viol + np.maximum(init_excess(sysm, x0) - TOLERANCE, 0.0).sum(axis=1)
         viol = np.where(np.isfinite(viol), viol, 1e6)
-        return np.where(viol > 1e-9, np.maximum(r, 0.0) + 1.0 + viol, r)
+        return np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
 
     rng = np.random.default_rng(seed)
     bounds = par.bounds()
     S = int(min(max(POPULATION, 2 * par.D), 80))
     init = bounds[:, 0] + rng.random((S, par.D)) * (bounds[:, 1] - bounds[:, 0])
-    for i, (u, x0) in enumerate(list(seeds)[: S // 2]):
-        init[i] = np.clip(par.encode(u, x0), bounds[:, 0], bounds[:, 1])
-    integrality = None  # integer inputs are rounded in decode(); DE itself searches a box
-    x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed,
-                               integrality=integrality, stop_below=0.0)
-    u, x0, tr = rollout(x_best[:, None])
-    sig = signals(tr)
+    # Integer and set inputs are rounded in decode(); DE itself searches a box.
+    x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed, stop_below=0.0)
+    u, x0 = par.decode(x_best[:, None])
+    traces = rollout(sysm, x0[0], u[0])
+    sig = signals(np.stack([t.states for t in traces])[None])
     r = float(monitor_robustness(body, sig)[0, 0])
     holds = bool(monitor_satisfaction(body, sig)[0, 0])
-    # A counterexample must be a trace of the system: within the bounds, from the initial set.
-    inside = bool(np.isfinite(tr).all() and (tr >= lo_s - 1e-9).all() and (tr <= hi_s + 1e-9).all())
-    starts_ok = bool(init_violation(x0)[0] <= 1e-9)
-    if holds or not inside or not starts_ok:
+    if holds or not are_traces(sysm, traces):
         return None
-    return Falsified(u[0], x0[0], tr[0], r, evaluated[0])
+    return Candidate(traces, r, False)

@@ -68,7 +68,7 @@ class Builder:
         self._obj: dict[int, float] = {}
         self.c0 = 0.0
         self.groups: dict[str, np.ndarray] = {}
-        self.big_ms: list[np.ndarray] = []
+        self._big_ms: list[np.ndarray] = []
         self._lb_cache: np.ndarray | None = None
         self._ub_cache: np.ndarray | None = None
         self._ub_mods: list[tuple[np.ndarray, float]] = []
@@ -132,6 +132,13 @@ class Builder:
         self.m += r
         return out
 
+    def note_big_m(self, values: np.ndarray) -> None:
+        """Remember the big-M constants of rows just added (the built MILP reports the largest and the median)."""
+        self._big_ms.append(np.asarray(values, dtype=float).reshape(-1))
+
+    def add_objective_constant(self, value: float) -> None:
+        self.c0 += float(value)
+
     def add_objective(self, idx, coef) -> None:
         idx = np.asarray(idx).reshape(-1)
         coef = np.broadcast_to(np.asarray(coef, dtype=float), idx.shape)
@@ -159,6 +166,6 @@ class Builder:
         else:
             A = sp.csr_matrix((0, self.n))
             row_lo = row_hi = np.zeros(0)
-        ms = np.concatenate(self.big_ms) if self.big_ms else np.zeros(0)
+        ms = np.concatenate(self._big_ms) if self._big_ms else np.zeros(0)
         big = (float(ms.max()), float(np.median(ms))) if len(ms) else (0.0, 0.0)
         return MILP(c, self.c0, A, row_lo, row_hi, lb, ub, integrality, dict(self.groups), big)

@@ -1,1 +1,40 @@
-"""Solver backends: the only code that imports ``scipy.optimize``."""
+"""Solver backends, registered by name: the only code that imports ``scipy.optimize``.
+
+``get()`` gives the default backend (HiGHS through scipy); an optional backend is
+imported only when it is asked for by name.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from .base import MILPResult, SolverBackend, SolveStatus
+
+# name -> "module:class", imported on first use.
+_REGISTRY = {"scipy": "hypercheck.solve.backends.scipy_highs:ScipyHighs"}
+_INSTANCES: dict[str, SolverBackend] = {}
+DEFAULT = "scipy"
+
+
+def names() -> tuple[str, ...]:
+    """The names of the registered backends."""
+    return tuple(_REGISTRY)
+
+
+def register(name: str, target: str) -> None:
+    """Register a backend class given as ``"module:Class"`` under ``name``."""
+    _REGISTRY[name] = target
+    _INSTANCES.pop(name, None)
+
+
+def get(name: str = DEFAULT) -> SolverBackend:
+    """The backend registered under ``name`` (one instance per process)."""
+    if name not in _INSTANCES:
+        if name not in _REGISTRY:
+            raise KeyError(f"unknown solver backend '{name}' (known: {', '.join(_REGISTRY)})")
+        module, _, cls = _REGISTRY[name].partition(":")
+        _INSTANCES[name] = getattr(importlib.import_module(module), cls)()
+    return _INSTANCES[name]
+
+
+__all__ = ["MILPResult", "SolveStatus", "SolverBackend", "get", "names", "register", "DEFAULT"]

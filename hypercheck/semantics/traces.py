@@ -1,0 +1,116 @@
+"""The one trace record, and the one answer to "is this a trace of the system?".
+
+A trace of the system starts in the initial set, is driven by inputs in their
+declared domains, and stays finite and within the state bounds, all up to one
+tolerance, :data:`TOLERANCE`.  Plans, witnesses, counterexamples and recorded
+traces are all judged by these functions, so a plan and a counterexample are
+never held to different standards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core import System
+
+# Absolute: a solver's solution satisfies its bounds to about 1e-7 (HiGHS's feasibility tolerance);
+# a trajectory farther than this outside a bound is not a trace of the system.
+TOLERANCE = 1e-7
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """One trace: its inputs ``(N, nu)``, initial state ``(nx,)`` and states ``(N+1, nx)`` on the true dynamics."""
+
+    inputs: np.ndarray
+    x0: np.ndarray
+    states: np.ndarray
+
+    def same_as(self, other: "Trace") -> bool:
+        """Same initial state and input sequence (so the same trace)."""
+        return bool(np.allclose(self.inputs, other.inputs, atol=1e-9) and np.allclose(self.x0, other.x0, atol=1e-9))
+
+
+def stack(traces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(inputs (k, N, nu), x0 (k, nx), states (k, N+1, nx))`` of a sequence of traces."""
+    traces = list(traces)
+    return (np.array([t.inputs for t in traces]), np.array([t.x0 for t in traces]),
+            np.array([t.states for t in traces]))
+
+
+def outside_state_bounds(system: System, states: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
+    """Mask of the entries of ``states (..., nx)`` that are not finite or lie outside their bounds by more than ``tol``."""
+    x = np.asarray(states, dtype=np.float64)
+    lo = np.array([s.lo for s in system.states], dtype=np.float64)
+    hi = np.array([s.hi for s in system.states], dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return ~np.isfinite(x) | (x < lo - tol) | (x > hi + tol)
+
+
+def init_excess(system: System, x0: np.ndarray) -> np.ndarray:
+    """How far each start ``x0 (..., nx)`` is outside the initial set (0 inside): the sum of its violations."""
+    init = system.init
+    x0 = np.asarray(x0, dtype=np.float64)
+    lo, hi = np.array(init.lo, dtype=np.float64), np.array(init.hi, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        excess = (np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0)).sum(axis=-1)
+        if init.A:
+            rows = np.einsum("rk,...k->...r", np.array(init.A), x0) - np.array(init.b)
+            excess = excess + np.maximum(rows, 0.0).sum(axis=-1)
+    return np.where(np.isfinite(x0).all(axis=-1), excess, np.inf)
+
+
+def outside_initial_set(system: System, x0: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
+    """Mask of the starts ``x0 (..., nx)`` outside the initial set: a box coordinate or a row off by more than ``tol``."""
+    init = system.init
+    x0 = np.asarray(x0, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(x0).all(axis=-1)
+        bad |= ((x0 < np.array(init.lo) - tol) | (x0 > np.array(init.hi) + tol)).any(axis=-1)
+        if init.A:
+            bad |= (np.einsum("rk,...k->...r", np.array(init.A), x0) > np.array(init.b) + tol).any(axis=-1)
+    return bad
+
+
+def input_problems(system: System, inputs: np.ndarray, tol: float = TOLERANCE):
+    """``(input index, what, mask)`` for each kind of problem of ``inputs (..., nu)`` against the declarations.
+
+    Kinds: ``"not finite"``, ``"outside"`` the bounds by more than ``tol``, and among
+    finite in-bounds values ``"not integer"`` (domain int) or ``"not in the set"``
+    (farther than ``tol`` from every listed value).
+    """
+    u = np.asarray(inputs, dtype=np.float64)
+    out = []
+    # inf - inf in the integrality/membership distances is harmless (those
+    # entries are already reported as non-finite and masked out).
+    with np.errstate(invalid="ignore"):
+        for j, decl in enumerate(system.inputs):
+            vals = u[..., j]
+            finite = np.isfinite(vals)
+            out.append((j, "not finite", ~finite))
+            inside = finite & (vals >= decl.lo - tol) & (vals <= decl.hi + tol)
+            out.append((j, "outside", finite & ~inside))
+            if decl.domain == "int":
+                out.append((j, "not integer", inside & (np.abs(vals - np.round(vals)) > tol)))
+            elif decl.domain == "set":
+                allowed = np.asarray(decl.values, dtype=np.float64)
+                if allowed.size:
+                    off = np.abs(vals[..., None] - allowed).min(axis=-1) > tol
+                else:
+                    off = np.ones(vals.shape, dtype=bool)
+                out.append((j, "not in the set", inside & off))
+    return out
+
+
+def is_trace(system: System, trace: Trace) -> bool:
+    """True iff ``trace`` is a trace of the system (up to :data:`TOLERANCE`)."""
+    if outside_initial_set(system, trace.x0).any() or outside_state_bounds(system, trace.states).any():
+        return False
+    return not any(mask.any() for _, _, mask in input_problems(system, trace.inputs))
+
+
+def are_traces(system: System, traces) -> bool:
+    """True iff every one of ``traces`` is a trace of the system."""
+    return all(is_trace(system, t) for t in traces)

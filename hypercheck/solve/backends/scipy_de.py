@@ -1,0 +1,31 @@
+"""Differential evolution from scipy (falsification's optimiser): the population is evaluated in one call."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize
+
+
+def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed: int,
+                integrality: np.ndarray | None = None, stop_below: float | None = None):
+    """``(x, f(x), evaluations)`` of differential evolution over a box, the population evaluated in one call.
+
+    ``fun`` takes an array (D, S) and returns (S,) values (``vectorized=True``);
+    ``init`` is the initial population (S, D); the search stops early once a value
+    below ``stop_below`` is found.
+    """
+    best = {"f": np.inf}
+
+    def wrapped(x):
+        vals = np.asarray(fun(np.atleast_2d(x.T).T if x.ndim == 1 else x), dtype=float)
+        best["f"] = min(best["f"], float(vals.min()))
+        return vals if x.ndim > 1 else float(vals[0])
+
+    def callback(intermediate_result):
+        return stop_below is not None and best["f"] < stop_below
+
+    res = optimize.differential_evolution(
+        wrapped, bounds=list(map(tuple, bounds)), init=init, maxiter=maxiter, seed=seed, polish=False,
+        vectorized=True, updating="deferred", integrality=integrality, callback=callback, tol=0.0,
+    )
+    return np.asarray(res.x), float(res.fun), int(res.nfev)

@@ -1,0 +1,58 @@
+"""What the encoding stages share: the MILP being built, the first reason it cannot hold, the options."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..milp import Builder
+
+ONE = -1  # the indicator of something that must hold
+SLACK = 1e-9  # relative widening of computed bounds (rounding), never a change of meaning
+INF_BOUND = 1e9  # bounds beyond this are treated as absent when computing big-M
+
+
+class NeedsLinearisation(Exception):
+    """The dynamics or a row is nonlinear and no reference trajectory was given."""
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Reference rollouts of the decision traces (for linearisation) and the trust region on inputs."""
+
+    x: np.ndarray  # (n_dec, N+1, nx)
+    u: np.ndarray  # (n_dec, N, nu)
+    radius: np.ndarray | None = None  # (nu,) absolute trust-region half-width on inputs; None: no limit
+    state_radius: np.ndarray | None = None  # (N+1, nx) or (nx,): the same for states (inf: unlimited)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """How robustness margins are laid out: one shared by every row, or equalities on their own."""
+
+    mode: Literal["shared", "split"] = "shared"
+    region_floor: float | None = None  # lower bound of the (shared or region) margin
+    equal_floor: float | None = None  # split mode: lower bound of the equality margin
+    cap: float | None = None  # upper bound of the margins: any plan with this margin will do
+
+
+class Context:
+    """The model under construction and the first reason found that the body cannot hold."""
+
+    def __init__(self):
+        self.builder = Builder()
+        self.infeasible: str | None = None
+
+    def infeasible_because(self, why: str) -> None:
+        """Record ``why`` the formula cannot hold, unless an earlier stage already found a reason."""
+        self.infeasible = self.infeasible or why
+
+    def forbid(self, ind: np.ndarray, why: str) -> None:
+        """The subformulas under indicators ``ind`` cannot hold: force them off (a must-hold one: infeasible)."""
+        if (ind == ONE).any():
+            self.infeasible_because(why)
+        free = ind[ind != ONE]
+        if len(free):
+            self.builder.tighten_ub(free, 0.0)

@@ -1,0 +1,135 @@
+"""Stage 1: state and input variables of each decision trace, and the (possibly linearised) dynamics rows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ... import core as C
+from ...semantics.linearise import linearise_rollout
+from ...semantics.simulate import discrete_affine_model
+from .context import SLACK, Context, NeedsLinearisation, Reference
+
+
+@dataclass(frozen=True)
+class StateVars:
+    """Per decision trace: the column indices of its states ``(N+1, nx)`` and inputs ``(N, nu)``, and state bounds.
+
+    ``lo``/``hi`` are the state bounds intersected with intervals propagated through
+    the dynamics: the big-M of every row over these states comes from them.
+    """
+
+    x: tuple[np.ndarray, ...]
+    u: tuple[np.ndarray, ...]
+    lo: tuple[np.ndarray, ...]
+    hi: tuple[np.ndarray, ...]
+    linearised: bool
+
+
+def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
+                 reference: Reference | None) -> StateVars:
+    """Variables and dynamics rows for ``n_decision`` traces (linearised around ``reference`` when nonlinear)."""
+    nx, nu, N = len(system.states), len(system.inputs), horizon
+    model = discrete_affine_model(system)
+    if model is None and reference is None:
+        raise NeedsLinearisation("the dynamics are nonlinear")
+    s_lo = np.array([s.lo for s in system.states])
+    s_hi = np.array([s.hi for s in system.states])
+    u_lo = np.array([u.lo for u in system.inputs]) if nu else np.zeros(0)
+    u_hi = np.array([u.hi for u in system.inputs]) if nu else np.zeros(0)
+    xs, us, los, his = [], [], [], []
+    init = system.init
+    b = ctx.builder
+    for d in range(n_decision):
+        if model is None:
+            A, B, c = linearise_rollout(system, reference.x[d], reference.u[d])
+        else:
+            A = np.broadcast_to(model[0], (N, nx, nx))
+            B = np.broadcast_to(model[1], (N, nx, nu))
+            c = np.broadcast_to(model[2], (N, nx))
+        ulo_t = np.broadcast_to(u_lo, (N, nu)).copy()
+        uhi_t = np.broadcast_to(u_hi, (N, nu)).copy()
+        if reference is not None and reference.radius is not None:
+            ulo_t = np.maximum(ulo_t, reference.u[d] - reference.radius)
+            uhi_t = np.minimum(uhi_t, reference.u[d] + reference.radius)
+        # Interval reachability through the (linearised) dynamics, intersected with the state bounds:
+        # tighter bounds for the first steps, and so smaller big-Ms.
+        lo = np.zeros((N + 1, nx))
+        hi = np.zeros((N + 1, nx))
+        lo[0], hi[0] = np.maximum(init.lo, s_lo), np.minimum(init.hi, s_hi)
+        if reference is not None and reference.state_radius is not None:
+            # The linearisation is only trusted near the reference: states that enter the
+            # dynamics nonlinearly stay within the trust region (from step 1 on).
+            # A reference that leaves the state bounds is pulled back into them first.
+            centre = np.clip(reference.x[d], s_lo, s_hi)
+            s_lo_t = np.maximum(s_lo, centre - reference.state_radius)
+            s_hi_t = np.minimum(s_hi, centre + reference.state_radius)
+        else:
+            s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
+            s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))
+        for t in range(N):
+            m, r = (lo[t] + hi[t]) / 2, (hi[t] - lo[t]) / 2
+            um, ur = (ulo_t[t] + uhi_t[t]) / 2, (uhi_t[t] - ulo_t[t]) / 2
+            mid = A[t] @ m + B[t] @ um + c[t]
+            rad = np.abs(A[t]) @ r + np.abs(B[t]) @ ur
+            # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
+            # proof): the interval arithmetic rounds differently from the simulator, and a
+            # bound a few ulps inside a true trajectory would cut it off.  A linearisation
+            # proves nothing, so its bounds stay as computed.
+            slack = SLACK * (1.0 + np.abs(mid) + rad) if model is not None else 0.0
+            lo[t + 1] = np.maximum(mid - rad - slack, s_lo_t[t + 1])
+            hi[t + 1] = np.minimum(mid + rad + slack, s_hi_t[t + 1])
+        gap = lo - hi
+        if (gap > SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any():
+            t_bad = int(np.argmax((gap > SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any(axis=1)))
+            ctx.infeasible_because(f"no trace stays within the state bounds up to step {t_bad}"
+                                   + (" (under the linearisation)" if model is None else ""))
+            hi = np.maximum(hi, lo)
+        xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
+        uc = _input_vars(ctx, system, N, d, ulo_t, uhi_t)
+        xs.append(xc)
+        us.append(uc)
+        los.append(lo)
+        his.append(hi)
+        # x[t+1] - A x[t] - B u[t] = c, all steps and components in one block.
+        if N:
+            cols = [xc[1:, :, None]]
+            vals = [np.ones((N, nx, 1))]
+            cols.append(np.broadcast_to(xc[:-1, None, :], (N, nx, nx)))
+            vals.append(-np.asarray(A))
+            if nu:
+                cols.append(np.broadcast_to(uc[:, None, :], (N, nx, nu)))
+                vals.append(-np.asarray(B))
+            cols = np.concatenate(cols, axis=2).reshape(N * nx, -1)
+            vals = np.concatenate(vals, axis=2).reshape(N * nx, -1)
+            rhs = np.asarray(c).reshape(-1)
+            b.add_rows(cols, vals, rhs, rhs)
+        if init.A:
+            Ai = np.array(init.A)
+            b.add_rows(np.broadcast_to(xc[0], Ai.shape), Ai, -np.inf, np.array(init.b))
+    return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his), linearised=model is None)
+
+
+def _input_vars(ctx: Context, system: C.System, N: int, d: int, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
+    """Input variables ``(N, nu)`` of trace ``d`` with their domains: bounds, integrality, or a one-hot set choice."""
+    b = ctx.builder
+    decls = system.inputs
+    uc = b.add_vars((N, len(decls)), lo_t, hi_t, name=f"u{d}")
+    for k, decl in enumerate(decls):
+        if decl.domain == "int":
+            b.set_integer(uc[:, k])
+        elif decl.domain == "set":
+            vals = np.array(decl.values)
+            steps = np.diff(vals)
+            if len(vals) > 1 and np.allclose(steps, 1.0) and float(vals[0]).is_integer():
+                b.set_integer(uc[:, k])  # consecutive integers: the variable itself is integer
+            elif len(vals) == 1:
+                pass  # lo == hi already pins it
+            else:
+                lam = b.binaries((N, len(vals)))
+                # u = sum_j v_j lam_j and sum_j lam_j = 1: one-hot choice of a value.
+                b.add_rows(np.concatenate([uc[:, k:k + 1], lam], axis=1),
+                           np.concatenate([[-1.0], vals])[None, :].repeat(N, 0), 0.0, 0.0)
+                b.add_rows(lam, 1.0, 1.0, 1.0)
+    return uc

@@ -1,0 +1,86 @@
+"""Stage 4: the objective: the margin alone (phase 1), or the spec's objective over the decision traces."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import core as C
+from ...core.expr import linear_form
+from ...errors import EncodingError
+from ..problem import Decision, Instance
+from .context import Context
+from .dynamics import StateVars
+
+
+def add_objective(ctx: Context, objective: C.Objective | None, phase_one: bool, instance: Instance,
+                  states: StateVars, horizon: int) -> None:
+    """Maximise the margin (phase 1, or no objective), else minimise ``objective``.
+
+    Cost terms are measured on the decision traces of ``instance``; a term on a fixed
+    trace is a constant and is left out.
+    """
+    b = ctx.builder
+    rho = b.groups["rho"]
+    if phase_one or objective is None:
+        b.add_objective(rho, -1.0)
+        return
+    K = C.ObjectiveTermKind
+    for term in objective.terms:
+        if term.kind is K.ROBUSTNESS:
+            if term.formula is not None:
+                raise EncodingError("robustness(subformula) in the objective is not supported by the"
+                                    " encoder yet; use 'robustness' (of the whole formula)")
+            b.add_objective(rho, term.coef)
+            continue
+        if term.coef < 0:
+            raise EncodingError(f"{term.kind.value} can only be minimised (it is a norm); its coefficient"
+                                " in the minimisation is negative")
+        src = instance.sources[term.trace]
+        if not isinstance(src, Decision):
+            continue  # a fixed trace: the term is a constant
+        d = src.index
+        if term.kind is K.PATHLENGTH:
+            rows = []
+            for e in term.exprs:
+                lf = linear_form(e)
+                if lf is None:
+                    raise EncodingError("pathlength(...) needs an output that is affine in the states")
+                rows.append(lf)
+            _norm_term(ctx, term, states, d, rows, horizon)
+        else:
+            _norm_term(ctx, term, states, d, None, horizon)
+    b.add_objective_constant(objective.constant)
+
+
+def _norm_term(ctx: Context, term: C.ObjectiveTerm, states: StateVars, d: int, rows, N: int) -> None:
+    """``coef * sum_t ||.||`` of an effort term (inputs, ``rows`` None) or a pathlength term (output rows)."""
+    b = ctx.builder
+    if rows is None:  # effort: |u[t, k]|
+        sig_cols = states.u[d][:, list(term.inputs)]  # (N, m)
+        diffs = [(sig_cols[:, j:j + 1], np.ones((N, 1))) for j in range(sig_cols.shape[1])]
+    else:  # pathlength: |y[t+1] - y[t]| per output component
+        diffs = []
+        for coefs, _ in rows:
+            cs = [(v.index, c) for v, c in coefs.items()]
+            xc = states.x[d]
+            cols = np.concatenate([xc[1:, [i for i, _ in cs]], xc[:-1, [i for i, _ in cs]]], axis=1)
+            vals = np.concatenate([np.array([c for _, c in cs]), -np.array([c for _, c in cs])])
+            diffs.append((cols, np.broadcast_to(vals, cols.shape)))
+    if term.norm == "1":
+        for cols, vals in diffs:
+            s = b.add_vars(N, 0.0, np.inf)
+            _abs_rows(ctx, s, cols, vals)
+            b.add_objective(s, term.coef)
+    else:
+        s = b.add_vars(N, 0.0, np.inf)
+        for cols, vals in diffs:
+            _abs_rows(ctx, s, cols, vals)
+        b.add_objective(s, term.coef)
+
+
+def _abs_rows(ctx: Context, s: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+    # s >= +e and s >= -e
+    n = len(s)
+    c = np.concatenate([s[:, None], cols], axis=1)
+    ctx.builder.add_rows(c, np.concatenate([np.ones((n, 1)), -vals], axis=1), 0.0, np.inf)
+    ctx.builder.add_rows(c, np.concatenate([np.ones((n, 1)), vals], axis=1), 0.0, np.inf)

@@ -1,0 +1,145 @@
+"""The two deciding commands end to end: ``synthesise`` (a plan) and ``model_check`` (a verdict).
+
+Each runs Algorithm 2 (``solve.cegis``) once and turns its answer into an
+outcome with the rules of ``solve.verdict``; the outcome carries everything
+presentation needs, so nothing downstream recomputes what the engine knew.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import core as C
+from ..errors import UnsupportedSpec
+from ..semantics.monitor import robustness as monitor_robustness
+from ..semantics.traces import Trace, stack
+from ..semantics.vacuity import vacuous_implications
+from .backends import SolverBackend
+from .cegis import Answer, Block, Cegis, blocks_of
+from .limits import Limits
+from .outcome import SynthOutcome, VerifyOutcome
+from .verdict import Certainty, How, SynthStatus, Verdict, synth_certainty, trace_roles
+
+
+def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
+    """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to plan for")
+    if spec.prefix[0].kind != "exists":
+        raise UnsupportedSpec(
+            "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
+            "use 'hypercheck verify' to check whether the system satisfies it")
+    t0 = time.perf_counter()
+    eng = Cegis(spec, limits, backend)
+    blocks = blocks_of(spec.prefix)
+    d = eng.exists(blocks, {}, spec.body, objective=spec.objective)
+    total = time.perf_counter() - t0
+    alternating = len(blocks) > 1
+    names, inputs, traces = _arrays(spec, d.witness)
+    rob = _body_robustness(spec, d.witness) if d.witness else None
+    warnings: tuple[str, ...] = ()
+    if d.value is True:
+        warnings = _vacuity(spec, blocks, d.witness)
+        if d.exact:
+            status, how = SynthStatus.PLAN, (How.PROVED if alternating else How.WITNESS)
+            message = "plan found" + (": no counterexample exists" if alternating else "")
+        else:
+            status, how = SynthStatus.UNKNOWN, How.NOT_PROVED
+            message = "candidate plan: no counterexample found, but that is not a proof"
+    elif d.value is False:
+        if d.exact:
+            status, how, message = SynthStatus.INFEASIBLE, How.PROVED, "infeasible: no plan satisfies the formula"
+        else:
+            status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + "; ".join(d.reasons)
+    else:
+        status, how = SynthStatus.UNKNOWN, How.LINEARISATION if eng.linearised else How.UNKNOWN
+        message = "no verdict: " + "; ".join(d.reasons)
+    if status is SynthStatus.PLAN and rob is not None and rob <= 0:
+        how = How.BOUNDARY
+        message += " (robustness 0: it holds only on a boundary, not robustly)"
+    certainty = synth_certainty(status, how)
+    undecided = status is SynthStatus.UNKNOWN and how is not How.NOT_PROVED
+    roles = trace_roles(_kinds(spec, names), synth=True, undecided=undecided)
+    cost = d.cost if inputs is not None and spec.objective is not None else None
+    big_m = eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
+    return SynthOutcome(spec, status, how, certainty, message, names, roles, inputs, traces, rob, cost,
+                        tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total), tuple(eng.iterations),
+                        tuple(d.reasons), warnings)
+
+
+def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:
+    """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to verify")
+    t0 = time.perf_counter()
+    eng = Cegis(spec, limits, backend)
+    blocks = blocks_of(spec.prefix)
+    starts_exists = blocks[0].kind == "exists"
+    d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
+    total = time.perf_counter() - t0
+    names, inputs, traces = _arrays(spec, d.witness)
+    warnings: tuple[str, ...] = ()
+    if d.value is None:
+        verdict, certainty, message = Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + "; ".join(d.reasons)
+    elif not d.exact:
+        verdict, certainty = Verdict.UNKNOWN, Certainty.NOT_PROVED
+        message = ("no counterexample found (not proved): " if d.value else "no witness found: ") + "; ".join(d.reasons)
+    else:
+        verdict = Verdict.HOLDS if d.value else Verdict.VIOLATED
+        # A verdict shown by concrete traces alone (a witness of an exists-only formula, a
+        # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
+        # trace exists is 'proved'.
+        by_traces = len(blocks) == 1 and (d.value == starts_exists)
+        certainty = Certainty.WITNESS if by_traces else Certainty.PROVED
+        message = {(Verdict.HOLDS, True): "the system satisfies the formula: a witness",
+                   (Verdict.VIOLATED, False): "the system violates the formula: a counterexample"}.get(
+            (verdict, starts_exists), f"the system {'satisfies' if d.value else 'violates'} the formula")
+    if d.value is not None and d.witness and d.value == starts_exists:
+        warnings = _vacuity(spec, blocks, d.witness)
+    undecided = verdict is Verdict.UNKNOWN and certainty is not Certainty.NOT_PROVED
+    roles = trace_roles(_kinds(spec, names), synth=False, undecided=undecided, violated=verdict is Verdict.VIOLATED)
+    return VerifyOutcome(spec, verdict, certainty, message, names, roles, inputs, traces, tuple(eng.solves),
+                         eng.linearised, _timings(spec, eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
+
+
+def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:
+    return [spec.prefix[spec.trace_names.index(n)].kind for n in names]
+
+
+def _arrays(spec: C.Spec, witness: dict[int, Trace]):
+    """``(names, inputs, states)`` of the witness traces in prefix order (arrays None when there are none)."""
+    positions = sorted(witness)
+    names = tuple(spec.prefix[q].name for q in positions)
+    if not positions:
+        return names, None, None
+    inputs, _, states = stack(witness[q] for q in positions)
+    return names, inputs, states
+
+
+def _timings(spec: C.Spec, engine: Cegis, total: float) -> dict:
+    """Seconds per phase; 'total' is all of them, reading the spec included."""
+    enc = sum(r.encode_seconds for r in engine.solves)
+    sol = sum(r.seconds for r in engine.solves)
+    val = sum(r.validate_seconds for r in engine.solves)
+    de = engine.falsify_seconds
+    front = spec.front_seconds
+    return {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0),
+            "encode": enc, "solve": sol, "validate": val, "falsify": de,
+            "other": max(0.0, total - enc - sol - val - de),
+            "total": front.get("parse", 0.0) + front.get("check", 0.0) + total}
+
+
+def _body_robustness(spec: C.Spec, witness: dict[int, Trace]) -> float | None:
+    """The body's robustness on the witness traces, when every position is known."""
+    if set(witness) != set(range(len(spec.prefix))):
+        return None
+    sig = [witness[q].states[None] for q in range(len(spec.prefix))]
+    return float(monitor_robustness(spec.body, sig)[0, 0])
+
+
+def _vacuity(spec: C.Spec, blocks: list[Block], witness: dict[int, Trace]) -> tuple[str, ...]:
+    """Vacuity warnings judged on the first block's traces (the others depend on choices made later)."""
+    first = set(blocks[0].positions) if len(blocks) > 1 else set(witness)
+    return tuple(vacuous_implications(spec.body, {q: t.states for q, t in witness.items() if q in first}))

@@ -1,0 +1,117 @@
+"""What every command returns: plain data carrying everything a report, a JSON document or a picture needs.
+
+Nothing downstream recomputes or decides anything from these: verdicts,
+certainty and trace roles are filled in by the engine (``solve.engine``) with
+the rules of ``solve.verdict``; presentation only renders them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .. import core as C
+from ..traceio import SignalSet
+from .verdict import Certainty, How, SynthStatus, TraceRole, Verdict
+
+if TYPE_CHECKING:  # annotations only: reading an outcome needs no solver
+    from ..semantics.monitor import Choice
+    from .cegis import Iteration
+    from .plan import SolveRecord
+
+
+@dataclass(frozen=True)
+class SynthOutcome:
+    """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
+
+    ``names``/``inputs``/``traces`` hold the plan (index 0, the first quantified trace) and the
+    companion traces found with it: the other existential witnesses and, for alternating
+    prefixes, the counterexamples of the last round; ``roles`` says which is which.
+    """
+
+    spec: C.Spec
+    status: SynthStatus
+    how: How
+    certainty: Certainty
+    message: str
+    names: tuple[str, ...]
+    roles: tuple[TraceRole, ...]
+    inputs: np.ndarray | None  # (k, N, nu)
+    traces: np.ndarray | None  # (k, N+1, nx), simulated on the true dynamics
+    robustness: float | None  # the monitor's value of the body on the traces (all positions known)
+    cost: float | None  # the objective as minimised (a maximised objective is stored negated)
+    solves: tuple[SolveRecord, ...]
+    linearised: bool
+    big_m: tuple[float, float]
+    seconds: dict
+    iterations: tuple[Iteration, ...] = ()
+    reasons: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def milp_size(self) -> dict:
+        return self.solves[-1].size if self.solves else {}
+
+    @property
+    def objective(self) -> float | None:
+        """The objective in the spec's own sense (a maximised objective as its maximum)."""
+        if self.cost is None or self.spec.objective is None:
+            return None
+        return -self.cost if self.spec.objective.sense_was_max else self.cost
+
+
+@dataclass(frozen=True)
+class VerifyOutcome:
+    """Does the system satisfy the formula: holds, violated, or unknown, and how that is known."""
+
+    spec: C.Spec
+    verdict: Verdict
+    certainty: Certainty
+    message: str
+    names: tuple[str, ...]
+    roles: tuple[TraceRole, ...]
+    inputs: np.ndarray | None  # the witness (holds, exists first) or counterexample (violated, forall first)
+    traces: np.ndarray | None
+    solves: tuple[SolveRecord, ...]
+    linearised: bool
+    seconds: dict
+    iterations: tuple[Iteration, ...] = ()
+    reasons: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def milp_size(self) -> dict:
+        return self.solves[-1].size if self.solves else {}
+
+
+@dataclass(frozen=True)
+class MonitorOutcome:
+    """Verdict of a HyperSTL formula over a finite trace set (exact)."""
+
+    spec: C.Spec
+    traces: SignalSet
+    robustness: float
+    satisfied: bool
+    choices: tuple[Choice, ...]  # one per quantifier along the critical path
+    warnings: tuple[str, ...] = ()
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def verdict(self) -> Verdict:
+        return Verdict.HOLDS if self.satisfied else Verdict.VIOLATED
+
+    @property
+    def certainty(self) -> Certainty:
+        return Certainty.EXACT
+
+
+@dataclass(frozen=True)
+class SimulationOutcome:
+    """Input sequences rolled out on the system."""
+
+    spec: C.Spec
+    traces: SignalSet  # states, (n, N+1, nx)
+    inputs: SignalSet  # (n, N, nu)
+    warnings: tuple[str, ...] = ()
