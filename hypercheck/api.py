@@ -36,6 +36,14 @@ class SpecFileError(HypercheckError):
 _RECURSION_LIMIT = 20_000
 
 
+def _lp_is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether ``{x : A x <= b, lo <= x <= hi}`` is empty, as the checker asks of init sets and polytopes."""
+    # Imported on use: a spec without init constraints or polytopes never needs scipy.optimize.
+    from .solve.backends.scipy_highs import lp_feasible_point
+
+    return lp_feasible_point(A, b, lo, hi) is None
+
+
 def loads(text: str, path: str = "<spec>") -> C.Spec:
     """The checked core spec of ``text``."""
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
@@ -45,7 +53,7 @@ def loads(text: str, path: str = "<spec>") -> C.Spec:
         t0 = time.perf_counter()
         tree = parse(text, path)
         t1 = time.perf_counter()
-        spec = check(tree, path)
+        spec = check(tree, path, is_empty=_lp_is_empty)
         spec.front_seconds.update(parse=t1 - t0, check=time.perf_counter() - t1)
         return spec
     except RecursionError:

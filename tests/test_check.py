@@ -367,3 +367,38 @@ def test_cli_prints_warnings_on_stderr(tmp_path, capsys):
     assert main(["check", str(p)]) == 0
     err = capsys.readouterr().err
     assert ": warning: definition 'lost' is never used" in err
+
+
+def test_emptiness_is_asked_of_the_caller():
+    # The checker decides nothing about sets itself: whatever the caller's test says is what it reports.
+    from hypercheck.lang.check import check
+    from hypercheck.lang.parse import parse
+
+    asked = []
+
+    def everything_empty(A, b, lo, hi):
+        asked.append((A.shape, len(lo)))
+        return True
+
+    text = SYSTEM.replace("init px = 1, py = 2", "init px in [0, 1], py in [0, 1], px + py >= 1")
+    with pytest.raises(SpecErrors) as ei:
+        check(parse(text), is_empty=everything_empty)
+    msgs = [e.message for e in ei.value.errors]
+    assert msgs[0].startswith("the initial set is empty") and msgs[1].startswith("polytope P is empty")
+    assert asked == [((1, 2), 2), ((1, 2), 2)]
+    assert check(parse(text), is_empty=lambda *_: False).system.init.A == ((-1.0, -1.0),)
+
+
+def test_the_language_layer_imports_no_solver():
+    import ast
+
+    for path in (ROOT / "hypercheck" / "lang").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                names = [("." * node.level) + (node.module or "")]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                assert "solve" not in name.split(".") and not name.startswith("scipy.optimize"), (path, name)

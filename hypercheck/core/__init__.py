@@ -1,7 +1,7 @@
 """The checked, normalised core: what the monitor, simulator and (later) encoder see.
 
 The surface language (``ast.py``) is rich: definitions, expansions, implications,
-region unions, chained equalities, named outputs and parameters.  ``check.py``
+region unions, chained equalities, named outputs and parameters.  ``lang/check``
 reduces all of that, once, to the small core defined here:
 
 * expressions over numbered state/input variables (:class:`Var`), with

@@ -1,8 +1,8 @@
 """The surface syntax tree of a ``.hstl`` spec, exactly as written (spans excluded from equality).
 
 One node per construct of ``grammar/hyperstl.lark``; nothing is resolved or
-desugared here (that is ``check.py``'s job), so ``printer.to_text`` can give
-the spec back and ``parse(to_text(t)) == t``.
+desugared here (that is the checker's job, ``lang/check``), so
+``printer.to_text`` can give the spec back and ``parse(to_text(t)) == t``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,247 @@
+"""Gives back core formulas: temporal operators, comparisons, region membership, definitions and expansions.
+
+Definitions and expansions are expanded in place, implications and chained
+comparisons desugared, so none of them reach the core.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import fields, is_dataclass, replace
+
+from .. import syntax as A
+from ... import core as C
+from ...core.expr import evaluate_const, variables
+from ..printer import expr_text, region_text
+from .expressions import const_int, is_vector_node, scalar, time_interval, vector
+from .regions import region, region_atom, region_by_name
+from .scope import CONSTANTS, MATH_FUNCS, NumberVal, RegionVal, Scope, TraceVal, TupleVal, Value, _Abort, _suggest
+
+
+def formula(scope: Scope, n: A.Node, env: dict[str, Value], stack: tuple[str, ...] = ()) -> C.Formula:
+    match n:
+        case A.BoolLit(v):
+            return C.BoolConst(v)
+        case A.Not(a):
+            return C.Not(formula(scope, a, env, stack))
+        case A.And(args):
+            return C.And(formulas(scope, args, env, stack))
+        case A.Or(args):
+            return C.Or(formulas(scope, args, env, stack))
+        case A.Implies(l, r):
+            a, b = formulas(scope, (l, r), env, stack)
+            return C.Or((C.Not(a), b), implication=label(l, env))
+        case A.Iff(l, r):
+            a, b = formulas(scope, (l, r), env, stack)
+            return C.Or((C.And((a, b)), C.And((C.Not(a), C.Not(b)))))
+        case A.Eventually(iv, a):
+            lo, hi = time_interval(scope, iv, env)
+            return C.Eventually(lo, hi, formula(scope, a, env, stack))
+        case A.Always(iv, a):
+            lo, hi = time_interval(scope, iv, env)
+            return C.Always(lo, hi, formula(scope, a, env, stack))
+        case A.Until(iv, l, r):
+            lo, hi = time_interval(scope, iv, env)
+            a, b = formulas(scope, (l, r), env, stack)
+            return C.Until(lo, hi, a, b)
+        case A.Compare():
+            return compare(scope, n, env)
+        case A.Member(subject, reg, negated):
+            return member(scope, subject, reg, negated, env, n)
+        case A.Call():
+            return call(scope, n, env, stack)
+        case A.Expansion():
+            return expansion(scope, n, env, stack)
+        case A.Name(i) if i in scope.defines:
+            scope.fail(f"'{i}' is a definition: call it with its arguments, e.g. {i}(...)", n.span)
+    what = {A.Number: "a number", A.Name: "a name", A.TraceRef: "a signal", A.Tuple: "a tuple"}.get(
+        type(n), "a numeric expression")
+    scope.fail(f"expected a formula, found {what} '{expr_text(n)}'", n.span,
+               "compare it with something, e.g. 'a.x >= 0'" if what != "a name" else None)
+
+
+def formulas(scope: Scope, nodes, env, stack) -> tuple[C.Formula, ...]:
+    """Each child's formula; errors in one child do not hide errors in the others."""
+    out, failed = [], False
+    for c in nodes:
+        try:
+            out.append(formula(scope, c, env, stack))
+        except _Abort:
+            failed = True
+    if failed:
+        raise _Abort
+    return tuple(out)
+
+
+def label(n: A.Node, env: dict[str, Value]) -> str:
+    """Source text of ``n`` with bound names replaced by what they stand for (for reports)."""
+
+    def rename(x):
+        if isinstance(x, A.Name) and x.id in env:
+            v = env[x.id]
+            if isinstance(v, TraceVal):
+                return replace(x, id=v.name)
+            if isinstance(v, RegionVal):
+                return replace(x, id=v.region.name)
+            if isinstance(v, NumberVal):
+                return A.Number(v.value)
+            return x
+        if is_dataclass(x) and not isinstance(x, type):
+            changes = {}
+            for f in fields(x):
+                if f.name == "span":
+                    continue
+                val = getattr(x, f.name)
+                if isinstance(val, tuple):
+                    changes[f.name] = tuple(rename(v) for v in val)
+                elif is_dataclass(val):
+                    changes[f.name] = rename(val)
+            return replace(x, **changes) if changes else x
+        return x
+
+    return expr_text(rename(n))
+
+
+def compare(scope: Scope, n: A.Compare, env) -> C.Formula:
+    atoms = []
+    for op, l, r in zip(n.ops, n.operands, n.operands[1:]):
+        text = label(A.Compare((op,), (l, r)), env)
+        if op in ("==", "!="):
+            lv, rv = vector(scope, l, env), vector(scope, r, env)
+            if len(lv) != len(rv):
+                scope.fail(f"cannot compare a {len(lv)}-vector with a {len(rv)}-vector", n.span)
+            if scope.tolerance is None:
+                scope.tolerance_needed_at = scope.tolerance_needed_at or n.span
+            tol = C.Const(scope.tolerance or 0.0)
+            rows = []
+            for a, b in zip(lv, rv):
+                d = C.Binary("-", a, b)
+                rows += [C.Binary("-", tol, d), C.Binary("+", tol, d)]
+            atom = C.Atom(C.AtomKind.EQUAL, tuple(rows), False, text.replace("!=", "=="))
+            atoms.append(C.Not(atom) if op == "!=" else atom)
+            continue
+        if is_vector_node(l) or is_vector_node(r):
+            lv, rv = vector(scope, l, env), vector(scope, r, env)
+            if len(lv) != 1 or len(rv) != 1:
+                scope.fail(f"'{op}' compares numbers, but one side is a vector", n.span,
+                           "compare one component (e.g. a.pos[0]) or use 'in' with a region")
+            a, b = lv[0], rv[0]
+        else:
+            a = scalar(scope, l, env, frozenset(), True)
+            b = scalar(scope, r, env, frozenset(), True)
+        row = C.Binary("-", b, a) if op in ("<=", "<") else C.Binary("-", a, b)
+        if not variables(row):
+            v = evaluate_const(row)
+            atoms.append(C.BoolConst(v > 0 if op in ("<", ">") else v >= 0))
+            continue
+        atoms.append(C.Atom(C.AtomKind.COMPARE, (row,), op in ("<", ">"), text))
+    return atoms[0] if len(atoms) == 1 else C.And(tuple(atoms))
+
+
+def member(scope: Scope, subject, reg, negated, env, n) -> C.Formula:
+    vec = vector(scope, subject, env)
+    if isinstance(reg, A.Name):
+        target = region_by_name(scope, reg, env)
+    else:
+        target = region(scope, reg, region_text(reg), env)
+    if target.dim != len(vec):
+        scope.fail(f"'{label(subject, env)}' has {len(vec)} dimension(s) but region {target.name}"
+                   f" has {target.dim}", n.span)
+    subj = label(subject, env)
+    f = region_atom(vec, target, subj)
+    return C.Not(f) if negated else f
+
+
+def value(scope: Scope, n: A.Node, env: dict[str, Value]) -> Value:
+    """What a definition argument or list element stands for."""
+    if isinstance(n, A.Name):
+        if n.id in env:
+            return env[n.id]
+        if n.id in scope.regions:
+            return RegionVal(scope.regions[n.id])
+        if n.id in scope.params or n.id in CONSTANTS:
+            return NumberVal(scope.params.get(n.id, CONSTANTS.get(n.id)))
+        scope.fail(f"unknown name '{n.id}'", n.span, _suggest(n.id, list(env) + list(scope.regions)))
+    if isinstance(n, (A.Box, A.Polytope, A.Union_)):
+        return RegionVal(region(scope, n, region_text(n), env))
+    if isinstance(n, (A.TraceRef, A.Index)):
+        scope.fail(f"'{expr_text(n)}' is a signal; definition arguments and list elements are trace variables,"
+                   " regions or numbers", n.span)
+    e = scalar(scope, n, env, frozenset(), trace_ok=False)
+    if variables(e):  # pragma: no cover - scalar() with no spaces allowed cannot return variables
+        scope.fail("expected a constant", n.span)
+    return NumberVal(evaluate_const(e))
+
+
+def call(scope: Scope, n: A.Call, env, stack) -> C.Formula:
+    f = n.func.id
+    if f not in scope.defines:
+        if f in MATH_FUNCS:
+            scope.fail(f"'{f}(...)' is a number, not a formula", n.span, "compare it, e.g. sin(a.th) >= 0")
+        scope.fail(f"unknown definition '{f}'", n.func.span, _suggest(f, scope.defines))
+    d = scope.defines[f]
+    scope.used_defines.add(f)
+    if f in stack:
+        cycle = " -> ".join(stack[stack.index(f):] + (f,))
+        scope.fail(f"recursive definition: {cycle}", n.span, "definitions are expanded in place and cannot recurse")
+    if len(n.args) != len(d.params):
+        scope.fail(f"'{f}' takes {len(d.params)} argument(s) but {len(n.args)} were given", n.span,
+                   f"it is defined as {f}({', '.join(p.id for p in d.params)}) at line {d.span.line}"
+                   if d.span else None)
+    inner = {p.id: value(scope, a, env) for p, a in zip(d.params, n.args)}
+    # A definition sees its own parameters and the global names, never the caller's bindings.
+    return formula(scope, d.body, inner, stack + (f,))
+
+
+def list_values(scope: Scope, src, env) -> list[Value]:
+    match src:
+        case A.ListLit(items):
+            return [value(scope, x, env) for x in items]
+        case A.ListCall(fn, args):
+            if fn in ("combinations", "permutations"):
+                if len(args) != 2 or not isinstance(args[0], (A.ListLit, A.ListCall)) or isinstance(
+                        args[1], (A.ListLit, A.ListCall)):
+                    scope.fail(f"{fn}(list, k) takes a list and a count", src.span)
+                items = list_values(scope, args[0], env)
+                k = const_int(scope, args[1], f"the count of {fn}", env=env, unit="")
+                if k > len(items):
+                    scope.fail(f"{fn} of {len(items)} elements taken {k} at a time is empty", args[1].span)
+                gen = itertools.combinations if fn == "combinations" else itertools.permutations
+                return [TupleVal(tuple(c)) for c in gen(items, k)]
+            # zip
+            lists = []
+            for a in args:
+                if not isinstance(a, (A.ListLit, A.ListCall)):
+                    scope.fail("zip(...) takes lists", a.span)
+                lists.append(list_values(scope, a, env))
+            if len({len(x) for x in lists}) > 1:
+                scope.fail(f"zip of lists of different lengths ({', '.join(str(len(x)) for x in lists)})", src.span)
+            return [TupleVal(tuple(t)) for t in zip(*lists)]
+    raise TypeError(src)
+
+
+def expansion(scope: Scope, n: A.Expansion, env, stack) -> C.Formula:
+    elems = list_values(scope, n.source, env)
+    names = [x.id for x in n.names]
+    if len(set(names)) != len(names):
+        scope.fail("an expansion binds the same name twice", n.span)
+    parts = []
+    for el in elems:
+        if n.tuple_binder:
+            items = el.items if isinstance(el, TupleVal) else (el,)
+            if len(items) != len(names):
+                scope.fail(f"the binder ({', '.join(names)}) has {len(names)} name(s) but the elements have"
+                           f" {len(items)}", n.span)
+        else:
+            if isinstance(el, TupleVal):
+                scope.fail(f"the elements are tuples of {len(el.items)}: bind them with a tuple, e.g."
+                           f" ({', '.join(f'x{i + 1}' for i in range(len(el.items)))})", n.names[0].span)
+            items = (el,)
+        inner = dict(env)
+        inner.update(zip(names, items))
+        parts.append(formula(scope, n.body, inner, stack))
+    if not parts:
+        return C.BoolConst(n.kind == "all")
+    if len(parts) == 1:
+        return parts[0]
+    return C.Or(tuple(parts)) if n.kind == "any" else C.And(tuple(parts))

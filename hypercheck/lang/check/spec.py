@@ -1,0 +1,146 @@
+"""Gives back the checked core of a whole spec: its parts checked in order, every error collected.
+
+The order matters for which names each part can see (top-level parameters and
+the system in source order, then regions and definitions, then the formula,
+then the objective) and for reporting each independent mistake once.
+"""
+
+from __future__ import annotations
+
+from .. import syntax as A
+from ... import core as C
+from ...errors import SpecErrors, SpecWarning
+from .expressions import const, const_int
+from .formulas import formula
+from .objective import objective
+from .regions import region
+from .scope import OPTION_NAMES, Scope, TraceVal, Value, _suggest
+from .system import param_decl, system
+
+
+def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
+    """The core of ``tree``; raises :class:`SpecErrors` listing every problem found."""
+    items = tree.items
+    by_kind: dict[type, list] = {}
+    for it in items:
+        by_kind.setdefault(type(it), []).append(it)
+    for kind, label in ((A.SystemDecl, "system"), (A.HorizonDecl, "horizon"), (A.ToleranceDecl, "tolerance"),
+                        (A.FormulaDecl, "formula"), (A.ObjectiveDecl, "objective"), (A.ExpectDecl, "expect")):
+        for extra in by_kind.get(kind, [])[1:]:
+            scope.attempt(scope.fail, f"only one {label} is allowed per spec", extra.span)
+    systems = by_kind.get(A.SystemDecl, [])
+    if not systems:
+        scope.attempt(scope.fail, "the spec has no system", None, "declare one with 'system NAME ... end'")
+    # Top-level params may be used by the system (and vice versa) in source order.
+    checked_system = None
+    for it in items:
+        if isinstance(it, A.ParamDecl):
+            param_decl(scope, it)
+        elif it is (systems[0] if systems else None):
+            scope.declare(it.name, "system")
+            checked_system = scope.attempt(system, scope, it)
+    horizon = 0
+    hz = by_kind.get(A.HorizonDecl, [])
+    if not hz:
+        scope.attempt(scope.fail, "the spec has no horizon", None, "add e.g. 'horizon 20'")
+    else:
+        horizon = scope.attempt(const_int, scope, hz[0].value, "the horizon", 1, default=0)
+    tol = by_kind.get(A.ToleranceDecl, [])
+    if tol:
+        t = scope.attempt(const, scope, tol[0].value, "the tolerance")
+        if t is not None and t < 0:
+            scope.attempt(scope.fail, f"the tolerance must not be negative, not {t:g}", tol[0].value.span)
+        scope.tolerance = t
+    checked_options = options(scope, by_kind.get(A.OptionDecl, []))
+    expect = None
+    for ex in by_kind.get(A.ExpectDecl, [])[:1]:
+        if ex.value.id not in C.EXPECT_VALUES:
+            scope.attempt(scope.fail, f"unknown expectation '{ex.value.id}'", ex.value.span,
+                          "choose one of: " + ", ".join(C.EXPECT_VALUES))
+        expect = ex.value.id
+    for it in items:
+        if isinstance(it, A.RegionDecl):
+            if scope.declare(it.name, "region"):
+                r = scope.attempt(region, scope, it.region, it.name.id)
+                if r is not None:
+                    scope.regions[it.name.id] = r
+                else:
+                    scope.failed.add(it.name.id)
+        elif isinstance(it, A.DefineDecl):
+            if scope.declare(it.name, "definition"):
+                if len({p.id for p in it.params}) != len(it.params):
+                    scope.attempt(scope.fail, f"definition '{it.name.id}' repeats a parameter name", it.span)
+                scope.defines[it.name.id] = it
+    prefix: list[C.Quantifier] = []
+    scope.horizon = horizon
+    env: dict[str, Value] = {}
+    body = None
+    fd = (by_kind.get(A.FormulaDecl) or [None])[0]
+    if fd is not None:
+        for q in fd.prefix:
+            for nm in q.names:
+                if nm.id in env:
+                    scope.attempt(scope.fail, f"trace variable '{nm.id}' is quantified twice", nm.span)
+                    continue
+                if nm.id in scope.declared:
+                    kind, _ = scope.declared[nm.id]
+                    article = "an" if kind[0] in "aeiou" else "a"
+                    scope.attempt(scope.fail, f"trace variable '{nm.id}' has the name of {article} {kind}", nm.span)
+                    continue
+                env[nm.id] = TraceVal(len(prefix), nm.id)
+                prefix.append(C.Quantifier(q.kind, nm.id))
+                scope.prefix_kinds.append(q.kind)
+        if not fd.prefix:
+            scope.attempt(scope.fail, "the formula has no quantifier prefix", fd.span,
+                          "start it with e.g. 'exists a.' and refer to states as a.x")
+        if systems:  # check the formula even when the system had errors: its names are known
+            body = scope.attempt(formula, scope, fd.body, env)
+        if body is not None:
+            d = C.depth(body)
+            if horizon and d > horizon:
+                scope.attempt(scope.fail, f"the formula looks {d} steps ahead but the horizon is {horizon}"
+                              f" (it exceeds the horizon by {d - horizon})", fd.body.span,
+                              f"raise the horizon to at least {d} or shorten the intervals")
+    checked_objective = None
+    od = (by_kind.get(A.ObjectiveDecl) or [None])[0]
+    for name, d in scope.defines.items():
+        if name not in scope.used_defines:
+            scope.warnings.append(SpecWarning(
+                f"definition '{name}' is never used, so its body was not checked", d.name.span))
+    if od is not None and systems:
+        checked_objective = scope.attempt(objective, scope, od, env, body)
+    if scope.tolerance is None and scope.tolerance_needed_at is not None:
+        scope.attempt(scope.fail, "'==' between real values needs a tolerance", scope.tolerance_needed_at,
+                      "add e.g. 'tolerance 0.01' to the spec")
+    if scope.errors:
+        raise SpecErrors(scope.errors)
+    assert checked_system is not None
+    return C.Spec(system=checked_system, horizon=horizon, tolerance=scope.tolerance, prefix=tuple(prefix), body=body,
+                  objective=checked_objective, options=checked_options, expect=expect,
+                  regions=tuple(scope.regions.values()), warnings=tuple(scope.warnings), path=scope.path)
+
+
+def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
+    values = {}
+    for od in decls:
+        name = od.name.id
+        if name not in OPTION_NAMES:
+            scope.attempt(scope.fail, f"unknown option '{name}'", od.name.span,
+                          _suggest(name, OPTION_NAMES) or "options: " + ", ".join(sorted(OPTION_NAMES)))
+            continue
+        if name in values:
+            scope.attempt(scope.fail, f"option '{name}' is set twice", od.span)
+            continue
+        if name in ("max_iterations", "lin_iterations"):
+            v = scope.attempt(const_int, scope, od.value, f"option {name}", 1)
+        elif name == "seed":
+            v = scope.attempt(const_int, scope, od.value, "option seed", 0)
+        else:
+            v = scope.attempt(const, scope, od.value, f"option {name}")
+            if v is not None and (v <= 0 if name == "time_limit" else v < 0):
+                must = "positive" if name == "time_limit" else "non-negative"
+                scope.attempt(scope.fail, f"option {name} must be {must}", od.value.span)
+                v = None
+        if v is not None:
+            values[name] = v
+    return C.Options(**values)
