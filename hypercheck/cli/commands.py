@@ -101,13 +101,21 @@ def _console(args):
     return R.make_console(quiet=args.quiet)
 
 
+class _BadSpec(Exception):
+    """A spec that does not load, with its text: main renders the error with the offending line."""
+
+    def __init__(self, error: HypercheckError, source: str):
+        super().__init__(error.message)
+        self.error = error
+        self.source = source
+
+
 def _load(args):
     source = api.read_spec_text(args.spec)
     try:
         spec = api.loads(source, args.spec)
     except HypercheckError as e:
-        e.source = source  # rendered by main with the spec's own text
-        raise
+        raise _BadSpec(e, source) from None
     if not args.quiet:
         for w in spec.warnings:
             print(w.render(args.spec, source), file=sys.stderr)
@@ -250,9 +258,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
+    except _BadSpec as bad:
+        print(bad.error.render(args.spec, bad.source), file=sys.stderr)
+        return EXIT_BAD_INPUT
     except HypercheckError as e:
-        print(e.render(getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck",
-                       getattr(e, "source", None)), file=sys.stderr)
+        print(e.render(getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck"), file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("hypercheck: interrupted", file=sys.stderr)

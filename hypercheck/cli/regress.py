@@ -20,7 +20,7 @@ from typing import Callable
 from .. import api
 from ..errors import HypercheckError
 from ..present.results import SCHEMA
-from ..solve.verdict import Expect, command_for, expect_word
+from ..solve.verdict import Expect, RunStatus, command_for, expect_word
 
 
 class NoSpecs(HypercheckError):
@@ -33,13 +33,13 @@ class Result:
     expected: Expect | None
     got: Expect | None  # the verdict in the expectation's vocabulary
     command: str | None
-    status: str  # "pass", "FAIL", "error", "skipped"
+    status: RunStatus
     seconds: float
     message: str = ""
 
     @property
     def passed(self) -> bool:
-        return self.status in ("pass", "skipped")
+        return self.status.passed
 
 
 def collect(paths) -> list[str]:
@@ -66,7 +66,7 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
         expected = spec.expect
         if expected is None or spec.body is None:
             why = "no 'expect' clause" if expected is None else "no formula"
-            return Result(path, expected, None, None, "skipped", time.perf_counter() - t0, why)
+            return Result(path, expected, None, None, RunStatus.SKIPPED, time.perf_counter() - t0, why)
         exists_first = spec.prefix[0].kind == "exists"
         command = command_for(expected, exists_first)
         if command == "synth":
@@ -78,16 +78,16 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
         else:
             out = api.verify(spec, time_limit=time_limit)
             got = Expect(out.verdict.value)
-        status = "pass" if got == expected else "FAIL"
+        status = RunStatus.PASS if got == expected else RunStatus.FAIL
         return Result(path, expected, got, command, status, time.perf_counter() - t0, out.message)
     except HypercheckError as e:
         try:
             source = Path(path).read_text(encoding="utf-8-sig")
         except OSError:
             source = None
-        return Result(path, expected, None, command, "error", time.perf_counter() - t0, e.render(path, source))
+        return Result(path, expected, None, command, RunStatus.ERROR, time.perf_counter() - t0, e.render(path, source))
     except Exception as e:  # noqa: BLE001 - one broken spec must not stop the others
-        return Result(path, expected, None, command, "error", time.perf_counter() - t0,
+        return Result(path, expected, None, command, RunStatus.ERROR, time.perf_counter() - t0,
                       f"internal error: {type(e).__name__}: {e}")
 
 
@@ -116,9 +116,8 @@ def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
 
 
 def regression_document(results: list[Result]) -> dict:
-    counts = {s: sum(r.status == s for r in results) for s in ("pass", "FAIL", "error", "skipped")}
+    counts = {s: sum(r.status is s for r in results) for s in RunStatus}
     return {"schema": SCHEMA, "command": "test", "passed": all(r.passed for r in results),
-            "counts": {"pass": counts["pass"], "fail": counts["FAIL"], "error": counts["error"],
-                       "skipped": counts["skipped"]},
+            "counts": {s.value.lower(): n for s, n in counts.items()},
             "seconds": sum(r.seconds for r in results),
             "results": [{**asdict(r), "status": r.status.lower()} for r in results]}

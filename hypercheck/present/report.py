@@ -12,7 +12,7 @@ from rich.table import Table
 from .. import core as C
 from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 from ..solve.progress import listening
-from ..solve.verdict import Certainty, How, SynthStatus, Verdict
+from ..solve.verdict import Certainty, How, RunStatus, SynthStatus, Verdict
 from .summary import alternation_depth, count_nodes, prefix_text
 
 
@@ -357,7 +357,8 @@ def live_regression(console: Console, n: int, enabled: bool = True):
         yield tick
 
 
-_STATUS_STYLE = {"pass": "green", "FAIL": "bold red", "error": "bold red", "skipped": "dim"}
+_STATUS_STYLE = {RunStatus.PASS: "green", RunStatus.FAIL: "bold red", RunStatus.ERROR: "bold red",
+                 RunStatus.SKIPPED: "dim"}
 
 
 def regression_report(results, console: Console, quiet: bool = False, wall: float | None = None) -> None:
@@ -375,11 +376,12 @@ def regression_report(results, console: Console, quiet: bool = False, wall: floa
     if t.rows:
         console.print(t)
     for r in results:
-        if r.status == "error" or (r.status == "FAIL" and r.message):
+        if r.status is RunStatus.ERROR or (r.status is RunStatus.FAIL and r.message):
             console.print(f"[bold red]{r.status}[/] {r.path}: {r.message}", markup=True, highlight=False)
-    n = {k: sum(r.status == k for r in results) for k in ("pass", "FAIL", "error", "skipped")}
-    ok = n["FAIL"] == 0 and n["error"] == 0
+    n = {k: sum(r.status is k for r in results) for k in RunStatus}
+    ok = n[RunStatus.FAIL] == 0 and n[RunStatus.ERROR] == 0
     verdict = "[green]all as expected[/]" if ok else "[bold red]MISMATCH[/]"
-    console.print(f"{verdict}: {n['pass']} passed, {n['FAIL']} failed, {n['error']} errors, {n['skipped']} skipped"
+    console.print(f"{verdict}: {n[RunStatus.PASS]} passed, {n[RunStatus.FAIL]} failed, {n[RunStatus.ERROR]} errors,"
+                  f" {n[RunStatus.SKIPPED]} skipped"
                   f" ({sum(r.seconds for r in results):.1f} s of spec time"
                   + (f", {wall:.1f} s wall)" if wall is not None else ")"))

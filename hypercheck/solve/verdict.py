@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from ..core.spec import Expect, Word
 
-__all__ = ["Certainty", "Expect", "How", "SynthStatus", "TraceRole", "Verdict", "command_for", "expect_word",
-           "synth_certainty", "trace_roles"]
+__all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "command_for",
+           "expect_word", "synth_certainty", "trace_roles"]
 
 
 class SynthStatus(Word):
@@ -60,6 +60,19 @@ class TraceRole(Word):
     COUNTEREXAMPLE = "counterexample"  # a universal trace that violates it
     SAMPLE = "sample"  # a universal trace the plan was checked against (the last one handled)
     CANDIDATE = "candidate"  # the best an undecided search reached: it does not satisfy the formula
+
+
+class RunStatus(Word):
+    """How one spec of a regression run compared with its ``expect`` clause."""
+
+    PASS = "pass"
+    FAIL = "FAIL"  # the verdict differs from the expectation (upper case: it must stand out in the table)
+    ERROR = "error"  # the spec could not be run (bad input, internal error)
+    SKIPPED = "skipped"  # no expectation, or no formula
+
+    @property
+    def passed(self) -> bool:
+        return self in (RunStatus.PASS, RunStatus.SKIPPED)
 
 
 def synth_certainty(status: SynthStatus, how: How) -> Certainty:
