@@ -1,4 +1,7 @@
-"""The command line (``hypercheck``) and the regression runner (``hypercheck test``): the only code that prints and exits."""
+"""The command line (``hypercheck``) and the regression runner (``hypercheck test``).
+
+The only code that prints and exits.
+"""
 
 from .commands import main, run
 

@@ -249,8 +249,8 @@ def _cmd_test(args) -> int:
     return EXIT_OK if all(r.passed for r in results) else EXIT_VIOLATED
 
 
-COMMANDS = {"test": _cmd_test, "check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate, "synth": _cmd_synth,
-            "verify": _cmd_verify}
+COMMANDS = {"test": _cmd_test, "check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate,
+            "synth": _cmd_synth, "verify": _cmd_verify}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,6 +1,6 @@
-"""The checked, normalised core: what the monitor, simulator and (later) encoder see.
+"""The checked, normalised core: what the monitor, the simulator and the encoder see.
 
-The surface language (``ast.py``) is rich: definitions, expansions, implications,
+The surface language (``lang/syntax.py``) is rich: definitions, expansions, implications,
 region unions, chained equalities, named outputs and parameters.  ``lang/check``
 reduces all of that, once, to the small core defined here:
 
@@ -18,14 +18,14 @@ a sliding max/min than for an until with a constant-true left side.
 
 from .expr import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, Unary, Var
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
+from .spec import (EXPECT_VALUES, Expect, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
+                   Output, Quantifier, Region, Spec, StateDecl, System, Word)
 from .walk import depth, traces_used
-from .spec import (EXPECT_VALUES, Expect, Word, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
-                   Output, Quantifier, Region, Spec, StateDecl, System)
 
 __all__ = [
     "BINARY_OPS", "UNARY_OPS", "Binary", "Const", "Expr", "Unary", "Var",
-    "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until", "depth",
-    "traces_used",
-    "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind", "Options", "Output",
-    "Quantifier", "Region", "Spec", "StateDecl", "System",
+    "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until",
+    "depth", "traces_used",
+    "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind",
+    "Options", "Output", "Quantifier", "Region", "Spec", "StateDecl", "System",
 ]

@@ -12,8 +12,8 @@ from pathlib import Path
 import lark
 from lark import Token, Transformer, v_args
 
-from . import syntax as A
 from ..errors import Span, SpecSyntaxError
+from . import syntax as A
 
 GRAMMAR_NAME = "hyperstl.lark"
 

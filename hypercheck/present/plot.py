@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import core as C
-from ..errors import HypercheckError
 from ..core.expr import evaluate, to_text
+from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
 from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 from ..solve.verdict import How, TraceRole

@@ -28,8 +28,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..core import expr as _expr
 from ..core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
+from ..core import expr as _expr
 from .traces import TOLERANCE, Trace, input_problems, outside_state_bounds
 
 __all__ = [

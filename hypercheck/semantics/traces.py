@@ -41,7 +41,7 @@ def stack(traces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def outside_state_bounds(system: System, states: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
-    """Mask of the entries of ``states (..., nx)`` that are not finite or lie outside their bounds by more than ``tol``."""
+    """Mask of the entries of ``states (..., nx)`` not finite or outside their bounds by more than ``tol``."""
     x = np.asarray(states, dtype=np.float64)
     lo = np.array([s.lo for s in system.states], dtype=np.float64)
     hi = np.array([s.hi for s in system.states], dtype=np.float64)
@@ -63,7 +63,7 @@ def init_excess(system: System, x0: np.ndarray) -> np.ndarray:
 
 
 def outside_initial_set(system: System, x0: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
-    """Mask of the starts ``x0 (..., nx)`` outside the initial set: a box coordinate or a row off by more than ``tol``."""
+    """Mask of the starts ``x0 (..., nx)`` outside the initial set (a coordinate or a row off by more than ``tol``)."""
     init = system.init
     x0 = np.asarray(x0, dtype=np.float64)
     with np.errstate(invalid="ignore"):

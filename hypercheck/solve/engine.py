@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 from .. import core as C
 from ..errors import UnsupportedSpec
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
 from .backends import SolverBackend
-from .cegis import Answer, Block, Cegis, blocks_of
+from .cegis import Block, Cegis, blocks_of
 from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
 from .verdict import Certainty, How, SynthStatus, Verdict, synth_certainty, trace_roles

@@ -13,8 +13,8 @@ those before it: ``scope`` (names, errors, values), ``expressions``, then
 
 from __future__ import annotations
 
-from .. import syntax as A
 from ... import core as C
+from .. import syntax as A
 from .scope import EmptinessTest, Scope
 from .spec import check_spec
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import math
 
-from .. import syntax as A
 from ... import core as C
 from ...core.expr import evaluate_const, substitute, variables
+from .. import syntax as A
 from ..printer import expr_text
 from .scope import CONSTANTS, MATH_FUNCS, NumberVal, Scope, TraceVal, Value, _Abort, _describe, _suggest
 

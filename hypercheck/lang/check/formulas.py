@@ -9,9 +9,9 @@ from __future__ import annotations
 import itertools
 from dataclasses import fields, is_dataclass, replace
 
-from .. import syntax as A
 from ... import core as C
 from ...core.expr import evaluate_const, variables
+from .. import syntax as A
 from ..printer import expr_text, region_text
 from .expressions import const_int, is_vector_node, scalar, time_interval, vector
 from .regions import region, region_atom, region_by_name

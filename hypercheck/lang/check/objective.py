@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .. import syntax as A
 from ... import core as C
+from .. import syntax as A
 from ..printer import expr_text
 from .expressions import const, trace_vector
 from .formulas import formula

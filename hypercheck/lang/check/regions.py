@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from .. import syntax as A
 from ... import core as C
+from .. import syntax as A
 from .expressions import const, interval
 from .scope import RegionVal, Scope, Value, _Abort, _describe, _suggest
 

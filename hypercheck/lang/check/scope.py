@@ -14,9 +14,9 @@ from typing import Callable, Union
 
 import numpy as np
 
-from .. import syntax as A
 from ... import core as C
 from ...errors import HypercheckError, Span, SpecError, SpecWarning
+from .. import syntax as A
 
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "abs")
 CONSTANTS = {"pi": math.pi}

@@ -7,9 +7,9 @@ then the objective) and for reporting each independent mistake once.
 
 from __future__ import annotations
 
-from .. import syntax as A
 from ... import core as C
 from ...errors import SpecErrors, SpecWarning
+from .. import syntax as A
 from .expressions import const, const_int
 from .formulas import formula
 from .objective import objective

@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from .. import syntax as A
 from ... import core as C
 from ...core.expr import linear_form
+from .. import syntax as A
 from .expressions import const, interval, scalar
 from .scope import METHODS, Scope, _Abort, _suggest
 
