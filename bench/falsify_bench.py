@@ -17,17 +17,8 @@ from hypercheck.solve.plan import solve_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 
-DI = """
-system di
-  state px in [0, 10], py in [0, 10], vx in [-1, 1], vy in [-1, 1]
-  input ux in [-0.5, 0.5], uy in [-0.5, 0.5]
-  next px = px + vx
-  next py = py + vy
-  next vx = vx + ux
-  next vy = vy + uy
-  init px = 1, py = 2, vx = 0, vy = 0
-  output pos = (px, py)
-end
+# stlpy's 2-D double integrator, as shipped (its system block), with one obstacle.
+DI = (ROOT / "specs/stlpy/reach_avoid.hstl").read_text().split("\nparam")[0] + """
 horizon 10
 region O = box(pos: [3, 5] x [4, 6])
 """

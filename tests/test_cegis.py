@@ -10,7 +10,7 @@ from hypercheck import api
 from hypercheck.solve.falsify import falsify
 from hypercheck.semantics.monitor import evaluate_trace_set, satisfaction
 
-from test_plan import SYSTEMS, _all_traces, _Gen  # noqa: E402 - shared brute-force machinery
+from systems import SYSTEMS, FormulaGen, all_traces, system_of
 
 
 def _prefixes(rng: random.Random, names: list[str]) -> str:
@@ -29,7 +29,7 @@ def _cases(n_cases: int, seed: int):
         n = rng.choice([1, 2, 2, 3]) if dim == 1 else rng.choice([1, 2])
         horizon = 2 if dim == 2 and n == 2 else rng.choice([3, 3, 4])
         traces = ["a", "b", "c"][:n]
-        body = _Gen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 6))
+        body = FormulaGen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 6))
         spec = text + f"horizon {horizon}\ntolerance 0.5\nformula {_prefixes(rng, traces)} {body}\n"
         out.append(pytest.param(spec, id=f"{i}-{name}-{n}"))
     return out
@@ -38,7 +38,7 @@ def _cases(n_cases: int, seed: int):
 @pytest.mark.parametrize("text", _cases(300, 20261213))
 def test_verify_agrees_with_brute_force(text):
     spec = api.loads(text)
-    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
     out = api.verify(spec)
     if out.verdict == "unknown":
         # The one honest reason here: a subproblem's best robustness is exactly 0 (an integer
@@ -54,7 +54,7 @@ def test_verify_agrees_with_brute_force(text):
         # counterexample (forall first, violated): with it fixed, brute force over the rest of
         # the prefix must agree.
         assert out.names[0] == spec.prefix[0].name
-        assert _quantified_with_first_fixed(spec, out.traces[0], _all_traces(spec)) == starts_exists
+        assert _quantified_with_first_fixed(spec, out.traces[0], all_traces(spec)) == starts_exists
 
 
 def _has_integer_constant(text: str) -> bool:
@@ -67,7 +67,7 @@ def _has_integer_constant(text: str) -> bool:
 @pytest.mark.parametrize("text", [c for c in _cases(120, 7) if "formula exists" in c.values[0]])
 def test_synth_agrees_with_brute_force(text):
     spec = api.loads(text)
-    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
     out = api.synth(spec)
     if out.status == "unknown":
         assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
@@ -77,7 +77,7 @@ def test_synth_agrees_with_brute_force(text):
     if out.status == "plan":
         # The plan for the first trace, put back into the formula, must satisfy the rest of it
         # over every trace of the system (brute force over the remaining quantifiers).
-        traces = _all_traces(spec)
+        traces = all_traces(spec)
         plan = out.traces[0]
         rest = spec.prefix[1:]
         if rest:
@@ -129,7 +129,7 @@ horizon 3
 ])
 def test_alternation_depth_two_and_three(formula, holds):
     spec = api.loads(WALK + f"formula {formula}\n")
-    truth = evaluate_trace_set(spec.prefix, spec.body, _all_traces(spec))
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
     assert truth.satisfied == holds  # the expected value is itself checked by brute force
     out = api.verify(spec)
     assert out.verdict == ("holds" if holds else "violated") and out.certainty == "proved"
@@ -168,7 +168,7 @@ def test_falsification_finds_a_known_counterexample_on_a_linear_system():
 
 
 def test_falsification_finds_a_counterexample_on_the_unicycle():
-    text = (api.read_spec_text("specs/paper/pre_opacity.hstl")).split("\nhorizon")[0]
+    text = system_of("specs/paper/pre_opacity.hstl")
     spec = api.loads(text + "\nhorizon 10\nformula forall a. G[0, 10] (a.px <= 2)\n")
     found = falsify(spec, spec.body, {}, [0], seed=1)
     assert found is not None and found.states[0][:, 0].max() > 2
@@ -177,7 +177,7 @@ def test_falsification_finds_a_counterexample_on_the_unicycle():
 
 
 def test_no_counterexample_on_a_nonlinear_system_is_not_a_proof():
-    text = (api.read_spec_text("specs/paper/pre_opacity.hstl")).split("\nhorizon")[0]
+    text = system_of("specs/paper/pre_opacity.hstl")
     spec = api.loads(text + "\nhorizon 6\nformula forall a. G[0, 6] (a.px <= 4)\n")
     out = api.verify(spec)
     # It does hold (0.5 + 6 * 0.5 < 4), but only falsification and linearisation looked at it.

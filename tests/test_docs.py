@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_language_reference_examples_are_current():
     out = subprocess.run([sys.executable, str(ROOT / "docs/examples/check_doc.py")], capture_output=True, text=True,
                          cwd=ROOT)

@@ -14,6 +14,7 @@ from hypercheck.core import depth
 from hypercheck.solve.encode import encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.problem import Decision, Instance, Problem
+from systems import SYSTEMS, FormulaGen, all_traces, double_integrator, system_of
 from hypercheck.semantics.monitor import evaluate_trace_set
 from hypercheck.solve.plan import solve_plan
 from hypercheck.semantics.simulate import simulate
@@ -21,122 +22,6 @@ from hypercheck.semantics.simulate import simulate
 ROOT = Path(__file__).resolve().parent.parent
 
 # ---------------------------------------------------------------------------- brute force
-
-SYSTEMS = {
-    "walk": ("""
-system walk
-  state x in [-10, 10]
-  input u in {-1, 0, 1}
-  next x = x + u
-  init x = 0
-  output p = x
-end
-""", ["x"], 1),
-    # Tight state bounds: input sequences that leave them are not traces of the system.
-    "fenced": ("""
-system fenced
-  state x in [-1, 2]
-  input u in int [-1, 1]
-  next x = x + u
-  init x = 0
-  output p = x
-end
-""", ["x"], 1),
-    # A finite set that is not a run of consecutive integers (one-hot encoding).
-    "jumpy": ("""
-system jumpy
-  state x in [-20, 20]
-  input u in {-2, 0, 3}
-  next x = x + u
-  init x = 1
-  output p = x
-end
-""", ["x"], 1),
-    "plane": ("""
-system plane
-  state x in [-10, 10], y in [-10, 10]
-  input ux in {-1, 0, 1}, uy in {-1, 0, 1}
-  next x = x + ux
-  next y = y + uy - ux
-  init x = 0, y = 0
-  output p = (x, y)
-end
-""", ["x", "y"], 2),
-}
-
-
-def _all_traces(spec) -> np.ndarray:
-    """Every trace of the system over the horizon: all input sequences, minus those leaving the state bounds."""
-    sysm = spec.system
-    choices = []
-    for u in sysm.inputs:
-        choices.append(list(u.values) if u.domain == "set" else list(range(int(u.lo), int(u.hi) + 1)))
-    per_step = list(itertools.product(*choices))
-    seqs = np.array(list(itertools.product(per_step, repeat=spec.horizon)), dtype=float)
-    traces = simulate(sysm, np.array(sysm.init.lo), seqs)
-    lo = np.array([s.lo for s in sysm.states])
-    hi = np.array([s.hi for s in sysm.states])
-    ok = ((traces >= lo) & (traces <= hi)).all(axis=(1, 2))
-    return traces[ok]
-
-
-class _Gen:
-    """Random formula text over trace variables with integer-valued states."""
-
-    def __init__(self, rng: random.Random, traces: list[str], states: list[str], dim: int, horizon: int):
-        self.r, self.traces, self.states, self.dim, self.N = rng, traces, states, dim, horizon
-
-    def const(self) -> str:
-        # Mostly half-integers (robustness never exactly 0), sometimes integers (boundary cases).
-        v = self.r.randint(-3, 3) + (0.5 if self.r.random() < 0.8 else 0.0)
-        return f"({v})" if v < 0 else str(v)
-
-    def atom(self) -> str:
-        r = self.r
-        a = r.choice(self.traces)
-        s = r.choice(self.states)
-        k = r.randrange(6 if len(self.traces) > 1 else 4)
-        op = r.choice(["<=", ">=", "<", ">"])
-        if k == 0:
-            return f"{a}.{s} {op} {self.const()}"
-        if k == 1:
-            s2 = r.choice(self.states)
-            return f"{a}.{s} + {a}.{s2} {op} {self.const()}"
-        if k == 2:
-            lo = r.randint(-3, 2) - 0.5
-            hi = lo + r.randint(1, 3)
-            box = " x ".join(f"[{lo}, {hi}]" for _ in range(self.dim))
-            return f"{a}.p {'not in' if r.random() < 0.3 else 'in'} box({box})"
-        if k == 3:
-            return f"2 * {a}.{s} - {a}.{r.choice(self.states)} {op} {self.const()}"
-        b = r.choice([t for t in self.traces if t != a])
-        if k == 4:
-            return f"{a}.{s} - {b}.{s} {op} {self.const()}"
-        return f"{a}.p {'==' if r.random() < 0.7 else '!='} {b}.p"
-
-    def formula(self, budget: int, size: int) -> str:
-        r = self.r
-        if size <= 1 or budget <= 0 and r.random() < 0.5:
-            return self.atom()
-        k = r.randrange(9)
-        if k == 0:
-            return f"!({self.formula(budget, size - 1)})"
-        if k in (1, 2):
-            op = "&" if k == 1 else "|"
-            return f"({self.formula(budget, size // 2)}) {op} ({self.formula(budget, size // 2)})"
-        if k == 3:
-            return f"({self.formula(budget, size // 2)}) -> ({self.formula(budget, size // 2)})"
-        if k == 4:
-            return f"({self.formula(budget, size // 2)}) <-> ({self.formula(budget, size // 2)})"
-        if budget <= 0:
-            return self.atom()
-        lo = r.randint(0, budget)
-        hi = r.randint(lo, budget)
-        rest = budget - hi
-        if k in (5, 6):
-            op = "F" if k == 5 else "G"
-            return f"{op}[{lo}, {hi}] ({self.formula(rest, size - 1)})"
-        return f"({self.formula(rest, size // 2)}) U[{lo}, {hi}] ({self.formula(rest, size // 2)})"
 
 
 def _cases():
@@ -148,7 +33,7 @@ def _cases():
         n_traces = 1 if dim == 2 else rng.choice([1, 1, 2])
         horizon = {1: rng.choice([3, 4, 5]), 2: 3}[dim] if n_traces == 1 else rng.choice([3, 4])
         traces = ["a", "b"][:n_traces]
-        gen = _Gen(rng, traces, states, dim, horizon)
+        gen = FormulaGen(rng, traces, states, dim, horizon)
         body = gen.formula(horizon, rng.randint(1, 6))
         prefix = " ".join(f"exists {t}." for t in traces)
         spec = (text + f"horizon {horizon}\ntolerance 0.5\nformula {prefix} {body}\nmaximize robustness\n")
@@ -160,7 +45,7 @@ def _cases():
 def test_exists_only_agrees_with_brute_force(text):
     spec = api.loads(text)
     assert depth(spec.body) <= spec.horizon
-    traces = _all_traces(spec)
+    traces = all_traces(spec)
     truth = evaluate_trace_set(spec.prefix, spec.body, traces)
     out = solve_plan(spec)
     best = truth.robustness
@@ -188,18 +73,7 @@ def test_exists_only_agrees_with_brute_force(text):
 
 # ---------------------------------------------------------------------------- double integrator
 
-DI = """
-system di
-  state px in [0, 10], py in [0, 10], vx in [-1, 1], vy in [-1, 1]
-  input ux in [-0.5, 0.5], uy in [-0.5, 0.5]
-  next px = px + vx
-  next py = py + vy
-  next vx = vx + ux
-  next vy = vy + uy
-  init px = {x0}, py = {y0}, vx = 0, vy = 0
-  output pos = (px, py)
-end
-horizon {T}
+REGIONS = """
 region G = box(pos: [7, 8] x [8, 9])
 region O = box(pos: [3, 5] x [4, 6])
 region T1 = box(pos: [1, 2] x [6, 7])
@@ -208,7 +82,7 @@ region T2 = box(pos: [7, 8] x [4.5, 5.5])
 
 
 def di(formula: str, T: int = 10, x0=(1, 2), extra: str = "maximize robustness") -> api.C.Spec:
-    return api.loads(DI.format(T=T, x0=x0[0], y0=x0[1]) + f"formula exists a. {formula}\n{extra}\n")
+    return api.loads(double_integrator(x0) + f"horizon {T}\n" + REGIONS + f"formula exists a. {formula}\n{extra}\n")
 
 
 def test_reach_avoid_matches_the_known_optimum():
@@ -305,7 +179,7 @@ def test_encoding_size_is_pinned():
 
 def test_unicycle_single_trace_task_of_the_seed():
     text = (ROOT / "specs/paper/pre_opacity.hstl").read_text()
-    system = text.split("\nhorizon")[0]
+    system = system_of("specs/paper/pre_opacity.hstl")
     regions = "\n".join(line for line in text.splitlines() if line.startswith("region"))
     spec = api.loads(system + "horizon 41\n" + regions + "\nformula exists a. F[9, 11] (a.pos in A1) & "
                      "G[22, 23] (a.pos in A2) & F[40, 41] (a.pos in DEST)\nmaximize robustness\n")

@@ -1,14 +1,13 @@
 """Reports, JSON documents, plots, the regression runner and the Python API (issue 5).
 
-Golden reports are rendered from real outcomes whose timings are replaced by
-fixed numbers (everything else in them is deterministic: integer systems with a
-unique optimal plan).  Regenerate with ``HYPERCHECK_UPDATE_GOLDEN=1`` and read
-the diff before committing it.
+Golden reports are rendered from hand-made outcomes (a layout test must not
+break when the encoder changes); a separate test ties the walker outcomes to
+what the engine really gives.  Regenerate with ``HYPERCHECK_UPDATE_GOLDEN=1``
+and read the diff before committing it.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import json
 import os
@@ -22,6 +21,12 @@ import pytest
 from hypercheck import api
 from hypercheck.cli import main
 from hypercheck.present.report import make_console
+from hypercheck.semantics.monitor import Choice, ChoiceRole
+from hypercheck.solve.cegis import Iteration
+from hypercheck.solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from hypercheck.solve.plan import SolveRecord
+from hypercheck.solve.verdict import Certainty, How, SynthStatus, TraceRole, Verdict
+from hypercheck.traceio import SignalSet
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).parent / "golden"
@@ -93,21 +98,69 @@ def test_the_schema_checker_rejects_what_it_should():
 
 # ------------------------------------------------------------------ golden reports
 
-def _fixed_times(out):
-    """The outcome with every timing replaced by a fixed number (the rest is deterministic)."""
-    secs = {k: 0.001 for k in out.seconds}
-    secs["total"] = 0.001 * (len(secs) - 1)
-    changes = {"seconds": secs}
-    if hasattr(out, "solves"):
-        solves = []
-        for r in out.solves:
-            r = dataclasses.replace(r, seconds=0.002, encode_seconds=0.001, validate_seconds=0.001)
-            solves.append(r)
-        changes["solves"] = tuple(solves)
-    if getattr(out, "iterations", None):
-        changes["iterations"] = tuple(dataclasses.replace(it, seconds=0.003) for it in out.iterations)
-    spec = dataclasses.replace(out.spec, path="walker.hstl")
-    return dataclasses.replace(out, spec=spec, **changes)
+# Hand-made outcomes: the layout tests render exactly these, so a change of the encoder or
+# the solver cannot break them (the tests after them tie the walker outcomes to real runs).
+SECONDS = {"parse": 0.001, "check": 0.001, "encode": 0.001, "solve": 0.001, "validate": 0.001, "falsify": 0.001,
+           "other": 0.001, "total": 0.007}
+WALKER_MILP = {"variables": 8, "binaries": 0, "integers": 0, "rows": 4, "nonzeros": 10}
+
+
+def _walker(formula: str):
+    return api.loads(WALKER + formula, "walker.hstl")
+
+
+def synth_walker_outcome() -> SynthOutcome:
+    """The one best plan of SYNTH_SPEC: three steps up, robustness 0.5."""
+    return SynthOutcome(
+        spec=api.loads(SYNTH_SPEC, "walker.hstl"), status=SynthStatus.PLAN, how=How.WITNESS,
+        certainty=Certainty.WITNESS, message="plan found", names=("a",), roles=(TraceRole.PLAN,),
+        inputs=np.array([[[1.0], [1.0], [1.0]]]), traces=np.array([[[0.0], [1.0], [2.0], [3.0]]]),
+        robustness=0.5, cost=-0.5,
+        solves=(SolveRecord("max robustness", "optimal", 0.002, 0.001, WALKER_MILP, -0.5, 0.5,
+                            validate_seconds=0.001),),
+        linearised=False, big_m=(0.0, 0.0), seconds=SECONDS)
+
+
+def verify_walker_outcome() -> VerifyOutcome:
+    """VERIFY_SPEC's unique counterexample, found by falsification: u = -1, -1, -1."""
+    return VerifyOutcome(
+        spec=api.loads(VERIFY_SPEC, "walker.hstl"), verdict=Verdict.VIOLATED, certainty=Certainty.WITNESS,
+        message="the system violates the formula: a counterexample", names=("a",), roles=(TraceRole.COUNTEREXAMPLE,),
+        inputs=np.array([[[-1.0], [-1.0], [-1.0]]]), traces=np.array([[[0.0], [-1.0], [-2.0], [-3.0]]]),
+        solves=(), linearised=False, seconds=SECONDS)
+
+
+MONITOR_TRACES = np.array([[[0], [1], [2], [3]], [[0], [-1], [-1], [0]], [[0], [0], [1], [1]]], dtype=float)
+
+
+def monitor_walker_outcome() -> MonitorOutcome:
+    """``forall a. exists b. G (b.x >= a.x)`` over three traces: b = a gives robustness 0 everywhere."""
+    spec = _walker("formula forall a. exists b. G[0, 3] (b.x >= a.x)\n")
+    return MonitorOutcome(
+        spec=spec, traces=SignalSet(("0", "1", "2"), ("x",), MONITOR_TRACES), robustness=0.0, satisfied=True,
+        choices=(Choice(spec.prefix[0], 0, ChoiceRole.WORST), Choice(spec.prefix[1], 0, ChoiceRole.WITNESS)),
+        seconds={"parse": 0.001, "check": 0.001, "monitor": 0.001, "other": 0.001, "total": 0.004})
+
+
+def undecided_outcome() -> SynthOutcome:
+    """An alternating run that ran out of rounds: candidates, CEGIS rounds, notes and a warning."""
+    spec = _walker("formula exists a. forall b. G[0, 3] (a.x >= b.x - 1 -> a.x >= 0)\n"
+                   "minimize pathlength(a.x)\n")
+    return SynthOutcome(
+        spec=spec, status=SynthStatus.UNKNOWN, how=How.UNKNOWN, certainty=Certainty.UNKNOWN,
+        message="no verdict: the CEGIS loop reached its budget of 2 iterations (option max_iterations)",
+        names=("a", "b"), roles=(TraceRole.CANDIDATE, TraceRole.CANDIDATE),
+        inputs=np.array([[[1.0], [0.0], [-1.0]], [[-1.0], [-1.0], [1.0]]]),
+        traces=np.array([[[0.0], [1.0], [1.0], [0.0]], [[0.0], [-1.0], [-2.0], [-1.0]]]),
+        robustness=-1.0, cost=2.0,
+        solves=(SolveRecord("max robustness", "optimal", 0.002, 0.001, {**WALKER_MILP, "binaries": 3}, -1.5, 1.0),
+                SolveRecord("objective", "time limit", 0.002, 0.001, {**WALKER_MILP, "binaries": 3}, 2.0, -1.0,
+                            note="plan failed validation; kept the phase-1 plan")),
+        linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,
+        iterations=(Iteration(0, 1, 1.0, -2.0, "DE", 0.003), Iteration(0, 2, 0.5, -1.0, "MILP", 0.003, "a note")),
+        reasons=("the CEGIS loop reached its budget of 2 iterations (option max_iterations)",),
+        warnings=("the implication with premise 'a.x >= b.x - 1' holds vacuously: the premise is false at every"
+                  " step where it is evaluated",))
 
 
 def _render(out, **kw) -> str:
@@ -124,25 +177,46 @@ def _golden(name: str, text: str):
 
 
 def test_synth_report_golden():
-    out = api.synth(api.loads(SYNTH_SPEC, "walker.hstl"))
-    assert out.status == "plan" and out.inputs[0].ravel().tolist() == [1, 1, 1]
-    _golden("synth_walker.txt", _render(_fixed_times(out)))
+    _golden("synth_walker.txt", _render(synth_walker_outcome()))
 
 
 def test_verify_report_golden():
-    out = api.verify(api.loads(VERIFY_SPEC, "walker.hstl"))
-    assert out.verdict == "violated"
-    assert out.inputs[0].ravel().tolist() == [-1, -1, -1]
-    text = _render(_fixed_times(out), verbose=True)
-    _golden("verify_walker.txt", text)
+    _golden("verify_walker.txt", _render(verify_walker_outcome(), verbose=True))
 
 
 def test_monitor_report_golden():
-    spec = api.loads(WALKER + "formula forall a. exists b. G[0, 3] (b.x >= a.x)\n", "walker.hstl")
-    traces = np.array([[[0], [1], [2], [3]], [[0], [-1], [-1], [0]], [[0], [0], [1], [1]]], dtype=float)
-    out = api.monitor(spec, traces)
-    assert out.satisfied and out.robustness == 0  # b = a itself gives 0 everywhere
-    _golden("monitor_walker.txt", _render(_fixed_times(out), verbose=True))
+    _golden("monitor_walker.txt", _render(monitor_walker_outcome(), verbose=True))
+
+
+def test_undecided_report_golden():
+    _golden("synth_undecided.txt", _render(undecided_outcome(), verbose=True))
+
+
+def test_report_as_text_without_a_console():
+    text = api.report(synth_walker_outcome(), width=100)
+    assert text == _render(synth_walker_outcome()) and "\x1b[" not in text
+
+
+@pytest.mark.parametrize("run, made", [
+    (lambda: api.synth(api.loads(SYNTH_SPEC, "walker.hstl")), synth_walker_outcome),
+    (lambda: api.verify(api.loads(VERIFY_SPEC, "walker.hstl")), verify_walker_outcome),
+    (lambda: api.monitor(_walker("formula forall a. exists b. G[0, 3] (b.x >= a.x)\n"), MONITOR_TRACES),
+     monitor_walker_outcome),
+])
+def test_the_hand_made_outcomes_are_what_the_engine_gives(run, made):
+    # What the golden reports show, the real runs give: verdict, certainty, roles, traces, figures.
+    got, want = run(), made()
+    for field in ("status", "how", "certainty", "verdict", "message", "names", "roles", "robustness", "cost",
+                  "satisfied", "choices", "linearised"):
+        if hasattr(want, field):
+            assert getattr(got, field) == getattr(want, field), field
+    for field in ("inputs", "traces"):
+        w, g = getattr(want, field, None), getattr(got, field, None)
+        if isinstance(w, SignalSet):
+            w, g = w.values, g.values
+        if w is not None:
+            assert np.array_equal(g, w), field
+    assert len(getattr(got, "solves", ())) == len(getattr(want, "solves", ()))
 
 
 def test_reports_respect_no_color(tmp_path):
@@ -240,6 +314,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 SMALL = {"iterations": 2, "time_limit": 2.0}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec,kw", [
     ("specs/paper/pre_opacity.hstl", {}),
     ("specs/paper/pre_opacity_visit.hstl", SMALL),
@@ -324,6 +399,7 @@ def test_runner_reports_a_broken_spec_as_an_error(tmp_path, capsys):
     assert main(["test", str(tmp_path / "nowhere")]) == 2
 
 
+@pytest.mark.slow
 def test_runner_over_the_shipped_specs(capsys):
     """Every spec under specs/ gives the verdict its file states."""
     code = main(["test", "specs", "-j", "2", "-q"])
@@ -348,6 +424,7 @@ def test_python_api_round_trip(tmp_path):
         api.monitor(spec, np.zeros((2, 4, 3)))
 
 
+@pytest.mark.slow
 def test_candidates_of_an_undecided_run_are_not_written_as_a_plan_csv(tmp_path, capsys):
     out = tmp_path / "plan.csv"
     code = main(["synth", "specs/paper/anonymity3.hstl", "--iterations", "1", "--time-limit", "2", "--out", str(out)])
