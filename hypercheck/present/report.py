@@ -163,16 +163,33 @@ _HOW = {
 }
 
 
-def synth_report(outcome, console: Console, verbose: bool = False) -> None:
-    """Print the synthesis verdict, the MILP size, the solves and the plan's inputs."""
+def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
+    """The summary rows a synth and a verify report share: what was run, on what."""
     spec = outcome.spec
-    style = _VERDICT_STYLE.get(outcome.status, "white")
-    size = outcome.milp_size
-    rows = [
+    return [
         ("spec", spec.path),
         ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
         ("prefix", prefix_text(spec.prefix)),
         ("horizon", str(spec.horizon)),
+    ]
+
+
+def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -> None:
+    """Why the answer is not exact, the warnings, and the CEGIS rounds, below the summary."""
+    for r in outcome.reasons:
+        console.print(f"[yellow]note:[/] {r}")
+    for w in outcome.warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    if outcome.iterations:
+        console.print(_iterations_table(outcome.iterations))
+
+
+def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False) -> None:
+    """Print the synthesis verdict, the MILP size, the solves and the plan's inputs."""
+    spec = outcome.spec
+    style = _VERDICT_STYLE.get(outcome.status, "white")
+    size = outcome.milp_size
+    rows = _run_rows(outcome) + [
         ("verdict", f"[{style}]{outcome.status}[/]: {outcome.message}"),
         ("how", _HOW.get(outcome.how, outcome.how)),
     ]
@@ -190,12 +207,7 @@ def synth_report(outcome, console: Console, verbose: bool = False) -> None:
                            + (f", {len(outcome.iterations)} CEGIS round(s)" if outcome.iterations else "")))
     rows.append(("time", f"{outcome.seconds['total']:.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
-    for r in outcome.reasons:
-        console.print(f"[yellow]note:[/] {r}")
-    for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
-    if outcome.iterations:
-        console.print(_iterations_table(outcome.iterations))
+    _notes_and_rounds(outcome, console)
     if verbose:
         t = Table(title="solves")
         for col in ("phase", "status", "binaries", "solver value", "true robustness", "accepted", "time (s)"):
@@ -254,31 +266,21 @@ _CERTAINTY = {
 }
 
 
-def verify_report(outcome, console: Console, verbose: bool = False) -> None:
+def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = False) -> None:
     """Print the model-checking verdict, how certain it is, and the witness or counterexample."""
-    spec = outcome.spec
     style = _VERIFY_STYLE.get(outcome.verdict, "white")
-    rows = [
-        ("spec", spec.path),
-        ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
-        ("prefix", prefix_text(spec.prefix)),
-        ("horizon", str(spec.horizon)),
+    rows = _run_rows(outcome) + [
         ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
         ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.iterations)} CEGIS round(s)"),
         ("time", f"{outcome.seconds['total']:.3f} s"),
     ]
-    size = outcome.solves[-1].size if outcome.solves else {}
+    size = outcome.milp_size
     if size:
         rows.insert(-2, ("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"
                                  " (the last one solved)"))
     console.print(Panel(_kv_table(rows), title="hypercheck verify", expand=False))
-    for r in outcome.reasons:
-        console.print(f"[yellow]note:[/] {r}")
-    for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
-    if outcome.iterations:
-        console.print(_iterations_table(outcome.iterations))
+    _notes_and_rounds(outcome, console)
     console.print(timings_table(outcome.seconds))
     if outcome.traces is not None:
         roles = outcome.roles
