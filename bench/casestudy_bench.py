@@ -25,7 +25,10 @@ PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "other")
 
 def run(quick: bool = False, runs: int = 5) -> str:
     from hypercheck import api
-    from hypercheck.cli.regress import synth_word
+    from hypercheck.solve.verdict import Expect, expect_word
+
+    def synth_word(o):
+        return expect_word(o.status, o.certainty, o.inputs is not None)
 
     runs = 1 if quick else runs
     lines = ["## The seed case studies end to end", "",
@@ -47,9 +50,9 @@ def run(quick: bool = False, runs: int = 5) -> str:
         out = outs[-1]
         verdicts = sorted({synth_word(o) for o in outs})
         med = statistics.median(totals)
-        decided = synth_word(out) == "sat"
+        decided = synth_word(out) is Expect.SAT
         met = ("met" if med < target else "**missed**") if decided else \
-            ("met (time), verdict not proved" if synth_word(out) == "candidate" and med < target
+            ("met (time), verdict not proved" if synth_word(out) is Expect.CANDIDATE and med < target
              else "**missed**: no plan found")
         lines.append(f"| {label} | {'/'.join(verdicts)} | {med:.2f} ({min(totals):.2f}-{max(totals):.2f}) | "
                      + " | ".join(f"{statistics.median(phases[p]):.3f}" for p in PHASES)

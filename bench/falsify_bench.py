@@ -54,7 +54,7 @@ def run(quick: bool = False) -> str:
             t0 = time.perf_counter()
             res = falsify(spec, spec.body, {}, [0], seed=s)
             times.append(time.perf_counter() - t0)
-            if res is not None:
+            if res.counterexample is not None:
                 found += 1
                 evals.append(res.evaluations)
         t0 = time.perf_counter()

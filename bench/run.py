@@ -29,6 +29,7 @@ import casestudy_bench  # noqa: E402
 import falsify_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
+import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
 
 
@@ -47,6 +48,7 @@ SECTIONS = [
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
+    ("start-up", startup_bench.run),
 ]
 
 

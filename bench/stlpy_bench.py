@@ -69,10 +69,12 @@ def hypercheck_spec(file: str, T: int):
 def hypercheck_milp(spec):
     """Phase 1 of SolvePlan as it runs in synth: (MILP, Python-side encode seconds)."""
     from hypercheck.solve.encode import Margins, encode
-    from hypercheck.solve.plan import _instances
+    from hypercheck.solve.plan import instances_of
+    from hypercheck.solve.problem import Problem
 
     t0 = time.perf_counter()
-    enc = encode(spec, 1, _instances(spec, 1, None), margins=Margins("shared", 0.0), phase_one=True)
+    n_dec, instances = instances_of(spec, None)
+    enc = encode(Problem(spec, spec.body, n_dec, instances), margins=Margins("shared", 0.0), phase_one=True)
     return enc.milp, time.perf_counter() - t0
 
 
@@ -163,6 +165,7 @@ def solve_mps_on_highs(path: Path, time_limit: float) -> dict:
 # ------------------------------------------------------------------ one comparison
 
 def compare(name, file, make, x0, bounds, T, time_limit, runs):
+    from hypercheck.solve.limits import Limits
     from hypercheck.solve.plan import solve_plan
 
     spec = hypercheck_spec(file, T)
@@ -184,7 +187,7 @@ def compare(name, file, make, x0, bounds, T, time_limit, runs):
             if any(r["status"] == "time limit" for r in hc + st):
                 break  # a run cut off at the limit says all a repeat would
         t0 = time.perf_counter()
-        out = solve_plan(spec, time_limit=time_limit)
+        out = solve_plan(spec, limits=Limits.of(spec.options, time_limit=time_limit))
         e2e.append(time.perf_counter() - t0)
     return {"name": name, "T": T, "hsize": milp.size(), "ssize": ssize, "hc": hc, "st": st, "enc": enc_times,
             "build": build_times, "e2e": e2e[0], "e2e_status": out.status,

@@ -239,7 +239,7 @@ class Cegis:
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
-        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed)
+        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))

@@ -16,6 +16,8 @@ the Boolean semantics is false and the traces are traces of the system
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import core as C
@@ -29,6 +31,14 @@ from .problem import Candidate
 CONTROL_POINTS = 6
 POPULATION = 30
 GENERATIONS = 40
+
+
+@dataclass(frozen=True)
+class Falsification:
+    """What a search found: a confirmed counterexample (None if none) and how many simulations it took."""
+
+    counterexample: Candidate | None
+    evaluations: int
 
 
 class _Param:
@@ -81,18 +91,18 @@ class _Param:
 
 
 def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *, seed: int = 0,
-            generations: int = GENERATIONS) -> Candidate | None:
-    """A confirmed assignment of the ``free`` positions that makes ``body`` false, or None.
+            generations: int = GENERATIONS) -> Falsification:
+    """A search for an assignment of the ``free`` positions that makes ``body`` false.
 
-    ``fixed`` maps the other prefix positions to their state trajectories.  The result's
-    traces are the free positions' (in the order of ``free``), traces of the system whose
-    body is false on the true dynamics.
+    ``fixed`` maps the other prefix positions to their state trajectories.  A counterexample
+    is only returned confirmed: its traces (the free positions', in the order of ``free``) are
+    traces of the system and the body is false on them on the true dynamics.
     """
     sysm, N = spec.system, spec.horizon
     n_pos = len(spec.prefix)
     par = _Param(sysm, N, len(free))
     if par.D == 0:
-        return None
+        return Falsification(None, 0)
 
     def rollout_population(X):
         u, x0 = par.decode(X)
@@ -112,7 +122,11 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     lo_s = np.array([s.lo for s in sysm.states])
     hi_s = np.array([s.hi for s in sysm.states])
 
+    evaluations = 0  # simulations run (scipy's nfev counts the vectorised calls instead)
+
     def value(X):
+        nonlocal evaluations
+        evaluations += X.shape[1]
         _, x0, tr = rollout_population(X)
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
@@ -136,5 +150,5 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     r = float(monitor_robustness(body, sig)[0, 0])
     holds = bool(monitor_satisfaction(body, sig)[0, 0])
     if holds or not are_traces(sysm, traces):
-        return None
-    return Candidate(traces, r, False)
+        return Falsification(None, evaluations)
+    return Falsification(Candidate(traces, r, False), evaluations)
