@@ -27,9 +27,6 @@ from . import core as C
 from .errors import HypercheckError, InputDataError, SpecError, UnsupportedSpec
 from .lang.check import check
 from .lang.parse import parse
-from .present import plot as _plot
-from .present import report as _report
-from .present import results as _results
 from .semantics import simulate as _sim
 from .semantics.monitor import evaluate_trace_set
 from .semantics.traces import outside_initial_set
@@ -206,19 +203,25 @@ def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> Si
 
 def to_dict(out: Outcome) -> dict:
     """The outcome as the JSON document ``--json`` prints (schema in docs/json.md)."""
-    return _results.document(out)
+    from .present import results
+
+    return results.document(out)
 
 
 def report(out: Outcome, console=None, *, verbose: bool = False, width: int | None = None) -> str | None:
     """The terminal report: rendered into ``console`` (a rich Console) if given, else returned as plain text."""
+    from .present import report as R  # rich is imported only when a report is asked for
+
     if console is not None:
-        _report.report(out, console, verbose=verbose)
+        R.report(out, console, verbose=verbose)
         return None
     buf = io.StringIO()
-    _report.report(out, _report.make_console(width=width, file=buf, color=False), verbose=verbose)
+    R.report(out, R.make_console(width=width, file=buf, color=False), verbose=verbose)
     return buf.getvalue()
 
 
 def plot(out: Outcome, path: str | Path) -> Path:
     """Draw the traces and the spec's regions to ``path`` (.png, .svg or .pdf); needs matplotlib."""
-    return _plot.plot_outcome(out, path)
+    from .present import plot
+
+    return plot.plot_outcome(out, path)

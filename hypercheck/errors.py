@@ -104,3 +104,7 @@ class SolverError(HypercheckError):
 
 class UnsupportedSpec(HypercheckError):
     """A valid spec that this command cannot decide (e.g. synth of a forall-prefixed formula)."""
+
+
+class UsageError(HypercheckError):
+    """A value given to a command or to the API that cannot be used (a negative time limit, ...)."""

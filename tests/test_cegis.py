@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import random
 
+import numpy as np
 import pytest
 
 from hypercheck import api
 from hypercheck.solve.falsify import falsify
-from hypercheck.semantics.monitor import evaluate_trace_set, satisfaction
+from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
 from systems import SYSTEMS, FormulaGen, all_traces, system_of
 
@@ -268,3 +269,26 @@ def test_falsification_counts_its_simulations():
     fails = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 4)\n")
     res = falsify(fails, fails.body, {}, [0], seed=0)
     assert res.counterexample is not None and 0 < res.evaluations < POPULATION * GENERATIONS
+
+
+def test_the_objective_reported_is_that_of_the_traces_shown():
+    # With a later existential trace, the planner's own cost is over its per-counterexample copies
+    # of c; the outcome shows one c, and its objective must be the one of the traces it shows.
+    spec = api.loads("""
+system s
+  state x in [-1, 1]
+  input u in [-1, 1]
+  next x = x + u
+  init x = 0
+end
+horizon 1
+formula exists a. forall b. exists c.
+  G[1, 1] (a.x >= b.x - 0.5) & G[1, 1] (c.x >= b.x - 0.1)
+minimize effort(a) + effort(c) - 0.1 * robustness
+""")
+    out = api.synth(spec)
+    assert out.status == "plan" and out.names == ("a", "b", "c")
+    effort = np.abs(out.inputs[0]).sum() + np.abs(out.inputs[2]).sum()
+    rob = float(robustness(spec.body, [t[None] for t in out.traces])[0, 0])
+    assert out.robustness == pytest.approx(rob)
+    assert out.objective == pytest.approx(effort - 0.1 * rob)

@@ -237,3 +237,22 @@ def test_an_infeasible_answer_needs_a_second_opinion(monkeypatch):
     res = backend.ScipyHighs().solve(enc.milp, Limits.of(spec.options))
     assert calls == [True, False]
     assert res.status.value == "optimal" and res.x is not None
+
+
+def test_a_nonlinear_plan_keeps_integer_inputs_integer():
+    # The linearisation starts from the middle of each input's range; for an integer input that
+    # middle (1.5 here) is no input of the system, and a plan made of it is no plan.
+    spec = api.loads("""
+system s
+  state x in [-10, 10]
+  input u in int [0, 3]
+  next x = x + 0.1 * u * u
+  init x = 0
+end
+horizon 3
+formula exists a. G[0, 3] (a.x >= -1)
+""")
+    out = solve_plan(spec)
+    assert out.status == "plan" and out.linearised
+    u = out.candidate.inputs
+    assert np.array_equal(u, np.round(u)) and ((u >= 0) & (u <= 3)).all()

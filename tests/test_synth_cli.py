@@ -94,6 +94,28 @@ def test_solver_options_from_the_command_line(tmp_path, capsys, flag, value):
     assert code == 0 and json.loads(out)["verdict"] == "plan"
 
 
+@pytest.mark.parametrize("flag, value", [
+    ("--time-limit", "0"), ("--time-limit", "-1"), ("--time-limit", "nan"), ("--time-limit", "inf"),
+    ("--mip-gap", "-0.1"), ("--iterations", "0"), ("--max-iterations", "0"), ("--max-iterations", "2.5"),
+])
+def test_unusable_limits_are_bad_input(tmp_path, capsys, flag, value):
+    spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
+    with pytest.raises(SystemExit) as e:
+        main(["synth", str(spec), flag, value])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and flag in err and "Traceback" not in err
+
+
+def test_the_api_refuses_unusable_limits(tmp_path):
+    from hypercheck import api
+    from hypercheck.errors import UsageError
+
+    spec = api.loads(DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
+    for kw in ({"max_iterations": 0}, {"iterations": -3}, {"time_limit": float("nan")}, {"mip_gap": -1.0}):
+        with pytest.raises(UsageError):
+            api.synth(spec, **kw)
+
+
 def test_synth_maximises_robustness_to_the_known_optimum(capsys):
     # stlpy's ReachAvoid optimum is 0.5; a plan that merely satisfies the formula is not enough
     # when the spec says 'maximize robustness'.

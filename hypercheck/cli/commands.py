@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -44,6 +45,26 @@ def _positive_int(text: str) -> int:
     return n
 
 
+def _positive_seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"needs a positive number of seconds, not '{text}'")
+    return v
+
+
+def _gap(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"needs a relative gap of at least 0, not '{text}'")
+    return v
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
     p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
@@ -63,11 +84,12 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     def solver_options(sp):
-        sp.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the spec)")
-        sp.add_argument("--mip-gap", type=float, metavar="G", help="relative MIP gap (overrides the spec)")
-        sp.add_argument("--iterations", type=int, metavar="K",
+        sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+                        help="seconds per MILP solve (overrides the spec)")
+        sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
+        sp.add_argument("--iterations", type=_positive_int, metavar="K",
                         help="linearisation iterations (overrides option lin_iterations)")
-        sp.add_argument("--max-iterations", type=int, metavar="K",
+        sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
                         help="CEGIS iterations (overrides option max_iterations)")
         sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
         sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
@@ -92,7 +114,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="run N specs in parallel processes")
     t.add_argument("--json", action="store_true", help="print the results as one JSON document")
     t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
-    t.add_argument("--time-limit", type=float, metavar="S", help="seconds per MILP solve (overrides the specs)")
+    t.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+                   help="seconds per MILP solve (overrides the specs)")
     t.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     return p
 

@@ -103,7 +103,7 @@ def _name(tok: Token) -> A.Name:
 
 @v_args(meta=True)
 class _ToAst(Transformer):
-    """Builds ``ast`` nodes; each carries the span of the text it came from."""
+    """Builds ``syntax`` nodes; each carries the span of the text it came from."""
 
     # ------------------------------------------------------------ top level
     def start(self, meta, items):

@@ -135,13 +135,12 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(timings_table(outcome.seconds))
 
 
-def boundary_note(outcome) -> str | None:
+def boundary_note(outcome: MonitorOutcome) -> str | None:
     """A warning when the verdict does not have a robust margin (robustness 0 or of the other sign)."""
-    r = outcome.robustness
-    if r == 0 or (r > 0) != outcome.satisfied:
-        return (f"robustness is {_fmt(r)}: the verdict rests on a boundary case (a predicate holds with"
-                " equality), so an arbitrarily small change of the traces can flip it")
-    return None
+    if outcome.robust:
+        return None
+    return (f"robustness is {_fmt(outcome.robustness)}: the verdict rests on a boundary case (a predicate holds"
+            " with equality), so an arbitrarily small change of the traces can flip it")
 
 
 def simulate_report(outcome, out_path: str | None, console: Console) -> None:

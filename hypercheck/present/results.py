@@ -55,7 +55,7 @@ def _head(out, command: str) -> dict:
 
 
 def _milp(out) -> dict | None:
-    size = out.solves[-1].size if out.solves else {}
+    size = out.milp_size
     if not size:
         return None
     big = out.solves[-1].big_m
@@ -88,7 +88,7 @@ def synth_document(out) -> dict:
         "how": out.how,
         "message": out.message,
         "robustness": _num(out.robustness),
-        "robust": out.robustness is not None and out.robustness > 0,
+        "robust": out.robust,
         "objective": _num(out.objective),
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
         **_solver_fields(out),
@@ -112,7 +112,7 @@ def monitor_document(out) -> dict:
         "verdict": out.verdict,
         "certainty": out.certainty,
         "robustness": _num(out.robustness),
-        "robust": out.robustness != 0 and (out.robustness > 0) == out.satisfied,
+        "robust": out.robust,
         "trace_count": len(sig.ids),
         "samples": int(sig.values.shape[1]),
         "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,

@@ -49,29 +49,39 @@ def outside_state_bounds(system: System, states: np.ndarray, tol: float = TOLERA
         return ~np.isfinite(x) | (x < lo - tol) | (x > hi + tol)
 
 
-def init_excess(system: System, x0: np.ndarray) -> np.ndarray:
-    """How far each start ``x0 (..., nx)`` is outside the initial set (0 inside): the sum of its violations."""
+def init_violations(system: System, x0: np.ndarray) -> np.ndarray:
+    """How far each start ``x0 (..., nx)`` violates each bound and row of the initial set: ``(..., 2 nx + rows)``.
+
+    0 where it holds; inf for a start that is not finite.
+    """
     init = system.init
     x0 = np.asarray(x0, dtype=np.float64)
     lo, hi = np.array(init.lo, dtype=np.float64), np.array(init.hi, dtype=np.float64)
     with np.errstate(invalid="ignore"):
-        excess = (np.maximum(lo - x0, 0.0) + np.maximum(x0 - hi, 0.0)).sum(axis=-1)
+        parts = [np.maximum(lo - x0, 0.0), np.maximum(x0 - hi, 0.0)]
         if init.A:
-            rows = np.einsum("rk,...k->...r", np.array(init.A), x0) - np.array(init.b)
-            excess = excess + np.maximum(rows, 0.0).sum(axis=-1)
-    return np.where(np.isfinite(x0).all(axis=-1), excess, np.inf)
+            parts.append(np.maximum(np.einsum("rk,...k->...r", np.array(init.A), x0) - np.array(init.b), 0.0))
+    out = np.concatenate(parts, axis=-1)
+    return np.where(np.isfinite(x0).all(axis=-1, keepdims=True), out, np.inf)
 
 
 def outside_initial_set(system: System, x0: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
-    """Mask of the starts ``x0 (..., nx)`` outside the initial set (a coordinate or a row off by more than ``tol``)."""
-    init = system.init
-    x0 = np.asarray(x0, dtype=np.float64)
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(x0).all(axis=-1)
-        bad |= ((x0 < np.array(init.lo) - tol) | (x0 > np.array(init.hi) + tol)).any(axis=-1)
-        if init.A:
-            bad |= (np.einsum("rk,...k->...r", np.array(init.A), x0) > np.array(init.b) + tol).any(axis=-1)
-    return bad
+    """Mask of the starts ``x0 (..., nx)`` outside the initial set (a bound or a row off by more than ``tol``)."""
+    return (init_violations(system, x0) > tol).any(axis=-1)
+
+
+def snap_inputs(system: System, inputs: np.ndarray) -> np.ndarray:
+    """``inputs (..., nu)`` moved into their domains: clipped to the bounds, rounded to an integer or a set value."""
+    u = np.array(inputs, dtype=np.float64)
+    for k, decl in enumerate(system.inputs):
+        if decl.domain == "set":
+            vals = np.array(decl.values)
+            u[..., k] = vals[np.argmin(np.abs(u[..., k][..., None] - vals), axis=-1)]
+        elif decl.domain == "int":
+            u[..., k] = np.clip(np.round(u[..., k]), decl.lo, decl.hi)
+        else:
+            u[..., k] = np.clip(u[..., k], decl.lo, decl.hi)
+    return u
 
 
 def input_problems(system: System, inputs: np.ndarray, tol: float = TOLERANCE):

@@ -87,7 +87,6 @@ class Answer:
     reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
     source: str = ""  # how a counterexample check decided: "DE", "MILP", "linearised MILP", "recursion"
     robustness: float | None = None  # a counterexample's robustness of the body
-    cost: float | None = None  # the objective of the witness's plan, as the planner measured it
 
 
 class Cegis:
@@ -162,14 +161,14 @@ class Cegis:
             solved = self._solve(body, b0, [dict(fixed)], objective)
             out = solved[0]
             if out.status is SynthStatus.PLAN:
-                return Answer(True, True, self._traces(solved, b0), cost=out.candidate.cost)
+                return Answer(True, True, self._traces(solved, b0))
             if out.status is SynthStatus.INFEASIBLE:
                 return Answer(False, out.exact, reasons=() if out.exact else (out.message,))
             # No verdict; the best traces tried are kept so that reports can show what was reached
             # (they are labelled candidates: they do not satisfy the formula).
             if out.candidate is None:
                 return Answer(None, False, reasons=(out.message,))
-            return Answer(None, False, self._traces(solved, b0), (out.message,), cost=out.candidate.cost)
+            return Answer(None, False, self._traces(solved, b0), (out.message,))
         b1 = list(blocks[1].positions)
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()
@@ -184,7 +183,6 @@ class Cegis:
             return Answer(None, False, reasons=(first.message,))
         candidate = self._traces(solved, b0)
         companions = self._traces(solved, b1 + later)
-        cost = first.candidate.cost
         domain: list[dict[int, Trace]] = [{q: companions[q] for q in b1}]
         exact = True
         reasons: tuple[str, ...] = ()
@@ -195,13 +193,13 @@ class Cegis:
             if check.value is None:
                 self._record(Iteration(level, rnd, cand_rob, None, "none", time.perf_counter() - t0,
                                        "the counterexample check could not decide"))
-                return Answer(None, False, candidate, check.reasons, cost=cost)
+                return Answer(None, False, candidate, check.reasons)
             if check.value:
                 exact = exact and check.exact
                 reasons += check.reasons
                 self._record(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
                                        "no counterexample" + ("" if check.exact else " found (not proved)")))
-                return Answer(True, exact, {**candidate, **companions}, reasons, cost=cost)
+                return Answer(True, exact, {**candidate, **companions}, reasons)
             cex = {q: check.witness[q] for q in b1}
             self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source, time.perf_counter() - t0))
             if any(all(cex[q].same_as(u[q]) for q in b1) for u in domain):
@@ -209,7 +207,7 @@ class Cegis:
                 # exclude a counterexample it has seen: stop rather than loop.
                 return Answer(None, False, candidate,
                               ("a counterexample repeated: the candidate solve relaxes the quantifiers"
-                               " after the next block, so it cannot exclude it",), cost=cost)
+                               " after the next block, so it cannot exclude it",))
             domain.append(cex)
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
             instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
@@ -218,14 +216,13 @@ class Cegis:
             if nxt.status is SynthStatus.INFEASIBLE:
                 return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))
             if nxt.status is not SynthStatus.PLAN:
-                return Answer(None, False, candidate, reasons + (nxt.message,), cost=cost)
+                return Answer(None, False, candidate, reasons + (nxt.message,))
             candidate = self._traces(solved, b0)
             companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}
             cand_rob = nxt.candidate.robustness
-            cost = nxt.candidate.cost
         return Answer(None, False, candidate,
                       (f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
-                       " (option max_iterations)",), cost=cost)
+                       " (option max_iterations)",))
 
     # ------------------------------------------------------------ forall
     def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0) -> Answer:

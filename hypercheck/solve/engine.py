@@ -18,7 +18,8 @@ from .backends import SolverBackend
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
-from .verdict import Certainty, How, SynthStatus, Verdict, synth_certainty, trace_roles
+from .plan import objective_value
+from .verdict import Verdict, check_answer, synth_answer, trace_roles
 
 
 def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
@@ -34,37 +35,21 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     blocks = blocks_of(spec.prefix)
     d = eng.exists(blocks, {}, spec.body, objective=spec.objective)
     total = time.perf_counter() - t0
-    alternating = len(blocks) > 1
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None
-    warnings: tuple[str, ...] = ()
-    if d.value is True:
-        warnings = _vacuity(spec, blocks, d.witness)
-        if d.exact:
-            status, how = SynthStatus.PLAN, (How.PROVED if alternating else How.WITNESS)
-            message = "plan found" + (": no counterexample exists" if alternating else "")
-        else:
-            status, how = SynthStatus.UNKNOWN, How.NOT_PROVED
-            message = "candidate plan: no counterexample found, but that is not a proof"
-    elif d.value is False:
-        if d.exact:
-            status, how, message = SynthStatus.INFEASIBLE, How.PROVED, "infeasible: no plan satisfies the formula"
-        else:
-            status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + "; ".join(d.reasons)
-    else:
-        status, how = SynthStatus.UNKNOWN, How.LINEARISATION if eng.linearised else How.UNKNOWN
-        message = "no verdict: " + "; ".join(d.reasons)
-    if status is SynthStatus.PLAN and rob is not None and rob <= 0:
-        how = How.BOUNDARY
-        message += " (robustness 0: it holds only on a boundary, not robustly)"
-    certainty = synth_certainty(status, how)
-    undecided = status is SynthStatus.UNKNOWN and how is not How.NOT_PROVED
-    roles = trace_roles(_kinds(spec, names), synth=True, undecided=undecided)
-    cost = d.cost if inputs is not None and spec.objective is not None else None
+    words = synth_answer(d.value, d.exact, d.reasons, alternating=len(blocks) > 1, linearised=eng.linearised,
+                         robustness=rob)
+    warnings = _vacuity(spec, blocks, d.witness) if d.value is True else ()
+    roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
+    # The objective of the traces shown (with alternation the planner's own figure is over its
+    # instance copies of the later traces, which are not the ones reported).
+    cost = None
+    if inputs is not None and spec.objective is not None:
+        cost = objective_value(spec.objective, d.witness, rob if rob is not None else 0.0)
     big_m = eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
-    return SynthOutcome(spec, status, how, certainty, message, names, roles, inputs, traces, rob, cost,
-                        tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total), tuple(eng.iterations),
-                        tuple(d.reasons), warnings)
+    return SynthOutcome(spec, words.status, words.how, words.certainty, words.message, names, roles, inputs, traces,
+                        rob, cost, tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total),
+                        tuple(eng.iterations), tuple(d.reasons), warnings)
 
 
 def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:
@@ -78,28 +63,15 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
+    words = check_answer(d.value, d.exact, d.reasons, starts_exists=starts_exists, alternating=len(blocks) > 1)
     warnings: tuple[str, ...] = ()
-    if d.value is None:
-        verdict, certainty, message = Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + "; ".join(d.reasons)
-    elif not d.exact:
-        verdict, certainty = Verdict.UNKNOWN, Certainty.NOT_PROVED
-        message = ("no counterexample found (not proved): " if d.value else "no witness found: ") + "; ".join(d.reasons)
-    else:
-        verdict = Verdict.HOLDS if d.value else Verdict.VIOLATED
-        # A verdict shown by concrete traces alone (a witness of an exists-only formula, a
-        # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
-        # trace exists is 'proved'.
-        by_traces = len(blocks) == 1 and (d.value == starts_exists)
-        certainty = Certainty.WITNESS if by_traces else Certainty.PROVED
-        message = {(Verdict.HOLDS, True): "the system satisfies the formula: a witness",
-                   (Verdict.VIOLATED, False): "the system violates the formula: a counterexample"}.get(
-            (verdict, starts_exists), f"the system {'satisfies' if d.value else 'violates'} the formula")
     if d.value is not None and d.witness and d.value == starts_exists:
         warnings = _vacuity(spec, blocks, d.witness)
-    undecided = verdict is Verdict.UNKNOWN and certainty is not Certainty.NOT_PROVED
-    roles = trace_roles(_kinds(spec, names), synth=False, undecided=undecided, violated=verdict is Verdict.VIOLATED)
-    return VerifyOutcome(spec, verdict, certainty, message, names, roles, inputs, traces, tuple(eng.solves),
-                         eng.linearised, _timings(spec, eng, total), tuple(eng.iterations), tuple(d.reasons), warnings)
+    roles = trace_roles(_kinds(spec, names), synth=False, undecided=words.undecided,
+                        violated=words.verdict is Verdict.VIOLATED)
+    return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
+                         tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
+                         tuple(d.reasons), warnings)
 
 
 def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:

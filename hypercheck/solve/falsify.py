@@ -24,7 +24,7 @@ from .. import core as C
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate
-from ..semantics.traces import TOLERANCE, are_traces, init_excess
+from ..semantics.traces import TOLERANCE, are_traces, init_violations, snap_inputs
 from .backends.scipy_de import minimise_de
 from .problem import Candidate
 
@@ -77,13 +77,7 @@ class _Param:
         S = X.shape[1]
         Z = X.T.reshape(S, self.n_free, self.per)
         ctrl = Z[:, :, : self.K * self.nu].reshape(S, self.n_free, self.nu, self.K)
-        u = np.einsum("tk,sfik->sfti", self.W, ctrl)
-        for k, decl in enumerate(self.sys.inputs):
-            if decl.domain == "int":
-                u[..., k] = np.clip(np.round(u[..., k]), decl.lo, decl.hi)
-            elif decl.domain == "set":
-                vals = np.array(decl.values)
-                u[..., k] = vals[np.argmin(np.abs(u[..., k][..., None] - vals), axis=-1)]
+        u = snap_inputs(self.sys, np.einsum("tk,sfik->sfti", self.W, ctrl))
         x0 = np.broadcast_to(np.array(self.sys.init.lo, dtype=float), (S, self.n_free, self.nx)).copy()
         if self.free_x0:
             x0[:, :, self.free_x0] = Z[:, :, self.K * self.nu:]
@@ -134,7 +128,7 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
             # decides it, so that what the search finds is what is_trace accepts.
             out = np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)
             viol = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
-            viol = viol + np.maximum(init_excess(sysm, x0) - TOLERANCE, 0.0).sum(axis=1)
+            viol = viol + np.maximum(init_violations(sysm, x0) - TOLERANCE, 0.0).sum(axis=(1, 2))
         viol = np.where(np.isfinite(viol), viol, 1e6)
         return np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
 

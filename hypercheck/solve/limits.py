@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from ..core import Options
+from ..errors import UsageError
 
 
 @dataclass(frozen=True)
@@ -32,3 +34,16 @@ class Limits:
             raise TypeError(f"unknown limit(s): {', '.join(sorted(unknown))}")
         values.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**values)
+
+    def __post_init__(self):
+        # The checker holds a spec's options to the same rules; these guard the overrides.
+        if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise UsageError(f"the time limit must be a positive number of seconds, not {self.time_limit!r}")
+        if not (math.isfinite(self.mip_gap) and self.mip_gap >= 0):
+            raise UsageError(f"the MIP gap must be a number of at least 0, not {self.mip_gap!r}")
+        for name in ("lin_iterations", "max_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise UsageError(f"{name} must be a whole number of at least 1, not {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise UsageError(f"the seed must be a whole number of at least 0, not {self.seed!r}")

@@ -55,6 +55,11 @@ class SynthOutcome:
         return self.solves[-1].size if self.solves else {}
 
     @property
+    def robust(self) -> bool:
+        """The traces satisfy the body with a positive margin (robustness > 0)."""
+        return self.robustness is not None and self.robustness > 0
+
+    @property
     def objective(self) -> float | None:
         """The objective in the spec's own sense (a maximised objective as its maximum)."""
         if self.cost is None or self.spec.objective is None:
@@ -105,6 +110,15 @@ class MonitorOutcome:
     @property
     def certainty(self) -> Certainty:
         return Certainty.EXACT
+
+    @property
+    def robust(self) -> bool:
+        """The verdict has a margin: robustness is not 0 and its sign agrees with the Boolean verdict.
+
+        When it is not, the verdict rests on a boundary case (a predicate holding with
+        equality), and an arbitrarily small change of the traces can flip it.
+        """
+        return self.robustness != 0 and (self.robustness > 0) == self.satisfied
 
 
 @dataclass(frozen=True)

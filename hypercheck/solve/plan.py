@@ -32,7 +32,7 @@ from ..core.walk import atoms, map_atoms
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
-from ..semantics.traces import Trace, are_traces, stack
+from ..semantics.traces import Trace, are_traces, snap_inputs, stack
 from . import backends
 from .backends import MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, encode, formula_is_affine
@@ -74,12 +74,8 @@ class PlanOutcome:
     linearised: bool = False
     big_m: tuple[float, float] = (0.0, 0.0)
 
-    @property
-    def milp_size(self) -> dict:
-        return self.solves[-1].size if self.solves else {}
 
-
-@dataclass
+@dataclass(frozen=True)
 class _Pending:
     """A solve whose record is written once what became of its solution is known."""
 
@@ -139,13 +135,16 @@ def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Candi
         rob, sat = min(rob, r), sat and b
     # A plan satisfies the formula only if its traces are traces of the system.
     sat = sat and are_traces(spec.system, traces) and not np.isnan(rob)
-    cost = objective_value(problem.objective, traces, rob, problem.instances[0])
-    return Candidate(traces, rob, sat, cost)
+    first = problem.instances[0].sources
+    by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
+    return Candidate(traces, rob, sat, objective_value(problem.objective, by_position, rob))
 
 
-def objective_value(obj: C.Objective | None, traces: tuple[Trace, ...], robustness: float,
-                    instance: Instance) -> float | None:
-    """The objective evaluated on the true traces (its robustness term is ``robustness``, the monitor's)."""
+def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustness: float) -> float | None:
+    """The objective on true traces (prefix position -> trace); its robustness term is ``robustness``.
+
+    A term on a position without a trace (a fixed one, in a plan) is a constant and left out.
+    """
     if obj is None:
         return None
     K = C.ObjectiveTermKind
@@ -154,10 +153,9 @@ def objective_value(obj: C.Objective | None, traces: tuple[Trace, ...], robustne
         if term.kind is K.ROBUSTNESS:
             total += term.coef * robustness
             continue
-        src = instance.sources[term.trace]
-        if not isinstance(src, Decision):
+        tr = traces.get(term.trace)
+        if tr is None:
             continue
-        tr = traces[src.index]
         if term.kind is K.PATHLENGTH:
             x = tr.states
             ys = np.stack([np.broadcast_to(evaluate(e, lambda v: x[:, v.index]), x.shape[:1]) for e in term.exprs],
@@ -202,8 +200,7 @@ class Planner:
     def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
         t0 = time.perf_counter()
-        dec = pending.enc.decode(pending.res.x)
-        cand = evaluate_plan(self.problem, dec["u"], dec["x0"])
+        cand = evaluate_plan(self.problem, *pending.enc.decode(pending.res.x))
         return cand, time.perf_counter() - t0
 
     def _record(self, pending: _Pending, cand: Candidate | None = None, validate_seconds: float = 0.0, *,
@@ -295,7 +292,8 @@ class Planner:
             p = self.backend.feasible_point(np.array(sysm.init.A), np.array(sysm.init.b), np.array(sysm.init.lo),
                                             np.array(sysm.init.hi))
             x0 = p if p is not None else x0
-        u = np.broadcast_to((lo + hi) / 2, (n_dec, N, nu)).copy()
+        # The middle of each input's range, moved into its domain (an integer, a set's value).
+        u = snap_inputs(sysm, np.broadcast_to((lo + hi) / 2, (n_dec, N, nu)))
         if self.start is not None:
             u = np.array(self.start, dtype=float)
         seed = self._seed(iterations, x0) if self.seeding else None

@@ -9,10 +9,13 @@ reads these values; it never decides them.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from ..core.spec import Expect, Word
 
-__all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "command_for",
-           "expect_word", "synth_certainty", "trace_roles"]
+__all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "SynthAnswer",
+           "CheckAnswer", "synth_answer", "check_answer", "command_for", "expect_word", "synth_certainty",
+           "trace_roles"]
 
 
 class SynthStatus(Word):
@@ -75,8 +78,80 @@ class RunStatus(Word):
         return self in (RunStatus.PASS, RunStatus.SKIPPED)
 
 
-def synth_certainty(status: SynthStatus, how: How) -> Certainty:
+@dataclass(frozen=True)
+class SynthAnswer:
+    """What a synthesis says, in words: status, how it is known, certainty, the message, and whether undecided."""
+
+    status: SynthStatus
+    how: How
+    certainty: Certainty
+    message: str
+    undecided: bool  # no verdict, and the traces shown are only the best candidates reached
+
+
+@dataclass(frozen=True)
+class CheckAnswer:
+    """What a model check says, in words."""
+
+    verdict: Verdict
+    certainty: Certainty
+    message: str
+    undecided: bool
+
+
+def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool, linearised: bool,
+                 robustness: float | None) -> SynthAnswer:
+    """The words of ``E ... body`` decided ``value`` (None: undecided), ``exact`` or not, for a plan.
+
+    ``robustness`` is the body's on the plan and its companions (None when not every trace
+    is known); a plan at robustness 0 holds only on a boundary.
+    """
+    why = "; ".join(reasons)
+    if value is True:
+        if exact:
+            status, how = SynthStatus.PLAN, (How.PROVED if alternating else How.WITNESS)
+            message = "plan found" + (": no counterexample exists" if alternating else "")
+        else:
+            status, how = SynthStatus.UNKNOWN, How.NOT_PROVED
+            message = "candidate plan: no counterexample found, but that is not a proof"
+    elif value is False:
+        if exact:
+            status, how, message = SynthStatus.INFEASIBLE, How.PROVED, "infeasible: no plan satisfies the formula"
+        else:
+            status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + why
+    else:
+        status, how = SynthStatus.UNKNOWN, How.LINEARISATION if linearised else How.UNKNOWN
+        message = "no verdict: " + why
+    if status is SynthStatus.PLAN and robustness is not None and robustness <= 0:
+        how = How.BOUNDARY
+        message += " (robustness 0: it holds only on a boundary, not robustly)"
+    undecided = status is SynthStatus.UNKNOWN and how is not How.NOT_PROVED
+    return SynthAnswer(status, how, synth_certainty(status, how), message, undecided)
+
+
+def check_answer(value: bool | None, exact: bool, reasons, *, starts_exists: bool,
+                 alternating: bool) -> CheckAnswer:
+    """The words of a model check whose first block decided ``value``, ``exact`` or not."""
+    why = "; ".join(reasons)
+    if value is None:
+        return CheckAnswer(Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + why, True)
+    if not exact:
+        message = ("no counterexample found (not proved): " if value else "no witness found: ") + why
+        return CheckAnswer(Verdict.UNKNOWN, Certainty.NOT_PROVED, message, False)
+    verdict = Verdict.HOLDS if value else Verdict.VIOLATED
+    # A verdict shown by concrete traces alone (a witness of an exists-only formula, a
+    # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
+    # trace exists is 'proved'.
+    by_traces = not alternating and value == starts_exists
+    message = {(Verdict.HOLDS, True): "the system satisfies the formula: a witness",
+               (Verdict.VIOLATED, False): "the system violates the formula: a counterexample"}.get(
+        (verdict, starts_exists), f"the system {'satisfies' if value else 'violates'} the formula")
+    return CheckAnswer(verdict, Certainty.WITNESS if by_traces else Certainty.PROVED, message, False)
+
+
+def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:
     """How certain a synthesis outcome is, in the verify vocabulary."""
+    status, how = SynthStatus(status), How(how)
     if status is SynthStatus.INFEASIBLE:
         return Certainty.PROVED
     if status is SynthStatus.PLAN:
@@ -103,11 +178,12 @@ def trace_roles(kinds: list[str], *, synth: bool, undecided: bool, violated: boo
     return tuple(roles)
 
 
-def command_for(expect: Expect, exists_first: bool) -> str:
+def command_for(expect: Expect | str, exists_first: bool) -> str:
     """The command an expectation asks for: ``synth`` for sat/unsat/candidate, ``verify`` for holds/violated.
 
     ``unknown`` runs ``synth`` for an exists-prefixed formula, ``verify`` otherwise.
     """
+    expect = Expect(expect)
     if expect in (Expect.SAT, Expect.UNSAT, Expect.CANDIDATE):
         return "synth"
     if expect is Expect.UNKNOWN and exists_first:
@@ -115,8 +191,9 @@ def command_for(expect: Expect, exists_first: bool) -> str:
     return "verify"
 
 
-def expect_word(status: SynthStatus, certainty: Certainty, has_traces: bool) -> Expect:
+def expect_word(status: SynthStatus | str, certainty: Certainty | str, has_traces: bool) -> Expect:
     """A synthesis outcome in the expectation vocabulary: sat, unsat, candidate or unknown."""
+    status, certainty = SynthStatus(status), Certainty(certainty)
     if status is SynthStatus.PLAN:
         return Expect.SAT
     if status is SynthStatus.INFEASIBLE:

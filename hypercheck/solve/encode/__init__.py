@@ -41,6 +41,7 @@ import numpy as np
 from ... import core as C
 from ...core.expr import linear_form
 from ...core.walk import atoms
+from ...semantics.traces import snap_inputs
 from ..milp import MILP
 from ..problem import Problem
 from .context import Context, Margins, NeedsLinearisation, Reference
@@ -61,32 +62,22 @@ class Encoding:
     horizon: int
     system: C.System
     infeasible: str | None = None  # set when the bounds alone make the formula false
-    linearised: bool = False
 
-    def decode(self, sol: np.ndarray) -> dict:
-        """Inputs (rounded to their domains), initial states and margins of a solution vector."""
+    def decode(self, sol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(inputs (n, N, nu), initial states (n, nx))`` of the decision traces in a solution vector.
+
+        Inputs are moved into their domains (a solver's integer is an integer within a
+        tolerance); the start is clipped to the initial box, which the solver's can leave by
+        a feasibility tolerance.  The states are not read: they are re-simulated.
+        """
         g = self.milp.groups
-        us, x0s, xs = [], [], []
+        nu = len(self.system.inputs)
+        us, x0s = [], []
         for d in range(self.n_decision):
-            u = sol[g[f"u{d}"]] if self.system.inputs else np.zeros((self.horizon, 0))
-            u = np.array(u, dtype=float).reshape(self.horizon, len(self.system.inputs))
-            for k, decl in enumerate(self.system.inputs):
-                if decl.domain == "int":
-                    u[:, k] = np.round(u[:, k])
-                elif decl.domain == "set":
-                    vals = np.array(decl.values)
-                    u[:, k] = vals[np.argmin(np.abs(u[:, k][:, None] - vals[None, :]), axis=1)]
-                else:
-                    u[:, k] = np.clip(u[:, k], decl.lo, decl.hi)
-            x = np.array(sol[g[f"x{d}"]], dtype=float)
-            us.append(u)
-            xs.append(x)
-            # The solver's start can sit a feasibility tolerance outside the initial box.
-            x0s.append(np.clip(x[0], self.system.init.lo, self.system.init.hi))
-        out = {"u": np.array(us), "x0": np.array(x0s), "x_model": np.array(xs)}
-        out["rho"] = float(sol[g["rho"]][0])
-        out["rho_eq"] = float(sol[g["rho_eq"]][0]) if "rho_eq" in g else out["rho"]
-        return out
+            u = sol[g[f"u{d}"]] if nu else np.zeros((self.horizon, 0))
+            us.append(snap_inputs(self.system, np.reshape(u, (self.horizon, nu))))
+            x0s.append(np.clip(sol[g[f"x{d}"]][0], self.system.init.lo, self.system.init.hi))
+        return np.array(us), np.array(x0s)
 
 
 def encode(problem: Problem, *, reference: Reference | None = None, margins: Margins = Margins(),
@@ -100,11 +91,10 @@ def encode(problem: Problem, *, reference: Reference | None = None, margins: Mar
     spec = problem.spec
     ctx = Context()
     states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference)
-    blocks, rows_linearised = add_formula(ctx, problem.body, problem.instances, states, reference)
+    blocks = add_formula(ctx, problem.body, problem.instances, states, reference)
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon)
-    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible,
-                    states.linearised or rows_linearised)
+    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible)
 
 
 def formula_is_affine(f: C.Formula) -> bool:

@@ -24,7 +24,6 @@ class StateVars:
     u: tuple[np.ndarray, ...]
     lo: tuple[np.ndarray, ...]
     hi: tuple[np.ndarray, ...]
-    linearised: bool
 
 
 def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
@@ -108,7 +107,7 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         if init.A:
             Ai = np.array(init.A)
             b.add_rows(np.broadcast_to(xc[0], Ai.shape), Ai, -np.inf, np.array(init.b))
-    return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his), linearised=model is None)
+    return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his))
 
 
 def _input_vars(ctx: Context, system: C.System, N: int, d: int, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:

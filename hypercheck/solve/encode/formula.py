@@ -61,17 +61,14 @@ def _topological(root: C.Formula) -> list[C.Formula]:
 
 
 def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
-                reference: Reference | None) -> tuple[list[RowBlock], bool]:
-    """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model).
-
-    Returns the blocks and whether a predicate row had to be linearised.
-    """
+                reference: Reference | None) -> list[RowBlock]:
+    """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model)."""
     enc = _FormulaEncoder(ctx, states, reference)
     root = simplify(nnf(simplify(body)))
     order = _topological(root)
     for inst in instances:
         enc.instance(root, order, inst)
-    return enc.blocks, enc.linearised
+    return enc.blocks
 
 
 class _FormulaEncoder:
@@ -81,7 +78,6 @@ class _FormulaEncoder:
         self.states = states
         self.ref = reference
         self.blocks: list[RowBlock] = []
-        self.linearised = False
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
@@ -181,7 +177,10 @@ class _FormulaEncoder:
 
     def _row(self, row: C.Expr, t, ind, inst: Instance, equal: bool) -> RowBlock:
         lf = linear_form(row)
-        free_vars = [v for v in variables(row) if isinstance(inst.sources[v.trace], Decision)]
+        # Sorted: a set's order follows the process's hash seed, and the column order of a row is
+        # part of the model HiGHS sees (the same spec must give the same MILP in every run).
+        free_vars = sorted((v for v in variables(row) if isinstance(inst.sources[v.trace], Decision)),
+                           key=lambda v: (v.trace, v.kind, v.index))
         n = len(t)
         if lf is not None:
             coefs, c0 = lf
@@ -210,8 +209,6 @@ class _FormulaEncoder:
                 d = inst.sources[v.trace].index
                 const = const - g * self.ref.x[d][t, v.index]
                 terms.append((d, v.index, g))
-            if free_vars:
-                self.linearised = True
             if not np.isfinite(const).all():
                 raise EncodingError("a predicate is not finite at the linearisation point (e.g. log or sqrt"
                                     " outside its domain)")
