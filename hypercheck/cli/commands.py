@@ -45,24 +45,23 @@ def _positive_int(text: str) -> int:
     return n
 
 
-def _positive_seconds(text: str) -> float:
+def _number(text: str, ok, what: str) -> float:
+    """``text`` as a finite number that ``ok`` accepts, or an argparse error naming ``what`` is needed."""
     try:
         v = float(text)
     except ValueError:
-        v = -1.0
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"needs a positive number of seconds, not '{text}'")
+        v = math.nan
+    if not (math.isfinite(v) and ok(v)):
+        raise argparse.ArgumentTypeError(f"needs {what}, not '{text}'")
     return v
+
+
+def _positive_seconds(text: str) -> float:
+    return _number(text, lambda v: v > 0, "a positive number of seconds")
 
 
 def _gap(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = -1.0
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"needs a relative gap of at least 0, not '{text}'")
-    return v
+    return _number(text, lambda v: v >= 0, "a relative gap of at least 0")
 
 
 def _parser() -> argparse.ArgumentParser:
