@@ -16,11 +16,6 @@ _INSTANCES: dict[str, SolverBackend] = {}
 DEFAULT = "scipy"
 
 
-def names() -> tuple[str, ...]:
-    """The names of the registered backends."""
-    return tuple(_REGISTRY)
-
-
 def register(name: str, target: str) -> None:
     """Register a backend class given as ``"module:Class"`` under ``name``."""
     _REGISTRY[name] = target
@@ -37,4 +32,4 @@ def get(name: str = DEFAULT) -> SolverBackend:
     return _INSTANCES[name]
 
 
-__all__ = ["MILPResult", "SolveStatus", "SolverBackend", "get", "names", "register", "DEFAULT"]
+__all__ = ["MILPResult", "SolveStatus", "SolverBackend", "get", "register", "DEFAULT"]

@@ -7,7 +7,7 @@ from scipy import optimize
 
 
 def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed: int,
-                integrality: np.ndarray | None = None, stop_below: float | None = None):
+                stop_below: float | None = None):
     """``(x, f(x), evaluations)`` of differential evolution over a box, the population evaluated in one call.
 
     ``fun`` takes an array (D, S) and returns (S,) values (``vectorized=True``);
@@ -26,6 +26,6 @@ def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed
 
     res = optimize.differential_evolution(
         wrapped, bounds=list(map(tuple, bounds)), init=init, maxiter=maxiter, seed=seed, polish=False,
-        vectorized=True, updating="deferred", integrality=integrality, callback=callback, tol=0.0,
+        vectorized=True, updating="deferred", callback=callback, tol=0.0,
     )
     return np.asarray(res.x), float(res.fun), int(res.nfev)
