@@ -99,32 +99,37 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
     return InputDataError(message)
 
 
-def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations) -> Limits:
+def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None) -> Limits:
     return Limits.of(spec.options, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
-                     max_iterations=max_iterations)
+                     max_iterations=max_iterations, solver=solver, witness=witness)
 
 
 # ---------------------------------------------------------------------------- the commands
 
 
 def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
-          iterations: int | None = None, max_iterations: int | None = None) -> SynthOutcome:
+          iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
+          non_vacuous: bool | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
 
     The keyword arguments override the spec's options (``time_limit`` per MILP solve,
-    ``iterations`` of a linearisation, ``max_iterations`` of a CEGIS loop).
+    ``iterations`` of a linearisation, ``max_iterations`` of a CEGIS loop, ``solver``: "highs"
+    or "scipy"); ``non_vacuous=True`` asks for a plan in which the premise of every top-level
+    implication over the first block's traces holds at least once (option ``witness = nonvacuous``).
     """
     from .solve import engine
 
-    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations))
+    witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
+    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
-           iterations: int | None = None, max_iterations: int | None = None) -> VerifyOutcome:
+           iterations: int | None = None, max_iterations: int | None = None,
+           solver: str | None = None) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
     from .solve import engine
 
-    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations))
+    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:

@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 
 from .. import __version__, api
+from .. import core as C
 from ..errors import HypercheckError, InputDataError
 from ..present import report as R
 from ..present.plot import check_path, plot_outcome
@@ -90,6 +91,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="linearisation iterations (overrides option lin_iterations)")
         sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
                         help="CEGIS iterations (overrides option max_iterations)")
+        sp.add_argument("--solver", choices=C.SOLVERS,
+                        help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
         sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
         sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
                                                       " (.png, .svg or .pdf)")
@@ -97,6 +100,8 @@ def _parser() -> argparse.ArgumentParser:
     y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
     common(y)
     y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv or .json)")
+    y.add_argument("--non-vacuous", action="store_true", default=None,
+                   help="ask that every top-level implication's premise hold at least once (option witness)")
     solver_options(y)
     v = sub.add_parser("verify", help="check whether the system satisfies the formula (any prefix)")
     common(v)
@@ -221,7 +226,9 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     spec, _ = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
-              max_iterations=args.max_iterations)
+              max_iterations=args.max_iterations, solver=args.solver)
+    if getattr(args, "non_vacuous", None):
+        kw["non_vacuous"] = True
     with R.live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
     skipped_out = False

@@ -135,6 +135,14 @@ class Options:
     lin_iterations: int = 20  # sequential-linearisation iterations
     mip_gap: float = 1e-4
     seed: int = 0
+    solver: str = "highs"  # the MILP backend: one of SOLVERS
+    witness: str = "any"  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
+
+
+# The words of the options whose value is a name.
+SOLVERS = ("highs", "scipy")
+WITNESSES = ("any", "nonvacuous")
+WORD_OPTIONS = {"solver": SOLVERS, "witness": WITNESSES}
 
 
 @dataclass(frozen=True, slots=True)

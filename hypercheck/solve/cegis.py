@@ -95,7 +95,7 @@ class Cegis:
     def __init__(self, spec: C.Spec, limits: Limits, backend: SolverBackend | None = None):
         self.spec = spec
         self.limits = limits
-        self.backend = backend or backends.get()
+        self.backend = backend or backends.get(limits.solver)
         # Whether any solve of this spec linearises (the negated body is affine iff the body is).
         self.linearised = is_nonlinear(spec, spec.body)
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends

@@ -19,6 +19,7 @@ from .cegis import Block, Cegis, blocks_of
 from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
 from .plan import objective_value
+from .restrict import nonvacuous
 from .verdict import Verdict, check_answer, synth_answer, trace_roles
 
 
@@ -33,13 +34,17 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     t0 = time.perf_counter()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
-    d = eng.exists(blocks, {}, spec.body, objective=spec.objective)
+    body, notes = spec.body, ()
+    if limits.witness == "nonvacuous":
+        body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
+        notes = (_NONVACUOUS_NONE,) if not added else ()
+    d = eng.exists(blocks, {}, body, objective=spec.objective)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None
     words = synth_answer(d.value, d.exact, d.reasons, alternating=len(blocks) > 1, linearised=eng.linearised,
-                         robustness=rob)
-    warnings = _vacuity(spec, blocks, d.witness) if d.value is True else ()
+                         robustness=rob, nonvacuous=body is not spec.body)
+    warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ())
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
     # instance copies of the later traces, which are not the ones reported).
@@ -72,6 +77,10 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
                          tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
                          tuple(d.reasons), warnings)
+
+
+_NONVACUOUS_NONE = ("witness = nonvacuous changed nothing: no top-level implication has a premise over the"
+                    " first block's traces only")
 
 
 def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:

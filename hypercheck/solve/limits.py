@@ -6,7 +6,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..core import Options
+from ..core import WORD_OPTIONS, Options
 from ..errors import UsageError
 
 
@@ -16,7 +16,8 @@ class Limits:
 
     ``time_limit`` and ``mip_gap`` go to every MILP solve; ``lin_iterations`` bounds a
     sequential linearisation, ``max_iterations`` a CEGIS loop; ``seed`` makes
-    falsification reproducible.
+    falsification reproducible; ``solver`` names the MILP backend; ``witness`` says
+    what kind of witness synth looks for.
     """
 
     time_limit: float | None  # seconds per MILP solve; None: no limit
@@ -24,6 +25,8 @@ class Limits:
     lin_iterations: int
     max_iterations: int
     seed: int
+    solver: str = "highs"  # the backend's name (``solve.backends``)
+    witness: str = "any"  # "nonvacuous": synth asks every top-level premise on the exists traces to hold once
 
     @classmethod
     def of(cls, options: Options, **overrides) -> "Limits":
@@ -45,5 +48,8 @@ class Limits:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise UsageError(f"{name} must be a whole number of at least 1, not {value!r}")
+        for name, words in WORD_OPTIONS.items():
+            if getattr(self, name) not in words:
+                raise UsageError(f"{name} must be one of {', '.join(words)}, not {getattr(self, name)!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise UsageError(f"the seed must be a whole number of at least 0, not {self.seed!r}")

@@ -34,10 +34,11 @@ from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import Trace, are_traces, snap_inputs, stack
 from . import backends
-from .backends import MILPResult, SolverBackend, SolveStatus
+from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, encode, formula_is_affine
 from .limits import Limits
-from .problem import Candidate, Decision, Fixed, Instance, Problem
+from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
+from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .progress import Event, emit
 from .verdict import SynthStatus
 
@@ -172,8 +173,9 @@ class Planner:
     """SolvePlan for one problem under one budget; ``solve()`` gives its :class:`PlanOutcome`."""
 
     def __init__(self, problem: Problem, limits: Limits, backend: SolverBackend, *, seeding: bool = True,
-                 start: np.ndarray | None = None):
+                 start: np.ndarray | None = None, position_trust: bool = False):
         self.problem = problem
+        self.position_trust = position_trust  # a trust region on every state, not only the curved ones
         self.limits = limits
         self.backend = backend
         self.seeding = seeding
@@ -183,11 +185,15 @@ class Planner:
 
     def solve(self) -> PlanOutcome:
         if is_nonlinear(self.problem.spec, self.problem.body):
+            if self.seeding:
+                out = self.by_leader(self.limits.lin_iterations)
+                if out is not None:
+                    return out
             return self.nonlinear(self.limits.lin_iterations)
         return self.linear()
 
     # ------------------------------------------------------------ solving and recording
-    def _solve(self, phase: str, **kw) -> _Pending:
+    def _solve(self, phase: str, hint: Hint | None = None, **kw) -> _Pending:
         t0 = time.perf_counter()
         enc = encode(self.problem, **kw)
         t_enc = time.perf_counter() - t0
@@ -195,7 +201,7 @@ class Planner:
         if enc.infeasible:
             res = MILPResult(SolveStatus.INFEASIBLE, None, None, None, None, 0.0, enc.infeasible, 0)
             return _Pending(phase, enc, res, t_enc, by_bounds=True)
-        return _Pending(phase, enc, self.backend.solve(enc.milp, self.limits), t_enc, by_bounds=False)
+        return _Pending(phase, enc, self.backend.solve(enc.milp, self.limits, hint=hint), t_enc, by_bounds=False)
 
     def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
@@ -287,11 +293,7 @@ class Planner:
         N, nu = spec.horizon, len(sysm.inputs)
         lo = np.array([u.lo for u in sysm.inputs])
         hi = np.array([u.hi for u in sysm.inputs])
-        x0 = np.array([(a + b) / 2 for a, b in zip(sysm.init.lo, sysm.init.hi)])
-        if sysm.init.A:
-            p = self.backend.feasible_point(np.array(sysm.init.A), np.array(sysm.init.b), np.array(sysm.init.lo),
-                                            np.array(sysm.init.hi))
-            x0 = p if p is not None else x0
+        x0 = self._start_state()
         # The middle of each input's range, moved into its domain (an integer, a set's value).
         u = snap_inputs(sysm, np.broadcast_to((lo + hi) / 2, (n_dec, N, nu)))
         if self.start is not None:
@@ -318,17 +320,24 @@ class Planner:
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
         more_robust = problem.objective is not None and not optimise_cost
         small_steps = rejected = 0
+        last_x = None
         for it in range(iterations):
             factor = radius / width
-            s_rad = np.where(curved, factor.max(initial=INITIAL_TRUST) * s_width, np.inf)
+            s_rad = np.where(curved | self.position_trust, factor.max(initial=INITIAL_TRUST) * s_width, np.inf)
             ref = Reference(cur.states, cur.inputs, radius, s_rad)
             cost_phase = feasible and optimise_cost
+            # A linearised step needs a good step, not the optimum of its model: it starts from the
+            # last accepted solution, stops at an absolute gap relative to where it stands, and, while
+            # no plan is known, at the first solution the model predicts to satisfy the body.
             if cost_phase:
                 floor = max(cur.robustness / 2, EPS)
-                step = self._solve(f"linearised {it + 1} (objective)", reference=ref,
+                hint = Hint(last_x, None, 1e-3 * max(abs(cur.cost), EPS))
+                step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
-                step = self._solve(f"linearised {it + 1}", reference=ref, margins=sqp_margins, phase_one=True)
+                target = None if feasible else 0.0
+                hint = Hint(last_x, target, max(1e-2 * abs(cur.robustness), EPS))
+                step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
             res = step.res
             if not res.has_solution:
                 self._record(step, accepted=False, note="no solution of the linearisation; trust region shrunk")
@@ -350,6 +359,7 @@ class Planner:
             rejected = 0 if accepted else rejected + 1
             if accepted:
                 cur = new
+                last_x = res.x
             # Trust the model more where it predicted well, less where it did not.
             if ratio < 0.25:
                 radius = radius / 2
@@ -373,8 +383,9 @@ class Planner:
                     scale = 1.0
                 if accepted:
                     small_steps = small_steps + 1 if actual / scale < 1e-3 else 0
-                # Converged: improvements have become negligible, or the model keeps failing.
-                if small_steps >= 2 or rejected >= 3:
+                # Converged: improvements have become negligible, or the model failed twice in a row
+                # (its trust region is then a quarter of what it was; the plan in hand is kept).
+                if small_steps >= 2 or rejected >= 2:
                     break
             if np.all(radius < 1e-4 * width):
                 break
@@ -383,6 +394,138 @@ class Planner:
         return self._out(S.UNKNOWN, False,
                          f"no plan found in {iterations} linearisation iterations (best true robustness"
                          f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
+
+    # ------------------------------------------------------------ leader first
+    def by_leader(self, iterations: int) -> PlanOutcome | None:
+        """Leader first, then the others; None when the body has no guard on the leader.
+
+        1. plan the first decision trace (the leader) on its own conjuncts;
+        2. read off its rollout the premise times ``S`` of each guard ``G[lo, hi](P -> Q)`` whose
+           premise mentions the leader only;
+        3. linearise the joint problem from the leader's plan, in one of these ways:
+           *tied*: each companion that ``Q`` makes equal to the leader and whose own task the
+           leader's plan already does shares the leader's columns up to the first branch time
+           (:class:`Tie`), on the original body;
+           *restricted*: each guard becomes ``Q`` at its premise times and ``not P`` at the
+           others (:mod:`.restrict`), and the step-acceptance merit is that restricted body's.
+           The last premise time alone is tried first: it leaves one branch time, and the
+           leader is re-planned to keep its premise false before it;
+           *joint*: the original body, from the leader's plan;
+        4. validate the plan against the *original* body; on failure, try the next way.
+
+        Ties and the restriction are restrictions: every plan they give is a plan of the body.
+        """
+        problem = self.problem
+        if problem.n_decision < 2 or len(problem.instances) != 1:
+            return None
+        src = problem.instances[0].sources
+        leader = next(q for q, s in enumerate(src) if s == Decision(0))
+        gs = guards(problem.body, leader)
+        own = [g for g in conjuncts(problem.body) if C.traces_used(g) == {leader}]
+        if not gs or not own:
+            return None
+        first = self._plan_alone(0, leader, own, iterations, "leader")
+        if first is None:
+            return None
+        times = {g.conjunct: premise_times(g, leader, first.states[0]) for g in gs}
+        if any(t is None for t in times.values()):
+            return None
+        ties = self._ties(gs, times, leader)
+        last_only = {k: ts[-1:] for k, ts in times.items()}
+        restricted_ways = [("restricted", last_only)] + ([("restricted", times)] if last_only != times else [])
+        # (name, premise times (restricted only), ties)
+        if ties:
+            attempts = [("tied", None, ties), ("joint", None, ())] + [(w, t, ()) for w, t in restricted_ways]
+        else:
+            attempts = [(w, t, ()) for w, t in restricted_ways] + [("joint", None, ())]
+        best: Candidate | None = None
+        for n, (name, fixed, ties) in enumerate(attempts, 1):
+            lead = first
+            if fixed is not None:
+                body = restrict(problem.body, fixed)
+                if fixed != times:
+                    # The leader again, now also keeping its premises false at the other times.
+                    mine = [g for g in conjuncts(body) if C.traces_used(g) == {leader}]
+                    lead = self._plan_alone(0, leader, mine, iterations, f"leader {n}")
+                    if lead is None:
+                        continue
+            else:
+                body = problem.body
+            start = np.repeat(lead.inputs[:1], problem.n_decision, axis=0)
+            sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
+                          seeding=False, start=start, position_trust=True)
+            out = sub.nonlinear(iterations)
+            self.solves.extend(_relabel(rec, f"{name} {n}") for rec in sub.solves)
+            self.big_m = sub.big_m
+            if out.candidate is None:
+                continue
+            cand = evaluate_plan(problem, out.candidate.inputs, out.candidate.x0)
+            if out.status is SynthStatus.PLAN and cand.satisfied and cand.robustness > 0:
+                return self._out(SynthStatus.PLAN, True,
+                                 f"plan found by sequential linearisation (leader first, {name})", cand,
+                                 linearised=True)
+            best = cand if best is None or cand.robustness > best.robustness else best
+        rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
+        return self._out(SynthStatus.UNKNOWN, False,
+                         f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
+                         linearised=True)
+
+    def _ties(self, gs, times: dict, leader: int) -> tuple[Tie, ...]:
+        """Ties of the decision traces each guard's consequent makes equal to the leader, up to the branch.
+
+        A trace is tied up to the end of the first run of premise times (the earliest such end over
+        the guards that relate it to the leader), and only when it has a task of its own that the
+        leader's plan already does: a copy of the leader that branches off later, as pre-opacity's
+        companion.  Traces with no task of their own, which must diverge at the premise times
+        (anonymity's companions), are left untied.  (Measured on pre-opacity: tying up to the end
+        of the first run solves faster than tying up to the first premise time only.)
+        """
+        problem = self.problem
+        src = problem.instances[0].sources
+        body = problem.body
+        lead_key = frozenset(_rename_trace(g, leader, -1) for g in conjuncts(body) if C.traces_used(g) == {leader})
+        until: dict[int, int] = {}
+        for g in gs:
+            ts = times[g.conjunct]
+            if not ts:
+                continue
+            end = ts[0]
+            while end + 1 in ts:
+                end += 1
+            for q in equal_to(g.consequent, leader):
+                if not isinstance(src[q], Decision):
+                    continue
+                key = frozenset(_rename_trace(c, q, -1) for c in conjuncts(body) if C.traces_used(c) == {q})
+                if not key or not key <= lead_key:
+                    continue  # no task of its own that the leader's plan does: not a copy of the leader
+                until[q] = min(until.get(q, end), end)
+        return tuple(Tie(src[q].index, 0, t) for q, t in sorted(until.items()))
+
+    def _start_state(self) -> np.ndarray:
+        """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""
+        sysm = self.problem.spec.system
+        x0 = np.array([(a + b) / 2 for a, b in zip(sysm.init.lo, sysm.init.hi)])
+        if sysm.init.A:
+            p = self.backend.feasible_point(np.array(sysm.init.A), np.array(sysm.init.b), np.array(sysm.init.lo),
+                                            np.array(sysm.init.hi))
+            x0 = p if p is not None else x0
+        return x0
+
+    def _plan_alone(self, d: int, position: int, gs: list[C.Formula], iterations: int,
+                    label: str) -> Candidate | None:
+        """Decision trace ``d`` (at prefix ``position``) planned alone on the conjuncts ``gs``."""
+        problem = self.problem
+        spec = problem.spec
+        N, nx = spec.horizon, len(spec.system.states)
+        src = problem.instances[0].sources
+        dummy = Fixed(np.zeros((N + 1, nx)))
+        sub = C.And(tuple(gs)) if len(gs) > 1 else gs[0]
+        inst = Instance(tuple(Decision(0) if q == position else dummy for q in range(len(src))))
+        planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False,
+                          position_trust=self.position_trust)
+        out = planner.nonlinear(iterations)
+        self.solves.extend(_relabel(r, f"{label}: ") for r in planner.solves)
+        return out.candidate if out.status is SynthStatus.PLAN else None
 
     def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
         """A first reference for several decision traces: each trace's own conjuncts planned alone.
@@ -464,7 +607,7 @@ class Planner:
 
 
 def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:
-    return dataclasses.replace(rec, phase=f"{prefix}: {rec.phase}")
+    return dataclasses.replace(rec, phase=f"{prefix.rstrip(': ')}: {rec.phase}")
 
 
 def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
@@ -478,7 +621,7 @@ def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
 
 def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None) -> PlanOutcome:
     """Inputs for the problem's decision traces that satisfy its body in every instance."""
-    return Planner(problem, limits, backend or backends.get()).solve()
+    return Planner(problem, limits, backend or backends.get(limits.solver)).solve()
 
 
 def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,

@@ -45,11 +45,27 @@ class Instance:
 
 
 @dataclass(frozen=True)
+class Tie:
+    """Decision trace ``trace`` *is* decision trace ``leader`` up to step ``until``.
+
+    The MILP gives both the same columns for the states at steps ``0..until`` and the
+    inputs at steps ``0..until-1`` (no equality rows); ``trace`` has dynamics rows of its
+    own only from step ``until`` on.  A tie is a restriction: every plan of a tied MILP is
+    a plan of the untied one, with ``trace``'s prefix a copy of ``leader``'s.
+    """
+
+    trace: int
+    leader: int
+    until: int
+
+
+@dataclass(frozen=True)
 class Problem:
     """SolvePlan's question: inputs for ``n_decision`` traces satisfying ``body`` in every instance.
 
     ``objective`` is minimised among the plans (None: any plan); ``margin_cap`` bounds the
-    margin from above (the solver may stop at any plan reaching it).
+    margin from above (the solver may stop at any plan reaching it); ``ties`` share the
+    columns of trace prefixes (each tied trace's leader comes earlier and is not tied itself).
     """
 
     spec: C.Spec
@@ -58,6 +74,7 @@ class Problem:
     instances: tuple[Instance, ...]
     objective: C.Objective | None = None
     margin_cap: float | None = None
+    ties: tuple[Tie, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)

@@ -100,11 +100,13 @@ class CheckAnswer:
 
 
 def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool, linearised: bool,
-                 robustness: float | None) -> SynthAnswer:
+                 robustness: float | None, nonvacuous: bool = False) -> SynthAnswer:
     """The words of ``E ... body`` decided ``value`` (None: undecided), ``exact`` or not, for a plan.
 
     ``robustness`` is the body's on the plan and its companions (None when not every trace
-    is known); a plan at robustness 0 holds only on a boundary.
+    is known); a plan at robustness 0 holds only on a boundary.  ``nonvacuous``: the body
+    was strengthened to ask every top-level premise to hold once, so "infeasible" is about
+    non-vacuous plans only.
     """
     why = "; ".join(reasons)
     if value is True:
@@ -116,12 +118,17 @@ def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool,
             message = "candidate plan: no counterexample found, but that is not a proof"
     elif value is False:
         if exact:
-            status, how, message = SynthStatus.INFEASIBLE, How.PROVED, "infeasible: no plan satisfies the formula"
+            status, how = SynthStatus.INFEASIBLE, How.PROVED
+            message = ("infeasible: no plan satisfies the formula with every top-level premise holding at least"
+                       " once (a plan that satisfies it vacuously may exist)" if nonvacuous
+                       else "infeasible: no plan satisfies the formula")
         else:
             status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + why
     else:
         status, how = SynthStatus.UNKNOWN, How.LINEARISATION if linearised else How.UNKNOWN
         message = "no verdict: " + why
+    if value is True and nonvacuous:
+        message += " (non-vacuous: every top-level premise holds at least once)"
     if status is SynthStatus.PLAN and robustness is not None and robustness <= 0:
         how = How.BOUNDARY
         message += " (robustness 0: it holds only on a boundary, not robustly)"

@@ -131,7 +131,14 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
         if name in values:
             scope.attempt(scope.fail, f"option '{name}' is set twice", od.span)
             continue
-        if name in ("max_iterations", "lin_iterations"):
+        if name in C.WORD_OPTIONS:
+            words = C.WORD_OPTIONS[name]
+            v = od.value.id if isinstance(od.value, A.Name) else None
+            if v not in words:
+                scope.attempt(scope.fail, f"option {name} must be one of: {', '.join(words)}", od.value.span,
+                              _suggest(v, set(words)) if v else None)
+                v = None
+        elif name in ("max_iterations", "lin_iterations"):
             v = scope.attempt(const_int, scope, od.value, f"option {name}", 1)
         elif name == "seed":
             v = scope.attempt(const_int, scope, od.value, "option seed", 0)

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import importlib
 
-from .base import MILPResult, SolverBackend, SolveStatus
+from .base import Hint, MILPResult, SolverBackend, SolveStatus
 
 # name -> "module:class", imported on first use.
-_REGISTRY = {"scipy": "hypercheck.solve.backends.scipy_highs:ScipyHighs"}
+_REGISTRY = {
+    "scipy": "hypercheck.solve.backends.scipy_highs:ScipyHighs",
+    "highs": "hypercheck.solve.backends.highs:Highs",
+}
 _INSTANCES: dict[str, SolverBackend] = {}
 DEFAULT = "scipy"
 
@@ -32,4 +35,4 @@ def get(name: str = DEFAULT) -> SolverBackend:
     return _INSTANCES[name]
 
 
-__all__ = ["MILPResult", "SolveStatus", "SolverBackend", "get", "register", "DEFAULT"]
+__all__ = ["Hint", "MILPResult", "SolveStatus", "SolverBackend", "get", "register", "DEFAULT"]

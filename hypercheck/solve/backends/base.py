@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import Enum
@@ -20,6 +23,8 @@ class SolveStatus(Enum):
     UNBOUNDED = "unbounded"
     TIME_LIMIT = "time limit"  # never infeasibility
     ITERATION_LIMIT = "iteration limit"
+    TARGET = "target reached"  # stopped at a solution as good as the caller's target: not optimal
+    INTERRUPTED = "interrupted"
     NUMERICAL = "numerical trouble"
 
 
@@ -41,17 +46,33 @@ class MILPResult:
         return self.x is not None
 
 
+@dataclass(frozen=True)
+class Hint:
+    """What a caller that does not need the optimum (a linearised step) lets the solver do.
+
+    ``start``: a previous solution vector (it may be infeasible now: the solver checks it);
+    ``target``: any solution with objective at most this will do (stop there);
+    ``abs_gap``: an absolute optimality gap at which to stop.
+    """
+
+    start: np.ndarray | None = None
+    target: float | None = None
+    abs_gap: float | None = None
+
+
 class SolverBackend(ABC):
     """A MILP/LP solver behind one small interface (cvxpy's solver interface is the model)."""
 
     name: str
 
     @abstractmethod
-    def solve(self, problem: MILP, limits: Limits) -> MILPResult:
+    def solve(self, problem: MILP, limits: Limits, *, hint: "Hint | None" = None) -> MILPResult:
         """Minimise ``problem`` within ``limits.time_limit`` (per solve) and ``limits.mip_gap``.
 
         An ``INFEASIBLE`` status must be one the backend stands behind (it becomes a proof
-        in the verdicts); a limit reached is never reported as infeasibility.
+        in the verdicts); a limit reached is never reported as infeasibility.  ``hint``
+        (a start, a target, an absolute gap) may make a solve faster and may be ignored;
+        a solve stopped by it is never ``OPTIMAL``.
         """
 
     @abstractmethod
@@ -64,3 +85,21 @@ class SolverBackend(ABC):
     def is_empty(self, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
         """True iff ``{x : A x <= b, lo <= x <= hi}`` has no point (the checker's emptiness test)."""
         return self.feasible_point(A, b, lo, hi) is None
+
+
+@contextlib.contextmanager
+def native_stdout_silenced():
+    """Silence writes to file descriptor 1 (HiGHS prints debug lines from C++ even with disp=False)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. embedded): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)

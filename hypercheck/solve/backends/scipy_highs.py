@@ -7,9 +7,6 @@ returned once a second path (presolve off) agrees.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 import time
 
 import numpy as np
@@ -18,7 +15,7 @@ from scipy import optimize
 from ...errors import SolverError
 from ..limits import Limits
 from ..milp import MILP
-from .base import MILPResult, SolverBackend, SolveStatus
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_stdout_silenced
 
 # scipy.optimize.linprog / milp status codes (HiGHS), one table for both.
 STATUS_MAP = {
@@ -39,24 +36,6 @@ def _status(res) -> SolveStatus:
     return st
 
 
-@contextlib.contextmanager
-def _native_stdout_silenced():
-    """Silence writes to file descriptor 1 (HiGHS prints debug lines from C++ even with disp=False)."""
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):  # no real stdout (e.g. embedded): nothing to silence
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 class ScipyHighs(SolverBackend):
     """HiGHS as scipy ships it."""
 
@@ -75,7 +54,9 @@ class ScipyHighs(SolverBackend):
             return None
         raise SolverError(f"could not decide whether a polytope is empty: {st.value} ({res.message})")
 
-    def solve(self, problem: MILP, limits: Limits) -> MILPResult:
+    def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
+        # scipy's milp takes no start and no target: a hint is ignored; its absolute gap is not
+        # an option of scipy's HiGHS interface either.
         options = {"disp": False, "mip_rel_gap": float(limits.mip_gap), "presolve": True}
         if limits.time_limit is not None:
             options["time_limit"] = float(limits.time_limit)
@@ -86,7 +67,7 @@ class ScipyHighs(SolverBackend):
             if problem.n_rows:
                 constraints = optimize.LinearConstraint(problem.A * scale, problem.row_lo * scale,
                                                         problem.row_hi * scale)
-            with _native_stdout_silenced():
+            with native_stdout_silenced():
                 return optimize.milp(
                     problem.c, integrality=problem.integrality, bounds=optimize.Bounds(problem.lb, problem.ub),
                     constraints=constraints, options=opts,

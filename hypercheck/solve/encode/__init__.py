@@ -90,7 +90,7 @@ def encode(problem: Problem, *, reference: Reference | None = None, margins: Mar
     """
     spec = problem.spec
     ctx = Context()
-    states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference)
+    states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
     blocks = add_formula(ctx, problem.body, problem.instances, states, reference)
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon)

@@ -9,6 +9,7 @@ import numpy as np
 from ... import core as C
 from ...semantics.linearise import linearise_rollout
 from ...semantics.simulate import discrete_affine_model
+from ..problem import Tie
 from .context import SLACK, Context, NeedsLinearisation, Reference
 
 
@@ -27,8 +28,16 @@ class StateVars:
 
 
 def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
-                 reference: Reference | None) -> StateVars:
-    """Variables and dynamics rows for ``n_decision`` traces (linearised around ``reference`` when nonlinear)."""
+                 reference: Reference | None, ties: tuple[Tie, ...] = ()) -> StateVars:
+    """Variables and dynamics rows for ``n_decision`` traces (linearised around ``reference`` when nonlinear).
+
+    A tied trace takes its leader's columns for the states of steps ``0..until`` and the
+    inputs of steps ``0..until-1``, and has variables and dynamics rows of its own after.
+    """
+    tie_of = {t.trace: t for t in ties}
+    for t in ties:
+        if not (t.leader < t.trace < n_decision and t.leader not in tie_of and 0 <= t.until <= horizon):
+            raise ValueError(f"bad tie {t}: the leader must be an earlier, untied trace, within the horizon")
     nx, nu, N = len(system.states), len(system.inputs), horizon
     model = discrete_affine_model(system)
     if model is None and reference is None:
@@ -54,9 +63,14 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             uhi_t = np.minimum(uhi_t, reference.u[d] + reference.radius)
         # Interval reachability through the (linearised) dynamics, intersected with the state bounds:
         # tighter bounds for the first steps, and so smaller big-Ms.
+        tie = tie_of.get(d)
+        T = 0 if tie is None else tie.until  # the first step with dynamics rows of this trace's own
         lo = np.zeros((N + 1, nx))
         hi = np.zeros((N + 1, nx))
-        lo[0], hi[0] = np.maximum(init.lo, s_lo), np.minimum(init.hi, s_hi)
+        if tie is None:
+            lo[0], hi[0] = np.maximum(init.lo, s_lo), np.minimum(init.hi, s_hi)
+        else:
+            lo[:T + 1], hi[:T + 1] = los[tie.leader][:T + 1], his[tie.leader][:T + 1]
         if reference is not None and reference.state_radius is not None:
             # The linearisation is only trusted near the reference: states that enter the
             # dynamics nonlinearly stay within the trust region (from step 1 on).
@@ -67,7 +81,7 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         else:
             s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
             s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))
-        for t in range(N):
+        for t in range(T, N):
             m, r = (lo[t] + hi[t]) / 2, (hi[t] - lo[t]) / 2
             um, ur = (ulo_t[t] + uhi_t[t]) / 2, (uhi_t[t] - ulo_t[t]) / 2
             mid = A[t] @ m + B[t] @ um + c[t]
@@ -85,36 +99,46 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             ctx.infeasible_because(f"no trace stays within the state bounds up to step {t_bad}"
                                    + (" (under the linearisation)" if model is None else ""))
             hi = np.maximum(hi, lo)
-        xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
-        uc = _input_vars(ctx, system, N, d, ulo_t, uhi_t)
+        if tie is None:
+            xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
+            uc = _input_vars(ctx, system, N, ulo_t, uhi_t, name=f"u{d}")
+        else:
+            own_x = b.add_vars((N - T, nx), lo[T + 1:], hi[T + 1:])
+            own_u = _input_vars(ctx, system, N - T, ulo_t[T:], uhi_t[T:])
+            xc = np.concatenate([xs[tie.leader][:T + 1], own_x])
+            uc = np.concatenate([us[tie.leader][:T], own_u])
+            b.groups[f"x{d}"], b.groups[f"u{d}"] = xc, uc
         xs.append(xc)
         us.append(uc)
         los.append(lo)
         his.append(hi)
         # x[t+1] - A x[t] - B u[t] = c, all steps and components in one block.
-        if N:
-            cols = [xc[1:, :, None]]
-            vals = [np.ones((N, nx, 1))]
-            cols.append(np.broadcast_to(xc[:-1, None, :], (N, nx, nx)))
-            vals.append(-np.asarray(A))
+        # (A tied trace: from step T on.)
+        n_own = N - T
+        if n_own:
+            cols = [xc[T + 1:, :, None]]
+            vals = [np.ones((n_own, nx, 1))]
+            cols.append(np.broadcast_to(xc[T:-1, None, :], (n_own, nx, nx)))
+            vals.append(-np.asarray(A)[T:])
             if nu:
-                cols.append(np.broadcast_to(uc[:, None, :], (N, nx, nu)))
-                vals.append(-np.asarray(B))
-            cols = np.concatenate(cols, axis=2).reshape(N * nx, -1)
-            vals = np.concatenate(vals, axis=2).reshape(N * nx, -1)
-            rhs = np.asarray(c).reshape(-1)
+                cols.append(np.broadcast_to(uc[T:, None, :], (n_own, nx, nu)))
+                vals.append(-np.asarray(B)[T:])
+            cols = np.concatenate(cols, axis=2).reshape(n_own * nx, -1)
+            vals = np.concatenate(vals, axis=2).reshape(n_own * nx, -1)
+            rhs = np.asarray(c)[T:].reshape(-1)
             b.add_rows(cols, vals, rhs, rhs)
-        if init.A:
+        if init.A and tie is None:
             Ai = np.array(init.A)
             b.add_rows(np.broadcast_to(xc[0], Ai.shape), Ai, -np.inf, np.array(init.b))
     return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his))
 
 
-def _input_vars(ctx: Context, system: C.System, N: int, d: int, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
-    """Input variables ``(N, nu)`` of trace ``d`` with their domains: bounds, integrality, or a one-hot set choice."""
+def _input_vars(ctx: Context, system: C.System, N: int, lo_t: np.ndarray, hi_t: np.ndarray,
+                name: str | None = None) -> np.ndarray:
+    """Input variables ``(N, nu)`` with their domains: bounds, integrality, or a one-hot set choice."""
     b = ctx.builder
     decls = system.inputs
-    uc = b.add_vars((N, len(decls)), lo_t, hi_t, name=f"u{d}")
+    uc = b.add_vars((N, len(decls)), lo_t, hi_t, name=name)
     for k, decl in enumerate(decls):
         if decl.domain == "int":
             b.set_integer(uc[:, k])

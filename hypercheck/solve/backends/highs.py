@@ -1,0 +1,143 @@
+"""HiGHS through its own binding, ``highspy``: warm starts, targets and absolute gaps.
+
+scipy's ``milp`` ships an older HiGHS and takes neither a start nor a target.
+Through highspy a linearised step can start from the previous step's solution
+and stop as soon as its solution is good enough (:class:`Hint`); exact solves
+take no hint and are run to the gap, as with scipy.
+
+Every HiGHS model status is mapped through one table to :class:`SolveStatus`
+(a time limit is never infeasibility), and "infeasible" is only returned once a
+second solve with presolve off agrees.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ...errors import SolverError
+from ..limits import Limits
+from ..milp import MILP
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_stdout_silenced
+
+try:  # an import error is reported when the backend is asked for, not when the package is imported
+    import highspy
+except ImportError as exc:  # pragma: no cover - highspy is a dependency; this guards a broken install
+    highspy = None
+    _IMPORT_ERROR = exc
+
+
+def _status_map() -> dict:
+    M = highspy.HighsModelStatus
+    S = SolveStatus
+    return {
+        M.kOptimal: S.OPTIMAL,
+        M.kInfeasible: S.INFEASIBLE,
+        M.kUnbounded: S.UNBOUNDED,
+        M.kUnboundedOrInfeasible: S.NUMERICAL,  # not a proof of either: re-solved without presolve first
+        M.kTimeLimit: S.TIME_LIMIT,
+        M.kIterationLimit: S.ITERATION_LIMIT,
+        M.kSolutionLimit: S.ITERATION_LIMIT,  # node, leaf or improving-solution limits
+        M.kObjectiveTarget: S.TARGET,
+        M.kObjectiveBound: S.ITERATION_LIMIT,  # never set by hypercheck; not a proof
+        M.kInterrupt: S.INTERRUPTED,
+        M.kHighsInterrupt: S.INTERRUPTED,
+        M.kMemoryLimit: S.NUMERICAL,
+        M.kSolveError: S.NUMERICAL,
+        M.kPresolveError: S.NUMERICAL,
+        M.kPostsolveError: S.NUMERICAL,
+    }
+
+
+class Highs(SolverBackend):
+    """HiGHS as highspy ships it (a newer HiGHS than scipy's)."""
+
+    name = "highs"
+
+    def __init__(self):
+        if highspy is None:
+            raise SolverError(f"the 'highs' backend needs the highspy package ({_IMPORT_ERROR})")
+        self.status_map = _status_map()
+
+    def _model(self, c, c0, A, row_lo, row_hi, lb, ub, integrality, options: dict):
+        with native_stdout_silenced():  # the banner is printed when the object is made
+            h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        for k, v in options.items():
+            h.setOptionValue(k, v)
+        A = A.tocsr()
+        inf = highspy.kHighsInf
+        clip = lambda a: np.clip(np.asarray(a, dtype=np.float64), -inf, inf)  # noqa: E731
+        n, m = len(c), A.shape[0]
+        h.passModel(n, m, int(A.nnz), int(highspy.MatrixFormat.kRowwise.value), int(highspy.ObjSense.kMinimize.value),
+                    float(c0), clip(c), clip(lb), clip(ub), clip(row_lo), clip(row_hi),
+                    A.indptr[:-1].astype(np.int32), A.indices.astype(np.int32), A.data.astype(np.float64),
+                    np.asarray(integrality, dtype=np.int32))
+        return h
+
+    def _status(self, h) -> SolveStatus:
+        ms = h.getModelStatus()
+        if ms not in self.status_map:
+            raise SolverError(f"unexpected HiGHS model status {h.modelStatusToString(ms)}")
+        return self.status_map[ms]
+
+    def feasible_point(self, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+        import scipy.sparse as sp
+
+        n = len(lo)
+        A = sp.csr_matrix(np.asarray(A, dtype=float).reshape(-1, n))
+        h = self._model(np.zeros(n), 0.0, A, np.full(A.shape[0], -np.inf), np.asarray(b, dtype=float), lo, hi,
+                        np.zeros(n), {})
+        with native_stdout_silenced():
+            h.run()
+        st = self._status(h)
+        if st is SolveStatus.OPTIMAL:
+            return np.array(h.getSolution().col_value)
+        if st is SolveStatus.INFEASIBLE:
+            return None
+        raise SolverError(f"could not decide whether a polytope is empty: {st.value}")
+
+    def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
+        options = {"mip_rel_gap": float(limits.mip_gap), "threads": 1, "random_seed": 0,
+                   "mip_feasibility_tolerance": 1e-9, "primal_feasibility_tolerance": 1e-9}
+        if limits.time_limit is not None:
+            options["time_limit"] = float(limits.time_limit)
+        if hint is not None and hint.abs_gap is not None:
+            options["mip_abs_gap"] = float(hint.abs_gap)
+        if hint is not None and hint.target is not None:
+            options["objective_target"] = float(hint.target - problem.c0)
+        start = time.perf_counter()
+
+        def run(opts, warm: bool):
+            h = self._model(problem.c, 0.0, problem.A, problem.row_lo, problem.row_hi, problem.lb, problem.ub,
+                            problem.integrality, opts)
+            if warm and hint is not None and hint.start is not None and len(hint.start) == problem.n_vars:
+                # The integer part of the start: HiGHS completes it (an LP with those fixed) or drops it.
+                idx = np.flatnonzero(problem.integrality).astype(np.int32)
+                if len(idx):
+                    h.setSolution(len(idx), idx, np.round(hint.start[idx]).astype(np.float64))
+            with native_stdout_silenced():
+                h.run()
+            return h, self._status(h)
+
+        h, status = run(options, warm=True)
+        if status in (SolveStatus.INFEASIBLE, SolveStatus.NUMERICAL):
+            # 'Infeasible' becomes a proof in the verdicts: a second solve without presolve (and
+            # without the hint) must agree; it also settles HiGHS's "unbounded or infeasible".
+            plain = {k: v for k, v in options.items() if k not in ("objective_target", "mip_abs_gap")}
+            h2, status2 = run({**plain, "presolve": "off"}, warm=False)
+            if status is SolveStatus.NUMERICAL or status2 is not SolveStatus.INFEASIBLE:
+                h, status = h2, status2
+        seconds = time.perf_counter() - start
+        info = h.getInfo()
+        has = info.primal_solution_status >= 2  # kSolutionStatusFeasible
+        x = np.array(h.getSolution().col_value) if has else None
+        obj = float(info.objective_function_value) + problem.c0 if has else None
+        is_mip = bool(problem.n_integer)
+        bound = float(info.mip_dual_bound) + problem.c0 if is_mip and np.isfinite(info.mip_dual_bound) else None
+        if not is_mip and status is SolveStatus.OPTIMAL:
+            bound = obj
+        gap = float(info.mip_gap) if is_mip and has and np.isfinite(info.mip_gap) else None
+        nodes = int(info.mip_node_count) if is_mip else None
+        return MILPResult(status, x, obj, bound, gap, seconds, h.modelStatusToString(h.getModelStatus()), nodes)
