@@ -27,3 +27,14 @@ def pytest_unconfigure(config):
         shutil.rmtree(path, ignore_errors=True)
         if os.environ.get("HYPERCHECK_CACHE_DIR") == path:
             del os.environ["HYPERCHECK_CACHE_DIR"]
+
+
+import pytest  # noqa: E402
+
+from hypercheck.core import SOLVERS  # noqa: E402
+
+
+@pytest.fixture(params=SOLVERS)
+def solver(request) -> str:
+    """Each MILP backend in turn: exact tests must give the same verdicts and optima on every one."""
+    return request.param

@@ -37,10 +37,10 @@ def _cases(n_cases: int, seed: int):
 
 
 @pytest.mark.parametrize("text", _cases(300, 20261213))
-def test_verify_agrees_with_brute_force(text):
+def test_verify_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
-    out = api.verify(spec)
+    out = api.verify(spec, solver=solver)
     if out.verdict == "unknown":
         # The one honest reason here: a subproblem's best robustness is exactly 0 (an integer
         # constant against integer states), where robust and Boolean semantics part ways.
@@ -66,10 +66,10 @@ def _has_integer_constant(text: str) -> bool:
 
 
 @pytest.mark.parametrize("text", [c for c in _cases(120, 7) if "formula exists" in c.values[0]])
-def test_synth_agrees_with_brute_force(text):
+def test_synth_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
-    out = api.synth(spec)
+    out = api.synth(spec, solver=solver)
     if out.status == "unknown":
         assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
         assert _has_integer_constant(text)

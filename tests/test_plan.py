@@ -42,12 +42,12 @@ def _cases():
 
 
 @pytest.mark.parametrize("text", _cases())
-def test_exists_only_agrees_with_brute_force(text):
+def test_exists_only_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     assert depth(spec.body) <= spec.horizon
     traces = all_traces(spec)
     truth = evaluate_trace_set(spec.prefix, spec.body, traces)
-    out = solve_plan(spec)
+    out = solve_plan(spec, limits=Limits.of(spec.options, solver=solver))
     best = truth.robustness
     if best > 1e-9:
         assert out.status == "plan", (out.message, best)
@@ -85,34 +85,38 @@ def di(formula: str, T: int = 10, x0=(1, 2), extra: str = "maximize robustness")
     return api.loads(double_integrator(x0) + f"horizon {T}\n" + REGIONS + f"formula exists a. {formula}\n{extra}\n")
 
 
-def test_reach_avoid_matches_the_known_optimum():
+def _on(solver: str) -> Limits:
+    return Limits.of(api.C.Options(), solver=solver)
+
+
+def test_reach_avoid_matches_the_known_optimum(solver):
     # stlpy's ReachAvoid (T=10) has optimal robustness 0.5 (see shared/peers/stlpy-benchmarks.md).
-    out = solve_plan(di("G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"))
+    out = solve_plan(di("G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"), limits=_on(solver))
     assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
     # The solver's margin is the true robustness of its plan (linear dynamics: exact).
     assert -out.solves[0].value == pytest.approx(out.candidate.robustness, abs=1e-6)
 
 
-def test_either_or_task():
+def test_either_or_task(solver):
     f = ("F[0, 15] (G[0, 5] (a.pos in T1) | G[0, 5] (a.pos in T2)) & G[0, 20] (a.pos not in O) & "
          "F[0, 20] (a.pos in G)")
-    out = solve_plan(di(f, T=20, x0=(2, 2)))
+    out = solve_plan(di(f, T=20, x0=(2, 2)), limits=_on(solver))
     # stlpy's EitherOr (T=20) optimum is 0.5 too.
     assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
 
 
-def test_multi_target_task():
+def test_multi_target_task(solver):
     f = "(F[0, 25] (a.pos in T1)) & (F[0, 25] (a.pos in T2)) & (F[0, 25] (a.pos in G)) & G[0, 25] (a.pos not in O)"
-    out = solve_plan(di(f, T=25, x0=(5, 2)))
+    out = solve_plan(di(f, T=25, x0=(5, 2)), limits=_on(solver))
     assert out.status == "plan" and out.candidate.robustness > 0 and out.candidate.satisfied
     tr = out.candidate.states[0]
     for lo, hi in (((1, 6), (2, 7)), ((7, 4.5), (8, 5.5)), ((7, 8), (8, 9))):
         assert (((tr[:, :2] >= lo) & (tr[:, :2] <= hi)).all(axis=1)).any()
 
 
-def test_unreachable_goal_is_proved_infeasible():
+def test_unreachable_goal_is_proved_infeasible(solver):
     # From (1, 2) at rest with |a| <= 0.5, four steps cover at most 0.5+1+1+1 = 3 (velocity capped at 1).
-    out = solve_plan(di("F[0, 4] (a.pos in G)", T=4))
+    out = solve_plan(di("F[0, 4] (a.pos in G)", T=4), limits=_on(solver))
     assert out.status == "infeasible" and out.exact
     # The claim is about all plans: check it against a coarse sweep of bang-bang plans.
     spec = di("F[0, 4] (a.pos in G)", T=4)
@@ -121,10 +125,10 @@ def test_unreachable_goal_is_proved_infeasible():
     assert not ((traces[:, :, 0] >= 7) & (traces[:, :, 1] >= 8)).any()
 
 
-def test_cost_objective_keeps_the_plan_valid_and_shortens_it():
+def test_cost_objective_keeps_the_plan_valid_and_shortens_it(solver):
     f = "G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"
-    robust = solve_plan(di(f))
-    short = solve_plan(di(f, extra="minimize pathlength(a.pos) - 0.01 * robustness"))
+    robust = solve_plan(di(f), limits=_on(solver))
+    short = solve_plan(di(f, extra="minimize pathlength(a.pos) - 0.01 * robustness"), limits=_on(solver))
     assert short.status == "plan" and short.candidate.satisfied and short.candidate.robustness > 0
     length = lambda c: np.abs(np.diff(c.states[0][:, :2], axis=0)).sum()  # noqa: E731
     assert length(short.candidate) <= length(robust.candidate) + 1e-6
@@ -256,3 +260,56 @@ formula exists a. G[0, 3] (a.x >= -1)
     assert out.status == "plan" and out.linearised
     u = out.candidate.inputs
     assert np.array_equal(u, np.round(u)) and ((u >= 0) & (u <= 3)).all()
+
+
+# ---------------------------------------------------------------------------- the seed's case studies
+
+def _box(p, x0, x1, y0, y1):
+    return (p[..., 0] >= x0) & (p[..., 0] <= x1) & (p[..., 1] >= y0) & (p[..., 1] <= y1)
+
+
+A4 = (8, 10, 2.5, 4.5)
+A5 = (8, 10, 0, 2)
+DESTINATIONS = {"A3": (8, 10, 8, 10), "A4": A4, "A5": A5, "A6": (6, 7.5, 0, 2)}
+
+
+def _pre_opacity_bites(out):
+    """a enters A4, and whenever a will be in A4 four steps later, b is where a is and avoids A4 for four steps."""
+    assert out.status == "plan" and not out.warnings, (out.message, out.warnings)
+    a, b = out.traces[0][:, :2], out.traces[1][:, :2]
+    assert _box(a, *A4).any(), "the plan never enters the secret region"
+    premises = [t for t in range(38) if _box(a[t + 4], *A4)]
+    assert premises  # the implication is not vacuous
+    for t in premises:
+        assert np.abs(a[t] - b[t]).max() <= 0.01 and not _box(b[t:t + 5], *A4).any()
+    # b branches off: it avoids A4 while a goes in, and still ends in a destination.
+    assert not _box(b[premises[0]:premises[-1] + 5], *A4).any()
+    assert any(_box(b[40:42], *r).any() for r in (DESTINATIONS["A3"], A4, A5))
+
+
+@pytest.mark.slow
+def test_pre_opacity_that_must_visit_a4_is_not_vacuous():
+    _pre_opacity_bites(api.synth(api.load(ROOT / "specs/paper/pre_opacity_visit.hstl")))
+
+
+@pytest.mark.slow
+def test_literal_pre_opacity_with_a_non_vacuous_witness(solver):
+    out = api.synth(api.load(ROOT / "specs/paper/pre_opacity.hstl"), non_vacuous=True, solver=solver)
+    _pre_opacity_bites(out)
+    assert "non-vacuous" in out.message
+
+
+@pytest.mark.slow
+def test_three_anonymity_keeps_three_destinations_plausible():
+    out = api.synth(api.load(ROOT / "specs/paper/anonymity3.hstl"))
+    assert out.status == "plan" and not out.warnings, (out.message, out.warnings)
+    a, b, c = (x[:, :2] for x in out.traces)
+    xa = lambda p: np.any([_box(p, *r) for r in DESTINATIONS.values()], axis=0)  # noqa: E731
+    assert xa(a[40:42]).any()
+    premises = [t for t in range(38) if xa(a[t + 4])]
+    assert premises
+    for t in premises:
+        # Same place now, and three different destinations reached within four steps.
+        assert np.abs(a[t] - b[t]).max() <= 0.01 and np.abs(b[t] - c[t]).max() <= 0.01
+        reached = [{n for n, r in DESTINATIONS.items() if _box(p[t:t + 5], *r).any()} for p in (a, b, c)]
+        assert any(len({r1, r2, r3}) == 3 for r1 in reached[0] for r2 in reached[1] for r3 in reached[2]), reached

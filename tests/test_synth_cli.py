@@ -122,3 +122,33 @@ def test_synth_maximises_robustness_to_the_known_optimum(capsys):
     root = Path(__file__).resolve().parent.parent
     code, out, _ = run(capsys, "synth", root / "specs/stlpy/reach_avoid.hstl", "--json")
     assert code == 0 and abs(json.loads(out)["robustness"] - 0.5) < 1e-6
+
+
+def test_the_solver_and_the_witness_can_be_chosen(tmp_path, capsys):
+    # A literal implication the cheapest plan satisfies vacuously (a never reaches G) ...
+    spec = write(tmp_path, DI + "horizon 10\nformula exists a. G[0, 4] (F[5, 6] (a.pos in G) -> G[0, 6] (a.pos not in O))"
+                 "\nminimize pathlength(a.pos)\noption solver = scipy\n")
+    code, out, _ = run(capsys, "synth", spec, "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["warnings"] and "vacuously" in doc["warnings"][0]
+    # ... and with --non-vacuous a plan in which the premise holds at least once, on either backend.
+    for solver in ("highs", "scipy"):
+        code, out, _ = run(capsys, "synth", spec, "--json", "--non-vacuous", "--solver", solver)
+        doc = json.loads(out)
+        assert code == 0 and not doc["warnings"] and "non-vacuous" in doc["message"], doc
+        states = np.array(doc["traces"]["a"]["states"])
+        inside = (states[:, 0] >= 7) & (states[:, 0] <= 8) & (states[:, 1] >= 8) & (states[:, 1] <= 9)
+        assert inside[5:11].any()  # the premise F[5, 6] (a.pos in G) holds at some t in [0, 4]
+
+
+def test_non_vacuous_proves_when_no_premise_can_fire(tmp_path, capsys):
+    # G is out of reach in 4 steps, so no plan makes the premise true: proved, and said so.
+    spec = write(tmp_path, DI + "horizon 4\nformula exists a. (F[0, 4] (a.pos in G) -> G[0, 4] (a.pos not in O))\n")
+    code, out, _ = run(capsys, "synth", spec, "--json")
+    assert code == 0
+    code, out, _ = run(capsys, "synth", spec, "--json", "--non-vacuous")
+    doc = json.loads(out)
+    assert code == 1 and doc["verdict"] == "infeasible" and "vacuously may exist" in doc["message"], doc
+    with pytest.raises(SystemExit) as bad:
+        main(["synth", str(spec), "--solver", "gurobi"])
+    assert bad.value.code == 2 and "invalid choice: 'gurobi'" in capsys.readouterr().err

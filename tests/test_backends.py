@@ -1,0 +1,99 @@
+"""The MILP backends: explicit status maps, a second opinion before 'infeasible', hints that never fake optimality."""
+
+from __future__ import annotations
+
+import highspy
+import numpy as np
+import pytest
+
+from hypercheck import api
+from hypercheck.solve import backends
+from hypercheck.solve.backends import Hint, SolveStatus
+from hypercheck.solve.backends.highs import Highs, _status_map
+from hypercheck.solve.encode import Margins, encode
+from hypercheck.solve.limits import Limits
+from hypercheck.solve.plan import instances_of
+from hypercheck.solve.problem import Problem
+from systems import double_integrator
+
+
+def _reach_avoid(T: int = 10):
+    spec = api.loads(double_integrator() + f"horizon {T}\nregion G = box(pos: [7, 8] x [8, 9])\n"
+                     "region O = box(pos: [3, 5] x [4, 6])\n"
+                     f"formula exists a. G[0, {T}] (a.pos not in O) & F[0, {T}] (a.pos in G)\nmaximize robustness\n")
+    n, inst = instances_of(spec, {})
+    return spec, encode(Problem(spec, spec.body, n, inst), margins=Margins("shared")).milp
+
+
+def test_every_highs_model_status_is_mapped_or_refused():
+    table = _status_map()
+    for name in dir(highspy.HighsModelStatus):
+        if not name.startswith("k"):
+            continue
+        status = getattr(highspy.HighsModelStatus, name)
+        if status in table:
+            continue
+        # What is left is no answer at all: the backend must refuse it, not guess.
+        assert name in ("kNotset", "kLoadError", "kModelError", "kModelEmpty", "kUnknown"), name
+    assert table[highspy.HighsModelStatus.kTimeLimit] is SolveStatus.TIME_LIMIT
+    assert table[highspy.HighsModelStatus.kUnboundedOrInfeasible] is not SolveStatus.INFEASIBLE
+    assert table[highspy.HighsModelStatus.kObjectiveTarget] is SolveStatus.TARGET
+
+
+def test_both_backends_give_the_same_optimum(solver):
+    spec, milp = _reach_avoid()
+    res = backends.get(solver).solve(milp, Limits.of(spec.options))
+    assert res.status is SolveStatus.OPTIMAL
+    assert res.objective == pytest.approx(-0.5, abs=1e-6)  # stlpy's ReachAvoid optimum
+    assert res.bound == pytest.approx(res.objective, abs=1e-3)
+
+
+def test_a_target_stops_early_and_is_not_called_optimal():
+    spec, milp = _reach_avoid(20)
+    res = Highs().solve(milp, Limits.of(spec.options), hint=Hint(target=-0.01))
+    assert res.status in (SolveStatus.TARGET, SolveStatus.OPTIMAL)
+    assert res.x is not None and res.objective <= -0.01 + 1e-9
+
+
+def test_a_start_from_a_previous_solution_is_used_and_checked():
+    spec, milp = _reach_avoid()
+    b = Highs()
+    first = b.solve(milp, Limits.of(spec.options))
+    again = b.solve(milp, Limits.of(spec.options), hint=Hint(start=first.x))
+    assert again.status is SolveStatus.OPTIMAL and again.objective == pytest.approx(first.objective, abs=1e-7)
+    # A start of the wrong length is ignored, not misread.
+    third = b.solve(milp, Limits.of(spec.options), hint=Hint(start=np.zeros(3)))
+    assert third.status is SolveStatus.OPTIMAL and third.objective == pytest.approx(first.objective, abs=1e-7)
+
+
+def test_highs_infeasible_needs_a_second_opinion(monkeypatch):
+    # A first 'infeasible' (with presolve) that the presolve-off solve contradicts is not reported.
+    spec, milp = _reach_avoid()
+    b = Highs()
+    real = b._status
+    calls = []
+
+    def flaky(h):
+        calls.append(h.getOptions().presolve)
+        return SolveStatus.INFEASIBLE if len(calls) == 1 else real(h)
+
+    monkeypatch.setattr(b, "_status", flaky)
+    res = b.solve(milp, Limits.of(spec.options))
+    assert len(calls) == 2 and calls[1] == "off"
+    assert res.status is SolveStatus.OPTIMAL and res.x is not None
+
+
+def test_a_time_limit_is_never_infeasibility():
+    # The 3-anonymity MILP of the paper (before its premises are fixed) does not solve in 0.05 s.
+    spec = api.load("specs/paper/anonymity3.hstl")
+    from hypercheck.solve.encode import Reference
+    from hypercheck.semantics.simulate import rollout
+
+    n, inst = instances_of(spec, {})
+    u = np.full((n, spec.horizon, 2), 0.5)
+    x0 = np.tile(np.array(spec.system.init.lo), (n, 1))
+    traces = rollout(spec.system, x0, u)
+    ref = Reference(np.stack([t.states for t in traces]), u)
+    milp = encode(Problem(spec, spec.body, n, inst), reference=ref, margins=Margins("shared")).milp
+    res = Highs().solve(milp, Limits.of(spec.options, time_limit=0.05))
+    assert res.status is SolveStatus.TIME_LIMIT
