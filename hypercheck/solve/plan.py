@@ -21,6 +21,7 @@ monitor before it is returned; a plan that fails that check is never a witness.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from dataclasses import dataclass
 
@@ -434,12 +435,14 @@ class Planner:
         last_only = {k: ts[-1:] for k, ts in times.items()}
         restricted_ways = [("restricted", last_only)] + ([("restricted", times)] if last_only != times else [])
         # (name, premise times (restricted only), ties)
+        # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
         if ties:
-            attempts = [("tied", None, ties), ("joint", None, ())] + [(w, t, ()) for w, t in restricted_ways]
+            attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, (), 0)]
+            attempts += [(w, t, (), 0) for w, t in restricted_ways]
         else:
-            attempts = [(w, t, ()) for w, t in restricted_ways] + [("joint", None, ())]
+            attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
         best: Candidate | None = None
-        for n, (name, fixed, ties) in enumerate(attempts, 1):
+        for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
             lead = first
             if fixed is not None:
                 body = restrict(problem.body, fixed)
@@ -452,6 +455,9 @@ class Planner:
             else:
                 body = problem.body
             start = np.repeat(lead.inputs[:1], problem.n_decision, axis=0)
+            for tie in ties:
+                starts = self._branch_starts(body, tie, lead, leader)
+                start[tie.trace] = starts[min(rank, len(starts) - 1)]
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -473,12 +479,11 @@ class Planner:
     def _ties(self, gs, times: dict, leader: int) -> tuple[Tie, ...]:
         """Ties of the decision traces each guard's consequent makes equal to the leader, up to the branch.
 
-        A trace is tied up to the end of the first run of premise times (the earliest such end over
-        the guards that relate it to the leader), and only when it has a task of its own that the
-        leader's plan already does: a copy of the leader that branches off later, as pre-opacity's
-        companion.  Traces with no task of their own, which must diverge at the premise times
-        (anonymity's companions), are left untied.  (Measured on pre-opacity: tying up to the end
-        of the first run solves faster than tying up to the first premise time only.)
+        A trace is tied up to the first premise time (the earliest over the guards that relate it
+        to the leader; its equality at later premise times stays a row), and only when it has a
+        task of its own that the leader's plan already does: a copy of the leader that branches
+        off later, as pre-opacity's companion.  Traces with no task of their own, which must
+        diverge at the premise times (anonymity's companions), are left untied.
         """
         problem = self.problem
         src = problem.instances[0].sources
@@ -490,8 +495,6 @@ class Planner:
             if not ts:
                 continue
             end = ts[0]
-            while end + 1 in ts:
-                end += 1
             for q in equal_to(g.consequent, leader):
                 if not isinstance(src[q], Decision):
                     continue
@@ -500,6 +503,37 @@ class Planner:
                     continue  # no task of its own that the leader's plan does: not a copy of the leader
                 until[q] = min(until.get(q, end), end)
         return tuple(Tie(src[q].index, 0, t) for q, t in sorted(until.items()))
+
+    def _branch_starts(self, body: C.Formula, tie: Tie, lead: Candidate, leader: int) -> np.ndarray:
+        """First inputs of a tied companion, best first: the leader's up to the branch, then a constant input.
+
+        A copy of the leader would follow it into what the companion must avoid (pre-opacity's
+        A4), and a linearisation around the copy cannot leave it: the best of the constant tails
+        (each input at its bounds or in the middle), judged by the robustness of the companion's
+        conjuncts against the leader's plan, is a start on the right side.
+        """
+        problem = self.problem
+        spec, sysm = problem.spec, problem.spec.system
+        src = problem.instances[0].sources
+        q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
+        mine = [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
+        u0 = lead.inputs[0]
+        if not mine:
+            return u0[None]
+        levels = [sorted({u.lo, (u.lo + u.hi) / 2, u.hi}) for u in sysm.inputs]
+        tails = np.array(list(itertools.product(*levels)), dtype=float)
+        cands = np.repeat(u0[None], len(tails), axis=0)
+        cands[:, tie.until:] = tails[:, None, :]
+        cands = snap_inputs(sysm, cands)
+        x0 = np.repeat(lead.x0[:1], len(tails), axis=0)
+        states = np.stack([t.states for t in rollout(sysm, x0, cands)])
+        f = C.And(tuple(mine)) if len(mine) > 1 else mine[0]
+        n = len(src)
+        zeros = np.zeros_like(states)
+        sig = [states if k == q else (np.repeat(lead.states[:1], len(tails), axis=0) if k == leader else zeros)
+               for k in range(n)]
+        rob = monitor_robustness(f, sig)[:, 0]
+        return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
     def _start_state(self) -> np.ndarray:
         """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""
