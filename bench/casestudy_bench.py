@@ -12,13 +12,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# spec, label, target seconds (issue 6), what the target is about
+# spec, label, target seconds (issue 11: CPU, here the process's), synth's keyword arguments
 CASES = [
-    ("specs/paper/pre_opacity.hstl", "pre-opacity (literal)", 5.0),
-    ("specs/paper/pre_opacity_visit.hstl", "pre-opacity, must visit A4", 5.0),
-    ("specs/paper/anonymity3.hstl", "3-anonymity", 20.0),
-    ("specs/paper/distinguishability.hstl", "distinguishability (literal)", 10.0),
-    ("specs/paper/distinguishability_reach.hstl", "distinguishability, must end in A3", 10.0),
+    ("specs/paper/pre_opacity.hstl", "pre-opacity (literal)", 5.0, {}),
+    ("specs/paper/pre_opacity.hstl", "pre-opacity (literal), --non-vacuous", 3.0, {"non_vacuous": True}),
+    ("specs/paper/pre_opacity_visit.hstl", "pre-opacity, must visit A4", 2.0, {}),
+    ("specs/paper/anonymity3.hstl", "3-anonymity", 10.0, {}),
+    ("specs/paper/distinguishability.hstl", "distinguishability (literal)", 2.0, {}),
+    ("specs/paper/distinguishability_reach.hstl", "distinguishability, must end in A3", 2.0, {}),
 ]
 PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "other")
 
@@ -32,29 +33,33 @@ def run(quick: bool = False, runs: int = 5) -> str:
 
     runs = 1 if quick else runs
     lines = ["## The seed case studies end to end", "",
-             f"`api.synth` on each spec, {runs} run(s) in this process; times in seconds (median, min-max);"
-             " phases are medians. `verdict` is in the words of `expect` (`candidate`: a plan with no counterexample"
+             f"`api.synth` on each spec from its own start, {runs} run(s) in this process; wall seconds"
+             " (median, min-max) and CPU seconds of the process (median, compared with the target); phases are"
+             " medians. `verdict` is in the words of `expect` (`candidate`: a plan with no counterexample"
              " found, not proved).", "",
-             "| case | verdict | total s | " + " | ".join(PHASES) + " | MILP solves | CEGIS rounds | target | met |",
-             "|---|---|---|" + "---|" * len(PHASES) + "---|---|---|---|"]
-    for path, label, target in CASES:
-        totals, phases, outs = [], {p: [] for p in PHASES}, []
+             "| case | verdict | total s | CPU s | " + " | ".join(PHASES) + " | MILP solves | CEGIS rounds | target |"
+             " met |",
+             "|---|---|---|---|" + "---|" * len(PHASES) + "---|---|---|---|"]
+    for path, label, target, kw in CASES:
+        totals, cpus, phases, outs = [], [], {p: [] for p in PHASES}, []
         for _ in range(runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             spec = api.load(ROOT / path)
-            out = api.synth(spec)
+            out = api.synth(spec, **kw)
             totals.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             for p in PHASES:
                 phases[p].append(out.seconds.get(p, 0.0))
             outs.append(out)
         out = outs[-1]
         verdicts = sorted({synth_word(o) for o in outs})
-        med = statistics.median(totals)
+        med = statistics.median(cpus)
         decided = synth_word(out) is Expect.SAT
         met = ("met" if med < target else "**missed**") if decided else \
             ("met (time), verdict not proved" if synth_word(out) is Expect.CANDIDATE and med < target
              else "**missed**: no plan found")
-        lines.append(f"| {label} | {'/'.join(verdicts)} | {med:.2f} ({min(totals):.2f}-{max(totals):.2f}) | "
+        lines.append(f"| {label} | {'/'.join(verdicts)} | {statistics.median(totals):.2f} ({min(totals):.2f}-"
+                     f"{max(totals):.2f}) | {med:.2f} | "
                      + " | ".join(f"{statistics.median(phases[p]):.3f}" for p in PHASES)
                      + f" | {len(out.solves)} | {len(out.iterations)} | < {target:g} | {met} |")
     return "\n".join(lines)

@@ -29,6 +29,7 @@ import casestudy_bench  # noqa: E402
 import falsify_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
+import reliability_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
 
@@ -45,6 +46,7 @@ def _stlpy_section(quick: bool) -> str:
 SECTIONS = [
     ("stlpy", _stlpy_section),
     ("case studies", casestudy_bench.run),
+    ("reliability", reliability_bench.run),
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
@@ -52,12 +54,21 @@ SECTIONS = [
 ]
 
 
+def _version(name: str) -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def machine() -> str:
     import numpy
     import scipy
 
     return (f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()},"
-            f" numpy {numpy.__version__}, scipy {scipy.__version__} (HiGHS through scipy.optimize.milp)")
+            f" numpy {numpy.__version__}, scipy {scipy.__version__}, highspy {_version('highspy')}")
 
 
 
@@ -67,7 +78,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "docs" / "performance.md"))
     ap.add_argument("--only", nargs="+", metavar="SECTION", choices=[x[0] for x in SECTIONS],
                     help="run only these sections (the file then holds only them)")
+    ap.add_argument("--replace", nargs="+", metavar="SECTION", choices=[x[0] for x in SECTIONS],
+                    help="run these sections and put them in place of theirs in the existing file, keeping the"
+                         " others as they were (the header says which sections were re-run)")
     args = ap.parse_args(argv)
+    if args.replace:
+        return _replace(args)
     parts = [
         "# Performance",
         "",
@@ -84,6 +100,46 @@ def main(argv=None) -> int:
         parts += [notes.read_text().strip(), ""]
     Path(args.out).write_text("\n".join(parts))
     print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _chunks(text: str) -> list[str]:
+    """The file cut before each '## ' heading (the first chunk is the header)."""
+    out: list[list[str]] = [[]]
+    for line in text.splitlines():
+        if line.startswith("## "):
+            out.append([])
+        out[-1].append(line)
+    return ["\n".join(c).strip() for c in out]
+
+
+def _replace(args) -> int:
+    path = Path(args.out)
+    chunks = _chunks(path.read_text())
+    header, body = chunks[0], [c for c in chunks[1:] if not c.startswith("## Notes")]
+    for name, fn in SECTIONS:
+        if name not in args.replace:
+            continue
+        print(f"running {name} ...", file=sys.stderr, flush=True)
+        new = fn(args.quick).strip()
+        title = new.splitlines()[0]
+        at = next((i for i, c in enumerate(body) if c.splitlines()[0] == title), None)
+        if at is None:
+            # A new section: at its place in SECTIONS' order (each earlier section is one chunk or more).
+            at = min(len(body), [n for n, _ in SECTIONS].index(name))
+            body.insert(at, new)
+        else:
+            body[at] = new
+    note = (f"Sections re-run on {datetime.date.today().isoformat()} with `python bench/run.py --replace"
+            f" {' '.join(repr(n) if ' ' in n else n for n in args.replace)}`; {machine()}. The other sections"
+            " are from the date above.")
+    header = "\n".join(ln for ln in header.splitlines() if not ln.startswith("Sections re-run on")) + "\n\n" + note
+    parts = [header, ""] + [x for c in body for x in (c, "")]
+    notes = HERE / "notes.md"
+    if notes.exists():
+        parts += [notes.read_text().strip(), ""]
+    path.write_text("\n".join(parts))
+    print(f"wrote {path}", file=sys.stderr)
     return 0
 
 
