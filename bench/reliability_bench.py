@@ -151,7 +151,8 @@ def run(quick: bool = False) -> str:
             reliable = plans >= 0.9 * len(res)
             met = "" if baseline else ("met" if reliable and cpu < target else
                                        "**missed**" + (" (reliability)" if not reliable else " (time)"))
-            lines.append(f"| {label} | {name} | {plans}/{len(res)} | {shows}/{len(res) if picture else '-'} |"
+            pic = f"{shows}/{len(res)}" if picture else "-"
+            lines.append(f"| {label} | {name} | {plans}/{len(res)} | {pic} |"
                          f" {cpu:.2f} | {wall:.2f} | < {target:g} | {met} |")
     return "\n".join(lines)
 

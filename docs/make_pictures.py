@@ -17,26 +17,29 @@ sys.path.insert(0, str(ROOT))
 
 from hypercheck import api  # noqa: E402
 
+# spec, synth's keyword arguments, picture name (None: the spec's stem)
 SPECS = [
-    "specs/paper/pre_opacity.hstl",
-    "specs/paper/pre_opacity_visit.hstl",
-    "specs/paper/anonymity3.hstl",
-    "specs/paper/distinguishability.hstl",
-    "specs/paper/distinguishability_reach.hstl",
-    "specs/stlpy/reach_avoid.hstl",
-    "specs/stlpy/either_or.hstl",
-    "specs/stlpy/narrow_passage.hstl",
+    ("specs/paper/pre_opacity.hstl", {}, None),
+    ("specs/paper/pre_opacity.hstl", {"non_vacuous": True}, "pre_opacity_nonvacuous"),
+    ("specs/paper/pre_opacity_visit.hstl", {}, None),
+    ("specs/paper/anonymity3.hstl", {}, None),
+    ("specs/paper/distinguishability.hstl", {}, None),
+    ("specs/paper/distinguishability_reach.hstl", {}, None),
+    ("specs/stlpy/reach_avoid.hstl", {}, None),
+    ("specs/stlpy/either_or.hstl", {}, None),
+    ("specs/stlpy/narrow_passage.hstl", {}, None),
 ]
 
 
 def main() -> None:
     out_dir = ROOT / "docs" / "img"
     out_dir.mkdir(exist_ok=True)
-    for rel in sys.argv[1:] or SPECS:
+    chosen = [s for s in SPECS if s[0] in sys.argv[1:]] if sys.argv[1:] else SPECS
+    for rel, kw, name in chosen:
         spec = api.load(ROOT / rel)
         spec = dataclasses.replace(spec, path=rel)  # the picture's title names the spec, not this machine
-        out = api.synth(spec)
-        name = Path(rel).stem
+        out = api.synth(spec, **kw)
+        name = name or Path(rel).stem
         if out.traces is None:
             print(f"{rel}: {out.status}, no traces to draw")
             continue

@@ -4,7 +4,8 @@
   imports for type checking count too).
 * Inside solve/, the backends import nothing of solve but the MILP form and the limits.
 * Only cli/ and present/ write to the terminal; only present/report.py imports rich, only
-  present/plot.py matplotlib, only solve/backends/ scipy.optimize; nothing calls eval or exec.
+  present/plot.py matplotlib, only solve/backends/ scipy.optimize, only solve/backends/highs.py
+  highspy; nothing calls eval or exec.
 """
 
 from __future__ import annotations
@@ -131,6 +132,7 @@ def _calls_and_imports(f: Path):
     ("rich", ("present/report.py",)),
     ("matplotlib", ("present/plot.py",)),
     ("scipy.optimize", ("solve/backends/",)),
+    ("highspy", ("solve/backends/highs.py",)),
 ])
 def test_libraries_are_imported_in_their_room_only(library, allowed):
     offenders = []

@@ -405,8 +405,9 @@ class Planner:
            premise mentions the leader only;
         3. linearise the joint problem from the leader's plan, in one of these ways:
            *tied*: each companion that ``Q`` makes equal to the leader and whose own task the
-           leader's plan already does shares the leader's columns up to the first branch time
-           (:class:`Tie`), on the original body;
+           leader's plan already does shares the leader's columns up to the first premise time
+           (:class:`Tie`), on the original body, and starts after it on the best constant input
+           (then on the second best);
            *restricted*: each guard becomes ``Q`` at its premise times and ``not P`` at the
            others (:mod:`.restrict`), and the step-acceptance merit is that restricted body's.
            The last premise time alone is tried first: it leaves one branch time, and the
@@ -425,7 +426,7 @@ class Planner:
         own = [g for g in conjuncts(problem.body) if C.traces_used(g) == {leader}]
         if not gs or not own:
             return None
-        first = self._plan_alone(0, leader, own, iterations, "leader")
+        first = self._plan_alone(leader, own, iterations, "leader")
         if first is None:
             return None
         times = {g.conjunct: premise_times(g, leader, first.states[0]) for g in gs}
@@ -434,7 +435,6 @@ class Planner:
         ties = self._ties(gs, times, leader)
         last_only = {k: ts[-1:] for k, ts in times.items()}
         restricted_ways = [("restricted", last_only)] + ([("restricted", times)] if last_only != times else [])
-        # (name, premise times (restricted only), ties)
         # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
         if ties:
             attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, (), 0)]
@@ -449,15 +449,17 @@ class Planner:
                 if fixed != times:
                     # The leader again, now also keeping its premises false at the other times.
                     mine = [g for g in conjuncts(body) if C.traces_used(g) == {leader}]
-                    lead = self._plan_alone(0, leader, mine, iterations, f"leader {n}")
+                    lead = self._plan_alone(leader, mine, iterations, f"leader {n}")
                     if lead is None:
                         continue
             else:
                 body = problem.body
             start = np.repeat(lead.inputs[:1], problem.n_decision, axis=0)
-            for tie in ties:
-                starts = self._branch_starts(body, tie, lead, leader)
-                start[tie.trace] = starts[min(rank, len(starts) - 1)]
+            branches = [self._branch_starts(body, tie, lead, leader) for tie in ties]
+            if any(rank >= len(b) for b in branches):
+                continue  # no other branch start to try
+            for tie, b in zip(ties, branches):
+                start[tie.trace] = b[rank]
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -513,7 +515,7 @@ class Planner:
         conjuncts against the leader's plan, is a start on the right side.
         """
         problem = self.problem
-        spec, sysm = problem.spec, problem.spec.system
+        sysm = problem.spec.system
         src = problem.instances[0].sources
         q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
         mine = [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
@@ -545,9 +547,8 @@ class Planner:
             x0 = p if p is not None else x0
         return x0
 
-    def _plan_alone(self, d: int, position: int, gs: list[C.Formula], iterations: int,
-                    label: str) -> Candidate | None:
-        """Decision trace ``d`` (at prefix ``position``) planned alone on the conjuncts ``gs``."""
+    def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str) -> Candidate | None:
+        """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
         problem = self.problem
         spec = problem.spec
         N, nx = spec.horizon, len(spec.system.states)

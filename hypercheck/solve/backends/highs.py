@@ -63,9 +63,9 @@ class Highs(SolverBackend):
     def _model(self, c, c0, A, row_lo, row_hi, lb, ub, integrality, options: dict):
         with native_stdout_silenced():  # the banner is printed when the object is made
             h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
-        for k, v in options.items():
-            h.setOptionValue(k, v)
+        for k, v in {"output_flag": False, **options}.items():
+            if h.setOptionValue(k, v) != highspy.HighsStatus.kOk:  # a misspelt option must not pass silently
+                raise SolverError(f"HiGHS refused option {k} = {v!r}")
         A = A.tocsr()
         inf = highspy.kHighsInf
         clip = lambda a: np.clip(np.asarray(a, dtype=np.float64), -inf, inf)  # noqa: E731
