@@ -288,8 +288,12 @@ def _pre_opacity_bites(out):
 
 
 @pytest.mark.slow
-def test_pre_opacity_that_must_visit_a4_is_not_vacuous():
-    _pre_opacity_bites(api.synth(api.load(ROOT / "specs/paper/pre_opacity_visit.hstl")))
+def test_pre_opacity_that_must_visit_a4_plans_the_papers_picture():
+    out = api.synth(api.load(ROOT / "specs/paper/pre_opacity_visit.hstl"))
+    _pre_opacity_bites(out)
+    # a is in A4 at the last two steps, so b avoids A4 to the end and ends in A5 (the paper's Figure 2).
+    a, b = out.traces[0][:, :2], out.traces[1][:, :2]
+    assert _box(a[40:42], *A4).all() and not _box(b, *A4).any() and _box(b[40:42], *A5).any()
 
 
 @pytest.mark.slow

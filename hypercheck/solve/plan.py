@@ -174,8 +174,9 @@ class Planner:
     """SolvePlan for one problem under one budget; ``solve()`` gives its :class:`PlanOutcome`."""
 
     def __init__(self, problem: Problem, limits: Limits, backend: SolverBackend, *, seeding: bool = True,
-                 start: np.ndarray | None = None, position_trust: bool = False):
+                 start: np.ndarray | None = None, position_trust: bool = False, frozen: int = 0):
         self.problem = problem
+        self.frozen = frozen  # the first inputs of the start held fixed (a branch's shared prefix)
         self.position_trust = position_trust  # a trust region on every state, not only the curved ones
         self.limits = limits
         self.backend = backend
@@ -325,7 +326,11 @@ class Planner:
         for it in range(iterations):
             factor = radius / width
             s_rad = np.where(curved | self.position_trust, factor.max(initial=INITIAL_TRUST) * s_width, np.inf)
-            ref = Reference(cur.states, cur.inputs, radius, s_rad)
+            u_rad = radius
+            if self.frozen:
+                u_rad = np.broadcast_to(radius, cur.inputs.shape).copy()
+                u_rad[:, :self.frozen] = 0.0
+            ref = Reference(cur.states, cur.inputs, u_rad, s_rad)
             cost_phase = feasible and optimise_cost
             # A linearised step needs a good step, not the optimum of its model: it starts from the
             # last accepted solution, stops at an absolute gap relative to where it stands, and, while
@@ -459,7 +464,7 @@ class Planner:
             if any(rank >= len(b) for b in branches):
                 continue  # no other branch start to try
             for tie, b in zip(ties, branches):
-                start[tie.trace] = b[rank]
+                start[tie.trace] = self._branch_alone(body, tie, lead, leader, b[rank], iterations, n)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -536,6 +541,31 @@ class Planner:
                for k in range(n)]
         rob = monitor_robustness(f, sig)[:, 0]
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
+
+    def _branch_alone(self, body: C.Formula, tie: Tie, lead: Candidate, leader: int, start: np.ndarray,
+                      iterations: int, n: int) -> np.ndarray:
+        """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
+
+        A small problem (the companion's columns only, the leader's rows constants) that moves the
+        branch start onto its side of what it must avoid before the joint linearisation; whatever
+        it reaches is only a start.
+        """
+        problem = self.problem
+        spec = problem.spec
+        src = problem.instances[0].sources
+        q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
+        mine = [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
+        if not mine:
+            return start
+        dummy = Fixed(np.zeros_like(lead.states[0]))
+        inst = Instance(tuple(Decision(0) if k == q else (Fixed(lead.states[0]) if k == leader else dummy)
+                              for k in range(len(src))))
+        sub = C.And(tuple(mine)) if len(mine) > 1 else mine[0]
+        planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False,
+                          start=start[None], position_trust=True, frozen=tie.until)
+        out = planner.nonlinear(iterations)
+        self.solves.extend(_relabel(r, f"branch {n}") for r in planner.solves)
+        return start if out.candidate is None else out.candidate.inputs[0]
 
     def _start_state(self) -> np.ndarray:
         """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""

@@ -24,7 +24,7 @@ class Reference:
 
     x: np.ndarray  # (n_dec, N+1, nx)
     u: np.ndarray  # (n_dec, N, nu)
-    radius: np.ndarray | None = None  # (nu,) absolute trust-region half-width on inputs; None: no limit
+    radius: np.ndarray | None = None  # absolute trust-region half-width on inputs, (nu,) or (n_dec, N, nu); None: none
     state_radius: np.ndarray | None = None  # (N+1, nx) or (nx,): the same for states (inf: unlimited)
 
 

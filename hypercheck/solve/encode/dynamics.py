@@ -59,8 +59,9 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         ulo_t = np.broadcast_to(u_lo, (N, nu)).copy()
         uhi_t = np.broadcast_to(u_hi, (N, nu)).copy()
         if reference is not None and reference.radius is not None:
-            ulo_t = np.maximum(ulo_t, reference.u[d] - reference.radius)
-            uhi_t = np.minimum(uhi_t, reference.u[d] + reference.radius)
+            rad = np.broadcast_to(reference.radius, reference.u.shape)[d]
+            ulo_t = np.maximum(ulo_t, reference.u[d] - rad)
+            uhi_t = np.minimum(uhi_t, reference.u[d] + rad)
         # Interval reachability through the (linearised) dynamics, intersected with the state bounds:
         # tighter bounds for the first steps, and so smaller big-Ms.
         tie = tie_of.get(d)
