@@ -317,3 +317,18 @@ def test_three_anonymity_keeps_three_destinations_plausible():
         assert np.abs(a[t] - b[t]).max() <= 0.01 and np.abs(b[t] - c[t]).max() <= 0.01
         reached = [{n for n, r in DESTINATIONS.items() if _box(p[t:t + 5], *r).any()} for p in (a, b, c)]
         assert any(len({r1, r2, r3}) == 3 for r1 in reached[0] for r2 in reached[1] for r3 in reached[2]), reached
+
+
+def test_a_frozen_prefix_keeps_the_start_and_the_rest_is_planned():
+    # The branch of a tied companion is planned with its shared prefix held: the first steps of
+    # the start are kept exactly, and the plan still satisfies its formula.
+    from hypercheck.solve import backends
+    from hypercheck.solve.plan import Planner
+
+    spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + "horizon 12\nformula exists a. F[10, 12] (a.px >= 3)\n")
+    start = np.tile([0.2, 0.1], (1, 12, 1))
+    p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
+    out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False, start=start, frozen=5).nonlinear(20)
+    assert out.status == "plan" and out.candidate.satisfied
+    assert np.array_equal(out.candidate.inputs[0, :5], start[0, :5])
+    assert not np.array_equal(out.candidate.inputs[0, 5:], start[0, 5:])

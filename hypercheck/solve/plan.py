@@ -14,6 +14,11 @@ the true rollout of the current inputs, with a trust region on the inputs,
 accepting a step only when the true robustness (or, once feasible, the true
 cost) improves.
 
+Several decision traces with a guard ``G[lo, hi](P -> Q)`` on the first one
+(the seed's case studies) are planned *leader first* (:meth:`Planner.by_leader`):
+the first trace alone, then the others tied to its columns up to the branch or on
+the body restricted to its premise times (:mod:`.restrict`).
+
 Every plan is re-simulated on the true dynamics and re-checked by the
 monitor before it is returned; a plan that fails that check is never a witness.
 """

@@ -27,7 +27,7 @@ from ..semantics.monitor import satisfaction
 
 @dataclass(frozen=True)
 class Guard:
-    """A top-level conjunct ``G[lo, hi](premise -> consequent)`` whose premise mentions the leader only."""
+    """A top-level conjunct ``G[lo, hi](premise -> consequent)`` (a top-level implication: ``lo = hi = 0``)."""
 
     conjunct: int  # its index among the body's top-level conjuncts
     lo: int
