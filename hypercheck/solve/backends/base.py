@@ -71,8 +71,10 @@ class SolverBackend(ABC):
 
         An ``INFEASIBLE`` status must be one the backend stands behind (it becomes a proof
         in the verdicts); a limit reached is never reported as infeasibility.  ``hint``
-        (a start, a target, an absolute gap) may make a solve faster and may be ignored;
-        a solve stopped by it is never ``OPTIMAL``.
+        (a start, a target, an absolute gap) may make a solve faster and may be ignored.
+        A solve stopped at the target is ``TARGET``; one stopped at the absolute gap is
+        ``OPTIMAL`` within that gap, as with the relative one: only callers that claim no
+        optimum (linearised steps) pass a hint.
         """
 
     @abstractmethod
