@@ -338,11 +338,13 @@ class Planner:
             ref = Reference(cur.states, cur.inputs, u_rad, s_rad)
             cost_phase = feasible and optimise_cost
             # A linearised step needs a good step, not the optimum of its model: it starts from the
-            # last accepted solution, stops at an absolute gap relative to where it stands, and, while
-            # no plan is known, at the first solution the model predicts to satisfy the body.
+            # last accepted solution, stops at an absolute gap relative to where it stands, and at
+            # the first solution the model predicts to satisfy the body (while no plan is known) or
+            # to lower the cost by 1% (once one is).
             if cost_phase:
                 floor = max(cur.robustness / 2, EPS)
-                hint = Hint(last_x, None, 1e-3 * max(abs(cur.cost), EPS))
+                scale = max(abs(cur.cost), EPS)
+                hint = Hint(last_x, cur.cost - 1e-2 * scale, 1e-3 * scale)
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
