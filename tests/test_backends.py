@@ -51,7 +51,8 @@ def test_both_backends_give_the_same_optimum(solver):
 def test_a_target_stops_early_and_is_not_called_optimal():
     spec, milp = _reach_avoid(20)
     res = Highs().solve(milp, Limits.of(spec.options), hint=Hint(target=-0.01))
-    assert res.status in (SolveStatus.TARGET, SolveStatus.OPTIMAL)
+    # Stopped at the target (the optimum is -0.5): reported as TARGET, with a solution at least that good.
+    assert res.status is SolveStatus.TARGET
     assert res.x is not None and res.objective <= -0.01 + 1e-9
 
 

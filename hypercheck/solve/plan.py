@@ -467,11 +467,12 @@ class Planner:
             else:
                 body = problem.body
             start = np.repeat(lead.inputs[:1], problem.n_decision, axis=0)
-            branches = [self._branch_starts(body, tie, lead, leader) for tie in ties]
+            companions = [self._companion(body, tie, leader) for tie in ties]
+            branches = [self._branch_starts(q, mine, tie, lead, leader) for (q, mine), tie in zip(companions, ties)]
             if any(rank >= len(b) for b in branches):
                 continue  # no other branch start to try
-            for tie, b in zip(ties, branches):
-                start[tie.trace] = self._branch_alone(body, tie, lead, leader, b[rank], iterations, n)
+            for (q, mine), tie, b in zip(companions, ties, branches):
+                start[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b[rank], iterations, n)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -518,7 +519,14 @@ class Planner:
                 until[q] = min(until.get(q, end), end)
         return tuple(Tie(src[q].index, 0, t) for q, t in sorted(until.items()))
 
-    def _branch_starts(self, body: C.Formula, tie: Tie, lead: Candidate, leader: int) -> np.ndarray:
+    def _companion(self, body: C.Formula, tie: Tie, leader: int) -> tuple[int, list[C.Formula]]:
+        """The prefix position of a tied trace, and the conjuncts of ``body`` over it (and the leader) only."""
+        src = self.problem.instances[0].sources
+        q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
+        return q, [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
+
+    def _branch_starts(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate,
+                       leader: int) -> np.ndarray:
         """First inputs of a tied companion, best first: the leader's up to the branch, then a constant input.
 
         A copy of the leader would follow it into what the companion must avoid (pre-opacity's
@@ -526,11 +534,8 @@ class Planner:
         (each input at its bounds or in the middle), judged by the robustness of the companion's
         conjuncts against the leader's plan, is a start on the right side.
         """
-        problem = self.problem
-        sysm = problem.spec.system
-        src = problem.instances[0].sources
-        q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
-        mine = [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
+        sysm = self.problem.spec.system
+        src = self.problem.instances[0].sources
         u0 = lead.inputs[0]
         if not mine:
             return u0[None]
@@ -549,29 +554,18 @@ class Planner:
         rob = monitor_robustness(f, sig)[:, 0]
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
-    def _branch_alone(self, body: C.Formula, tie: Tie, lead: Candidate, leader: int, start: np.ndarray,
-                      iterations: int, n: int) -> np.ndarray:
+    def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate, leader: int,
+                      start: np.ndarray, iterations: int, n: int) -> np.ndarray:
         """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
 
         A small problem (the companion's columns only, the leader's rows constants) that moves the
         branch start onto its side of what it must avoid before the joint linearisation; whatever
         it reaches is only a start.
         """
-        problem = self.problem
-        spec = problem.spec
-        src = problem.instances[0].sources
-        q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
-        mine = [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
         if not mine:
             return start
-        dummy = Fixed(np.zeros_like(lead.states[0]))
-        inst = Instance(tuple(Decision(0) if k == q else (Fixed(lead.states[0]) if k == leader else dummy)
-                              for k in range(len(src))))
-        sub = C.And(tuple(mine)) if len(mine) > 1 else mine[0]
-        planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False,
-                          start=start[None], position_trust=True, frozen=tie.until)
-        out = planner.nonlinear(iterations)
-        self.solves.extend(_relabel(r, f"branch {n}") for r in planner.solves)
+        out = self._alone(q, mine, iterations, f"branch {n}", known={leader: lead.states[0]}, start=start,
+                          frozen=tie.until, position_trust=True)
         return start if out.candidate is None else out.candidate.inputs[0]
 
     def _start_state(self) -> np.ndarray:
@@ -584,19 +578,33 @@ class Planner:
             x0 = p if p is not None else x0
         return x0
 
-    def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str) -> Candidate | None:
-        """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
+    def _alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
+               known: dict[int, np.ndarray] | None = None, start: np.ndarray | None = None,
+               frozen: int = 0, position_trust: bool | None = None) -> PlanOutcome:
+        """The trace at prefix ``position`` linearised alone on the conjuncts ``gs``.
+
+        The other positions are ``known`` states (held fixed) or zeros (``gs`` does not mention
+        them); ``start`` gives its first inputs, of which the first ``frozen`` steps are kept.
+        """
         problem = self.problem
         spec = problem.spec
-        N, nx = spec.horizon, len(spec.system.states)
         src = problem.instances[0].sources
-        dummy = Fixed(np.zeros((N + 1, nx)))
+        known = known or {}
+        dummy = Fixed(np.zeros((spec.horizon + 1, len(spec.system.states))))
+        inst = Instance(tuple(Decision(0) if q == position else (Fixed(known[q]) if q in known else dummy)
+                              for q in range(len(src))))
         sub = C.And(tuple(gs)) if len(gs) > 1 else gs[0]
-        inst = Instance(tuple(Decision(0) if q == position else dummy for q in range(len(src))))
         planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False,
-                          position_trust=self.position_trust)
+                          start=None if start is None else start[None],
+                          position_trust=self.position_trust if position_trust is None else position_trust,
+                          frozen=frozen)
         out = planner.nonlinear(iterations)
-        self.solves.extend(_relabel(r, f"{label}: ") for r in planner.solves)
+        self.solves.extend(_relabel(r, label) for r in planner.solves)
+        return out
+
+    def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str) -> Candidate | None:
+        """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
+        out = self._alone(position, gs, iterations, label)
         return out.candidate if out.status is SynthStatus.PLAN else None
 
     def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
@@ -624,8 +632,6 @@ class Planner:
             return None
         spec = problem.spec
         sysm = spec.system
-        N, nx = spec.horizon, len(sysm.states)
-        dummy = Fixed(np.zeros((N + 1, nx)))
         plans: dict[int, np.ndarray] = {}
         solved: list[tuple[frozenset, np.ndarray]] = []
         for d, gs in sorted(own.items()):
@@ -637,11 +643,7 @@ class Planner:
             if earlier is not None:
                 plans[d] = earlier
                 continue
-            sub = C.And(tuple(gs)) if len(gs) > 1 else gs[0]
-            inst = Instance(tuple(Decision(0) if q == position else dummy for q in range(len(src))))
-            sub_planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False)
-            out = sub_planner.nonlinear(iterations)
-            self.solves.extend(_relabel(r, f"seed {d + 1}") for r in sub_planner.solves)
+            out = self._alone(position, gs, iterations, f"seed {d + 1}")
             if out.candidate is None:
                 continue
             plans[d] = out.candidate.inputs[0]
