@@ -301,6 +301,21 @@ def test_literal_pre_opacity_with_a_non_vacuous_witness(solver):
     out = api.synth(api.load(ROOT / "specs/paper/pre_opacity.hstl"), non_vacuous=True, solver=solver)
     _pre_opacity_bites(out)
     assert "non-vacuous" in out.message
+    # The premise fires at its last time, so b avoids A4 to the end and ends in A5: the paper's picture.
+    a, b = out.traces[0][:, :2], out.traces[1][:, :2]
+    assert _box(a[41], *A4) and not _box(b, *A4).any() and _box(b[40:42], *A5).any()
+
+
+def test_a_non_vacuous_witness_falls_back_when_the_premise_cannot_fire_last():
+    # The premise can hold at steps 1..3 but not at the guard's last step 4 (px >= 2 there), so the
+    # engine's first try (premise at the last time) fails and the plan comes from the general one.
+    spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + (
+        "horizon 5\nformula exists a. G[0, 4] ((a.px >= 1 & a.px <= 1.2) -> a.py >= 6) & F[4, 4] (a.px >= 2)\n"))
+    out = api.synth(spec, non_vacuous=True)
+    assert out.status == "plan" and "non-vacuous" in out.message, out.message
+    px, py = out.traces[0][:, 0], out.traces[0][:, 1]
+    fired = [t for t in range(5) if 1 <= px[t] <= 1.2]
+    assert fired and max(fired) < 4 and all(py[t] >= 6 for t in fired) and px[4] >= 2
 
 
 @pytest.mark.slow

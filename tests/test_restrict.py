@@ -88,6 +88,21 @@ def test_the_non_vacuous_body_implies_the_body_and_fires_every_premise(text):
     assert np.array_equal(strong, satisfaction(spec.body, [A, B])[:, 0] & fired)
 
 
+@pytest.mark.parametrize("text", _guard_specs(30, 11))
+def test_the_latest_premise_body_restricts_the_non_vacuous_one(text):
+    # The engine's first try for a linearised solve: the premise at the guard's last time.
+    spec = api.loads(text)
+    body, _ = nonvacuous(spec.body, frozenset({0, 1}))
+    latest, added = nonvacuous(spec.body, frozenset({0, 1}), latest=True)
+    assert added == 1
+    g = guards(spec.body)[0]
+    _, A, B = _pairs(spec)
+    strong = satisfaction(latest, [A, B])[:, 0]
+    assert not (strong & ~satisfaction(body, [A, B])[:, 0]).any()
+    at_hi = satisfaction(C.Eventually(g.hi, g.hi, g.premise), [A, B])[:, 0]
+    assert np.array_equal(strong, satisfaction(spec.body, [A, B])[:, 0] & at_hi)
+
+
 def test_non_vacuous_leaves_premises_over_later_traces_alone():
     text = SYSTEMS["walk"][0] + ("horizon 3\nformula exists a. forall b. (b.x >= 1 -> a.x >= 1) &"
                                  " G[0, 1] (a.x >= 1 -> F[0, 1] (a.x <= 0))\n")

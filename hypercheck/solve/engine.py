@@ -38,7 +38,16 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     if limits.witness == "nonvacuous":
         body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
         notes = (_NONVACUOUS_NONE,) if not added else ()
-    d = eng.exists(blocks, {}, body, objective=spec.objective)
+    d = None
+    if body is not spec.body and eng.linearised:
+        # A linearised solve settles in the first local solution it meets; asking for the
+        # premise at its last time first gives it one that leaves the companions room (the
+        # seed paper's pre-opacity picture, and cheaper plans). It is a restriction, so only
+        # its plans count; anything else falls back to the premise at any time.
+        latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
+        d = eng.exists(blocks, {}, latest, objective=spec.objective)
+    if d is None or d.value is not True:
+        d = eng.exists(blocks, {}, body, objective=spec.objective)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None

@@ -135,14 +135,16 @@ def equal_to(consequent: C.Formula, leader: int) -> frozenset[int]:
     return frozenset(linked - {leader})
 
 
-def nonvacuous(body: C.Formula, positions: frozenset[int]) -> tuple[C.Formula, int]:
+def nonvacuous(body: C.Formula, positions: frozenset[int], latest: bool = False) -> tuple[C.Formula, int]:
     """``body`` and, for each top-level guard whose premise mentions only ``positions``, ``F[lo, hi] P``.
 
     The added conjuncts ask the premise of each such implication to hold at least once,
-    so that a witness cannot satisfy it vacuously.  Returns the new body and how many
-    premises were added.
+    so that a witness cannot satisfy it vacuously.  With ``latest`` they ask for the
+    premise at the guard's last time ``hi`` instead: one disjunct of ``F[lo, hi] P``, so a
+    restriction of the non-vacuous body (a plan of it is a plan of that body, never the
+    other way round).  Returns the new body and how many premises were added.
     """
-    extra = [C.Eventually(g.lo, g.hi, g.premise) for g in guards(body)
+    extra = [C.Eventually(g.hi if latest else g.lo, g.hi, g.premise) for g in guards(body)
              if C.traces_used(g.premise) and C.traces_used(g.premise) <= positions]
     if not extra:
         return body, 0
