@@ -99,9 +99,10 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
     return InputDataError(message)
 
 
-def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None) -> Limits:
+def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None,
+            min_robustness=None) -> Limits:
     return Limits.of(spec.options, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
-                     max_iterations=max_iterations, solver=solver, witness=witness)
+                     max_iterations=max_iterations, solver=solver, witness=witness, min_robustness=min_robustness)
 
 
 # ---------------------------------------------------------------------------- the commands
@@ -109,18 +110,20 @@ def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solve
 
 def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
           iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
-          non_vacuous: bool | None = None) -> SynthOutcome:
+          non_vacuous: bool | None = None, min_robustness: float | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
 
     The keyword arguments override the spec's options (``time_limit`` per MILP solve,
     ``iterations`` of a linearisation, ``max_iterations`` of a CEGIS loop, ``solver``: "highs"
     or "scipy"); ``non_vacuous=True`` asks for a plan in which the premise of every top-level
-    implication over the first block's traces holds at least once (option ``witness = nonvacuous``).
+    implication over the first block's traces holds at least once (option ``witness = nonvacuous``);
+    ``min_robustness`` is the least robustness the plan must have (option ``min_robustness``).
     """
     from .solve import engine
 
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
-    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness))
+    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness,
+                                           min_robustness))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,

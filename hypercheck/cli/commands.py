@@ -61,6 +61,10 @@ def _positive_seconds(text: str) -> float:
     return _number(text, lambda v: v > 0, "a positive number of seconds")
 
 
+def _non_negative(text: str) -> float:
+    return _number(text, lambda v: v >= 0, "a number of at least 0")
+
+
 def _gap(text: str) -> float:
     return _number(text, lambda v: v >= 0, "a relative gap of at least 0")
 
@@ -102,6 +106,8 @@ def _parser() -> argparse.ArgumentParser:
     y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv or .json)")
     y.add_argument("--non-vacuous", action="store_true", default=None,
                    help="ask that every top-level implication's premise hold at least once (option witness)")
+    y.add_argument("--min-robustness", type=_non_negative, metavar="R",
+                   help="the least robustness the plan must have (overrides option min_robustness; default 0)")
     solver_options(y)
     v = sub.add_parser("verify", help="check whether the system satisfies the formula (any prefix)")
     common(v)
@@ -229,6 +235,8 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
               max_iterations=args.max_iterations, solver=args.solver)
     if getattr(args, "non_vacuous", None):
         kw["non_vacuous"] = True
+    if getattr(args, "min_robustness", None) is not None:
+        kw["min_robustness"] = args.min_robustness
     with R.live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
     skipped_out = False

@@ -137,6 +137,7 @@ class Options:
     seed: int = 0
     solver: str = "highs"  # the MILP backend: one of SOLVERS
     witness: str = "any"  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
+    min_robustness: float = 0.0  # synth: a plan's robustness must be at least this (0: any plan that holds)
 
 
 # The words of the options whose value is a name.

@@ -183,6 +183,26 @@ def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -
         console.print(_iterations_table(outcome.iterations))
 
 
+def _robustness_row(outcome: SynthOutcome) -> str:
+    """The plan's robustness, labelled for what it is."""
+    text = f"{_fmt(outcome.robustness)} (true dynamics, monitor"
+    if outcome.robustness_of == "samples":
+        text += ", against the universal traces shown only"
+        if outcome.robustness_floor is not None:
+            text += f"; at least {_fmt(outcome.robustness_floor)} against every one (proved)"
+    return text + ")"
+
+
+def _optimality(outcome: SynthOutcome) -> str:
+    """How optimal a plan's objective is known to be."""
+    if outcome.status is not SynthStatus.PLAN or outcome.optimal is None:
+        return ""
+    if not outcome.optimal:
+        return ", not proved optimal"
+    floor = f" robustness >= {_fmt(outcome.min_robustness)}" if outcome.min_robustness > 0 else " positive robustness"
+    return f", optimal within the MIP gap among plans of{floor}"
+
+
 def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False) -> None:
     """Print the synthesis verdict, the MILP size, the solves and the plan's inputs."""
     spec = outcome.spec
@@ -193,10 +213,11 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
         ("how", _HOW.get(outcome.how, outcome.how)),
     ]
     if outcome.robustness is not None:
-        rows.append(("robustness", f"{_fmt(outcome.robustness)} (true dynamics, monitor)"))
+        rows.append(("robustness", _robustness_row(outcome)))
     if outcome.objective is not None:
         rows.append(("objective", f"{_fmt(outcome.objective)}"
-                                  f" ({'maximised' if spec.objective.sense_was_max else 'minimised'})"
+                                  f" ({'maximised' if spec.objective.sense_was_max else 'minimised'}"
+                                  + _optimality(outcome) + ")"
                                   + ("" if outcome.status is SynthStatus.PLAN else ", of the candidate")))
     if size:
         rows.append(("MILP", f"{size['variables']} variables, {size['binaries']} binaries, {size['rows']} rows"

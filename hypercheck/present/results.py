@@ -88,8 +88,12 @@ def synth_document(out) -> dict:
         "how": out.how,
         "message": out.message,
         "robustness": _num(out.robustness),
+        "robustness_of": out.robustness_of,
+        "robustness_floor": _num(out.robustness_floor),
         "robust": out.robust,
         "objective": _num(out.objective),
+        "optimal": out.optimal,
+        "min_robustness": out.min_robustness,
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
         **_solver_fields(out),
     })

@@ -87,6 +87,7 @@ class Answer:
     reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
     source: str = ""  # how a counterexample check decided: "DE", "MILP", "linearised MILP", "recursion"
     robustness: float | None = None  # a counterexample's robustness of the body
+    optimal: bool = False  # the witness minimises the objective (exact decisions throughout)
 
 
 class Cegis:
@@ -107,8 +108,8 @@ class Cegis:
         self.falsify_seconds = 0.0  # time in differential evolution
 
     # ------------------------------------------------------------ building blocks
-    def _solve(self, body, free: list[int], instances: list[dict], objective,
-               robust: bool = False) -> tuple[PlanOutcome, tuple[Instance, ...]]:
+    def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
+               min_robustness: float = 0.0) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed) or to :data:`COPY` (a fresh decision
@@ -132,7 +133,7 @@ class Cegis:
         # Plans for synth (an objective) and candidates on continuous inputs (robust to the
         # counterexamples so far) keep the full margin.
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
-        problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap)
+        problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness)
         out = solve_instances(problem, self.limits, self.backend)
         self.solves.extend(out.solves)
         return out, tuple(insts)
@@ -154,14 +155,17 @@ class Cegis:
 
     # ------------------------------------------------------------ exists
     def exists(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
-               objective: C.Objective | None = None) -> Answer:
-        """Decide ``E blocks[0] . blocks[1:] . body`` with ``fixed`` traces for earlier positions."""
+               objective: C.Objective | None = None, min_robustness: float = 0.0) -> Answer:
+        """Decide ``E blocks[0] . blocks[1:] . body`` with ``fixed`` traces for earlier positions.
+
+        ``objective`` and ``min_robustness`` (synth's) apply to the plans of ``blocks[0]``.
+        """
         b0 = list(blocks[0].positions)
         if len(blocks) == 1:
-            solved = self._solve(body, b0, [dict(fixed)], objective)
+            solved = self._solve(body, b0, [dict(fixed)], objective, min_robustness=min_robustness)
             out = solved[0]
             if out.status is SynthStatus.PLAN:
-                return Answer(True, True, self._traces(solved, b0))
+                return Answer(True, True, self._traces(solved, b0), optimal=out.optimal)
             if out.status is SynthStatus.INFEASIBLE:
                 return Answer(False, out.exact, reasons=() if out.exact else (out.message,))
             # No verdict; the best traces tried are kept so that reports can show what was reached
@@ -173,7 +177,7 @@ class Cegis:
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()
         # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula).
-        solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective)
+        solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective, min_robustness=min_robustness)
         first = solved[0]
         if first.status is not SynthStatus.PLAN:
             self._record(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
@@ -187,6 +191,9 @@ class Cegis:
         exact = True
         reasons: tuple[str, ...] = ()
         cand_rob = first.candidate.robustness
+        # The candidate minimises the objective over a relaxation of the sentence (fewer universal
+        # traces); once no counterexample exists, it is a plan, so it minimises it over the plans.
+        optimal = first.optimal
         for rnd in range(1, self.max_iterations + 1):
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
@@ -199,7 +206,7 @@ class Cegis:
                 reasons += check.reasons
                 self._record(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
                                        "no counterexample" + ("" if check.exact else " found (not proved)")))
-                return Answer(True, exact, {**candidate, **companions}, reasons)
+                return Answer(True, exact, {**candidate, **companions}, reasons, optimal=exact and optimal)
             cex = {q: check.witness[q] for q in b1}
             self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source, time.perf_counter() - t0))
             if any(all(cex[q].same_as(u[q]) for q in b1) for u in domain):
@@ -211,7 +218,7 @@ class Cegis:
             domain.append(cex)
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
             instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
-            solved = self._solve(body, b0, instances, objective, robust=True)
+            solved = self._solve(body, b0, instances, objective, robust=True, min_robustness=min_robustness)
             nxt = solved[0]
             if nxt.status is SynthStatus.INFEASIBLE:
                 return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))
@@ -220,6 +227,7 @@ class Cegis:
             candidate = self._traces(solved, b0)
             companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}
             cand_rob = nxt.candidate.robustness
+            optimal = nxt.optimal
         return Answer(None, False, candidate,
                       (f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
                        " (option max_iterations)",))

@@ -20,7 +20,7 @@ from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
 from .plan import objective_value
 from .restrict import nonvacuous
-from .verdict import Verdict, check_answer, synth_answer, trace_roles
+from .verdict import How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
 
 
 def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
@@ -45,14 +45,15 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         # seed paper's pre-opacity picture, and cheaper plans). It is a restriction, so only
         # its plans count; anything else falls back to the premise at any time.
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
-        d = eng.exists(blocks, {}, latest, objective=spec.objective)
+        d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness)
     if d is None or d.value is not True:
-        d = eng.exists(blocks, {}, body, objective=spec.objective)
+        d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None
-    words = synth_answer(d.value, d.exact, d.reasons, alternating=len(blocks) > 1, linearised=eng.linearised,
-                         robustness=rob, nonvacuous=body is not spec.body)
+    alternating = len(blocks) > 1
+    words = synth_answer(d.value, d.exact, d.reasons, alternating=alternating, linearised=eng.linearised,
+                         robustness=rob, nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
     warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ())
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
@@ -61,9 +62,15 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     if inputs is not None and spec.objective is not None:
         cost = objective_value(spec.objective, d.witness, rob if rob is not None else 0.0)
     big_m = eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
+    plan = words.status is SynthStatus.PLAN
+    optimal = (plan and d.optimal) if spec.objective is not None else None
+    # With alternation the body's robustness is against the universal traces shown; over all of
+    # them it is at least 0 when no counterexample exists (proved), and otherwise not known.
+    floor = 0.0 if alternating and plan and words.how is How.PROVED else None
     return SynthOutcome(spec, words.status, words.how, words.certainty, words.message, names, roles, inputs, traces,
                         rob, cost, tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total),
-                        tuple(eng.iterations), tuple(d.reasons), warnings)
+                        tuple(eng.iterations), tuple(d.reasons), warnings, optimal,
+                        "samples" if alternating else "plan", floor, limits.min_robustness)
 
 
 def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:

@@ -27,6 +27,7 @@ class Limits:
     seed: int
     solver: str = "highs"  # the backend's name (``solve.backends``)
     witness: str = "any"  # "nonvacuous": synth asks every top-level premise on the exists traces to hold once
+    min_robustness: float = 0.0  # synth: the least robustness of a plan (0: any plan that satisfies the formula)
 
     @classmethod
     def of(cls, options: Options, **overrides) -> "Limits":
@@ -42,6 +43,9 @@ class Limits:
         # The checker holds a spec's options to the same rules; these guard the overrides.
         if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
             raise UsageError(f"the time limit must be a positive number of seconds, not {self.time_limit!r}")
+        if isinstance(self.min_robustness, bool) or not (math.isfinite(self.min_robustness)
+                                                         and self.min_robustness >= 0):
+            raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
         if not (math.isfinite(self.mip_gap) and self.mip_gap >= 0):
             raise UsageError(f"the MIP gap must be a number of at least 0, not {self.mip_gap!r}")
         for name in ("lin_iterations", "max_iterations"):

@@ -29,6 +29,13 @@ class SynthOutcome:
     ``names``/``inputs``/``traces`` hold the plan (index 0, the first quantified trace) and the
     companion traces found with it: the other existential witnesses and, for alternating
     prefixes, the counterexamples of the last round; ``roles`` says which is which.
+
+    ``robustness`` is the body's on the traces shown. Without alternation that is the plan's
+    robustness; with it (``robustness_of == "samples"``) it is the plan's against the universal
+    traces shown only, and ``robustness_floor`` is what is proved over all of them (0 when no
+    counterexample exists, None when that is not proved). ``optimal``: the cost is proved
+    minimal within the MIP gap among plans of robustness at least ``min_robustness`` (None: no
+    objective).
     """
 
     spec: C.Spec
@@ -49,6 +56,10 @@ class SynthOutcome:
     iterations: tuple[Iteration, ...] = ()
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    optimal: bool | None = None
+    robustness_of: str = "plan"  # "plan", or "samples": against the universal traces shown only
+    robustness_floor: float | None = None  # with "samples": proved over every universal trace
+    min_robustness: float = 0.0
 
     @property
     def milp_size(self) -> dict:

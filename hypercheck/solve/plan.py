@@ -71,7 +71,11 @@ class SolveRecord:
 
 @dataclass(frozen=True)
 class PlanOutcome:
-    """SolvePlan's answer.  ``exact``: the status is certain (a validated plan, or infeasibility proved)."""
+    """SolvePlan's answer.  ``exact``: the status is certain (a validated plan, or infeasibility proved).
+
+    ``optimal``: the plan minimises the objective (within the MIP gap) among all plans of the
+    problem whose robustness is at least the floor (:func:`margin_floor`).
+    """
 
     status: SynthStatus
     exact: bool
@@ -80,6 +84,17 @@ class PlanOutcome:
     solves: tuple[SolveRecord, ...] = ()
     linearised: bool = False
     big_m: tuple[float, float] = (0.0, 0.0)
+    optimal: bool = False
+
+
+def margin_floor(min_robustness: float) -> float:
+    """The margin a plan's rows are held to: ``min_robustness``, lifted just above it.
+
+    The lift (``EPS``, relative above 1) keeps the true robustness of the re-simulated plan at
+    least ``min_robustness`` despite the solver's feasibility tolerance, and strictly positive
+    with the default 0, where a strict predicate must hold.
+    """
+    return min_robustness + EPS * max(1.0, abs(min_robustness))
 
 
 @dataclass(frozen=True)
@@ -107,6 +122,11 @@ def _nonlinear_states(system: C.System) -> np.ndarray:
                 if v.kind == "x":
                     out[v.index] = True
     return out
+
+
+def _num(v: float) -> str:
+    """A robustness for a message: six significant digits, and never '-0'."""
+    return f"{v + 0.0:.6g}" if abs(v) >= 5e-324 else "0"
 
 
 def _has_equality(f: C.Formula) -> bool:
@@ -231,16 +251,23 @@ class Planner:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
     def _out(self, status: SynthStatus, exact: bool, message: str, cand: Candidate | None = None,
-             linearised: bool = False) -> PlanOutcome:
-        return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m)
+             linearised: bool = False, optimal: bool = False) -> PlanOutcome:
+        return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal)
+
+    def _good(self, cand: Candidate) -> bool:
+        """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
+        return cand.satisfied and cand.robustness > 0 and cand.robustness >= self.problem.min_robustness
 
     # ------------------------------------------------------------ linear
     def linear(self) -> PlanOutcome:
         S = SynthStatus
+        want = self.problem.min_robustness
+        cap = self.problem.margin_cap
+        if cap is not None:
+            cap = max(cap, margin_floor(want))  # a plan reaching the cap must still reach the floor
         # A margin of at least 0: rows that cannot reach 0 within the bounds are pruned at
         # encoding time, and an infeasible MILP proves that no plan has robustness >= 0.
-        first = self._solve("max robustness", margins=Margins("shared", 0.0, cap=self.problem.margin_cap),
-                            phase_one=True)
+        first = self._solve("max robustness", margins=Margins("shared", 0.0, cap=cap), phase_one=True)
         res = first.res
         if res.status is SolveStatus.INFEASIBLE:
             self._record(first)
@@ -255,40 +282,62 @@ class Planner:
         if optimal and rho < -EPS and (bound is None or bound < -EPS):
             self._record(first)
             return self._out(S.INFEASIBLE, True, f"infeasible: the best achievable robustness is {rho:.6g} < 0")
+        if want > 0 and rho < want:
+            # The solver's optimum is below the floor; a proof needs it below by more than its
+            # tolerance (a floor at the optimum may come back a rounding below it).
+            cand, t_val = self._evaluate(first)
+            self._record(first, cand, t_val)
+            if self._good(cand):
+                return self._out(S.PLAN, True, "plan found", cand,
+                                 optimal=optimal and self.problem.objective is not None
+                                 and not self._needs_second_phase())
+            if optimal and (bound is None or bound < want - EPS * max(1.0, want)):
+                return self._out(S.INFEASIBLE, True,
+                                 f"infeasible: no plan has robustness {_num(want)} (option min_robustness);"
+                                 f" the best achievable is {_num(rho)}")
+            return self._out(S.UNKNOWN, False,
+                             f"no plan with robustness {_num(want)} (option min_robustness) found: the best"
+                             f" the solver reached is {_num(rho)} ({res.status.value})")
         if rho <= EPS:
             if optimal:
                 # Robustness 0 at best: a plan may still satisfy the Boolean semantics (non-strict
                 # predicates holding with equality); the monitor decides for this candidate.
                 cand, t_val = self._evaluate(first)
                 self._record(first, cand, t_val)
-                if cand.satisfied:
+                if cand.satisfied and want == 0:
                     return self._out(S.PLAN, True,
                                      "plan found, but with robustness 0: it satisfies the formula only on a boundary"
-                                     " (an arbitrarily small perturbation can break it)", cand)
+                                     " (an arbitrarily small perturbation can break it)", cand,
+                                     optimal=self.problem.objective is not None and not self._needs_second_phase())
                 return self._out(S.UNKNOWN, False,
-                                 f"the best achievable robustness is {rho:.3g}, too close to 0 to decide")
+                                 f"the best achievable robustness is {_num(rho)}, too close to 0 to decide")
             self._record(first)
             return self._out(S.UNKNOWN, False,
                              f"no plan with positive robustness found before the solver stopped ({res.status.value})")
         best, t_val = self._evaluate(first)
         self._record(first, best, t_val)
-        # Phase 2: the objective, with the margins kept at half the phase-1 optimum.
+        # Phase 1 is the whole answer for 'maximize robustness': its margin is the body's robustness.
+        optimum = optimal and self.problem.objective is not None
         if self._needs_second_phase():
-            floor = rho / 2
-            second = self._solve("objective", margins=Margins("split", floor, floor), phase_one=False)
+            # Phase 2: the objective, over the plans whose robustness (one margin shared by every
+            # row, equalities included: the body's robustness) is at least the floor.
+            floor = min(margin_floor(want), rho)
+            second = self._solve("objective", margins=Margins("shared", floor), phase_one=False)
+            optimum = False
             if second.res.has_solution:
                 cand2, t_val = self._evaluate(second)
-                kept = cand2.satisfied and cand2.robustness > 0
+                kept = self._good(cand2)
                 self._record(second, cand2, t_val, note="" if kept else "plan failed validation; kept the phase-1 plan")
                 if kept:
                     best = cand2
+                    optimum = second.res.status is SolveStatus.OPTIMAL
             else:
                 self._record(second)
-        if not (best.satisfied and best.robustness > 0):
+        if not self._good(best):
             return self._out(S.UNKNOWN, False,
                              f"the solver's plan does not satisfy the formula on the true dynamics"
                              f" (true robustness {best.robustness:.3g})")
-        return self._out(S.PLAN, True, "plan found", best)
+        return self._out(S.PLAN, True, "plan found", best, optimal=optimum)
 
     # ------------------------------------------------------------ nonlinear
     def nonlinear(self, iterations: int) -> PlanOutcome:
@@ -315,7 +364,7 @@ class Planner:
         s_width = np.where(np.isfinite(s_hi - s_lo) & (s_hi > s_lo), s_hi - s_lo, 1.0)
         curved = _nonlinear_states(sysm)
         radius = INITIAL_TRUST * width
-        feasible = cur.satisfied and cur.robustness > 0
+        feasible = self._good(cur)
         best = cur if feasible else None
         # Phase "robustness" until the true rollout satisfies the formula; then, if the
         # spec has an objective, phase "objective" keeps it satisfied and lowers the cost.
@@ -342,13 +391,13 @@ class Planner:
             # the first solution the model predicts to satisfy the body (while no plan is known) or
             # to lower the cost by 1% (once one is).
             if cost_phase:
-                floor = max(cur.robustness / 2, EPS)
+                floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
                 hint = Hint(last_x, cur.cost - 1e-2 * scale, 1e-3 * scale)
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
-                target = None if feasible else 0.0
+                target = None if feasible else problem.min_robustness
                 hint = Hint(last_x, target, max(1e-2 * abs(cur.robustness), EPS))
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
             res = step.res
@@ -360,7 +409,7 @@ class Planner:
                 continue
             new, t_val = self._evaluate(step)
             if cost_phase:
-                ok = new.satisfied and new.robustness > 0 and new.cost is not None
+                ok = self._good(new) and new.cost is not None
                 actual = (cur.cost - new.cost) if ok else -np.inf
                 predicted = cur.cost - res.objective
             else:
@@ -378,7 +427,7 @@ class Planner:
                 radius = radius / 2
             elif ratio > 0.75:
                 radius = np.minimum(radius * 2, width)
-            if cur.satisfied and cur.robustness > 0:
+            if self._good(cur):
                 if not feasible:
                     feasible = True
                     best = cur
@@ -481,7 +530,7 @@ class Planner:
             if out.candidate is None:
                 continue
             cand = evaluate_plan(problem, out.candidate.inputs, out.candidate.x0)
-            if out.status is SynthStatus.PLAN and cand.satisfied and cand.robustness > 0:
+            if out.status is SynthStatus.PLAN and self._good(cand):
                 return self._out(SynthStatus.PLAN, True,
                                  f"plan found by sequential linearisation (leader first, {name})", cand,
                                  linearised=True)
@@ -668,16 +717,15 @@ class Planner:
         return seed
 
     def _needs_second_phase(self) -> bool:
-        """Whether phase 1 (max of one shared margin) leaves something to optimise.
+        """Whether phase 1 (max of one shared margin, the body's robustness) leaves something to optimise.
 
-        'maximize robustness' is exactly phase 1, unless equalities cap the shared margin.
+        'maximize robustness' is exactly phase 1.
         """
         obj = self.problem.objective
         if obj is None:
             return False
-        only_robustness = all(t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.formula is None and t.coef < 0
-                              for t in obj.terms)
-        return not only_robustness or _has_equality(self.problem.body)
+        return not all(t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.formula is None and t.coef < 0
+                       for t in obj.terms)
 
 
 def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:

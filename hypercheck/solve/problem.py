@@ -65,7 +65,8 @@ class Problem:
 
     ``objective`` is minimised among the plans (None: any plan); ``margin_cap`` bounds the
     margin from above (the solver may stop at any plan reaching it); ``ties`` share the
-    columns of trace prefixes (each tied trace's leader comes earlier and is not tied itself).
+    columns of trace prefixes (each tied trace's leader comes earlier and is not tied itself);
+    ``min_robustness`` is the least robustness a plan must have (0: any plan that holds).
     """
 
     spec: C.Spec
@@ -75,6 +76,7 @@ class Problem:
     objective: C.Objective | None = None
     margin_cap: float | None = None
     ties: tuple[Tie, ...] = ()
+    min_robustness: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -100,13 +100,13 @@ class CheckAnswer:
 
 
 def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool, linearised: bool,
-                 robustness: float | None, nonvacuous: bool = False) -> SynthAnswer:
+                 robustness: float | None, nonvacuous: bool = False, min_robustness: float = 0.0) -> SynthAnswer:
     """The words of ``E ... body`` decided ``value`` (None: undecided), ``exact`` or not, for a plan.
 
     ``robustness`` is the body's on the plan and its companions (None when not every trace
     is known); a plan at robustness 0 holds only on a boundary.  ``nonvacuous``: the body
     was strengthened to ask every top-level premise to hold once, so "infeasible" is about
-    non-vacuous plans only.
+    non-vacuous plans only; with ``min_robustness`` > 0, it is about plans of at least that robustness.
     """
     why = "; ".join(reasons)
     if value is True:
@@ -122,6 +122,9 @@ def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool,
             message = ("infeasible: no plan satisfies the formula with every top-level premise holding at least"
                        " once (a plan that satisfies it vacuously may exist)" if nonvacuous
                        else "infeasible: no plan satisfies the formula")
+            if min_robustness > 0:
+                message += (f" with robustness at least {min_robustness:g} (option min_robustness; a less"
+                            " robust plan may exist)")
         else:
             status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + why
     else:

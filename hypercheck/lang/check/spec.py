@@ -7,6 +7,8 @@ then the objective) and for reporting each independent mistake once.
 
 from __future__ import annotations
 
+import math
+
 from ... import core as C
 from ...errors import SpecErrors, SpecWarning
 from .. import syntax as A
@@ -144,6 +146,9 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
             v = scope.attempt(const_int, scope, od.value, "option seed", 0)
         else:
             v = scope.attempt(const, scope, od.value, f"option {name}")
+            if v is not None and not math.isfinite(v):
+                scope.attempt(scope.fail, f"option {name} must be a finite number", od.value.span)
+                v = None
             if v is not None and (v <= 0 if name == "time_limit" else v < 0):
                 must = "positive" if name == "time_limit" else "non-negative"
                 scope.attempt(scope.fail, f"option {name} must be {must}", od.value.span)
