@@ -41,12 +41,8 @@ def test_verify_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
     out = api.verify(spec, solver=solver)
-    if out.verdict == "unknown":
-        # The one honest reason here: a subproblem's best robustness is exactly 0 (an integer
-        # constant against integer states), where robust and Boolean semantics part ways.
-        assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
-        assert _has_integer_constant(text)
-        return
+    # Integer systems with dyadic constants: a boundary case (best robustness exactly 0, an integer
+    # constant against integer states) is decided by the Boolean semantics, so nothing is unknown.
     assert out.verdict == ("holds" if truth.satisfied else "violated"), (out.message, out.reasons)
     assert out.certainty in ("proved", "witness")
     starts_exists = spec.prefix[0].kind == "exists"
@@ -58,22 +54,11 @@ def test_verify_agrees_with_brute_force(text, solver):
         assert _quantified_with_first_fixed(spec, out.traces[0], all_traces(spec)) == starts_exists
 
 
-def _has_integer_constant(text: str) -> bool:
-    import re
-
-    formula = text.split("formula", 1)[1]
-    return bool(re.search(r"(?<![\d.\[])(-?\d+\.0)(?![\d])", formula))
-
-
 @pytest.mark.parametrize("text", [c for c in _cases(120, 7) if "formula exists" in c.values[0]])
 def test_synth_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
     out = api.synth(spec, solver=solver)
-    if out.status == "unknown":
-        assert all("too close to 0" in r for r in out.reasons) and out.reasons, out.reasons
-        assert _has_integer_constant(text)
-        return
     assert out.status == ("plan" if truth.satisfied else "infeasible"), out.message
     if out.status == "plan":
         # The plan for the first trace, put back into the formula, must satisfy the rest of it

@@ -57,10 +57,12 @@ def test_exists_only_agrees_with_brute_force(text, solver):
     elif best < -1e-9:
         assert out.status == "infeasible" and out.exact, (out.message, best)
     else:
-        # Robustness 0 at best: a plan is acceptable only if the monitor says it satisfies.
-        assert out.status in ("plan", "unknown"), out.message
+        # Robustness 0 at best: integer states and dyadic constants, so the Boolean semantics
+        # decides it exactly (the plan satisfies it, or none does).
+        assert out.status == ("plan" if truth.satisfied else "infeasible"), (out.message, truth.satisfied)
+        assert out.exact
         if out.status == "plan":
-            assert out.candidate.satisfied and truth.satisfied
+            assert out.candidate.satisfied
     if out.status == "plan":
         cand = out.candidate
         # The plan's inputs are in the input domain, and its traces are real rollouts.

@@ -50,11 +50,23 @@ def test_exists_forall_with_iterations_in_json(capsys, tmp_path):
     assert "a" in doc["traces"]
 
 
-def test_unknown_exits_3_and_says_why(capsys, tmp_path):
-    # A boundary case: the best robustness is exactly 0 (integer states, integer threshold).
+def test_a_boundary_case_on_an_integer_system_is_decided(capsys, tmp_path):
+    # The best robustness is exactly 0 (b = a): on integer states the Boolean semantics decides it.
     code, out, _ = run(capsys, tmp_path, "exists a. forall b. a.x - b.x < 0.0", "--json")
     doc = json.loads(out)
+    assert code == 1 and doc["verdict"] == "violated" and doc["certainty"] == "proved", doc["message"]
+
+
+def test_unknown_exits_3_and_says_why(capsys, tmp_path):
+    # A boundary case on real-valued states: a.x > 0 at best reaches 0 (x starts in [-1, 0]), and
+    # whether the strict predicate can hold is not decided exactly there.
+    p = tmp_path / "spec.hstl"
+    p.write_text(WALK.replace("{-1, 0, 1}", "[-1, 1]").replace("init x = 0", "init x in [-1, 0]")
+                 + "formula exists a. a.x > 0\n")
+    code = main(["verify", str(p), "--json"])
+    doc = json.loads(capsys.readouterr().out)
     assert code == 3 and doc["verdict"] == "unknown" and doc["reasons"]
+    assert "boundary" in doc["message"] and "-0" not in doc["message"], doc["message"]
 
 
 def test_synth_handles_alternation_and_reports_rounds(capsys, tmp_path):

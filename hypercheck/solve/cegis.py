@@ -59,6 +59,11 @@ def blocks_of(prefix: tuple[C.Quantifier, ...]) -> list[Block]:
     return out
 
 
+def _goes_on(out: PlanOutcome) -> bool:
+    """An undecided candidate solve whose candidate the CEGIS loop can still use (a boundary case)."""
+    return out.status is SynthStatus.UNKNOWN and out.boundary and out.candidate is not None
+
+
 def _dual(blocks: list[Block]) -> list[Block]:
     flip = {"exists": "forall", "forall": "exists"}
     return [Block(flip[b.kind], b.positions) for b in blocks]
@@ -179,7 +184,10 @@ class Cegis:
         # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula).
         solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective, min_robustness=min_robustness)
         first = solved[0]
-        if first.status is not SynthStatus.PLAN:
+        # A boundary candidate (best robustness 0, not decided) still asks the right question
+        # of the universal traces: if none refutes it, it is a witness; if they do, their
+        # counterexamples can still make the re-solve infeasible. So the loop goes on from it.
+        if first.status is not SynthStatus.PLAN and not _goes_on(first):
             self._record(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
                                    f"relaxed problem: {first.status}"))
             if first.status is SynthStatus.INFEASIBLE:
@@ -222,7 +230,7 @@ class Cegis:
             nxt = solved[0]
             if nxt.status is SynthStatus.INFEASIBLE:
                 return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))
-            if nxt.status is not SynthStatus.PLAN:
+            if nxt.status is not SynthStatus.PLAN and not _goes_on(nxt):
                 return Answer(None, False, candidate, reasons + (nxt.message,))
             candidate = self._traces(solved, b0)
             companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}

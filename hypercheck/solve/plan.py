@@ -29,11 +29,12 @@ import dataclasses
 import itertools
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
 from .. import core as C
-from ..core.expr import derivative, evaluate, substitute, variables
+from ..core.expr import derivative, evaluate, linear_form, substitute, variables
 from ..core.walk import atoms, map_atoms
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
@@ -85,6 +86,7 @@ class PlanOutcome:
     linearised: bool = False
     big_m: tuple[float, float] = (0.0, 0.0)
     optimal: bool = False
+    boundary: bool = False  # undecided only because the best robustness is 0 (``candidate`` reaches it)
 
 
 def margin_floor(min_robustness: float) -> float:
@@ -122,6 +124,50 @@ def _nonlinear_states(system: C.System) -> np.ndarray:
                 if v.kind == "x":
                     out[v.index] = True
     return out
+
+
+LATTICE_DENOMINATOR = 2 ** 16  # data on k / 2^16: a positive row value is above EPS and exact in floats
+LATTICE_MAGNITUDE = 2.0 ** 30  # integer states within this: sums of such rows stay exact in floats
+
+
+def _dyadic(v: float) -> bool:
+    return bool(np.isfinite(v)) and Fraction(float(v)).denominator <= LATTICE_DENOMINATOR
+
+
+def on_lattice(problem: Problem) -> bool:
+    """Every trace of the problem has integer states and every atom row is ``c . x + d`` with dyadic data.
+
+    Then every row value is a multiple of ``2^-16`` computed exactly in floating point, so
+    the monitor's Boolean semantics is the rational one, and a strict row that holds holds
+    by at least ``2^-16``, far above the solver's tolerance: a margin of 0 over the strict
+    rows (within the tolerance) proves that none of the plans makes them all hold.
+    Discrete affine dynamics with integer coefficients, integer inputs (``int`` or a set of
+    integers) and an integer initial point keep the states integer.
+    """
+    sysm = problem.spec.system
+    model = discrete_affine_model(sysm)
+    if model is None or sysm.time != "discrete":
+        return False
+    A, B, c = model
+    if not all(np.array_equal(m, np.round(m)) for m in (A, B, c)):
+        return False
+    if not sysm.init.is_point or not all(float(v).is_integer() for v in sysm.init.lo):
+        return False
+    for u in sysm.inputs:
+        if u.domain == "real" or (u.domain == "set" and not all(float(v).is_integer() for v in u.values)):
+            return False
+    if not all(abs(x.lo) <= LATTICE_MAGNITUDE and abs(x.hi) <= LATTICE_MAGNITUDE for x in sysm.states):
+        return False
+    for inst in problem.instances:
+        for src in inst.sources:
+            if isinstance(src, Fixed) and not np.array_equal(src.states, np.round(src.states)):
+                return False
+    for a in atoms(problem.body):
+        for r in a.rows:
+            lf = linear_form(r)
+            if lf is None or not _dyadic(lf[1]) or not all(_dyadic(v) for v in lf[0].values()):
+                return False
+    return True
 
 
 def _num(v: float) -> str:
@@ -251,8 +297,9 @@ class Planner:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
     def _out(self, status: SynthStatus, exact: bool, message: str, cand: Candidate | None = None,
-             linearised: bool = False, optimal: bool = False) -> PlanOutcome:
-        return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal)
+             linearised: bool = False, optimal: bool = False, boundary: bool = False) -> PlanOutcome:
+        return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal,
+                           boundary)
 
     def _good(self, cand: Candidate) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
@@ -301,16 +348,13 @@ class Planner:
         if rho <= EPS:
             if optimal:
                 # Robustness 0 at best: a plan may still satisfy the Boolean semantics (non-strict
-                # predicates holding with equality); the monitor decides for this candidate.
+                # predicates holding with equality); the monitor decides for this candidate, and
+                # otherwise the Boolean semantics is solved for (:meth:`boundary`).
                 cand, t_val = self._evaluate(first)
                 self._record(first, cand, t_val)
-                if cand.satisfied and want == 0:
-                    return self._out(S.PLAN, True,
-                                     "plan found, but with robustness 0: it satisfies the formula only on a boundary"
-                                     " (an arbitrarily small perturbation can break it)", cand,
-                                     optimal=self.problem.objective is not None and not self._needs_second_phase())
-                return self._out(S.UNKNOWN, False,
-                                 f"the best achievable robustness is {_num(rho)}, too close to 0 to decide")
+                if cand.satisfied:
+                    return self._boundary_plan(cand)
+                return self.boundary(cand, rho)
             self._record(first)
             return self._out(S.UNKNOWN, False,
                              f"no plan with positive robustness found before the solver stopped ({res.status.value})")
@@ -338,6 +382,49 @@ class Planner:
                              f"the solver's plan does not satisfy the formula on the true dynamics"
                              f" (true robustness {best.robustness:.3g})")
         return self._out(S.PLAN, True, "plan found", best, optimal=optimum)
+
+    def _boundary_plan(self, cand: Candidate) -> PlanOutcome:
+        return self._out(SynthStatus.PLAN, True,
+                         "plan found, but with robustness 0: it satisfies the formula only on a boundary"
+                         " (an arbitrarily small perturbation can break it)", cand,
+                         optimal=self.problem.objective is not None and not self._needs_second_phase())
+
+    def boundary(self, cand: Candidate, rho: float) -> PlanOutcome:
+        """Decide a body whose best robustness is 0 with its Boolean semantics.
+
+        Non-strict rows must be ``>= 0`` and strict ones ``> 0``: the MILP holds the non-strict
+        rows at margin 0 and maximises one margin over the strict rows (``Margins("boolean")``).
+        A positive maximum gives a plan. A maximum of 0 proves that none exists only where
+        every row value lies on a lattice whose positive points are above the solver's
+        tolerance (:func:`on_lattice`); elsewhere the answer is unknown (boundary).
+        ``cand`` is the phase-1 plan, kept as the best candidate.
+        """
+        S = SynthStatus
+        lattice = on_lattice(self.problem)
+        step = self._solve("boolean semantics (strict predicates > 0)", margins=Margins("boolean", 0.0),
+                           phase_one=True)
+        res = step.res
+        if res.has_solution and -res.objective > EPS:
+            plan, t_val = self._evaluate(step)
+            self._record(step, plan, t_val)
+            if plan.satisfied and self.problem.min_robustness == 0:
+                return self._boundary_plan(plan)
+            return self._out(S.UNKNOWN, False, "the best achievable robustness is 0, and the plan of the Boolean"
+                                               " semantics failed validation on the true dynamics", cand,
+                             boundary=True)
+        self._record(step)
+        if res.status is SolveStatus.INFEASIBLE:
+            # Not even a margin of 0 on the strict rows (those over known traces only taken at
+            # their value): no plan makes every predicate hold as written.
+            return self._out(S.INFEASIBLE, True, "infeasible: the best achievable robustness is 0, and no plan"
+                                                 " makes every strict predicate hold")
+        if lattice and res.status is SolveStatus.OPTIMAL:
+            return self._out(S.INFEASIBLE, True, "infeasible: the best achievable robustness is 0, and no plan"
+                                                 " makes every strict predicate hold (decided exactly on the"
+                                                 " lattice of this integer system)")
+        return self._out(S.UNKNOWN, False,
+                         f"the best achievable robustness is {_num(rho)}: a boundary case, and the Boolean semantics"
+                         " cannot be decided exactly here (real-valued states or data)", cand, boundary=True)
 
     # ------------------------------------------------------------ nonlinear
     def nonlinear(self, iterations: int) -> PlanOutcome:

@@ -30,9 +30,14 @@ class Reference:
 
 @dataclass(frozen=True)
 class Margins:
-    """How robustness margins are laid out: one shared by every row, or equalities on their own."""
+    """How robustness margins are laid out: one shared by every row, or equalities on their own.
 
-    mode: Literal["shared", "split"] = "shared"
+    ``boolean``: the Boolean semantics at the boundary: non-strict rows must be ``>= 0``
+    (a margin fixed at 0) and the margin variable serves the strict rows only, so its
+    maximum is positive exactly when some plan satisfies every predicate as written.
+    """
+
+    mode: Literal["shared", "split", "boolean"] = "shared"
     region_floor: float | None = None  # lower bound of the (shared or region) margin
     equal_floor: float | None = None  # split mode: lower bound of the equality margin
     cap: float | None = None  # upper bound of the margins: any plan with this margin will do

@@ -36,6 +36,7 @@ class RowBlock:
     hi: np.ndarray  # (n,)
     ind: np.ndarray  # (n,) indicator, ONE for must-hold
     equal: bool  # an equality row (its own margin in split mode)
+    strict: bool = False  # the row must be > 0 (not >= 0) in the Boolean semantics
 
 
 def _topological(root: C.Formula) -> list[C.Formula]:
@@ -142,7 +143,7 @@ class _FormulaEncoder:
             case C.Atom():
                 equal = node.kind is C.AtomKind.EQUAL
                 for row in node.rows:
-                    self.blocks.append(self._row(row, t, ind, inst, equal))
+                    self.blocks.append(self._row(row, t, ind, inst, equal, node.strict))
             case C.And(args):
                 for a in args:
                     requests[a].append((t, ind))
@@ -175,7 +176,7 @@ class _FormulaEncoder:
             return self.ref.x[src.index][t, v.index]
         return src.states[t, v.index]
 
-    def _row(self, row: C.Expr, t, ind, inst: Instance, equal: bool) -> RowBlock:
+    def _row(self, row: C.Expr, t, ind, inst: Instance, equal: bool, strict: bool) -> RowBlock:
         lf = linear_form(row)
         # Sorted: a set's order follows the process's hash seed, and the column order of a row is
         # part of the model HiGHS sees (the same spec must give the same MILP in every run).
@@ -217,7 +218,7 @@ class _FormulaEncoder:
             # where it must hold, so it is judged exactly like any other row (not by its sign,
             # which would disagree with a margin allowed to be 0).
             z = np.zeros((n, 0))
-            return RowBlock(z.astype(np.int64), z, const, const.copy(), const.copy(), ind.copy(), equal)
+            return RowBlock(z.astype(np.int64), z, const, const.copy(), const.copy(), ind.copy(), equal, strict)
         st = self.states
         cols = np.stack([st.x[d][t, i] for d, i, _ in terms], axis=1)
         vals = np.stack([c for _, _, c in terms], axis=1)
@@ -225,4 +226,4 @@ class _FormulaEncoder:
         hi_v = np.stack([st.hi[d][t, i] for d, i, _ in terms], axis=1)
         lo = const + np.minimum(vals * lo_v, vals * hi_v).sum(axis=1)
         hi = const + np.maximum(vals * lo_v, vals * hi_v).sum(axis=1)
-        return RowBlock(cols, vals, const, lo, hi, ind.copy(), equal)
+        return RowBlock(cols, vals, const, lo, hi, ind.copy(), equal, strict)

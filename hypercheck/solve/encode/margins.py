@@ -18,7 +18,8 @@ def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
     """The margin variables (group ``rho``, and ``rho_eq`` in split mode) and the big-M rows of ``blocks``."""
     b = ctx.builder
     eq_split = margins.mode == "split"
-    hi_all = [blk.hi for blk in blocks if not (eq_split and blk.equal)]
+    boolean = margins.mode == "boolean"
+    hi_all = [blk.hi for blk in blocks if not (eq_split and blk.equal) and (blk.strict or not boolean)]
     hi_eq = [blk.hi for blk in blocks if eq_split and blk.equal]
     lo_all = [blk.lo for blk in blocks]
 
@@ -34,6 +35,7 @@ def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
     r_floor = margins.region_floor
     rho = b.add_vars(1, r_floor if r_floor is not None else rho_lo, rho_hi, name="rho")
     rho_e = rho
+    zero = b.add_vars(1, 0.0, 0.0, name="rho_zero") if boolean else None  # the non-strict rows' margin
     if eq_split and hi_eq:
         e_hi = max(top(hi_eq, 1.0), 1e-6)
         if margins.cap is not None:
@@ -42,10 +44,14 @@ def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
         rho_e = b.add_vars(1, e_floor if e_floor is not None else rho_lo, e_hi, name="rho_eq")
     for blk in blocks:
         m_var = rho_e if (eq_split and blk.equal) else rho
+        if boolean and not blk.strict:
+            m_var = zero
         m_lo, m_hi = b.bounds_of(m_var)
         m_lo, m_hi = float(m_lo[0]), float(m_hi[0])
         # Relative tolerance: the row bounds carry the rounding of interval arithmetic.
         impossible = blk.hi < m_lo - SLACK * (1.0 + np.abs(blk.hi) + np.abs(blk.const))
+        if boolean and blk.strict and blk.cols.shape[1] == 0:
+            impossible = impossible | (blk.const <= 0)  # a known value that is not > 0: the row fails
         if impossible.any():
             ctx.forbid(blk.ind[impossible], "a predicate cannot reach the required margin within the bounds")
         keep = (blk.lo < m_hi) & ~impossible  # rows that can fail under the margin's range
