@@ -162,13 +162,22 @@ def test_falsification_finds_a_counterexample_on_the_unicycle():
     assert out.verdict == "violated" and out.certainty == "witness"
 
 
-def test_no_counterexample_on_a_nonlinear_system_is_not_a_proof():
+def test_a_true_property_of_the_unicycle_is_proved_on_the_relaxation():
     text = system_of("specs/paper/pre_opacity.hstl")
     spec = api.loads(text + "\nhorizon 6\nformula forall a. G[0, 6] (a.px <= 4)\n")
     out = api.verify(spec)
-    # It does hold (0.5 + 6 * 0.5 < 4), but only falsification and linearisation looked at it.
+    # It holds (0.5 + 6 * 0.5 < 4): falsification finds nothing, and the sound relaxation proves it.
+    assert out.verdict == "holds" and out.certainty == "proved", out.message
+    assert "relaxation" in out.message
+
+
+def test_no_counterexample_without_a_relaxation_is_not_a_proof():
+    # tan across its pole cannot be relaxed soundly: only falsification and linearisation look.
+    spec = api.loads("system s\n  state x in [-10, 10]\n  input u in [-1.6, 1.6]\n  next x = x + 0.01 * tan(u)\n"
+                     "  init x = 0\nend\nhorizon 3\nformula forall a. G[0, 3] (a.x >= -10.5)\n")
+    out = api.verify(spec)
     assert out.verdict == "unknown" and out.certainty == "no counterexample found"
-    assert out.reasons
+    assert any("cannot relax tan" in r for r in out.reasons), out.reasons
 
 
 def test_vacuity_warning_fires_on_a_plan_that_avoids_the_premise():
@@ -193,11 +202,35 @@ def test_distinguishability_vacuity_warning_matches_the_plan_and_the_reach_varia
     premise_never = not _in_a3(literal.traces[0])[2:42].any()
     assert premise_never == any("holds vacuously" in w for w in literal.warnings)
     reach = api.synth(api.load("specs/paper/distinguishability_reach.hstl"))
-    # Nonlinear dynamics: no counterexample found is all that can be said, and it is said.
-    assert reach.status in ("plan", "unknown") and reach.inputs is not None
-    if reach.status == "unknown":
-        assert reach.how == "no counterexample found"
+    # The sound relaxation of the unicycle proves that no counterexample to the plan exists.
+    assert reach.status == "plan" and reach.how == "proved" and "sound relaxation" in reach.message, reach.message
     assert _in_a3(reach.traces[0])[40:42].any() and not reach.warnings
+    assert reach.robustness_of == "samples" and reach.robustness_floor == 0.0
+
+
+def test_a_distinguishability_plan_that_enters_a3_a_step_early_has_a_real_counterexample():
+    # In A3 at step 40 already: the premise holds at step 38, and a companion at a's place then
+    # can wait a step and still end in A3 at 41 without entering it by step 40.
+    from hypercheck.solve.cegis import Block, Cegis
+    from hypercheck.solve.limits import Limits
+
+    path = "specs/paper/distinguishability_reach.hstl"
+    spec = api.load(path)
+    text = open(path, encoding="utf-8").read()
+    head, rest = text.split("formula exists a. forall b.", 1)
+    alone = api.loads(head + "formula exists a. task(a) & G[40, 41] (a.pos in A3)\n" + rest[rest.index("minimize"):])
+    early = api.synth(alone)
+    assert early.status == "plan" and _in_a3(early.traces[0])[40]
+    from hypercheck.semantics.traces import Trace
+    a = Trace(early.inputs[0], early.traces[0][0], early.traces[0])
+    eng = Cegis(spec, Limits.of(spec.options))
+    check = eng.forall([Block("forall", (1,))], {0: a}, spec.body, 1)
+    assert check.value is False and check.exact and check.witness
+    b = check.witness[1].states
+    # The counterexample is real: it does the task, is where a is at a premise time, and does
+    # not reach A3 within the two steps after it.
+    from hypercheck.semantics.monitor import satisfaction
+    assert not satisfaction(spec.body, [a.states[None], b[None]])[0, 0]
 
 
 POLY = """

@@ -27,6 +27,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .. import core as C
 from ..semantics.traces import Trace
 from . import backends
@@ -111,10 +113,12 @@ class Cegis:
         self.iterations: list[Iteration] = []
         self.solves: list[SolveRecord] = []
         self.falsify_seconds = 0.0  # time in differential evolution
+        self.relaxation_proofs: list[int] = []  # refinements of each decision made on a sound relaxation
 
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
-               min_robustness: float = 0.0) -> tuple[PlanOutcome, tuple[Instance, ...]]:
+               min_robustness: float = 0.0, prove_first: bool = False,
+               start: np.ndarray | None = None) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed) or to :data:`COPY` (a fresh decision
@@ -138,9 +142,12 @@ class Cegis:
         # Plans for synth (an objective) and candidates on continuous inputs (robust to the
         # counterexamples so far) keep the full margin.
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
-        problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness)
-        out = solve_instances(problem, self.limits, self.backend)
+        problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
+                          prove_first=prove_first)
+        out = solve_instances(problem, self.limits, self.backend, start=start)
         self.solves.extend(out.solves)
+        if out.refinements is not None and out.status is SynthStatus.INFEASIBLE:
+            self.relaxation_proofs.append(out.refinements)
         return out, tuple(insts)
 
     @staticmethod
@@ -257,14 +264,22 @@ class Cegis:
         if found is not None:
             witness = dict(zip(b0, found.traces))
             return Answer(False, True, witness, source="DE", robustness=found.robustness)
-        solved = self._solve(C.Not(body), b0, [dict(fixed)], None)
+        # A counterexample is often a near copy of a trace it is checked against (a companion that
+        # waits a step): over nonlinear dynamics its search starts from that trace's inputs.
+        start = None
+        if fixed and self.linearised:
+            first = fixed[min(fixed)]
+            start = np.repeat(first.inputs[None], len(b0), axis=0)
+        solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start)
         out = solved[0]
+        source = "relaxed MILP" if out.refinements is not None else "linearised MILP" if out.linearised else "MILP"
         if out.status is SynthStatus.PLAN:
-            return Answer(False, True, self._traces(solved, b0),
-                          source="linearised MILP" if out.linearised else "MILP",
+            return Answer(False, True, self._traces(solved, b0), source=source,
                           robustness=-out.candidate.robustness)
         if out.status is SynthStatus.INFEASIBLE and out.exact:
-            return Answer(True, True, source="MILP")
+            return Answer(True, True, source=source)
         why = ("no counterexample found by differential evolution or sequential linearisation"
                if out.linearised else f"no counterexample found by differential evolution; the MILP: {out.message}")
+        if out.relaxation:
+            why += f"; no proof: {out.relaxation}"
         return Answer(True, False, reasons=(why,), source="none")

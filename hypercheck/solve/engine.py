@@ -7,6 +7,7 @@ presentation needs, so nothing downstream recomputes what the engine knew.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from .. import core as C
@@ -20,7 +21,7 @@ from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
 from .plan import objective_value
 from .restrict import nonvacuous
-from .verdict import How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
+from .verdict import Certainty, How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
 
 
 def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
@@ -54,6 +55,8 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     alternating = len(blocks) > 1
     words = synth_answer(d.value, d.exact, d.reasons, alternating=alternating, linearised=eng.linearised,
                          robustness=rob, nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
+    if words.certainty is Certainty.PROVED:
+        words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ())
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
@@ -85,6 +88,8 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     words = check_answer(d.value, d.exact, d.reasons, starts_exists=starts_exists, alternating=len(blocks) > 1)
+    if words.certainty is Certainty.PROVED:
+        words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings: tuple[str, ...] = ()
     if d.value is not None and d.witness and d.value == starts_exists:
         warnings = _vacuity(spec, blocks, d.witness)
@@ -97,6 +102,16 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
 
 _NONVACUOUS_NONE = ("witness = nonvacuous changed nothing: no top-level implication has a premise over the"
                     " first block's traces only")
+
+
+def _relaxed(eng: Cegis) -> str:
+    """What a proof owes to the sound relaxation of nonlinear dynamics ('' when nothing)."""
+    n = len(eng.relaxation_proofs)
+    if not n:
+        return ""
+    most = max(eng.relaxation_proofs)
+    return (f" (proved on a sound relaxation of the nonlinear dynamics: {n} MILP decision{'s' if n > 1 else ''},"
+            f" at most {most} refinement{'' if most == 1 else 's'})")
 
 
 def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:

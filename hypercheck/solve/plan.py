@@ -42,7 +42,8 @@ from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import Trace, are_traces, snap_inputs, stack
 from . import backends
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
-from .encode import Encoding, Margins, Reference, encode, formula_is_affine
+from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
+from .encode.relax import refine
 from .limits import Limits
 from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
@@ -51,6 +52,8 @@ from .verdict import SynthStatus
 
 EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
+RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
+RELAX_CAP = 1e-3  # a relaxation asks for any solution (feasibility), not the most robust one
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,8 @@ class PlanOutcome:
     big_m: tuple[float, float] = (0.0, 0.0)
     optimal: bool = False
     boundary: bool = False  # undecided only because the best robustness is 0 (``candidate`` reaches it)
+    refinements: int | None = None  # decided on the sound relaxation of the dynamics, after this many splits
+    relaxation: str = ""  # why the sound relaxation decided nothing (when it was tried)
 
 
 def margin_floor(min_robustness: float) -> float:
@@ -255,15 +260,78 @@ class Planner:
         self.start = start  # first inputs of the decision traces for the linearisation
         self.solves: list[SolveRecord] = []
         self.big_m = (0.0, 0.0)
+        self.relax_note = ""  # why the sound relaxation decided nothing
+        self._relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
 
     def solve(self) -> PlanOutcome:
         if is_nonlinear(self.problem.spec, self.problem.body):
-            if self.seeding:
-                out = self.by_leader(self.limits.lin_iterations)
-                if out is not None:
-                    return out
-            return self.nonlinear(self.limits.lin_iterations)
+            first = self.problem.prove_first
+            if first:
+                proof = self.relaxed()
+                if proof is not None:
+                    return proof
+                if self.start is None and self._relaxed_inputs is not None:
+                    # The relaxation's last solution is close to the true dynamics where its nodes
+                    # are tight: a better first reference for the search than constant inputs.
+                    self.start = self._relaxed_inputs
+            out = self.by_leader(self.limits.lin_iterations) if self.seeding else None
+            if out is None:
+                out = self.nonlinear(self.limits.lin_iterations)
+            if out.status is not SynthStatus.PLAN and not first:
+                proof = self.relaxed()
+                if proof is not None:
+                    return proof
+            if out.status is not SynthStatus.PLAN and self.relax_note:
+                out = dataclasses.replace(out, relaxation=self.relax_note, solves=tuple(self.solves))
+            return out
         return self.linear()
+
+    # ------------------------------------------------------------ sound relaxation
+    def relaxed(self) -> PlanOutcome | None:
+        """Decide a nonlinear problem on a sound relaxation of its dynamics; None when that decides nothing.
+
+        Infeasible there means that no plan exists (a proof, confirmed like any exact
+        infeasibility). A relaxed solution whose inputs satisfy the body on the true dynamics
+        is a plan. Otherwise the loosest node is split at the solution (:func:`relax.refine`)
+        and the MILP solved again, up to ``RELAX_REFINEMENTS`` times.
+        """
+        problem = self.problem
+        if problem.ties or not formula_is_affine(problem.body):
+            self.relax_note = "the sound relaxation needs affine predicates"
+            return None
+        splits: dict = {}
+        for r in range(RELAX_REFINEMENTS + 1):
+            try:
+                step = self._solve(f"relaxation {r}", relax=splits, cuts=True,
+                                   margins=Margins("shared", 0.0, cap=RELAX_CAP), phase_one=True)
+            except RelaxationError as exc:
+                self.solves.append(SolveRecord("relaxation", "not built", 0.0, 0.0, {}, note=str(exc)))
+                self.relax_note = str(exc)
+                return None
+            res = step.res
+            if res.status is SolveStatus.INFEASIBLE:
+                self._record(step)
+                why = "after 1 refinement" if r == 1 else f"after {r} refinements"
+                return self._out(SynthStatus.INFEASIBLE, True,
+                                 f"infeasible: proved on a sound relaxation of the nonlinear dynamics ({why})",
+                                 refinements=r)
+            if not res.has_solution:
+                self._record(step)
+                self.relax_note = f"the sound relaxation's MILP stopped ({res.status.value})"
+                return None
+            cand, t_val = self._evaluate(step)
+            self._record(step, cand, t_val)
+            self._relaxed_inputs = cand.inputs
+            if self._good(cand):
+                return self._out(SynthStatus.PLAN, True, "plan found (the relaxation's solution, validated on the"
+                                                         " true dynamics)", cand, refinements=r)
+            nxt = refine(step.enc.nodes, res.x, splits)
+            if nxt is None:
+                break
+            splits = nxt
+        self.relax_note = (f"the sound relaxation stayed feasible after {r} refinement(s), with no true"
+                           " solution found")
+        return None
 
     # ------------------------------------------------------------ solving and recording
     def _solve(self, phase: str, hint: Hint | None = None, **kw) -> _Pending:
@@ -297,9 +365,10 @@ class Planner:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
     def _out(self, status: SynthStatus, exact: bool, message: str, cand: Candidate | None = None,
-             linearised: bool = False, optimal: bool = False, boundary: bool = False) -> PlanOutcome:
+             linearised: bool = False, optimal: bool = False, boundary: bool = False,
+             refinements: int | None = None) -> PlanOutcome:
         return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal,
-                           boundary)
+                           boundary, refinements)
 
     def _good(self, cand: Candidate) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
@@ -828,9 +897,13 @@ def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
     return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(substitute(r, var) for r in a.rows)))
 
 
-def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None) -> PlanOutcome:
-    """Inputs for the problem's decision traces that satisfy its body in every instance."""
-    return Planner(problem, limits, backend or backends.get(limits.solver)).solve()
+def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None,
+                    start: np.ndarray | None = None) -> PlanOutcome:
+    """Inputs for the problem's decision traces that satisfy its body in every instance.
+
+    ``start``: first inputs ``(n_decision, N, nu)`` of a linearisation (nonlinear dynamics).
+    """
+    return Planner(problem, limits, backend or backends.get(limits.solver), start=start).solve()
 
 
 def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,

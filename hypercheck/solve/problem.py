@@ -66,7 +66,10 @@ class Problem:
     ``objective`` is minimised among the plans (None: any plan); ``margin_cap`` bounds the
     margin from above (the solver may stop at any plan reaching it); ``ties`` share the
     columns of trace prefixes (each tied trace's leader comes earlier and is not tied itself);
-    ``min_robustness`` is the least robustness a plan must have (0: any plan that holds).
+    ``min_robustness`` is the least robustness a plan must have (0: any plan that holds);
+    ``prove_first`` says that a proof that no plan exists is the likely answer (a
+    counterexample search after falsification found none), so nonlinear dynamics try
+    their sound relaxation before the linearisation.
     """
 
     spec: C.Spec
@@ -77,6 +80,7 @@ class Problem:
     margin_cap: float | None = None
     ties: tuple[Tie, ...] = ()
     min_robustness: float = 0.0
+    prove_first: bool = False  # a counterexample search: try the relaxation's proof before linearising
 
 
 @dataclass(frozen=True, eq=False)

@@ -49,8 +49,9 @@ from .dynamics import add_dynamics
 from .formula import add_formula
 from .margins import add_margins
 from .objective import add_objective
+from .relax import RelaxationError, add_relaxed_dynamics
 
-__all__ = ["Encoding", "Margins", "NeedsLinearisation", "Reference", "encode", "formula_is_affine"]
+__all__ = ["Encoding", "Margins", "NeedsLinearisation", "Reference", "RelaxationError", "encode", "formula_is_affine"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,7 @@ class Encoding:
     horizon: int
     system: C.System
     infeasible: str | None = None  # set when the bounds alone make the formula false
+    nodes: tuple = ()  # a relaxation's nonlinear nodes (``relax.Node``), for refinement
 
     def decode(self, sol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(inputs (n, N, nu), initial states (n, nx))`` of the decision traces in a solution vector.
@@ -81,20 +83,29 @@ class Encoding:
 
 
 def encode(problem: Problem, *, reference: Reference | None = None, margins: Margins = Margins(),
-           phase_one: bool = True) -> Encoding:
+           phase_one: bool = True, relax: dict | None = None, cuts: bool = False) -> Encoding:
     """The MILP asking the decision traces to satisfy every instance of the body.
 
     ``phase_one`` maximises the margin; otherwise the problem's objective is minimised
     (the margin held by ``margins``).  Raises :class:`NeedsLinearisation` when the
-    dynamics or a predicate is nonlinear and no ``reference`` is given.
+    dynamics or a predicate is nonlinear and no ``reference`` is given.  ``relax`` (the
+    refinement's splits, ``{}`` at first) encodes nonlinear dynamics by their sound
+    relaxation instead (:mod:`.relax`; the predicates must be affine), and ``cuts`` adds
+    the contradiction cuts between an atom and its complement.
     """
     spec = problem.spec
     ctx = Context()
-    states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
-    blocks = add_formula(ctx, problem.body, problem.instances, states, reference)
+    nodes: tuple = ()
+    if relax is not None:
+        if problem.ties:
+            raise ValueError("a relaxation has no ties")
+        states, nodes = add_relaxed_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, relax)
+    else:
+        states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
+    blocks = add_formula(ctx, problem.body, problem.instances, states, reference, cuts=cuts)
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon)
-    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible)
+    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible, nodes)
 
 
 def formula_is_affine(f: C.Formula) -> bool:

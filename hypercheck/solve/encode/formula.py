@@ -39,6 +39,43 @@ class RowBlock:
     strict: bool = False  # the row must be > 0 (not >= 0) in the Boolean semantics
 
 
+def _row_key(row: C.Expr):
+    """A canonical key of an affine row (None when it is not affine)."""
+    lf = linear_form(row)
+    if lf is None:
+        return None
+    coefs, c0 = lf
+    return tuple(sorted(((v.kind, v.index, v.trace), c) for v, c in coefs.items() if c != 0.0)), c0
+
+
+def _negated_key(key):
+    return tuple((v, -c) for v, c in key[0]), -key[1]
+
+
+def _complements(order: list[C.Formula]) -> list[tuple[C.Formula, C.Formula]]:
+    """Pairs (atom, node) of the DAG where the node is the atom's complement (its negation normal form)."""
+    as_disjuncts: dict[frozenset, C.Formula] = {}
+    for node in order:
+        parts = node.args if isinstance(node, C.Or) else (node,)
+        if not all(isinstance(p, C.Atom) and len(p.rows) == 1 for p in parts):
+            continue
+        keys = [(_row_key(p.rows[0]), p.strict) for p in parts]
+        if all(k[0] is not None for k in keys):
+            as_disjuncts.setdefault(frozenset(keys), node)
+    pairs, done = [], set()
+    for node in order:
+        if not isinstance(node, C.Atom):
+            continue
+        keys = [_row_key(r) for r in node.rows]
+        if any(k is None for k in keys):
+            continue
+        other = as_disjuncts.get(frozenset((_negated_key(k), not node.strict) for k in keys))
+        if other is not None and other is not node and frozenset((id(node), id(other))) not in done:
+            done.add(frozenset((id(node), id(other))))
+            pairs.append((node, other))
+    return pairs
+
+
 def _topological(root: C.Formula) -> list[C.Formula]:
     """Distinct subformulas (by value: equal subformulas are encoded once), every node before its children."""
     order: list[C.Formula] = []
@@ -62,9 +99,16 @@ def _topological(root: C.Formula) -> list[C.Formula]:
 
 
 def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
-                reference: Reference | None) -> list[RowBlock]:
-    """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model)."""
-    enc = _FormulaEncoder(ctx, states, reference)
+                reference: Reference | None, cuts: bool = False) -> list[RowBlock]:
+    """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model).
+
+    ``cuts``: an atom and its complement (``p in R`` and ``p not in R``, ``x >= c`` and
+    ``x < c``) requested at the same step of the same instance cannot both hold; their
+    indicators get ``ind_a + ind_b <= 1``.  Every plan keeps an assignment of indicators
+    in which an indicator is 1 only where its subformula holds, so the cut removes no
+    plan; it removes relaxed solutions that sit on an atom's boundary and claim both.
+    """
+    enc = _FormulaEncoder(ctx, states, reference, cuts)
     root = simplify(nnf(simplify(body)))
     order = _topological(root)
     for inst in instances:
@@ -73,16 +117,19 @@ def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
 
 
 class _FormulaEncoder:
-    def __init__(self, ctx: Context, states: StateVars, reference: Reference | None):
+    def __init__(self, ctx: Context, states: StateVars, reference: Reference | None, cuts: bool = False):
         self.ctx = ctx
         self.b = ctx.builder
         self.states = states
         self.ref = reference
         self.blocks: list[RowBlock] = []
+        self.cuts = cuts
+        self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
         requests[root].append((np.array([0]), np.array([ONE])))
+        seen: dict[C.Formula, tuple[np.ndarray, np.ndarray]] = {}
         for node in order:
             reqs = requests.pop(node)
             if not reqs:
@@ -90,7 +137,28 @@ class _FormulaEncoder:
             t = np.concatenate([r[0] for r in reqs])
             ind = np.concatenate([r[1] for r in reqs])
             t, ind = self._dedupe(t, ind)
+            if self.cuts and isinstance(node, (C.Atom, C.Or)):
+                seen[node] = (t, ind)
             self._node(node, t, ind, inst, requests)
+        if self.cuts:
+            if self._pairs is None:
+                self._pairs = _complements(order)
+            for a, b in self._pairs:
+                if a in seen and b in seen:
+                    self._cut(*seen[a], *seen[b])
+
+    def _cut(self, ta, ia, tb, ib) -> None:
+        """``ind_a + ind_b <= 1`` at every step both are requested."""
+        _, ka, kb = np.intersect1d(ta, tb, return_indices=True)
+        ia, ib = ia[ka], ib[kb]
+        both = (ia == ONE) & (ib == ONE)
+        if both.any():
+            self.ctx.infeasible_because("the formula asks for an atom and its complement at the same step")
+        self.ctx.forbid(ib[(ia == ONE) & (ib != ONE)], "the complement of an atom that must hold")
+        self.ctx.forbid(ia[(ib == ONE) & (ia != ONE)], "the complement of an atom that must hold")
+        free = (ia != ONE) & (ib != ONE)
+        if free.any():
+            self.b.add_rows(np.stack([ia[free], ib[free]], axis=1), 1.0, -np.inf, 1.0)
 
     def _dedupe(self, t: np.ndarray, ind: np.ndarray):
         """One indicator per requested time: ONE if any request must hold, else a dominating one."""
