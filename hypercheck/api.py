@@ -100,9 +100,14 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
 
 
 def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None,
-            min_robustness=None) -> Limits:
+            min_robustness=None, confirm=None) -> Limits:
+    if confirm is True:
+        confirm = "scip"
+    elif confirm is False:
+        confirm = "off"
     return Limits.of(spec.options, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
-                     max_iterations=max_iterations, solver=solver, witness=witness, min_robustness=min_robustness)
+                     max_iterations=max_iterations, solver=solver, witness=witness, min_robustness=min_robustness,
+                     confirm=confirm)
 
 
 # ---------------------------------------------------------------------------- the commands
@@ -110,29 +115,35 @@ def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solve
 
 def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
           iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
-          non_vacuous: bool | None = None, min_robustness: float | None = None) -> SynthOutcome:
+          non_vacuous: bool | None = None, min_robustness: float | None = None,
+          confirm: bool | str | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
 
     The keyword arguments override the spec's options (``time_limit`` per MILP solve,
     ``iterations`` of a linearisation, ``max_iterations`` of a CEGIS loop, ``solver``: "highs"
     or "scipy"); ``non_vacuous=True`` asks for a plan in which the premise of every top-level
     implication over the first block's traces holds at least once (option ``witness = nonvacuous``);
-    ``min_robustness`` is the least robustness the plan must have (option ``min_robustness``).
+    ``min_robustness`` is the least robustness the plan must have (option ``min_robustness``);
+    ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``).
     """
     from .solve import engine
 
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
     return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness,
-                                           min_robustness))
+                                           min_robustness, confirm))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
            iterations: int | None = None, max_iterations: int | None = None,
-           solver: str | None = None) -> VerifyOutcome:
-    """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
+           solver: str | None = None, confirm: bool | str | None = None) -> VerifyOutcome:
+    """Model checking: does every behaviour of the system satisfy the formula (any prefix)?
+
+    ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``).
+    """
     from .solve import engine
 
-    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver))
+    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
+                                            confirm=confirm))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:

@@ -5,7 +5,7 @@
 * Inside solve/, the backends import nothing of solve but the MILP form and the limits.
 * Only cli/ and present/ write to the terminal; only present/report.py imports rich, only
   present/plot.py matplotlib, only solve/backends/ scipy.optimize, only solve/backends/highs.py
-  highspy; nothing calls eval or exec.
+  highspy, only solve/backends/scip.py pyscipopt; nothing calls eval or exec.
 """
 
 from __future__ import annotations
@@ -133,6 +133,7 @@ def _calls_and_imports(f: Path):
     ("matplotlib", ("present/plot.py",)),
     ("scipy.optimize", ("solve/backends/",)),
     ("highspy", ("solve/backends/highs.py",)),
+    ("pyscipopt", ("solve/backends/scip.py",)),
 ])
 def test_libraries_are_imported_in_their_room_only(library, allowed):
     offenders = []

@@ -235,3 +235,17 @@ def test_the_relaxation_never_proves_what_sampling_violates(text):
         assert not sampled_violation, f"proved ({out.message}) but a sampled trace violates it"
     if sampled_violation:
         assert out.verdict == "violated", out.message
+
+
+def test_the_unicycle_properties_under_specs_are_decided_as_their_files_say(capsys):
+    # True ones proved on the relaxation, false ones violated with a validated counterexample.
+    from hypercheck.cli import main
+
+    assert main(["test", str(ROOT / "specs/unicycle"), "-q"]) == 0, capsys.readouterr().out
+
+
+def test_a_relaxed_boundary_case_is_not_decided_and_says_so():
+    # py starts at 6.5 and may stay there (v = 0): 'py >= 6.5' holds only at margin 0.
+    text = (ROOT / "specs/unicycle/never_descends_early.hstl").read_text(encoding="utf-8")
+    out = api.verify(api.loads(text.replace("a.py >= 6.4", "a.py >= 6.5")))
+    assert out.verdict == "unknown" and any("boundary case" in r for r in out.reasons), out.reasons

@@ -97,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="CEGIS iterations (overrides option max_iterations)")
         sp.add_argument("--solver", choices=C.SOLVERS,
                         help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
+        sp.add_argument("--confirm", action="store_const", const="scip", default=None,
+                        help="confirm every infeasibility that becomes a proof with SCIP, an independent solver"
+                             " (pip install 'hypercheck[confirm]'; option confirm = scip)")
         sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
         sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
                                                       " (.png, .svg or .pdf)")
@@ -232,7 +235,7 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     spec, _ = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
-              max_iterations=args.max_iterations, solver=args.solver)
+              max_iterations=args.max_iterations, solver=args.solver, confirm=args.confirm)
     if getattr(args, "non_vacuous", None):
         kw["non_vacuous"] = True
     if getattr(args, "min_robustness", None) is not None:

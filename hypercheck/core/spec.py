@@ -138,12 +138,14 @@ class Options:
     solver: str = "highs"  # the MILP backend: one of SOLVERS
     witness: str = "any"  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
     min_robustness: float = 0.0  # synth: a plan's robustness must be at least this (0: any plan that holds)
+    confirm: str = "off"  # one of CONFIRMERS: a second solver confirms every infeasibility that becomes a proof
 
 
 # The words of the options whose value is a name.
 SOLVERS = ("highs", "scipy")
 WITNESSES = ("any", "nonvacuous")
-WORD_OPTIONS = {"solver": SOLVERS, "witness": WITNESSES}
+CONFIRMERS = ("off", "scip")
+WORD_OPTIONS = {"solver": SOLVERS, "witness": WITNESSES, "confirm": CONFIRMERS}
 
 
 @dataclass(frozen=True, slots=True)

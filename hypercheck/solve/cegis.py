@@ -104,6 +104,8 @@ class Cegis:
         self.spec = spec
         self.limits = limits
         self.backend = backend or backends.get(limits.solver)
+        if limits.confirm != "off":
+            self.backend = backends.Confirmed(self.backend, backends.get(limits.confirm))
         # Whether any solve of this spec linearises (the negated body is affine iff the body is).
         self.linearised = is_nonlinear(spec, spec.body)
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends

@@ -15,7 +15,7 @@ from ..errors import UnsupportedSpec
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
-from .backends import SolverBackend
+from .backends import Confirmed, SolverBackend
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
@@ -105,13 +105,17 @@ _NONVACUOUS_NONE = ("witness = nonvacuous changed nothing: no top-level implicat
 
 
 def _relaxed(eng: Cegis) -> str:
-    """What a proof owes to the sound relaxation of nonlinear dynamics ('' when nothing)."""
+    """What a proof owes to the sound relaxation of nonlinear dynamics, and to a second solver ('' when nothing)."""
+    out = ""
     n = len(eng.relaxation_proofs)
-    if not n:
-        return ""
-    most = max(eng.relaxation_proofs)
-    return (f" (proved on a sound relaxation of the nonlinear dynamics: {n} MILP decision{'s' if n > 1 else ''},"
-            f" at most {most} refinement{'' if most == 1 else 's'})")
+    if n:
+        most = max(eng.relaxation_proofs)
+        out += (f" (proved on a sound relaxation of the nonlinear dynamics: {n} MILP decision{'s' if n > 1 else ''},"
+                f" at most {most} refinement{'' if most == 1 else 's'})")
+    if isinstance(eng.backend, Confirmed) and eng.backend.confirmed:
+        k = eng.backend.confirmed
+        out += f" (each infeasibility confirmed by {eng.backend.second.name}: {k} MILP{'s' if k > 1 else ''})"
+    return out
 
 
 def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:

@@ -28,6 +28,7 @@ class Limits:
     solver: str = "highs"  # the backend's name (``solve.backends``)
     witness: str = "any"  # "nonvacuous": synth asks every top-level premise on the exists traces to hold once
     min_robustness: float = 0.0  # synth: the least robustness of a plan (0: any plan that satisfies the formula)
+    confirm: str = "off"  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
 
     @classmethod
     def of(cls, options: Options, **overrides) -> "Limits":

@@ -317,7 +317,8 @@ class Planner:
                                  refinements=r)
             if not res.has_solution:
                 self._record(step)
-                self.relax_note = f"the sound relaxation's MILP stopped ({res.status.value})"
+                self.relax_note = (res.message if res.status is SolveStatus.DISAGREED
+                                   else f"the sound relaxation's MILP stopped ({res.status.value})")
                 return None
             cand, t_val = self._evaluate(step)
             self._record(step, cand, t_val)
@@ -327,10 +328,14 @@ class Planner:
                                                          " true dynamics)", cand, refinements=r)
             nxt = refine(step.enc.nodes, res.x, splits)
             if nxt is None:
-                break
+                # Every node is tight at the solution: it is a true trajectory up to the rows'
+                # tolerance, which satisfies the body only at margin 0 (a boundary case).
+                self.relax_note = (f"the sound relaxation's solution is a true trajectory up to its tolerance, with"
+                                   f" robustness {_num(cand.robustness)}: a boundary case, not decided")
+                return None
             splits = nxt
-        self.relax_note = (f"the sound relaxation stayed feasible after {r} refinement(s), with no true"
-                           " solution found")
+        self.relax_note = (f"the sound relaxation stayed feasible after {RELAX_REFINEMENTS} refinements, with no"
+                           " true solution found")
         return None
 
     # ------------------------------------------------------------ solving and recording
@@ -391,7 +396,8 @@ class Planner:
             return self._out(S.INFEASIBLE, True, f"infeasible: {why}")
         if not res.has_solution:
             self._record(first)
-            return self._out(S.UNKNOWN, False, f"no verdict: the solver stopped ({res.status.value})")
+            why = res.message if res.status is SolveStatus.DISAGREED else f"the solver stopped ({res.status.value})"
+            return self._out(S.UNKNOWN, False, f"no verdict: {why}")
         rho = -res.objective
         bound = -res.bound if res.bound is not None else None
         optimal = res.status is SolveStatus.OPTIMAL

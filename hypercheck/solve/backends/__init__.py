@@ -9,11 +9,13 @@ from __future__ import annotations
 import importlib
 
 from .base import Hint, MILPResult, SolverBackend, SolveStatus
+from .confirm import Confirmed
 
 # name -> "module:class", imported on first use.
 _REGISTRY = {
     "scipy": "hypercheck.solve.backends.scipy_highs:ScipyHighs",
     "highs": "hypercheck.solve.backends.highs:Highs",
+    "scip": "hypercheck.solve.backends.scip:Scip",  # the --confirm second opinion (optional extra)
 }
 _INSTANCES: dict[str, SolverBackend] = {}
 DEFAULT = "scipy"
@@ -35,4 +37,4 @@ def get(name: str = DEFAULT) -> SolverBackend:
     return _INSTANCES[name]
 
 
-__all__ = ["Hint", "MILPResult", "SolveStatus", "SolverBackend", "get", "register", "DEFAULT"]
+__all__ = ["Confirmed", "Hint", "MILPResult", "SolveStatus", "SolverBackend", "get", "register", "DEFAULT"]

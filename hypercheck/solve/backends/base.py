@@ -26,6 +26,7 @@ class SolveStatus(Enum):
     TARGET = "target reached"  # stopped at a solution as good as the caller's target: not optimal
     INTERRUPTED = "interrupted"
     NUMERICAL = "numerical trouble"
+    DISAGREED = "solvers disagree"  # --confirm: the second solver did not confirm an infeasibility
 
 
 @dataclass(frozen=True)

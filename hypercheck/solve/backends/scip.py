@@ -1,0 +1,139 @@
+"""SCIP through pyscipopt: an independent second solver, for confirming infeasibility proofs.
+
+``pip install "hypercheck[confirm]"`` installs it.  It is not a planning backend
+(HiGHS is faster on these models); ``--confirm`` asks it for a second opinion on
+every MILP whose infeasibility becomes a proof (:class:`Confirmed`).  Where the
+installed SCIP offers exact rational solving (SCIP 10), it is switched on, so its
+"infeasible" does not rest on floating-point tolerances.
+
+SCIP's status words are mapped explicitly; a time or node limit is never
+infeasibility, and ``inforunbd`` is neither.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+
+import numpy as np
+
+from ...errors import SolverError
+from ..limits import Limits
+from ..milp import MILP
+from .base import Hint, MILPResult, SolverBackend, SolveStatus
+
+_STATUS = {
+    "optimal": SolveStatus.OPTIMAL,
+    "infeasible": SolveStatus.INFEASIBLE,
+    "unbounded": SolveStatus.UNBOUNDED,
+    "inforunbd": SolveStatus.NUMERICAL,  # infeasible or unbounded: not a proof of either
+    "timelimit": SolveStatus.TIME_LIMIT,
+    "nodelimit": SolveStatus.ITERATION_LIMIT,
+    "totalnodelimit": SolveStatus.ITERATION_LIMIT,
+    "stallnodelimit": SolveStatus.ITERATION_LIMIT,
+    "gaplimit": SolveStatus.OPTIMAL,  # optimal within the gap asked for
+    "memlimit": SolveStatus.NUMERICAL,
+    "userinterrupt": SolveStatus.INTERRUPTED,
+    "terminate": SolveStatus.INTERRUPTED,
+}
+
+
+@contextlib.contextmanager
+def _stderr_silenced():
+    """Silence file descriptor 2 (SCIP reports a missing feature there from C)."""
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+class Scip(SolverBackend):
+    name = "scip"
+
+    def __init__(self):
+        try:
+            import pyscipopt
+        except ImportError as exc:
+            raise SolverError("--confirm needs SCIP: pip install 'hypercheck[confirm]' (pyscipopt)") from exc
+        self._scip = pyscipopt
+        self.exact = self._exact_available()
+
+    def _exact_available(self) -> bool:
+        """Whether this SCIP was built with exact rational solving (it says so on stderr when not)."""
+        m = self._scip.Model()
+        m.hideOutput()
+        if not hasattr(m, "enableExactSolving"):
+            return False
+        with _stderr_silenced():
+            try:
+                m.enableExactSolving(True)
+            except Exception:
+                return False
+        return True
+
+    def _model(self, problem: MILP, limits: Limits, exact: bool):
+        m = self._scip.Model()
+        m.hideOutput()
+        if exact:
+            m.enableExactSolving(True)
+        if limits.time_limit is not None:
+            m.setParam("limits/time", float(limits.time_limit))
+        m.setParam("limits/gap", float(limits.mip_gap))
+        m.setParam("randomization/randomseedshift", 0)
+        xs = []
+        for j in range(problem.n_vars):
+            lb, ub = float(problem.lb[j]), float(problem.ub[j])
+            integer = bool(problem.integrality[j]) if len(problem.integrality) else False
+            vtype = "B" if integer and lb >= 0 and ub <= 1 else "I" if integer else "C"
+            xs.append(m.addVar(lb=None if lb == -np.inf else lb, ub=None if ub == np.inf else ub, vtype=vtype))
+        A = problem.A.tocsr()
+        for r in range(problem.n_rows):
+            cols = A.indices[A.indptr[r]:A.indptr[r + 1]]
+            vals = A.data[A.indptr[r]:A.indptr[r + 1]]
+            lo, hi = float(problem.row_lo[r]), float(problem.row_hi[r])
+            expr = self._scip.quicksum(float(v) * xs[int(c)] for c, v in zip(cols, vals))
+            if lo == hi:
+                m.addCons(expr == lo)
+            else:
+                if lo > -np.inf:
+                    m.addCons(expr >= lo)
+                if hi < np.inf:
+                    m.addCons(expr <= hi)
+        m.setObjective(self._scip.quicksum(float(c) * xs[j] for j, c in enumerate(problem.c) if c != 0.0), "minimize")
+        return m, xs
+
+    def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
+        t0 = time.perf_counter()
+        exact = self.exact
+        try:
+            m, xs = self._model(problem, limits, exact)
+            m.optimize()
+        except Exception:
+            if not exact:
+                raise
+            exact = False  # exact mode refuses some models: solve them in floating point instead
+            m, xs = self._model(problem, limits, exact)
+            m.optimize()
+        word = m.getStatus()
+        status = _STATUS.get(word)
+        if status is None:
+            status = SolveStatus.NUMERICAL
+        has = m.getNSols() > 0 and status is not SolveStatus.INFEASIBLE
+        x = np.array([m.getVal(v) for v in xs]) if has else None
+        obj = float(m.getObjVal()) + problem.c0 if has else None
+        bound = float(m.getDualbound()) + problem.c0 if problem.n_integer and status is SolveStatus.OPTIMAL else None
+        mode = "exact rational" if exact else "floating point"
+        return MILPResult(status, x, obj, bound, None, time.perf_counter() - t0, f"SCIP ({mode}): {word}",
+                          int(m.getNNodes()))
+
+    def feasible_point(self, A, b, lo, hi):
+        raise SolverError("the SCIP backend only confirms MILP infeasibility")

@@ -1,0 +1,81 @@
+"""--confirm: SCIP, an independent second solver, must agree before an infeasibility becomes a proof."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from systems import SYSTEMS, FormulaGen, all_traces
+
+from hypercheck import api
+from hypercheck.cli import main
+from hypercheck.semantics.monitor import evaluate_trace_set
+from hypercheck.solve import backends
+from hypercheck.solve.backends import MILPResult, SolverBackend, SolveStatus
+from hypercheck.solve.engine import model_check, synthesise
+from hypercheck.solve.limits import Limits
+
+pytest.importorskip("pyscipopt")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Liar(SolverBackend):
+    """HiGHS, except that it answers 'infeasible' to every MILP (a fault injected into the primary solver)."""
+
+    name = "liar"
+
+    def solve(self, problem, limits, *, hint=None):
+        return MILPResult(SolveStatus.INFEASIBLE, None, None, None, None, 0.0, "injected fault", None)
+
+    def feasible_point(self, A, b, lo, hi):
+        return backends.get("highs").feasible_point(A, b, lo, hi)
+
+
+def test_a_lying_solver_is_caught_by_the_second_opinion():
+    spec = api.load(ROOT / "specs/stlpy/reach_avoid.hstl")
+    # Without a second solver the fault becomes a wrong proof: that is what --confirm is for.
+    fooled = synthesise(spec, Limits.of(spec.options), Liar())
+    assert fooled.status == "infeasible" and fooled.certainty == "proved"
+    out = synthesise(spec, Limits.of(spec.options, confirm="scip"), Liar())
+    assert out.status == "unknown" and "disagree" in out.message, out.message
+    assert "liar says infeasible" in out.message and "scip says optimal" in out.message
+    check = model_check(spec, Limits.of(spec.options, confirm="scip"), Liar())
+    assert check.verdict == "unknown"
+
+
+def _cases(n: int):
+    import random
+
+    rng = random.Random(77)
+    out = []
+    for i in range(n):
+        name = rng.choice(["walk", "fenced", "jumpy"])
+        text, states, dim = SYSTEMS[name]
+        body = FormulaGen(rng, ["a", "b"], states, dim, 3).formula(3, rng.randint(1, 4))
+        prefix = rng.choice(["exists a. forall b.", "forall a. exists b.", "forall a. forall b."])
+        out.append(pytest.param(text + f"horizon 3\ntolerance 0.5\nformula {prefix} {body}\n", id=f"{i}-{name}"))
+    return out
+
+
+@pytest.mark.parametrize("text", _cases(30))
+def test_confirmed_verdicts_agree_with_brute_force(text):
+    spec = api.loads(text)
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
+    out = api.verify(spec, confirm=True)
+    assert out.verdict == ("holds" if truth.satisfied else "violated"), out.message
+
+
+def test_confirm_is_a_flag_and_an_option(tmp_path, capsys):
+    spec = tmp_path / "s.hstl"
+    text = SYSTEMS["walk"][0] + "horizon 3\nformula forall a. G[0, 3] (a.x <= 3.5)\n"
+    spec.write_text(text, encoding="utf-8")
+    assert main(["verify", str(spec), "--json", "--confirm"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["certainty"] == "proved" and "confirmed by scip" in doc["message"]
+    spec.write_text(text + "option confirm = scip\n", encoding="utf-8")
+    assert main(["verify", str(spec), "--json"]) == 0
+    assert "confirmed by scip" in json.loads(capsys.readouterr().out)["message"]
+    spec.write_text(text + "option confirm = gurobi\n", encoding="utf-8")
+    assert main(["verify", str(spec)]) == 2
+    assert "option confirm must be one of: off, scip" in capsys.readouterr().err
