@@ -29,6 +29,7 @@ import casestudy_bench  # noqa: E402
 import falsify_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
+import proof_bench  # noqa: E402
 import reliability_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
@@ -47,6 +48,7 @@ SECTIONS = [
     ("stlpy", _stlpy_section),
     ("case studies", casestudy_bench.run),
     ("reliability", reliability_bench.run),
+    ("proofs", proof_bench.run),
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),

@@ -539,6 +539,8 @@ class Planner:
         more_robust = problem.objective is not None and not optimise_cost
         small_steps = rejected = 0
         last_x = None
+        if feasible and not (optimise_cost or more_robust):
+            iterations = 0  # the start is already a plan, and any plan will do
         for it in range(iterations):
             factor = radius / width
             s_rad = np.where(curved | self.position_trust, factor.max(initial=INITIAL_TRUST) * s_width, np.inf)
@@ -578,7 +580,11 @@ class Planner:
                 actual = new.robustness - cur.robustness
                 predicted = -res.objective - cur.robustness
             ratio = actual / predicted if predicted > 1e-12 else (1.0 if actual > 0 else -1.0)
-            accepted = actual > 1e-9
+            # Once a plan is known, a step must keep one: a more robust rollout that is not a
+            # trace of the system (it leaves the state bounds) is no progress.
+            accepted = actual > 1e-9 and (not feasible or self._good(new))
+            if not accepted and ratio > 0.25:
+                ratio = 0.0  # a rejected step shrinks the trust region
             self._record(step, new, t_val, accepted=accepted)
             rejected = 0 if accepted else rejected + 1
             if accepted:

@@ -167,8 +167,8 @@ def _lines(op: str, l: float, h: float) -> list[tuple[int, float, float]]:
     f, df, ddf = _functions(op)
     with np.errstate(all="ignore"):
         fl, fh = float(f(np.float64(l))), float(f(np.float64(h)))
-        if not (np.isfinite(fl) and np.isfinite(fh)) or h - l <= 1e-12 * (1 + abs(l) + abs(h)):
-            return []  # the node's interval alone bounds it
+        if not (np.isfinite(fl) and np.isfinite(fh)) or not 1e-12 * (1 + abs(l) + abs(h)) < h - l < 1e12:
+            return []  # the node's interval alone bounds it (a point, or too wide for useful lines)
         s = (fh - fl) / (h - l)
         k_lo, k_hi = (float(v) for v in ddf(np.float64(l), np.float64(h)))
         tol = ROW_SLACK * (1 + abs(fl) + abs(fh) + abs(s) * (abs(l) + abs(h)))
