@@ -14,7 +14,7 @@ from hypercheck.solve.encode import Margins, encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import instances_of
 from hypercheck.solve.problem import Problem
-from systems import double_integrator
+from systems import ROOT, double_integrator
 
 
 def _reach_avoid(T: int = 10):
@@ -98,3 +98,15 @@ def test_a_time_limit_is_never_infeasibility():
     milp = encode(Problem(spec, spec.body, n, inst), reference=ref, margins=Margins("shared")).milp
     res = Highs().solve(milp, Limits.of(spec.options, time_limit=0.05))
     assert res.status is SolveStatus.TIME_LIMIT
+
+
+def test_highs_works_after_another_highs_in_the_process_started_its_threads():
+    # HiGHS keeps one thread scheduler per process; a user's own highspy code (or a library)
+    # that starts it with 2 threads made every later 'threads = 1' model fail with no status.
+    other = highspy.Highs()
+    other.setOptionValue("output_flag", False)
+    other.setOptionValue("threads", 2)
+    other.addVar(0.0, 1.0)
+    other.run()
+    out = api.synth(api.load(ROOT / "specs/stlpy/reach_avoid.hstl"), solver="highs")
+    assert out.status == "plan" and out.robustness == pytest.approx(0.5, abs=1e-6)

@@ -76,6 +76,21 @@ class Highs(SolverBackend):
                     np.asarray(integrality, dtype=np.int32))
         return h
 
+    @staticmethod
+    def _run(h) -> None:
+        """``h.run()``, once more after resetting HiGHS's thread scheduler when another user of HiGHS set it.
+
+        HiGHS keeps one thread scheduler per process: when something else in the process
+        (the user's own highspy code, another library) started it with another thread count,
+        a model asking for ``threads = 1`` is refused with an error and no status at all.
+        """
+        with native_stdout_silenced():
+            ok = h.run()
+        if ok == highspy.HighsStatus.kError and h.getModelStatus() == highspy.HighsModelStatus.kNotset:
+            highspy.Highs.resetGlobalScheduler(True)
+            with native_stdout_silenced():
+                h.run()
+
     def _status(self, h) -> SolveStatus:
         ms = h.getModelStatus()
         if ms not in self.status_map:
@@ -89,8 +104,7 @@ class Highs(SolverBackend):
         A = sp.csr_matrix(np.asarray(A, dtype=float).reshape(-1, n))
         h = self._model(np.zeros(n), 0.0, A, np.full(A.shape[0], -np.inf), np.asarray(b, dtype=float), lo, hi,
                         np.zeros(n), {})
-        with native_stdout_silenced():
-            h.run()
+        self._run(h)
         st = self._status(h)
         if st is SolveStatus.OPTIMAL:
             return np.array(h.getSolution().col_value)
@@ -117,8 +131,7 @@ class Highs(SolverBackend):
                 idx = np.flatnonzero(problem.integrality).astype(np.int32)
                 if len(idx):
                     h.setSolution(len(idx), idx, np.round(hint.start[idx]).astype(np.float64))
-            with native_stdout_silenced():
-                h.run()
+            self._run(h)
             return h, self._status(h)
 
         h, status = run(options, warm=True)
