@@ -171,3 +171,13 @@ def test_an_alternating_plan_labels_its_robustness(capsys, tmp_path):
     assert out.status == "plan" and out.robustness_of == "samples" and out.robustness_floor == 0.0
     one = api.synth(api.loads(walker.replace("forall b. G[0, 3] (b.x <= a.x + 3)", "F[0, 3] (a.x >= 2)")))
     assert one.robustness_of == "plan" and one.robustness_floor is None
+
+
+def test_an_alternating_plan_is_optimal_for_a_cost_and_not_for_robustness():
+    walker = ("system w\n  state x in [-5, 5]\n  input u in {-1, 0, 1}\n  next x = x + u\n  init x = 0\nend\n"
+              "horizon 3\nformula exists a. forall b. G[0, 3] (b.x <= a.x + 3)\n")
+    cost = api.synth(api.loads(walker + "minimize effort(a)\n"))
+    # Every plan works here (b gains at most 3 on a), so the cheapest stands still: effort 0.
+    assert cost.status == "plan" and cost.optimal and cost.objective == pytest.approx(0.0)
+    rob = api.synth(api.loads(walker + "maximize robustness\n"))
+    assert rob.status == "plan" and rob.optimal is False

@@ -210,7 +210,11 @@ class Cegis:
         cand_rob = first.candidate.robustness
         # The candidate minimises the objective over a relaxation of the sentence (fewer universal
         # traces); once no counterexample exists, it is a plan, so it minimises it over the plans.
-        optimal = first.optimal
+        # Not with a robustness term: that is measured against the counterexamples so far, and
+        # the sentence's robustness over every universal trace may be lower.
+        by_cost = objective is not None and not any(t.kind is C.ObjectiveTermKind.ROBUSTNESS
+                                                    for t in objective.terms)
+        optimal = first.optimal and by_cost
         for rnd in range(1, self.max_iterations + 1):
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
@@ -244,7 +248,7 @@ class Cegis:
             candidate = self._traces(solved, b0)
             companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}
             cand_rob = nxt.candidate.robustness
-            optimal = nxt.optimal
+            optimal = nxt.optimal and by_cost
         return Answer(None, False, candidate,
                       (f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
                        " (option max_iterations)",))
