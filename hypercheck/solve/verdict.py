@@ -153,9 +153,9 @@ def check_answer(value: bool | None, exact: bool, reasons, *, starts_exists: boo
     # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
     # trace exists is 'proved'.
     by_traces = not alternating and value == starts_exists
-    message = {(Verdict.HOLDS, True): "the system satisfies the formula: a witness",
-               (Verdict.VIOLATED, False): "the system violates the formula: a counterexample"}.get(
-        (verdict, starts_exists), f"the system {'satisfies' if value else 'violates'} the formula")
+    message = f"the system {'satisfies' if value else 'violates'} the formula"
+    if by_traces:
+        message += ": a witness" if value else ": a counterexample"
     return CheckAnswer(verdict, Certainty.WITNESS if by_traces else Certainty.PROVED, message, False)
 
 
