@@ -102,7 +102,7 @@ def _one(spec, kw, picture, solver, baseline=False):
     if picture is None:
         ok = out.status is SynthStatus.UNKNOWN and out.how.value == "no counterexample found"
         ok = ok or out.status is SynthStatus.PLAN
-        shows = ok
+        shows = out.status is SynthStatus.PLAN and out.how.value == "proved"  # no counterexample exists
     else:
         ok = out.status is SynthStatus.PLAN
         shows = ok and picture(out)
@@ -117,10 +117,10 @@ def run(quick: bool = False) -> str:
     lines = ["## The seed case studies from perturbed starts", "",
              f"{n} starts drawn from seed {SEED} (positions within +-0.2, heading within +-0.1 of"
              " (0.5, 6.5, pi/4)); `synth` once per start and backend in this process. `plans`: validated plans"
-             " (for distinguishability: a plan with no counterexample found, `candidate`); `picture`: of those,"
+             " (for distinguishability also a plan with no counterexample found, `candidate`); `picture`: of those,"
              " how many show what the paper shows, checked on the traces (pre-opacity: `a` enters A4, `b` never"
              " does and ends in A5; 3-anonymity: three distinct destinations within four steps at every premise"
-             " time). Seconds are medians over the starts that count. The baseline is the joint linearisation"
+             " time; distinguishability: how many are proved, no counterexample existing). Seconds are medians over the starts that count. The baseline is the joint linearisation"
              " without the leader strategy, measured in the same run.", "",
              "| start | x | y | heading | task of `a` alone |", "|---|---|---|---|---|"]
     counted = []
@@ -151,7 +151,7 @@ def run(quick: bool = False) -> str:
             reliable = plans >= 0.9 * len(res)
             met = "" if baseline else ("met" if reliable and cpu < target else
                                        "**missed**" + (" (reliability)" if not reliable else " (time)"))
-            pic = f"{shows}/{len(res)}" if picture else "-"
+            pic = f"{shows}/{len(res)}" if picture else f"{shows}/{len(res)} proved"
             lines.append(f"| {label} | {name} | {plans}/{len(res)} | {pic} |"
                          f" {cpu:.2f} | {wall:.2f} | < {target:g} | {met} |")
     return "\n".join(lines)
