@@ -1,7 +1,9 @@
 """Solver backends, registered by name: the only code that imports ``scipy.optimize``.
 
-``get()`` gives the default backend (HiGHS through scipy); an optional backend is
-imported only when it is asked for by name.
+``get()`` without a name gives HiGHS through scipy, which the checker's emptiness
+test uses; solves take ``limits.solver`` ("highs", through highspy, by default).
+An optional backend (SCIP for ``--confirm``) is imported only when it is asked for
+by name.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ _REGISTRY = {
     "scip": "hypercheck.solve.backends.scip:Scip",  # the --confirm second opinion (optional extra)
 }
 _INSTANCES: dict[str, SolverBackend] = {}
-DEFAULT = "scipy"
+DEFAULT = "scipy"  # for get() without a name: the emptiness test of the checker
 
 
 def register(name: str, target: str) -> None:
