@@ -91,18 +91,23 @@ class SolverBackend(ABC):
 
 
 @contextlib.contextmanager
-def native_stdout_silenced():
-    """Silence writes to file descriptor 1 (HiGHS prints debug lines from C++ even with disp=False)."""
+def native_output_silenced(fd: int = 1):
+    """Silence writes to file descriptor ``fd`` from native code.
+
+    HiGHS prints debug lines to 1 from C++ even with disp=False; SCIP reports a missing
+    feature on 2.
+    """
     try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):  # no real stdout (e.g. embedded): nothing to silence
+        (sys.stdout if fd == 1 else sys.stderr).flush()
+        saved = os.dup(fd)
+    except (OSError, ValueError):  # no real stream (e.g. embedded): nothing to silence
         yield
         return
     try:
         with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), fd)
             yield
     finally:
-        os.dup2(saved, 1)
+        os.dup2(saved, fd)
         os.close(saved)
+

@@ -19,7 +19,7 @@ import numpy as np
 from ...errors import SolverError
 from ..limits import Limits
 from ..milp import MILP
-from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_stdout_silenced
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
 
 try:  # an import error is reported when the backend is asked for, not when the package is imported
     import highspy
@@ -61,7 +61,7 @@ class Highs(SolverBackend):
         self.status_map = _status_map()
 
     def _model(self, c, c0, A, row_lo, row_hi, lb, ub, integrality, options: dict):
-        with native_stdout_silenced():  # the banner is printed when the object is made
+        with native_output_silenced():  # the banner is printed when the object is made
             h = highspy.Highs()
         for k, v in {"output_flag": False, **options}.items():
             if h.setOptionValue(k, v) != highspy.HighsStatus.kOk:  # a misspelt option must not pass silently
@@ -84,11 +84,11 @@ class Highs(SolverBackend):
         (the user's own highspy code, another library) started it with another thread count,
         a model asking for ``threads = 1`` is refused with an error and no status at all.
         """
-        with native_stdout_silenced():
+        with native_output_silenced():
             ok = h.run()
         if ok == highspy.HighsStatus.kError and h.getModelStatus() == highspy.HighsModelStatus.kNotset:
             highspy.Highs.resetGlobalScheduler(True)
-            with native_stdout_silenced():
+            with native_output_silenced():
                 h.run()
 
     def _status(self, h) -> SolveStatus:

@@ -12,8 +12,6 @@ infeasibility, and ``inforunbd`` is neither.
 
 from __future__ import annotations
 
-import contextlib
-import os
 import time
 
 import numpy as np
@@ -21,7 +19,7 @@ import numpy as np
 from ...errors import SolverError
 from ..limits import Limits
 from ..milp import MILP
-from .base import Hint, MILPResult, SolverBackend, SolveStatus
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
 
 _STATUS = {
     "optimal": SolveStatus.OPTIMAL,
@@ -39,23 +37,6 @@ _STATUS = {
 }
 
 
-@contextlib.contextmanager
-def _stderr_silenced():
-    """Silence file descriptor 2 (SCIP reports a missing feature there from C)."""
-    try:
-        saved = os.dup(2)
-    except OSError:
-        yield
-        return
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
 class Scip(SolverBackend):
     name = "scip"
 
@@ -65,6 +46,7 @@ class Scip(SolverBackend):
         except ImportError as exc:
             raise SolverError("--confirm needs SCIP: pip install 'hypercheck[confirm]' (pyscipopt)") from exc
         self._scip = pyscipopt
+        self.exact_note = ""
         self.exact = self._exact_available()
 
     def _exact_available(self) -> bool:
@@ -73,10 +55,12 @@ class Scip(SolverBackend):
         m.hideOutput()
         if not hasattr(m, "enableExactSolving"):
             return False
-        with _stderr_silenced():
+        with native_output_silenced(2):
             try:
                 m.enableExactSolving(True)
-            except Exception:
+            except Exception as exc:  # pyscipopt raises a plain Exception ("SCIP: unspecified error!")
+                # Not a fault of any solve: this SCIP has no exact mode. Every answer says so.
+                self.exact_note = f"no exact mode in this SCIP ({exc})"
                 return False
         return True
 
@@ -114,15 +98,8 @@ class Scip(SolverBackend):
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
         t0 = time.perf_counter()
         exact = self.exact
-        try:
-            m, xs = self._model(problem, limits, exact)
-            m.optimize()
-        except Exception:
-            if not exact:
-                raise
-            exact = False  # exact mode refuses some models: solve them in floating point instead
-            m, xs = self._model(problem, limits, exact)
-            m.optimize()
+        m, xs = self._model(problem, limits, exact)
+        m.optimize()
         word = m.getStatus()
         status = _STATUS.get(word)
         if status is None:
@@ -131,7 +108,7 @@ class Scip(SolverBackend):
         x = np.array([m.getVal(v) for v in xs]) if has else None
         obj = float(m.getObjVal()) + problem.c0 if has else None
         bound = float(m.getDualbound()) + problem.c0 if problem.n_integer and status is SolveStatus.OPTIMAL else None
-        mode = "exact rational" if exact else "floating point"
+        mode = "exact rational" if exact else f"floating point; {self.exact_note}" if self.exact_note else "floating point"
         return MILPResult(status, x, obj, bound, None, time.perf_counter() - t0, f"SCIP ({mode}): {word}",
                           int(m.getNNodes()))
 

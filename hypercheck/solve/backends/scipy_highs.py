@@ -15,7 +15,7 @@ from scipy import optimize
 from ...errors import SolverError
 from ..limits import Limits
 from ..milp import MILP
-from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_stdout_silenced
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
 
 # scipy.optimize.linprog / milp status codes (HiGHS), one table for both.
 STATUS_MAP = {
@@ -67,7 +67,7 @@ class ScipyHighs(SolverBackend):
             if problem.n_rows:
                 constraints = optimize.LinearConstraint(problem.A * scale, problem.row_lo * scale,
                                                         problem.row_hi * scale)
-            with native_stdout_silenced():
+            with native_output_silenced():
                 return optimize.milp(
                     problem.c, integrality=problem.integrality, bounds=optimize.Bounds(problem.lb, problem.ub),
                     constraints=constraints, options=opts,
