@@ -108,7 +108,7 @@ class Scip(SolverBackend):
         x = np.array([m.getVal(v) for v in xs]) if has else None
         obj = float(m.getObjVal()) + problem.c0 if has else None
         bound = float(m.getDualbound()) + problem.c0 if problem.n_integer and status is SolveStatus.OPTIMAL else None
-        mode = "exact rational" if exact else f"floating point; {self.exact_note}" if self.exact_note else "floating point"
+        mode = "exact rational" if exact else "; ".join(x for x in ("floating point", self.exact_note) if x)
         return MILPResult(status, x, obj, bound, None, time.perf_counter() - t0, f"SCIP ({mode}): {word}",
                           int(m.getNNodes()))
 
