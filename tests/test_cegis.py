@@ -310,3 +310,48 @@ minimize effort(a) + effort(c) - 0.1 * robustness
     rob = float(robustness(spec.body, [t[None] for t in out.traces])[0, 0])
     assert out.robustness == pytest.approx(rob)
     assert out.objective == pytest.approx(effort - 0.1 * rob)
+
+
+# Real-valued states on finite input sets: every trace can still be enumerated, so brute force
+# decides; the lattice argument of the boundary rules does not apply (0.5 * x, 0.3, 0.9 * y).
+REAL_STATE_SYSTEMS = {
+    "leaky": ("""
+system leaky
+  state x in [-10, 10]
+  input u in {-1, 0, 1}
+  next x = 0.5 * x + u + 0.3
+  init x = 0.3
+  output p = x
+end
+""", ["x"], 1),
+    "drift2": ("""
+system drift2
+  state x in [-10, 10], y in [-10, 10]
+  input u in {-0.7, 0.4}
+  next x = x + u
+  next y = 0.9 * y + 0.25 * x
+  init x = 0.1, y = -0.2
+  output p = (x, y)
+end
+""", ["x", "y"], 2),
+}
+
+
+def test_verify_agrees_with_brute_force_on_real_valued_states():
+    # Every prefix, with and without 'maximize robustness': no wrong verdict, unknown under 1%.
+    rng = random.Random(7)
+    unknown, n = [], 150
+    for _ in range(n):
+        text, states, dim = REAL_STATE_SYSTEMS[rng.choice(list(REAL_STATE_SYSTEMS))]
+        traces = ["a", "b"][:rng.choice([1, 2])]
+        body = FormulaGen(rng, traces, states, dim, 3).formula(3, rng.randint(1, 5))
+        prefix = _prefixes(rng, traces)
+        obj = rng.choice(["", "maximize robustness\n"]) if prefix.startswith("exists") else ""
+        spec = api.loads(text + f"horizon 3\ntolerance 0.5\nformula {prefix} {body}\n{obj}")
+        truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
+        out = api.verify(spec)
+        if out.verdict == "unknown":
+            unknown.append((prefix, body, out.message))
+            continue
+        assert out.verdict == ("holds" if truth.satisfied else "violated"), (prefix, body, out.message)
+    assert len(unknown) < 0.01 * n, unknown
