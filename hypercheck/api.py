@@ -206,8 +206,33 @@ def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> 
     return vals
 
 
-def simulate(spec: C.Spec, inputs: SignalSet, x0: SignalSet | None = None) -> SimulationOutcome:
-    """Roll the input sequences out on the spec's system (inputs must respect their domains)."""
+def _as_signals(values, names: tuple[str, ...], what: str, samples: int | None = None) -> SignalSet:
+    """An array of shape (traces, samples, len(names)), or (samples, len(names)) for one trace, as a SignalSet."""
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim == 2:
+        arr = arr[None]
+    k = len(names)
+    if arr.ndim != 3 or arr.shape[2] != k or (samples is not None and arr.shape[1] != samples):
+        want = f"(traces, {samples if samples is not None else 'samples'}, {k})"
+        raise InputDataError(f"the {what} must have shape {want}, not {np.shape(values)}")
+    return SignalSet(tuple(str(i) for i in range(len(arr))), names, arr)
+
+
+def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.ndarray | None = None
+             ) -> SimulationOutcome:
+    """Roll the input sequences out on the spec's system (inputs must respect their domains).
+
+    ``inputs`` is a :class:`SignalSet` or an array of shape (traces, horizon, inputs) (or
+    (horizon, inputs) for one trace); ``x0`` likewise, or an array of shape (traces, states)
+    (or (states,)), checked against the initial set.
+    """
+    if not isinstance(inputs, SignalSet):
+        inputs = _as_signals(inputs, spec.system.input_names, "inputs", spec.horizon)
+    if x0 is not None and not isinstance(x0, SignalSet):
+        arr = np.asarray(x0, dtype=float)
+        arr = np.broadcast_to(arr, (len(inputs.ids),) + arr.shape[-1:]) if arr.ndim == 1 else arr
+        x0 = _as_signals(arr[:, None, :] if arr.ndim == 2 else arr, spec.system.state_names, "initial states", 1)
+        x0 = SignalSet(inputs.ids, x0.columns, x0.values) if len(x0.ids) == len(inputs.ids) else x0
     problems = _sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))

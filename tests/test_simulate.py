@@ -619,3 +619,23 @@ def test_affine_discrete_matches_closed_form(case):
     np.testing.assert_allclose(Ad, A, atol=1e-15)
     np.testing.assert_allclose(Bd, B, atol=1e-15)
     np.testing.assert_allclose(cd, c, atol=1e-15)
+
+
+def test_the_api_simulates_numpy_arrays_as_monitor_takes_them():
+    # api.simulate(spec, array) crashed with "'numpy.ndarray' object has no attribute 'values'".
+    from pathlib import Path
+
+    from hypercheck import api
+    from hypercheck.errors import InputDataError
+
+    spec = api.load(Path(__file__).resolve().parent.parent / "specs/examples/grid_walker.hstl")
+    N, nu = spec.horizon, len(spec.system.inputs)
+    out = api.simulate(spec, np.ones((2, N, nu)))
+    assert out.traces.values.shape == (2, N + 1, 1) and out.traces.ids == ("0", "1")
+    assert np.array_equal(out.traces.values[0, :, 0], np.arange(N + 1))  # x0 = 0, one step up each time
+    one = api.simulate(spec, np.ones((N, nu)), x0=np.array(spec.system.init.lo))
+    assert np.array_equal(one.traces.values, out.traces.values[:1])
+    with pytest.raises(InputDataError, match=r"shape \(traces, 6, 1\)"):
+        api.simulate(spec, np.ones(3))
+    with pytest.raises(InputDataError, match="outside the system's initial set"):
+        api.simulate(spec, np.ones((N, nu)), x0=np.array([3.0]))
