@@ -96,7 +96,8 @@ def test_solver_options_from_the_command_line(tmp_path, capsys, flag, value):
 
 @pytest.mark.parametrize("flag, value", [
     ("--time-limit", "0"), ("--time-limit", "-1"), ("--time-limit", "nan"), ("--time-limit", "inf"),
-    ("--mip-gap", "-0.1"), ("--iterations", "0"), ("--max-iterations", "0"), ("--max-iterations", "2.5"),
+    ("--mip-gap", "-0.1"), ("--mip-gap", "nan"), ("--mip-gap", "5"), ("--iterations", "0"), ("--iterations", "-1"),
+    ("--max-iterations", "0"), ("--max-iterations", "2.5"), ("--min-robustness", "-1"), ("--min-robustness", "inf"),
 ])
 def test_unusable_limits_are_bad_input(tmp_path, capsys, flag, value):
     spec = write(tmp_path, DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
@@ -111,7 +112,8 @@ def test_the_api_refuses_unusable_limits(tmp_path):
     from hypercheck.errors import UsageError
 
     spec = api.loads(DI + "horizon 6\nformula exists a. F[0, 6] (a.px >= 2)\n")
-    for kw in ({"max_iterations": 0}, {"iterations": -3}, {"time_limit": float("nan")}, {"mip_gap": -1.0}):
+    for kw in ({"max_iterations": 0}, {"iterations": -3}, {"time_limit": float("nan")}, {"mip_gap": -1.0},
+               {"mip_gap": 5.0}, {"min_robustness": -0.5}):
         with pytest.raises(UsageError):
             api.synth(spec, **kw)
 

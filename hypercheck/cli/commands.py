@@ -66,7 +66,7 @@ def _non_negative(text: str) -> float:
 
 
 def _gap(text: str) -> float:
-    return _number(text, lambda v: v >= 0, "a relative gap of at least 0")
+    return _number(text, lambda v: 0 <= v <= 1, "a relative gap between 0 and 1 (1e-4 is 0.01%)")
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -47,8 +47,8 @@ class Limits:
         if isinstance(self.min_robustness, bool) or not (math.isfinite(self.min_robustness)
                                                          and self.min_robustness >= 0):
             raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
-        if not (math.isfinite(self.mip_gap) and self.mip_gap >= 0):
-            raise UsageError(f"the MIP gap must be a number of at least 0, not {self.mip_gap!r}")
+        if not (math.isfinite(self.mip_gap) and 0 <= self.mip_gap <= 1):
+            raise UsageError(f"the MIP gap must be a relative gap between 0 and 1, not {self.mip_gap!r}")
         for name in ("lin_iterations", "max_iterations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

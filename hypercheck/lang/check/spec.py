@@ -153,6 +153,9 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
                 must = "positive" if name == "time_limit" else "non-negative"
                 scope.attempt(scope.fail, f"option {name} must be {must}", od.value.span)
                 v = None
+            if v is not None and name == "mip_gap" and v > 1:
+                scope.attempt(scope.fail, "option mip_gap is a relative gap: at most 1 (1e-4 is 0.01%)", od.value.span)
+                v = None
         if v is not None:
             values[name] = v
     return C.Options(**values)
