@@ -446,7 +446,8 @@ def test_missing_matplotlib_is_reported_before_solving(tmp_path, capsys, monkeyp
     f.write_text(SYNTH_SPEC)
     assert main(["synth", str(f), "--plot", str(tmp_path / "p.png")]) == 2
     err = capsys.readouterr().err
-    assert "needs matplotlib" in err and "hypercheck[plot]" in err and "Traceback" not in err
+    # The hint works for anyone: the package is on no index, so 'hypercheck[plot]' would not resolve.
+    assert "needs matplotlib" in err and "pip install matplotlib" in err and "Traceback" not in err
 
 
 def test_runner_refuses_a_job_count_below_one(capsys):

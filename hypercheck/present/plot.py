@@ -47,6 +47,11 @@ class PlotError(HypercheckError):
     """The picture cannot be made (missing matplotlib, unknown file type)."""
 
 
+# hypercheck is installed from a checkout (it is on no package index), so the extra's name
+# helps only there; matplotlib itself installs anywhere.
+_INSTALL = "install it with: pip install matplotlib  (in a checkout: pip install -e '.[plot]')"
+
+
 def _pyplot():
     try:
         import matplotlib
@@ -57,7 +62,7 @@ def _pyplot():
         matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text (searchable, editable)
     except ImportError:
         raise PlotError("plotting needs matplotlib, which is not installed", None,
-                        "install it with: pip install 'hypercheck[plot]'") from None
+                        _INSTALL) from None
     return plt
 
 
@@ -70,7 +75,7 @@ def check_path(path: str | Path) -> Path:
         raise PlotError(f"cannot plot to '{p}': the file must end in {', '.join(FORMATS)}")
     if importlib.util.find_spec("matplotlib") is None:  # say so before a long solve, not after it
         raise PlotError("plotting needs matplotlib, which is not installed", None,
-                        "install it with: pip install 'hypercheck[plot]'")
+                        _INSTALL)
     return p
 
 
