@@ -77,3 +77,12 @@ def test_synth_handles_alternation_and_reports_rounds(capsys, tmp_path):
     assert code == 0 and doc["verdict"] == "plan" and doc["how"] == "proved"
     # The plan must keep a at the top: a.x >= b.x - 0.5 for every b means a.x = t (always up).
     assert [s[0] for s in doc["traces"]["a"]["states"]] == [0, 1, 2, 3, 4]
+
+
+def test_verify_says_what_it_wrote_and_drops_the_hint(capsys, tmp_path):
+    # It printed "(write them with --out FILE ...)" even when --out was given, and never said it wrote.
+    cex = tmp_path / "cex.csv"
+    code, out, _ = run(capsys, tmp_path, "forall a. G[0, 4] (a.x >= -3.5)", "--out", cex)
+    assert code == 1 and f"wrote {cex}" in out and "write them with --out" not in out
+    code, out, _ = run(capsys, tmp_path, "forall a. G[0, 4] (a.x >= -3.5)")
+    assert code == 1 and "write them with --out" in out and "\nwrote " not in out

@@ -243,6 +243,7 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     with R.live_progress(console, enabled=not (args.json or args.quiet)):
         out = solve(spec, **kw)
     skipped_out = False
+    written = None
     if args.out and out.inputs is not None:
         # A CSV has no column for a role: the best traces of an undecided run (which do not
         # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
@@ -250,13 +251,16 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
             skipped_out = True
         else:
             _write_traces(args.out, out)
+            written = args.out
     wrote = None
     if args.plot and out.traces is not None:
         wrote = plot_outcome(out, args.plot)
     if args.json:
         print(json.dumps(document(out), indent=2))
     else:
-        R.report(out, console, verbose=args.verbose)
+        R.report(out, console, verbose=args.verbose, wrote=written)
+        if written:
+            console.print(f"wrote {written}")
         if skipped_out:
             console.print(f"[yellow]note:[/] {args.out} not written: no plan, only candidates that do not satisfy"
                           " the formula (use a .json file to keep them, marked as candidates)")

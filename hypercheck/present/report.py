@@ -155,7 +155,8 @@ _VERDICT_STYLE = {SynthStatus.PLAN: "green", SynthStatus.INFEASIBLE: "red", Synt
 _HOW = {
     How.WITNESS: "a plan validated on the true dynamics by the monitor",
     How.BOUNDARY: "validated, but with robustness 0 (not robust)",
-    How.PROVED: "proved by the exact MILP (linear dynamics, affine predicates)",
+    How.PROVED: "proved: exact MILP decisions (linear dynamics and affine predicates, or a sound relaxation of"
+                " nonlinear dynamics)",
     How.LINEARISATION: "sequential linearisation found no plan: not a proof",
     How.NOT_PROVED: "NOT proved: falsification/linearisation found no counterexample to the plan",
     How.UNKNOWN: "unknown",
@@ -279,14 +280,15 @@ def _iterations_table(iterations) -> Table:
 
 _VERIFY_STYLE = {Verdict.HOLDS: "green", Verdict.VIOLATED: "red", Verdict.UNKNOWN: "yellow"}
 _CERTAINTY = {
-    Certainty.PROVED: "proved: exact MILP decisions throughout (linear dynamics, affine predicates)",
+    Certainty.PROVED: "proved: exact MILP decisions throughout (linear dynamics and affine predicates, or a sound"
+                      " relaxation of nonlinear dynamics)",
     Certainty.WITNESS: "shown by traces re-simulated on the true dynamics and checked by the monitor",
     Certainty.NOT_PROVED: "NOT proved: falsification or linearisation found no counterexample",
     Certainty.UNKNOWN: "undecided",
 }
 
 
-def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = False) -> None:
+def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = False, wrote: str | None = None) -> None:
     """Print the model-checking verdict, how certain it is, and the witness or counterexample."""
     style = _VERIFY_STYLE.get(outcome.verdict, "white")
     rows = _run_rows(outcome) + [
@@ -304,20 +306,21 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
     console.print(timings_table(outcome.seconds))
     if outcome.traces is not None:
         roles = outcome.roles
-        console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, roles))
-                      + " (write them with --out FILE, draw them with --plot FILE)")
+        hint = "" if wrote else " (write them with --out FILE, draw them with --plot FILE)"
+        console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, roles)) + hint)
         if verbose and outcome.inputs is not None:
             for n, u, r in zip(outcome.names, outcome.inputs, roles):
                 console.print(_plan_table(outcome.spec, n, u, True, r))
 
 
-def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome, console: Console, verbose: bool = False) -> None:
-    """Print the report of any outcome."""
+def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome, console: Console, verbose: bool = False,
+           wrote: str | None = None) -> None:
+    """Print the report of any outcome; ``wrote``: the file its traces were written to (``--out``)."""
     match outcome:
         case SynthOutcome():
             synth_report(outcome, console, verbose)
         case VerifyOutcome():
-            verify_report(outcome, console, verbose)
+            verify_report(outcome, console, verbose, wrote)
         case MonitorOutcome():
             monitor_report(outcome, console, verbose)
         case _:
