@@ -454,3 +454,19 @@ def test_runner_refuses_a_job_count_below_one(capsys):
     with pytest.raises(SystemExit) as e:
         main(["test", "specs/stlpy", "-j", "0"])
     assert e.value.code == 2 and "at least 1" in capsys.readouterr().err
+
+
+def test_solver_noise_in_an_input_table_is_shown_as_zero():
+    # Tables printed values like -2.01667e-08, the solver's tolerance, not an input anyone chose.
+    from hypercheck.present.report import _plan_table, make_console
+
+    spec = api.loads(SYNTH_SPEC)
+    nu = len(spec.system.inputs)
+    u = np.full((3, nu), 0.25)
+    u[1, 0] = -2.01667e-08
+    buf = io.StringIO()
+    make_console(width=100, file=buf, color=False).print(_plan_table(spec, "a", u, True, "plan"))
+    text = buf.getvalue()
+    assert "e-08" not in text and "0.25" in text
+    rows = {line.split("│")[1].strip(): line.split("│")[2].strip() for line in text.splitlines() if line.startswith("│")}
+    assert rows == {"0": "0.25", "1": "0", "2": "0.25"}, rows

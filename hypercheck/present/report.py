@@ -22,6 +22,9 @@ def make_console(quiet: bool = False, width: int | None = None, file=None, color
                    **({} if color else {"color_system": None}))
 
 
+INPUT_NOISE = 1e-7  # relative to an input's range: below this a plan's input value is shown as 0
+
+
 def _fmt(v: float) -> str:
     return f"{v + 0.0:.6g}"  # + 0.0 turns -0.0 into 0.0
 
@@ -258,11 +261,14 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     t.add_column("t", justify="right")
     for n in names:
         t.add_column(n, justify="right")
+    # The solver's values carry its tolerance (1e-9 relative to the model); a value that small
+    # against the input's range is noise, shown as 0 (the true rollout used the value itself).
+    noise = [INPUT_NOISE * max(1.0, abs(u.hi - u.lo)) for u in spec.system.inputs]
     for k in shown:
         if k is None:
             t.add_row("...", *("..." for _ in names))
         else:
-            t.add_row(str(k), *(_fmt(v) for v in inputs[k]))
+            t.add_row(str(k), *(_fmt(0.0 if abs(v) < e else v) for v, e in zip(inputs[k], noise)))
     return t
 
 
