@@ -470,3 +470,14 @@ def test_solver_noise_in_an_input_table_is_shown_as_zero():
     assert "e-08" not in text and "0.25" in text
     rows = {line.split("│")[1].strip(): line.split("│")[2].strip() for line in text.splitlines() if line.startswith("│")}
     assert rows == {"0": "0.25", "1": "0", "2": "0.25"}, rows
+
+
+def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
+    # Piped into a file or less (80 columns), the status column read 'pas' and 'sy...'.
+    assert main(["test", "specs/unicycle", "specs/examples"]) == 0
+    rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("│")]
+    assert rows and all(len(ln) <= 80 for ln in rows)
+    for ln in rows:
+        cells = [c.strip() for c in ln.strip("│").split("│")]
+        assert cells[1] in ("synth", "verify") and cells[-1] == "pass", cells
+        assert cells[2] in ("sat", "holds", "violated") and cells[3] == cells[2], cells

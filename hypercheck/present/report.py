@@ -395,15 +395,20 @@ _STATUS_STYLE = {RunStatus.PASS: "green", RunStatus.FAIL: "bold red", RunStatus.
 def regression_report(results, console: Console, quiet: bool = False, wall: float | None = None) -> None:
     """One row per spec (verdict, expected, time, status) and a summary line."""
     t = Table(title="hypercheck test")
-    longest = max((len(r.path) for r in results), default=4)
-    t.add_column("spec", no_wrap=True, overflow="ellipsis", min_width=min(longest, 36))
-    for col, just in (("cmd", "left"), ("got", "left"), ("expected", "left"), ("time", "right"), ("status", "left")):
-        t.add_column(col, justify=just, no_wrap=True, min_width=len(col))
-    for r in results:
-        if quiet and r.passed:
-            continue
+    shown = [r for r in results if not (quiet and r.passed)]
+    cells = [(r.command or "", r.got or "", r.expected or "", f"{r.seconds:.2f} s", str(r.status)) for r in shown]
+    longest = max((len(r.path) for r in shown), default=4)
+    # Only the spec column gives way on a narrow console (or a pipe, which rich treats as 80
+    # columns): every other column is as wide as its longest word, so 'pass' never reads 'pas'.
+    cols = (("cmd", "left"), ("got", "left"), ("expected", "left"), ("time", "right"), ("status", "left"))
+    widths = [max([len(col)] + [len(c[k]) for c in cells]) for k, (col, _) in enumerate(cols)]
+    room = console.width - sum(widths) - 3 * (len(cols) + 1) - 1  # each column has a border and padding
+    t.add_column("spec", no_wrap=True, overflow="ellipsis", max_width=max(room, 12), min_width=min(longest, 12))
+    for (col, just), width in zip(cols, widths):
+        t.add_column(col, justify=just, no_wrap=True, min_width=width)
+    for r, c in zip(shown, cells):
         st = _STATUS_STYLE.get(r.status, "white")
-        t.add_row(r.path, r.command or "", r.got or "", r.expected or "", f"{r.seconds:.2f} s", f"[{st}]{r.status}[/]")
+        t.add_row(r.path, *c[:4], f"[{st}]{c[4]}[/]")
     if t.rows:
         console.print(t)
     for r in results:
