@@ -99,6 +99,9 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
     data: dict[str, dict[int, list[float]]] = {}
     lines: dict[str, dict[int, int]] = {}
     order: list[str] = []
+    # A trace has one more state than inputs, so the last row of a plan file (states and inputs,
+    # as synth --out writes it) has blank inputs: read as inputs, such a row is the end of its trace.
+    blank_end: dict[str, tuple[int, int, str]] = {}
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
@@ -109,6 +112,9 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
             t = int(row[pos["t"]])
         except ValueError:
             raise DataFileError(path, f"time step {row[pos['t']]!r} is not a whole number", lineno, text=text) from None
+        if kind == "inputs" and all(not row[pos[c]].strip() for c in columns):
+            blank_end.setdefault(tid, (t, lineno, columns[0]))
+            continue
         vals = []
         for c in columns:
             try:
@@ -127,6 +133,9 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
             raise DataFileError(path, f"trace {tid} has time step {t} twice", lineno, text=text)
         data[tid][t] = vals
         lines.setdefault(tid, {})[t] = lineno
+    for tid, (t, lineno, c) in blank_end.items():
+        if tid in data and any(s > t for s in data[tid]):  # blank inputs before the end: not a plan's last row
+            raise DataFileError(path, f"value '' of column '{c}' is not a number", lineno, text=text)
     if not order:
         raise DataFileError(path, f"the {kind} file has a header but no rows", text=text)
     lengths = {}

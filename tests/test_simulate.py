@@ -639,3 +639,20 @@ def test_the_api_simulates_numpy_arrays_as_monitor_takes_them():
         api.simulate(spec, np.ones(3))
     with pytest.raises(InputDataError, match="outside the system's initial set"):
         api.simulate(spec, np.ones((N, nu)), x0=np.array([3.0]))
+
+
+def test_x0_rows_are_matched_to_the_input_sequences_by_label(tmp_path):
+    # docs/language.md said "by position"; the code matches by label, which the doc now says.
+    from hypercheck import api
+    from hypercheck.traceio import read_signals
+
+    spec = api.loads("system w\n  state x in [-5, 5]\n  input u in [-1, 1]\n  next x = x + u\n"
+                     "  init x in [0, 2]\nend\nhorizon 2\nformula forall a. a.x >= 0\n")
+    (tmp_path / "u.csv").write_text("trace,t,u\n" + "".join(f"{k},{t},0\n" for k in ("p", "q") for t in range(2)))
+    (tmp_path / "x0.csv").write_text("trace,t,x\nq,0,2\np,0,1\n")  # the other order
+    u = read_signals(tmp_path / "u.csv", ("u",), "inputs")
+    out = api.simulate(spec, u, read_signals(tmp_path / "x0.csv", ("x",), "traces"))
+    assert out.traces.ids == ("p", "q") and out.traces.values[:, 0, 0].tolist() == [1.0, 2.0]
+    (tmp_path / "x0.csv").write_text("trace,t,x\nq,0,2\nr,0,1\n")
+    with pytest.raises(Exception, match="no row for trace"):
+        api.simulate(spec, u, read_signals(tmp_path / "x0.csv", ("x",), "traces"))

@@ -154,3 +154,22 @@ def test_non_vacuous_proves_when_no_premise_can_fire(tmp_path, capsys):
     with pytest.raises(SystemExit) as bad:
         main(["synth", str(spec), "--solver", "gurobi"])
     assert bad.value.code == 2 and "invalid choice: 'gurobi'" in capsys.readouterr().err
+
+
+def test_a_plan_file_round_trips_through_simulate_and_monitor(tmp_path, capsys):
+    # synth --out plan.csv then simulate --inputs plan.csv failed: the last row (the final state,
+    # which has no input) has blank inputs.
+    spec = Path(__file__).resolve().parent.parent / "specs/stlpy/reach_avoid.hstl"
+    plan = tmp_path / "plan.csv"
+    assert main(["synth", str(spec), "--out", str(plan), "-q"]) == 0
+    sim = tmp_path / "sim.csv"
+    assert main(["simulate", str(spec), "--inputs", str(plan), "-o", str(sim), "-q"]) == 0
+    names = ("px", "py", "vx", "vy")
+    assert np.array_equal(read_signals(sim, names, "traces").values, read_signals(plan, names, "traces").values)
+    assert main(["monitor", str(spec), "--traces", str(plan), "-q"]) == 0
+    # Blank inputs anywhere but the last row stay an error, with the line.
+    lines = plan.read_text().splitlines()
+    lines[3] = ",".join(lines[3].split(",")[:-2] + ["", ""])
+    plan.write_text("\n".join(lines) + "\n")
+    assert main(["simulate", str(spec), "--inputs", str(plan), "-q"]) == 2
+    assert ":4:" in capsys.readouterr().err
