@@ -481,3 +481,37 @@ def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
         cells = [c.strip() for c in ln.strip("│").split("│")]
         assert cells[1] in ("synth", "verify") and cells[-1] == "pass", cells
         assert cells[2] in ("sat", "holds", "violated") and cells[3] == cells[2], cells
+
+
+@pytest.mark.parametrize("argv, code", [
+    (["synth", "docs/examples/objective.hstl"], 2),  # a spec the encoder refuses
+    (["synth", "tests/bad/option_mip_gap_large.hstl"], 2),  # a positioned spec error
+    (["verify", "no/such/file.hstl"], 2),
+    (["synth", "specs/stlpy/reach_avoid.hstl", "--mip-gap", "7"], 2),  # argparse's own error
+])
+def test_with_json_every_error_is_one_json_document(argv, code, capsys):
+    # `synth docs/examples/objective.hstl --json | python -c 'json.load(...)'` raised JSONDecodeError.
+    try:
+        got = main(argv + ["--json"])
+    except SystemExit as e:  # argparse's errors leave by SystemExit, as for every command-line program
+        got = e.code
+    assert got == code
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert not _check(doc, SCHEMA), _check(doc, SCHEMA)
+    assert doc["verdict"] == "error" and doc["exit_code"] == code and doc["errors"]
+    assert captured.err  # the human-readable error still goes to stderr
+    if "option_mip_gap" in argv[1]:
+        assert (doc["errors"][0]["line"], doc["errors"][0]["column"]) == (18, 18)
+
+
+def test_an_internal_error_with_json_is_a_document_too(capsys, monkeypatch):
+    from hypercheck.cli import commands
+
+    def boom(args):
+        raise RuntimeError("injected")
+
+    monkeypatch.setitem(commands.COMMANDS, "check", boom)
+    assert main(["check", "specs/stlpy/reach_avoid.hstl", "--json"]) == 4
+    doc = json.loads(capsys.readouterr().out)
+    assert not _check(doc, SCHEMA) and doc["exit_code"] == 4 and "injected" in doc["errors"][0]["message"]

@@ -70,7 +70,7 @@ def test_infeasible_exit_1_and_no_plan(tmp_path, capsys):
     spec = write(tmp_path, DI + "horizon 4\nformula exists a. F[0, 4] (a.pos in G)\n")
     out_csv = tmp_path / "plan.csv"
     code, out, _ = run(capsys, "synth", spec, "--out", out_csv)
-    assert code == 1 and "infeasible" in out and "proved by the exact MILP" in out
+    assert code == 1 and "infeasible" in out and "proved: exact MILP decisions" in out
     assert not out_csv.exists()
 
 

@@ -17,10 +17,10 @@ from pathlib import Path
 
 from .. import __version__, api
 from .. import core as C
-from ..errors import HypercheckError, InputDataError
+from ..errors import HypercheckError, InputDataError, SpecErrors
 from ..present import report as R
 from ..present.plot import check_path, plot_outcome
-from ..present.results import document
+from ..present.results import document, error_document, error_entry
 from ..present.summary import spec_summary
 from ..solve.verdict import SynthStatus, TraceRole, Verdict
 from ..traceio import SignalSet, format_csv, read_signals, write_signals
@@ -30,10 +30,23 @@ EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
+    json_errors = False  # set by main when --json is on the command line: errors are documents too
+
     def error(self, message):  # argparse's own usage errors are bad input too
         self.print_usage(sys.stderr)
         print(f"hypercheck: error: {message}", file=sys.stderr)
+        if _Parser.json_errors:
+            _print_error_json(None, EXIT_BAD_INPUT, [error_entry("usage", message)])
         raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _print_error_json(command: str | None, code: int, errors: list[dict]) -> None:
+    print(json.dumps(error_document(command, code, errors), indent=2))
+
+
+def _entries(e: HypercheckError, path: str | None) -> list[dict]:
+    parts = e.errors if isinstance(e, SpecErrors) else [e]
+    return [error_entry(x.kind, x.message, path, x.span, x.hint) for x in parts]
 
 
 def _positive_int(text: str) -> int:
@@ -298,24 +311,44 @@ COMMANDS = {"test": _cmd_test, "check": _cmd_check, "monitor": _cmd_monitor, "si
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
-    args = _parser().parse_args(argv)
+    """Run the command line; returns the exit code.
+
+    With ``--json`` every exit prints one JSON document on stdout, errors included
+    (``docs/json.md``, "Errors"); the human-readable error still goes to stderr.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    _Parser.json_errors = "--json" in argv
+    try:
+        args = _parser().parse_args(argv)
+    finally:
+        _Parser.json_errors = False
+    as_json = bool(getattr(args, "json", False))
     try:
         return COMMANDS[args.command](args)
     except _BadSpec as bad:
         print(bad.error.render(args.spec, bad.source), file=sys.stderr)
+        if as_json:
+            _print_error_json(args.command, EXIT_BAD_INPUT, _entries(bad.error, args.spec))
         return EXIT_BAD_INPUT
     except HypercheckError as e:
-        print(e.render(getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck"), file=sys.stderr)
+        where = getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck"
+        print(e.render(where), file=sys.stderr)
+        if as_json:
+            _print_error_json(args.command, EXIT_BAD_INPUT, _entries(e, where))
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("hypercheck: interrupted", file=sys.stderr)
+        if as_json:
+            _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
         return 130
     except Exception as e:  # noqa: BLE001 - a bug must still end in a clear message and exit code
         if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
             traceback.print_exc()
         print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
               "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
+        if as_json:
+            _print_error_json(args.command, EXIT_INTERNAL,
+                              [error_entry("internal error", f"{type(e).__name__}: {e}")])
         return EXIT_INTERNAL
 
 

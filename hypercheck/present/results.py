@@ -138,3 +138,17 @@ def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome) -> dict:
         case MonitorOutcome():
             return monitor_document(out)
     raise TypeError(f"not an outcome: {type(out).__name__}")
+
+
+def error_document(command: str | None, exit_code: int, errors: list[dict]) -> dict:
+    """The JSON document of a run that ended in an error (bad input, exit 2; a bug, exit 4; interrupted).
+
+    Each error is ``{"kind", "message", "path", "line", "column", "hint"}`` (position fields
+    null where the error has none).
+    """
+    return {"schema": SCHEMA, "command": command, "verdict": "error", "exit_code": exit_code, "errors": errors}
+
+
+def error_entry(kind: str, message: str, path: str | None = None, span=None, hint: str | None = None) -> dict:
+    return {"kind": kind, "message": message, "path": path, "line": span.line if span else None,
+            "column": span.column if span else None, "hint": hint}
