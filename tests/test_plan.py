@@ -349,3 +349,17 @@ def test_a_frozen_prefix_keeps_the_start_and_the_rest_is_planned():
     assert out.status == "plan" and out.candidate.satisfied
     assert np.array_equal(out.candidate.inputs[0, :5], start[0, :5])
     assert not np.array_equal(out.candidate.inputs[0, 5:], start[0, 5:])
+
+
+def test_a_predicate_without_a_gradient_at_the_start_still_linearises():
+    # synth docs/examples/predicates.hstl exited 2 with "a predicate is not finite at the
+    # linearisation point": sqrt(px^2 + py^2) has no gradient at the start (0, 0), though its value
+    # is finite there. The slope is now taken a hair away.
+    from hypercheck.cli import main
+
+    spec = api.loads("system plane\n  state px in [0, 10], py in [0, 10]\n  input vx in [-1, 1], vy in [-1, 1]\n"
+                     "  next px = px + vx\n  next py = py + vy\n  init px = 0, py = 0\nend\nhorizon 3\n"
+                     "formula exists a. F[1, 3] (sqrt(a.px ^ 2 + a.py ^ 2) >= 1.5)\n")
+    out = api.synth(spec)
+    assert out.status == "plan" and np.hypot(*out.traces[0][1:, :2].T).max() >= 1.5
+    assert main(["synth", str(ROOT / "docs/examples/predicates.hstl"), "-q"]) in (0, 1, 3)

@@ -125,6 +125,7 @@ class _FormulaEncoder:
         self.blocks: list[RowBlock] = []
         self.cuts = cuts
         self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
+        self.label = ""  # the source text of the atom being encoded
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
@@ -210,6 +211,7 @@ class _FormulaEncoder:
                 self.ctx.forbid(ind, "the formula simplifies to false")
             case C.Atom():
                 equal = node.kind is C.AtomKind.EQUAL
+                self.label = node.label  # for messages about its rows
                 for row in node.rows:
                     self.blocks.append(self._row(row, t, ind, inst, equal, node.strict))
             case C.And(args):
@@ -268,19 +270,30 @@ class _FormulaEncoder:
             def lookup(v):
                 return self._value(inst.sources[v.trace], v, t)
 
+            def nudged(v):
+                # Where the gradient does not exist (sqrt(px^2 + py^2) at the origin) the slope is
+                # taken a hair away; a linearisation needs a slope, not the exact one, and its plans
+                # are validated on the true dynamics anyway.
+                x = lookup(v)
+                return x + 1e-6 * (1.0 + np.abs(x))
+
             with np.errstate(all="ignore"):
                 value = np.broadcast_to(np.asarray(evaluate(row, lookup), dtype=float), (n,)).copy()
             const = value
             terms = []
             for v in free_vars:
+                dv = derivative(row, v)
                 with np.errstate(all="ignore"):
-                    g = np.broadcast_to(np.asarray(evaluate(derivative(row, v), lookup), dtype=float), (n,))
+                    g = np.broadcast_to(np.asarray(evaluate(dv, lookup), dtype=float), (n,)).copy()
+                    bad = ~np.isfinite(g)
+                    if bad.any():
+                        g[bad] = np.broadcast_to(np.asarray(evaluate(dv, nudged), dtype=float), (n,))[bad]
                 d = inst.sources[v.trace].index
                 const = const - g * self.ref.x[d][t, v.index]
                 terms.append((d, v.index, g))
             if not np.isfinite(const).all():
-                raise EncodingError("a predicate is not finite at the linearisation point (e.g. log or sqrt"
-                                    " outside its domain)")
+                raise EncodingError(f"the predicate '{self.label}' is not finite at the linearisation point (e.g."
+                                    " log or sqrt outside its domain)")
         if not terms:
             # A constant row (all its traces fixed): it still bounds the margin, rho <= const
             # where it must hold, so it is judged exactly like any other row (not by its sign,
