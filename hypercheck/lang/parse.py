@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import stat
 import sys
 from importlib import resources
@@ -374,7 +375,26 @@ def _example_states() -> dict[int, str]:
     return table
 
 
+def _stl_word(e: lark.UnexpectedInput, text: str) -> str | None:
+    """An STL word another tool's user wrote where hypercheck has an operator: the token, or the word before it."""
+    tok = getattr(e, "token", None)
+    if tok is not None and str(tok) in A.STL_SPELLINGS:
+        return str(tok)
+    line = getattr(e, "line", None)
+    col = getattr(e, "column", None)
+    if not isinstance(line, int) or not isinstance(col, int) or line < 1:
+        return None
+    rows = text.split("\n")
+    if line > len(rows):
+        return None
+    words = re.findall(r"[A-Za-z_][A-Za-z_0-9]*", rows[line - 1][:max(col - 1, 0)])
+    return words[-1] if words and words[-1] in A.STL_SPELLINGS else None
+
+
 def _hint_for(e: lark.UnexpectedInput, text: str) -> str | None:
+    word = _stl_word(e, text)
+    if word is not None:
+        return A.stl_hint(word)
     if isinstance(e, lark.UnexpectedCharacters):
         ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else ""
         if ch in _HINT_UNICODE:

@@ -404,3 +404,15 @@ Item = Union[
 class SpecFile:
     items: tuple[Item, ...]
     span: Span | None = _span()
+
+
+# Spellings of RTAMT and other STL tools, and what a spec writes instead (for hints only: they are
+# not keywords, so a region or definition may still be called 'always').
+STL_SPELLINGS = {"always": "G[a, b] phi", "eventually": "F[a, b] phi", "until": "phi U[a, b] psi", "and": "&",
+                 "or": "|", "not": "!", "implies": "->", "iff": "<->"}
+
+
+def stl_hint(word: str) -> str:
+    """The hint for an STL tool's spelling ``word`` (a key of :data:`STL_SPELLINGS`)."""
+    return (f"'{word}' is another STL tool's spelling: write '{STL_SPELLINGS[word]}' here (always -> G,"
+            " eventually -> F, until -> U, and -> &, or -> |, not -> !, implies -> ->, intervals as [a, b])")

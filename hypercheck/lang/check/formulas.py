@@ -178,7 +178,8 @@ def call(scope: Scope, n: A.Call, env, stack) -> C.Formula:
     if f not in scope.defines:
         if f in MATH_FUNCS:
             scope.fail(f"'{f}(...)' is a number, not a formula", n.span, "compare it, e.g. sin(a.th) >= 0")
-        scope.fail(f"unknown definition '{f}'", n.func.span, _suggest(f, scope.defines))
+        hint = A.stl_hint(f) if f in A.STL_SPELLINGS else _suggest(f, scope.defines)
+        scope.fail(f"unknown definition '{f}'", n.func.span, hint)
     d = scope.defines[f]
     scope.used_defines.add(f)
     if f in stack:
