@@ -515,3 +515,20 @@ def test_an_internal_error_with_json_is_a_document_too(capsys, monkeypatch):
     assert main(["check", "specs/stlpy/reach_avoid.hstl", "--json"]) == 4
     doc = json.loads(capsys.readouterr().out)
     assert not _check(doc, SCHEMA) and doc["exit_code"] == 4 and "injected" in doc["errors"][0]["message"]
+
+
+def test_outcomes_have_a_short_repr_and_a_table_of_a_trace():
+    # repr(outcome) in a notebook was a 4.8 KB dataclass dump.
+    spec = api.load(ROOT / "specs/stlpy/reach_avoid.hstl")
+    plan = api.synth(spec)
+    outs = [plan, api.verify(spec), api.monitor(spec, plan.traces), api.simulate(spec, plan.inputs)]
+    for out in outs:
+        text = repr(out)
+        assert len(text) < 200 and text.startswith(type(out).__name__ + "(") and "reach_avoid" in text, text
+    assert "plan (witness)" in repr(plan) and "robustness 0.5" in repr(plan)
+    t = plan.table()
+    assert list(t) == ["t", "px", "py", "vx", "vy", "ux", "uy"]
+    assert np.array_equal(t["t"], np.arange(spec.horizon + 1)) and np.isnan(t["ux"][-1])
+    assert np.array_equal(t["px"], plan.traces[0][:, 0]) and np.array_equal(t["uy"][:-1], plan.inputs[0][:, 1])
+    with pytest.raises(ValueError):
+        plan.table("nobody")

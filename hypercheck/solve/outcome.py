@@ -22,7 +22,29 @@ if TYPE_CHECKING:  # annotations only: reading an outcome needs no solver
     from .plan import SolveRecord
 
 
-@dataclass(frozen=True)
+def _where(spec: C.Spec) -> str:
+    return f"{spec.path!r}" if spec.path else f"system {spec.system.name!r}"
+
+
+def _rob(v) -> str:
+    return "none" if v is None else f"{v + 0.0:.6g}"
+
+
+def _table(spec: C.Spec, names, inputs, traces, name: str | None) -> dict[str, np.ndarray]:
+    """Columns of one shown trace: ``t``, its states, and its inputs (nan at the last step, which has none)."""
+    if traces is None:
+        raise ValueError("this outcome has no traces")
+    k = 0 if name is None else names.index(name)
+    x = traces[k]
+    out = {"t": np.arange(len(x))}
+    out.update({s: x[:, i] for i, s in enumerate(spec.system.state_names)})
+    u = inputs[k] if inputs is not None else np.zeros((len(x) - 1, 0))
+    for i, n in enumerate(spec.system.input_names):
+        out[n] = np.append(u[:, i], np.nan)
+    return out
+
+
+@dataclass(frozen=True, repr=False)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
 
@@ -77,8 +99,17 @@ class SynthOutcome:
             return None
         return -self.cost if self.spec.objective.sense_was_max else self.cost
 
+    def table(self, name: str | None = None) -> dict[str, np.ndarray]:
+        """One trace (the plan by default, else ``name``) as columns: ``t``, the states, the inputs."""
+        return _table(self.spec, self.names, self.inputs, self.traces, name)
 
-@dataclass(frozen=True)
+    def __repr__(self) -> str:
+        extra = "" if self.objective is None else f", objective {_rob(self.objective)}"
+        return (f"SynthOutcome({self.status.value} ({self.how.value}), robustness {_rob(self.robustness)}{extra},"
+                f" traces {list(self.names)}, spec {_where(self.spec)})")
+
+
+@dataclass(frozen=True, repr=False)
 class VerifyOutcome:
     """Does the system satisfy the formula: holds, violated, or unknown, and how that is known."""
 
@@ -101,8 +132,16 @@ class VerifyOutcome:
     def milp_size(self) -> dict:
         return self.solves[-1].size if self.solves else {}
 
+    def table(self, name: str | None = None) -> dict[str, np.ndarray]:
+        """One trace (the first shown by default, else ``name``) as columns: ``t``, the states, the inputs."""
+        return _table(self.spec, self.names, self.inputs, self.traces, name)
 
-@dataclass(frozen=True)
+    def __repr__(self) -> str:
+        return (f"VerifyOutcome({self.verdict.value} ({self.certainty.value}), traces {list(self.names)},"
+                f" spec {_where(self.spec)})")
+
+
+@dataclass(frozen=True, repr=False)
 class MonitorOutcome:
     """Verdict of a HyperSTL formula over a finite trace set (exact)."""
 
@@ -131,8 +170,12 @@ class MonitorOutcome:
         """
         return self.robustness != 0 and (self.robustness > 0) == self.satisfied
 
+    def __repr__(self) -> str:
+        return (f"MonitorOutcome({self.verdict.value}, robustness {_rob(self.robustness)},"
+                f" {len(self.traces.ids)} traces, spec {_where(self.spec)})")
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, repr=False)
 class SimulationOutcome:
     """Input sequences rolled out on the system."""
 
@@ -140,3 +183,7 @@ class SimulationOutcome:
     traces: SignalSet  # states, (n, N+1, nx)
     inputs: SignalSet  # (n, N, nu)
     warnings: tuple[str, ...] = ()
+
+    def __repr__(self) -> str:
+        return (f"SimulationOutcome({len(self.traces.ids)} traces of {self.traces.values.shape[1]} samples,"
+                f" spec {_where(self.spec)})")
