@@ -532,3 +532,21 @@ def test_outcomes_have_a_short_repr_and_a_table_of_a_trace():
     assert np.array_equal(t["px"], plan.traces[0][:, 0]) and np.array_equal(t["uy"][:-1], plan.inputs[0][:, 1])
     with pytest.raises(ValueError):
         plan.table("nobody")
+
+
+@pytest.mark.slow
+def test_run_all_in_worker_processes_needs_the_main_guard_and_says_so(tmp_path):
+    # A script calling run_all(jobs=2) without 'if __name__ == "__main__":' died with BrokenProcessPool.
+    import subprocess
+    import sys
+
+    call = ("from hypercheck.cli.regress import run_all\n"
+            "print(len(run_all(['specs/unicycle/must_climb.hstl', 'specs/unicycle/reaches_px4.hstl'], jobs=2)))\n")
+    bare, guarded = tmp_path / "bare.py", tmp_path / "guarded.py"
+    bare.write_text(call)
+    guarded.write_text("if __name__ == '__main__':\n" + "".join("    " + ln + "\n" for ln in call.splitlines()))
+    run = lambda p: subprocess.run([sys.executable, str(p)], cwd=ROOT, capture_output=True, text=True, timeout=120)  # noqa: E731
+    bad = run(bare)
+    assert bad.returncode != 0 and "if __name__ ==" in bad.stderr and "UsageError" in bad.stderr
+    good = run(guarded)
+    assert good.returncode == 0 and good.stdout.strip() == "2", good.stderr

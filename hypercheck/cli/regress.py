@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import api
-from ..errors import HypercheckError
+from ..errors import HypercheckError, UsageError
 from ..present.results import SCHEMA
 from ..solve.verdict import Expect, RunStatus, command_for, expect_word
 
@@ -103,15 +103,21 @@ def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
 
         # 'spawn': workers start clean (no copy of this process's threads or solver state).
-        with ProcessPoolExecutor(max_workers=min(jobs, len(files)), mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_one, f, time_limit): f for f in files}
-            for fut in as_completed(futures):
-                r = fut.result()
-                results[futures[fut]] = r
-                if on_result:
-                    on_result(r)
+        try:
+            with ProcessPoolExecutor(max_workers=min(jobs, len(files)), mp_context=mp.get_context("spawn")) as pool:
+                futures = {pool.submit(run_one, f, time_limit): f for f in files}
+                for fut in as_completed(futures):
+                    r = fut.result()
+                    results[futures[fut]] = r
+                    if on_result:
+                        on_result(r)
+        except BrokenProcessPool:
+            raise UsageError("the worker processes of run_all(jobs > 1) could not start. Python starts them by"
+                             " importing the calling script again, so a script must call run_all under"
+                             " 'if __name__ == \"__main__\":' (or use jobs=1)") from None
     return [results[f] for f in files]
 
 
