@@ -7,6 +7,8 @@
 * ``SYSTEMS``, ``all_traces`` and ``FormulaGen``: small integer systems whose every
   trace can be enumerated, and random formulas over them, for brute-force
   agreement tests of the planner and of alternation.
+* ``REAL_STATE_SYSTEMS``: small systems with real-valued states but finite input
+  sets, still enumerable, where the boundary rules' lattice argument does not apply.
 """
 
 from __future__ import annotations
@@ -74,6 +76,31 @@ system plane
   next x = x + ux
   next y = y + uy - ux
   init x = 0, y = 0
+  output p = (x, y)
+end
+""", ["x", "y"], 2),
+}
+
+
+# Real-valued states on finite input sets: every trace can still be enumerated, so brute force
+# decides, but the lattice argument of the boundary rules does not apply (0.5 * x, 0.3, 0.9 * y).
+REAL_STATE_SYSTEMS = {
+    "leaky": ("""
+system leaky
+  state x in [-10, 10]
+  input u in {-1, 0, 1}
+  next x = 0.5 * x + u + 0.3
+  init x = 0.3
+  output p = x
+end
+""", ["x"], 1),
+    "drift2": ("""
+system drift2
+  state x in [-10, 10], y in [-10, 10]
+  input u in {-0.7, 0.4}
+  next x = x + u
+  next y = 0.9 * y + 0.25 * x
+  init x = 0.1, y = -0.2
   output p = (x, y)
 end
 """, ["x", "y"], 2),

@@ -11,7 +11,7 @@ from hypercheck import api
 from hypercheck.solve.falsify import falsify
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
-from systems import SYSTEMS, FormulaGen, all_traces, system_of
+from systems import REAL_STATE_SYSTEMS, SYSTEMS, FormulaGen, all_traces, system_of
 
 
 def _prefixes(rng: random.Random, names: list[str]) -> str:
@@ -310,31 +310,6 @@ minimize effort(a) + effort(c) - 0.1 * robustness
     rob = float(robustness(spec.body, [t[None] for t in out.traces])[0, 0])
     assert out.robustness == pytest.approx(rob)
     assert out.objective == pytest.approx(effort - 0.1 * rob)
-
-
-# Real-valued states on finite input sets: every trace can still be enumerated, so brute force
-# decides; the lattice argument of the boundary rules does not apply (0.5 * x, 0.3, 0.9 * y).
-REAL_STATE_SYSTEMS = {
-    "leaky": ("""
-system leaky
-  state x in [-10, 10]
-  input u in {-1, 0, 1}
-  next x = 0.5 * x + u + 0.3
-  init x = 0.3
-  output p = x
-end
-""", ["x"], 1),
-    "drift2": ("""
-system drift2
-  state x in [-10, 10], y in [-10, 10]
-  input u in {-0.7, 0.4}
-  next x = x + u
-  next y = 0.9 * y + 0.25 * x
-  init x = 0.1, y = -0.2
-  output p = (x, y)
-end
-""", ["x", "y"], 2),
-}
 
 
 def test_verify_agrees_with_brute_force_on_real_valued_states():
