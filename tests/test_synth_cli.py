@@ -173,3 +173,18 @@ def test_a_plan_file_round_trips_through_simulate_and_monitor(tmp_path, capsys):
     plan.write_text("\n".join(lines) + "\n")
     assert main(["simulate", str(spec), "--inputs", str(plan), "-q"]) == 2
     assert ":4:" in capsys.readouterr().err
+
+
+def test_a_plan_in_npz_round_trips_too(tmp_path):
+    # synth --out accepted .npz without saying so; it is documented now, and read back by the others.
+    spec = Path(__file__).resolve().parent.parent / "specs/stlpy/reach_avoid.hstl"
+    plan = tmp_path / "plan.npz"
+    assert main(["synth", str(spec), "--out", str(plan), "-q"]) == 0
+    with np.load(plan) as z:
+        assert set(z.files) == {"traces", "ids", "inputs"} and z["inputs"].shape == (1, 10, 2)
+        states = z["traces"]
+    sim = tmp_path / "sim.npz"
+    assert main(["simulate", str(spec), "--inputs", str(plan), "-o", str(sim), "-q"]) == 0
+    with np.load(sim) as z:
+        assert np.array_equal(z["traces"], states)
+    assert main(["monitor", str(spec), "--traces", str(plan), "-q"]) == 0

@@ -119,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
 
     y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
     common(y)
-    y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv or .json)")
+    y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv, .npz or .json)")
     y.add_argument("--non-vacuous", action="store_true", default=None,
                    help="ask that every top-level implication's premise hold at least once (option witness)")
     y.add_argument("--min-robustness", type=_non_negative, metavar="R",
@@ -127,7 +127,8 @@ def _parser() -> argparse.ArgumentParser:
     solver_options(y)
     v = sub.add_parser("verify", help="check whether the system satisfies the formula (any prefix)")
     common(v)
-    v.add_argument("--out", metavar="FILE", help="write the witness or counterexample traces (.csv or .json)")
+    v.add_argument("--out", metavar="FILE",
+                   help="write the witness or counterexample traces (.csv, .npz or .json)")
     solver_options(v)
     s = sub.add_parser("simulate", help="roll input sequences out on the system")
     common(s)
