@@ -15,11 +15,15 @@ input (inputs files); other columns are ignored.  ``.npz`` files hold an array
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -156,16 +160,48 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
     return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)), path)
 
 
+@contextlib.contextmanager
+def replacing(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix) to write to; it replaces ``path`` when the block ends.
+
+    The file appears whole or not at all: an interrupted or failed write leaves ``path``
+    as it was and removes the temporary file (``os.replace`` is atomic on one file system).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp", dir=path.parent or ".")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # the permissions of a file opened for writing, not mkstemp's 0600
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` as UTF-8, atomically (:func:`replacing`)."""
+    with replacing(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
 def write_signals(path: str | Path, sig: SignalSet, extra: SignalSet | None = None) -> None:
-    """Write ``sig`` (and optionally ``extra`` columns, e.g. inputs, padded with blanks) as CSV or .npz."""
+    """Write ``sig`` (and optionally ``extra`` columns, e.g. inputs, padded with blanks) as CSV or .npz.
+
+    The file is written atomically: it appears whole or not at all.
+    """
     path = Path(path)
     if path.suffix == ".npz":
         arrays = {"traces": sig.values, "ids": np.array(sig.ids)}
         if extra is not None:
             arrays["inputs"] = extra.values
-        np.savez(path, **arrays)
+        with replacing(path) as tmp:
+            np.savez(tmp, **arrays)
         return
-    path.write_text(format_csv(sig, extra), encoding="utf-8")
+    write_text(path, format_csv(sig, extra))
 
 
 def format_csv(sig: SignalSet, extra: SignalSet | None = None) -> str:

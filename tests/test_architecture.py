@@ -86,8 +86,9 @@ def layering_violations(source: str, module: str, is_package: bool = False) -> l
             bad.append(f"{module}:{line}: {here}/ imports {target} ({there}/ stands above it)")
         if module.startswith("hypercheck.solve.backends") and target.startswith("hypercheck.solve") \
                 and not target.startswith(("hypercheck.solve.backends", "hypercheck.solve.milp",
-                                           "hypercheck.solve.limits")) and target != "hypercheck.solve":
-            bad.append(f"{module}:{line}: a backend imports {target} (backends see only milp and limits)")
+                                           "hypercheck.solve.limits", "hypercheck.solve.progress")) \
+                and target != "hypercheck.solve":
+            bad.append(f"{module}:{line}: a backend imports {target} (backends see only milp, limits and progress)")
     return bad
 
 

@@ -11,6 +11,7 @@ from hypercheck.solve import backends
 from hypercheck.solve.backends import Hint, SolveStatus
 from hypercheck.solve.backends.highs import Highs, _status_map
 from hypercheck.solve.encode import Margins, encode
+from hypercheck.errors import SolverError
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import instances_of
 from hypercheck.solve.problem import Problem
@@ -110,3 +111,46 @@ def test_highs_works_after_another_highs_in_the_process_started_its_threads():
     other.run()
     out = api.synth(api.load(ROOT / "specs/stlpy/reach_avoid.hstl"), solver="highs")
     assert out.status == "plan" and out.robustness == pytest.approx(0.5, abs=1e-6)
+
+
+class _Failing(backends.SolverBackend):
+    """A backend whose solver raises what a broken install or a bad model makes it raise."""
+
+    name = "failing"
+
+    def __init__(self, exc: Exception):
+        self.exc = exc
+
+    def solve(self, problem, limits, *, hint=None):
+        raise self.exc
+
+    def feasible_point(self, A, b, lo, hi):
+        return backends.get("highs").feasible_point(A, b, lo, hi)
+
+
+@pytest.mark.parametrize("exc", [ValueError("bounds must be finite"), RuntimeError("solver crashed"),
+                                 SolverError("unexpected solver status 7")])
+def test_a_failing_solver_leaves_the_api_as_one_solver_error(exc):
+    from hypercheck.solve import engine
+
+    spec = api.load("specs/stlpy/reach_avoid.hstl")
+    for run in (engine.synthesise, engine.model_check):
+        with pytest.raises(SolverError) as info:
+            run(spec, Limits.of(spec.options), _Failing(exc))
+        assert str(exc) in info.value.message
+
+
+def test_a_failing_solver_ends_the_command_unknown_with_the_cause(monkeypatch, capsys):
+    import json
+
+    from hypercheck.cli import main
+
+    def broken(self, problem, limits, *, hint=None):
+        raise ValueError("invalid option value")
+
+    monkeypatch.setattr(Highs, "solve", broken)
+    assert main(["verify", "specs/stlpy/reach_avoid.hstl", "--json"]) == 3
+    out, err = capsys.readouterr()
+    assert "unknown: the highs solver failed: ValueError: invalid option value" in err
+    doc = json.loads(out)
+    assert doc["exit_code"] == 3 and doc["errors"][0]["kind"] == "solver"

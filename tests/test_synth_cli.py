@@ -188,3 +188,22 @@ def test_a_plan_in_npz_round_trips_too(tmp_path):
     with np.load(sim) as z:
         assert np.array_equal(z["traces"], states)
     assert main(["monitor", str(spec), "--traces", str(plan), "-q"]) == 0
+
+
+def test_a_predicate_undefined_at_the_linearisation_point_is_reported_at_its_position(tmp_path, capsys):
+    p = write(tmp_path, """
+system s
+  state x in [0, 10]
+  input u in [-1, 1]
+  next x = x + u
+  init x = 0
+end
+horizon 3
+formula exists a. F[0, 3] (log(a.x) >= 0)
+""")
+    code, out, err = run(capsys, "synth", p)
+    assert code == 2
+    first, line, caret = err.splitlines()[:3]
+    assert first.startswith(f"{p}:9:28: error: the predicate 'log(a.x) >= 0' is not finite")
+    assert line.strip() == "formula exists a. F[0, 3] (log(a.x) >= 0)"
+    assert caret.strip() == "^" + "~" * (len("log(a.x) >= 0") - 1)

@@ -7,9 +7,11 @@ Exit codes: 0 holds / ok, 1 violated, 2 bad input (spec or data file),
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
 import time
 import traceback
@@ -17,13 +19,14 @@ from pathlib import Path
 
 from .. import __version__, api
 from .. import core as C
-from ..errors import HypercheckError, InputDataError, SpecErrors
+from ..errors import HypercheckError, InputDataError, SolverError, SpecErrors
 from ..present import report as R
 from ..present.plot import check_path, plot_outcome
 from ..present.results import document, error_document, error_entry
 from ..present.summary import spec_summary
 from ..solve.verdict import SynthStatus, TraceRole, Verdict
-from ..traceio import SignalSet, format_csv, read_signals, write_signals
+from ..solve.limits import clear_stop, request_stop
+from ..traceio import SignalSet, format_csv, read_signals, write_signals, write_text
 from .regress import collect, regression_document, run_all
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
@@ -102,7 +105,10 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     def solver_options(sp):
         sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
-                        help="seconds per MILP solve (overrides the spec)")
+                        help="seconds for the whole run; then the answer is unknown, with the best candidate"
+                             " (overrides option time_limit)")
+        sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
+                        help="seconds per MILP solve (overrides option solve_time_limit)")
         sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
         sp.add_argument("--iterations", type=_positive_int, metavar="K",
                         help="linearisation iterations (overrides option lin_iterations)")
@@ -142,7 +148,7 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--json", action="store_true", help="print the results as one JSON document")
     t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
     t.add_argument("--time-limit", type=_positive_seconds, metavar="S",
-                   help="seconds per MILP solve (overrides the specs)")
+                   help="seconds for each spec's whole run (overrides the specs' option time_limit)")
     t.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     return p
 
@@ -236,7 +242,7 @@ def _cmd_simulate(args) -> int:
 def _write_traces(path: str, out) -> None:
     """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
     if Path(path).suffix == ".json":
-        Path(path).write_text(json.dumps(document(out), indent=2), encoding="utf-8")
+        write_text(path, json.dumps(document(out), indent=2))
         return
     write_signals(path, SignalSet(out.names, out.spec.system.state_names, out.traces),
                   SignalSet(out.names, out.spec.system.input_names, out.inputs))
@@ -246,16 +252,22 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
     if args.plot:
         check_path(args.plot)  # a bad picture name is refused before the solving starts
-    spec, _ = _load(args)
+    spec, source = _load(args)
     console = _console(args)
-    kw = dict(time_limit=args.time_limit, mip_gap=args.mip_gap, iterations=args.iterations,
+    kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, mip_gap=args.mip_gap,
+              iterations=args.iterations,
               max_iterations=args.max_iterations, solver=args.solver, confirm=args.confirm)
     if getattr(args, "non_vacuous", None):
         kw["non_vacuous"] = True
     if getattr(args, "min_robustness", None) is not None:
         kw["min_robustness"] = args.min_robustness
-    with R.live_progress(console, enabled=not (args.json or args.quiet)):
-        out = solve(spec, **kw)
+    with R.live_progress(console, enabled=not (args.json or args.quiet)), _stoppable() as stopped:
+        try:
+            out = solve(spec, **kw)
+        except HypercheckError as e:
+            if e.span is None or isinstance(e, SolverError):
+                raise
+            raise _BadSpec(e, source) from None  # an error about a place in the spec: show the line
     skipped_out = False
     written = None
     if args.out and out.inputs is not None:
@@ -280,7 +292,44 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
                           " the formula (use a .json file to keep them, marked as candidates)")
         if args.plot:
             console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
+    if stopped:
+        print(f"hypercheck: stopped by {stopped[0]}", file=sys.stderr)
+        return EXIT_SIGNAL[stopped[0]]
     return exits.get(verdict_of(out), EXIT_UNKNOWN)
+
+
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as shells report it
+
+
+@contextlib.contextmanager
+def _stoppable():
+    """SIGINT and SIGTERM ask the run to stop (the solver is cut short, the best candidate kept).
+
+    Yields a list that holds the signal's name once one came. A second SIGINT stops at
+    once (KeyboardInterrupt: nothing is kept). Outside the main thread, signals cannot be
+    caught; the run is then not stoppable this way.
+    """
+    got: list[str] = []
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if got and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        if not got:
+            got.append(name)
+            request_stop(f"interrupted by {name}")
+
+    try:
+        saved = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        saved = {}
+    clear_stop()
+    try:
+        yield got
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+        clear_stop()
 
 
 def _cmd_verify(args) -> int:
@@ -331,12 +380,23 @@ def main(argv: list[str] | None = None) -> int:
         if as_json:
             _print_error_json(args.command, EXIT_BAD_INPUT, _entries(bad.error, args.spec))
         return EXIT_BAD_INPUT
+    except SolverError as e:
+        # The solver failed in a way that is not a verdict: the answer is unknown, with the cause.
+        print(f"hypercheck: unknown: {e.message}", file=sys.stderr)
+        if as_json:
+            _print_error_json(args.command, EXIT_UNKNOWN, [error_entry("solver", e.message)])
+        return EXIT_UNKNOWN
     except HypercheckError as e:
         where = getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck"
         print(e.render(where), file=sys.stderr)
         if as_json:
             _print_error_json(args.command, EXIT_BAD_INPUT, _entries(e, where))
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # The reader of stdout went away (`| head`): stop quietly, as Unix tools do, with the
+        # status of a write to a closed pipe (128 + SIGPIPE); it is neither a verdict nor a bug.
+        _silence_stdout()
+        return EXIT_PIPE
     except KeyboardInterrupt:
         print("hypercheck: interrupted", file=sys.stderr)
         if as_json:
@@ -351,6 +411,19 @@ def main(argv: list[str] | None = None) -> int:
             _print_error_json(args.command, EXIT_INTERNAL,
                               [error_entry("internal error", f"{type(e).__name__}: {e}")])
         return EXIT_INTERNAL
+
+
+EXIT_PIPE = 141
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no real stdout (embedded, or replaced in tests)
+        pass
 
 
 def run() -> None:

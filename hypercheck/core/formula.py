@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Union
 
+from ..errors import Span
 from .expr import Expr
 
 
@@ -25,13 +26,15 @@ class Atom:
     """Conjunction of rows ``e_k >= 0`` (``> 0`` when ``strict``).
 
     Robustness is ``min_k e_k``; Boolean truth is every row non-negative
-    (positive when strict).  ``label`` is the source text, for reports only.
+    (positive when strict).  ``label`` is the source text and ``span`` where it is
+    written (a comparison's), for reports and messages only.
     """
 
     kind: AtomKind
     rows: tuple[Expr, ...]
     strict: bool = False
     label: str = field(default="", compare=False)
+    span: Span | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,7 @@ from .walk import fold, transform
 
 def _negated_atom(a: Atom) -> Formula:
     # not (min_k e_k >= 0) is max_k (-e_k > 0): one strictness-flipped row per disjunct.
-    parts = tuple(Atom(AtomKind.COMPARE, (Unary("neg", r),), not a.strict, f"!({a.label})") for r in a.rows)
+    parts = tuple(Atom(AtomKind.COMPARE, (Unary("neg", r),), not a.strict, f"!({a.label})", a.span) for r in a.rows)
     return parts[0] if len(parts) == 1 else Or(parts)
 
 

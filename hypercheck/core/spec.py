@@ -130,7 +130,8 @@ EXPECT_VALUES = tuple(e.value for e in Expect)
 
 @dataclass(frozen=True, slots=True)
 class Options:
-    time_limit: float | None = None  # seconds per solver call
+    time_limit: float | None = None  # seconds of the whole run (synth, verify): the total budget
+    solve_time_limit: float | None = None  # seconds per MILP solve
     max_iterations: int = 30  # CEGIS iterations
     lin_iterations: int = 20  # sequential-linearisation iterations
     mip_gap: float = 1e-4

@@ -16,10 +16,21 @@ from ..solve.verdict import Certainty, How, RunStatus, SynthStatus, Verdict
 from .summary import alternation_depth, count_nodes, prefix_text
 
 
+class _Console(Console):
+    """rich's console, except that a closed stdout raises :class:`BrokenPipeError` to the caller.
+
+    rich's own handling exits with status 1, which hypercheck's exit codes read as a
+    verdict ("violated"); the command line turns the error into the Unix status 141.
+    """
+
+    def on_broken_pipe(self) -> None:
+        raise BrokenPipeError
+
+
 def make_console(quiet: bool = False, width: int | None = None, file=None, color: bool = True) -> Console:
     """The console reports print to (colour follows the terminal and NO_COLOR; ``color=False``: never)."""
-    return Console(quiet=quiet, highlight=False, soft_wrap=False, width=width, file=file,
-                   **({} if color else {"color_system": None}))
+    return _Console(quiet=quiet, highlight=False, soft_wrap=False, width=width, file=file,
+                    **({} if color else {"color_system": None}))
 
 
 INPUT_NOISE = 1e-7  # relative to an input's range: below this a plan's input value is shown as 0
@@ -357,19 +368,38 @@ def live_progress(console: Console, enabled: bool = True):
         yield
         return
     t0 = time.perf_counter()
-    state = {"solves": 0, "rounds": 0}
+    state = {"solves": 0, "rounds": 0, "last": "solving", "running": "MILP"}
     with console.status("solving ...") as status:
         def show(event):
             # Each event's robustness is of the formula its own solve was for (a counterexample
             # search maximises the negated body's), so it is shown per event, not as a running best.
             state["solves"] += event.kind == "solve"
             state["rounds"] += event.kind == "round"
-            rob = "" if event.best is None else f": true robustness {_fmt(event.best)}"
+            if event.kind == "start":
+                state["running"] = event.phase
+                return
+            if event.kind == "milp":
+                line = f"{state['last']}; running {state['running']}: {milp_progress(event)}"
+            else:
+                rob = "" if event.best is None else f": true robustness {_fmt(event.best)}"
+                state["last"] = line = f"{event.phase}{rob}"
             rounds = f", {state['rounds']} CEGIS round(s)" if state["rounds"] else ""
-            status.update(f"{event.phase}{rob} ({state['solves']} solve(s){rounds}, {time.perf_counter() - t0:.1f} s)")
+            status.update(f"{line} ({state['solves']} solve(s){rounds}, {time.perf_counter() - t0:.1f} s)")
 
         with listening(show):
             yield
+
+
+def milp_progress(event) -> str:
+    """A running MILP's state in words: its incumbent, bound and gap (the objective is minimised)."""
+    parts = ["no solution yet" if event.incumbent is None else f"incumbent {_fmt(event.incumbent)}"]
+    if event.bound is not None:
+        parts.append(f"bound {_fmt(event.bound)}")
+    if event.gap is not None:
+        parts.append(f"gap {100 * event.gap:.2g}%")
+    if event.nodes is not None:
+        parts.append(f"{event.nodes} nodes")
+    return ", ".join(parts)
 
 
 @contextlib.contextmanager

@@ -216,6 +216,9 @@ class Cegis:
                                                     for t in objective.terms)
         optimal = first.optimal and by_cost
         for rnd in range(1, self.max_iterations + 1):
+            stop = self.limits.stop_reason()
+            if stop is not None:
+                return Answer(None, False, candidate, reasons + (stop,))
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
             if check.value is None:
@@ -265,7 +268,8 @@ class Cegis:
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
-        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed).counterexample
+        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed,
+                        stop=self.limits.stop_reason).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))
@@ -284,6 +288,9 @@ class Cegis:
                           robustness=-out.candidate.robustness)
         if out.status is SynthStatus.INFEASIBLE and out.exact:
             return Answer(True, True, source=source)
+        stop = self.limits.stop_reason()
+        if stop is not None:
+            return Answer(None, False, reasons=(f"no counterexample found before the search stopped: {stop}",))
         why = ("no counterexample found by differential evolution or sequential linearisation"
                if out.linearised else f"no counterexample found by differential evolution; the MILP: {out.message}")
         if out.relaxation:

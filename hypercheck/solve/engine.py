@@ -33,6 +33,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
             "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
             "use 'hypercheck verify' to check whether the system satisfies it")
     t0 = time.perf_counter()
+    limits = limits.started()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
     body, notes = spec.body, ()
@@ -47,8 +48,9 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         # its plans count; anything else falls back to the premise at any time.
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
         d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness)
-    if d is None or d.value is not True:
+    if d is None or (d.value is not True and limits.stop_reason() is None):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
+    d = _cut(d, limits)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None
@@ -81,10 +83,12 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to verify")
     t0 = time.perf_counter()
+    limits = limits.started()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
     starts_exists = blocks[0].kind == "exists"
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
+    d = _cut(d, limits)
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     words = check_answer(d.value, d.exact, d.reasons, starts_exists=starts_exists, alternating=len(blocks) > 1)
@@ -98,6 +102,20 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
                          tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
                          tuple(d.reasons), warnings)
+
+
+def _cut(d, limits: Limits):
+    """The answer of a run whose budget ran out or that was stopped: what was not decided exactly is unknown.
+
+    An exact answer (a validated plan or counterexample, a proof) stands whenever it came;
+    anything less (a candidate no counterexample was found against yet) is unknown, with
+    the reason, and its traces are kept as the best candidate reached.
+    """
+    stop = limits.stop_reason()
+    if d is None or stop is None or d.exact:
+        return d
+    reasons = d.reasons if any(stop in r for r in d.reasons) else d.reasons + (stop,)
+    return dataclasses.replace(d, value=None, reasons=reasons)
 
 
 _NONVACUOUS_NONE = ("witness = nonvacuous changed nothing: no top-level implication has a premise over the"

@@ -17,6 +17,7 @@ the Boolean semantics is false and the traces are traces of the system
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -85,10 +86,11 @@ class _Param:
 
 
 def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *, seed: int = 0,
-            generations: int = GENERATIONS) -> Falsification:
+            generations: int = GENERATIONS, stop: Callable[[], object] | None = None) -> Falsification:
     """A search for an assignment of the ``free`` positions that makes ``body`` false.
 
-    ``fixed`` maps the other prefix positions to their state trajectories.  A counterexample
+    ``fixed`` maps the other prefix positions to their state trajectories; the search ends
+    early when ``stop()`` is truthy (the run's budget is spent).  A counterexample
     is only returned confirmed: its traces (the free positions', in the order of ``free``) are
     traces of the system and the body is false on them on the true dynamics.
     """
@@ -137,7 +139,8 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     S = int(min(max(POPULATION, 2 * par.D), 80))
     init = bounds[:, 0] + rng.random((S, par.D)) * (bounds[:, 1] - bounds[:, 0])
     # Integer and set inputs are rounded in decode(); DE itself searches a box.
-    x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed, stop_below=0.0)
+    x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed, stop_below=0.0,
+                                  stop=stop)
     u, x0 = par.decode(x_best[:, None])
     traces = rollout(sysm, x0[0], u[0])
     sig = signals(np.stack([t.states for t in traces])[None])

@@ -1,9 +1,19 @@
-"""The budget of one run: the one object that carries every solver and loop limit."""
+"""The budget of one run: the one object that carries every solver and loop limit.
+
+It also carries the run's clock. ``time_limit`` is the budget of the whole run:
+:meth:`Limits.started` fixes its deadline, every MILP solve gets what is left of
+it (and at most ``solve_time_limit``), and the loops stop once it has run out.
+A stop can also be requested from outside (the command line's SIGINT and SIGTERM
+handlers, :func:`request_stop`): the running solve is cut short and the loops
+end with the best candidate so far, as when the budget runs out.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import threading
+import time
 from dataclasses import dataclass
 
 from ..core import WORD_OPTIONS, Options
@@ -14,13 +24,14 @@ from ..errors import UsageError
 class Limits:
     """The spec's options with the command line's overrides applied.
 
-    ``time_limit`` and ``mip_gap`` go to every MILP solve; ``lin_iterations`` bounds a
+    ``time_limit`` is the whole run's budget in seconds, ``solve_time_limit`` that of one
+    MILP solve; ``mip_gap`` goes to every MILP solve; ``lin_iterations`` bounds a
     sequential linearisation, ``max_iterations`` a CEGIS loop; ``seed`` makes
     falsification reproducible; ``solver`` names the MILP backend; ``witness`` says
     what kind of witness synth looks for.
     """
 
-    time_limit: float | None  # seconds per MILP solve; None: no limit
+    time_limit: float | None  # seconds of the whole run; None: no limit
     mip_gap: float
     lin_iterations: int
     max_iterations: int
@@ -29,6 +40,8 @@ class Limits:
     witness: str = "any"  # "nonvacuous": synth asks every top-level premise on the exists traces to hold once
     min_robustness: float = 0.0  # synth: the least robustness of a plan (0: any plan that satisfies the formula)
     confirm: str = "off"  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
+    solve_time_limit: float | None = None  # seconds per MILP solve; None: no limit but the run's
+    deadline: float | None = None  # time.monotonic() at which the run's budget ends (set by started())
 
     @classmethod
     def of(cls, options: Options, **overrides) -> "Limits":
@@ -42,8 +55,11 @@ class Limits:
 
     def __post_init__(self):
         # The checker holds a spec's options to the same rules; these guard the overrides.
-        if self.time_limit is not None and not (math.isfinite(self.time_limit) and self.time_limit > 0):
-            raise UsageError(f"the time limit must be a positive number of seconds, not {self.time_limit!r}")
+        for name in ("time_limit", "solve_time_limit"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not (math.isfinite(value) and value > 0)):
+                raise UsageError(f"{name} must be a positive number of seconds, not {value!r}")
         if isinstance(self.min_robustness, bool) or not (math.isfinite(self.min_robustness)
                                                          and self.min_robustness >= 0):
             raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
@@ -58,3 +74,55 @@ class Limits:
                 raise UsageError(f"{name} must be one of {', '.join(words)}, not {getattr(self, name)!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise UsageError(f"the seed must be a whole number of at least 0, not {self.seed!r}")
+
+    # ------------------------------------------------------------ the run's clock
+    def started(self) -> "Limits":
+        """These limits with the run's deadline fixed from now (unchanged when already started)."""
+        if self.time_limit is None or self.deadline is not None:
+            return self
+        return dataclasses.replace(self, deadline=time.monotonic() + self.time_limit)
+
+    def remaining(self) -> float | None:
+        """Seconds left of the run's budget (None: no budget; at most 0 once it has run out)."""
+        return None if self.deadline is None else self.deadline - time.monotonic()
+
+    def solve_seconds(self) -> float | None:
+        """The time limit of the next MILP solve: what is left of the run, at most ``solve_time_limit``."""
+        left = self.remaining() if self.deadline is not None else self.time_limit  # not started: all of it
+        limits = [v for v in (self.solve_time_limit, left) if v is not None]
+        return max(min(limits), MIN_SOLVE_SECONDS) if limits else None
+
+    def stop_reason(self) -> str | None:
+        """Why the run must stop now (a requested stop, or the budget spent); None when it may go on."""
+        if _stop.is_set():
+            return _stop_reason[0]
+        left = self.remaining()
+        if left is not None and left <= 0:
+            return f"the time limit of {_seconds(self.time_limit)} for the whole run ran out"
+        return None
+
+
+MIN_SOLVE_SECONDS = 1e-3  # a solve is never given less (HiGHS refuses a limit of 0)
+
+
+def _seconds(s: float) -> str:
+    return f"{s:g} s"
+
+
+# A stop requested from outside the run (a signal): one per process, as signals are.
+_stop = threading.Event()
+_stop_reason = ["stopped"]
+
+
+def request_stop(reason: str) -> None:
+    """Ask the running synth or verify to stop at the next chance, keeping its best candidate."""
+    _stop_reason[0] = reason
+    _stop.set()
+
+
+def clear_stop() -> None:
+    _stop.clear()
+
+
+def stop_requested() -> bool:
+    return _stop.is_set()

@@ -36,6 +36,7 @@ import numpy as np
 from .. import core as C
 from ..core.expr import derivative, evaluate, linear_form, substitute, variables
 from ..core.walk import atoms, map_atoms
+from ..errors import SolverError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
@@ -44,7 +45,7 @@ from . import backends
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
-from .limits import Limits
+from .limits import Limits, stop_requested
 from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .progress import Event, emit
@@ -301,6 +302,9 @@ class Planner:
             return None
         splits: dict = {}
         for r in range(RELAX_REFINEMENTS + 1):
+            if r and self.limits.stop_reason() is not None:
+                self.relax_note = self.limits.stop_reason()
+                return None
             try:
                 step = self._solve(f"relaxation {r}", relax=splits, cuts=True,
                                    margins=Margins("shared", 0.0, cap=RELAX_CAP), phase_one=True)
@@ -347,7 +351,22 @@ class Planner:
         if enc.infeasible:
             res = MILPResult(SolveStatus.INFEASIBLE, None, None, None, None, 0.0, enc.infeasible, 0)
             return _Pending(phase, enc, res, t_enc, by_bounds=True)
-        return _Pending(phase, enc, self.backend.solve(enc.milp, self.limits, hint=hint), t_enc, by_bounds=False)
+        stop = self.limits.stop_reason()
+        if stop is not None:  # the run's budget is spent or a stop was asked for: no more solving
+            status = SolveStatus.INTERRUPTED if stop_requested() else SolveStatus.TIME_LIMIT
+            return _Pending(phase, enc, MILPResult(status, None, None, None, None, 0.0, stop, None), t_enc,
+                            by_bounds=False)
+        emit(Event("start", phase))
+        return _Pending(phase, enc, self._backend_solve(enc, hint), t_enc, by_bounds=False)
+
+    def _backend_solve(self, enc: Encoding, hint: Hint | None) -> MILPResult:
+        """The backend's answer; anything it raises leaves as the one :class:`SolverError` (not a verdict)."""
+        try:
+            return self.backend.solve(enc.milp, self.limits, hint=hint)
+        except SolverError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a solver's own failure is reported, never a verdict
+            raise SolverError(f"the {self.backend.name} solver failed: {type(exc).__name__}: {exc}") from exc
 
     def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
@@ -542,6 +561,8 @@ class Planner:
         if feasible and not (optimise_cost or more_robust):
             iterations = 0  # the start is already a plan, and any plan will do
         for it in range(iterations):
+            if self.limits.stop_reason() is not None:
+                break  # the run's budget is spent: keep what is in hand
             factor = radius / width
             s_rad = np.where(curved | self.position_trust, factor.max(initial=INITIAL_TRUST) * s_width, np.inf)
             u_rad = radius
@@ -672,6 +693,8 @@ class Planner:
             attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
         best: Candidate | None = None
         for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
+            if self.limits.stop_reason() is not None:
+                break
             lead = first
             if fixed is not None:
                 body = restrict(problem.body, fixed)

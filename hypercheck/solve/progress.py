@@ -15,10 +15,15 @@ from typing import Callable, Iterator
 
 @dataclass(frozen=True)
 class Event:
-    kind: str  # "solve" (a MILP finished), "round" (a CEGIS round finished)
-    phase: str  # what ran, e.g. "linearised 3" or "level 0 round 2"
+    kind: str  # "start" (a MILP solve starts), "milp" (a running MILP's progress), "solve" (a MILP
+    #            finished), "round" (a CEGIS round finished)
+    phase: str  # what ran, e.g. "linearised 3" or "level 0 round 2" ("" for "milp": the running solve's)
     best: float | None = None  # best true robustness so far, when known
     seconds: float | None = None
+    incumbent: float | None = None  # "milp": the objective of the best solution so far (minimised)
+    bound: float | None = None  # "milp": the solver's lower bound on the objective
+    gap: float | None = None  # "milp": the relative gap between them
+    nodes: int | None = None  # "milp": branch-and-bound nodes so far
 
 
 _listener: contextvars.ContextVar[Callable[[Event], None] | None] = contextvars.ContextVar(

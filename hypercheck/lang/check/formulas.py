@@ -117,7 +117,7 @@ def compare(scope: Scope, n: A.Compare, env) -> C.Formula:
             for a, b in zip(lv, rv):
                 d = C.Binary("-", a, b)
                 rows += [C.Binary("-", tol, d), C.Binary("+", tol, d)]
-            atom = C.Atom(C.AtomKind.EQUAL, tuple(rows), False, text.replace("!=", "=="))
+            atom = C.Atom(C.AtomKind.EQUAL, tuple(rows), False, text.replace("!=", "=="), n.span)
             atoms.append(C.Not(atom) if op == "!=" else atom)
             continue
         if is_vector_node(l) or is_vector_node(r):
@@ -134,7 +134,7 @@ def compare(scope: Scope, n: A.Compare, env) -> C.Formula:
             v = evaluate_const(row)
             atoms.append(C.BoolConst(v > 0 if op in ("<", ">") else v >= 0))
             continue
-        atoms.append(C.Atom(C.AtomKind.COMPARE, (row,), op in ("<", ">"), text))
+        atoms.append(C.Atom(C.AtomKind.COMPARE, (row,), op in ("<", ">"), text, n.span))
     return atoms[0] if len(atoms) == 1 else C.And(tuple(atoms))
 
 

@@ -149,8 +149,9 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
             if v is not None and not math.isfinite(v):
                 scope.attempt(scope.fail, f"option {name} must be a finite number", od.value.span)
                 v = None
-            if v is not None and (v <= 0 if name == "time_limit" else v < 0):
-                must = "positive" if name == "time_limit" else "non-negative"
+            positive = name in ("time_limit", "solve_time_limit")
+            if v is not None and (v <= 0 if positive else v < 0):
+                must = "positive" if positive else "non-negative"
                 scope.attempt(scope.fail, f"option {name} must be {must}", od.value.span)
                 v = None
             if v is not None and name == "mip_gap" and v > 1:

@@ -17,8 +17,9 @@ import time
 import numpy as np
 
 from ...errors import SolverError
-from ..limits import Limits
+from ..limits import Limits, stop_requested
 from ..milp import MILP
+from ..progress import Event, emit
 from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
 
 try:  # an import error is reported when the backend is asked for, not when the package is imported
@@ -48,6 +49,38 @@ def _status_map() -> dict:
         M.kPresolveError: S.NUMERICAL,
         M.kPostsolveError: S.NUMERICAL,
     }
+
+
+class _Watch:
+    """HiGHS's MIP callback: stop the solve when a stop is requested, and report its progress.
+
+    HiGHS calls it often (hundreds of times a second) from the solving thread; a signal
+    handler of the main thread runs during the call, so a requested stop is seen at once.
+    Progress (incumbent, bound, gap, nodes) is emitted at most every ``EVERY`` seconds.
+    """
+
+    EVERY = 0.25
+
+    def __init__(self, c0: float):
+        self.c0 = c0
+        self.last = time.perf_counter()
+
+    def __call__(self, event) -> None:
+        if stop_requested():
+            event.interrupt()
+            return
+        now = time.perf_counter()
+        if now - self.last < self.EVERY:
+            return
+        self.last = now
+        d = event.data_out
+        inc = float(d.mip_primal_bound)
+        bound = float(d.mip_dual_bound)
+        emit(Event("milp", "", seconds=float(d.running_time),
+                   incumbent=inc + self.c0 if abs(inc) < highspy.kHighsInf else None,
+                   bound=bound + self.c0 if abs(bound) < highspy.kHighsInf else None,
+                   gap=float(d.mip_gap) if np.isfinite(d.mip_gap) and abs(inc) < highspy.kHighsInf else None,
+                   nodes=int(d.mip_node_count)))
 
 
 class Highs(SolverBackend):
@@ -115,8 +148,9 @@ class Highs(SolverBackend):
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
         options = {"mip_rel_gap": float(limits.mip_gap), "threads": 1, "random_seed": 0,
                    "mip_feasibility_tolerance": 1e-9, "primal_feasibility_tolerance": 1e-9}
-        if limits.time_limit is not None:
-            options["time_limit"] = float(limits.time_limit)
+        seconds = limits.solve_seconds()
+        if seconds is not None:
+            options["time_limit"] = float(seconds)
         if hint is not None and hint.abs_gap is not None:
             options["mip_abs_gap"] = float(hint.abs_gap)
         if hint is not None and hint.target is not None:
@@ -126,6 +160,8 @@ class Highs(SolverBackend):
         def run(opts, warm: bool):
             h = self._model(problem.c, 0.0, problem.A, problem.row_lo, problem.row_hi, problem.lb, problem.ub,
                             problem.integrality, opts)
+            if problem.n_integer:
+                h.cbMipInterrupt.subscribe(_Watch(problem.c0))
             if warm and hint is not None and hint.start is not None and len(hint.start) == problem.n_vars:
                 # The integer part of the start: HiGHS completes it (an LP with those fixed) or drops it.
                 idx = np.flatnonzero(problem.integrality).astype(np.int32)

@@ -69,8 +69,9 @@ class Scip(SolverBackend):
         m.hideOutput()
         if exact:
             m.enableExactSolving(True)
-        if limits.time_limit is not None:
-            m.setParam("limits/time", float(limits.time_limit))
+        seconds = limits.solve_seconds()
+        if seconds is not None:
+            m.setParam("limits/time", float(seconds))
         m.setParam("limits/gap", float(limits.mip_gap))
         m.setParam("randomization/randomseedshift", 0)
         xs = []

@@ -7,12 +7,12 @@ from scipy import optimize
 
 
 def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed: int,
-                stop_below: float | None = None):
+                stop_below: float | None = None, stop=None):
     """``(x, f(x), evaluations)`` of differential evolution over a box, the population evaluated in one call.
 
     ``fun`` takes an array (D, S) and returns (S,) values (``vectorized=True``);
     ``init`` is the initial population (S, D); the search stops early once a value
-    below ``stop_below`` is found.
+    below ``stop_below`` is found, or once ``stop()`` is truthy (checked every generation).
     """
     best = {"f": np.inf}
 
@@ -22,7 +22,7 @@ def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed
         return vals if x.ndim > 1 else float(vals[0])
 
     def callback(intermediate_result):
-        return stop_below is not None and best["f"] < stop_below
+        return (stop_below is not None and best["f"] < stop_below) or bool(stop is not None and stop())
 
     res = optimize.differential_evolution(
         wrapped, bounds=list(map(tuple, bounds)), init=init, maxiter=maxiter, seed=seed, polish=False,

@@ -58,8 +58,9 @@ class ScipyHighs(SolverBackend):
         # scipy's milp takes no start and no target: a hint is ignored; its absolute gap is not
         # an option of scipy's HiGHS interface either.
         options = {"disp": False, "mip_rel_gap": float(limits.mip_gap), "presolve": True}
-        if limits.time_limit is not None:
-            options["time_limit"] = float(limits.time_limit)
+        seconds = limits.solve_seconds()
+        if seconds is not None:
+            options["time_limit"] = float(seconds)
         start = time.perf_counter()
 
         def run(opts, scale=1.0):

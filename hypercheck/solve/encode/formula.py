@@ -126,6 +126,7 @@ class _FormulaEncoder:
         self.cuts = cuts
         self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
         self.label = ""  # the source text of the atom being encoded
+        self.span = None  # and where it is written
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
@@ -211,7 +212,7 @@ class _FormulaEncoder:
                 self.ctx.forbid(ind, "the formula simplifies to false")
             case C.Atom():
                 equal = node.kind is C.AtomKind.EQUAL
-                self.label = node.label  # for messages about its rows
+                self.label, self.span = node.label, node.span  # for messages about its rows
                 for row in node.rows:
                     self.blocks.append(self._row(row, t, ind, inst, equal, node.strict))
             case C.And(args):
@@ -293,7 +294,7 @@ class _FormulaEncoder:
                 terms.append((d, v.index, g))
             if not np.isfinite(const).all():
                 raise EncodingError(f"the predicate '{self.label}' is not finite at the linearisation point (e.g."
-                                    " log or sqrt outside its domain)")
+                                    " log or sqrt outside its domain)", self.span)
         if not terms:
             # A constant row (all its traces fixed): it still bounds the margin, rho <= const
             # where it must hold, so it is judged exactly like any other row (not by its sign,
