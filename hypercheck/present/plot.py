@@ -14,32 +14,52 @@ from .. import core as C
 from ..core.expr import evaluate, to_text
 from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
+from ..semantics.violation import violation_time
 from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
-from ..solve.verdict import How, TraceRole
+from ..solve.verdict import Certainty, How, TraceRole, Verdict
 
 FORMATS = (".png", ".svg", ".pdf")
 
-# Role -> line style: the plan bold, witnesses dashed, counterexamples dotted red.
-_STYLE = {
-    "plan": dict(color="#1f4e9c", lw=2.6, ls="-", zorder=5),
-    "witness": dict(color="#2a9d4b", lw=1.5, ls="--", zorder=4),
-    "counterexample": dict(color="#c0392b", lw=1.5, ls=":", zorder=4),
-    "sample": dict(color="#8e5ea2", lw=1.2, ls="-.", zorder=3),
-    "candidate": dict(color="#e67e22", lw=1.6, ls="--", zorder=4),
-    "trace": dict(color="#7f7f7f", lw=0.8, ls="-", zorder=2, alpha=0.6),
+# Okabe & Ito's colour-blind-safe palette (Color Universal Design, 2008), in the order traces take it;
+# yellow is last, as it is faint on white.
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
+# The colour a role asks for first (the plan blue, a counterexample vermillion, ...); a trace whose
+# colour is taken has the next free one, so no two highlighted traces share a colour.
+_ROLE_COLOUR = {"plan": "#0072B2", "counterexample": "#D55E00", "witness": "#009E73", "sample": "#CC79A7",
+                "candidate": "#E69F00"}
+# Role -> line style: the plan bold and solid, witnesses dashed, counterexamples dotted, samples dash-dotted.
+_LINE = {
+    "plan": dict(lw=2.6, ls="-", zorder=5),
+    "witness": dict(lw=1.6, ls="--", zorder=4),
+    "counterexample": dict(lw=1.8, ls=":", zorder=4),
+    "sample": dict(lw=1.3, ls="-.", zorder=3),
+    "candidate": dict(lw=1.8, ls="--", zorder=4),
 }
+_PLAIN = dict(color="#7f7f7f", lw=0.8, ls="-", zorder=2, alpha=0.6)  # a trace of a monitored set, not chosen
 
 
-_CANDIDATE_COLOURS = ("#e67e22", "#b9770e", "#f5b041", "#a04000")
+def trace_colours(roles) -> list[str | None]:
+    """The colour of each trace: its own palette colour for every highlighted one, None for plain traces."""
+    out: list[str | None] = []
+    used: set[str] = set()
+    for k, r in enumerate(roles):
+        if r == "trace":
+            out.append(None)
+            continue
+        free = [c for c in PALETTE if c not in used] or list(PALETTE)  # more than 8: the palette again
+        c = _ROLE_COLOUR.get(r) if _ROLE_COLOUR.get(r) in free else free[0]
+        used.add(c)
+        out.append(c)
+    return out
 
 
-def _style(roles, i) -> dict:
-    """The line style of trace ``i``; several candidates get shades of one colour, the first boldest."""
-    st = dict(_STYLE.get(roles[i], _STYLE["trace"]))
-    if roles[i] == "candidate":
-        k = sum(r == "candidate" for r in roles[:i])
-        st["color"] = _CANDIDATE_COLOURS[k % len(_CANDIDATE_COLOURS)]
-        st["lw"] = 2.2 if k == 0 else 1.4
+def _style(roles, colours, i) -> dict:
+    """The line style of trace ``i``: its role's line, its own colour; the first candidate boldest."""
+    if roles[i] not in _LINE:
+        return dict(_PLAIN)
+    st = dict(_LINE[roles[i]], color=colours[i])
+    if roles[i] == "candidate" and any(r == "candidate" for r in roles[:i]):
+        st["lw"] = 1.4
     return st
 
 
@@ -132,14 +152,14 @@ def _draw_region(ax, r: C.Region, box, color, label_it=True):
         lo, hi = np.clip(r.lo[:2], [box[0][0], box[1][0]], [box[0][1], box[1][1]]), \
             np.clip(r.hi[:2], [box[0][0], box[1][0]], [box[0][1], box[1][1]])
         ax.add_patch(Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], facecolor=color, edgecolor="#555555",
-                               alpha=0.35, lw=0.8, zorder=1))
+                               alpha=0.35, lw=0.8, zorder=1, gid=f"region:{r.name}"))
         anchor = (lo[0], hi[1])
     else:
         poly = _polygon(r.A, r.b, box)
         if poly is None:
             return
         ax.add_patch(Polygon(poly, closed=True, facecolor=color, edgecolor="#555555", alpha=0.35, lw=0.8,
-                             zorder=1))
+                             zorder=1, gid=f"region:{r.name}"))
         anchor = (poly[:, 0].min(), poly[:, 1].max())
     if label_it:
         # In the region's top-left corner, where traces ending in the region rarely cover it.
@@ -150,55 +170,81 @@ def _draw_region(ax, r: C.Region, box, color, label_it=True):
 _REGION_COLOURS = ("#f4d35e", "#9ad1d4", "#f7a072", "#b5e48c", "#cdb4db", "#ffd6a5", "#a0c4ff", "#e9c46a")
 
 
-def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subtitle: str = "",
-                labels: dict | None = None) -> Path:
-    """Draw the traces (``states[i]`` of shape (T, nx), role per trace) and the spec's regions to ``path``.
+def same_paths(names, ys, roles) -> dict[int, list[str]]:
+    """For each highlighted trace, the earlier traces it coincides with (every plotted value within 1e-9)."""
+    same: dict[int, list[str]] = {}
+    for i in range(len(names)):
+        if roles[i] == "trace":
+            continue
+        hits = [names[j] for j in range(i) if ys[j].shape == ys[i].shape
+                and np.allclose(ys[j], ys[i], rtol=0.0, atol=1e-9)]
+        if hits:
+            same[i] = hits
+    return same
+
+
+def _legend_labels(names, roles, labels, same) -> list[str | None]:
+    """The legend text of each trace: "name (role)" or the given label, and "same path as ..." where it is hidden."""
+    out, plain_seen = [], False
+    for i, r in enumerate(roles):
+        if r == "trace":
+            lab = labels.get(i) or (None if plain_seen else "traces")
+            plain_seen = True
+        else:
+            lab = labels.get(i) or f"{names[i]} ({r})"
+        if lab and i in same:
+            lab += f": same path as {', '.join(same[i])}"
+        out.append(lab)
+    return out
+
+
+def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle: str = "",
+                  labels: dict | None = None, violation: int | None = None):
+    """The matplotlib figure of the traces (``states[i]`` of shape (T, nx), role per trace) over the spec's regions.
 
     ``labels`` maps a trace index to its legend text (default: "name (role)").
+    ``violation``: the step at which the traces violate the formula, marked when given.
     """
     labels = labels or {}
-    p = check_path(path)
     plt = _pyplot()
     out_name, exprs = _output_of(spec)
     ys = [output_values(exprs, np.asarray(x)) for x in states]
     fig, ax = plt.subplots(figsize=(6.4, 5.6) if len(exprs) >= 2 else (7.5, 4.2), dpi=120)
     rank = {"trace": 0, "sample": 1, "counterexample": 2, "witness": 3}
     order = sorted(range(len(names)), key=lambda i: rank.get(roles[i], 4))
-    labelled = set()
+    colours = trace_colours(roles)
+    same = same_paths(names, ys, roles)
+    legend = _legend_labels(names, roles, labels, same)
+    comp = _component_names(spec, out_name, exprs)
     if len(exprs) >= 2:
         box = _view_box(spec, ys)
         for k, r in enumerate(_regions_for(spec, out_name, len(exprs))):
             if r.kind == "union" and all(any(m.name == s.name for s in spec.regions) for m in r.members):
                 continue  # drawn through its members already
             _draw_region(ax, r, box, _REGION_COLOURS[k % len(_REGION_COLOURS)])
-        comp = _component_names(spec, out_name, exprs)
         # One-dimensional regions over a plotted component are bands across the picture.
         for k, r in enumerate(r for r in spec.regions if r.dim == 1 and r.kind == "box" and r.output in comp[:2]):
             colour = _REGION_COLOURS[(k + 3) % len(_REGION_COLOURS)]
             if r.output == comp[0]:
-                ax.axvspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0)
+                ax.axvspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
                 ax.annotate(r.name, (r.lo[0], box[1][1]), textcoords="offset points", xytext=(3, -3), ha="left",
                             va="top", fontsize=9, weight="bold", color="#222222")
             else:
-                ax.axhspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0)
+                ax.axhspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
                 ax.annotate(r.name, (box[0][0], r.hi[0]), textcoords="offset points", xytext=(3, -3), ha="left",
                             va="top", fontsize=9, weight="bold", color="#222222")
         for i in order:
-            y, st = ys[i], _style(roles, i)
-            lab = labels.get(i) or (f"{names[i]} ({roles[i]})" if roles[i] != "trace"
-                                    else ("traces" if "trace" not in labelled else None))
-            same = [names[j] for j in range(len(names)) if j != i and roles[i] != "trace"
-                    and ys[j].shape == y.shape and np.allclose(ys[j], y, atol=1e-9)]
-            if lab and same:
-                lab += f", same path as {', '.join(same)}"
-            labelled.add(roles[i])
-            ax.plot(y[:, 0], y[:, 1], label=lab, **st)
+            y, st = ys[i], _style(roles, colours, i)
+            ax.plot(y[:, 0], y[:, 1], label=legend[i], gid=f"trace:{names[i]}", **st)
             if roles[i] != "trace":
                 ax.plot(y[:, 0], y[:, 1], "o", ms=2.6 if roles[i] in ("plan", "candidate") else 2.0, color=st["color"],
                         zorder=st["zorder"])
                 ax.plot(y[0, 0], y[0, 1], "s", ms=6, color=st["color"], zorder=7)
                 ax.plot(y[-1, 0], y[-1, 1], "*", ms=9, color=st["color"], zorder=7)
-        _mark_steps(ax, ys, roles)
+        if violation is not None:
+            for i in (i for i, r in enumerate(roles) if r == "counterexample" and violation < len(ys[i])):
+                ax.plot(ys[i][violation, 0], ys[i][violation, 1], "X", ms=10, color=colours[i], mec="white",
+                        zorder=9, gid="violation", label=f"{names[i]} violates at step {violation}")
         ax.set_xlim(*box[0])
         ax.set_ylim(*box[1])
         if out_name:  # a declared output (a position, say): both axes in the same units
@@ -207,27 +253,124 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
         ax.set_ylabel(comp[1])
     else:
         t = np.arange(ys[0].shape[0]) if ys else np.arange(1)
-        for r in _regions_for(spec, out_name, 1):
-            if r.kind == "box":
-                ax.axhspan(r.lo[0], r.hi[0], alpha=0.2, color="#f4d35e", zorder=0)
-                ax.text(t[-1], (r.lo[0] + r.hi[0]) / 2, f" {r.name}", va="center", fontsize=8)
+        _draw_bands(ax, spec, out_name, comp[0])
+        _draw_thresholds(ax, spec, exprs[0])
         for i in order:
-            st = _style(roles, i)
-            lab = labels.get(i) or (f"{names[i]} ({roles[i]})" if roles[i] != "trace"
-                                    else ("traces" if "trace" not in labelled else None))
-            labelled.add(roles[i])
-            ax.plot(t, ys[i][:, 0], marker="o" if roles[i] != "trace" else None, ms=2.5, label=lab, **st)
+            st = _style(roles, colours, i)
+            ax.plot(t, ys[i][:, 0], marker="o" if roles[i] != "trace" else None, ms=2.5, label=legend[i],
+                    gid=f"trace:{names[i]}", **st)
+        if violation is not None:
+            ax.axvline(violation, color="#D55E00", lw=1.2, ls="-", zorder=6, gid="violation",
+                       label=f"violated at step {violation}")
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # time steps are whole numbers
         ax.set_xlabel("time step")
-        ax.set_ylabel(_component_names(spec, out_name, exprs)[0])
+        ax.set_ylabel(comp[0])
     ax.grid(True, lw=0.3, alpha=0.5)
-    if any(r != "trace" for r in roles) or labelled:
-        ax.legend(loc="best", fontsize=8, framealpha=0.85)
+    leg = ax.legend(loc="best", fontsize=8, framealpha=0.85) if any(legend) else None
     if title:
         ax.set_title(title + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
     fig.tight_layout()
+    if len(exprs) >= 2:
+        fig.canvas.draw()  # the layout and the legend's place are fixed before step labels are placed
+        if leg is not None:
+            _freeze_legend(ax, leg, fig.canvas.get_renderer())
+        skip = set(same)  # a trace on an earlier one's path: its labels would sit on that one's
+        _mark_steps(fig, ax, [ys[i] if i not in skip and roles[i] != "trace" else None for i in range(len(ys))],
+                    names, colours)
+    return fig
+
+
+def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subtitle: str = "",
+                labels: dict | None = None, violation: int | None = None) -> Path:
+    """Draw the traces and the spec's regions to ``path`` (see :func:`figure_traces`)."""
+    p = check_path(path)
+    return _save(figure_traces(spec, names, states, roles, title, subtitle, labels, violation), p)
+
+
+def _save(fig, p: Path) -> Path:
+    import matplotlib.pyplot as plt
+
     fig.savefig(p)
     plt.close(fig)
     return p
+
+
+def _interval(r: C.Region) -> tuple[float, float] | None:
+    """A one-dimensional box or polytope as ``(lo, hi)`` (None if empty)."""
+    if r.kind == "box":
+        return r.lo[0], r.hi[0]
+    lo, hi = -np.inf, np.inf
+    for (a, *_), b in zip(r.A, r.b):
+        if a > 0:
+            hi = min(hi, b / a)
+        elif a < 0:
+            lo = max(lo, b / a)
+        elif b < 0:
+            return None
+    return (lo, hi) if lo <= hi else None
+
+
+def _draw_bands(ax, spec: C.Spec, out_name: str, comp: str) -> None:
+    """The one-dimensional regions over the plotted value as horizontal bands across time, each named."""
+    regions = [r for r in spec.regions if r.dim == 1 and r.output in (out_name or None, comp, None)]
+    for k, r in enumerate(regions):
+        colour = _REGION_COLOURS[k % len(_REGION_COLOURS)]
+        for m in (r.members if r.kind == "union" else (r,)):
+            span = _interval(m)
+            if span is None:
+                continue
+            lo, hi = (float(np.clip(v, -1e300, 1e300)) for v in span)
+            ax.axhspan(lo, hi, color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
+            if np.isfinite(span[1]):
+                ax.annotate(r.name, (0, hi), xycoords=("axes fraction", "data"), textcoords="offset points",
+                            xytext=(3, -2), ha="left", va="top", fontsize=8, weight="bold", color="#222222")
+
+
+def thresholds(spec: C.Spec, e: C.Expr) -> list[tuple[float, list[str]]]:
+    """The values of ``e`` at which an atomic comparison of the formula over ``e`` of one trace changes truth.
+
+    An atom ``s * e + c >= 0`` (or ``>``, or ``==`` within the tolerance) of a single trace is a
+    threshold at ``-c / s``; each value once, with the atoms' source texts.
+    """
+    from ..core.expr import linear_form
+    from ..core.walk import atoms
+
+    if spec.body is None:
+        return []
+    base = linear_form(e)
+    if base is None or not base[0]:
+        return []
+    found: dict[float, list[str]] = {}
+    for a in atoms(spec.body):
+        if a.kind is not C.AtomKind.COMPARE:
+            continue
+        for row in a.rows:
+            lf = linear_form(row)
+            if lf is None or len({v.trace for v in lf[0]}) != 1:
+                continue
+            coefs = {(v.kind, v.index): c for v, c in lf[0].items()}
+            ref = {(v.kind, v.index): c for v, c in base[0].items()}
+            if coefs.keys() != ref.keys():
+                continue
+            k0 = next(iter(ref))
+            s = coefs[k0] / ref[k0]
+            if not all(np.isclose(coefs[k], s * ref[k], rtol=1e-12, atol=0.0) for k in ref):
+                continue
+            # row = s * (e - base const) + lf const, so row = 0 at e = base const - lf const / s.
+            value = round(base[1] - lf[1] / s, 12) + 0.0
+            texts = found.setdefault(value, [])
+            if a.label and a.label not in texts:
+                texts.append(a.label)
+    return sorted(found.items())
+
+
+def _draw_thresholds(ax, spec: C.Spec, e: C.Expr) -> None:
+    for value, texts in thresholds(spec, e):
+        ax.axhline(value, color="#444444", lw=0.9, ls=(0, (4, 3)), zorder=1, gid=f"threshold:{value:g}")
+        ax.annotate(f"{value:g}", (1, value), xycoords=("axes fraction", "data"), textcoords="offset points",
+                    xytext=(-3, 2), ha="right", va="bottom", fontsize=7, color="#444444")
 
 
 def _view_box(spec, ys):
@@ -244,16 +387,58 @@ def _view_box(spec, ys):
     return ((lo[0] - pad[0], hi[0] + pad[0]), (lo[1] - pad[1], hi[1] + pad[1]))
 
 
-def _mark_steps(ax, ys, roles):
-    """Label every fifth time step along the plan (or the first highlighted trace)."""
-    for want in ("plan", "candidate", "witness", "counterexample", "sample"):
-        idx = [i for i, r in enumerate(roles) if r == want]
-        if idx:
-            y = ys[idx[0]]
-            for k in range(0, y.shape[0], 5):
-                ax.annotate(str(k), y[k, :2], textcoords="offset points", xytext=(4, 4), fontsize=6.5,
-                            color=_STYLE[want]["color"], zorder=8)
-            return
+def _freeze_legend(ax, leg, renderer) -> None:
+    """Keep the legend where "best" put it, so labels placed around it do not move it at saving."""
+    bb = leg.get_window_extent(renderer)
+    x0, y0 = ax.transAxes.inverted().transform((bb.x0, bb.y0))
+    if hasattr(leg, "set_loc"):
+        leg.set_loc((x0, y0))
+    else:  # matplotlib < 3.8
+        leg._loc = (x0, y0)
+
+
+# Where a step label may sit around its point (offset points, then alignment), nearest first.
+_SLOTS = [((4, 4), "left", "bottom"), ((4, -4), "left", "top"), ((-4, 4), "right", "bottom"),
+          ((-4, -4), "right", "top"), ((0, 6), "center", "bottom"), ((0, -6), "center", "top"),
+          ((7, 0), "left", "center"), ((-7, 0), "right", "center")]
+_SLOTS += [((2 * dx, 2 * dy), ha, va) for (dx, dy), ha, va in _SLOTS]
+_STEP = 5  # every fifth step is labelled
+
+
+def _mark_steps(fig, ax, ys, names, colours) -> None:
+    """Label every fifth step of each highlighted trace (``ys[i]`` None: no labels), no two labels overlapping.
+
+    Steps of one trace that fall on the same spot share one label ("5, 10"); each label takes the
+    first free place around its point that stays inside the axes and clear of the legend, the
+    region names and every label placed before; a label with no free place is left out.
+    """
+    renderer = fig.canvas.get_renderer()
+    inside = ax.get_window_extent(renderer)
+    taken = [t.get_window_extent(renderer).padded(1) for t in ax.texts]
+    if ax.get_legend() is not None:
+        taken.append(ax.get_legend().get_window_extent(renderer).padded(2))
+    for i, y in enumerate(ys):
+        if y is None:
+            continue
+        pix = ax.transData.transform(y[:, :2])
+        groups: list[list[int]] = []
+        for k in range(0, y.shape[0], _STEP):
+            g = next((g for g in groups if np.hypot(*(pix[k] - pix[g[0]])) < 4.0), None)
+            if g is None:
+                groups.append([k])
+            else:
+                g.append(k)
+        for g in groups:
+            text = ", ".join(map(str, g))
+            for off, ha, va in _SLOTS:
+                a = ax.annotate(text, y[g[0], :2], textcoords="offset points", xytext=off, ha=ha, va=va,
+                                fontsize=6.5, color=colours[i], zorder=8, gid=f"step:{names[i]}")
+                bb = a.get_window_extent(renderer)
+                if (bb.x0 >= inside.x0 and bb.x1 <= inside.x1 and bb.y0 >= inside.y0 and bb.y1 <= inside.y1
+                        and not any(bb.overlaps(o) for o in taken)):
+                    taken.append(bb.padded(1))
+                    break
+                a.remove()
 
 
 def _component_names(spec, out_name, exprs):
@@ -267,8 +452,23 @@ def _component_names(spec, out_name, exprs):
     return comp
 
 
-def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Path:
-    """The picture of a synth, verify or monitor outcome."""
+def _verify_words(verdict, certainty) -> str:
+    """The verdict and how it is known: a verdict shown by traces says which they are (counterexample or witness)."""
+    if certainty is Certainty.WITNESS:
+        shown_by = TraceRole.COUNTEREXAMPLE if verdict is Verdict.VIOLATED else TraceRole.WITNESS
+        return f"{verdict} (shown by a {shown_by})"
+    return f"{verdict}" if certainty == verdict else f"{verdict} ({certainty})"
+
+
+def _violation(spec: C.Spec, signals) -> int | None:
+    """The step at which the critical traces (one per quantifier, in prefix order) violate the body, if one is to blame."""
+    if spec.body is None or len(signals) != len(spec.prefix):
+        return None
+    return violation_time(spec.body, signals)
+
+
+def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome):
+    """The matplotlib figure of a synth, verify or monitor outcome (what :func:`plot_outcome` saves)."""
     spec = out.spec
     if isinstance(out, MonitorOutcome):
         sig = out.traces
@@ -286,22 +486,32 @@ def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Pa
             notes.setdefault(c.trace, []).append(f"{c.quantifier.name}: {c.role}")
         labels = {i: f"{sig.ids[i]} ({', '.join(n)})" for i, n in notes.items()}
         title = f"{Path(spec.path).name}: {out.verdict} over {len(sig.ids)} traces"
-        return plot_traces(spec, list(sig.ids), sig.values, roles, path, title,
-                           f"robustness {out.robustness:.4g}", labels)
+        violation = None if out.satisfied else _violation(spec, [sig.values[c.trace] for c in out.choices])
+        return figure_traces(spec, list(sig.ids), sig.values, roles, title,
+                             f"robustness {out.robustness:.4g}", labels, violation)
     if out.traces is None:
         command = "synth" if isinstance(out, SynthOutcome) else "verify"
         raise PlotError(f"nothing to plot: the {command} outcome has no traces ({out.message})")
     roles = list(out.roles)
+    violation = None
     if isinstance(out, SynthOutcome):
-        verdict, rob = out.status, out.robustness
+        how = out.certainty
+        sub = (f"{out.status}" if how == out.status else f"{out.status} ({how})")
+        if out.robustness is not None:
+            sub += f", robustness {out.robustness:.4g}"
     else:
-        verdict, rob = out.verdict, None
-    how = out.certainty
-    sub = (f"{verdict}" if how == verdict else f"{verdict} ({how})") + (f", robustness {rob:.4g}" if rob is not None
-                                                                      else "")
+        sub = _verify_words(out.verdict, out.certainty)
+        if out.verdict is Verdict.VIOLATED:
+            violation = _violation(spec, list(out.traces))
     if TraceRole.CANDIDATE in roles:
         sub += "\nbest candidate reached; it does NOT satisfy the formula"
     labels = {}
     if isinstance(out, SynthOutcome) and out.how is How.NOT_PROVED:
         labels[0] = f"{out.names[0]} (plan, not proved)"
-    return plot_traces(spec, list(out.names), out.traces, roles, path, Path(spec.path).name, sub, labels)
+    return figure_traces(spec, list(out.names), out.traces, roles, Path(spec.path).name, sub, labels, violation)
+
+
+def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Path:
+    """The picture of a synth, verify or monitor outcome, written to ``path``."""
+    p = check_path(path)
+    return _save(figure_of(out), p)
