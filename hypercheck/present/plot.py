@@ -268,7 +268,13 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         ax.set_xlabel("time step")
         ax.set_ylabel(comp[0])
     ax.grid(True, lw=0.3, alpha=0.5)
-    leg = ax.legend(loc="best", fontsize=8, framealpha=0.85) if any(legend) else None
+    leg = None
+    if any(legend):
+        # Traces in the legend in their prefix order (they are drawn plain ones first), notes after them.
+        handles, texts = ax.get_legend_handles_labels()
+        key = {f"trace:{n}": k for k, n in enumerate(names)}
+        pairs = sorted(zip(handles, texts), key=lambda hl: key.get(hl[0].get_gid(), len(names)))
+        leg = ax.legend([h for h, _ in pairs], [t for _, t in pairs], loc="best", fontsize=8, framealpha=0.85)
     if title:
         ax.set_title(title + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
     fig.tight_layout()

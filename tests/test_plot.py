@@ -1,0 +1,195 @@
+"""Pictures of outcomes (issue 13): read back from the figure's artists with matplotlib's Agg backend.
+
+The outcomes are made by hand (their traces chosen to provoke each problem) or come
+from tiny specs; what is checked is what a reader of the picture sees: which labels
+overlap, which colours the traces have, which bands, lines and notes are drawn.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
+
+from hypercheck import api  # noqa: E402
+from hypercheck.present.plot import figure_of  # noqa: E402
+from hypercheck.solve.outcome import SynthOutcome  # noqa: E402
+from hypercheck.solve.verdict import Certainty, How, SynthStatus, TraceRole  # noqa: E402
+
+# Okabe & Ito's colour-blind-safe palette, written out here rather than imported from the code under test.
+OKABE_ITO = {"#e69f00", "#56b4e9", "#009e73", "#f0e442", "#0072b2", "#d55e00", "#cc79a7", "#000000"}
+
+PLANE = """
+system plane
+  state px in [0, 10], py in [0, 10]
+  input vx in [-1, 1], vy in [-1, 1]
+  next px = px + vx
+  next py = py + vy
+  init px = 0, py = 0
+  output pos = (px, py)
+end
+horizon 20
+region GOAL = box(pos: [8, 10] x [8, 10])
+formula exists a. exists b. exists c. F[0, 20] (a.pos in GOAL) & F[0, 20] (b.pos in GOAL) & F[0, 20] (c.pos in GOAL)
+"""
+
+
+def _path(stall_at=(2.0, 2.0), shift=(0.0, 0.0)) -> np.ndarray:
+    """21 positions: two steps out, a stall from step 2 to 12 (steps 5 and 10 on one spot), then on to GOAL."""
+    p = np.zeros((21, 2))
+    p[1] = np.array(stall_at) / 2
+    p[2:13] = stall_at
+    p[13:] = np.linspace(stall_at, (9.0, 9.0), 8)
+    return p + np.array(shift)
+
+
+def _synth(traces, roles, names=("a", "b", "c")) -> SynthOutcome:
+    traces = np.asarray(traces, float)
+    return SynthOutcome(
+        spec=api.loads(PLANE, "plane.hstl"), status=SynthStatus.PLAN, how=How.WITNESS, certainty=Certainty.WITNESS,
+        message="plan found", names=tuple(names[:len(traces)]), roles=tuple(roles),
+        inputs=np.zeros((len(traces), 20, 2)), traces=traces, robustness=0.5, cost=None, solves=(),
+        linearised=False, big_m=(0.0, 0.0), seconds={})
+
+
+@pytest.fixture
+def figures():
+    made = []
+    yield made
+    for f in made:
+        plt.close(f)
+
+
+def _figure(out, figures):
+    fig = figure_of(out)
+    figures.append(fig)
+    fig.canvas.draw()
+    return fig, fig.axes[0]
+
+
+def _texts(ax, prefix):
+    return [t for t in ax.texts if (t.get_gid() or "").startswith(prefix)]
+
+
+def _lines(ax, prefix):
+    return [ln for ln in ax.lines if (ln.get_gid() or "").startswith(prefix)]
+
+
+def _legend(ax) -> list[str]:
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_step_labels_of_every_trace_are_drawn_and_none_overlap(figures):
+    # a stalls, so its steps 5 and 10 fall on one spot; b and c run 0.05 beside it, so
+    # their labels would land on a's.
+    out = _synth([_path(), _path(shift=(0.05, 0.0)), _path(shift=(0.0, 0.05))],
+                 [TraceRole.PLAN, TraceRole.WITNESS, TraceRole.WITNESS])
+    fig, ax = _figure(out, figures)
+    renderer = fig.canvas.get_renderer()
+    labels = _texts(ax, "step:")
+    assert {t.get_gid() for t in labels} == {"step:a", "step:b", "step:c"}  # not the plan's only
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    for (i, p), (j, q) in itertools.combinations(enumerate(boxes), 2):
+        assert not p.overlaps(q), (labels[i].get_text(), labels[j].get_text())
+    # The plan's steps 0, 5, ..., 20 are all labelled; 5 and 10, on one spot, share a label.
+    plan = [t.get_text() for t in labels if t.get_gid() == "step:a"]
+    assert "5, 10" in plan
+    assert sorted(int(k) for s in plan for k in s.split(", ")) == [0, 5, 10, 15, 20]
+
+
+def test_each_trace_has_its_own_colour_from_the_colour_blind_safe_palette(figures):
+    # Three candidates (as 3-anonymity ends undecided): once three shades of one orange.
+    out = dataclass_replace(_synth([_path(), _path((3.0, 1.0)), _path((1.0, 3.0))], [TraceRole.CANDIDATE] * 3),
+                            status=SynthStatus.UNKNOWN, how=How.LINEARISATION, certainty=Certainty.UNKNOWN)
+    fig, ax = _figure(out, figures)
+    colours = {ln.get_gid(): to_hex(ln.get_color()) for ln in _lines(ax, "trace:")}
+    assert set(colours) == {"trace:a", "trace:b", "trace:c"}
+    assert len(set(colours.values())) == 3 and set(colours.values()) <= OKABE_ITO
+    assert _legend(ax) == ["a (candidate)", "b (candidate)", "c (candidate)"]
+    # A plan, a witness and a sample: three colours again, and each legend entry names the role.
+    out = _synth([_path(), _path((3.0, 1.0)), _path((1.0, 3.0))],
+                 [TraceRole.PLAN, TraceRole.WITNESS, TraceRole.SAMPLE])
+    fig, ax = _figure(out, figures)
+    colours = [to_hex(ln.get_color()) for ln in _lines(ax, "trace:")]
+    assert len(set(colours)) == 3 and set(colours) <= OKABE_ITO
+    assert sorted(_legend(ax)) == ["a (plan)", "b (witness)", "c (sample)"]
+
+
+def dataclass_replace(obj, **kw):
+    import dataclasses
+
+    return dataclasses.replace(obj, **kw)
+
+
+def test_an_identical_trace_is_named_as_on_the_same_path(figures):
+    out = _synth([_path(), _path(), _path((3.0, 1.0))], [TraceRole.PLAN, TraceRole.WITNESS, TraceRole.WITNESS])
+    fig, ax = _figure(out, figures)
+    legend = _legend(ax)
+    assert "b (witness): same path as a" in legend
+    assert "c (witness)" in legend and "a (plan)" in legend  # a and c are on no other path
+    # A difference of 1e-6 is a different path (the note is for traces within 1e-9).
+    out = _synth([_path(), _path(shift=(1e-6, 0.0))], [TraceRole.PLAN, TraceRole.WITNESS])
+    fig, ax = _figure(out, figures)
+    assert not any("same path" in s for s in _legend(ax))
+
+
+# ------------------------------------------------------------------ one-dimensional pictures
+
+WALKER = """
+system walker
+  state x in [-5, 5]
+  input u in int [-1, 1]
+  next x = x + u
+  init x = 0
+end
+horizon 3
+region NEAR = box(x: [0.5, 1.5])
+"""
+
+
+def test_a_one_dimensional_counterexample_shows_regions_thresholds_and_the_step_it_fails(figures):
+    # Only u = -1, -1, -1 reaches below -2.5: x = 0, -1, -2, -3 fails the G at step 3.
+    out = api.verify(api.loads(WALKER + "formula forall a. G[0, 3] (a.x >= -2.5) | F[0, 3] (a.x in NEAR)\n",
+                               "w.hstl"))
+    assert out.verdict == "violated" and out.certainty == "witness"
+    fig, ax = _figure(out, figures)
+    bands = [p for p in ax.patches if p.get_gid() == "region:NEAR"]
+    assert len(bands) == 1
+    ext = bands[0].get_extents().transformed(ax.transData.inverted())
+    assert ext.y0 == pytest.approx(0.5) and ext.y1 == pytest.approx(1.5)
+    assert ext.x0 <= 0 and ext.x1 >= 3  # across the whole time axis
+    assert "NEAR" in [t.get_text() for t in ax.texts]
+    thresholds = _lines(ax, "threshold:")
+    assert [ln.get_gid() for ln in thresholds] == ["threshold:-2.5"]
+    assert set(thresholds[0].get_ydata()) == {-2.5}
+    # G[0, 3] (x >= -2.5) fails first at step 3; the disjunction has no one step, so the step is the
+    # Or's own (0).  Here the body is an Or, so the marked step is 0 ...
+    (mark,) = _lines(ax, "violation")
+    assert set(mark.get_xdata()) == {0}
+    # ... and with the G alone, the step where the counterexample leaves x >= -2.5.
+    out = api.verify(api.loads(WALKER + "formula forall a. G[0, 3] (a.x >= -2.5)\n", "w.hstl"))
+    fig, ax = _figure(out, figures)
+    (mark,) = _lines(ax, "violation")
+    assert set(mark.get_xdata()) == {3}
+    assert "violated at step 3" in _legend(ax)
+    title = ax.get_title()
+    assert "witness" not in title and "counterexample" in title and "violated" in title
+
+
+def test_a_one_dimensional_picture_of_identical_traces_says_so(figures):
+    spec = api.loads(WALKER + "formula exists a. exists b. F[0, 3] (a.x in NEAR) & F[0, 3] (b.x in NEAR)\n",
+                     "w.hstl")
+    path = np.array([[0.0], [1.0], [1.0], [1.0]])
+    out = dataclass_replace(_synth(np.zeros((2, 21, 2)), [TraceRole.PLAN, TraceRole.WITNESS]), spec=spec,
+                            traces=np.array([path, path]), inputs=np.zeros((2, 3, 1)))
+    fig, ax = _figure(out, figures)
+    assert "b (witness): same path as a" in _legend(ax)
+    assert not _lines(ax, "violation")  # a plan violates nothing
