@@ -41,7 +41,7 @@ __all__ = [
     "SpecFileError", "UnsupportedSpec", "InputDataError",
 ]
 
-Outcome = SynthOutcome | VerifyOutcome | MonitorOutcome
+Outcome = SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome
 
 
 class SpecFileError(HypercheckError):
@@ -236,10 +236,15 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
     problems = _sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
+    t0 = time.perf_counter()
     states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
+    t_sim = time.perf_counter() - t0
     warnings = list(_sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)
-    return SimulationOutcome(spec, traces, inputs, tuple(warnings))
+    seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
+               "simulate": t_sim, "other": time.perf_counter() - t0 - t_sim}
+    seconds["total"] = seconds["parse"] + seconds["check"] + seconds["simulate"] + seconds["other"]
+    return SimulationOutcome(spec, traces, inputs, tuple(warnings), seconds)
 
 
 # ---------------------------------------------------------------------------- rendering

@@ -105,7 +105,7 @@ def test_simulate_with_initial_states(capsys, tmp_path):
     x0.write_text("trace,t,p,v\nk,0,0.5,0\n")
     code, out, err = run(capsys, "simulate", spec, "--inputs", inputs, "--x0", x0, "--json")
     assert code == 0, err
-    p = np.array(json.loads(out)["traces"]["k"])[:, 0]
+    p = np.array(json.loads(out)["traces"]["k"]["states"])[:, 0]
     # constant unit acceleration from rest, sampled exactly: p(t) = 0.5 + (0.5 t)^2 / 2
     t = np.arange(21) * 0.5
     assert p == pytest.approx(0.5 + t**2 / 2)

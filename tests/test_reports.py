@@ -550,3 +550,85 @@ def test_run_all_in_worker_processes_needs_the_main_guard_and_says_so(tmp_path):
     assert bad.returncode != 0 and "if __name__ ==" in bad.stderr and "UsageError" in bad.stderr
     good = run(guarded)
     assert good.returncode == 0 and good.stdout.strip() == "2", good.stderr
+
+
+def test_a_simulation_outcome_renders_like_the_others(tmp_path, capsys):
+    # SimulationOutcome had no JSON document, report, picture or table; simulate --json printed an ad-hoc dict.
+    spec = api.loads(WALKER, path="walker.hstl")
+    steps = np.array([[[1], [1], [-1]], [[0], [-1], [-1]]], dtype=float)
+    out = api.simulate(spec, steps)
+    doc = api.to_dict(out)
+    assert _check(doc, SCHEMA) == [] and doc["command"] == "simulate" and "verdict" not in doc
+    assert doc["trace_count"] == 2 and doc["samples"] == 4 and doc["inputs"] == ["u"]
+    # next x = x + u from x = 0: the running sums of the inputs.
+    assert doc["traces"]["0"] == {"states": [[0], [1], [2], [1]], "inputs": [[1], [1], [-1]]}
+    assert doc["traces"]["1"]["states"] == [[0], [0], [-1], [-2]]
+    assert set(doc["timings"]) >= {"parse", "check", "simulate", "total"}
+    text = api.report(out, width=80)
+    assert text.startswith("simulated 2 trace(s) of 3 steps")
+    t = out.table("1")
+    assert list(t) == ["t", "x", "u"] and t["x"].tolist() == [0, 0, -1, -2] and t["u"][:-1].tolist() == [0, -1, -1]
+    assert np.isnan(t["u"][-1])
+    pytest.importorskip("matplotlib")
+    assert api.plot(out, tmp_path / "sim.png").read_bytes().startswith(PNG)
+    # The command line prints the same document.
+    f = tmp_path / "walker.hstl"
+    f.write_text(WALKER)
+    u = tmp_path / "u.csv"
+    u.write_text("trace,t,u\n" + "".join(f"k,{t},{v}\n" for t, v in enumerate((1, 1, -1))))
+    code, cli_doc = _json(["simulate", str(f), "--inputs", str(u)], capsys)
+    assert code == 0 and _check(cli_doc, SCHEMA) == [] and cli_doc["traces"]["k"] == doc["traces"]["0"]
+
+
+def _html_rows(text: str) -> tuple[str, dict[str, list[str]]]:
+    """The caption and the rows (header -> cells' text, unescaped) of an outcome's HTML table."""
+    from html.parser import HTMLParser
+
+    class Rows(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.caption, self.rows, self.tag, self.key = "", {}, None, None
+
+        def handle_starttag(self, tag, attrs):
+            self.tag = tag
+
+        def handle_data(self, data):
+            if self.tag == "b":
+                self.caption += data
+            elif self.tag == "th":
+                self.key = data
+            elif self.tag == "td":
+                self.rows.setdefault(self.key, []).append(data)
+
+    p = Rows()
+    p.feed(text)
+    p.close()
+    return p.caption, {k: ["".join(v)] for k, v in p.rows.items()}
+
+
+def test_outcomes_have_an_html_display_for_notebooks():
+    spec = api.loads(SYNTH_SPEC, path="<walker & co>")
+    plan = api.synth(spec)
+    html = plan._repr_html_()
+    assert "<walker" not in html  # escaped, not markup
+    caption, rows = _html_rows(html)
+    assert caption == "SynthOutcome"
+    assert rows["status"] == ["plan (witness)"] and rows["certainty"] == ["witness"]
+    assert rows["robustness"] == ["0.5"] and rows["traces"] == ["a (plan)"] and rows["spec"] == ["'<walker & co>'"]
+    bad = api.verify(api.loads(VERIFY_SPEC, path="v.hstl"))
+    caption, rows = _html_rows(bad._repr_html_())
+    assert caption == "VerifyOutcome" and rows["verdict"] == ["violated"] and rows["traces"] == ["a (counterexample)"]
+    mon = api.monitor(spec, bad.traces)
+    caption, rows = _html_rows(mon._repr_html_())
+    assert caption == "MonitorOutcome" and rows["verdict"] == ["violated (exact)"] and rows["robustness"] == ["-5.5"]
+    sim = api.simulate(spec, bad.inputs)
+    caption, rows = _html_rows(sim._repr_html_())
+    assert caption == "SimulationOutcome" and rows["traces"] == ["1 traces of 4 samples: 0"]
+
+
+def test_rich_pretty_printing_shows_the_one_line_repr():
+    # There is no __rich__ (rich stays out of solve/); rich's pretty-printer uses the short repr.
+    from rich.pretty import pretty_repr
+
+    out = api.simulate(api.loads(WALKER, path="w.hstl"), np.zeros((1, 3, 1)))
+    assert pretty_repr(out) == repr(out) == "SimulationOutcome(1 traces of 4 samples, spec 'w.hstl')"

@@ -221,11 +221,7 @@ def _cmd_simulate(args) -> int:
     if args.output:
         write_signals(args.output, out.traces, out.inputs)
     if args.json:
-        print(json.dumps({
-            "traces": {tid: out.traces.values[i].tolist() for i, tid in enumerate(out.traces.ids)},
-            "states": list(out.traces.columns),
-            "warnings": list(out.warnings),
-        }))
+        print(json.dumps(document(out), indent=2))
     else:
         R.simulate_report(out, args.output, _console(args))
         if not args.output and not args.quiet:

@@ -14,7 +14,7 @@ from .. import core as C
 from ..core.expr import evaluate, to_text
 from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
-from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.verdict import How, TraceRole
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -267,9 +267,14 @@ def _component_names(spec, out_name, exprs):
     return comp
 
 
-def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Path:
-    """The picture of a synth, verify or monitor outcome."""
+def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, path) -> Path:
+    """The picture of a synth, verify, monitor or simulation outcome."""
     spec = out.spec
+    if isinstance(out, SimulationOutcome):  # rollouts only: no formula was evaluated, so no roles
+        sig = out.traces
+        labels = {i: tid for i, tid in enumerate(sig.ids)} if len(sig.ids) <= 8 else {}
+        return plot_traces(spec, list(sig.ids), sig.values, ["trace"] * len(sig.ids), path,
+                           f"{Path(spec.path).name}: {len(sig.ids)} simulated trace(s)", "", labels)
     if isinstance(out, MonitorOutcome):
         sig = out.traces
         roles: list[str] = ["trace"] * len(sig.ids)

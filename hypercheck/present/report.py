@@ -10,7 +10,7 @@ from rich.panel import Panel
 from rich.table import Table
 
 from .. import core as C
-from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.progress import listening
 from ..solve.verdict import Certainty, How, RunStatus, SynthStatus, Verdict
 from .summary import alternation_depth, count_nodes, prefix_text
@@ -146,12 +146,14 @@ def boundary_note(outcome: MonitorOutcome) -> str | None:
             " with equality), so an arbitrarily small change of the traces can flip it")
 
 
-def simulate_report(outcome, out_path: str | None, console: Console) -> None:
-    """Print what was simulated and where it went."""
+def simulate_report(outcome, out_path: str | None, console: Console, verbose: bool = False) -> None:
+    """Print what was simulated and where it went (verbose: also the phase timings)."""
     n, T, _ = outcome.traces.values.shape
     console.print(f"simulated {n} trace(s) of {T - 1} steps" + (f"; wrote {out_path}" if out_path else ""))
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
+    if verbose and outcome.seconds:
+        console.print(timings_table(outcome.seconds))
 
 
 _VERDICT_STYLE = {SynthStatus.PLAN: "green", SynthStatus.INFEASIBLE: "red", SynthStatus.UNKNOWN: "yellow"}
@@ -319,8 +321,8 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
                 console.print(_plan_table(outcome.spec, n, u, True, r))
 
 
-def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome, console: Console, verbose: bool = False,
-           wrote: str | None = None) -> None:
+def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, console: Console,
+           verbose: bool = False, wrote: str | None = None) -> None:
     """Print the report of any outcome; ``wrote``: the file its traces were written to (``--out``)."""
     match outcome:
         case SynthOutcome():
@@ -329,11 +331,13 @@ def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome, console: Cons
             verify_report(outcome, console, verbose, wrote)
         case MonitorOutcome():
             monitor_report(outcome, console, verbose)
+        case SimulationOutcome():
+            simulate_report(outcome, wrote, console, verbose)
         case _:
             raise TypeError(f"not an outcome: {type(outcome).__name__}")
 
 
-_PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "other")
+_PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "simulate", "other")
 
 
 def timings_table(seconds: dict) -> Table:

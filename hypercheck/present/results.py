@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 
 SCHEMA = "hypercheck-result/1"
 
@@ -128,7 +128,27 @@ def monitor_document(out) -> dict:
     return doc
 
 
-def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome) -> dict:
+def simulate_document(out) -> dict:
+    """The JSON document of a simulation: the rollouts, in the shape of synth's and verify's ``traces``, without roles.
+
+    A simulation evaluates no formula, so the document has no verdict and no certainty.
+    """
+    doc = _head(out, "simulate")
+    sig, u = out.traces, out.inputs
+    doc.update({
+        "trace_count": len(sig.ids),
+        "samples": int(sig.values.shape[1]),
+        "timings": dict(out.seconds),
+        "warnings": list(out.warnings),
+        "states": list(sig.columns),
+        "inputs": list(u.columns),
+        "traces": {tid: {"states": sig.values[i].tolist(), "inputs": u.values[i].tolist()}
+                   for i, tid in enumerate(sig.ids)},
+    })
+    return doc
+
+
+def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome) -> dict:
     """The JSON document of any outcome."""
     match out:
         case SynthOutcome():
@@ -137,6 +157,8 @@ def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome) -> dict:
             return verify_document(out)
         case MonitorOutcome():
             return monitor_document(out)
+        case SimulationOutcome():
+            return simulate_document(out)
     raise TypeError(f"not an outcome: {type(out).__name__}")
 
 

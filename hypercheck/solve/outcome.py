@@ -8,6 +8,7 @@ the rules of ``solve.verdict``; presentation only renders them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from html import escape
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,6 +29,21 @@ def _where(spec: C.Spec) -> str:
 
 def _rob(v) -> str:
     return "none" if v is None else f"{v + 0.0:.6g}"
+
+
+def _traces_text(names, roles) -> str:
+    return ", ".join(f"{n} ({r})" for n, r in zip(names, roles)) or "none"
+
+
+def _html(title: str, rows: list[tuple[str, str]]) -> str:
+    """A small HTML table (a notebook's rich display of an outcome): the title, then one row per field.
+
+    Plain string formatting with every value escaped: outcomes are plain data, and nothing here
+    may import the presentation layer (docs/architecture.md).
+    """
+    body = "".join(f"<tr><th style=\"text-align:left\">{escape(k)}</th><td style=\"text-align:left\">{escape(v)}</td>"
+                   "</tr>" for k, v in rows)
+    return f"<table><caption style=\"text-align:left\"><b>{escape(title)}</b></caption>{body}</table>"
 
 
 def _table(spec: C.Spec, names, inputs, traces, name: str | None) -> dict[str, np.ndarray]:
@@ -108,6 +124,14 @@ class SynthOutcome:
         return (f"SynthOutcome({self.status.value} ({self.how.value}), robustness {_rob(self.robustness)}{extra},"
                 f" traces {list(self.names)}, spec {_where(self.spec)})")
 
+    def _repr_html_(self) -> str:
+        rows = [("status", f"{self.status.value} ({self.how.value})"), ("certainty", self.certainty.value),
+                ("message", self.message), ("robustness", _rob(self.robustness))]
+        if self.objective is not None:
+            rows.append(("objective", _rob(self.objective)))
+        rows += [("traces", _traces_text(self.names, self.roles)), ("spec", _where(self.spec))]
+        return _html("SynthOutcome", rows + [("warning", w) for w in self.warnings])
+
 
 @dataclass(frozen=True, repr=False)
 class VerifyOutcome:
@@ -139,6 +163,11 @@ class VerifyOutcome:
     def __repr__(self) -> str:
         return (f"VerifyOutcome({self.verdict.value} ({self.certainty.value}), traces {list(self.names)},"
                 f" spec {_where(self.spec)})")
+
+    def _repr_html_(self) -> str:
+        rows = [("verdict", self.verdict.value), ("certainty", self.certainty.value), ("message", self.message),
+                ("traces", _traces_text(self.names, self.roles)), ("spec", _where(self.spec))]
+        return _html("VerifyOutcome", rows + [("warning", w) for w in self.warnings])
 
 
 @dataclass(frozen=True, repr=False)
@@ -174,16 +203,38 @@ class MonitorOutcome:
         return (f"MonitorOutcome({self.verdict.value}, robustness {_rob(self.robustness)},"
                 f" {len(self.traces.ids)} traces, spec {_where(self.spec)})")
 
+    def _repr_html_(self) -> str:
+        sig = self.traces
+        rows = [("verdict", f"{self.verdict.value} ({self.certainty.value})"), ("robustness", _rob(self.robustness)),
+                ("traces", f"{len(sig.ids)} traces of {sig.values.shape[1]} samples"), ("spec", _where(self.spec))]
+        return _html("MonitorOutcome", rows + [("warning", w) for w in self.warnings])
+
 
 @dataclass(frozen=True, repr=False)
 class SimulationOutcome:
-    """Input sequences rolled out on the system."""
+    """Input sequences rolled out on the system (no formula is evaluated: there is no verdict)."""
 
     spec: C.Spec
     traces: SignalSet  # states, (n, N+1, nx)
     inputs: SignalSet  # (n, N, nu)
     warnings: tuple[str, ...] = ()
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The traces' labels (those of the inputs), as ``names`` of synth and verify outcomes."""
+        return self.traces.ids
+
+    def table(self, name: str | None = None) -> dict[str, np.ndarray]:
+        """One trace (the first by default, else the one labelled ``name``) as columns: ``t``, states, inputs."""
+        return _table(self.spec, self.traces.ids, self.inputs.values, self.traces.values, name)
 
     def __repr__(self) -> str:
         return (f"SimulationOutcome({len(self.traces.ids)} traces of {self.traces.values.shape[1]} samples,"
                 f" spec {_where(self.spec)})")
+
+    def _repr_html_(self) -> str:
+        n, T = self.traces.values.shape[:2]
+        rows = [("traces", f"{n} traces of {T} samples: {', '.join(self.traces.ids[:10])}"
+                           + (", ..." if n > 10 else "")), ("spec", _where(self.spec))]
+        return _html("SimulationOutcome", rows + [("warning", w) for w in self.warnings])
