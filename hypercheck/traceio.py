@@ -11,12 +11,20 @@ CSV layout, one row per trace and time step::
 input (inputs files); other columns are ignored.  ``.npz`` files hold an array
 ``traces`` of shape (n, T, nx) (or ``inputs``, (n, N, nu)) and optionally
 ``ids``.
+
+``.json`` files are the result documents of ``synth``, ``verify`` and ``simulate``
+(``--out FILE.json``, ``--json``; docs/json.md): every trace of the document's
+``traces`` is read, labelled by its name, its ``states`` as traces and its
+``inputs`` as inputs, columns matched by the document's ``states`` / ``inputs``
+names.  Traces of every role are read, ``candidate`` ones included: a candidate
+does not satisfy the formula, but it is a rollout of the system like any other.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +66,73 @@ def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> Signa
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise DataFileError(str(path), f"cannot read {kind} file: it is not UTF-8 text") from None
+    if path.suffix == ".json":
+        return _read_json(str(path), text, columns, kind)
     return _read_csv(str(path), text, columns, kind)
+
+
+_DOCUMENT = "hypercheck-result/1"
+_WHICH = "a .json file must be a document of synth or verify (--out FILE.json, --json) or of simulate (--json)"
+
+
+def _read_json(path: str, text: str, columns, kind) -> SignalSet:
+    """The traces (or inputs) of a result document, labelled by their trace names."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise DataFileError(path, f"the {kind} file is not valid JSON: {e.msg} (column {e.colno})", e.lineno,
+                            text=text) from None
+
+    def bad(message: str, hint: str | None = _WHICH) -> DataFileError:
+        return DataFileError(path, message, hint=hint)
+
+    if not isinstance(doc, dict) or not isinstance(doc.get("schema"), str) \
+            or not doc["schema"].startswith("hypercheck-result/"):
+        raise bad("the JSON file is not a hypercheck result document (it has no 'schema': \"hypercheck-result/1\")")
+    if doc["schema"] != _DOCUMENT:
+        raise bad(f"the document's schema is {doc['schema']!r}; this version reads {_DOCUMENT!r}", None)
+    command = doc.get("command") or "unknown"
+    if doc.get("verdict") == "error":
+        raise bad(f"the document reports an error (exit {doc.get('exit_code')}) of the {command} command:"
+                  " it holds no traces")
+    if "traces" not in doc:
+        raise bad(f"the {command} document holds no traces (only synth, verify and simulate documents do)")
+    traces = doc["traces"]
+    field = "inputs" if kind == "inputs" else "states"
+    names = doc.get(field)
+    if not isinstance(traces, dict) or not isinstance(names, list):
+        raise bad(f"the document's 'traces' or '{field}' is malformed")
+    if not traces:
+        raise bad(f"the {command} document has no traces (verdict {doc.get('verdict')})", None)
+    missing = [c for c in columns if c not in names]
+    if missing:
+        raise bad(f"the document's {field} are {', '.join(map(str, names)) or 'none'}: it has no column(s)"
+                  f" {', '.join(missing)}", "is it a document of this spec's system?")
+    pick = [names.index(c) for c in columns]
+    arrays = []
+    for tid, tr in traces.items():
+        rows = tr.get(field) if isinstance(tr, dict) else None
+        try:
+            arr = np.array(rows, dtype=float)
+            if arr.size == 0 and isinstance(rows, list):  # no inputs at all: N rows of nothing
+                arr = arr.reshape(len(rows), len(names))
+        except (TypeError, ValueError):
+            raise bad(f"'{field}' of trace {tid} is not a matrix of numbers (a null is a value that was not"
+                      " finite)", None) from None
+        if arr.ndim != 2 or arr.shape[1] != len(names):
+            raise bad(f"'{field}' of trace {tid} has shape {arr.shape}; expected (T, {len(names)})", None)
+        arrays.append(arr[:, pick])
+    lengths = {tid: len(a) for tid, a in zip(traces, arrays)}
+    if len(set(lengths.values())) > 1:
+        raise bad(f"traces have different lengths ({', '.join(f'{k}: {v}' for k, v in lengths.items())})", None)
+    values = np.stack(arrays)
+    if not np.isfinite(values).all():
+        i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
+        raise bad(f"value {values[i, t, k]} of column '{columns[k]}' (trace {list(traces)[i]}, t={t})"
+                  " is not finite", None)
+    return SignalSet(tuple(str(t) for t in traces), tuple(columns), values, path)
 
 
 def _read_npz(path: Path, columns, kind) -> SignalSet:

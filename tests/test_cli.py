@@ -148,3 +148,98 @@ def test_monitor_flags_a_verdict_without_margin(capsys, tmp_path):
     assert code == 0 and doc["verdict"] == "holds" and doc["robustness"] == 0 and doc["robust"] is False
     code, out, _ = run(capsys, "monitor", spec, "--traces", EX / "walker_traces.csv")
     assert "rests on a boundary case" in out
+
+
+# ------------------------------------------------------------------ result documents as trace files
+
+STEPPER = """
+system walker
+  state x in [-5, 5]
+  input step in {-1, 0, 1}
+  next x = x + step
+  init x = 0
+end
+horizon 4
+"""
+
+
+def _spec(tmp_path, formula: str, name: str = "s.hstl") -> Path:
+    f = tmp_path / name
+    f.write_text(STEPPER + f"formula {formula}\n")
+    return f
+
+
+def test_a_synth_plan_json_is_read_by_monitor_and_simulate(capsys, tmp_path):
+    # monitor --traces plan.json and simulate --inputs plan.json read the document as CSV and failed.
+    spec = _spec(tmp_path, "exists a, b. F[0, 4] (a.x >= 2.5) & G[1, 4] (b.x <= -0.5)")
+    plan = tmp_path / "plan.json"
+    assert run(capsys, "synth", "-q", spec, "--out", plan)[0] == 0
+    doc = json.loads(plan.read_text())
+    code, out, err = run(capsys, "monitor", spec, "--traces", plan, "--json")
+    assert code == 0 and json.loads(out)["verdict"] == "holds" and json.loads(out)["trace_count"] == 2, err
+    sig = read_signals(plan, ("x",), "traces")
+    assert sig.ids == ("a", "b") and sig.values[:, :, 0].tolist() == [[r[0] for r in doc["traces"][n]["states"]]
+                                                                       for n in ("a", "b")]
+    code, out, err = run(capsys, "simulate", spec, "--inputs", plan, "--json")
+    assert code == 0, err
+    sim = json.loads(out)
+    assert list(sim["traces"]) == ["a", "b"] and sim["command"] == "simulate"
+    for n in ("a", "b"):
+        u = np.array(doc["traces"][n]["inputs"])[:, 0]
+        # next x = x + step from x = 0: the states are the running sums of the steps.
+        assert sim["traces"][n]["states"] == [[v] for v in np.concatenate([[0.0], np.cumsum(u)])]
+        assert sim["traces"][n]["inputs"] == doc["traces"][n]["inputs"]
+    # The simulate document is a trace file too.
+    again = tmp_path / "sim.json"
+    again.write_text(out)
+    assert run(capsys, "monitor", "-q", spec, "--traces", again)[0] == 0
+
+
+def test_a_verify_counterexample_json_is_violated_by_monitor(capsys, tmp_path):
+    spec = _spec(tmp_path, "forall a. G[0, 4] (a.x <= 2.5)")
+    cex = tmp_path / "cex.json"
+    assert run(capsys, "verify", "-q", spec, "--out", cex)[0] == 1
+    sig = read_signals(cex, ("x",), "traces")
+    assert sig.ids == ("a",) and sig.values[0, :, 0].max() >= 3  # x above 2.5 is a whole number
+    code, out, _ = run(capsys, "monitor", spec, "--traces", cex, "--json")
+    assert code == 1 and json.loads(out)["verdict"] == "violated" and json.loads(out)["robustness"] <= -0.5
+
+
+def test_candidate_traces_of_a_document_are_read_as_traces(tmp_path, capsys):
+    spec = _spec(tmp_path, "exists a. F[0, 4] (a.x >= 2.5)")
+    plan = tmp_path / "plan.json"
+    assert run(capsys, "synth", "-q", spec, "--out", plan)[0] == 0
+    doc = json.loads(plan.read_text())
+    doc["traces"]["a"]["role"] = "candidate"  # what an undecided run writes
+    plan.write_text(json.dumps(doc))
+    sig = read_signals(plan, ("x",), "traces")
+    assert sig.ids == ("a",) and sig.values[0].tolist() == doc["traces"]["a"]["states"]
+    assert read_signals(plan, ("step",), "inputs").values[0].tolist() == doc["traces"]["a"]["inputs"]
+
+
+def test_a_json_that_is_not_a_trace_document_is_bad_input(capsys, tmp_path):
+    spec = _spec(tmp_path, "forall a. G[0, 4] (a.x <= 2.5)")
+    infeasible = _spec(tmp_path, "exists a. G[4, 4] (a.x >= 4.5)", "inf.hstl")
+    bad = tmp_path / "bad.json"
+
+    def refused(text: str, *extra) -> str:
+        bad.write_text(text)
+        code, out, err = run(capsys, "monitor", spec, "--traces", bad, *extra)
+        assert code == 2 and "Traceback" not in err, err
+        return err
+
+    assert f"{bad}:3:1: error: the traces file is not valid JSON" in refused('{"schema":\n "hypercheck-result/1",\n')
+    assert "not a hypercheck result document" in refused("[1, 2]")
+    assert "this version reads 'hypercheck-result/1'" in refused('{"schema": "hypercheck-result/9", "traces": {}}')
+    monitor_doc = run(capsys, "monitor", "--json", spec, "--traces", EX / "walker_traces.csv")[1]
+    assert "the monitor document holds no traces" in refused(monitor_doc)
+    error_doc = run(capsys, "synth", "--json", tmp_path / "missing.hstl")[1]
+    assert "reports an error (exit 2) of the synth command" in refused(error_doc)
+    none_doc = run(capsys, "synth", "--json", infeasible)[1]
+    assert "the synth document has no traces (verdict infeasible)" in refused(none_doc)
+    other = json.loads(run(capsys, "verify", "--json", spec)[1])
+    other["states"] = ["y"]
+    assert "the document's states are y: it has no column(s) x" in refused(json.dumps(other))
+    other["states"] = ["x"]
+    other["traces"]["a"]["states"][1] = [None]  # a value that was not finite
+    assert "is not finite" in refused(json.dumps(other))

@@ -97,7 +97,8 @@ def _parser() -> argparse.ArgumentParser:
     common(c)
     m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
     common(m)
-    m.add_argument("--traces", nargs="+", required=True, metavar="FILE", help="CSV or .npz trace files")
+    m.add_argument("--traces", nargs="+", required=True, metavar="FILE",
+                   help="CSV, .npz or .json trace files (a .json: a document of synth, verify or simulate)")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     def solver_options(sp):
@@ -132,7 +133,8 @@ def _parser() -> argparse.ArgumentParser:
     solver_options(v)
     s = sub.add_parser("simulate", help="roll input sequences out on the system")
     common(s)
-    s.add_argument("--inputs", required=True, metavar="FILE", help="CSV or .npz input sequences")
+    s.add_argument("--inputs", required=True, metavar="FILE",
+                   help="CSV, .npz or .json input sequences (a .json: a document of synth, verify or simulate)")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
     s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
     t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
