@@ -2,7 +2,11 @@
 
     python docs/examples/check_doc.py
 
-* every ``docs/examples/*.hstl`` must pass ``hypercheck check``;
+* every ``docs/examples/*.hstl`` must pass ``hypercheck check``, and solve as
+  ``SOLVES`` says (``synth`` for exists-prefixed formulas, ``verify`` for the
+  others); a plan or counterexample it writes (``--out FILE.json``) must get
+  the same verdict from ``monitor``. Every example is listed there or in
+  ``EXPECTED_FAILURES``, each with its reason, so none is skipped silently;
 * every fenced block of docs/language.md whose info string starts with ``hstl``:
   - ``hstl``: a complete spec, must pass;
   - ``hstl fragment``: appended to docs/examples/plane.hstl, must pass;
@@ -16,6 +20,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -26,6 +31,33 @@ ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "language.md"
 EX = ROOT / "docs" / "examples"
 HARNESS = EX / "plane.hstl"
+
+
+# What solving each example gives: (command, exit code, why). None: the example has no formula.
+# Exit codes: 0 plan / holds, 1 infeasible / violated, 3 unknown.
+SOLVES = {
+    "continuous.hstl": ("verify", 1, "violated: some torque sequence swings the pendulum out of |th| <= 0.5"
+                                     " (the counterexample is re-checked by monitor)"),
+    "definitions.hstl": ("synth", 0, "a plan"),
+    "expressions.hstl": (None, None, "no formula: constant arithmetic only"),
+    "inputs.hstl": (None, None, "no formula: the kinds of input only"),
+    "plane.hstl": (None, None, "no formula: the system the fragments of language.md are appended to"),
+    "predicates.hstl": ("synth", 3, "unknown, legitimately: the body is contradictory (a.pos != b.pos and"
+                                    " a.pos == b.pos), so no plan exists, but its predicates are nonlinear"
+                                    " (a.px * a.py), and a linearisation that finds no plan proves nothing"),
+    "regions.hstl": ("synth", 1, "infeasible, proved: a.px in STRIP and (a.py, a.px) in HOME ask for"
+                                 " a.px in [4, 6] and in [0, 2] at the same step"),
+    "structure.hstl": ("synth", 0, "a plan (the spec says expect sat)"),
+    "until_mn.hstl": ("synth", 0, "a plan: x = 0, 1, 2 (the worked example of the until conventions)"),
+    "until_seed.hstl": ("synth", 1, "infeasible, proved: the seed convention's until needs x <= 1.5 and x >= 1.5"
+                                    " at one step, and x is a whole number"),
+}
+# Examples that do not solve yet, for a reason that is being worked on: (command, text the error must
+# contain, why). When one solves, the check fails until it is moved to SOLVES.
+EXPECTED_FAILURES = {
+    "objective.hstl": ("synth", "robustness(subformula)",
+                       "robustness(subformula) in an objective is not supported by the encoder yet"),
+}
 
 
 def hypercheck(*args: str) -> subprocess.CompletedProcess:
@@ -49,12 +81,47 @@ def code_lines(s: str) -> list[str]:
     return out
 
 
+def solve_example(f: Path) -> list[str]:
+    """The failures of solving one example spec as SOLVES or EXPECTED_FAILURES says."""
+    name, rel = f.name, f.relative_to(ROOT)
+    if name in EXPECTED_FAILURES:
+        command, error, why = EXPECTED_FAILURES[name]
+        r = hypercheck(command, "-q", str(f))
+        if r.returncode == 2 and error in r.stderr:
+            return []
+        return [f"{rel}: expected to fail ({why}), but {command} gave exit {r.returncode}: move it to SOLVES"
+                f" with its result\n{r.stderr}"]
+    if name not in SOLVES:
+        return [f"{rel}: not in SOLVES of docs/examples/check_doc.py: add what solving it gives, and why"]
+    command, code, why = SOLVES[name]
+    summary = json.loads(hypercheck("check", "--json", str(f)).stdout)
+    if command is None:
+        return [f"{rel}: has a formula now: solve it (SOLVES says: {why})"] if "formula" in summary else []
+    exists_first = summary.get("formula", {}).get("prefix", "").startswith("exists")
+    if command != ("synth" if exists_first else "verify"):
+        return [f"{rel}: SOLVES says {command}, but the prefix is {summary.get('formula', {}).get('prefix')}"]
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "traces.json"
+        r = hypercheck(command, "-q", str(f), "--out", str(out))
+        if r.returncode != code:
+            return [f"{rel}: {command} gave exit {r.returncode}, expected {code} ({why})\n{r.stderr}"]
+        if code in (0, 1) and out.is_file():
+            # The plan or counterexample gets the same verdict from the reference semantics.
+            m = hypercheck("monitor", "-q", str(f), "--traces", str(out))
+            if m.returncode != code:
+                return [f"{rel}: monitor of the traces {command} wrote gave exit {m.returncode}, expected {code}"
+                        f"\n{m.stderr}"]
+    return []
+
+
 def main() -> int:
     failures: list[str] = []
     for f in sorted(EX.glob("*.hstl")):
         r = hypercheck("check", "-q", str(f))
         if r.returncode != 0:
             failures.append(f"{f.relative_to(ROOT)}: exit {r.returncode}\n{r.stderr}")
+        else:
+            failures += solve_example(f)
     n = 0
     for info, body, next_info, next_body in blocks(DOC.read_text(encoding="utf-8")):
         words = info.split()
