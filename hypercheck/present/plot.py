@@ -15,7 +15,7 @@ from ..core.expr import evaluate, to_text
 from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
 from ..semantics.violation import violation_time
-from ..solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.verdict import Certainty, How, TraceRole, Verdict
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -473,9 +473,14 @@ def _violation(spec: C.Spec, signals) -> int | None:
     return violation_time(spec.body, signals)
 
 
-def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome):
-    """The matplotlib figure of a synth, verify or monitor outcome (what :func:`plot_outcome` saves)."""
+def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome):
+    """The matplotlib figure of a synth, verify, monitor or simulation outcome (what :func:`plot_outcome` saves)."""
     spec = out.spec
+    if isinstance(out, SimulationOutcome):  # rollouts only: no formula was evaluated, so no roles
+        sig = out.traces
+        labels = {i: tid for i, tid in enumerate(sig.ids)} if len(sig.ids) <= 8 else {}
+        return figure_traces(spec, list(sig.ids), sig.values, ["trace"] * len(sig.ids),
+                             f"{Path(spec.path).name}: {len(sig.ids)} simulated trace(s)", "", labels)
     if isinstance(out, MonitorOutcome):
         sig = out.traces
         roles: list[str] = ["trace"] * len(sig.ids)
@@ -517,7 +522,7 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome):
     return figure_traces(spec, list(out.names), out.traces, roles, Path(spec.path).name, sub, labels, violation)
 
 
-def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome, path) -> Path:
-    """The picture of a synth, verify or monitor outcome, written to ``path``."""
+def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, path) -> Path:
+    """The picture of a synth, verify, monitor or simulation outcome, written to ``path``."""
     p = check_path(path)
     return _save(figure_of(out), p)
