@@ -140,7 +140,9 @@ def _read_json(path: str, text: str, columns, kind) -> SignalSet:
 
 
 def _read_npz(path: Path, columns, kind) -> SignalSet:
-    key = "traces" if kind == "traces" else "inputs"
+    # States (traces, and initial states: their first sample, as an x0 CSV's t = 0 rows) are
+    # in 'traces'; input sequences in 'inputs'.
+    key = "inputs" if kind == "inputs" else "traces"
     try:
         with np.load(path, allow_pickle=False) as z:
             if key not in z:

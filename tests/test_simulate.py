@@ -656,3 +656,21 @@ def test_x0_rows_are_matched_to_the_input_sequences_by_label(tmp_path):
     (tmp_path / "x0.csv").write_text("trace,t,x\nq,0,2\nr,0,1\n")
     with pytest.raises(Exception, match="no row for trace"):
         api.simulate(spec, u, read_signals(tmp_path / "x0.csv", ("x",), "traces"))
+
+
+def test_an_npz_x0_file_gives_the_first_state_of_its_traces(tmp_path, capsys):
+    # The .npz that `simulate -o` writes (traces and inputs) used to be read for its 'inputs'
+    # array when given as --x0, which has the wrong columns.
+    from hypercheck.cli import main
+
+    spec = tmp_path / "w.hstl"
+    spec.write_text("system w\n  state x in [-5, 5]\n  input u in [-1, 1]\n  next x = x + u\n"
+                    "  init x in [0, 2]\nend\nhorizon 2\nformula forall a. a.x >= 0\n")
+    np.savez(tmp_path / "x0.npz", traces=np.array([[[1.5], [9.0]], [[0.5], [9.0]]]), ids=np.array(["p", "q"]),
+             inputs=np.zeros((2, 1, 1)) + 7.0)
+    (tmp_path / "u.csv").write_text("trace,t,u\n" + "".join(f"{k},{t},1\n" for k in ("q", "p") for t in range(2)))
+    assert main(["simulate", str(spec), "--inputs", str(tmp_path / "u.csv"), "--x0", str(tmp_path / "x0.npz"),
+                 "-o", str(tmp_path / "out.csv"), "-q"]) == 0
+    rows = [r.split(",") for r in (tmp_path / "out.csv").read_text().splitlines()[1:]]
+    starts = {r[0]: float(r[2]) for r in rows if r[1] == "0"}
+    assert starts == {"p": 1.5, "q": 0.5}
