@@ -107,7 +107,7 @@ class Cegis:
         if limits.confirm != "off":
             self.backend = backends.Confirmed(self.backend, backends.get(limits.confirm))
         # Whether any solve of this spec linearises (the negated body is affine iff the body is).
-        self.linearised = is_nonlinear(spec, spec.body)
+        self.linearised = is_nonlinear(spec, spec.body, spec.objective)
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends
         # with an exact answer; the cap only guards against the unexpected.
         self.finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point

@@ -215,21 +215,30 @@ def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Candi
     sat = sat and are_traces(spec.system, traces) and not np.isnan(rob)
     first = problem.instances[0].sources
     by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
-    return Candidate(traces, rob, sat, objective_value(problem.objective, by_position, rob))
+    known = {q: s.states for q, s in enumerate(first) if isinstance(s, Fixed)}
+    return Candidate(traces, rob, sat, objective_value(problem.objective, by_position, rob, known))
 
 
-def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustness: float) -> float | None:
+def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustness: float,
+                    known: dict[int, np.ndarray] | None = None) -> float | None:
     """The objective on true traces (prefix position -> trace); its robustness term is ``robustness``.
 
-    A term on a position without a trace (a fixed one, in a plan) is a constant and left out.
+    ``robustness(phi)`` is the monitor's robustness of ``phi`` at time 0 on these traces, with
+    the states of ``known`` positions (fixed traces) where ``phi`` uses them.  A term on
+    positions without a trace (fixed ones, in a plan) is a constant and left out, as the
+    encoder leaves it out.
     """
     if obj is None:
         return None
     K = C.ObjectiveTermKind
+    known = known or {}
     total = obj.constant
     for term in obj.terms:
         if term.kind is K.ROBUSTNESS:
-            total += term.coef * robustness
+            if term.formula is None:
+                total += term.coef * robustness
+            else:
+                total += term.coef * subformula_robustness(term.formula, traces, known)
             continue
         tr = traces.get(term.trace)
         if tr is None:
@@ -244,6 +253,22 @@ def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustnes
         per = steps.sum(axis=1) if term.norm == "1" else steps.max(axis=1, initial=0.0)
         total += term.coef * float(per.sum())
     return total
+
+
+def subformula_robustness(f: C.Formula, traces: dict[int, Trace], known: dict[int, np.ndarray]) -> float:
+    """The monitor's robustness of ``f`` at time 0 (prefix position -> trace, or known states); 0 if constant.
+
+    A formula over no position of ``traces`` (only fixed ones, or none) is a constant of the
+    problem and counts 0, like a cost term on a fixed trace.
+    """
+    used = C.traces_used(f)
+    if not used & traces.keys():
+        return 0.0
+    n = max(used) + 1
+    ref = next(iter(traces.values())).states
+    sigs = [traces[q].states if q in traces else (known[q] if q in known else np.zeros_like(ref))
+            for q in range(n)]
+    return float(monitor_robustness(f, [s[None] for s in sigs])[0, 0])
 
 
 class Planner:
@@ -264,7 +289,7 @@ class Planner:
         self._relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
 
     def solve(self) -> PlanOutcome:
-        if is_nonlinear(self.problem.spec, self.problem.body):
+        if is_nonlinear(self.problem.spec, self.problem.body, self.problem.objective):
             first = self.problem.prove_first
             if first:
                 proof = self.relaxed()
@@ -930,6 +955,11 @@ def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, 
     return solve_instances(problem, limits or Limits.of(spec.options), backend)
 
 
-def is_nonlinear(spec: C.Spec, body: C.Formula) -> bool:
-    """True when the dynamics or a predicate row of ``body`` is not affine (planning linearises)."""
-    return discrete_affine_model(spec.system) is None or not formula_is_affine(body)
+def is_nonlinear(spec: C.Spec, body: C.Formula, objective: C.Objective | None = None) -> bool:
+    """True when the dynamics or a predicate row of ``body`` is not affine (planning linearises).
+
+    So is a predicate of an objective's ``robustness(phi)``: its rows are linearised with the body's.
+    """
+    subs = [t.formula for t in objective.terms if t.formula is not None] if objective is not None else []
+    return (discrete_affine_model(spec.system) is None or not formula_is_affine(body)
+            or not all(formula_is_affine(f) for f in subs))

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ... import core as C
+from ...core.normal import nnf, simplify
+from ...core.walk import nodes
 from .. import syntax as A
 from ..printer import expr_text
 from .expressions import const, trace_vector
@@ -55,11 +57,19 @@ def objective(scope: Scope, od: A.ObjectiveDecl, env, body: C.Formula | None) ->
             constant += scale * const(scope, n)
             return
         terms.append(objective_term(scope, n, scale, env, body))
+        spans.append(n.span)
 
+    spans: list = []
     linear(od.value, 1.0)
     if od.sense == "maximize":
         terms = [replace(t, coef=-t.coef) for t in terms]
         constant = -constant
+    for t, span in zip(terms, spans):
+        if t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.formula is not None and t.coef > 0:
+            # The encoder bounds robustness(phi) from below only (r <= rho(phi)); minimising it
+            # would need the equality, which the MILP does not state.
+            scope.fail("robustness(...) of a formula can only be maximised: here it is minimised", span,
+                       "write '- c * robustness(...)' in a minimize (or '+ c * robustness(...)' in a maximize)")
     return C.Objective(tuple(terms), constant, od.sense == "maximize")
 
 
@@ -92,6 +102,14 @@ def objective_term(scope: Scope, n, coef, env, body) -> C.ObjectiveTerm:
             if scope.horizon and C.depth(sub) > scope.horizon:
                 scope.fail(f"this formula looks {C.depth(sub)} steps ahead but the horizon is {scope.horizon}",
                            args[0].span)
+            universal = sorted(q for q in C.traces_used(sub) if scope.prefix_kinds[q] != "exists")
+            if universal:
+                scope.fail("the objective can only measure existentially quantified traces; this formula uses a"
+                           " universal one", args[0].span,
+                           "a plan's cost is about the traces it chooses, not the ones it must withstand")
+            if any(isinstance(m, C.BoolConst) for m in nodes(simplify(nnf(simplify(sub))))):
+                scope.fail("the robustness of this formula is infinite or has an infinite part (it contains"
+                           " true or false once simplified)", args[0].span)
             return C.ObjectiveTerm(coef, K.ROBUSTNESS, formula=sub)
         case A.Call(A.Name("pathlength" | "effort") as f, args):
             if not 1 <= len(args) <= 2:

@@ -104,7 +104,7 @@ def encode(problem: Problem, *, reference: Reference | None = None, margins: Mar
         states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
     blocks = add_formula(ctx, problem.body, problem.instances, states, reference, cuts=cuts)
     add_margins(ctx, blocks, margins)
-    add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon)
+    add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon, reference)
     return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible, nodes)
 
 

@@ -116,6 +116,20 @@ def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
     return enc.blocks
 
 
+def add_subformula(ctx: Context, f: C.Formula, inst: Instance, states: StateVars,
+                   reference: Reference | None) -> list[RowBlock]:
+    """The row blocks of ``f`` at time 0 of one instance, its root under the must-hold indicator.
+
+    For an objective's ``robustness(f)``: the blocks get a margin of their own
+    (:func:`.margins.add_free_margin`), free in sign, so ``f`` need not hold; the indicator
+    logic is the body's, and every assignment it allows has ``margin <= rho(f)``.
+    """
+    enc = _FormulaEncoder(ctx, states, reference)
+    root = simplify(nnf(simplify(f)))
+    enc.instance(root, _topological(root), inst)
+    return enc.blocks
+
+
 class _FormulaEncoder:
     def __init__(self, ctx: Context, states: StateVars, reference: Reference | None, cuts: bool = False):
         self.ctx = ctx

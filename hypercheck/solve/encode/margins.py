@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...errors import EncodingError
 from .context import INF_BOUND, ONE, SLACK, Context, Margins
 from .formula import RowBlock
 
@@ -67,3 +68,40 @@ def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
         cols = np.concatenate([cols, np.full((n, 1), m_var[0]), np.where(must, -1, ind)[:, None]], axis=1)
         vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
         b.add_rows(cols, vals, -const - M, np.inf)
+
+
+def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarray:
+    """A margin variable ``r`` of its own for ``blocks`` (one subformula's rows), free in sign.
+
+    Every row must be ``>= r`` where its indicator is 1, exactly as :func:`add_margins`
+    does for the body, so every assignment of the indicators has ``r <= rho`` of the
+    subformula, and ``max r`` is its robustness (linear dynamics, affine rows).  ``r`` ranges
+    over ``[min lo, max hi]`` of the rows, which holds every value the robustness can take
+    (a min/max of row values), so no plan is cut off; nothing is forced, so the subformula
+    need not hold.  ``what`` names the term in errors.
+    """
+    b = ctx.builder
+    lo_all = np.concatenate([blk.lo for blk in blocks])
+    hi_all = np.concatenate([blk.hi for blk in blocks])
+    if not len(lo_all):
+        raise EncodingError(f"{what} in the objective has no predicate rows to measure")
+    r_lo, r_hi = float(lo_all.min()), float(hi_all.max())
+    if not (np.isfinite(r_lo) and np.isfinite(r_hi)) or max(abs(r_lo), abs(r_hi)) >= INF_BOUND:
+        raise EncodingError(f"{what} in the objective needs the rows of its predicates bounded (give every"
+                            " state it uses finite bounds)")
+    r = b.add_vars(1, r_lo, r_hi)
+    for blk in blocks:
+        keep = blk.lo < r_hi  # a row at least r_hi everywhere holds for every r
+        if not keep.any():
+            continue
+        cols, vals, const = blk.cols[keep], blk.vals[keep], blk.const[keep]
+        ind, lo = blk.ind[keep], blk.lo[keep]
+        must = ind == ONE
+        M = np.where(must, 0.0, r_hi - lo)
+        b.note_big_m(M[~must])
+        # sum c x - r - M ind >= -const - M
+        n = len(ind)
+        cols = np.concatenate([cols, np.full((n, 1), r[0]), np.where(must, -1, ind)[:, None]], axis=1)
+        vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
+        b.add_rows(cols, vals, -const - M, np.inf)
+    return r

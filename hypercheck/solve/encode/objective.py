@@ -8,16 +8,20 @@ from ... import core as C
 from ...core.expr import linear_form
 from ...errors import EncodingError
 from ..problem import Decision, Instance
-from .context import Context
+from .context import Context, Reference
 from .dynamics import StateVars
+from .formula import add_subformula
+from .margins import add_free_margin
 
 
 def add_objective(ctx: Context, objective: C.Objective | None, phase_one: bool, instance: Instance,
-                  states: StateVars, horizon: int) -> None:
+                  states: StateVars, horizon: int, reference: Reference | None = None) -> None:
     """Maximise the margin (phase 1, or no objective), else minimise ``objective``.
 
     Cost terms are measured on the decision traces of ``instance``; a term on a fixed
-    trace is a constant and is left out.
+    trace is a constant and is left out.  ``robustness(phi)`` is a margin of its own over
+    ``phi``'s rows at time 0 (:func:`_subformula_robustness`), linearised around
+    ``reference`` like the body's rows.
     """
     b = ctx.builder
     rho = b.groups["rho"]
@@ -28,9 +32,9 @@ def add_objective(ctx: Context, objective: C.Objective | None, phase_one: bool, 
     for term in objective.terms:
         if term.kind is K.ROBUSTNESS:
             if term.formula is not None:
-                raise EncodingError("robustness(subformula) in the objective is not supported by the"
-                                    " encoder yet; use 'robustness' (of the whole formula)")
-            b.add_objective(rho, term.coef)
+                _subformula_robustness(ctx, term, instance, states, reference)
+            else:
+                b.add_objective(rho, term.coef)
             continue
         if term.coef < 0:
             raise EncodingError(f"{term.kind.value} can only be minimised (it is a norm); its coefficient"
@@ -50,6 +54,23 @@ def add_objective(ctx: Context, objective: C.Objective | None, phase_one: bool, 
         else:
             _norm_term(ctx, term, states, d, None, horizon)
     b.add_objective_constant(objective.constant)
+
+
+def _subformula_robustness(ctx: Context, term: C.ObjectiveTerm, instance: Instance, states: StateVars,
+                           reference: Reference | None) -> None:
+    """``coef * r`` with ``r <= rho(phi)`` at time 0 on ``instance``: exact at the optimum when maximised.
+
+    Only a maximised robustness (``coef < 0`` in the minimisation) can be a bound from below;
+    the checker refuses the other sign.  Over fixed traces only, the term is a constant.
+    """
+    if term.coef > 0:
+        raise EncodingError("robustness(...) of a subformula can only be maximised (a negative coefficient"
+                            " in the minimisation)")
+    if all(not isinstance(instance.sources[q], Decision) for q in C.traces_used(term.formula)):
+        return  # every trace it measures is fixed: a constant
+    blocks = add_subformula(ctx, term.formula, instance, states, reference)
+    r = add_free_margin(ctx, blocks, "robustness(...)")
+    ctx.builder.add_objective(r, term.coef)
 
 
 def _norm_term(ctx: Context, term: C.ObjectiveTerm, states: StateVars, d: int, rows, N: int) -> None:
