@@ -163,3 +163,11 @@ def test_a_maximised_subformula_robustness_is_accepted():
 def test_the_objective_example_synthesises(capsys):
     assert main(["synth", str(ROOT / "docs/examples/objective.hstl"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["verdict"] == "plan"
+
+
+def test_a_nonlinear_subformula_is_linearised_and_its_reported_cost_is_the_monitors():
+    spec = api.loads(WALK + "minimize 0.1 * pathlength(a.p) - robustness(F[3, 4] (a.x * a.x >= 12.25))\n")
+    out = api.synth(spec)
+    assert out.status == "plan" and out.linearised and not out.optimal
+    x = out.traces[0][:, 0]
+    assert out.cost == pytest.approx(0.1 * np.abs(np.diff(x)).sum() - (max(x[3] ** 2, x[4] ** 2) - 12.25))
