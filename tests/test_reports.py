@@ -484,13 +484,20 @@ def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
 
 
 @pytest.mark.parametrize("argv, code", [
-    (["synth", "docs/examples/objective.hstl"], 2),  # a spec the encoder refuses
+    (["synth", "ENCODER_REFUSES"], 2),  # a spec the encoder refuses (written below)
     (["synth", "tests/bad/option_mip_gap_large.hstl"], 2),  # a positioned spec error
     (["verify", "no/such/file.hstl"], 2),
     (["synth", "specs/stlpy/reach_avoid.hstl", "--mip-gap", "7"], 2),  # argparse's own error
 ])
-def test_with_json_every_error_is_one_json_document(argv, code, capsys):
-    # `synth docs/examples/objective.hstl --json | python -c 'json.load(...)'` raised JSONDecodeError.
+def test_with_json_every_error_is_one_json_document(argv, code, capsys, tmp_path):
+    # `synth docs/examples/objective.hstl --json | python -c 'json.load(...)'` raised JSONDecodeError
+    # (its robustness(phi) term was refused then; it is encoded now, so another refusal stands in).
+    if argv[1] == "ENCODER_REFUSES":
+        spec = tmp_path / "refused.hstl"
+        spec.write_text("system s\n  state x in [-2, 2]\n  input u in [-1, 1]\n  next x = x + u\n  init x = 0\n"
+                        "  output q = x * x\nend\nhorizon 2\nformula exists a. F[0, 2] (a.x >= 1)\n"
+                        "minimize pathlength(a.q)\n", encoding="utf-8")
+        argv = [argv[0], str(spec)]
     try:
         got = main(argv + ["--json"])
     except SystemExit as e:  # argparse's errors leave by SystemExit, as for every command-line program
