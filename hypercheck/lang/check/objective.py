@@ -65,11 +65,13 @@ def objective(scope: Scope, od: A.ObjectiveDecl, env, body: C.Formula | None) ->
         terms = [replace(t, coef=-t.coef) for t in terms]
         constant = -constant
     for t, span in zip(terms, spans):
-        if t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.formula is not None and t.coef > 0:
-            # The encoder bounds robustness(phi) from below only (r <= rho(phi)); minimising it
-            # would need the equality, which the MILP does not state.
-            scope.fail("robustness(...) of a formula can only be maximised: here it is minimised", span,
-                       "write '- c * robustness(...)' in a minimize (or '+ c * robustness(...)' in a maximize)")
+        if t.kind is C.ObjectiveTermKind.ROBUSTNESS and t.coef > 0:
+            # The encoder bounds robustness from below only (a margin r <= rho, of the body or of
+            # phi); minimising it would need the equality, which the MILP does not state: the
+            # solver would lower the margin, not the plan's robustness, and its optimum be wrong.
+            what = "robustness(...) of a formula" if t.formula is not None else "robustness"
+            scope.fail(f"{what} can only be maximised: here it is minimised", span,
+                       "write '- c * robustness' in a minimize (or '+ c * robustness' in a maximize)")
     return C.Objective(tuple(terms), constant, od.sense == "maximize")
 
 
