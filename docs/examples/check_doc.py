@@ -41,6 +41,7 @@ SOLVES = {
     "definitions.hstl": ("synth", 0, "a plan"),
     "expressions.hstl": (None, None, "no formula: constant arithmetic only"),
     "inputs.hstl": (None, None, "no formula: the kinds of input only"),
+    "objective.hstl": ("synth", 0, "a plan minimising every kind of term, robustness(formula) included"),
     "plane.hstl": (None, None, "no formula: the system the fragments of language.md are appended to"),
     "predicates.hstl": ("synth", 3, "unknown, legitimately: the body is contradictory (a.pos != b.pos and"
                                     " a.pos == b.pos), so no plan exists, but its predicates are nonlinear"
@@ -54,10 +55,7 @@ SOLVES = {
 }
 # Examples that do not solve yet, for a reason that is being worked on: (command, text the error must
 # contain, why). When one solves, the check fails until it is moved to SOLVES.
-EXPECTED_FAILURES = {
-    "objective.hstl": ("synth", "robustness(subformula)",
-                       "robustness(subformula) in an objective is not supported by the encoder yet"),
-}
+EXPECTED_FAILURES: dict[str, tuple[str, str, str]] = {}
 
 
 def hypercheck(*args: str) -> subprocess.CompletedProcess:
