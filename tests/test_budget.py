@@ -292,3 +292,22 @@ def test_a_closed_stdout_ends_quietly_with_status_141(tmp_path, command):
     err = p.stderr.read().decode()
     assert p.wait(timeout=300) == 141
     assert err.strip() == ""  # neither a traceback nor "internal error"
+
+
+def test_the_terminal_status_line_shows_the_running_milp(monkeypatch):
+    import io
+
+    from rich.console import Console
+
+    from hypercheck.present.report import live_progress
+    from hypercheck.solve.progress import Event, emit
+
+    buf = io.StringIO()
+    console = Console(file=buf, force_terminal=True, width=160)
+    with live_progress(console):
+        emit(Event("solve", "max robustness", 0.25, 0.1))
+        emit(Event("start", "linearised 1"))
+        emit(Event("milp", "", incumbent=-0.5, bound=-0.75, gap=0.5, nodes=12))
+    shown = buf.getvalue()
+    assert "max robustness: true robustness 0.25; running linearised 1: incumbent -0.5, bound -0.75, gap 50%," \
+           " 12 nodes" in shown
