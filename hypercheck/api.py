@@ -15,6 +15,7 @@ plain frozen dataclasses; nothing here prints.  Every error is a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import sys
@@ -48,27 +49,39 @@ class SpecFileError(HypercheckError):
     """The spec file itself cannot be read."""
 
 
-# Parsing, checking and printing recurse over the syntax tree; deeply nested
-# expressions (a sum of hundreds of terms) need more than Python's default.
+# Parsing, checking, printing, encoding and monitoring recurse over the formula;
+# a formula as deep as the language allows (lang/limits.py: 1,000 levels of syntax,
+# 4,000 with definitions expanded) needs more than Python's default.
 _RECURSION_LIMIT = 20_000
+
+
+@contextlib.contextmanager
+def deep_stack(what: str):
+    """Run with room for the deepest formula the checker lets through; a stack overflow is bad input, not a crash.
+
+    The API's functions run in it; the command line runs a whole command in it
+    (its reports print the formula, recursively too).
+    """
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
+    try:
+        yield
+    except RecursionError:
+        raise SpecError(f"the spec nests expressions too deeply to be {what}", None,
+                        "split long sums or deep nestings into parameters or definitions") from None
+    finally:
+        sys.setrecursionlimit(old)
 
 
 def loads(text: str, path: str = "<spec>") -> C.Spec:
     """The checked core spec of ``text``."""
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
-    old = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
-    try:
+    with deep_stack("processed"):
         t0 = time.perf_counter()
         tree = parse(text, path)
         t1 = time.perf_counter()
         spec = check(tree, path, is_empty=_is_empty)
         return dataclasses.replace(spec, front_seconds={"parse": t1 - t0, "check": time.perf_counter() - t1})
-    except RecursionError:
-        raise SpecError("the spec nests expressions too deeply to be processed", None,
-                        "split long sums or deep nestings into parameters or definitions") from None
-    finally:
-        sys.setrecursionlimit(old)
 
 
 def _is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -129,8 +142,9 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     from .solve import engine
 
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
-    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness,
-                                           min_robustness, confirm))
+    with deep_stack("solved"):
+        return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
+                                               witness, min_robustness, confirm))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
@@ -142,8 +156,9 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     """
     from .solve import engine
 
-    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
-                                            confirm=confirm))
+    with deep_stack("solved"):
+        return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
+                                                confirm=confirm))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
@@ -164,14 +179,16 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
     if spec.body is None:
         raise InputDataError("the spec has no formula to monitor")
     T = traces.values.shape[1]
-    need = C.depth(spec.body) + 1
+    with deep_stack("monitored"):
+        need = C.depth(spec.body) + 1
     if T < need:
         raise _data_error(traces, f"the traces have {T} samples but the formula looks {need - 1} steps ahead:"
                                   f" it needs at least {need}")
     if not np.isfinite(traces.values).all():
         raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
     t0 = time.perf_counter()
-    res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
+    with deep_stack("monitored"):
+        res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
     t_mon = time.perf_counter() - t0
     warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
@@ -236,7 +253,8 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
     problems = _sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
-    states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
+    with deep_stack("simulated"):
+        states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
     warnings = list(_sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)
     return SimulationOutcome(spec, traces, inputs, tuple(warnings))

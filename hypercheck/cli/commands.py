@@ -325,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
         _Parser.json_errors = False
     as_json = bool(getattr(args, "json", False))
     try:
-        return COMMANDS[args.command](args)
+        with api.deep_stack("processed"):
+            return COMMANDS[args.command](args)
     except _BadSpec as bad:
         print(bad.error.render(args.spec, bad.source), file=sys.stderr)
         if as_json:

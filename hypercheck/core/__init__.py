@@ -20,12 +20,12 @@ from .expr import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, Unary, Var
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
 from .spec import (EXPECT_VALUES, Expect, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
                    Output, Quantifier, Region, Spec, StateDecl, System, Word, SOLVERS, WITNESSES, WORD_OPTIONS)
-from .walk import depth, traces_used
+from .walk import depth, nesting, traces_used
 
 __all__ = [
     "BINARY_OPS", "UNARY_OPS", "Binary", "Const", "Expr", "Unary", "Var",
     "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until",
-    "depth", "traces_used",
+    "depth", "nesting", "traces_used",
     "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind",
     "Options", "Output", "Quantifier", "Region", "Spec", "StateDecl", "System",
     "SOLVERS", "WITNESSES", "WORD_OPTIONS",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable, Iterator, TypeVar
 
-from .expr import Var, variables
+from .expr import Binary, Unary, Var, variables
 from .formula import Always, And, Atom, BoolConst, Eventually, Formula, Not, Or, Until
 
 R = TypeVar("R")
@@ -123,6 +123,28 @@ def depth(f: Formula) -> int:
         return reach
 
     return fold(f, combine)
+
+
+def nesting(f: Formula) -> int:
+    """How many levels deep ``f`` nests: formula operators and, under each atom, its rows' expressions.
+
+    Iterative, unlike the other analyses: it is how a checker tells a formula too
+    deep to recurse over before any recursive pass meets it.
+    """
+    deepest = 0
+    stack: list[tuple[object, int]] = [(f, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if isinstance(node, Atom):
+            stack.extend((r, d + 1) for r in node.rows)
+        elif isinstance(node, Unary):
+            stack.append((node.arg, d + 1))
+        elif isinstance(node, Binary):
+            stack.extend(((node.left, d + 1), (node.right, d + 1)))
+        elif isinstance(node, (Not, And, Or, Eventually, Always, Until)):
+            stack.extend((c, d + 1) for c in children(node))
+    return deepest
 
 
 def formula_variables(f: Formula) -> frozenset[Var]:

@@ -15,6 +15,7 @@ from lark import Token, Transformer, v_args
 
 from ..errors import Span, SpecSyntaxError
 from . import syntax as A
+from .limits import MAX_NESTING
 
 GRAMMAR_NAME = "hyperstl.lark"
 
@@ -447,6 +448,23 @@ def _end_position(text: str) -> tuple[int, int]:
     return 1, 1
 
 
+_TOO_DEEP_HINT = "split long sums or deep nestings into parameters or definitions"
+
+
+def _too_deep(tree: lark.Tree) -> lark.Tree | None:
+    """The first subtree (in source order) nested more than ``MAX_NESTING`` levels deep, or None.
+
+    Iterative: the point is to look at a tree too deep to recurse over.
+    """
+    stack = [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        if d > MAX_NESTING:
+            return node
+        stack.extend((c, d + 1) for c in reversed(node.children) if isinstance(c, lark.Tree))
+    return None
+
+
 def parse(text: str, path: str = "<spec>") -> A.SpecFile:
     """The AST of ``text``; raises :class:`SpecSyntaxError` with position and hint."""
     parser = _parser()
@@ -454,11 +472,19 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
         tree = parser.parse(text)
     except lark.UnexpectedInput as e:
         raise _syntax_error(e, text, parser) from None
+    deep = _too_deep(tree)
+    if deep is not None:
+        raise SpecSyntaxError(f"the spec nests more than {MAX_NESTING} levels deep here", _sp(deep.meta),
+                              _TOO_DEEP_HINT)
     try:
         return _TRANSFORMER.transform(tree)
     except lark.exceptions.VisitError as e:  # keep our own error's span, drop lark's wrapper
         if isinstance(e.orig_exc, SpecSyntaxError):
             raise e.orig_exc from None
+        if isinstance(e.orig_exc, RecursionError):  # pragma: no cover - MAX_NESTING is checked first
+            where = getattr(e.obj, "meta", None)
+            raise SpecSyntaxError("the spec nests too deeply to be processed", _sp(where) if where else None,
+                                  _TOO_DEEP_HINT) from None
         raise
 
 

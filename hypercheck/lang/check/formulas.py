@@ -7,11 +7,13 @@ comparisons desugared, so none of them reach the core.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import fields, is_dataclass, replace
 
 from ... import core as C
 from ...core.expr import evaluate_const, variables
 from .. import syntax as A
+from ..limits import MAX_EXPANSION_NODES
 from ..printer import expr_text, region_text
 from .expressions import const_int, is_vector_node, scalar, time_interval, vector
 from .regions import region, region_atom, region_by_name
@@ -190,6 +192,7 @@ def call(scope: Scope, n: A.Call, env, stack) -> C.Formula:
                    f"it is defined as {f}({', '.join(p.id for p in d.params)}) at line {d.span.line}"
                    if d.span else None)
     inner = {p.id: value(scope, a, env) for p, a in zip(d.params, n.args)}
+    charge(scope, 1, d.body, n.span, f"expanding '{f}' here")
     # A definition sees its own parameters and the global names, never the caller's bindings.
     return formula(scope, d.body, inner, stack + (f,))
 
@@ -207,6 +210,11 @@ def list_values(scope: Scope, src, env) -> list[Value]:
                 k = const_int(scope, args[1], f"the count of {fn}", env=env, unit="")
                 if k > len(items):
                     scope.fail(f"{fn} of {len(items)} elements taken {k} at a time is empty", args[1].span)
+                count = math.comb(len(items), k) if fn == "combinations" else math.perm(len(items), k)
+                if count > MAX_EXPANSION_NODES:
+                    scope.fail(f"{fn} of {len(items)} elements taken {k} at a time has {count:,} elements,"
+                               f" more than an expansion may build ({MAX_EXPANSION_NODES:,})", src.span,
+                               "use fewer elements or a smaller count")
                 gen = itertools.combinations if fn == "combinations" else itertools.permutations
                 return [TupleVal(tuple(c)) for c in gen(items, k)]
             # zip
@@ -226,6 +234,7 @@ def expansion(scope: Scope, n: A.Expansion, env, stack) -> C.Formula:
     names = [x.id for x in n.names]
     if len(set(names)) != len(names):
         scope.fail("an expansion binds the same name twice", n.span)
+    charge(scope, len(elems), n.body, n.span, f"this expansion over {len(elems):,} elements")
     parts = []
     for el in elems:
         if n.tuple_binder:
@@ -246,3 +255,39 @@ def expansion(scope: Scope, n: A.Expansion, env, stack) -> C.Formula:
     if len(parts) == 1:
         return parts[0]
     return C.Or(tuple(parts)) if n.kind == "any" else C.And(tuple(parts))
+
+
+def syntax_size(scope: Scope, n: A.Node) -> int:
+    """The number of syntax nodes in ``n`` (counted once per node, without recursion)."""
+    key = id(n)
+    if key not in scope.sizes:
+        count, stack = 0, [n]
+        while stack:
+            x = stack.pop()
+            count += 1
+            for f in fields(x):
+                v = getattr(x, f.name)
+                if isinstance(v, tuple):
+                    stack.extend(c for c in v if is_dataclass(c) and not isinstance(c, type))
+                elif is_dataclass(v) and not isinstance(v, type) and f.name != "span":
+                    stack.append(v)
+        scope.sizes[key] = count
+    return scope.sizes[key]
+
+
+def charge(scope: Scope, copies: int, body: A.Node, span, what: str) -> None:
+    """Count ``copies`` of ``body`` against the expansion limit before they are built; fail at ``span`` past it.
+
+    A definition that calls another twice doubles per level, and nested
+    expansions multiply: counted as they are built, the formula cannot
+    outgrow the limit by more than one body, and the error points at the
+    use that crossed it (reported once: the uses still pending stop quietly).
+    """
+    if scope.expansion_over:
+        raise _Abort
+    scope.expanded += copies * syntax_size(scope, body)
+    if scope.expanded > MAX_EXPANSION_NODES:
+        scope.expansion_over = True
+        scope.fail(f"{what} makes the formula larger than {MAX_EXPANSION_NODES:,} nodes, the limit of"
+                   " definitions and expansions", span,
+                   "a definition that uses another twice doubles in size per level; nested expansions multiply")

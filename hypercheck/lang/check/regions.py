@@ -30,12 +30,15 @@ def region(scope: Scope, r: A.Region, name: str, env: dict[str, Value] | None = 
             for row in rows:
                 coefs = [const(scope, c, "a polytope coefficient", env) for c in row.coefs]
                 bound = const(scope, row.bound, "a polytope bound", env)
-                norm = math.sqrt(sum(c * c for c in coefs))
-                if norm == 0.0:
+                unit = _unit_row(coefs, bound)
+                if unit is None:
                     scope.fail("a polytope row needs a non-zero coefficient", row.span)
-                # Unit rows make the margin a Euclidean distance, comparable with a box's.
-                A_rows.append(tuple(c / norm for c in coefs))
-                b.append(bound / norm)
+                if not math.isfinite(unit[1]):
+                    scope.fail(f"a row of polytope {name} has a bound too large for its coefficients: "
+                               f"{bound:g} over a coefficient norm of at most {max(map(abs, coefs)):g}", row.span,
+                               "scale the row: divide its coefficients and its bound by the same number")
+                A_rows.append(unit[0])
+                b.append(unit[1])
             region = C.Region(name, dims.pop(), "polytope", out.id if out else None, A=tuple(A_rows), b=tuple(b))
             k = region.dim
             if scope.is_empty(np.array(A_rows), np.array(b), np.full(k, -np.inf), np.full(k, np.inf)):
@@ -59,6 +62,28 @@ def region(scope: Scope, r: A.Region, name: str, env: dict[str, Value] | None = 
         if odim != region.dim:
             scope.fail(f"region {name} has {region.dim} dimension(s) but output '{out}' has {odim}", r.span)
     return region
+
+
+def _unit_row(coefs: list[float], bound: float) -> tuple[tuple[float, ...], float] | None:
+    """The row ``coefs . y <= bound`` divided by the Euclidean norm of ``coefs``; None if they are all zero.
+
+    Unit rows make the margin a Euclidean distance, comparable with a box's.
+    The coefficients are first scaled by a power of two (exact) so that the
+    largest is in [0.5, 1): squaring 1e300 would overflow to inf and turn the
+    row into zeros.  The bound can still overflow when the coefficients are
+    tiny; it comes back infinite then, for the caller to refuse.
+    """
+    big = max(abs(c) for c in coefs)
+    if big == 0.0:
+        return None
+    _, e = math.frexp(big)
+    scaled = [math.ldexp(c, -e) for c in coefs]
+    norm = math.hypot(*scaled)
+    try:
+        b = math.ldexp(bound / norm, -e)
+    except OverflowError:
+        b = math.copysign(math.inf, bound)
+    return tuple(c / norm for c in scaled), b
 
 
 def region_by_name(scope: Scope, n: A.Name, env: dict[str, Value]) -> C.Region:

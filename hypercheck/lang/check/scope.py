@@ -105,6 +105,11 @@ class Scope:
         # objective's robustness(...) and trace terms read them.
         self.horizon = 0
         self.prefix_kinds: list[str] = []
+        # Syntax nodes built by expanding definitions and expansions so far (limits.MAX_EXPANSION_NODES),
+        # and whether the limit has been reported (it is reported once, at the use that crossed it).
+        self.expanded = 0
+        self.expansion_over = False
+        self.sizes: dict[int, int] = {}  # id(syntax node) -> its number of nodes, for bodies expanded
 
     def fail(self, message: str, span: Span | None, hint: str | None = None):
         self.errors.append(SpecError(message, span, hint))

@@ -12,6 +12,7 @@ import math
 from ... import core as C
 from ...errors import SpecErrors, SpecWarning
 from .. import syntax as A
+from ..limits import MAX_FORMULA_NESTING
 from .expressions import const, const_int
 from .formulas import formula
 from .objective import objective
@@ -96,7 +97,12 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
             scope.attempt(scope.fail, "the formula has no quantifier prefix", fd.span,
                           "start it with e.g. 'exists a.' and refer to states as a.x")
         if systems:  # check the formula even when the system had errors: its names are known
-            body = scope.attempt(formula, scope, fd.body, env)
+            body = too_deep_at(scope, fd.body.span, formula, scope, fd.body, env)
+        if body is not None and C.nesting(body) > MAX_FORMULA_NESTING:
+            scope.attempt(scope.fail, f"with its definitions expanded the formula nests {C.nesting(body):,} levels"
+                          f" deep, more than {MAX_FORMULA_NESTING:,}", fd.body.span,
+                          "a chain of definitions nests as deep as all of them together: flatten some of them")
+            body = None
         if body is not None:
             d = C.depth(body)
             if horizon and d > horizon:
@@ -110,7 +116,7 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
             scope.warnings.append(SpecWarning(
                 f"definition '{name}' is never used, so its body was not checked", d.name.span))
     if od is not None and systems:
-        checked_objective = scope.attempt(objective, scope, od, env, body)
+        checked_objective = too_deep_at(scope, od.span, objective, scope, od, env, body)
     if scope.tolerance is None and scope.tolerance_needed_at is not None:
         scope.attempt(scope.fail, "'==' between real values needs a tolerance", scope.tolerance_needed_at,
                       "add e.g. 'tolerance 0.01' to the spec")
@@ -120,6 +126,20 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
     return C.Spec(system=checked_system, horizon=horizon, tolerance=scope.tolerance, prefix=tuple(prefix), body=body,
                   objective=checked_objective, options=checked_options, expect=expect,
                   regions=tuple(scope.regions.values()), warnings=tuple(scope.warnings), path=scope.path)
+
+
+def too_deep_at(scope: Scope, span, fn, *args):
+    """``fn(*args)`` as :meth:`Scope.attempt` does it, with a stack overflow reported at ``span``.
+
+    The syntax's nesting is bounded, but a chain of definitions can nest deeper
+    than the stack allows while the checker expands it.
+    """
+    try:
+        return scope.attempt(fn, *args)
+    except RecursionError:
+        scope.attempt(scope.fail, "with its definitions expanded this nests too deeply to be checked", span,
+                      "a chain of definitions nests as deep as all of them together: flatten some of them")
+        return None
 
 
 def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:

@@ -24,8 +24,11 @@ def minimise_de(fun, bounds: np.ndarray, *, init: np.ndarray, maxiter: int, seed
     def callback(intermediate_result):
         return stop_below is not None and best["f"] < stop_below
 
-    res = optimize.differential_evolution(
-        wrapped, bounds=list(map(tuple, bounds)), init=init, maxiter=maxiter, seed=seed, polish=False,
-        vectorized=True, updating="deferred", callback=callback, tol=0.0,
-    )
+    # scipy's convergence test squares the population's values; robustness near 1e300
+    # (a spec's huge bound) overflows there, harmlessly, and must not print a warning.
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = optimize.differential_evolution(
+            wrapped, bounds=list(map(tuple, bounds)), init=init, maxiter=maxiter, seed=seed, polish=False,
+            vectorized=True, updating="deferred", callback=callback, tol=0.0,
+        )
     return np.asarray(res.x), float(res.fun), int(res.nfev)
