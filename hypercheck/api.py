@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import io
 import sys
 import time
@@ -33,7 +34,8 @@ from .semantics.monitor import evaluate_trace_set
 from .semantics.traces import outside_initial_set
 from .solve.limits import Limits
 from .solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
-from .traceio import DataFileError, SignalSet
+from .lang.limits import MAX_SPEC_BYTES
+from .traceio import DataFileError, SignalSet, UnreadableFile, read_bounded
 
 __all__ = [
     "load", "loads", "read_spec_text", "synth", "verify", "monitor", "simulate", "initial_states",
@@ -76,12 +78,25 @@ def deep_stack(what: str):
 def loads(text: str, path: str = "<spec>") -> C.Spec:
     """The checked core spec of ``text``."""
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
-    with deep_stack("processed"):
+    with deep_stack("processed"), _no_cycle_collection():
         t0 = time.perf_counter()
         tree = parse(text, path)
         t1 = time.perf_counter()
         spec = check(tree, path, is_empty=_is_empty)
         return dataclasses.replace(spec, front_seconds={"parse": t1 - t0, "check": time.perf_counter() - t1})
+
+
+@contextlib.contextmanager
+def _no_cycle_collection():
+    """Pause the cyclic garbage collector: parsing allocates an object per token and node, none of them in
+    cycles, and the collector's repeated passes over them made a 1 MiB spec's parse grow faster than its size."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def _is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -92,9 +107,16 @@ def _is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> b
 
 
 def read_spec_text(path: str | Path) -> str:
-    """The text of a spec file; raises :class:`SpecFileError` if it cannot be read."""
+    """The text of a spec file; raises :class:`SpecFileError` if it cannot be read.
+
+    A path that is not a regular file (a FIFO, a device such as /dev/zero) or a file
+    over ``lang.limits.MAX_SPEC_BYTES`` (1 MiB) is refused without reading it.
+    """
     try:
-        return Path(path).read_text(encoding="utf-8-sig")
+        text = read_bounded(path, MAX_SPEC_BYTES).decode("utf-8-sig")
+        return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+    except UnreadableFile as e:
+        raise SpecFileError(f"cannot read spec file: {e.reason}") from None
     except (OSError, UnicodeDecodeError) as e:
         reason = getattr(e, "strerror", None) or str(e)
         raise SpecFileError(f"cannot read spec file: {reason}") from None

@@ -18,6 +18,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
+import stat
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,29 +52,78 @@ class DataFileError(InputDataError):
         return super().render(self.path, self.text)
 
 
+# The largest data file read: a CSV's bytes, or an .npz's arrays once decompressed.  Reading
+# takes several times this in memory, so the limit is what keeps a stray path bounded.
+MAX_DATA_BYTES = 128 << 20  # 128 MiB
+
+
+class UnreadableFile(Exception):
+    """A file refused before it is read: not a regular file, or larger than its limit; ``reason`` says which."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):g} MiB"
+
+
+def read_bounded(path: str | Path, limit: int) -> bytes:
+    """The bytes of the regular file at ``path``; raises :class:`UnreadableFile` past ``limit`` bytes, or OSError.
+
+    Opened without blocking, so a FIFO with no writer is refused rather than
+    waited on; a device such as /dev/zero is not a regular file; and at most
+    ``limit + 1`` bytes are ever read, in case the file grows meanwhile.
+    """
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise UnreadableFile("not a regular file")
+        if st.st_size > limit:
+            raise UnreadableFile(f"it has {st.st_size:,} bytes, more than the limit of {_mib(limit)}")
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise UnreadableFile(f"it has more than the limit of {_mib(limit)}")
+    return data
+
+
 def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> SignalSet:
     """The signals in a CSV or .npz file, with exactly ``columns`` (in that order)."""
     path = Path(path)
     try:
+        data = read_bounded(path, MAX_DATA_BYTES)
         if path.suffix == ".npz":
-            return _read_npz(path, columns, kind)
-        text = path.read_text(encoding="utf-8")
+            return _read_npz(path, data, columns, kind)
+        text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+    except UnreadableFile as e:
+        raise DataFileError(str(path), f"cannot read {kind} file: {e.reason}") from None
     except OSError as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise DataFileError(str(path), f"cannot read {kind} file: it is not UTF-8 text ({e.reason} at byte"
+                                       f" {e.start})") from None
     return _read_csv(str(path), text, columns, kind)
 
 
-def _read_npz(path: Path, columns, kind) -> SignalSet:
+def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
     key = "traces" if kind == "traces" else "inputs"
     try:
-        with np.load(path, allow_pickle=False) as z:
+        # An .npz is a zip: a small file can hold arrays of any size, so its members are measured first.
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            unpacked = sum(i.file_size for i in zf.infolist())
+        if unpacked > MAX_DATA_BYTES:
+            raise DataFileError(str(path), f"cannot read {kind} file: its arrays have {unpacked:,} bytes, more than"
+                                           f" the limit of {_mib(MAX_DATA_BYTES)}")
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
             if key not in z:
                 raise DataFileError(str(path), f"the .npz file has no array '{key}' (it has: {', '.join(z.files)})")
             values = np.asarray(z[key], dtype=float)
             if values.ndim == 2:  # one trace
                 values = values[None]
             ids = tuple(str(i) for i in z["ids"]) if "ids" in z else tuple(str(i) for i in range(len(values)))
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e}") from None
     if values.ndim != 3 or values.shape[2] != len(columns):
         raise DataFileError(str(path), f"array '{key}' has shape {values.shape}; expected (n, T, {len(columns)})"
@@ -86,7 +138,12 @@ def _read_npz(path: Path, columns, kind) -> SignalSet:
 
 
 def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
-    rows = list(csv.reader(io.StringIO(text)))
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = list(reader)
+    except csv.Error as e:  # a field over csv's size limit, a NUL byte: not a CSV file of signals
+        raise DataFileError(path, f"the {kind} file is not valid CSV: {e}", reader.line_num or None,
+                            text=text) from None
     if not rows or not any(c.strip() for c in rows[0]):
         raise DataFileError(path, f"the {kind} file is empty", text=text)
     header = [c.strip() for c in rows[0]]
