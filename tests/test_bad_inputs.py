@@ -181,7 +181,8 @@ def test_monitor_rejects_bad_spec_the_same_way(case, capsys):
 
 # A few files through the real entry point: a syntax error, a semantic error with
 # a hint, several errors, an error without a position, one on a tab-indented line.
-SUBPROCESS_SAMPLE = ["syntax_unexpected_eof", "unknown_region", "three_errors", "missing_system", "syntax_after_tab"]
+SUBPROCESS_SAMPLE = ["syntax_unexpected_eof", "unknown_region", "three_errors", "missing_system", "syntax_after_tab",
+                     "deep_nesting_implies", "deep_nesting_definitions"]
 
 
 @pytest.mark.parametrize("name", SUBPROCESS_SAMPLE)
@@ -349,3 +350,120 @@ def test_spec_with_byte_order_mark_is_accepted(capsys, tmp_path):
     spec.write_bytes(b"\xef\xbb\xbf" + GOOD_WALKER.read_bytes())
     rc, out, err = run_inprocess(capsys, ["check", str(spec)])
     assert rc == 0, err
+
+
+# ---------------------------------------------------------------------------- hostile files (issue 13)
+
+# Paths that are not regular files, or are over the size limit, are refused unread:
+# each of these once hung (a FIFO with no writer, /dev/zero) or ran out of memory.
+DEVICES = [p for p in ("/dev/zero", "/dev/urandom") if Path(p).exists()]
+
+
+def _fifo(tmp_path: Path, name: str) -> Path:
+    if not hasattr(__import__("os"), "mkfifo"):
+        pytest.skip("no FIFOs on this platform")
+    p = tmp_path / name
+    __import__("os").mkfifo(p)
+    return p
+
+
+def _sparse(tmp_path: Path, name: str, size: int) -> Path:
+    p = tmp_path / name
+    with open(p, "wb") as f:
+        f.truncate(size)  # sparse: no disk or time spent on the bytes
+    return p
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_spec_device_is_refused(device, capsys):
+    rc, out, err = run_inprocess(capsys, ["check", device])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{device}: error: cannot read spec file: not a regular file"), err
+
+
+def test_spec_fifo_is_refused(capsys, tmp_path):
+    fifo = _fifo(tmp_path, "spec.hstl")
+    rc, out, err = run_inprocess(capsys, ["check", str(fifo)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{fifo}: error: cannot read spec file: not a regular file"), err
+
+
+def test_spec_over_the_size_limit_is_refused(capsys, tmp_path):
+    from hypercheck.lang.limits import MAX_SPEC_BYTES
+
+    big = _sparse(tmp_path, "big.hstl", MAX_SPEC_BYTES + 1)
+    rc, out, err = run_inprocess(capsys, ["check", str(big)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{big}: error: cannot read spec file: it has {MAX_SPEC_BYTES + 1:,} bytes,"
+                          " more than the limit of 1 MiB"), err
+
+
+def test_spec_at_the_size_limit_is_read(capsys, tmp_path):
+    """The limit is on the size, not below it: a spec padded with a comment to exactly the limit loads."""
+    from hypercheck.lang.limits import MAX_SPEC_BYTES
+
+    text = GOOD_WALKER.read_text(encoding="utf-8")
+    spec = tmp_path / "padded.hstl"
+    spec.write_text(text + "#" * (MAX_SPEC_BYTES - len(text.encode("utf-8"))), encoding="utf-8")
+    assert spec.stat().st_size == MAX_SPEC_BYTES
+    rc, out, err = run_inprocess(capsys, ["check", str(spec)])
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_traces_device_is_refused(device, capsys):
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", device])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{device}: error: cannot read traces file: not a regular file"), err
+
+
+def test_traces_fifo_is_refused(capsys, tmp_path):
+    fifo = _fifo(tmp_path, "traces.csv")
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(fifo)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{fifo}: error: cannot read traces file: not a regular file"), err
+
+
+def test_inputs_over_the_size_limit_is_refused(capsys, tmp_path):
+    from hypercheck.traceio import MAX_DATA_BYTES
+
+    big = _sparse(tmp_path, "inputs.csv", MAX_DATA_BYTES + 1)
+    rc, out, err = run_inprocess(capsys, ["simulate", str(GOOD_WALKER), "--inputs", str(big)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{big}: error: cannot read inputs file: it has {MAX_DATA_BYTES + 1:,} bytes"), err
+
+
+def test_npz_that_decompresses_past_the_limit_is_refused(capsys, tmp_path):
+    """An .npz is a zip: a few kilobytes can unpack to more than the limit, so the members are measured."""
+    import numpy as np
+
+    from hypercheck.traceio import MAX_DATA_BYTES
+
+    n = MAX_DATA_BYTES // 8 + 8  # float64 zeros: compresses to almost nothing
+    path = tmp_path / "bomb.npz"
+    np.savez_compressed(path, traces=np.zeros((1, n, 1)))
+    assert path.stat().st_size < MAX_DATA_BYTES // 100
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err
+    assert "cannot read traces file: its arrays have" in err and "more than the limit of 128 MiB" in err, err
+
+
+def test_traces_csv_field_over_csv_limit_is_bad_input(capsys, tmp_path):
+    path = tmp_path / "one_field.csv"
+    path.write_text("#" * 200_000 + "\n", encoding="utf-8")
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{path}:1:1: error: the traces file is not valid CSV: field larger than field limit"), err
+
+
+def test_spec_with_crlf_line_ends_reads_as_before(capsys, tmp_path):
+    """Specs are read as bytes now (to bound them); Windows line ends still read as text mode read them."""
+    spec = tmp_path / "crlf.hstl"
+    spec.write_bytes(GOOD_WALKER.read_bytes().replace(b"\n", b"\r\n"))
+    rc, out, err = run_inprocess(capsys, ["check", str(spec)])
+    assert rc == 0, err
+    bad = tmp_path / "crlf_bad.hstl"
+    bad.write_bytes(b"system s\r\n  state x in [0, 1]\r\n  next x = x\r\n  init x = 0\r\nend\r\nhorizon 0\r\n")
+    rc, out, err = run_inprocess(capsys, ["check", str(bad)])
+    assert rc == 2 and err.startswith(f"{bad}:6:9: error: "), err
+    assert "\r" not in err

@@ -62,6 +62,27 @@ def test_polytope_rows_are_normalised_to_distances():
     assert atom_robustness(f, (1.0, 1.0)) == pytest.approx(1 / math.sqrt(2))
 
 
+@pytest.mark.parametrize("scale", [1e300, 1e-300, 1e200, 2.0 ** 1000, 1e-310])
+def test_polytope_rows_of_extreme_coefficients_are_the_same_region(scale):
+    """A row scaled by any factor is the same half-plane: the squares of 1e300 overflowed the norm to inf,
+    which made the row all zeros (a wrong region in check, a crash in verify)."""
+    f = spec("exists a. a.pos in Q", f"region Q = polytope(pos: [{scale!r}, {scale!r}] <= {3 * scale!r})").body
+    for point in [(1.0, 1.0), (2.0, 2.0), (0.0, 3.0), (10.0, 0.0)]:
+        # Reference: the distance to the line px + py = 3, from the point itself.
+        assert atom_robustness(f, point) == pytest.approx((3 - sum(point)) / math.sqrt(2), rel=1e-12, abs=1e-12)
+
+
+def test_polytope_row_of_mixed_magnitudes_keeps_its_direction():
+    f = spec("exists a. a.pos in Q", "region Q = polytope(pos: [1e300, 1e-300] <= 2e300)").body
+    assert rows_at(f, (1.0, 5.0)) == [pytest.approx(1.0)]  # px <= 2: the py coefficient is negligible
+
+
+def test_polytope_bound_that_overflows_the_unit_row_is_refused():
+    with pytest.raises(SpecErrors) as e:
+        spec("exists a. a.pos in Q", "region Q = polytope(pos: [1e-300, 0] <= 1e300)")
+    assert "has a bound too large for its coefficients" in str(e.value.errors[0])
+
+
 def test_union_is_a_disjunction_and_not_in_a_negation():
     f = spec("exists a. a.pos in AB").body
     assert isinstance(f, C.Or) and [a.label for a in f.args] == ["a.pos in A", "a.pos in B"]
