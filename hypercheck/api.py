@@ -15,7 +15,9 @@ plain frozen dataclasses; nothing here prints.  Every error is a
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import io
 import sys
 import time
@@ -32,7 +34,8 @@ from .semantics.monitor import evaluate_trace_set
 from .semantics.traces import outside_initial_set
 from .solve.limits import Limits
 from .solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
-from .traceio import DataFileError, SignalSet
+from .lang.limits import MAX_SPEC_BYTES
+from .traceio import DataFileError, SignalSet, UnreadableFile, read_bounded
 
 __all__ = [
     "load", "loads", "read_spec_text", "synth", "verify", "monitor", "simulate", "initial_states",
@@ -48,27 +51,52 @@ class SpecFileError(HypercheckError):
     """The spec file itself cannot be read."""
 
 
-# Parsing, checking and printing recurse over the syntax tree; deeply nested
-# expressions (a sum of hundreds of terms) need more than Python's default.
+# Parsing, checking, printing, encoding and monitoring recurse over the formula;
+# a formula as deep as the language allows (lang/limits.py: 1,000 levels of syntax,
+# 4,000 with definitions expanded) needs more than Python's default.
 _RECURSION_LIMIT = 20_000
+
+
+@contextlib.contextmanager
+def deep_stack(what: str):
+    """Run with room for the deepest formula the checker lets through; a stack overflow is bad input, not a crash.
+
+    The API's functions run in it; the command line runs a whole command in it
+    (its reports print the formula, recursively too).
+    """
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
+    try:
+        yield
+    except RecursionError:
+        raise SpecError(f"the spec nests expressions too deeply to be {what}", None,
+                        "split long sums or deep nestings into parameters or definitions") from None
+    finally:
+        sys.setrecursionlimit(old)
 
 
 def loads(text: str, path: str = "<spec>") -> C.Spec:
     """The checked core spec of ``text``."""
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
-    old = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(old, _RECURSION_LIMIT))
-    try:
+    with deep_stack("processed"), _no_cycle_collection():
         t0 = time.perf_counter()
         tree = parse(text, path)
         t1 = time.perf_counter()
         spec = check(tree, path, is_empty=_is_empty)
         return dataclasses.replace(spec, front_seconds={"parse": t1 - t0, "check": time.perf_counter() - t1})
-    except RecursionError:
-        raise SpecError("the spec nests expressions too deeply to be processed", None,
-                        "split long sums or deep nestings into parameters or definitions") from None
+
+
+@contextlib.contextmanager
+def _no_cycle_collection():
+    """Pause the cyclic garbage collector: parsing allocates an object per token and node, none of them in
+    cycles, and the collector's repeated passes over them made a 1 MiB spec's parse grow faster than its size."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
     finally:
-        sys.setrecursionlimit(old)
+        if was_enabled:
+            gc.enable()
 
 
 def _is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -79,9 +107,16 @@ def _is_empty(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> b
 
 
 def read_spec_text(path: str | Path) -> str:
-    """The text of a spec file; raises :class:`SpecFileError` if it cannot be read."""
+    """The text of a spec file; raises :class:`SpecFileError` if it cannot be read.
+
+    A path that is not a regular file (a FIFO, a device such as /dev/zero) or a file
+    over ``lang.limits.MAX_SPEC_BYTES`` (1 MiB) is refused without reading it.
+    """
     try:
-        return Path(path).read_text(encoding="utf-8-sig")
+        text = read_bounded(path, MAX_SPEC_BYTES).decode("utf-8-sig")
+        return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+    except UnreadableFile as e:
+        raise SpecFileError(f"cannot read spec file: {e.reason}") from None
     except (OSError, UnicodeDecodeError) as e:
         reason = getattr(e, "strerror", None) or str(e)
         raise SpecFileError(f"cannot read spec file: {reason}") from None
@@ -131,8 +166,9 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     from .solve import engine
 
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
-    return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver, witness,
-                                           min_robustness, confirm, solve_time_limit))
+    with deep_stack("solved"):
+        return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
+                                               witness, min_robustness, confirm, solve_time_limit))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
@@ -147,8 +183,9 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     """
     from .solve import engine
 
-    return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
-                                            confirm=confirm, solve_time_limit=solve_time_limit))
+    with deep_stack("solved"):
+        return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
+                                                confirm=confirm, solve_time_limit=solve_time_limit))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
@@ -169,14 +206,16 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
     if spec.body is None:
         raise InputDataError("the spec has no formula to monitor")
     T = traces.values.shape[1]
-    need = C.depth(spec.body) + 1
+    with deep_stack("monitored"):
+        need = C.depth(spec.body) + 1
     if T < need:
         raise _data_error(traces, f"the traces have {T} samples but the formula looks {need - 1} steps ahead:"
                                   f" it needs at least {need}")
     if not np.isfinite(traces.values).all():
         raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
     t0 = time.perf_counter()
-    res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
+    with deep_stack("monitored"):
+        res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
     t_mon = time.perf_counter() - t0
     warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
@@ -242,7 +281,8 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
     t0 = time.perf_counter()
-    states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
+    with deep_stack("simulated"):
+        states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
     t_sim = time.perf_counter() - t0
     warnings = list(_sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)
