@@ -579,30 +579,31 @@ class _TraceSet:
             R, B = _quantify(self.prefix[q].kind, R, B, axis=q - l)
         return R, B
 
-    def vector(self, fixed: tuple[int, ...]):
-        """``(R, B, grid)``: sub-results for each trace of position ``len(fixed)``.
+    def vector(self, fixed: tuple[int, ...], lo: int = 0, hi: int | None = None):
+        """``(R, B, grid)``: sub-results for traces ``lo:hi`` (default all) of position ``len(fixed)``.
 
         ``grid`` is the whole remaining ``(R, B)`` grid when it was computed in
         one piece (so deeper choices need no re-evaluation), else ``None``.
         """
         l = len(fixed)
-        m = self.m[l]
+        hi = self.m[l] if hi is None else hi
+        m = hi - lo
         c = self._max_chunk(fixed)
         if c >= m:
-            R, B = self.grid(fixed, 0, m)
+            R, B = self.grid(fixed, lo, hi)
             Rv, Bv = self.reduce_inner(R, B, l)
             return Rv, Bv, (R, B)
         Rv = np.empty(m)
         Bv = np.empty(m, dtype=bool)
         if c >= 1:
-            for start in range(0, m, c):
-                stop = min(start + c, m)
+            for start in range(lo, hi, c):
+                stop = min(start + c, hi)
                 R, B = self.grid(fixed, start, stop)
-                Rv[start:stop], Bv[start:stop] = self.reduce_inner(R, B, l)
+                Rv[start - lo:stop - lo], Bv[start - lo:stop - lo] = self.reduce_inner(R, B, l)
                 del R, B
         else:  # even one trace of this position is too big: split the next one
-            for i in range(m):
-                Rv[i], Bv[i] = self.value(fixed + (i,))
+            for i in range(lo, hi):
+                Rv[i - lo], Bv[i - lo] = self.value(fixed + (i,))
         return Rv, Bv, None
 
     def value(self, fixed: tuple[int, ...]):
@@ -620,6 +621,7 @@ def evaluate_trace_set(
     traces: np.ndarray,
     *,
     memory_budget: int = 2**27,
+    outer: range | None = None,
 ) -> TraceSetResult:
     """Robustness, truth and critical choices of ``prefix . body`` over a finite trace set.
 
@@ -630,6 +632,12 @@ def evaluate_trace_set(
     that about ``memory_budget`` array elements at most are alive at once
     (never less than one tuple); min and max are exact, so the chunked result
     is identical to the unchunked one.
+
+    ``outer`` (a range of trace indices, step 1) restricts the outermost
+    quantifier to those traces, the others still range over all ``n``: the
+    pieces of a distributed evaluation (``hypercheck.cli.distributed``), whose
+    choices index the whole set.  A body that never mentions the outermost
+    position does not depend on its trace, so there ``outer`` changes nothing.
     """
     traces = np.asarray(traces, dtype=np.float64)
     if traces.ndim != 3:
@@ -649,8 +657,12 @@ def evaluate_trace_set(
             f"the body refers to trace position {max(used)}, but the prefix has only "
             f"{len(prefix)} quantifier(s)"
         )
+    if outer is not None and not (outer.step == 1 and 0 <= outer.start < outer.stop <= n):
+        raise ValueError(f"outer must be a non-empty range of step 1 within 0..{n}, got {outer}")
     # The value at t = 0 looks at samples 0 .. depth only.
     ts = _TraceSet(prefix, body, np.ascontiguousarray(traces[:, : d + 1]), memory_budget)
+    lo = 0 if outer is None or 0 not in used else outer.start
+    hi = None if outer is None or 0 not in used else outer.stop
 
     if not prefix:
         R, B = ts.grid(())
@@ -664,12 +676,14 @@ def evaluate_trace_set(
         if sub is not None:
             Rv, Bv = ts.reduce_inner(sub[0], sub[1], l)
         else:
-            Rv, Bv, sub = ts.vector(fixed)
+            Rv, Bv, sub = ts.vector(fixed, lo, hi) if l == 0 else ts.vector(fixed)
         if top is None:
             top = _quantify(q.kind, Rv, Bv)
         c = _choose(q, Rv, Bv)
-        choices.append(c)
-        fixed += (c.trace,)
         if sub is not None:
             sub = (sub[0][c.trace], sub[1][c.trace])
+        if l == 0 and lo:
+            c = Choice(q, c.trace + lo, c.role)  # Rv and the grid start at trace lo
+        choices.append(c)
+        fixed += (c.trace,)
     return TraceSetResult(float(top[0]), bool(top[1]), tuple(choices))
