@@ -188,11 +188,15 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
                                                 confirm=confirm, solve_time_limit=solve_time_limit))
 
 
-def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
+def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> MonitorOutcome:
     """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them).
 
     ``traces`` is a :class:`SignalSet` (as read from CSV or .npz) or an array of states of shape
     (traces, samples, states), whose traces are then named 0, 1, ...
+
+    ``evaluate`` replaces :func:`~hypercheck.semantics.monitor.evaluate_trace_set` (same
+    arguments, same result), e.g. by one that runs on a Dask cluster
+    (``hypercheck.cli.distributed.trace_set_evaluator``).
     """
     if not isinstance(traces, SignalSet):
         arr = np.asarray(traces, dtype=float)
@@ -215,7 +219,7 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
         raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
     t0 = time.perf_counter()
     with deep_stack("monitored"):
-        res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
+        res = (evaluate or evaluate_trace_set)(spec.prefix, spec.body, traces.values)
     t_mon = time.perf_counter() - t0
     warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),

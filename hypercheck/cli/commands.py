@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .. import __version__, api
 from .. import core as C
-from ..errors import HypercheckError, InputDataError, SolverError, SpecErrors
+from ..errors import HypercheckError, InputDataError, SolverError, SpecErrors, UsageError
 from ..present import report as R
 from ..present.plot import check_path, plot_outcome
 from ..present.results import document, error_document, error_entry
@@ -27,6 +27,8 @@ from ..present.summary import spec_summary
 from ..solve.verdict import SynthStatus, TraceRole, Verdict
 from ..solve.limits import clear_stop, request_stop
 from ..traceio import SignalSet, format_csv, read_signals, write_signals, write_text
+from . import distributed  # imports Dask only when a scheduler is asked for
+from .distributed import ClusterLost
 from .regress import collect, regression_document, run_all
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
@@ -85,6 +87,12 @@ def _gap(text: str) -> float:
     return _number(text, lambda v: 0 <= v <= 1, "a relative gap between 0 and 1 (1e-4 is 0.01%)")
 
 
+def scheduler_option(sp) -> None:
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run on a Dask cluster: the scheduler's address (tcp://host:8786), or 'local' for a"
+                         " LocalCluster on this machine (pip install 'hypercheck[cluster]')")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
     p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
@@ -104,6 +112,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="CSV, .npz or .json trace files (a .json: a document of synth, verify or simulate)")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
+    scheduler_option(m)
     def solver_options(sp):
         sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
                         help="seconds for the whole run; then the answer is unknown, with the best candidate"
@@ -146,7 +155,8 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
     t.add_argument("paths", nargs="*", default=["specs"], metavar="PATH", help="spec files or folders (default: specs)")
     t.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
-                   help="run N specs in parallel processes")
+                   help="run N specs in parallel processes (with --scheduler local: N worker processes)")
+    scheduler_option(t)
     t.add_argument("--json", action="store_true", help="print the results as one JSON document")
     t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
     t.add_argument("--time-limit", type=_positive_seconds, metavar="S",
@@ -209,7 +219,11 @@ def _cmd_monitor(args) -> int:
         check_path(args.plot)
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
-    out = api.monitor(spec, traces)
+    if args.scheduler:
+        with distributed.connect(args.scheduler) as client:
+            out = api.monitor(spec, traces, evaluate=distributed.trace_set_evaluator(client))
+    else:
+        out = api.monitor(spec, traces)
     if args.plot:
         plot_outcome(out, args.plot)
     if args.json:
@@ -344,8 +358,18 @@ def _cmd_test(args) -> int:
     files = collect(args.paths)
     console = R.make_console()  # --quiet trims the table, it does not silence the summary
     t0 = time.perf_counter()
-    with R.live_regression(console, len(files), enabled=not (args.json or args.quiet)) as tick:
-        results = run_all(files, jobs=args.jobs, time_limit=args.time_limit, on_result=tick)
+    if args.scheduler and args.scheduler != "local" and args.jobs > 1:
+        raise UsageError("-j sets the number of local worker processes; a Dask cluster at an address has the"
+                         " workers it has (drop -j, or use --scheduler local -j N)")
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.scheduler:
+            client = stack.enter_context(distributed.connect(args.scheduler, args.jobs if args.jobs > 1 else None))
+        with R.live_regression(console, len(files), enabled=not (args.json or args.quiet)) as tick:
+            if client is not None:
+                results = distributed.run_all(client, files, time_limit=args.time_limit, on_result=tick)
+            else:
+                results = run_all(files, jobs=args.jobs, time_limit=args.time_limit, on_result=tick)
     wall = time.perf_counter() - t0
     if args.json:
         print(json.dumps({**regression_document(results), "wall_seconds": wall}, indent=2))
@@ -379,11 +403,12 @@ def main(argv: list[str] | None = None) -> int:
         if as_json:
             _print_error_json(args.command, EXIT_BAD_INPUT, _entries(bad.error, args.spec))
         return EXIT_BAD_INPUT
-    except SolverError as e:
-        # The solver failed in a way that is not a verdict: the answer is unknown, with the cause.
+    except (SolverError, ClusterLost) as e:
+        # The solver (or the cluster) failed in a way that is not a verdict: the answer is unknown, with the cause.
         print(f"hypercheck: unknown: {e.message}", file=sys.stderr)
         if as_json:
-            _print_error_json(args.command, EXIT_UNKNOWN, [error_entry("solver", e.message)])
+            _print_error_json(args.command, EXIT_UNKNOWN,
+                              [error_entry("cluster" if isinstance(e, ClusterLost) else "solver", e.message)])
         return EXIT_UNKNOWN
     except HypercheckError as e:
         where = getattr(args, "spec", None) or getattr(e, "path", None) or "hypercheck"
