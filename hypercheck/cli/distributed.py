@@ -47,7 +47,7 @@ def connect(address: str, workers: int | None = None) -> Iterator[object]:
     if address == "local":
         n = workers or os.cpu_count() or 1
         with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                      dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+                                      dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
             yield client
         return
     try:
@@ -73,23 +73,39 @@ def run_all(client, files: list[str], time_limit: float | None = None,
             on_result: Callable[[Result], None] | None = None) -> list[Result]:
     """Results in the order of ``files``, each spec run by :func:`run_one` as one task on the cluster.
 
-    A task that does not come back (its worker died, or it could not be sent) is an
-    error row with the cause; the other specs go on.
+    The cluster is given as many specs at a time as its workers have threads, so that a
+    worker holds only the specs it is running: when one dies, the specs it takes with
+    it are those that were running there (Dask runs a task whose worker died again on
+    another worker, up to its ``allowed-failures``). A task that does not come back is
+    an error row with the cause; the other specs go on.
     """
     distributed = _import_distributed()
-    # pure=False: a spec is run again if asked again (a file may change between runs).
-    futures = {client.submit(run_one, f, time_limit, pure=False, key=f"hypercheck-test-{i}-{os.path.basename(f)}"): f
-               for i, f in enumerate(files)}
+    waiting = list(reversed(files))
+    running: dict[object, str] = {}
+    done = distributed.as_completed()
+
+    def fill() -> None:
+        slots = max(1, sum(client.nthreads().values()))
+        while waiting and len(running) < slots:
+            path = waiting.pop()
+            # pure=False: a spec is run again if asked again (its file may have changed).
+            fut = client.submit(run_one, path, time_limit, pure=False)
+            running[fut] = path
+            done.add(fut)
+
+    fill()
     results: dict[str, Result] = {}
-    for fut in distributed.as_completed(futures):
-        path = futures[fut]
+    for fut in done:
+        path = running.pop(fut)
         try:
             r = fut.result()
         except Exception as e:  # noqa: BLE001 - one lost task must not stop the others
             r = _failed(path, e)
+        fut.release()
         results[path] = r
         if on_result:
             on_result(r)
+        fill()
     return [results[f] for f in files]
 
 
@@ -171,7 +187,9 @@ def trace_set_evaluator(client, pieces: int | None = None):
             # Nothing to split: the outermost quantifier's trace does not matter.
             return client.submit(evaluate_trace_set, prefix, body, traces, pure=False).result()
         k = pieces or 2 * max(1, sum(client.nthreads().values()))
-        shared = client.scatter(traces, broadcast=True)
+        # hash=False: a key of its own, so that scattering the same traces again never meets the
+        # previous copy being released (Dask then loses the data, or waits for ever).
+        shared = client.scatter(traces, broadcast=True, hash=False)
         futures = [client.submit(_piece, prefix, body, shared, r.start, r.stop, pure=False) for r in split(n, k)]
         try:
             results = client.gather(futures)
