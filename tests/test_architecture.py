@@ -5,7 +5,8 @@
 * Inside solve/, the backends import nothing of solve but the MILP form and the limits.
 * Only cli/ and present/ write to the terminal; only present/report.py imports rich, only
   present/plot.py matplotlib, only solve/backends/ scipy.optimize, only solve/backends/highs.py
-  highspy, only solve/backends/scip.py pyscipopt; nothing calls eval or exec.
+  highspy, only solve/backends/scip.py pyscipopt, only cli/distributed.py Dask; nothing calls
+  eval or exec.
 """
 
 from __future__ import annotations
@@ -135,6 +136,8 @@ def _calls_and_imports(f: Path):
     ("scipy.optimize", ("solve/backends/",)),
     ("highspy", ("solve/backends/highs.py",)),
     ("pyscipopt", ("solve/backends/scip.py",)),
+    ("dask", ("cli/distributed.py",)),
+    ("distributed", ("cli/distributed.py",)),
 ])
 def test_libraries_are_imported_in_their_room_only(library, allowed):
     offenders = []

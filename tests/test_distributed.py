@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -155,6 +156,16 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch, capsys, tmp_path):
     assert main(args + ["--scheduler", "tcp://127.0.0.1:8786"]) == 2
     assert "pip install 'hypercheck[cluster]'" in capsys.readouterr().err
     assert main(args) == 0  # without --scheduler nothing needs Dask
+
+
+def test_dask_is_imported_only_when_a_scheduler_is_asked_for():
+    code = ("import sys; from hypercheck.cli.commands import main\n"
+            "main(['test', 'specs/unicycle/stays_near_start.hstl', '-q'])\n"
+            "main(['monitor', 'specs/examples/grid_walker.hstl', '--traces', 'specs/examples/walker_traces.csv', '-q'])\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
 def test_jobs_with_a_remote_scheduler_is_refused(capsys, tmp_path):
@@ -316,3 +327,11 @@ def test_scheduler_local_starts_its_own_cluster(tmp_path, capsys):
     d = _suite(tmp_path)
     local = _run(["test", str(d)], capsys)
     assert _run(["test", str(d), "--scheduler", "local", "-j", "2"], capsys) == local
+
+
+def test_a_scheduler_address_that_is_not_one_is_bad_input(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    (tmp_path / "a.hstl").write_text(SYNTH_SPEC)
+    assert main(["test", str(tmp_path), "--scheduler", "nonsense://host"]) == 2
+    err = capsys.readouterr().err
+    assert "could not connect to the Dask scheduler at 'nonsense://host'" in err and "Traceback" not in err
