@@ -1,9 +1,10 @@
 """Running ``hypercheck test`` and trace-set monitoring on a Dask cluster (``--scheduler``).
 
 Dask (``dask.distributed``, the ``cluster`` extra) is imported only here and only
-when a scheduler is asked for. Nothing is scheduled by hypercheck itself: a spec is
-one Dask task, and a trace set is split into contiguous pieces of the outermost
-quantifier's traces, one task each, combined exactly on the client.
+when a scheduler is asked for. Dask does the scheduling: a spec is one Dask task
+(handed to the cluster one per worker thread at a time), and a trace set is split
+into contiguous pieces of the outermost quantifier's traces, one task each, combined
+exactly on the client.
 """
 
 from __future__ import annotations
