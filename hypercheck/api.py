@@ -135,14 +135,14 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
 
 
 def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None,
-            min_robustness=None, confirm=None, solve_time_limit=None) -> Limits:
+            min_robustness=None, confirm=None, solve_time_limit=None, node_limit=None) -> Limits:
     if confirm is True:
         confirm = "scip"
     elif confirm is False:
         confirm = "off"
     return Limits.of(spec.options, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
                      max_iterations=max_iterations, solver=solver, witness=witness, min_robustness=min_robustness,
-                     confirm=confirm, solve_time_limit=solve_time_limit)
+                     confirm=confirm, solve_time_limit=solve_time_limit, node_limit=node_limit)
 
 
 # ---------------------------------------------------------------------------- the commands
@@ -151,12 +151,14 @@ def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solve
 def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
           iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
           non_vacuous: bool | None = None, min_robustness: float | None = None,
-          confirm: bool | str | None = None, solve_time_limit: float | None = None) -> SynthOutcome:
+          confirm: bool | str | None = None, solve_time_limit: float | None = None,
+          node_limit: int | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
 
     The keyword arguments override the spec's options (``time_limit``: seconds for the whole
     run, after which the answer is ``unknown`` with the best candidate reached;
-    ``solve_time_limit``: seconds per MILP solve;
+    ``solve_time_limit``: seconds per MILP solve; ``node_limit``: branch-and-bound nodes per
+    MILP solve, a limit that gives the same answer under any load;
     ``iterations`` of a linearisation, ``max_iterations`` of a CEGIS loop, ``solver``: "highs"
     or "scipy"); ``non_vacuous=True`` asks for a plan in which the premise of every top-level
     implication over the first block's traces holds at least once (option ``witness = nonvacuous``);
@@ -168,24 +170,26 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
     with deep_stack("solved"):
         return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
-                                               witness, min_robustness, confirm, solve_time_limit))
+                                               witness, min_robustness, confirm, solve_time_limit, node_limit))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
            iterations: int | None = None, max_iterations: int | None = None,
            solver: str | None = None, confirm: bool | str | None = None,
-           solve_time_limit: float | None = None) -> VerifyOutcome:
+           solve_time_limit: float | None = None, node_limit: int | None = None) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?
 
     The keyword arguments override the spec's options, as for :func:`synth` (``time_limit``
-    is the whole run's budget, ``solve_time_limit`` that of one MILP solve).
+    is the whole run's budget, ``solve_time_limit`` that of one MILP solve, ``node_limit`` its
+    branch-and-bound nodes).
     ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``).
     """
     from .solve import engine
 
     with deep_stack("solved"):
         return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
-                                                confirm=confirm, solve_time_limit=solve_time_limit))
+                                                confirm=confirm, solve_time_limit=solve_time_limit,
+                                                node_limit=node_limit))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:

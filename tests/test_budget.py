@@ -123,6 +123,7 @@ def test_a_spent_budget_gives_unknown_without_solving():
     assert counting.calls == 0
     assert out.status is SynthStatus.UNKNOWN
     assert any("7 s for the whole run ran out" in r for r in out.reasons)
+    assert out.wall_clock_limited and any("wall-clock time limit" in w for w in out.warnings)
     v = engine.model_check(spec, spent, counting)
     assert counting.calls == 0 and v.verdict is Verdict.UNKNOWN
 
@@ -311,3 +312,77 @@ def test_the_terminal_status_line_shows_the_running_milp(monkeypatch):
     shown = buf.getvalue()
     assert "max robustness: true robustness 0.25; running linearised 1: incumbent -0.5, bound -0.75, gap 50%," \
            " 12 nodes" in shown
+
+
+# ---------------------------------------------------------------------------- reproducible limits
+
+
+@pytest.mark.parametrize("name", ["highs", "scipy"])
+def test_a_node_limit_stops_a_solve_without_calling_it_infeasible(name):
+    # stlpy's RandomMultitarget takes about 1,600 nodes to solve; at 5 it stops at a limit. (Through
+    # scipy it used to be solved to the end: scipy reports HiGHS's node limit as an unknown status,
+    # which was retried as numerical trouble, without the limit, which scipy had popped.)
+    from hypercheck.solve.plan import instances_of
+
+    spec = api.load(ROOT / "specs/stlpy/random_multitarget.hstl")
+    n, inst = instances_of(spec, {})
+    milp = encode(Problem(spec, spec.body, n, inst), margins=Margins("shared", 0.0), phase_one=True).milp
+    res = backends.get(name).solve(milp, Limits.of(spec.options, node_limit=5))
+    assert res.status is SolveStatus.ITERATION_LIMIT
+    assert res.nodes is not None and res.nodes <= 6
+
+
+def test_node_limit_is_checked_in_specs_and_overrides():
+    with pytest.raises(Exception, match="option node_limit"):
+        api.loads(REACH.read_text() + "\noption node_limit = 0\n", "x.hstl")
+    spec = api.loads(REACH.read_text() + "\noption node_limit = 50\n", "x.hstl")
+    assert spec.options.node_limit == 50 and Limits.of(spec.options).node_limit == 50
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(UsageError, match="node_limit"):
+            Limits.of(spec.options, node_limit=bad)
+
+
+def test_a_run_no_time_limit_cut_is_not_marked_and_solves_report_their_nodes():
+    spec = api.load(REACH)
+    out = api.synth(spec, node_limit=10_000)
+    assert out.status is SynthStatus.PLAN and not out.wall_clock_limited
+    assert not any("wall-clock" in w for w in out.warnings)
+    assert all(r.nodes is not None and r.nodes >= 0 for r in out.solves)
+
+
+def _without_timings(x):
+    if isinstance(x, dict):
+        return {k: _without_timings(v) for k, v in x.items()
+                if k not in ("seconds", "encode_seconds", "validate_seconds", "timings", "wall_seconds")}
+    if isinstance(x, list):
+        return [_without_timings(v) for v in x]
+    return x
+
+
+BURN = "import time\nt = time.time()\nwhile time.time() - t < 120: pass\n"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv", [["synth", "specs/paper/anonymity3.hstl"],
+                                  ["verify", "specs/unicycle/leader_stays_ahead.hstl"]])
+def test_a_spec_under_node_limits_gives_the_same_json_under_any_load(argv):
+    # The shipped spec limits its solves by nodes; a run on a loaded machine (busy processes
+    # competing for the CPU) must give the same document, apart from the timings.
+    cmd = [sys.executable, "-m", "hypercheck", *argv, "--json"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def run():
+        p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+        assert p.returncode in (0, 1, 3), p.stderr
+        return json.loads(p.stdout)
+
+    quiet = run()
+    burners = [subprocess.Popen([sys.executable, "-c", BURN]) for _ in range(max(2, os.cpu_count() or 2))]
+    try:
+        loaded = run()
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+    assert not quiet["wall_clock_limited"] and not loaded["wall_clock_limited"]
+    assert _without_timings(quiet) == _without_timings(loaded)

@@ -110,6 +110,9 @@ def _parser() -> argparse.ArgumentParser:
                              " (overrides option time_limit)")
         sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
                         help="seconds per MILP solve (overrides option solve_time_limit)")
+        sp.add_argument("--node-limit", type=_positive_int, metavar="N",
+                        help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
+                             " load (overrides option node_limit)")
         sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
         sp.add_argument("--iterations", type=_positive_int, metavar="K",
                         help="linearisation iterations (overrides option lin_iterations)")
@@ -252,7 +255,8 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
         check_path(args.plot)  # a bad picture name is refused before the solving starts
     spec, source = _load(args)
     console = _console(args)
-    kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, mip_gap=args.mip_gap,
+    kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, node_limit=args.node_limit,
+              mip_gap=args.mip_gap,
               iterations=args.iterations,
               max_iterations=args.max_iterations, solver=args.solver, confirm=args.confirm)
     if getattr(args, "non_vacuous", None):

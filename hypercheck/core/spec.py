@@ -132,6 +132,7 @@ EXPECT_VALUES = tuple(e.value for e in Expect)
 class Options:
     time_limit: float | None = None  # seconds of the whole run (synth, verify): the total budget
     solve_time_limit: float | None = None  # seconds per MILP solve
+    node_limit: int | None = None  # branch-and-bound nodes per MILP solve: a limit that does not depend on load
     max_iterations: int = 30  # CEGIS iterations
     lin_iterations: int = 20  # sequential-linearisation iterations
     mip_gap: float = 1e-4

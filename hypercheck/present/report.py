@@ -247,10 +247,11 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
     _notes_and_rounds(outcome, console)
     if verbose:
         t = Table(title="solves")
-        for col in ("phase", "status", "binaries", "solver value", "true robustness", "accepted", "time (s)"):
+        for col in ("phase", "status", "binaries", "nodes", "solver value", "true robustness", "accepted",
+                    "time (s)"):
             t.add_column(col, no_wrap=col == "phase")
         for r in outcome.solves:
-            t.add_row(r.phase, r.status, str(r.size.get("binaries", "")),
+            t.add_row(r.phase, r.status, str(r.size.get("binaries", "")), "" if r.nodes is None else str(r.nodes),
                       "" if r.value is None else _fmt(r.value),
                       "" if r.true_robustness is None else _fmt(r.true_robustness),
                       "" if r.accepted is None else ("yes" if r.accepted else "no"), f"{r.seconds:.3f}")

@@ -31,7 +31,7 @@ def _solve(r) -> dict:
     return {"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
             "validate_seconds": r.validate_seconds, "variables": r.size.get("variables"),
             "binaries": r.size.get("binaries"), "rows": r.size.get("rows"), "value": _num(r.value),
-            "true_robustness": _num(r.true_robustness), "accepted": r.accepted}
+            "true_robustness": _num(r.true_robustness), "accepted": r.accepted, "nodes": r.nodes}
 
 
 def _traces(out) -> dict:
@@ -73,6 +73,7 @@ def _solver_fields(out) -> dict:
         "timings": dict(out.seconds),
         "reasons": list(out.reasons),
         "warnings": list(out.warnings),
+        "wall_clock_limited": out.wall_clock_limited,
         "states": list(out.spec.system.state_names),
         "inputs": list(out.spec.system.input_names),
         "traces": _traces(out),

@@ -15,7 +15,7 @@ from ..errors import UnsupportedSpec
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
-from .backends import Confirmed, SolverBackend
+from .backends import Confirmed, SolverBackend, SolveStatus
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits
 from .outcome import SynthOutcome, VerifyOutcome
@@ -50,7 +50,9 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness)
     if d is None or (d.value is not True and limits.stop_reason() is None):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
-    d = _cut(d, limits)
+    cut = _cut(d, limits)
+    wall = _wall_clock_limited(eng, cut is not d)
+    d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     rob = _body_robustness(spec, d.witness) if d.witness else None
@@ -59,7 +61,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                          robustness=rob, nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
-    warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ())
+    warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ()) + _wall_warning(wall)
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
     # instance copies of the later traces, which are not the ones reported).
@@ -75,7 +77,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     return SynthOutcome(spec, words.status, words.how, words.certainty, words.message, names, roles, inputs, traces,
                         rob, cost, tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total),
                         tuple(eng.iterations), tuple(d.reasons), warnings, optimal,
-                        "samples" if alternating else "plan", floor, limits.min_robustness)
+                        "samples" if alternating else "plan", floor, limits.min_robustness, wall)
 
 
 def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:
@@ -88,7 +90,9 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     blocks = blocks_of(spec.prefix)
     starts_exists = blocks[0].kind == "exists"
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
-    d = _cut(d, limits)
+    cut = _cut(d, limits)
+    wall = _wall_clock_limited(eng, cut is not d)
+    d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
     words = check_answer(d.value, d.exact, d.reasons, starts_exists=starts_exists, alternating=len(blocks) > 1)
@@ -97,11 +101,12 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     warnings: tuple[str, ...] = ()
     if d.value is not None and d.witness and d.value == starts_exists:
         warnings = _vacuity(spec, blocks, d.witness)
+    warnings += _wall_warning(wall)
     roles = trace_roles(_kinds(spec, names), synth=False, undecided=words.undecided,
                         violated=words.verdict is Verdict.VIOLATED)
     return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
                          tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
-                         tuple(d.reasons), warnings)
+                         tuple(d.reasons), warnings, wall)
 
 
 def _cut(d, limits: Limits):
@@ -116,6 +121,18 @@ def _cut(d, limits: Limits):
         return d
     reasons = d.reasons if any(stop in r for r in d.reasons) else d.reasons + (stop,)
     return dataclasses.replace(d, value=None, reasons=reasons)
+
+
+def _wall_clock_limited(eng: Cegis, cut: bool) -> bool:
+    """Whether a wall-clock limit shaped the answer: a solve stopped by time, or the run's budget cut it."""
+    return cut or any(r.status == SolveStatus.TIME_LIMIT.value for r in eng.solves)
+
+
+def _wall_warning(wall: bool) -> tuple[str, ...]:
+    if not wall:
+        return ()
+    return ("a wall-clock time limit (time_limit or solve_time_limit) cut this run short: its answer depends on"
+            " the machine's speed and load; option node_limit limits the solver reproducibly",)
 
 
 _NONVACUOUS_NONE = ("witness = nonvacuous changed nothing: no top-level implication has a premise over the"

@@ -41,6 +41,7 @@ class Limits:
     min_robustness: float = 0.0  # synth: the least robustness of a plan (0: any plan that satisfies the formula)
     confirm: str = "off"  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
     solve_time_limit: float | None = None  # seconds per MILP solve; None: no limit but the run's
+    node_limit: int | None = None  # branch-and-bound nodes per MILP solve (deterministic, unlike seconds)
     deadline: float | None = None  # time.monotonic() at which the run's budget ends (set by started())
 
     @classmethod
@@ -65,8 +66,10 @@ class Limits:
             raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
         if not (math.isfinite(self.mip_gap) and 0 <= self.mip_gap <= 1):
             raise UsageError(f"the MIP gap must be a relative gap between 0 and 1, not {self.mip_gap!r}")
-        for name in ("lin_iterations", "max_iterations"):
+        for name in ("lin_iterations", "max_iterations", "node_limit"):
             value = getattr(self, name)
+            if name == "node_limit" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise UsageError(f"{name} must be a whole number of at least 1, not {value!r}")
         for name, words in WORD_OPTIONS.items():

@@ -98,6 +98,7 @@ class SynthOutcome:
     robustness_of: str = "plan"  # "plan", or "samples": against the universal traces shown only
     robustness_floor: float | None = None  # with "samples": proved over every universal trace
     min_robustness: float = 0.0
+    wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
 
     @property
     def milp_size(self) -> dict:
@@ -151,6 +152,7 @@ class VerifyOutcome:
     iterations: tuple[Iteration, ...] = ()
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
 
     @property
     def milp_size(self) -> dict:

@@ -72,6 +72,7 @@ class SolveRecord:
     note: str = ""
     big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M of this MILP
     validate_seconds: float = 0.0  # decoding, re-simulation and the monitor's check of its plan
+    nodes: int | None = None  # branch-and-bound nodes the solver explored (None: not a MIP, or not solved)
 
 
 @dataclass(frozen=True)
@@ -408,7 +409,7 @@ class Planner:
         else:
             rec = SolveRecord(pending.phase, res.status.value, res.seconds, pending.encode_seconds, enc.milp.size(),
                               res.objective, None if cand is None else cand.robustness, accepted, note or "",
-                              enc.milp.big_m, validate_seconds)
+                              enc.milp.big_m, validate_seconds, res.nodes)
         self.solves.append(rec)
         if cand is not None:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))

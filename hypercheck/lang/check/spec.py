@@ -160,7 +160,7 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
                 scope.attempt(scope.fail, f"option {name} must be one of: {', '.join(words)}", od.value.span,
                               _suggest(v, set(words)) if v else None)
                 v = None
-        elif name in ("max_iterations", "lin_iterations"):
+        elif name in ("max_iterations", "lin_iterations", "node_limit"):
             v = scope.attempt(const_int, scope, od.value, f"option {name}", 1)
         elif name == "seed":
             v = scope.attempt(const_int, scope, od.value, "option seed", 0)

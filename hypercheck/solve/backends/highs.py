@@ -151,6 +151,8 @@ class Highs(SolverBackend):
         seconds = limits.solve_seconds()
         if seconds is not None:
             options["time_limit"] = float(seconds)
+        if limits.node_limit is not None:
+            options["mip_max_nodes"] = int(limits.node_limit)
         if hint is not None and hint.abs_gap is not None:
             options["mip_abs_gap"] = float(hint.abs_gap)
         if hint is not None and hint.target is not None:

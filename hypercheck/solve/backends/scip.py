@@ -72,6 +72,8 @@ class Scip(SolverBackend):
         seconds = limits.solve_seconds()
         if seconds is not None:
             m.setParam("limits/time", float(seconds))
+        if limits.node_limit is not None:
+            m.setParam("limits/nodes", int(limits.node_limit))
         m.setParam("limits/gap", float(limits.mip_gap))
         m.setParam("randomization/randomseedshift", 0)
         xs = []

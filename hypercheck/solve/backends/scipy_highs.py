@@ -33,6 +33,11 @@ def _status(res) -> SolveStatus:
     st = STATUS_MAP[res.status]
     if st is SolveStatus.ITERATION_LIMIT and "time" in str(res.message).lower():
         return SolveStatus.TIME_LIMIT
+    if st is SolveStatus.NUMERICAL and "solution limit reached" in str(res.message).lower():
+        # scipy does not know HiGHS's status 16, which its node limit (mip_max_nodes) ends in:
+        # a limit, neither numerical trouble (which is solved again, then without the limit)
+        # nor a verdict.
+        return SolveStatus.ITERATION_LIMIT
     return st
 
 
@@ -61,6 +66,8 @@ class ScipyHighs(SolverBackend):
         seconds = limits.solve_seconds()
         if seconds is not None:
             options["time_limit"] = float(seconds)
+        if limits.node_limit is not None:
+            options["node_limit"] = int(limits.node_limit)
         start = time.perf_counter()
 
         def run(opts, scale=1.0):
@@ -69,9 +76,9 @@ class ScipyHighs(SolverBackend):
                 constraints = optimize.LinearConstraint(problem.A * scale, problem.row_lo * scale,
                                                         problem.row_hi * scale)
             with native_output_silenced():
-                return optimize.milp(
+                return optimize.milp(  # a copy: scipy pops the options it knows from the dict it is given
                     problem.c, integrality=problem.integrality, bounds=optimize.Bounds(problem.lb, problem.ub),
-                    constraints=constraints, options=opts,
+                    constraints=constraints, options=dict(opts),
                 )
 
         # HiGHS (1.12, in scipy 1.17) sometimes finishes a small, well-posed MIP with "Solve error":
