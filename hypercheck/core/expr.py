@@ -12,6 +12,41 @@ from typing import Callable, Literal, Union
 import numpy as np
 
 
+class CachedHash:
+    """A slot for a node's hash: frozen dataclasses recompute ``__hash__`` over the whole subtree on every call.
+
+    A formula's nodes are dictionary keys in the encoder (equal subformulas are encoded once),
+    and hashing a deep tree at each lookup cost 15% of a linearised solve.  The hash is the
+    dataclass's own (so equality and hashing agree as before), computed once per node.
+    """
+
+    __slots__ = ("_hash",)
+
+    # A pickle carries the fields only: a hash of strings differs from process to process.
+    def __getstate__(self):
+        return tuple(getattr(self, f) for f in self.__dataclass_fields__)
+
+    def __setstate__(self, state):
+        for f, v in zip(self.__dataclass_fields__, state):
+            object.__setattr__(self, f, v)
+
+
+def cached_hash(cls):
+    """``cls`` (a frozen dataclass deriving from :class:`CachedHash`) with its generated hash computed once per node."""
+    compute = cls.__hash__
+
+    def __hash__(self):
+        try:
+            return self._hash
+        except AttributeError:
+            h = compute(self)
+            object.__setattr__(self, "_hash", h)
+            return h
+
+    cls.__hash__ = __hash__
+    return cls
+
+
 @dataclass(frozen=True, slots=True)
 class Const:
     value: float
@@ -34,14 +69,16 @@ UNARY_OPS = ("neg", "sin", "cos", "tan", "exp", "log", "sqrt", "abs")
 BINARY_OPS = ("+", "-", "*", "/", "^")
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Unary:
+class Unary(CachedHash):
     op: str  # one of UNARY_OPS
     arg: "Expr"
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Binary:
+class Binary(CachedHash):
     op: str  # one of BINARY_OPS
     left: "Expr"
     right: "Expr"

@@ -7,7 +7,7 @@ from enum import Enum
 from typing import Union
 
 from ..errors import Span
-from .expr import Expr
+from .expr import CachedHash, Expr, cached_hash
 
 
 class AtomKind(Enum):
@@ -21,8 +21,9 @@ class BoolConst:
     value: bool
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Atom:
+class Atom(CachedHash):
     """Conjunction of rows ``e_k >= 0`` (``> 0`` when ``strict``).
 
     Robustness is ``min_k e_k``; Boolean truth is every row non-negative
@@ -37,40 +38,46 @@ class Atom:
     span: Span | None = field(default=None, compare=False, repr=False)
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Not:
+class Not(CachedHash):
     arg: "Formula"
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class And:
+class And(CachedHash):
     args: tuple["Formula", ...]
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Or:
+class Or(CachedHash):
     args: tuple["Formula", ...]
     # Set when this disjunction is a desugared implication ``p -> q`` (args[0] is Not(p)):
     # the premise's source text, so reports can say when an implication holds vacuously.
     implication: str = field(default="", compare=False)
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Eventually:
+class Eventually(CachedHash):
     lo: int
     hi: int
     arg: "Formula"
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Always:
+class Always(CachedHash):
     lo: int
     hi: int
     arg: "Formula"
 
 
+@cached_hash
 @dataclass(frozen=True, slots=True)
-class Until:
+class Until(CachedHash):
     """``left U[lo,hi] right`` in the seed paper's convention.
 
     True at ``t`` iff some ``t'`` in ``[t+lo, t+hi]`` has ``right`` and every

@@ -98,6 +98,28 @@ def _topological(root: C.Formula) -> list[C.Formula]:
     return order
 
 
+_PREPARED: dict[int, tuple[C.Formula, C.Formula, list[C.Formula]]] = {}
+_PREPARED_SIZE = 64
+
+
+def _prepared(body: C.Formula) -> tuple[C.Formula, list[C.Formula]]:
+    """The negation normal form of ``body`` and its distinct subformulas in order, computed once per body object.
+
+    A linearised solve encodes the same body 17-40 times; only the reference changes.
+    Keyed by identity (the entry holds the body, so its id is not reused while cached):
+    equal bodies with different labels keep their own atoms' labels for messages.
+    """
+    hit = _PREPARED.get(id(body))
+    if hit is not None and hit[0] is body:
+        return hit[1], hit[2]
+    root = simplify(nnf(simplify(body)))
+    order = _topological(root)
+    if len(_PREPARED) >= _PREPARED_SIZE:
+        _PREPARED.pop(next(iter(_PREPARED)))  # the oldest entry
+    _PREPARED[id(body)] = (body, root, order)
+    return root, order
+
+
 def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
                 reference: Reference | None, cuts: bool = False) -> list[RowBlock]:
     """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model).
@@ -109,8 +131,7 @@ def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
     plan; it removes relaxed solutions that sit on an atom's boundary and claim both.
     """
     enc = _FormulaEncoder(ctx, states, reference, cuts)
-    root = simplify(nnf(simplify(body)))
-    order = _topological(root)
+    root, order = _prepared(body)
     for inst in instances:
         enc.instance(root, order, inst)
     return enc.blocks
@@ -125,8 +146,8 @@ def add_subformula(ctx: Context, f: C.Formula, inst: Instance, states: StateVars
     logic is the body's, and every assignment it allows has ``margin <= rho(f)``.
     """
     enc = _FormulaEncoder(ctx, states, reference)
-    root = simplify(nnf(simplify(f)))
-    enc.instance(root, _topological(root), inst)
+    root, order = _prepared(f)
+    enc.instance(root, order, inst)
     return enc.blocks
 
 
@@ -178,8 +199,12 @@ class _FormulaEncoder:
 
     def _dedupe(self, t: np.ndarray, ind: np.ndarray):
         """One indicator per requested time: ONE if any request must hold, else a dominating one."""
-        pairs = np.unique(np.stack([t, ind]), axis=1)
-        t, ind = pairs[0], pairs[1]
+        # The distinct (t, ind) pairs in lexicographic order, as one integer key each (np.unique
+        # over columns of a 2-row array is many times slower, and this runs per node and encode).
+        off = int(ind.min())
+        k = int(ind.max()) - off + 1
+        pairs = np.unique(t * k + (ind - off))
+        t, ind = pairs // k, pairs % k + off
         must_t = np.unique(t[ind == ONE])
         rest = ~np.isin(t, must_t)
         t_r, ind_r = t[rest], ind[rest]
