@@ -674,3 +674,63 @@ def test_an_npz_x0_file_gives_the_first_state_of_its_traces(tmp_path, capsys):
     rows = [r.split(",") for r in (tmp_path / "out.csv").read_text().splitlines()[1:]]
     starts = {r[0]: float(r[2]) for r in rows if r[1] == "0"}
     assert starts == {"p": 1.5, "q": 0.5}
+
+
+# ---------------------------------------------------------------------------
+# The bound scan's fast path (two reductions) against a plain loop over every entry
+
+
+def bound_violations_loop(sys: System, traces: np.ndarray, limit: int = 10, labels=None, tol: float = 1e-7):
+    """The messages state_bound_violations gives, entry by entry in trace, time, state order."""
+    found = []
+    for b in range(traces.shape[0]):
+        for t in range(traces.shape[1]):
+            for k, decl in enumerate(sys.states):
+                v = float(traces[b, t, k])
+                if not math.isfinite(v):
+                    found.append((b, t, k, v, "not finite"))
+                elif v < decl.lo - tol or v > decl.hi + tol:
+                    found.append((b, t, k, v, f"outside [{decl.lo:.6g}, {decl.hi:.6g}]"))
+    who = (lambda b: labels[b]) if labels is not None else (lambda b: b)
+    out = [f"trace {who(b)}, t={t}: state {sys.states[k].name!r} = {v:.6g} {why}" for b, t, k, v, why in found[:limit]]
+    if len(found) > limit:
+        out.append(f"... and {len(found) - limit} more state bound violation(s)")
+    return out
+
+
+def _bounded_system(bounds):
+    return make_system([X(k) for k in range(len(bounds))], [StateDecl(f"s{k}", lo, hi) for k, (lo, hi) in
+                                                            enumerate(bounds)], [InputDecl("u", -1, 1)])
+
+
+# Values on and just beyond the bounds (within and outside the tolerance), inf and nan.
+_EDGE = [-2.0, -2.0 - 5e-8, -2.0 - 2e-7, 3.0, 3.0 + 5e-8, 3.0 + 2e-7, 0.0, np.inf, -np.inf, np.nan, 1e308]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.0, 0.2), st.booleans())
+def test_state_bound_violations_match_a_plain_loop(seed, p_edge, infinite_bounds):
+    rng = np.random.default_rng(seed)
+    bounds = [(-2.0, 3.0), (-np.inf, 3.0) if infinite_bounds else (-2.0, 3.0), (-2.0, np.inf)]
+    sys = _bounded_system(bounds)
+    n, T = rng.integers(1, 4), rng.integers(1, 30)
+    tr = rng.uniform(-1.9, 2.9, (n, T, 3))
+    edge = rng.random(tr.shape) < p_edge
+    tr[edge] = rng.choice(_EDGE, size=int(edge.sum()))
+    labels = tuple(f"f{i}" for i in range(n))
+    limit = int(rng.integers(1, 12))
+    assert state_bound_violations(sys, tr, limit=limit, labels=labels) == bound_violations_loop(sys, tr, limit,
+                                                                                                 labels)
+    assert state_bound_violations(sys, tr, limit=limit) == bound_violations_loop(sys, tr, limit)
+
+
+def test_value_range_decides_the_bounds_as_the_mask_does():
+    from hypercheck.semantics.traces import outside_state_bounds, range_within_state_bounds, value_range
+
+    sys = _bounded_system([(-2.0, 3.0), (-np.inf, np.inf)])
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        tr = rng.uniform(-2.5, 3.5, (2, 5, 2)) if rng.random() < 0.5 else rng.uniform(-1, 1, (2, 5, 2))
+        if rng.random() < 0.2:
+            tr[tuple(rng.integers(0, s) for s in tr.shape)] = rng.choice([np.nan, np.inf, -np.inf, 3.0 + 1e-7])
+        assert range_within_state_bounds(sys, *value_range(tr)) == (not outside_state_bounds(sys, tr).any())

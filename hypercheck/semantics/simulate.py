@@ -30,7 +30,8 @@ import numpy as np
 
 from ..core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
 from ..core import expr as _expr
-from .traces import TOLERANCE, Trace, input_problems, outside_state_bounds
+from .traces import (TOLERANCE, Trace, input_problems, outside_state_bounds, range_within_state_bounds,
+                     value_range)
 
 __all__ = [
     "DynamicsError",
@@ -444,6 +445,8 @@ def state_bound_violations(
     """
     nx = len(system.states)
     x = _as_float(traces, "traces", nx, 2)
+    if x.size and range_within_state_bounds(system, *value_range(x), atol):
+        return []  # the common case, without building (and scanning) a mask of every entry
     idx = np.argwhere(outside_state_bounds(system, x, atol))
     out = []
     for i in idx[:limit]:

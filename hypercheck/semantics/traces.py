@@ -49,6 +49,34 @@ def outside_state_bounds(system: System, states: np.ndarray, tol: float = TOLERA
         return ~np.isfinite(x) | (x < lo - tol) | (x > hi + tol)
 
 
+def value_range(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and greatest value of each state over all entries of ``states (..., nx)``: two ``(nx,)`` arrays.
+
+    nan where a state has a nan entry (min and max propagate it), +-inf where it has an infinite one.
+    """
+    x = np.asarray(states, dtype=np.float64)
+    flat = x.reshape(-1, x.shape[-1])
+    if flat.shape[0] == 0:
+        empty = np.full(x.shape[-1], np.nan)
+        return empty, empty
+    return flat.min(axis=0), flat.max(axis=0)
+
+
+def range_within_state_bounds(system: System, least: np.ndarray, greatest: np.ndarray,
+                              tol: float = TOLERANCE) -> bool:
+    """Whether states whose :func:`value_range` is ``(least, greatest)`` are all finite and within their bounds.
+
+    Exactly ``not outside_state_bounds(system, states, tol).any()`` for a non-empty ``states``: every
+    entry lies in [least, greatest], the comparisons are the same, and a nan or infinite entry
+    makes an end non-finite. Two reductions instead of a mask: the fast path of the bound scans.
+    """
+    lo = np.array([s.lo for s in system.states], dtype=np.float64)
+    hi = np.array([s.hi for s in system.states], dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(least) & np.isfinite(greatest) & (least >= lo - tol) & (greatest <= hi + tol)
+    return bool(ok.all())
+
+
 def init_violations(system: System, x0: np.ndarray) -> np.ndarray:
     """How far each start ``x0 (..., nx)`` violates each bound and row of the initial set: ``(..., 2 nx + rows)``.
 
