@@ -10,6 +10,20 @@ The Python API is :mod:`hypercheck.api` (docs/api.md)::
 
 __version__ = "0.1.0"
 
-from .api import load, loads, monitor, plot, report, simulate, synth, to_dict, verify  # noqa: E402
-
 __all__ = ["load", "loads", "synth", "verify", "monitor", "simulate", "report", "plot", "to_dict", "__version__"]
+
+
+def __getattr__(name: str):
+    # The facade is imported on first use, not with the package: `hypercheck --help` and the
+    # subpackages (hypercheck.core, hypercheck.cli) must not pay for numpy, lark and the rest.
+    if name in __all__:
+        from . import api
+
+        value = getattr(api, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

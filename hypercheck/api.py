@@ -22,6 +22,7 @@ import io
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,13 +30,15 @@ from . import core as C
 from .errors import HypercheckError, InputDataError, SpecError, UnsupportedSpec
 from .lang.check import check
 from .lang.parse import parse
-from .semantics import simulate as _sim
-from .semantics.monitor import evaluate_trace_set
-from .semantics.traces import outside_initial_set
-from .solve.limits import Limits
 from .solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from .lang.limits import MAX_SPEC_BYTES
 from .traceio import DataFileError, SignalSet, UnreadableFile, read_bounded
+
+if TYPE_CHECKING:
+    from .solve.limits import Limits
+
+# The monitor, the simulator and the solver side are imported by the functions that use them:
+# loading and checking a spec (`hypercheck check`) needs none of them.
 
 __all__ = [
     "load", "loads", "read_spec_text", "synth", "verify", "monitor", "simulate", "initial_states",
@@ -136,6 +139,8 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
 
 def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None,
             min_robustness=None, confirm=None, solve_time_limit=None) -> Limits:
+    from .solve.limits import Limits
+
     if confirm is True:
         confirm = "scip"
     elif confirm is False:
@@ -211,13 +216,24 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray) -> MonitorOutcome:
     if T < need:
         raise _data_error(traces, f"the traces have {T} samples but the formula looks {need - 1} steps ahead:"
                                   f" it needs at least {need}")
-    if not np.isfinite(traces.values).all():
+    from .semantics import simulate as _sim
+    from .semantics.monitor import evaluate_trace_set
+    from .semantics.traces import range_within_state_bounds, value_range
+
+    # One pass for each state's least and greatest value answers both "all finite?" and, in the
+    # common case, "all within the state bounds?" (the per-entry scan then never runs).
+    seen = value_range(traces.values) if traces.values.size else None
+    if seen is not None and not (np.isfinite(seen[0]).all() and np.isfinite(seen[1]).all()):
         raise _data_error(traces, "the traces contain values that are not finite (nan or inf)")
+
     t0 = time.perf_counter()
     with deep_stack("monitored"):
         res = evaluate_trace_set(spec.prefix, spec.body, traces.values)
     t_mon = time.perf_counter() - t0
-    warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
+    if seen is not None and range_within_state_bounds(spec.system, *seen):
+        warnings = ()
+    else:
+        warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
                "monitor": t_mon}
     seconds["other"] = time.perf_counter() - t0 - t_mon
@@ -244,6 +260,8 @@ def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> 
     # Matched by label, not by position.
     where = {tid: i for i, tid in enumerate(x0.ids)}
     vals = x0.values[[where[t] for t in ids], 0, :]
+    from .semantics.traces import outside_initial_set
+
     bad = np.nonzero(outside_initial_set(spec.system, vals))[0]
     if len(bad):
         raise _data_error(x0, f"initial state of trace {ids[bad[0]]} is outside the system's initial set")
@@ -277,6 +295,8 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
         arr = np.broadcast_to(arr, (len(inputs.ids),) + arr.shape[-1:]) if arr.ndim == 1 else arr
         x0 = _as_signals(arr[:, None, :] if arr.ndim == 2 else arr, spec.system.state_names, "initial states", 1)
         x0 = SignalSet(inputs.ids, x0.columns, x0.values) if len(x0.ids) == len(inputs.ids) else x0
+    from .semantics import simulate as _sim
+
     problems = _sim.check_inputs(spec.system, inputs.values, labels=inputs.ids)
     if problems:
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))

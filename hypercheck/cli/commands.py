@@ -17,17 +17,16 @@ import time
 import traceback
 from pathlib import Path
 
-from .. import __version__, api
-from .. import core as C
+from .. import __version__
 from ..errors import HypercheckError, InputDataError, SolverError, SpecErrors
-from ..present import report as R
-from ..present.plot import check_path, plot_outcome
-from ..present.results import document, error_document, error_entry
-from ..present.summary import spec_summary
-from ..solve.verdict import SynthStatus, TraceRole, Verdict
-from ..solve.limits import clear_stop, request_stop
-from ..traceio import SignalSet, format_csv, read_signals, write_signals, write_text
-from .regress import collect, regression_document, run_all
+
+# The rest of the package is imported by the command that needs it, not here: `hypercheck --help`
+# then costs the interpreter and argparse, and `check` never loads the monitor, the solver side,
+# the plotter or the regression runner (tests/test_startup.py checks which modules each loads).
+
+# core.SOLVERS, spelled out so that building the parser does not import core (and numpy);
+# tests/test_startup.py checks that the two agree.
+SOLVER_CHOICES = ("highs", "scipy")
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
@@ -39,15 +38,21 @@ class _Parser(argparse.ArgumentParser):
         self.print_usage(sys.stderr)
         print(f"hypercheck: error: {message}", file=sys.stderr)
         if _Parser.json_errors:
+            from ..present.results import error_entry
+
             _print_error_json(None, EXIT_BAD_INPUT, [error_entry("usage", message)])
         raise SystemExit(EXIT_BAD_INPUT)
 
 
 def _print_error_json(command: str | None, code: int, errors: list[dict]) -> None:
+    from ..present.results import error_document
+
     print(json.dumps(error_document(command, code, errors), indent=2))
 
 
 def _entries(e: HypercheckError, path: str | None) -> list[dict]:
+    from ..present.results import error_entry
+
     parts = e.errors if isinstance(e, SpecErrors) else [e]
     return [error_entry(x.kind, x.message, path, x.span, x.hint) for x in parts]
 
@@ -115,7 +120,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="linearisation iterations (overrides option lin_iterations)")
         sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
                         help="CEGIS iterations (overrides option max_iterations)")
-        sp.add_argument("--solver", choices=C.SOLVERS,
+        sp.add_argument("--solver", choices=SOLVER_CHOICES,
                         help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
         sp.add_argument("--confirm", action="store_const", const="scip", default=None,
                         help="confirm every infeasibility that becomes a proof with SCIP, an independent solver"
@@ -156,6 +161,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _console(args):
+    from ..present import report as R
+
     return R.make_console(quiet=args.quiet)
 
 
@@ -169,6 +176,8 @@ class _BadSpec(Exception):
 
 
 def _load(args):
+    from .. import api
+
     source = api.read_spec_text(args.spec)
     try:
         spec = api.loads(source, args.spec)
@@ -183,14 +192,20 @@ def _load(args):
 def _cmd_check(args) -> int:
     spec, _ = _load(args)
     if args.json:
+        from ..present.summary import spec_summary
+
         print(json.dumps({"status": "ok", **spec_summary(spec)}, indent=2))
     else:
+        from ..present import report as R
+
         R.check_report(spec, _console(args))
     return EXIT_OK
 
 
 def _read_set(paths, columns, kind):
     import numpy as np
+
+    from ..traceio import SignalSet, read_signals
 
     sets = [read_signals(p, columns, kind) for p in paths]
     if len({s.values.shape[1] for s in sets}) > 1:
@@ -205,6 +220,11 @@ def _read_set(paths, columns, kind):
 
 
 def _cmd_monitor(args) -> int:
+    from .. import api
+    from ..present import report as R
+    from ..present.plot import check_path, plot_outcome
+    from ..present.results import document
+
     if args.plot:
         check_path(args.plot)
     spec, _ = _load(args)
@@ -222,6 +242,11 @@ def _cmd_monitor(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
+    from .. import api
+    from ..present import report as R
+    from ..present.results import document
+    from ..traceio import format_csv, read_signals, write_signals
+
     spec, _ = _load(args)
     inputs = read_signals(args.inputs, spec.system.input_names, "inputs")
     x0 = read_signals(args.x0, spec.system.state_names, "initial states") if args.x0 else None
@@ -239,6 +264,9 @@ def _cmd_simulate(args) -> int:
 
 def _write_traces(path: str, out) -> None:
     """Write the outcome's traces as CSV (states and inputs) or its whole JSON document."""
+    from ..present.results import document
+    from ..traceio import SignalSet, write_signals, write_text
+
     if Path(path).suffix == ".json":
         write_text(path, json.dumps(document(out), indent=2))
         return
@@ -248,6 +276,11 @@ def _write_traces(path: str, out) -> None:
 
 def _run_solver(args, solve, verdict_of, exits) -> int:
     """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
+    from ..present import report as R
+    from ..present.plot import check_path, plot_outcome
+    from ..present.results import document
+    from ..solve.verdict import TraceRole
+
     if args.plot:
         check_path(args.plot)  # a bad picture name is refused before the solving starts
     spec, source = _load(args)
@@ -307,6 +340,8 @@ def _stoppable():
     once (KeyboardInterrupt: nothing is kept). Outside the main thread, signals cannot be
     caught; the run is then not stoppable this way.
     """
+    from ..solve.limits import clear_stop, request_stop
+
     got: list[str] = []
 
     def handler(signum, frame):
@@ -331,16 +366,25 @@ def _stoppable():
 
 
 def _cmd_verify(args) -> int:
+    from .. import api
+    from ..solve.verdict import Verdict
+
     return _run_solver(args, api.verify, lambda o: o.verdict,
                        {Verdict.HOLDS: EXIT_OK, Verdict.VIOLATED: EXIT_VIOLATED})
 
 
 def _cmd_synth(args) -> int:
+    from .. import api
+    from ..solve.verdict import SynthStatus
+
     return _run_solver(args, api.synth, lambda o: o.status,
                        {SynthStatus.PLAN: EXIT_OK, SynthStatus.INFEASIBLE: EXIT_VIOLATED})
 
 
 def _cmd_test(args) -> int:
+    from ..present import report as R
+    from .regress import collect, regression_document, run_all
+
     files = collect(args.paths)
     console = R.make_console()  # --quiet trims the table, it does not silence the summary
     t0 = time.perf_counter()
@@ -371,6 +415,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _Parser.json_errors = False
     as_json = bool(getattr(args, "json", False))
+    from .. import api
+
     try:
         with api.deep_stack("processed"):
             return COMMANDS[args.command](args)
@@ -383,6 +429,8 @@ def main(argv: list[str] | None = None) -> int:
         # The solver failed in a way that is not a verdict: the answer is unknown, with the cause.
         print(f"hypercheck: unknown: {e.message}", file=sys.stderr)
         if as_json:
+            from ..present.results import error_entry
+
             _print_error_json(args.command, EXIT_UNKNOWN, [error_entry("solver", e.message)])
         return EXIT_UNKNOWN
     except HypercheckError as e:
@@ -399,6 +447,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hypercheck: interrupted", file=sys.stderr)
         if as_json:
+            from ..present.results import error_entry
+
             _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
         return 130
     except Exception as e:  # noqa: BLE001 - a bug must still end in a clear message and exit code
@@ -407,6 +457,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
               "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
         if as_json:
+            from ..present.results import error_entry
+
             _print_error_json(args.command, EXIT_INTERNAL,
                               [error_entry("internal error", f"{type(e).__name__}: {e}")])
         return EXIT_INTERNAL
@@ -427,4 +479,9 @@ def _silence_stdout() -> None:
 
 def run() -> None:
     """Console-script entry point."""
+    # OpenBLAS (numpy's BLAS) starts a worker thread per core when numpy is imported, and each
+    # spins for about 2^28 cycles before it sleeps: some 0.05 s of CPU in a process that lives a
+    # few tenths of a second. 2^4 cycles lets them sleep at once; they still work in parallel when
+    # a product is large enough. A value the user set is kept. This must precede numpy's import.
+    os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
     raise SystemExit(main())
