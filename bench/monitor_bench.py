@@ -1,9 +1,16 @@
 """Monitoring: hypercheck's monitor vs RTAMT on single traces, and HyperSTL over trace sets.
 
 Single-trace part: RTAMT's discrete-time offline monitor (standard semantics)
-and hypercheck's monitor compute the whole robustness signal of the same
-formula over the same signal, in this process; the table gives the median of
-the runs and checks that the two robustness values at time 0 are equal.
+against what a hypercheck user calls, on the same formula and signal, in this
+process: ``api.monitor`` (the public API: its checks of the traces, the
+monitor, the state-bound scan) and ``hypercheck monitor`` (the command line,
+a whole process reading the traces from a file). RTAMT computes the whole
+robustness signal, which its API needs for the value at time 0; api.monitor
+computes the verdict at time 0 and reads only the samples the formula looks
+at (0 .. depth), but checks every sample against the state bounds. The
+tables give medians and check that the robustness values at time 0 are
+equal. The random part draws nested formulas (G, F, &, |, ! over atoms
+x >= c, no until) and gives the median speed-up over them.
 
 Until: RTAMT's is Maler-Nickovic's (phi on [t, t')), hypercheck's the seed
 paper's (phi on [t, t']).  They coincide when psi <= phi at every sample (then
@@ -55,15 +62,17 @@ def _signal(n: int, seed: int = 0) -> np.ndarray:
 
 
 def _time_hypercheck(spec, x: np.ndarray, runs: int):
-    from hypercheck.semantics.monitor import robustness
+    """Seconds of ``api.monitor`` on the one trace ``x`` (the public API, as a user calls it), and its robustness."""
+    from hypercheck import api
 
-    sig = [x[None, :, None]]
+    X = x[None, :, None]
+    api.monitor(spec, X)  # the first call imports the monitor
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        r = robustness(spec.body, sig)
+        out = api.monitor(spec, X)
         times.append(time.perf_counter() - t0)
-    return times, float(r[0, 0])
+    return times, out.robustness
 
 
 def _time_rtamt(formula: str, x: np.ndarray, runs: int):
@@ -87,10 +96,11 @@ def _time_rtamt(formula: str, x: np.ndarray, runs: int):
 def single_trace(quick: bool = False, rtamt_budget: float = 60.0) -> str:
     sizes = SIZES[:2] if quick else SIZES
     lines = ["## Monitoring one trace: hypercheck vs RTAMT", "",
-             f"RTAMT {_version('rtamt')} (`StlDiscreteTimeOfflineSpecification`), both computing the whole robustness"
-             " signal; medians over the runs (3, or 1 where RTAMT takes more than 10 s); `agree` compares the"
+             f"RTAMT {_version('rtamt')} (`StlDiscreteTimeOfflineSpecification`, the whole robustness signal) vs"
+             " hypercheck's public `api.monitor` (the verdict at time 0, with its checks of every sample);"
+             " medians over the runs (3, or 1 where RTAMT takes more than 10 s); `agree` compares the"
              " robustness at time 0 exactly (==).", "",
-             "| formula | samples | hypercheck s | RTAMT s | speed-up | robustness at 0 | agree |",
+             "| formula | samples | api.monitor s | RTAMT s | speed-up | robustness at 0 | agree |",
              "|---|---|---|---|---|---|---|"]
     for label, body, formula in FORMULAS:
         skip_rtamt = False
@@ -113,15 +123,135 @@ def single_trace(quick: bool = False, rtamt_budget: float = 60.0) -> str:
     # Window independence: the same formula with growing windows over 1e5 (1e4 quick) samples.
     n = 10_000 if quick else 100_000
     x = _signal(n)
-    lines += ["", f"Window length vs time, `G[0,w] F[0,w] x >= 0.5` over {n:,} samples (hypercheck only;"
-              " van Herk/Gil-Werman sliding min/max):", "", "| w | hypercheck s (median of 5) |", "|---|---|"]
+    lines += ["", f"Window length vs time, `G[0,w] F[0,w] x >= 0.5` over {n:,} samples (hypercheck's"
+              " internal `robustness`, the whole signal; van Herk/Gil-Werman sliding min/max):", "",
+              "| w | hypercheck s (median of 5) |", "|---|---|"]
     for w in WINDOWS:
         if 2 * w >= n:
             continue
         spec = _spec(f"G[0, {w}] (F[0, {w}] (a.x >= 0.5))", n - 1)
-        ht, _ = _time_hypercheck(spec, x, 1 if quick else 5)
+        ht, _ = _time_signal(spec, x, 1 if quick else 5)
         lines.append(f"| {w:,} | {statistics.median(ht):.4f} |")
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + random_formulas(quick)
+
+
+def _time_signal(spec, x: np.ndarray, runs: int):
+    """Seconds of the internal monitor computing the whole robustness signal of ``x``."""
+    from hypercheck.semantics.monitor import robustness
+
+    sig = [x[None, :, None]]
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        r = robustness(spec.body, sig)
+        times.append(time.perf_counter() - t0)
+    return times, float(r[0, 0])
+
+
+def _random_formula(rng, depth: int) -> tuple[str, str]:
+    """A random nested formula as (hypercheck body, RTAMT text): G, F, &, |, ! over atoms x >= c."""
+    if depth == 0 or rng.random() < 0.15:
+        c = round(float(rng.uniform(-1.0, 1.0)), 2)
+        return f"(a.x >= {c})", f"(x >= {c})"
+    kind = rng.choice(["G", "F", "and", "or", "not"], p=[0.3, 0.3, 0.15, 0.15, 0.1])
+    if kind in ("G", "F"):
+        lo = int(rng.integers(0, 20))
+        hi = lo + int(rng.integers(0, 60))
+        h, r = _random_formula(rng, depth - 1)
+        word = "always" if kind == "G" else "eventually"
+        return f"{kind}[{lo}, {hi}] ({h})", f"{word}[{lo}:{hi}]({r})"
+    if kind == "not":
+        h, r = _random_formula(rng, depth - 1)
+        return f"!({h})", f"not({r})"
+    (h1, r1), (h2, r2) = _random_formula(rng, depth - 1), _random_formula(rng, depth - 1)
+    op = "&" if kind == "and" else "|"
+    return f"({h1} {op} {h2})", f"(({r1}) {kind} ({r2}))"
+
+
+def _cli_cpu(args: list[str], runs: int) -> float:
+    """Median CPU seconds (user + system) of a whole ``hypercheck`` process."""
+    import os
+    import resource
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    times = []
+    for _ in range(runs + 1):  # the first run fills the grammar cache and warms the file system
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([sys.executable, "-m", "hypercheck", *args], cwd=root, env=env, check=False,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        times.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+    return statistics.median(times[1:])
+
+
+_NOISE = 0.005  # seconds: differences of whole-process CPU times below this are noise
+
+
+def _depth(spec) -> int:
+    from hypercheck import core
+
+    return core.depth(spec.body)
+
+
+def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> str:
+    """Median speed-up over RTAMT of api.monitor and of `hypercheck monitor` on random nested formulas."""
+    import tempfile
+    from pathlib import Path
+
+    from hypercheck.traceio import SignalSet, write_signals
+
+    count = 3 if quick else count
+    n = 10_000 if quick else n
+    runs = 1 if quick else 3
+    rng = np.random.default_rng(1)
+    x = _signal(n)
+    api_up, cli_up, rows, disagree = [], [], [], 0
+    with tempfile.TemporaryDirectory() as tmp:
+        traces = {ext: str(Path(tmp) / f"x.{ext}") for ext in ("npz", "csv")}
+        for path in traces.values():
+            write_signals(path, SignalSet(("0",), ("x",), x[None, :, None]))
+        short = str(Path(tmp) / "short.npz")
+        for i in range(count):
+            body, formula = _random_formula(rng, int(rng.integers(2, 5)))
+            spec = _spec(body, n - 1)
+            ht, hv = _time_hypercheck(spec, x, 5 * runs)
+            rt, rv = _time_rtamt(formula, x, runs)
+            disagree += hv != rv
+            spec_path = Path(tmp) / "spec.hstl"
+            spec_path.write_text(SYSTEM + f"horizon {n - 1}\nformula exists a. {body}\n")
+            # Start-up: the same command on the shortest trace the formula accepts (depth + 1 samples).
+            write_signals(short, SignalSet(("0",), ("x",), x[None, : _depth(spec) + 1, None]))
+            start = _cli_cpu(["monitor", str(spec_path), "--traces", short, "-q"], runs)
+            whole = {ext: _cli_cpu(["monitor", str(spec_path), "--traces", p, "-q"], runs) for ext, p in traces.items()}
+            r = statistics.median(rt)
+            h = statistics.median(ht)
+            api_up.append(r / h)
+            extra = whole["npz"] - start
+            cli_up.append(r / max(extra, _NOISE))
+            cli = f"{r / extra:,.0f}x" if extra > _NOISE else f"over {r / _NOISE:,.0f}x (extra < {_NOISE:g} s)"
+            rows.append(f"| {i + 1} | `{body if len(body) <= 70 else body[:67] + '...'}` | {h:.5f} | {r:.3f} |"
+                        f" {r / h:,.0f}x | {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} |"
+                        f" {cli} | {'yes' if hv == rv else '**NO**'} |")
+    return "\n".join([
+        f"### Random nested formulas over {n:,} samples: api.monitor and `hypercheck monitor` vs RTAMT", "",
+        f"{count} random formulas (seed 1); api.monitor: median of {5 * runs} calls; RTAMT: median of {runs};"
+        f" the command line: median CPU seconds (user + system) of {runs} whole processes after a warm-up, the"
+        " traces in an .npz (and, beside it, a CSV) file; `start-up` is the same command on the shortest trace"
+        " the formula accepts (depth + 1 samples), and the CLI speed-up is RTAMT's time over the extra CPU of"
+        f" the whole .npz trace (below {_NOISE:g} s, the noise of whole-process timing, it is given as a bound;"
+        " the median then counts it as that bound).", "",
+        f"Median speed-up: **api.monitor {statistics.median(api_up):,.0f}x**, **`hypercheck monitor`"
+        f" (minus start-up) {statistics.median(cli_up):,.0f}x** RTAMT; robustness at 0 agrees on"
+        f" {count - disagree} of {count}.", "",
+        "| # | formula | api.monitor s | RTAMT s | speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s |"
+        " CLI speed-up | agree |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ])
 
 
 TRACESET = [
