@@ -249,3 +249,19 @@ def test_a_relaxed_boundary_case_is_not_decided_and_says_so():
     text = (ROOT / "specs/unicycle/never_descends_early.hstl").read_text(encoding="utf-8")
     out = api.verify(api.loads(text.replace("a.py >= 6.4", "a.py >= 6.5")))
     assert out.verdict == "unknown" and any("boundary case" in r for r in out.reasons), out.reasons
+
+
+def test_a_far_piece_does_not_cut_off_the_near_ones():
+    # ((x^3)^3)^2 on x in [1.5, 5.5], its outer square split far out (pieces up to ~4.6e6): the
+    # lower bound of the last piece is ~3.8e12, and written as const - M (M ~ 3.8e12) the bound
+    # with that piece off carried M's rounding (~2e-4), which cut off x = 1.5 (hypothesis found it).
+    x = C.Var("x", 0)
+    e = C.Binary("^", C.Binary("^", C.Binary("^", x, C.Const(3.0)), C.Const(3.0)), C.Const(2.0))
+    lo, hi = np.array([1.5, 0.0]), np.array([5.5, 0.0])
+    _, rel = _relax(e, lo, hi)
+    outer = rel.nodes[-1]
+    ctx, rel = _relax(e, lo, hi, {outer.key: (1436124.60443522, 1949595.6514836336)})
+    milp = ctx.builder.build()
+    for p in (1.5, 2.0, 3.7, 5.5):
+        v = _fill(rel, milp.n_vars, np.array([p, 0.0]))
+        _check_rows(milp, v)

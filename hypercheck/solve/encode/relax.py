@@ -216,17 +216,22 @@ class _Rows:
             hi_full += max(a, b)
         rhs = const + shift  # sum over the columns only
         if lam is not None:
-            # Relaxed by M (1 - lam): M is how far the row's left side can be from the bound over the box.
+            # Relaxed by M (1 - lam): M is how far the row's left side can be from the bound over the
+            # box. The bound with lam = 0 is the box's own (lo_full, hi_full), written as it is: as
+            # const - M it would carry the rounding of M, which with a large M (a far piece) can
+            # exceed the slack and cut off true points. M is rounded towards 0, so that with lam = 1
+            # the bound is at most as strong as const.
             if sense > 0:
-                M = max(0.0, const - lo_full)
+                base = min(lo_full, const)
+                M = max(0.0, float(np.nextafter(const - base, 0.0)))
                 cols.append(lam)
                 vals.append(-M)
-                rhs -= M
             else:
-                M = max(0.0, hi_full - const)
+                base = max(hi_full, const)
+                M = max(0.0, float(np.nextafter(base - const, 0.0)))
                 cols.append(lam)
                 vals.append(M)
-                rhs += M
+            rhs = base + shift
         if sense > 0:
             self.rows.append((cols, vals, rhs, np.inf))
         else:
