@@ -106,5 +106,9 @@ class UnsupportedSpec(HypercheckError):
     """A valid spec that this command cannot decide (e.g. synth of a forall-prefixed formula)."""
 
 
+class ClusterLost(HypercheckError):
+    """A Dask cluster lost work that has no row to be an error in (a piece of a monitored trace set): exit 3."""
+
+
 class UsageError(HypercheckError):
     """A value given to a command or to the API that cannot be used (a negative time limit, ...)."""

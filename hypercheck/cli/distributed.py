@@ -17,16 +17,12 @@ import numpy as np
 
 from ..api import deep_stack
 from ..core import traces_used
-from ..errors import HypercheckError, UsageError
+from ..errors import ClusterLost, UsageError
 from ..semantics.monitor import Choice, TraceSetResult, evaluate_trace_set
 from ..solve.verdict import RunStatus
 from .regress import Result, run_one
 
 INSTALL_HINT = "pip install 'hypercheck[cluster]'"
-
-
-class ClusterLost(HypercheckError):
-    """The cluster lost work that has no row to be an error in (a piece of a monitored trace set)."""
 
 
 def _import_distributed():
