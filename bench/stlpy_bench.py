@@ -45,6 +45,20 @@ SCENARIOS = [
     ("SteppingStones", "stepping_stones", lambda T: _stlpy().SteppingStones(15, T, seed=1), (2, 1.3, 0, 0),
      ((0, 0, -1, -1), (10, 10, 1, 1)), (15,)),
 ]
+# Variants of the scenarios (other horizons, seeds, door counts; all feasible), the same tuple shape.
+# Issue 14: the "always in one of these boxes" tasks were where hypercheck lost.
+VARIANTS = [
+    ("SteppingStones", "stepping_stones", SCENARIOS[5][2], (2, 1.3, 0, 0), ((0, 0, -1, -1), (10, 10, 1, 1)), (20,)),
+    ("SteppingStones seed 2", "stepping_stones_seed2", lambda T: _stlpy().SteppingStones(15, T, seed=2), (2.5, 1.5, 0, 0),
+     ((0, 0, -1, -1), (10, 10, 1, 1)), (15,)),
+    ("DoorPuzzle 1 door", "door_puzzle_1doors", lambda T: _stlpy().DoorPuzzle(T, 1), (6, 1, 0, 0),
+     ((0, 0, -2, -2), (15, 10, 2, 2)), (25,)),
+    ("DoorPuzzle 3 doors", "door_puzzle_3doors", lambda T: _stlpy().DoorPuzzle(T, 3), (6, 1, 0, 0),
+     ((0, 0, -2, -2), (15, 10, 2, 2)), (25,)),
+    ("RandomMultitarget", "random_multitarget", SCENARIOS[3][2], (5, 2, 0, 0), ((0, 0, -1, -1), (10, 10, 1, 1)),
+     (30,)),
+    ("ReachAvoid", "reach_avoid", SCENARIOS[0][2], (1, 2, 0, 0), ((0, 0, -1, -1), (10, 10, 1, 1)), (30,)),
+]
 SIMPLIFY = {"EitherOr", "NarrowPassage", "DoorPuzzle", "SteppingStones"}
 SWEEP = ("ReachAvoid", "EitherOr"), (10, 20, 30, 40, 50, 60)
 
@@ -88,7 +102,7 @@ def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path) -> tuple[float, d
     t0 = time.perf_counter()
     sc = make(T)
     spec = sc.GetSpecification()
-    if name in SIMPLIFY:
+    if name.split()[0] in SIMPLIFY:
         spec.simplify()
     with contextlib.redirect_stdout(io.StringIO()):
         # stlpy counts time steps, not transitions: horizon T is x_0 .. x_T, T + 1 steps.
@@ -236,7 +250,7 @@ def _ratio(c) -> str:
 def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.0) -> tuple[str, list]:
     runs = 1 if quick else 3
     rows = []
-    for name, file, make, x0, bounds, horizons in SCENARIOS:
+    for name, file, make, x0, bounds, horizons in SCENARIOS + ([] if quick else VARIANTS):
         for T in horizons:
             if quick and T > 25:
                 continue

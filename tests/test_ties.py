@@ -20,7 +20,7 @@ from hypercheck import api
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness
 from hypercheck.semantics.simulate import simulate
 from hypercheck.solve import backends
-from hypercheck.solve.encode import Margins, encode
+from hypercheck.solve.encode import Formulation, Margins, encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner, instances_of
 from hypercheck.solve.problem import Problem, Tie
@@ -67,10 +67,13 @@ def _problem(spec, ties=()):
 
 
 def test_without_ties_the_milp_is_the_one_encoded_before_ties_existed():
+    # The digests are of F as choice binaries, the only form of F when ties came (issue 14 made
+    # the hull form the default): the formulation is given, so that this stays a test of ties.
+    old = Formulation(eventually="free")
     for text, (one, two) in zip(_digest_specs(), BEFORE_TIES, strict=True):
         p = _problem(api.loads(text))
-        assert _digest(encode(p, margins=Margins("shared", 0.0)).milp) == one
-        assert _digest(encode(p, margins=Margins("split", 0.1, 0.05), phase_one=False).milp) == two
+        assert _digest(encode(p, margins=Margins("shared", 0.0), formulation=old).milp) == one
+        assert _digest(encode(p, margins=Margins("split", 0.1, 0.05), phase_one=False, formulation=old).milp) == two
 
 
 def test_a_tied_prefix_decodes_to_the_leaders_and_the_rest_follows_the_dynamics(solver):

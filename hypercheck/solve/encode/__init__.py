@@ -44,14 +44,14 @@ from ...core.walk import atoms
 from ...semantics.traces import snap_inputs
 from ..milp import MILP
 from ..problem import Problem
-from .context import Context, Margins, NeedsLinearisation, Reference
+from .context import Context, Formulation, Margins, NeedsLinearisation, Reference
 from .dynamics import add_dynamics
 from .formula import add_formula
 from .margins import add_margins
 from .objective import add_objective
 from .relax import RelaxationError, add_relaxed_dynamics
 
-__all__ = ["Encoding", "Margins", "NeedsLinearisation", "Reference", "RelaxationError", "encode", "formula_is_affine"]
+__all__ = ["Encoding", "Formulation", "Margins", "NeedsLinearisation", "Reference", "RelaxationError", "encode", "formula_is_affine"]
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,8 @@ class Encoding:
 
 
 def encode(problem: Problem, *, reference: Reference | None = None, margins: Margins = Margins(),
-           phase_one: bool = True, relax: dict | None = None, cuts: bool = False) -> Encoding:
+           phase_one: bool = True, relax: dict | None = None, cuts: bool = False,
+           formulation: Formulation = Formulation()) -> Encoding:
     """The MILP asking the decision traces to satisfy every instance of the body.
 
     ``phase_one`` maximises the margin; otherwise the problem's objective is minimised
@@ -91,10 +92,11 @@ def encode(problem: Problem, *, reference: Reference | None = None, margins: Mar
     dynamics or a predicate is nonlinear and no ``reference`` is given.  ``relax`` (the
     refinement's splits, ``{}`` at first) encodes nonlinear dynamics by their sound
     relaxation instead (:mod:`.relax`; the predicates must be affine), and ``cuts`` adds
-    the contradiction cuts between an atom and its complement.
+    the contradiction cuts between an atom and its complement.  ``formulation`` picks the
+    form of unions and ``F`` windows (all exact; the default is the one the benchmarks chose).
     """
     spec = problem.spec
-    ctx = Context()
+    ctx = Context(formulation)
     nodes: tuple = ()
     if relax is not None:
         if problem.ties:

@@ -43,12 +43,37 @@ class Margins:
     cap: float | None = None  # upper bound of the margins: any plan with this margin will do
 
 
+@dataclass(frozen=True)
+class Formulation:
+    """How disjunctions and ``F`` windows become rows (every choice is exact; they differ in strength).
+
+    A disjunctive node that flattens to a disjunction of polytopes (conjunctions of affine
+    rows, at one step or several) can take the convex-hull (disaggregated) form, whose LP
+    relaxation is the convex hull of the union, instead of one big-M row per face:
+
+    * ``unions``: a disjunction ``|`` of polytopes (``p in A | p in B``), ``"hull"`` or ``"bigm"``;
+    * ``faces``: the same for a disjunction of single rows at one step (a negated box);
+    * ``eventually``: ``F[a, b]`` as ``"hull"`` (when its body flattens: an atom, a union,
+      ``G`` of a polytope), or by choice binaries: ``"free"`` (at least one chosen),
+      ``"one"`` (exactly one), ``"chain"`` (exactly one, branched on the monotone "reached by
+      step j" binaries whose differences are the choices).  A body that does not flatten
+      is encoded as ``"free"`` under ``"hull"``.
+
+    The defaults are the ones the benchmarks chose (``docs/encoding.md``).
+    """
+
+    unions: Literal["hull", "bigm"] = "bigm"
+    faces: Literal["hull", "bigm"] = "bigm"
+    eventually: Literal["hull", "free", "one", "chain"] = "hull"
+
+
 class Context:
     """The model under construction and the first reason found that the body cannot hold."""
 
-    def __init__(self):
+    def __init__(self, formulation: Formulation = Formulation()):
         self.builder = Builder()
         self.infeasible: str | None = None
+        self.formulation = formulation
 
     def infeasible_because(self, why: str) -> None:
         """Record ``why`` the formula cannot hold, unless an earlier stage already found a reason."""

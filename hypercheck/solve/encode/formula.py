@@ -6,7 +6,9 @@ binaries (n - 1 of them for n alternatives, the last indicator can stay
 continuous), and a (subformula, time) requested under several indicators is
 encoded once under a continuous indicator that dominates them all.  What comes
 out is a list of :class:`RowBlock`: linear rows over the state columns that
-must reach the margin where their indicator is 1 (margins are the next stage).
+must reach the margin where their indicator is 1 (margins are the next stage),
+and of :class:`HullBlock`: a disjunction of polytopes in the convex-hull form
+(``F`` of a predicate by default; the shapes are chosen by :class:`.Formulation`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from ...core.normal import nnf, simplify
 from ...core.walk import children
 from ...errors import EncodingError
 from ..problem import Decision, Instance
-from .context import ONE, Context, NeedsLinearisation, Reference
+from .context import INF_BOUND, ONE, Context, NeedsLinearisation, Reference
 from .dynamics import StateVars
 
 
@@ -37,6 +39,75 @@ class RowBlock:
     ind: np.ndarray  # (n,) indicator, ONE for must-hold
     equal: bool  # an equality row (its own margin in split mode)
     strict: bool = False  # the row must be > 0 (not >= 0) in the Boolean semantics
+
+
+@dataclass(frozen=True)
+class HullBlock:
+    """A disjunction of polytopes in the convex-hull (disaggregated) form, over ``n`` requests.
+
+    A member is a conjunction of affine rows over state columns (one step or several: a
+    member of ``F[a, b] (p in A)`` is ``p in A`` at one step, of ``F (G[0, 5] p in A)`` six
+    steps).  Each member ``i`` gets a copy ``xs`` of every state column ``x_v`` it uses, with
+    ``x_v - sum_(i uses v) xs_iv`` within ``(1 - sum_(i uses v) lam_i)`` times the bounds of
+    ``x_v``, each copy within ``lam_i`` times them, and ``sum_i lam_i = ind`` (these rows are
+    added by the formula stage).  The margin stage splits the margin the same way (``r_i``
+    within ``lam_i`` times its range, ``sum_i r_i`` = the margin where ``ind`` is 1) and adds
+    every member row as ``vals . xs_i + const * lam_i >= r_i``.  Where ``lam_j = 1`` the other
+    members' copies and margins are 0, so member ``j``'s rows read ``vals . x + const >= m``:
+    exact, with no big-M, and the LP relaxation is the convex hull of the union.
+    """
+
+    ind: np.ndarray  # (n,) indicator of the disjunction, ONE for must-hold
+    lam: np.ndarray  # (n, k) member indicators
+    xs: np.ndarray  # (n, C) the copies of the state columns, one per (member, column it uses)
+    member: np.ndarray  # (R,) the member of each row
+    copy: np.ndarray  # (R, W) the copies each row reads (indices into xs's columns, -1 unused)
+    vals: np.ndarray  # (R, W) and their coefficients
+    const: np.ndarray  # (R,)
+    strict: np.ndarray  # (R,) bool: the row must be > 0 in the Boolean semantics
+    lo: np.ndarray  # (n, R) each row's range over the bounds of x at each request
+    hi: np.ndarray  # (n, R)
+    equal: bool = False  # never an equality (they have a margin of their own in split mode)
+
+
+MAX_MEMBERS = 256  # a disjunction that flattens to more members is encoded by big-M rows
+
+
+def _flatten(node: C.Formula, limit: int = MAX_MEMBERS):
+    """``node`` as a disjunction of conjunctions of (atom, step offset), or None when it is not one (or too large).
+
+    Atoms, ``|``, ``F`` flatten by union; ``&`` and ``G`` by product, ``G`` only over a
+    single conjunction (a product over a window of disjunctions grows exponentially).
+    """
+    match node:
+        case C.Atom():
+            return [((node, 0),)]
+        case C.Or(args) | C.And(args):
+            parts = [_flatten(a, limit) for a in args]
+            if any(p is None for p in parts):
+                return None
+            if isinstance(node, C.Or):
+                out = [m for p in parts for m in p]
+            else:
+                out = [()]
+                for p in parts:
+                    if len(out) * len(p) > limit:
+                        return None
+                    out = [m + q for m in out for q in p]
+            return out if len(out) <= limit else None
+        case C.Eventually(lo, hi, a) | C.Always(lo, hi, a):
+            p = _flatten(a, limit)
+            if p is None:
+                return None
+            shifted = [[tuple((at, dt + k) for at, dt in m) for m in p] for k in range(lo, hi + 1)]
+            if isinstance(node, C.Eventually):
+                out = [m for q in shifted for m in q]
+                return out if len(out) <= limit else None
+            if len(p) != 1:
+                return None
+            return [tuple(x for q in shifted for x in q[0])]
+        case _:
+            return None
 
 
 def _row_key(row: C.Expr):
@@ -99,7 +170,7 @@ def _topological(root: C.Formula) -> list[C.Formula]:
 
 
 def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
-                reference: Reference | None, cuts: bool = False) -> list[RowBlock]:
+                reference: Reference | None, cuts: bool = False) -> list[RowBlock | HullBlock]:
     """The row blocks of every instance of ``body`` (indicator variables and choice rows added to the model).
 
     ``cuts``: an atom and its complement (``p in R`` and ``p not in R``, ``x >= c`` and
@@ -117,7 +188,7 @@ def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
 
 
 def add_subformula(ctx: Context, f: C.Formula, inst: Instance, states: StateVars,
-                   reference: Reference | None) -> list[RowBlock]:
+                   reference: Reference | None) -> list[RowBlock | HullBlock]:
     """The row blocks of ``f`` at time 0 of one instance, its root under the must-hold indicator.
 
     For an objective's ``robustness(f)``: the blocks get a margin of their own
@@ -136,7 +207,7 @@ class _FormulaEncoder:
         self.b = ctx.builder
         self.states = states
         self.ref = reference
-        self.blocks: list[RowBlock] = []
+        self.blocks: list[RowBlock | HullBlock] = []
         self.cuts = cuts
         self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
         self.label = ""  # the source text of the atom being encoded
@@ -202,8 +273,11 @@ class _FormulaEncoder:
         ind_all = np.concatenate([np.full(len(must_t), ONE), out_ind])
         return t_all, ind_all
 
-    def _choose(self, ind: np.ndarray, k: int) -> np.ndarray:
-        """Indicators (len(ind), k) of k alternatives, at least one of which holds when ``ind`` is 1."""
+    def _choose(self, ind: np.ndarray, k: int, exact: bool = False) -> np.ndarray:
+        """Indicators (len(ind), k) of k alternatives, at least one of which holds when ``ind`` is 1.
+
+        ``exact``: their sum is ``ind`` (exactly one where ``ind`` is 1, none where it is 0).
+        """
         n = len(ind)
         if k == 1:
             return ind[:, None]
@@ -215,8 +289,150 @@ class _FormulaEncoder:
         cols = np.concatenate([choice, np.where(ind == ONE, -1, ind)[:, None]], axis=1)
         vals = np.concatenate([np.ones((n, k)), np.full((n, 1), -1.0)], axis=1)
         lo = np.where(ind == ONE, 1.0, 0.0)
-        self.b.add_rows(cols, vals, lo, np.inf)
+        self.b.add_rows(cols, vals, lo, lo if exact else np.inf)
         return choice
+
+    def _chain(self, ind: np.ndarray, k: int) -> np.ndarray:
+        """Indicators (len(ind), k) of k alternatives, exactly one where ``ind`` is 1, branched on a chain.
+
+        The binaries are ``b_j`` = "chosen by alternative j" (j < k - 1), monotone in j; the
+        choices are their differences, ``c_0 = b_0``, ``c_j = b_j - b_(j-1)``, and
+        ``c_(k-1) = ind - b_(k-2)``, continuous and >= 0 (which makes the chain monotone).
+        Branching on ``b_j`` splits the window at j instead of fixing one step.
+        """
+        n = len(ind)
+        if k == 1:
+            return ind[:, None]
+        bins = self.b.binaries((n, k - 1))
+        c = self.b.add_vars((n, k), 0.0, 1.0)
+        prev = np.concatenate([np.full((n, 1), -1), bins[:, :-1]], axis=1)  # b_(j-1), -1 for j = 0
+        # b_j - b_(j-1) - c_j = 0 for j < k - 1
+        cols = np.stack([bins, prev, c[:, :-1]], axis=2).reshape(-1, 3)
+        self.b.add_rows(cols, np.array([1.0, -1.0, -1.0]), 0.0, 0.0)
+        # b_(k-2) + c_(k-1) = ind
+        lo = np.where(ind == ONE, 1.0, 0.0)
+        cols = np.stack([bins[:, -1], c[:, -1], np.where(ind == ONE, -1, ind)], axis=1)
+        self.b.add_rows(cols, np.array([1.0, 1.0, -1.0]), lo, lo)
+        return c
+
+    def _hull_members(self, node: C.Formula, t: np.ndarray, inst: Instance):
+        """The members of a disjunctive node (``|``, ``F``) for the hull form, or None (big-M).
+
+        None when the formulation asks for big-M for this shape (``unions``; ``faces`` for a
+        disjunction of single rows at one step, such as a negated box), when the node does not
+        flatten to a disjunction of conjunctions of atoms, when a member is an equality, a row
+        is not affine or reads a fixed trace, or a state it uses has no finite bound at a
+        requested step (the copies need bounds).
+        """
+        if self.cuts:
+            return None
+        members = _flatten(node)
+        if members is None or len(members) < 2:
+            return None
+        form = self.ctx.formulation
+        if isinstance(node, C.Eventually):
+            # Members over one step only (F of a predicate or of a union): measured, F of a G
+            # window (members of many steps) gave HiGHS a larger LP for no fewer nodes.
+            shape = form.eventually if all(len({dt for _, dt in m}) == 1 for m in members) else "free"
+        elif all(len(m) == 1 and len(m[0][0].rows) == 1 for m in members):
+            shape = form.faces
+        else:
+            shape = form.unions
+        if shape != "hull":
+            return None
+        N = self.states.x[0].shape[0] - 1
+        if t.max() + max(dt for m in members for _, dt in m) > N:
+            return None
+        keys: dict[tuple[int, int, int], int] = {}  # (decision, state, step offset) -> column of x
+        copies: dict[tuple[int, int], int] = {}  # (member, column of x) -> copy
+        rows = []  # (member, {copy: coef}, const, strict)
+        for j, m in enumerate(members):
+            for atom, dt in m:
+                if atom.kind is C.AtomKind.EQUAL:
+                    return None
+                for row in atom.rows:
+                    lf = linear_form(row)
+                    if lf is None:
+                        return None
+                    coefs, c0 = lf
+                    terms: dict[int, float] = {}
+                    for v, c in coefs.items():
+                        if c == 0.0:
+                            continue
+                        src = inst.sources[v.trace]
+                        if not isinstance(src, Decision):
+                            return None
+                        col = keys.setdefault((src.index, v.index, dt), len(keys))
+                        cp = copies.setdefault((j, col), len(copies))
+                        terms[cp] = terms.get(cp, 0.0) + c
+                    rows.append((j, terms, c0, atom.strict))
+        if not keys:
+            return None
+        st = self.states
+        order = sorted(keys, key=keys.get)
+        x = np.stack([st.x[d][t + dt, i] for d, i, dt in order], axis=1)
+        xlo = np.stack([st.lo[d][t + dt, i] for d, i, dt in order], axis=1)
+        xhi = np.stack([st.hi[d][t + dt, i] for d, i, dt in order], axis=1)
+        if not (np.isfinite(xlo).all() and np.isfinite(xhi).all()) or max(np.abs(xlo).max(), np.abs(xhi).max()) >= INF_BOUND:
+            return None
+        W = max(1, max(len(r[1]) for r in rows))
+        copy = np.full((len(rows), W), -1, dtype=np.int64)
+        vals = np.zeros((len(rows), W))
+        for r, (_, terms, _, _) in enumerate(rows):
+            copy[r, :len(terms)] = list(terms)
+            vals[r, :len(terms)] = list(terms.values())
+        cp_order = sorted(copies, key=copies.get)
+        cp_member = np.array([c[0] for c in cp_order])
+        cp_col = np.array([c[1] for c in cp_order])
+        member = np.array([r[0] for r in rows])
+        const = np.array([r[2] for r in rows], dtype=float)
+        strict = np.array([r[3] for r in rows], dtype=bool)
+        return len(members), x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict
+
+    def _hull(self, t: np.ndarray, ind: np.ndarray, parts) -> None:
+        """The convex-hull form of a disjunction of polytopes (see :class:`HullBlock`)."""
+        k, x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict = parts
+        n, V = x.shape
+        C_ = len(cp_member)
+        b = self.b
+        lam = self._choose(ind, k, exact=True)
+        xs = b.add_vars((n, C_), np.minimum(xlo, 0.0)[:, cp_col], np.maximum(xhi, 0.0)[:, cp_col])
+        must = ind == ONE
+        # x_v - sum_(i uses v) xs_iv within (1 - sum_(i uses v) lam_i) [lo_v, hi_v]
+        users = [np.nonzero(cp_col == v)[0] for v in range(V)]
+        width = max(len(u) for u in users)
+        for v in range(V):
+            u = users[v]
+            pad = width - len(u)
+            cols = np.concatenate([x[:, v:v + 1], xs[:, u], lam[:, cp_member[u]], np.full((n, 2 * pad), -1)], axis=1)
+            lo_v, hi_v = xlo[:, v], xhi[:, v]
+            base = np.concatenate([np.ones((n, 1)), -np.ones((n, len(u)))], axis=1)
+            if len(u) == k:  # every member uses v: where ind is 1 the copies add up to x
+                e = np.concatenate([x[must, v:v + 1], xs[must][:, u]], axis=1)
+                b.add_rows(e, base[must], 0.0, 0.0)
+                sel = ~must
+            else:
+                sel = np.ones(n, dtype=bool)
+            if sel.any():
+                def block(c):
+                    return np.concatenate([base[sel], np.repeat(c[sel, None], len(u), axis=1),
+                                           np.zeros((sel.sum(), 2 * pad))], axis=1)
+                b.add_rows(cols[sel], block(lo_v), lo_v[sel], np.inf)
+                b.add_rows(cols[sel], block(hi_v), -np.inf, hi_v[sel])
+        # xs_iv within lam_i [lo_v, hi_v]
+        lam_c = lam[:, cp_member]
+        pair = np.stack([xs.reshape(-1), lam_c.reshape(-1)], axis=1)
+        lo_c, hi_c = xlo[:, cp_col].reshape(-1), xhi[:, cp_col].reshape(-1)
+        b.add_rows(pair, np.stack([np.ones_like(hi_c), -hi_c], axis=1), -np.inf, 0.0)
+        b.add_rows(pair, np.stack([np.ones_like(lo_c), -lo_c], axis=1), 0.0, np.inf)
+        # each row's range over the bounds of the columns its copies stand for
+        used = copy >= 0
+        colv = np.where(used, cp_col[np.maximum(copy, 0)], 0)
+        a_lo = vals[None] * xlo[:, colv]
+        a_hi = vals[None] * xhi[:, colv]
+        lo = const[None, :] + np.where(used[None], np.minimum(a_lo, a_hi), 0.0).sum(axis=2)
+        hi = const[None, :] + np.where(used[None], np.maximum(a_lo, a_hi), 0.0).sum(axis=2)
+        self.blocks.append(HullBlock(ind.copy(), lam, xs, member, copy, vals, const, strict, lo, hi))
 
     def _node(self, node, t, ind, inst, requests):
         match node:
@@ -233,6 +449,10 @@ class _FormulaEncoder:
                 for a in args:
                     requests[a].append((t, ind))
             case C.Or(args):
+                parts = self._hull_members(node, t, inst)
+                if parts is not None:
+                    self._hull(t, ind, parts)
+                    return
                 ch = self._choose(ind, len(args))
                 for j, a in enumerate(args):
                     requests[a].append((t, ch[:, j]))
@@ -240,8 +460,13 @@ class _FormulaEncoder:
                 ks = np.arange(lo, hi + 1)
                 requests[a].append(((t[:, None] + ks[None, :]).reshape(-1), np.repeat(ind, len(ks))))
             case C.Eventually(lo, hi, a):
+                parts = self._hull_members(node, t, inst) if hi > lo else None
+                if parts is not None:
+                    self._hull(t, ind, parts)
+                    return
                 ks = np.arange(lo, hi + 1)
-                ch = self._choose(ind, len(ks))
+                how = self.ctx.formulation.eventually
+                ch = self._chain(ind, len(ks)) if how == "chain" else self._choose(ind, len(ks), how == "one")
                 requests[a].append(((t[:, None] + ks[None, :]).reshape(-1), ch.reshape(-1)))
             case C.Until(lo, hi, a, b):
                 w = hi - lo + 1

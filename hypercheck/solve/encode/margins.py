@@ -12,17 +12,24 @@ import numpy as np
 
 from ...errors import EncodingError
 from .context import INF_BOUND, ONE, SLACK, Context, Margins
-from .formula import RowBlock
+from .formula import HullBlock, RowBlock
 
 
-def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
+def _his(blk, boolean: bool) -> np.ndarray:
+    """The upper ends of the rows of ``blk`` that are held against the margin variable (not the fixed 0)."""
+    if isinstance(blk, HullBlock):
+        return blk.hi[:, blk.strict | (not boolean)].reshape(-1)
+    return blk.hi if (blk.strict or not boolean) else np.zeros(0)
+
+
+def add_margins(ctx: Context, blocks: list[RowBlock | HullBlock], margins: Margins) -> None:
     """The margin variables (group ``rho``, and ``rho_eq`` in split mode) and the big-M rows of ``blocks``."""
     b = ctx.builder
     eq_split = margins.mode == "split"
     boolean = margins.mode == "boolean"
-    hi_all = [blk.hi for blk in blocks if not (eq_split and blk.equal) and (blk.strict or not boolean)]
+    hi_all = [_his(blk, boolean) for blk in blocks if not (eq_split and blk.equal)]
     hi_eq = [blk.hi for blk in blocks if eq_split and blk.equal]
-    lo_all = [blk.lo for blk in blocks]
+    lo_all = [blk.lo.reshape(-1) for blk in blocks]
 
     def top(arrs, default):
         vals = np.concatenate(arrs) if arrs else np.zeros(0)
@@ -44,6 +51,9 @@ def add_margins(ctx: Context, blocks: list[RowBlock], margins: Margins) -> None:
         e_floor = margins.equal_floor
         rho_e = b.add_vars(1, e_floor if e_floor is not None else rho_lo, e_hi, name="rho_eq")
     for blk in blocks:
+        if isinstance(blk, HullBlock):
+            _hull_rows(ctx, blk, rho, blk.strict | (not boolean))
+            continue
         m_var = rho_e if (eq_split and blk.equal) else rho
         if boolean and not blk.strict:
             m_var = zero
@@ -81,8 +91,8 @@ def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarr
     need not hold.  ``what`` names the term in errors.
     """
     b = ctx.builder
-    lo_all = np.concatenate([blk.lo for blk in blocks])
-    hi_all = np.concatenate([blk.hi for blk in blocks])
+    lo_all = np.concatenate([blk.lo.reshape(-1) for blk in blocks])
+    hi_all = np.concatenate([blk.hi.reshape(-1) for blk in blocks])
     if not len(lo_all):
         raise EncodingError(f"{what} in the objective has no predicate rows to measure")
     r_lo, r_hi = float(lo_all.min()), float(hi_all.max())
@@ -91,6 +101,9 @@ def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarr
                             " state it uses finite bounds)")
     r = b.add_vars(1, r_lo, r_hi)
     for blk in blocks:
+        if isinstance(blk, HullBlock):
+            _hull_rows(ctx, blk, r, np.ones(len(blk.const), dtype=bool))
+            continue
         keep = blk.lo < r_hi  # a row at least r_hi everywhere holds for every r
         if not keep.any():
             continue
@@ -105,3 +118,56 @@ def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarr
         vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
         b.add_rows(cols, vals, -const - M, np.inf)
     return r
+
+
+def _hull_rows(ctx: Context, blk: HullBlock, m_var: np.ndarray, uses: np.ndarray) -> None:
+    """The member rows of a union in the hull form, against the margin ``m_var`` split over the members.
+
+    ``uses[r]``: row r is held against ``m_var`` (else against 0: a non-strict row in the
+    Boolean semantics).  The margin is split as the states are, ``r_i`` within
+    ``lam_i * [m_lo, m_hi]`` and ``m - sum_i r_i`` within ``(1 - ind) [m_lo, m_hi]``, written
+    with ``r_i = m_lo lam_i + q_i``, ``0 <= q_i <= (m_hi - m_lo) lam_i`` (with ``sum lam_i =
+    ind``: ``m - sum q_i`` within ``[m_lo, m_lo + (m_hi - m_lo)(1 - ind)]``), so where
+    ``lam_j = 1`` (and ``ind`` = 1) ``q_j = m - m_lo`` and every row of member j,
+    ``vals . xs_j + (const - m_lo) lam_j - q_j >= 0``, reads ``vals . x + const >= m``.  A member with a row that cannot reach its margin within the
+    bounds is forced off; a row that always holds is implied by the copies' bounds and dropped.
+    """
+    b = ctx.builder
+    m_lo, m_hi = (float(v[0]) for v in b.bounds_of(m_var))
+    n, k = blk.lam.shape
+    row_lo = np.where(uses, m_lo, 0.0)[None, :]
+    row_hi = np.where(uses, m_hi, 0.0)[None, :]
+    impossible = blk.hi < row_lo - SLACK * (1.0 + np.abs(blk.hi) + np.abs(blk.const)[None, :])
+    if impossible.any():
+        nn, rr = np.nonzero(impossible)
+        ctx.forbid(np.unique(blk.lam[nn, blk.member[rr]]), "a predicate cannot reach the required margin within the bounds")
+    keep = (blk.lo < row_hi) & ~impossible
+    if not keep.any():
+        return
+    r_cols = None
+    if (keep & uses[None, :]).any():
+        # The margin's copies shifted by its lower end, r_i = m_lo lam_i + q_i with q_i in
+        # [0, (m_hi - m_lo) lam_i]: the floor stays in m's own bound and in constants, never in
+        # a row coefficient as small as the floor (1e-6, the solvers' tolerance).
+        span = m_hi - m_lo
+        r_cols = b.add_vars((n, k), 0.0, max(span, 0.0))
+        must = blk.ind == ONE
+        cols = np.concatenate([np.full((n, 1), m_var[0]), r_cols], axis=1)
+        base = np.concatenate([np.ones((n, 1)), -np.ones((n, k))], axis=1)
+        # ind = 1: m - sum q_i = m_lo; otherwise m - sum q_i in [m_lo, m_lo + (m_hi - m_lo)(1 - ind)]
+        b.add_rows(cols[must], base[must], m_lo, m_lo)
+        f = ~must
+        b.add_rows(cols[f], base[f], m_lo, np.inf)
+        b.add_rows(np.concatenate([cols[f], blk.ind[f, None]], axis=1),
+                   np.concatenate([base[f], np.full((f.sum(), 1), span)], axis=1), -np.inf, m_hi)
+        b.add_rows(np.stack([r_cols.reshape(-1), blk.lam.reshape(-1)], axis=1), np.array([1.0, -span]), -np.inf, 0.0)
+    # vals . xs_i + (const - m_lo) lam_i - q_i >= 0 for every kept (request, row)
+    nn, rr = np.nonzero(keep)
+    mem = blk.member[rr]
+    cp = blk.copy[rr]
+    cols = [np.where(cp >= 0, blk.xs[nn[:, None], np.maximum(cp, 0)], -1), blk.lam[nn, mem][:, None]]
+    vals = [blk.vals[rr], (blk.const[rr] - np.where(uses[rr], m_lo, 0.0))[:, None]]
+    if r_cols is not None:
+        cols.append(np.where(uses[rr], r_cols[nn, mem], -1)[:, None])
+        vals.append(np.full((len(nn), 1), -1.0))
+    b.add_rows(np.concatenate(cols, axis=1), np.concatenate(vals, axis=1), 0.0, np.inf)
