@@ -133,17 +133,18 @@ def _highs(time_limit: float):
     return h
 
 
-def _result(h, t0):
+def _result(h, t0, c0):
     import highspy
 
     seconds = time.perf_counter() - t0
+    cpu = time.process_time() - c0  # HiGHS's threads run in this process
     status = h.getModelStatus()
     info = h.getInfo()
     names = {highspy.HighsModelStatus.kOptimal: "optimal", highspy.HighsModelStatus.kTimeLimit: "time limit",
              highspy.HighsModelStatus.kInfeasible: "infeasible"}
     has = info.primal_solution_status == 2  # kSolutionStatusFeasible
     obj = info.objective_function_value if has else None
-    return {"seconds": seconds, "status": names.get(status, h.modelStatusToString(status)),
+    return {"seconds": seconds, "cpu": cpu, "nodes": int(info.mip_node_count), "status": names.get(status, h.modelStatusToString(status)),
             "rho": None if obj is None else -obj, "bound": -info.mip_dual_bound if has else None}
 
 
@@ -163,17 +164,17 @@ def solve_hypercheck_on_highs(milp, time_limit: float) -> dict:
     lp.integrality_ = [highspy.HighsVarType.kInteger if i else highspy.HighsVarType.kContinuous
                        for i in milp.integrality]
     h.passModel(lp)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     h.run()
-    return _result(h, t0)
+    return _result(h, t0, c0)
 
 
 def solve_mps_on_highs(path: Path, time_limit: float) -> dict:
     h = _highs(time_limit)
     h.readModel(str(path))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     h.run()
-    return _result(h, t0)
+    return _result(h, t0, c0)
 
 
 # ------------------------------------------------------------------ one comparison
@@ -238,8 +239,9 @@ def _agree(c) -> str:
 
 
 def _ratio(c) -> str:
+    """stlpy's CPU seconds over hypercheck's (medians), the target's measure."""
     a, b = c["hc"][-1], c["st"][-1]
-    ta, tb = _med(c["hc"]), _med(c["st"])
+    ta, tb = max(_med(c["hc"], "cpu"), 1e-6), _med(c["st"], "cpu")
     if b["status"] == "time limit" and a["status"] == "optimal":
         return f">{tb / ta:.0f}x"
     if a["status"] == b["status"] == "optimal":
@@ -262,11 +264,13 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         " HiGHS's default threads; solve times are medians over up to "
         f"{runs} runs (a run that hits the time limit is not repeated). stlpy {_version('stlpy')}, its model"
         " exported as MPS by gurobipy. `hc` is hypercheck, `stlpy` stlpy's encoding; `end to end` is `hypercheck"
-        " synth`'s own path (encode, scipy.optimize.milp, decode, re-simulation, monitor).",
+        " synth`'s own path (encode, scipy.optimize.milp, decode, re-simulation, monitor). `speed-up` is the ratio of"
+        " the CPU seconds of the solves (medians), `nodes` the branch-and-bound nodes HiGHS reports (hc / stlpy)."
+        " The rows after the six scenarios are variants (other horizons, seeds, door counts).",
         "",
         "| scenario | T | hc vars / bin / rows | stlpy vars / bin / rows | hc solve s | hc result | stlpy solve s |"
-        " stlpy result | speed-up | optima agree | hc encode s (% of solve) | stlpy build s | end to end s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " stlpy result | speed-up | nodes | optima agree | hc encode s (% of solve) | stlpy build s | end to end s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in rows:
         hs, ss = c["hsize"], c["ssize"]
@@ -277,6 +281,7 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         lines.append(
             f"| {c['name']} | {c['T']} | {hs['variables']} / {hs['binaries']} / {hs['rows']} |"
             f" {ss['variables']} / {ss['binaries']} / {ss['rows']} | {ht} | {hr} | {st_} | {sr} | {_ratio(c)} |"
+            f" {c['hc'][-1]['nodes']} / {c['st'][-1]['nodes']} |"
             f" {_agree(c)} | {enc:.3f} ({share:.0f}%) | {statistics.median(c['build']):.2f} |"
             f" {c['e2e']:.2f} ({c['e2e_status']}, rho {_r(c['e2e_rho'])}) |")
     return "\n".join(lines), rows
@@ -293,13 +298,14 @@ def sweep(quick: bool = False, limit: float = 60.0) -> tuple[str, list]:
         for T in horizons:
             out.append(compare(name, file, make, x0, bounds, T, 20.0 if quick else limit, 1))
     lines = ["### Time vs horizon (one run each, time limit {:g} s)".format(20.0 if quick else limit), "",
-             "| scenario | T | hc binaries | stlpy binaries | hc solve s | stlpy solve s | speed-up | optima agree |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| scenario | T | hc binaries | stlpy binaries | hc solve s | stlpy solve s | speed-up | hc / stlpy nodes |"
+             " optima agree |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in out:
         ht, _ = _cell(c["hc"], c["limit"])
         st_, _ = _cell(c["st"], c["limit"])
         lines.append(f"| {c['name']} | {c['T']} | {c['hsize']['binaries']} | {c['ssize']['binaries']} | {ht} | {st_} |"
-                     f" {_ratio(c)} | {_agree(c)} |")
+                     f" {_ratio(c)} | {c['hc'][-1]['nodes']} / {c['st'][-1]['nodes']} | {_agree(c)} |")
     return "\n".join(lines), out
 
 
