@@ -319,12 +319,12 @@ def test_the_terminal_status_line_shows_the_running_milp(monkeypatch):
 
 @pytest.mark.parametrize("name", ["highs", "scipy"])
 def test_a_node_limit_stops_a_solve_without_calling_it_infeasible(name):
-    # stlpy's RandomMultitarget takes about 1,600 nodes to solve; at 5 it stops at a limit. (Through
+    # stlpy's SteppingStones takes a few hundred nodes to solve; at 5 it stops at a limit. (Through
     # scipy it used to be solved to the end: scipy reports HiGHS's node limit as an unknown status,
     # which was retried as numerical trouble, without the limit, which scipy had popped.)
     from hypercheck.solve.plan import instances_of
 
-    spec = api.load(ROOT / "specs/stlpy/random_multitarget.hstl")
+    spec = api.load(ROOT / "specs/stlpy/stepping_stones.hstl")
     n, inst = instances_of(spec, {})
     milp = encode(Problem(spec, spec.body, n, inst), margins=Margins("shared", 0.0), phase_one=True).milp
     res = backends.get(name).solve(milp, Limits.of(spec.options, node_limit=5))
