@@ -458,10 +458,10 @@ def test_chunking_bounds_memory():
     )
     prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"), Quantifier("forall", "c"))
 
-    def peak(budget):
+    def peak(budget, method="grid"):
         tracemalloc.start()
         try:
-            res = evaluate_trace_set(prefix, body, traces, memory_budget=budget)
+            res = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method=method)
             return res, tracemalloc.get_traced_memory()[1]
         finally:
             tracemalloc.stop()
@@ -473,6 +473,10 @@ def test_chunking_bounds_memory():
     # The grid is n^3 * (depth+1) = 14^3 * 24 ~ 66k elements per array, with
     # several arrays alive; the budget is in elements of 8 bytes.
     assert big > 10 * 8 * budget
+    assert small < 3 * 8 * budget + 200_000
+    # The search evaluates blocks of last-position candidates: within the budget too.
+    searched, small = peak(budget, "prune")
+    assert searched == whole
     assert small < 3 * 8 * budget + 200_000
 
 

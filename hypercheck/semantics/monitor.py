@@ -55,6 +55,7 @@ from ..core import (
     traces_used,
 )
 from ..core.expr import evaluate
+from .bounds import TupleBounds, Unsupported
 
 __all__ = [
     "Choice",
@@ -239,7 +240,7 @@ class _Signals:
         return _Signals([None if s is None else s[..., :L, :] for s in self.signals], L)
 
 
-def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None) -> np.ndarray:
+def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None, known=None) -> np.ndarray:
     """The signal of ``f`` at ``t = 0 .. need-1``: shape ``(*b, need)``, ``b`` broadcastable to the batch.
 
     ``need`` defaults to every time with a value, ``T - depth(f)``.  A bounded
@@ -251,9 +252,17 @@ def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None) -> 
     Float64 robustness, or bool truth when ``boolean``.  The batch part is the
     broadcast of the signals the subformula actually uses, so single-trace
     subformulas stay small inside a multi-trace grid.
+
+    ``known(f, need, boolean)``, when given, may return a subformula's signal
+    computed elsewhere (the trace-set search keeps the signals of subformulas
+    of one trace); ``None`` means "evaluate it here".
     """
     if need is None:
         need = sig.T - depth(f)
+    if known is not None:
+        r = known(f, need, boolean)
+        if r is not None:
+            return r
     match f:
         case BoolConst(value):
             if boolean:
@@ -273,32 +282,32 @@ def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None) -> 
                     v = v > 0 if strict else v >= 0
                 acc = v if acc is None else (np.logical_and if boolean else np.minimum)(acc, v)
             if acc is None:  # an empty conjunction of rows
-                return _eval(BoolConst(True), sig, boolean, need)
+                return _eval(BoolConst(True), sig, boolean, need, known)
             # May be a view of the input (a bare variable row): nothing here
             # writes into a child's result, and the public entry points copy.
             return acc
         case Not(arg):
-            r = _eval(arg, sig, boolean, need)
+            r = _eval(arg, sig, boolean, need, known)
             return np.logical_not(r) if boolean else np.negative(r)
         case And(args) | Or(args):
             if not args:
-                return _eval(BoolConst(isinstance(f, And)), sig, boolean, need)
+                return _eval(BoolConst(isinstance(f, And)), sig, boolean, need, known)
             op = np.minimum if isinstance(f, And) else np.maximum
-            acc = _eval(args[0], sig, boolean, need)
+            acc = _eval(args[0], sig, boolean, need, known)
             for g in args[1:]:
-                r = _eval(g, sig, boolean, need)
+                r = _eval(g, sig, boolean, need, known)
                 acc = op(acc, r)
                 del r
             return acc
         case Eventually(lo, hi, arg):
-            r = _eval(arg, sig, boolean, need + hi)
+            r = _eval(arg, sig, boolean, need + hi, known)
             return _sliding(r, lo, hi, np.maximum, _extremes(r.dtype)[0])
         case Always(lo, hi, arg):
-            r = _eval(arg, sig, boolean, need + hi)
+            r = _eval(arg, sig, boolean, need + hi, known)
             return _sliding(r, lo, hi, np.minimum, _extremes(r.dtype)[1])
         case Until(lo, hi, left, right):
-            r1 = _eval(left, sig, boolean, need + hi)
-            r2 = _eval(right, sig, boolean, need + hi)
+            r1 = _eval(left, sig, boolean, need + hi, known)
+            r2 = _eval(right, sig, boolean, need + hi, known)
             return _until(r1, r2, lo, hi)
     raise TypeError(f"not a core formula: {f!r}")
 
@@ -614,12 +623,210 @@ class _TraceSet:
         return _quantify(self.prefix[l].kind, Rv, Bv)
 
 
+# ---------------------------------------------------------------------------
+# Branch and bound over the quantifier nest
+
+_EXACT, _ABOVE, _BELOW = 0, 1, 2
+_FLIP = {_EXACT: _EXACT, _ABOVE: _BELOW, _BELOW: _ABOVE}
+
+
+class _Fallback(Exception):
+    """A tuple's robustness is nan: the search's order arguments do not hold, evaluate every tuple."""
+
+
+class _Search:
+    """Alpha-beta search over the quantifier nest, exact in robustness, truth and choices.
+
+    A node fixes the traces of positions ``< l``; its value is the quantifier
+    reduction of its children's values.  Values are pairs ``(B, R)`` ordered
+    lexicographically: exists takes the largest, forall the smallest, and the
+    lowest index wins ties -- exactly :func:`_choose`'s rule (truth implies
+    ``R >= 0``, falsity ``R <= 0``, so the largest pair has the largest ``R``
+    and ``any`` of the truths).  Each node is searched in a closed window
+    ``[alpha, beta]`` of robustness and returns the exact value (with its
+    critical path) if its ``R`` lies in the window, else only which side it is
+    on.  A child is skipped only when its bound shows its ``R`` strictly worse
+    than a value already found (or than the window), so every tie is still
+    evaluated and resolved by the same rule as the full grid.
+
+    The last position is evaluated in blocks of candidates, best bound first;
+    the blocks stay small (cache-sized, and within the memory budget), and the
+    signals of subformulas that read one trace only are computed once per
+    trace for the whole search.
+    """
+
+    BLOCK_FIRST = 64
+    BLOCK_MAX = 4096
+
+    def __init__(self, prefix, body, traces: np.ndarray, budget: int, bounds):
+        self.kinds = [q.kind for q in prefix]
+        self.body = body
+        self.traces = traces
+        self.k = len(prefix)
+        self.n, self.T = traces.shape[0], traces.shape[1]
+        used = traces_used(body)
+        self.used = used
+        self.m = [self.n if q in used else 1 for q in range(self.k)]
+        self.bounds = bounds
+        self.single: dict[int, int] = {}  # id(subformula) -> its one position
+        self._index_single(body)
+        self.cache: dict[tuple[int, int, bool], np.ndarray] = {}
+        self.block_max = self._block_max(budget)
+
+    def _index_single(self, f: Formula) -> frozenset[int]:
+        match f:
+            case BoolConst():
+                u: frozenset[int] = frozenset()
+            case Atom():
+                u = traces_used(f)
+            case Not(a) | Eventually(_, _, a) | Always(_, _, a):
+                u = self._index_single(a)
+            case And(args) | Or(args):
+                u = frozenset().union(*(self._index_single(g) for g in args))
+            case Until(_, _, a, b):
+                u = self._index_single(a) | self._index_single(b)
+            case _:
+                raise TypeError(f"not a core formula: {f!r}")
+        if len(u) == 1:
+            self.single[id(f)] = next(iter(u))
+        return u
+
+    def _block_max(self, budget: int) -> int:
+        lens = [1] * (self.k - 1) + [1]
+        best = 1
+        c = 1
+        while c <= self.BLOCK_MAX:
+            lens[-1] = c
+            if _footprint(self.body, lens, self.T)[0] + 4 * c > budget:
+                break
+            best = c
+            c *= 2
+        return best
+
+    # -- exact values of the last position
+
+    def _known(self, sel):
+        def known(f, need, boolean):
+            q = self.single.get(id(f))
+            if q is None:
+                return None
+            key = (id(f), need, boolean)
+            sig = self.cache.get(key)
+            if sig is None:
+                sigs: list[np.ndarray | None] = [None] * self.k
+                sigs[q] = self.traces
+                sig = np.broadcast_to(_eval(f, _Signals(sigs, self.T), boolean, need), (self.n, need))
+                self.cache[key] = sig
+            s = sel[q]
+            return sig[s] if isinstance(s, np.ndarray) else sig[s : s + 1]
+
+        return known
+
+    def _run_body(self, fixed: tuple[int, ...], idx: np.ndarray, boolean: bool) -> np.ndarray:
+        sel = list(fixed) + [idx]
+        sigs: list[np.ndarray | None] = []
+        for q in range(self.k):
+            if q not in self.used:
+                sigs.append(None)
+            elif q < len(fixed):
+                sigs.append(self.traces[fixed[q] : fixed[q] + 1])
+            else:
+                sigs.append(self.traces[idx])
+        r = _eval(self.body, _Signals(sigs, self.T), boolean, 1, self._known(sel))[..., 0]
+        return np.broadcast_to(r, idx.shape)
+
+    def exact(self, fixed: tuple[int, ...], idx: np.ndarray):
+        """``(R, B)`` of the body at ``t = 0`` for the tuples ``fixed + (i,)``, ``i`` in ``idx``."""
+        R = np.array(self._run_body(fixed, idx, False))
+        if np.isnan(R).any():
+            raise _Fallback
+        B = R > 0
+        zero = R == 0  # the sign decides everywhere else (see _TraceSet.grid)
+        if zero.any():
+            B[zero] = self._run_body(fixed, idx[zero], True)
+        return R, B
+
+    # -- the search
+
+    def node(self, l: int, fixed: tuple[int, ...], alpha: float, beta: float):
+        """``(status, R, B, path)``: the exact value and critical path if ``alpha <= R <= beta``."""
+        s = 1.0 if self.kinds[l] == "exists" else -1.0
+        # Work in the maximising orientation: v = s*R, truth flipped for forall.
+        a, b = (alpha, beta) if s > 0 else (-beta, -alpha)
+        m = self.m[l]
+        cand = np.arange(m)
+        sel = list(fixed) + [cand] + [None] * (self.k - l - 1)
+        lo, hi = self.bounds.bounds(sel)
+        lo = np.broadcast_to(lo, (m,))
+        hi = np.broadcast_to(hi, (m,))
+        up, dn = (hi, lo) if s > 0 else (-lo, -hi)
+        if (dn > b).any():
+            return self._status(_ABOVE, s)
+        best = None  # (key, R, B, path) with key = (truth, v, -index)
+        if l == self.k - 1:
+            best = self._leaf(fixed, s, a, b, up)
+            if best is _ABOVE:
+                return self._status(_ABOVE, s)
+        else:
+            for i in np.argsort(-up, kind="stable"):
+                thr = a if best is None else max(a, best[0][1])
+                if up[i] < thr:
+                    break
+                ca, cb = (thr, b) if s > 0 else (-b, -thr)
+                st, R, B, path = self.node(l + 1, fixed + (int(i),), ca, cb)
+                st = st if s > 0 else _FLIP[st]
+                if st == _ABOVE:
+                    return self._status(_ABOVE, s)
+                if st == _BELOW:
+                    continue
+                key = (bool(B) if s > 0 else not B, s * R, -int(i))
+                if best is None or key > best[0]:
+                    best = (key, R, B, (int(i),) + path)
+        if best is None or best[0][1] < a:
+            return self._status(_BELOW, s)
+        return _EXACT, best[1], best[2], best[3]
+
+    @staticmethod
+    def _status(st, s):
+        return (st if s > 0 else _FLIP[st]), None, None, ()
+
+    def _leaf(self, fixed, s, a, b, up):
+        """The best child of a last-position node (maximising orientation), or ``_ABOVE``."""
+        best = None
+        rest = np.flatnonzero(up >= a)
+        size = self.BLOCK_FIRST
+        while rest.size:
+            c = min(size, self.block_max)
+            if rest.size > c:
+                part = np.argpartition(-up[rest], c - 1)[:c]
+                block, rest = rest[part], np.delete(rest, part)
+            else:
+                block, rest = rest, rest[:0]
+            R, B = self.exact(fixed, block)
+            v = s * R
+            if (v > b).any():
+                return _ABOVE
+            t = B if s > 0 else ~B
+            pool = np.flatnonzero(t) if t.any() else np.arange(block.size)
+            top = v[pool].max()
+            j = pool[v[pool] == top]
+            j = j[np.argmin(block[j])]
+            key = (bool(t[j]), float(v[j]), -int(block[j]))
+            if best is None or key > best[0]:
+                best = (key, float(R[j]), bool(B[j]), (int(block[j]),))
+            thr = max(a, best[0][1])
+            rest = rest[up[rest] >= thr]
+            size *= 4
+        return best
+
+
 def evaluate_trace_set(
     prefix: Sequence[Quantifier],
     body: Formula,
     traces: np.ndarray,
     *,
     memory_budget: int = 2**27,
+    method: str = "prune",
 ) -> TraceSetResult:
     """Robustness, truth and critical choices of ``prefix . body`` over a finite trace set.
 
@@ -630,7 +837,16 @@ def evaluate_trace_set(
     that about ``memory_budget`` array elements at most are alive at once
     (never less than one tuple); min and max are exact, so the chunked result
     is identical to the unchunked one.
+
+    ``method='prune'`` (the default) searches the quantifier nest with
+    per-trace bounds (:mod:`.bounds`), evaluating only the tuples that may
+    decide the result; ``method='grid'`` evaluates every tuple.  Both give the
+    same robustness, truth and choices (ties go to the lowest index).  The
+    search needs finite traces and a robustness that is never nan; otherwise
+    it falls back to the grid by itself.
     """
+    if method not in ("prune", "grid"):
+        raise ValueError(f"unknown method {method!r}: expected 'prune' or 'grid'")
     traces = np.asarray(traces, dtype=np.float64)
     if traces.ndim != 3:
         raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
@@ -655,6 +871,10 @@ def evaluate_trace_set(
     if not prefix:
         R, B = ts.grid(())
         return TraceSetResult(float(R), bool(B), ())
+    if method == "prune" and np.isfinite(ts.traces).all():
+        result = _search_trace_set(ts, memory_budget)
+        if result is not None:
+            return result
 
     choices: list[Choice] = []
     fixed: tuple[int, ...] = ()
@@ -673,3 +893,20 @@ def evaluate_trace_set(
         if sub is not None:
             sub = (sub[0][c.trace], sub[1][c.trace])
     return TraceSetResult(float(top[0]), bool(top[1]), tuple(choices))
+
+
+def _search_trace_set(ts: _TraceSet, budget: int) -> TraceSetResult | None:
+    """The trace-set result by :class:`_Search`, or ``None`` when only the full grid can give it."""
+    try:
+        bounds = TupleBounds(ts.body, ts.traces)
+        search = _Search(ts.prefix, ts.body, ts.traces, budget, bounds)
+        st, R, B, path = search.node(0, (), -np.inf, np.inf)
+    except (Unsupported, _Fallback):
+        return None
+    assert st == _EXACT, "the root's window is the whole line"
+    # Each node on the critical path has its chosen child's value, so every
+    # level sees the same truth B: that decides the roles, as in _choose.
+    roles = {("exists", True): ChoiceRole.WITNESS, ("exists", False): ChoiceRole.BEST,
+             ("forall", True): ChoiceRole.WORST, ("forall", False): ChoiceRole.COUNTEREXAMPLE}
+    choices = tuple(Choice(q, i, roles[q.kind, bool(B)]) for q, i in zip(ts.prefix, path))
+    return TraceSetResult(float(R), bool(B), choices)
