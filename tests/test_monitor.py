@@ -743,3 +743,104 @@ def test_trace_set_truth_at_boundaries_and_nan_is_exact():
     nan_atom = Atom(AtomKind.COMPARE, (Unary("sqrt", sub(C(-1.0), x(0))),))
     r = evaluate_trace_set((ex,), nan_atom, traces)
     assert math.isnan(r.robustness) and r.satisfied is False
+
+
+# ---------------------------------------------------------------------------
+# The pruned search (method='prune') against brute force, on sets large enough to prune
+
+
+@st.composite
+def search_problems(draw):
+    k = draw(st.integers(2, 3))
+    body = draw(formulas(k, max_leaves=5))
+    n = draw(st.integers(2, 7 if k == 2 else 5))
+    traces = draw(trace_arrays(n, depth(body) + 1 + draw(st.integers(0, 1))))
+    prefix = tuple(Quantifier(draw(st.sampled_from(["exists", "forall"])), f"p{q}") for q in range(k))
+    return prefix, body, traces
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(search_problems(), st.sampled_from([2**27, 1]))
+def test_search_matches_brute_force(problem, budget):
+    """Robustness, truth and choices of the search equal itertools.product's, ties included."""
+    prefix, body, traces = problem
+    got = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="prune")
+    r, s, choices = reference_trace_set(prefix, body, traces)
+    assert got.satisfied == s
+    assert_rho_equal(got.robustness, r, body)
+    if not uses_transcendental(body):
+        assert got.choices == choices
+    grid = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="grid")
+    assert (got.robustness == grid.robustness or math.isnan(grid.robustness)) and got.choices == grid.choices
+
+
+def _walk_sets(n, T, seed):
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.uniform(-0.3, 0.3, (n, T, NX)), axis=1)
+
+
+# The benchmark's shapes: closeness of two traces for a while, and a goal reached.
+NEAR = And((Always(0, 4, atom(sub(C(0.5), sub(x(0, 1), x(0, 0))), sub(C(0.5), sub(x(0, 0), x(0, 1))))),
+            Eventually(0, 8, atom(sub(x(0, 1), C(1))))))
+NEAR3 = And((Always(0, 4, atom(sub(C(0.5), sub(x(0, 1), x(0, 0))), sub(x(0, 2), sub(x(0, 0), C(0.5))))),
+             Eventually(0, 8, atom(sub(x(0, 1), C(1)), sub(C(-1), x(0, 2))))))
+
+
+@pytest.mark.parametrize("kinds", [("forall", "exists"), ("exists", "forall"), ("forall", "forall"),
+                                   ("exists", "exists")])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_search_on_random_walks_matches_brute_force(kinds, seed):
+    """Sets of 40 float traces, where bounds prune: the result is still the brute-force one."""
+    traces = _walk_sets(40, 12, seed)
+    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    got = evaluate_trace_set(prefix, NEAR, traces)
+    assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
+
+
+@pytest.mark.parametrize("kinds", [("forall", "exists", "exists"), ("exists", "forall", "exists"),
+                                   ("forall", "exists", "forall")])
+def test_search_three_traces_matches_brute_force(kinds):
+    traces = _walk_sets(12, 12, 3)
+    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    got = evaluate_trace_set(prefix, NEAR3, traces)
+    assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR3, traces)
+
+
+def test_search_ties_go_to_the_lowest_index():
+    """Identical traces tie everywhere: every quantifier picks trace 0's copy with the lowest index."""
+    base = _walk_sets(5, 12, 4)
+    traces = np.concatenate([base, base, base])  # trace i == trace i + 5 == trace i + 10
+    for kinds in [("forall", "exists"), ("exists", "forall"), ("exists", "exists")]:
+        prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+        got = evaluate_trace_set(prefix, NEAR, traces)
+        assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
+        assert all(c.trace < 5 for c in got.choices)
+
+
+def test_search_prunes_most_tuples():
+    """Most pairs are decided by their bounds alone (counts tuples, not time)."""
+    from hypercheck.semantics.bounds import TupleBounds
+    from hypercheck.semantics.monitor import _Search
+
+    traces = _walk_sets(300, 12, 5)
+    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
+    search = _Search(prefix, NEAR, traces, 2**27, TupleBounds(NEAR, traces))
+    st_, R, B, path = search.node(0, (), -INF, INF)
+    grid = evaluate_trace_set(prefix, NEAR, traces, method="grid")
+    assert (R, B) == (grid.robustness, grid.satisfied) and path == tuple(c.trace for c in grid.choices)
+    assert search.evaluated < 300 * 300 / 4
+
+
+def test_search_falls_back_on_nan():
+    """A nan robustness (log of a negative) is outside the search's order: the grid's answer."""
+    body = atom(Unary("log", sub(x(0, 0), x(0, 1))))
+    traces = _walk_sets(6, 3, 6)
+    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
+    got = evaluate_trace_set(prefix, body, traces)
+    grid = evaluate_trace_set(prefix, body, traces, method="grid")
+    assert math.isnan(got.robustness) and got.choices == grid.choices and got.satisfied == grid.satisfied
+
+
+def test_unknown_method():
+    with pytest.raises(ValueError, match="method"):
+        evaluate_trace_set((Quantifier("exists", "a"),), atom(x(0)), np.zeros((1, 1, NX)), method="fast")

@@ -105,6 +105,8 @@ def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.n
     y = x[..., lo:]
     if w == 1 or m == 0:
         return np.array(y[..., :m])
+    if m == 1:  # one window (a monitor asking for t = 0): a plain reduction
+        return op.reduce(y[..., :w], axis=-1, keepdims=True)
     # van Herk / Gil-Werman: cut y into blocks of w.  A window [t, t+w-1]
     # meets at most two blocks, and equals (t .. end of t's block) joined with
     # (start of (t+w-1)'s block .. t+w-1), so it is
@@ -672,6 +674,7 @@ class _Search:
         self._index_single(body)
         self.cache: dict[tuple[int, int, bool], np.ndarray] = {}
         self.block_max = self._block_max(budget)
+        self.evaluated = 0  # tuples whose body was evaluated (the work pruning saves)
 
     def _index_single(self, f: Formula) -> frozenset[int]:
         match f:
@@ -737,6 +740,7 @@ class _Search:
 
     def exact(self, fixed: tuple[int, ...], idx: np.ndarray):
         """``(R, B)`` of the body at ``t = 0`` for the tuples ``fixed + (i,)``, ``i`` in ``idx``."""
+        self.evaluated += idx.size
         R = np.array(self._run_body(fixed, idx, False))
         if np.isnan(R).any():
             raise _Fallback
