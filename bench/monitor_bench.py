@@ -11,8 +11,8 @@ min(phi(t'), psi(t')) = psi(t')), so the until row uses phi = x >= -0.5 and
 psi = x >= 0.9, for which that holds.
 
 Trace-set part: HyperSTL with two and three trace quantifiers over n recorded
-traces of 100 steps; every tuple of traces is evaluated (vectorised, in chunks
-of bounded memory).
+traces of 100 steps: the pruned search (the default) against the full grid of
+tuples (the previous implementation, kept as method='grid'), in CPU seconds.
 """
 
 from __future__ import annotations
@@ -134,29 +134,54 @@ TRACESET = [
 COUNTS = (100, 300, 1_000, 3_000, 10_000)
 
 
+def _cpu_run(fn):
+    """``(cpu seconds, wall seconds, result)`` of one call."""
+    c0, w0 = time.process_time(), time.perf_counter()
+    res = fn()
+    return time.process_time() - c0, time.perf_counter() - w0, res
+
+
 def trace_sets(quick: bool = False, budget: float = 120.0) -> str:
     from hypercheck import api
     from hypercheck.semantics.monitor import evaluate_trace_set
 
     lines = ["## HyperSTL over trace sets", "",
              "n recorded traces of 100 steps (random walks); each quantifier ranges over all n, so a k-trace"
-             " formula evaluates n^k tuples, vectorised over tuple blocks of bounded memory. A size is not run"
-             f" when the previous one took more than {budget / 10:g} s (the next would exceed about {budget:g} s).",
-             "", "| formula | traces | tuples | seconds | ns per tuple-step | robustness |", "|---|---|---|---|---|---|"]
+             " formula has n^k tuples. `search` (the default, `method='prune'`) is the alpha-beta search over the"
+             " quantifier nest with per-trace atom bounds; `grid` (`method='grid'`) evaluates every tuple,"
+             " vectorised over blocks of bounded memory: the baseline, measured in the same run. CPU seconds"
+             " (process time) are medians of 3 runs (1 for the grid when it takes over 10 s); `agree` compares"
+             " robustness, truth and choices exactly. The grid is not run where its previous size predicts more"
+             f" than {budget:g} s.", "",
+             "| formula | traces | tuples | search CPU s | search wall s | grid CPU s | speed-up | robustness | agree |",
+             "|---|---|---|---|---|---|---|---|---|"]
     rng = np.random.default_rng(0)
     for label, k, formula in TRACESET:
         spec = api.loads(SYSTEM + "horizon 99\n" + formula + "\n", "<bench>")
-        last = 0.0
-        for n in COUNTS[:2] if quick else COUNTS:
-            if last * (COUNTS[1] / COUNTS[0]) ** k > budget and last > budget / 10:
-                lines.append(f"| {label} | {n:,} | {n ** k:.1e} | not run | | |")
-                continue
+        cell = label.replace("|", "\\|")  # a table cell
+        last_grid = 0.0
+        counts = COUNTS[:2] if quick else COUNTS
+        for j, n in enumerate(counts):
             X = np.cumsum(rng.uniform(-0.3, 0.3, (n, 100, 1)), axis=1)
-            t0 = time.perf_counter()
-            res = evaluate_trace_set(spec.prefix, spec.body, X)
-            last = time.perf_counter() - t0
-            lines.append(f"| {label} | {n:,} | {n ** k:.1e} | {last:.3f} | {1e9 * last / (n ** k * 100):.2f} |"
-                         f" {res.robustness:.4g} |")
+            runs = [_cpu_run(lambda: evaluate_trace_set(spec.prefix, spec.body, X)) for _ in range(1 if quick else 3)]
+            cpu = statistics.median(r[0] for r in runs)
+            wall = statistics.median(r[1] for r in runs)
+            res = runs[0][2]
+            ratio = (n / counts[j - 1]) ** k if j else 1.0
+            if last_grid * ratio > budget:
+                lines.append(f"| {cell} | {n:,} | {n ** k:.1e} | {cpu:.3f} | {wall:.3f} | not run"
+                             f" (about {last_grid * ratio:,.0f} s predicted) | | {res.robustness:.4g} | |")
+                last_grid *= ratio
+                continue
+            grun = [_cpu_run(lambda: evaluate_trace_set(spec.prefix, spec.body, X, method="grid"))]
+            if grun[0][0] < 10 and not quick:
+                grun += [_cpu_run(lambda: evaluate_trace_set(spec.prefix, spec.body, X, method="grid"))
+                         for _ in range(2)]
+            gcpu = statistics.median(r[0] for r in grun)
+            last_grid = gcpu
+            agree = grun[0][2] == res
+            lines.append(f"| {cell} | {n:,} | {n ** k:.1e} | {cpu:.3f} | {wall:.3f} | {gcpu:.3f} |"
+                         f" {gcpu / cpu:,.1f}x | {res.robustness:.4g} | {'yes' if agree else '**NO**'} |")
     return "\n".join(lines)
 
 

@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..core import Always, And, Atom, Binary, BoolConst, Const, Eventually, Expr, Formula, Not, Or, Unary, Until, Var
+from ..core import Always, And, Atom, Binary, BoolConst, Eventually, Expr, Formula, Not, Or, Unary, Until, Var
 from ..core.expr import evaluate, linear_form, variables
 
 __all__ = ["TupleBounds", "Unsupported"]
