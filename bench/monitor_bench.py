@@ -151,23 +151,28 @@ def trace_sets(quick: bool = False, budget: float = 120.0) -> str:
              " quantifier nest with per-trace atom bounds; `grid` (`method='grid'`) evaluates every tuple,"
              " vectorised over blocks of bounded memory: the baseline, measured in the same run. CPU seconds"
              " (process time) are medians of 3 runs (1 for the grid when it takes over 10 s); `agree` compares"
-             " robustness, truth and choices exactly. The grid is not run where its previous size predicts more"
-             f" than {budget:g} s.", "",
+             " robustness, truth and choices exactly. A method is not run where its previous size predicts more"
+             f" than {budget:g} s (n^k scaling, pessimistic for the search).", "",
              "| formula | traces | tuples | search CPU s | search wall s | grid CPU s | speed-up | robustness | agree |",
              "|---|---|---|---|---|---|---|---|---|"]
     rng = np.random.default_rng(0)
     for label, k, formula in TRACESET:
         spec = api.loads(SYSTEM + "horizon 99\n" + formula + "\n", "<bench>")
         cell = label.replace("|", "\\|")  # a table cell
-        last_grid = 0.0
+        last_grid = last_search = 0.0
         counts = COUNTS[:2] if quick else COUNTS
         for j, n in enumerate(counts):
             X = np.cumsum(rng.uniform(-0.3, 0.3, (n, 100, 1)), axis=1)
+            ratio = (n / counts[j - 1]) ** k if j else 1.0
+            if last_search * ratio > budget:
+                lines.append(f"| {cell} | {n:,} | {n ** k:.1e} | not run (about {last_search * ratio:,.0f} s"
+                             " predicted) | | | | | |")
+                break
             runs = [_cpu_run(lambda: evaluate_trace_set(spec.prefix, spec.body, X)) for _ in range(1 if quick else 3)]
             cpu = statistics.median(r[0] for r in runs)
             wall = statistics.median(r[1] for r in runs)
             res = runs[0][2]
-            ratio = (n / counts[j - 1]) ** k if j else 1.0
+            last_search = cpu
             if last_grid * ratio > budget:
                 lines.append(f"| {cell} | {n:,} | {n ** k:.1e} | {cpu:.3f} | {wall:.3f} | not run"
                              f" (about {last_grid * ratio:,.0f} s predicted) | | {res.robustness:.4g} | |")
