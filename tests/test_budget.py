@@ -137,6 +137,7 @@ def test_a_stop_during_a_run_ends_it_at_the_next_solve_with_the_best_candidate()
     assert out.status is SynthStatus.UNKNOWN
     assert any("interrupted by SIGTERM" in r for r in out.reasons)
     assert "interrupted by SIGTERM" in out.message
+    assert not out.wall_clock_limited  # a signal is not a time limit
     if out.traces is not None:  # a candidate reached is kept, and labelled as one
         assert set(out.roles) == {TraceRole.CANDIDATE}
 

@@ -17,7 +17,7 @@ from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
 from .backends import Confirmed, SolverBackend, SolveStatus
 from .cegis import Block, Cegis, blocks_of
-from .limits import Limits
+from .limits import Limits, stop_requested
 from .outcome import SynthOutcome, VerifyOutcome
 from .plan import objective_value
 from .restrict import nonvacuous
@@ -51,7 +51,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     if d is None or (d.value is not True and limits.stop_reason() is None):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
     cut = _cut(d, limits)
-    wall = _wall_clock_limited(eng, cut is not d)
+    wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
     d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
@@ -91,7 +91,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     starts_exists = blocks[0].kind == "exists"
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
     cut = _cut(d, limits)
-    wall = _wall_clock_limited(eng, cut is not d)
+    wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
     d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.witness)
