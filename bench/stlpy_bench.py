@@ -264,7 +264,7 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         " HiGHS's default threads; solve times are medians over up to "
         f"{runs} runs (a run that hits the time limit is not repeated). stlpy {_version('stlpy')}, its model"
         " exported as MPS by gurobipy. `hc` is hypercheck, `stlpy` stlpy's encoding; `end to end` is `hypercheck"
-        " synth`'s own path (encode, scipy.optimize.milp, decode, re-simulation, monitor). `speed-up` is the ratio of"
+        " synth`'s own path (encode, HiGHS through highspy on one thread, decode, re-simulation, monitor). `speed-up` is the ratio of"
         " the CPU seconds of the solves (medians), `nodes` the branch-and-bound nodes HiGHS reports (hc / stlpy)."
         " The rows after the six scenarios are variants (other horizons, seeds, door counts).",
         "",
