@@ -26,9 +26,16 @@ COMMANDS = [
 ]
 
 
-def _run(args: list[str], cache: str) -> tuple[float, float]:
+# The start-up target of the performance issue (CPU seconds of a whole process).
+TARGETS = [
+    ("--help", ["--help"], None),
+    ("check reach_avoid", ["check", "specs/stlpy/reach_avoid.hstl", "-q"], 0.25),
+]
+
+
+def _run(args: list[str], cache: str, extra_env: dict | None = None) -> tuple[float, float]:
     """(wall, cpu) seconds of one process."""
-    env = {**os.environ, "HYPERCHECK_CACHE_DIR": cache}
+    env = {**os.environ, "HYPERCHECK_CACHE_DIR": cache, **(extra_env or {})}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "hypercheck", *args], cwd=ROOT, env=env, check=False,
@@ -59,6 +66,23 @@ def run(quick: bool = False) -> str:
             ratio_cpu = statistics.median(x[1] / y[1] for x, y in zip(a, b))
             rows.append(f"| `hypercheck {' '.join(args)}` | {wall_a:.3f} / {cpu_a:.3f} | {wall_b:.3f} / {cpu_b:.3f} |"
                         f" {ratio_wall:.2f} / {ratio_cpu:.2f} |")
+        # Bytecode: compiled once into a private cache (as an installed package has it), or, as
+        # this machine runs a checkout by default (PYTHONDONTWRITEBYTECODE), as the environment has it.
+        pyc = {"PYTHONPYCACHEPREFIX": str(Path(tmp) / "pyc"), "PYTHONDONTWRITEBYTECODE": ""}
+        targets = []
+        for label, args, target in TARGETS:
+            _run(args, warm, pyc)  # compiles everything into the private bytecode cache
+            a, b = [], []
+            for _ in range(runs):
+                a.append(_run(args, warm, pyc))
+                b.append(_run(args, warm))
+            cpu_a = statistics.median(x[1] for x in a)
+            cpu_b = statistics.median(x[1] for x in b)
+            met = "" if target is None else (" met" if cpu_a < target else " missed")
+            targets.append(f"| `hypercheck {' '.join(args)}` | {statistics.median(x[0] for x in a):.3f} / {cpu_a:.3f} |"
+                           f" {statistics.median(x[0] for x in b):.3f} / {cpu_b:.3f} |"
+                           f" {'' if target is None else f'< {target}'}{met} |")
+    dont = os.environ.get("PYTHONDONTWRITEBYTECODE") or "unset"
     return "\n".join([
         "## Start-up: the grammar cache",
         "",
@@ -68,6 +92,15 @@ def run(quick: bool = False) -> str:
         "| command | cached: wall / CPU s | no cache: wall / CPU s | ratio wall / CPU |",
         "|---|---|---|---|",
         *rows,
+        "",
+        f"Against the start-up target (grammar cached; {runs} alternating pairs, medians of wall / CPU seconds):"
+        " with every module's bytecode compiled (as an installed package has it), and with bytecode as this"
+        f" environment leaves it (PYTHONDONTWRITEBYTECODE is {dont}, so a checkout's sources are compiled in"
+        " every process).",
+        "",
+        "| command | compiled: wall / CPU s | as the environment has it: wall / CPU s | CPU target |",
+        "|---|---|---|---|",
+        *targets,
     ])
 
 
