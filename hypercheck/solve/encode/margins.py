@@ -65,19 +65,24 @@ def add_margins(ctx: Context, blocks: list[RowBlock | HullBlock], margins: Margi
             impossible = impossible | (blk.const <= 0)  # a known value that is not > 0: the row fails
         if impossible.any():
             ctx.forbid(blk.ind[impossible], "a predicate cannot reach the required margin within the bounds")
-        keep = (blk.lo < m_hi) & ~impossible  # rows that can fail under the margin's range
-        if not keep.any():
-            continue
-        cols, vals, const = blk.cols[keep], blk.vals[keep], blk.const[keep]
-        ind, lo = blk.ind[keep], blk.lo[keep]
-        must = ind == ONE
-        M = np.where(must, 0.0, m_hi - lo)
-        b.note_big_m(M[~must])
-        # sum c x - rho - M ind >= -const - M
-        n = len(ind)
-        cols = np.concatenate([cols, np.full((n, 1), m_var[0]), np.where(must, -1, ind)[:, None]], axis=1)
-        vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
-        b.add_rows(cols, vals, -const - M, np.inf)
+        _margin_rows(ctx, blk, (blk.lo < m_hi) & ~impossible, m_var, m_hi)  # rows that can fail in its range
+
+
+def _margin_rows(ctx: Context, blk: RowBlock, keep: np.ndarray, m_var: np.ndarray, m_hi: float) -> None:
+    """``row >= margin`` for the ``keep`` rows of ``blk``, each where its indicator is 1 (big-M elsewhere)."""
+    if not keep.any():
+        return
+    b = ctx.builder
+    cols, vals, const = blk.cols[keep], blk.vals[keep], blk.const[keep]
+    ind, lo = blk.ind[keep], blk.lo[keep]
+    must = ind == ONE
+    M = np.where(must, 0.0, m_hi - lo)
+    b.note_big_m(M[~must])
+    # sum c x - margin - M ind >= -const - M
+    n = len(ind)
+    cols = np.concatenate([cols, np.full((n, 1), m_var[0]), np.where(must, -1, ind)[:, None]], axis=1)
+    vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
+    b.add_rows(cols, vals, -const - M, np.inf)
 
 
 def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarray:
@@ -104,19 +109,7 @@ def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarr
         if isinstance(blk, HullBlock):
             _hull_rows(ctx, blk, r, np.ones(len(blk.const), dtype=bool))
             continue
-        keep = blk.lo < r_hi  # a row at least r_hi everywhere holds for every r
-        if not keep.any():
-            continue
-        cols, vals, const = blk.cols[keep], blk.vals[keep], blk.const[keep]
-        ind, lo = blk.ind[keep], blk.lo[keep]
-        must = ind == ONE
-        M = np.where(must, 0.0, r_hi - lo)
-        b.note_big_m(M[~must])
-        # sum c x - r - M ind >= -const - M
-        n = len(ind)
-        cols = np.concatenate([cols, np.full((n, 1), r[0]), np.where(must, -1, ind)[:, None]], axis=1)
-        vals = np.concatenate([vals, np.full((n, 1), -1.0), -M[:, None]], axis=1)
-        b.add_rows(cols, vals, -const - M, np.inf)
+        _margin_rows(ctx, blk, blk.lo < r_hi, r, r_hi)  # a row at least r_hi everywhere holds for every r
     return r
 
 
