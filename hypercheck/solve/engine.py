@@ -8,7 +8,10 @@ presentation needs, so nothing downstream recomputes what the engine knew.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
+
+import numpy as np
 
 from .. import core as C
 from ..errors import UnsupportedSpec
@@ -24,6 +27,23 @@ from .restrict import nonvacuous
 from .verdict import Certainty, How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
 
 
+def _quiet_overflow(run):
+    """``run`` with numpy's overflow and invalid-value warnings off.
+
+    Legal magnitudes near the float range (bounds of 1e308, sums of them) overflow to inf
+    or NaN in rollouts, the falsifier's search box and interval bounds. Such values decide
+    nothing by themselves: the MILP form is refused when it holds one (``MILP.defect``), a
+    solver's answer is checked against the form, and every plan is re-simulated and checked
+    by the monitor. The warnings would only reach the user's stderr.
+    """
+    @functools.wraps(run)
+    def quiet(*args, **kwargs):
+        with np.errstate(over="ignore", invalid="ignore"):
+            return run(*args, **kwargs)
+    return quiet
+
+
+@_quiet_overflow
 def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
     if spec.body is None:
@@ -80,6 +100,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         "samples" if alternating else "plan", floor, limits.min_robustness, wall)
 
 
+@_quiet_overflow
 def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
     if spec.body is None:

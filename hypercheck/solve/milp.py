@@ -8,10 +8,18 @@ without the encoder's indices leaking out.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+
+
+# The coefficient magnitudes a solver is handed (HiGHS's large_matrix_value and small_matrix_value:
+# it refuses a model with a larger coefficient, and silently drops smaller ones; ``solver_form``
+# drops those itself, soundly).
+LARGEST_COEFFICIENT = 1e15
+SMALLEST_COEFFICIENT = 1e-9
 
 
 @dataclass(frozen=True)
@@ -45,6 +53,97 @@ class MILP:
     def n_binary(self) -> int:
         # Integer variables within [0, 1], including those fixed to 0 by the bounds.
         return int(((self.integrality == 1) & (self.lb >= 0) & (self.ub <= 1)).sum())
+
+    def defect(self) -> str | None:
+        """What in the data cannot go to a solver (a non-finite number), or None when every number is usable.
+
+        Coefficients (of the rows and the objective) must be finite; a bound may be
+        infinite only on its own side (``-inf`` below, ``+inf`` above: no bound).  Every
+        big-M the encoder derives is a coefficient or a right-hand side, so it is
+        covered here.  This is the one finiteness check before any backend sees the form.
+        """
+        def bad_side(lo, hi):
+            return np.isnan(lo) | np.isnan(hi) | (lo == np.inf) | (hi == -np.inf)
+
+        checks = (
+            ("an objective coefficient", ~np.isfinite(self.c)),
+            ("the objective constant", ~np.isfinite(np.array([self.c0]))),
+            ("a row coefficient (a big-M or a dynamics coefficient)", ~np.isfinite(self.A.data)),
+            ("a row's bound (a right-hand side)", bad_side(self.row_lo, self.row_hi)),
+            ("a variable's bound", bad_side(self.lb, self.ub)),
+        )
+        for what, bad in checks:
+            if bad.any():
+                return (f"{what} is not a finite number ({int(bad.sum())} such value(s)): the spec's magnitudes"
+                        " exceed what floating point can hold in the MILP")
+        big = np.abs(self.A.data) > LARGEST_COEFFICIENT
+        if big.any():
+            return (f"a row coefficient is {float(np.abs(self.A.data).max()):.3g}, beyond what the solvers accept"
+                    f" ({LARGEST_COEFFICIENT:g}): the spec's magnitudes are too far apart for one MILP")
+        return None
+
+    def solver_form(self) -> "MILP":
+        """This form as a solver is handed it: a relaxation of it, with no coefficient below ``SMALLEST_COEFFICIENT``.
+
+        HiGHS drops such coefficients itself, which would change the problem (a proof of
+        'infeasible' would be about another one).  Here each is dropped and its row widened
+        by the most it can contribute over its variable's bounds, so every solution of this
+        form is one of the solver form: an infeasibility or a bound of the solver form holds
+        for this one.  Its solutions are checked against this form (:meth:`check_solution`).
+        """
+        A = self.A.tocoo()
+        tiny = (A.data != 0) & (np.abs(A.data) < SMALLEST_COEFFICIENT)
+        if not tiny.any():
+            return self
+        with np.errstate(over="ignore", invalid="ignore"):
+            reach = np.maximum(np.abs(self.lb), np.abs(self.ub))[A.col[tiny]] * np.abs(A.data[tiny])
+            widen = np.bincount(A.row[tiny], weights=reach, minlength=self.n_rows)
+            widen = np.where(np.isnan(widen), np.inf, widen) * (1.0 + 1e-12)
+        keep = ~tiny
+        A2 = sp.csr_matrix((A.data[keep], (A.row[keep], A.col[keep])), shape=A.shape)
+        return dataclasses.replace(self, A=A2, row_lo=self.row_lo - widen, row_hi=self.row_hi + widen)
+
+    def check_solution(self, x: np.ndarray, objective: float | None, tol: float = 1e-6) -> str | None:
+        """Why ``x`` (with the claimed ``objective``) is not a solution of this form, or None when it is one.
+
+        Each test is within ``tol`` relative to its own magnitude: a row's violation against
+        ``1 + max(|a_k x_k| summed, |bound|)``, a variable's against ``1 + |bound|``, the
+        objective against ``1 + sum |c_k x_k| + |c0|``; an integer variable may be off an
+        integer by ``1e-5`` (solvers' integrality tolerances are about 1e-6..1e-9).
+        """
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_vars,):
+            return f"the solution has {x.size} values for {self.n_vars} variables"
+        if not np.isfinite(x).all():
+            return "the solution has non-finite values"
+        with np.errstate(over="ignore", invalid="ignore"):
+            for side, bound, sign in (("lower", self.lb, 1.0), ("upper", self.ub, -1.0)):
+                fin = np.isfinite(bound)
+                over = sign * (bound - x)
+                bad = fin & (over > tol * (1.0 + np.abs(bound)))
+                if bad.any():
+                    j = int(np.flatnonzero(bad)[0])
+                    return f"variable {j} is {x[j]:.17g}, outside its {side} bound {bound[j]:.17g}"
+            frac = np.abs(x - np.round(x))
+            bad = (self.integrality == 1) & (frac > 1e-5)
+            if bad.any():
+                j = int(np.flatnonzero(bad)[0])
+                return f"integer variable {j} is {x[j]:.17g}"
+            act = self.A @ x
+            mag = abs(self.A) @ np.abs(x)
+            for side, bound, sign in (("lower", self.row_lo, 1.0), ("upper", self.row_hi, -1.0)):
+                fin = np.isfinite(bound)
+                over = sign * (bound - act)
+                bad = fin & ~(over <= tol * (1.0 + np.maximum(mag, np.abs(bound))))
+                if bad.any():
+                    i = int(np.flatnonzero(bad)[0])
+                    return f"row {i} is {act[i]:.17g}, outside its {side} bound {bound[i]:.17g}"
+            if objective is not None:
+                value = float(self.c @ x) + self.c0
+                scale = 1.0 + float(np.abs(self.c) @ np.abs(x)) + abs(self.c0)
+                if not np.isfinite(objective) or not abs(objective - value) <= tol * scale:
+                    return f"the claimed objective {objective:.17g} is not c.x = {value:.17g}"
+        return None
 
     def size(self) -> dict[str, int]:
         return {"variables": self.n_vars, "binaries": self.n_binary, "integers": self.n_integer - self.n_binary,

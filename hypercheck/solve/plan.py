@@ -273,6 +273,31 @@ def subformula_robustness(f: C.Formula, traces: dict[int, Trace], known: dict[in
     return float(monitor_robustness(f, [s[None] for s in sigs])[0, 0])
 
 
+def _stopped(res: MILPResult, what: str) -> str:
+    """Why a solve gave no solution: the disagreement, the numerical trouble with its cause, or the status."""
+    if res.status is SolveStatus.DISAGREED:
+        return res.message
+    if res.status is SolveStatus.NUMERICAL and res.message:
+        return f"{what} ({res.status.value}: {res.message})"
+    return f"{what} ({res.status.value})"
+
+
+def checked(milp, res: MILPResult, solver: str) -> MILPResult:
+    """``res``, or a solver failure (``NUMERICAL``, no solution) when its solution or objective does not check.
+
+    A solver's claimed solution becomes a plan, a bound or a proof (an optimum below 0 proves
+    infeasibility): it must satisfy the rows, bounds and integrality of ``milp`` and its
+    objective must be ``c . x + c0`` (:meth:`MILP.check_solution`), or nothing is decided from it.
+    """
+    if not res.has_solution:
+        return res
+    why = milp.check_solution(res.x, res.objective)
+    if why is None:
+        return res
+    return MILPResult(SolveStatus.NUMERICAL, None, None, None, None, res.seconds,
+                      f"the {solver} solver's answer ({res.status.value}) does not check: {why}", res.nodes)
+
+
 class Planner:
     """SolvePlan for one problem under one budget; ``solve()`` gives its :class:`PlanOutcome`."""
 
@@ -347,8 +372,7 @@ class Planner:
                                  refinements=r)
             if not res.has_solution:
                 self._record(step)
-                self.relax_note = (res.message if res.status is SolveStatus.DISAGREED
-                                   else f"the sound relaxation's MILP stopped ({res.status.value})")
+                self.relax_note = _stopped(res, "the sound relaxation's MILP stopped")
                 return None
             cand, t_val = self._evaluate(step)
             self._record(step, cand, t_val)
@@ -374,6 +398,12 @@ class Planner:
         enc = encode(self.problem, **kw)
         t_enc = time.perf_counter() - t0
         self.big_m = enc.milp.big_m
+        defect = enc.milp.defect()
+        if defect is not None:
+            # Nothing non-finite reaches a solver, and no verdict is drawn from such a form
+            # (not even the encoder's 'infeasible by bounds': its bounds overflowed too).
+            res = MILPResult(SolveStatus.NUMERICAL, None, None, None, None, 0.0, f"not solved: {defect}", None)
+            return _Pending(phase, enc, res, t_enc, by_bounds=False)
         if enc.infeasible:
             res = MILPResult(SolveStatus.INFEASIBLE, None, None, None, None, 0.0, enc.infeasible, 0)
             return _Pending(phase, enc, res, t_enc, by_bounds=True)
@@ -388,11 +418,12 @@ class Planner:
     def _backend_solve(self, enc: Encoding, hint: Hint | None) -> MILPResult:
         """The backend's answer; anything it raises leaves as the one :class:`SolverError` (not a verdict)."""
         try:
-            return self.backend.solve(enc.milp, self.limits, hint=hint)
+            res = self.backend.solve(enc.milp.solver_form(), self.limits, hint=hint)
         except SolverError:
             raise
         except Exception as exc:  # noqa: BLE001 - a solver's own failure is reported, never a verdict
             raise SolverError(f"the {self.backend.name} solver failed: {type(exc).__name__}: {exc}") from exc
+        return checked(enc.milp, res, self.backend.name)
 
     def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
@@ -441,7 +472,7 @@ class Planner:
             return self._out(S.INFEASIBLE, True, f"infeasible: {why}")
         if not res.has_solution:
             self._record(first)
-            why = res.message if res.status is SolveStatus.DISAGREED else f"the solver stopped ({res.status.value})"
+            why = _stopped(res, "the solver stopped")
             return self._out(S.UNKNOWN, False, f"no verdict: {why}")
         rho = -res.objective
         bound = -res.bound if res.bound is not None else None

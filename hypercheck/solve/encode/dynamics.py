@@ -83,20 +83,29 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
             s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))
         for t in range(T, N):
-            m, r = (lo[t] + hi[t]) / 2, (hi[t] - lo[t]) / 2
-            um, ur = (ulo_t[t] + uhi_t[t]) / 2, (uhi_t[t] - ulo_t[t]) / 2
-            mid = A[t] @ m + B[t] @ um + c[t]
-            rad = np.abs(A[t]) @ r + np.abs(B[t]) @ ur
-            # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
-            # proof): the interval arithmetic rounds differently from the simulator, and a
-            # bound a few ulps inside a true trajectory would cut it off.  A linearisation
-            # proves nothing, so its bounds stay as computed.
-            slack = SLACK * (1.0 + np.abs(mid) + rad) if model is not None else 0.0
-            lo[t + 1] = np.maximum(mid - rad - slack, s_lo_t[t + 1])
-            hi[t + 1] = np.minimum(mid + rad + slack, s_hi_t[t + 1])
-        gap = lo - hi
-        if (gap > SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any():
-            t_bad = int(np.argmax((gap > SLACK * (1.0 + np.abs(lo) + np.abs(hi))).any(axis=1)))
+            # Midpoints and radii as lo/2 + hi/2 and hi/2 - lo/2: legal bounds near the float
+            # range (an input in [-9e307, 9e307]) would overflow ``hi - lo``.
+            m, r = _centre(lo[t], hi[t])
+            um, ur = _centre(ulo_t[t], uhi_t[t])
+            with np.errstate(over="ignore", invalid="ignore"):
+                mid = A[t] @ m + B[t] @ um + c[t]
+                rad = np.abs(A[t]) @ r + np.abs(B[t]) @ ur
+                # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
+                # proof): the interval arithmetic rounds differently from the simulator, and a
+                # bound a few ulps inside a true trajectory would cut it off.  A linearisation
+                # proves nothing, so its bounds stay as computed.
+                slack = SLACK * (1.0 + np.abs(mid) + rad) if model is not None else 0.0
+                new_lo, new_hi = mid - rad - slack, mid + rad + slack
+            # Where the propagated interval leaves the float range (or is NaN: inf - inf), it
+            # bounds nothing: the state bounds alone are kept, which every trace obeys anyway.
+            new_lo = np.where(np.isnan(new_lo), -np.inf, new_lo)
+            new_hi = np.where(np.isnan(new_hi), np.inf, new_hi)
+            lo[t + 1] = np.maximum(new_lo, s_lo_t[t + 1])
+            hi[t + 1] = np.minimum(new_hi, s_hi_t[t + 1])
+        # Halved, so that bounds near the float range do not overflow: lo > hi beyond rounding.
+        empty = lo / 2 - hi / 2 > SLACK * (0.5 + np.abs(lo) / 2 + np.abs(hi) / 2)
+        if empty.any():
+            t_bad = int(np.argmax(empty.any(axis=1)))
             ctx.infeasible_because(f"no trace stays within the state bounds up to step {t_bad}"
                                    + (" (under the linearisation)" if model is None else ""))
             hi = np.maximum(hi, lo)
@@ -134,6 +143,11 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
     return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his))
 
 
+def _centre(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The midpoint and radius of ``[lo, hi]``, computed without overflow for any finite bounds."""
+    return lo / 2 + hi / 2, hi / 2 - lo / 2
+
+
 def _input_vars(ctx: Context, system: C.System, N: int, lo_t: np.ndarray, hi_t: np.ndarray,
                 name: str | None = None) -> np.ndarray:
     """Input variables ``(N, nu)`` with their domains: bounds, integrality, or a one-hot set choice."""
@@ -145,7 +159,8 @@ def _input_vars(ctx: Context, system: C.System, N: int, lo_t: np.ndarray, hi_t: 
             b.set_integer(uc[:, k])
         elif decl.domain == "set":
             vals = np.array(decl.values)
-            steps = np.diff(vals)
+            with np.errstate(over="ignore"):  # a step past the float range is inf: not a run of integers
+                steps = np.diff(vals)
             if len(vals) > 1 and np.allclose(steps, 1.0) and float(vals[0]).is_integer():
                 b.set_integer(uc[:, k])  # consecutive integers: the variable itself is integer
             elif len(vals) == 1:

@@ -570,6 +570,11 @@ class _FormulaEncoder:
         vals = np.stack([c for _, _, c in terms], axis=1)
         lo_v = np.stack([st.lo[d][t, i] for d, i, _ in terms], axis=1)
         hi_v = np.stack([st.hi[d][t, i] for d, i, _ in terms], axis=1)
-        lo = const + np.minimum(vals * lo_v, vals * hi_v).sum(axis=1)
-        hi = const + np.maximum(vals * lo_v, vals * hi_v).sum(axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            lo = const + np.minimum(vals * lo_v, vals * hi_v).sum(axis=1)
+            hi = const + np.maximum(vals * lo_v, vals * hi_v).sum(axis=1)
+        # A range beyond the float range (inf - inf is NaN) is no bound: it widens to infinity, and
+        # a big-M built from it is caught before any solve (``MILP.defect``).
+        lo = np.where(np.isnan(lo), -np.inf, lo)
+        hi = np.where(np.isnan(hi), np.inf, hi)
         return RowBlock(cols, vals, const, lo, hi, ind.copy(), equal, strict)
