@@ -101,7 +101,11 @@ class MILP:
             widen = np.where(np.isnan(widen), np.inf, widen) * (1.0 + 1e-12)
         keep = ~tiny
         A2 = sp.csr_matrix((A.data[keep], (A.row[keep], A.col[keep])), shape=A.shape)
-        return dataclasses.replace(self, A=A2, row_lo=self.row_lo - widen, row_hi=self.row_hi + widen)
+        # Rounded outward: a widening below one ulp of the bound must still widen it.
+        wide = widen > 0
+        row_lo = np.where(wide, np.nextafter(self.row_lo - widen, -np.inf), self.row_lo)
+        row_hi = np.where(wide, np.nextafter(self.row_hi + widen, np.inf), self.row_hi)
+        return dataclasses.replace(self, A=A2, row_lo=row_lo, row_hi=row_hi)
 
     def check_solution(self, x: np.ndarray, objective: float | None, tol: float = 1e-6) -> str | None:
         """Why ``x`` (with the claimed ``objective``) is not a solution of this form, or None when it is one.
