@@ -283,18 +283,19 @@ def test_extreme_magnitudes_never_give_a_wrong_verdict(name, text):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         out = api.verify(spec)
-    assert out.verdict in ("holds" if truth else "violated", "unknown"), out.message
-    if name == "huge_bounds":
-        # Bounds of 1e300 are only far away: the propagated bounds keep every number small, so
-        # these are decided exactly (an unknown here would be a regression, not honesty).
-        assert out.verdict != "unknown" or out.certainty == "no counterexample found", out.message
+    # The propagated bounds keep every number of these MILPs small: they are decided exactly
+    # (an unknown here would be a regression, not honesty).
+    assert out.verdict == ("holds" if truth else "violated"), out.message
     if spec.prefix[0].kind == "exists" and len(spec.prefix) == 1:
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
             plan = api.synth(spec)
-        assert plan.status in ("plan" if truth else "infeasible", "unknown"), plan.message
+        assert plan.status == ("plan" if truth else "infeasible"), plan.message
 
 
+# Coefficients of 1e-300: every robustness is below 1e-299, far below the margin's floor (1e-6), so
+# the MILP sees a boundary case and the Boolean semantics is decided exactly only on lattices
+# (docs/encoding.md): an honest unknown is allowed here, a wrong verdict never.
 ATOMS_TINY = [  # (formula over one trace, with coefficients of 1e-300)
     "exists a. F[0, 2] (1e-300 * a.x >= 1.5e-300)",
     "exists a. F[0, 2] (1e-300 * a.x >= 2.5e-300)",
