@@ -473,7 +473,7 @@ class Planner:
         if not res.has_solution:
             self._record(first)
             why = _stopped(res, "the solver stopped")
-            return self._out(S.UNKNOWN, False, f"no verdict: {why}")
+            return self._out(S.UNKNOWN, False, why)
         rho = -res.objective
         bound = -res.bound if res.bound is not None else None
         optimal = res.status is SolveStatus.OPTIMAL
