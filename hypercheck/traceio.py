@@ -51,16 +51,45 @@ class SignalSet:
 
 
 class DataFileError(InputDataError):
-    """A problem in a data file; carries the file's own path and text for rendering."""
+    """A problem in a data file; carries its path and the offending line (not the whole text) for rendering."""
 
     def __init__(self, path: str, message: str, line: int | None = None, hint: str | None = None,
-                 text: str | None = None):
-        super().__init__(message, Span(line, 1, line, 2) if line else None, hint)
+                 text: str | None = None, column: int = 1, quote: str | None = None):
+        super().__init__(message, Span(line, column, line, column + 1) if line else None, hint)
         self.path = path
-        self.text = text
+        # Only the quoted line is kept: a file of millions of rows is not split to show one of them.
+        self.quote = quote if quote is not None else (_line_of(text, line) if text is not None and line else None)
 
     def render(self, path: str = "", source: str | None = None) -> str:  # noqa: ARG002 - own file
-        return super().render(self.path, self.text)
+        head = super().render(self.path, None)  # the first line, and the hint
+        if self.span is None or self.quote is None:
+            return head
+        quote = self.quote.rstrip("\r").expandtabs(1)
+        col = self.span.column
+        if len(quote) > _QUOTE_WIDTH:  # a line of megabytes is cut, the caret's place kept
+            quote = quote[:max(_QUOTE_WIDTH, col + 20)] + " ..."
+        first, *rest = head.split("\n", 1)
+        return "\n".join([first, f"  {quote}", "  " + " " * (col - 1) + "^", *rest])
+
+
+_QUOTE_WIDTH = 200
+
+
+def _line_of(text: str, line: int) -> str | None:
+    """Line ``line`` (1-based, lines ended by "\\n") of ``text``, found without splitting the whole text."""
+    start, skip, step = 0, line - 1, 1 << 16
+    while skip and start + step < len(text):  # whole blocks first: count, don't find, the newlines
+        n = text.count("\n", start, start + step)
+        if n >= skip:
+            break
+        skip -= n
+        start += step
+    for _ in range(skip):
+        start = text.find("\n", start) + 1
+        if start == 0:
+            return None
+    end = text.find("\n", start)
+    return text[start:] if end < 0 else text[start:end]
 
 
 # The largest data file read: a CSV's bytes, or an .npz's arrays once decompressed.  Reading
@@ -94,7 +123,10 @@ def read_bounded(path: str | Path, limit: int) -> bytes:
             raise UnreadableFile("not a regular file")
         if st.st_size > limit:
             raise UnreadableFile(f"it has {st.st_size:,} bytes, more than the limit of {_mib(limit)}")
-        data = f.read(limit + 1)
+        # As many bytes as the file has (not a buffer of the limit's size), then whatever it grew by.
+        data = f.read(st.st_size + 1)
+        if len(data) > st.st_size:
+            data += f.read(limit + 1 - len(data))
     if len(data) > limit:
         raise UnreadableFile(f"it has more than the limit of {_mib(limit)}")
     return data
@@ -105,19 +137,38 @@ def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> Signa
     path = Path(path)
     try:
         data = read_bounded(path, MAX_DATA_BYTES)
-        if path.suffix == ".npz":
-            return _read_npz(path, data, columns, kind)
-        text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
     except UnreadableFile as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e.reason}") from None
     except OSError as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e.strerror or e}") from None
-    except UnicodeDecodeError as e:
-        raise DataFileError(str(path), f"cannot read {kind} file: it is not UTF-8 text ({e.reason} at byte"
-                                       f" {e.start})") from None
+    if path.suffix == ".npz":
+        return _read_npz(path, data, columns, kind)
+    text = _decode(str(path), data, kind)
+    del data  # the text is all that is needed from here: a 128 MiB file is not held twice
     if path.suffix == ".json":
         return _read_json(str(path), text, columns, kind)
     return _read_csv(str(path), text, columns, kind)
+
+
+def _decode(path: str, data: bytes, kind: str) -> str:
+    """The UTF-8 text of a data file, a leading byte-order mark dropped, line ends as text mode reads them."""
+    try:
+        text = data.decode("utf-8-sig")  # a spreadsheet's "CSV UTF-8" starts with a BOM
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        start = data.rfind(b"\n", 0, e.start) + 1
+        end = data.find(b"\n", e.start)
+        row = data[start:end if end >= 0 else len(data)].decode("utf-8", "replace")
+        column = len(data[start:e.start].decode("utf-8", "replace")) + 1
+        printable = row.replace("\t", " ").rstrip("\r").isprintable()
+        raise DataFileError(path, f"cannot read {kind} file: it is not UTF-8 text (byte 0x{data[e.start]:02x}:"
+                                  f" {e.reason})", line,
+                            "save it as UTF-8 (a spreadsheet's 'CSV UTF-8'); a file of another encoding"
+                            " (Latin-1, UTF-16) or a binary file is not read", column=column,
+                            quote=row if printable else None) from None
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    return text
 
 
 _DOCUMENT = "hypercheck-result/1"
@@ -182,111 +233,198 @@ def _read_json(path: str, text: str, columns, kind) -> SignalSet:
     return SignalSet(tuple(str(t) for t in traces), tuple(columns), values, path)
 
 
+_NPZ_HINT = "an .npz file is a zip of .npy arrays, as numpy.savez writes it"
+
+
 def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
     # States (traces, and initial states: their first sample, as an x0 CSV's t = 0 rows) are
     # in 'traces'; input sequences in 'inputs'.
     key = "inputs" if kind == "inputs" else "traces"
+
+    def bad(message: str, hint: str | None = None) -> DataFileError:
+        return DataFileError(str(path), message, hint=hint)
+
     try:
-        # An .npz is a zip: a small file can hold arrays of any size, so its members are measured first.
-        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+    except (zipfile.BadZipFile, OSError, ValueError):
+        raise bad(f"cannot read {kind} file: it is not an .npz (zip) archive", _NPZ_HINT) from None
+    try:
+        with zf:
+            # A zip's directory gives each member's size unpacked: a small file can hold arrays of
+            # any size, so the members are measured before any is read.
             unpacked = sum(i.file_size for i in zf.infolist())
-        if unpacked > MAX_DATA_BYTES:
-            raise DataFileError(str(path), f"cannot read {kind} file: its arrays have {unpacked:,} bytes, more than"
-                                           f" the limit of {_mib(MAX_DATA_BYTES)}")
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            if key not in z:
-                raise DataFileError(str(path), f"the .npz file has no array '{key}' (it has: {', '.join(z.files)})")
-            values = np.asarray(z[key], dtype=float)
-            if values.ndim == 2:  # one trace
-                values = values[None]
-            ids = tuple(str(i) for i in z["ids"]) if "ids" in z else tuple(str(i) for i in range(len(values)))
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
-        raise DataFileError(str(path), f"cannot read {kind} file: {e}") from None
+            if unpacked > MAX_DATA_BYTES:
+                raise bad(f"cannot read {kind} file: its arrays have {unpacked:,} bytes, more than the limit"
+                          f" of {_mib(MAX_DATA_BYTES)}")
+            arrays = {n.removesuffix(".npy"): n for n in zf.namelist() if n.endswith(".npy")}
+            if key not in arrays:
+                raise bad(f"the .npz file has no array '{key}' (it has: {', '.join(arrays) or 'none'})")
+            values = _read_member(zf, arrays[key], key, bad, numeric=True)
+            ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as e:
+        raise bad(f"cannot read {kind} file: {e}") from None
+    values = values.astype(float)  # integers and Booleans as numbers; complex was refused
+    if values.ndim == 2:  # one trace
+        values = values[None]
     if values.ndim != 3 or values.shape[2] != len(columns):
-        raise DataFileError(str(path), f"array '{key}' has shape {values.shape}; expected (n, T, {len(columns)})"
-                            f" for columns {', '.join(columns)}")
+        raise bad(f"array '{key}' has shape {values.shape}; expected (n, T, {len(columns)})"
+                  f" for columns {', '.join(columns)}")
+    if len(values) == 0:
+        raise bad(f"array '{key}' has shape {values.shape}: the file holds no traces")
+    ids = tuple(str(i) for i in ids.reshape(-1)) if ids is not None else tuple(str(i) for i in range(len(values)))
     if len(ids) != len(values):
-        raise DataFileError(str(path), f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")
+        raise bad(f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")
     if not np.isfinite(values).all():
         i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
-        raise DataFileError(str(path), f"value {values[i, t, k]} of column '{columns[k]}' (trace {ids[i]}, t={t})"
-                            " is not finite")
+        raise bad(f"value {values[i, t, k]} of column '{columns[k]}' (trace {ids[i]}, t={t}) is not finite")
     return SignalSet(ids, tuple(columns), values, str(path))
 
 
+def _read_member(zf: zipfile.ZipFile, member: str, name: str, bad, numeric: bool) -> np.ndarray:
+    """The array in one .npy member, its header checked before anything is allocated.
+
+    numpy allocates the array its header declares before reading the data, so a header that
+    claims more than the member holds (or than the limit) is refused here, not by a MemoryError.
+    """
+    from numpy.lib import format as npy
+
+    size = zf.getinfo(member).file_size
+    with zf.open(member) as f:
+        try:
+            version = npy.read_magic(f)
+            read_header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+            shape, _, dtype = read_header(f)
+        except ValueError:
+            raise bad(f"array '{name}' is not a numpy array (.npy)", _NPZ_HINT) from None
+        if numeric and dtype.kind == "c":
+            raise bad(f"array '{name}' holds complex numbers ({dtype}); signals are real",
+                      "save the real part (numpy.real) if the imaginary parts are meant to be zero")
+        if numeric and dtype.kind not in "biuf":
+            raise bad(f"array '{name}' holds {dtype} values, not numbers")
+        if dtype.hasobject:
+            raise bad(f"array '{name}' holds Python objects, which are not read (they would need pickle)")
+        nbytes = math.prod(shape) * dtype.itemsize
+        if nbytes > size:
+            raise bad(f"array '{name}' declares shape {shape} of {dtype} ({nbytes:,} bytes), but its member"
+                      f" has {size:,} bytes: the file is damaged")
+    with zf.open(member) as f:
+        return npy.read_array(f, allow_pickle=False)
+
+
+def _lines(text: str, block: int = 1 << 20) -> Iterator[str]:
+    """The lines of ``text`` with their "\\n", for csv.reader: a block at a time, never the whole text copied.
+
+    (``io.StringIO(text)`` would hold the text again at four bytes a character.)
+    """
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start + block)
+        end = len(text) if end < 0 else end + 1
+        yield from io.StringIO(text[start:end])
+        start = end
+
+
+def _field(text: str, width: int = 40) -> str:
+    """A CSV field quoted for a message, cut if it is long."""
+    return repr(text) if len(text) <= width else repr(text[:width]) + f"... ({len(text):,} characters)"
+
+
 def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
-    reader = csv.reader(io.StringIO(text))
+    """The signals of a CSV file, read row by row into compact arrays, then checked as a whole with numpy.
+
+    Memory is a few tens of bytes a row beyond the text: a file at the size limit is read, not a
+    MemoryError.  Errors found while reading (a field that is not a number) are reported at the
+    first offending row; duplicates, gaps and uneven lengths are found once all rows are in.
+    """
+    from array import array
+
+    reader = csv.reader(_lines(text))
+    rows = iter(reader)
     try:
-        rows = list(reader)
+        first = next(rows, None)
+        if first is None or not any(c.strip() for c in first):
+            raise DataFileError(path, f"the {kind} file is empty", text=text)
+        header = [c.strip() for c in first]
+        need = ["trace", "t", *columns]
+        missing = [c for c in need if c not in header]
+        if missing:
+            raise DataFileError(path, f"missing column(s) {', '.join(missing)}", 1,
+                                f"the header must name: {', '.join(need)}", text)
+        pos = {c: header.index(c) for c in need}
+        vpos = [pos[c] for c in columns]
+        index: dict[str, int] = {}  # trace label -> its number, in order of first appearance
+        # A 128 MiB file has fewer than 2^31 rows and traces: their numbers fit in 32 bits.
+        trace_of, step_of, line_of = array("i"), array("q"), array("i")
+        vals = array("d")
+        # A trace has one more state than inputs, so the last row of a plan file (states and inputs,
+        # as synth --out writes it) has blank inputs: read as inputs, such a row is the end of its trace.
+        blank_end: dict[str, tuple[int, int, str]] = {}
+        for row in rows:
+            lineno = reader.line_num
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) < len(header):
+                raise DataFileError(path, f"row has {len(row)} fields but the header has {len(header)}", lineno,
+                                    text=text)
+            tid = row[pos["trace"]].strip()
+            try:
+                t = int(row[pos["t"]])
+            except ValueError:
+                raise DataFileError(path, f"time step {_field(row[pos['t']])} is not a whole number", lineno,
+                                    text=text) from None
+            if kind == "inputs" and all(not row[k].strip() for k in vpos):
+                blank_end.setdefault(tid, (t, lineno, columns[0]))
+                continue
+            for c, k in zip(columns, vpos):
+                try:
+                    v = float(row[k])
+                except ValueError:
+                    raise DataFileError(path, f"value {_field(row[k])} of column '{c}' is not a number", lineno,
+                                        text=text) from None
+                if not math.isfinite(v):
+                    raise DataFileError(path, f"value {_field(row[k].strip())} of column '{c}' is not finite", lineno,
+                                        text=text)
+                vals.append(v)
+            trace_of.append(index.setdefault(tid, len(index)))
+            step_of.append(t)
+            line_of.append(lineno)
     except csv.Error as e:  # a field over csv's size limit, a NUL byte: not a CSV file of signals
         raise DataFileError(path, f"the {kind} file is not valid CSV: {e}", reader.line_num or None,
                             text=text) from None
-    if not rows or not any(c.strip() for c in rows[0]):
-        raise DataFileError(path, f"the {kind} file is empty", text=text)
-    header = [c.strip() for c in rows[0]]
-    need = ["trace", "t", *columns]
-    missing = [c for c in need if c not in header]
-    if missing:
-        raise DataFileError(path, f"missing column(s) {', '.join(missing)}", 1,
-                            f"the header must name: {', '.join(need)}", text)
-    pos = {c: header.index(c) for c in need}
-    data: dict[str, dict[int, list[float]]] = {}
-    lines: dict[str, dict[int, int]] = {}
-    order: list[str] = []
-    # A trace has one more state than inputs, so the last row of a plan file (states and inputs,
-    # as synth --out writes it) has blank inputs: read as inputs, such a row is the end of its trace.
-    blank_end: dict[str, tuple[int, int, str]] = {}
-    for lineno, row in enumerate(rows[1:], start=2):
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) < len(header):
-            raise DataFileError(path, f"row has {len(row)} fields but the header has {len(header)}", lineno, text=text)
-        tid = row[pos["trace"]].strip()
-        try:
-            t = int(row[pos["t"]])
-        except ValueError:
-            raise DataFileError(path, f"time step {row[pos['t']]!r} is not a whole number", lineno, text=text) from None
-        if kind == "inputs" and all(not row[pos[c]].strip() for c in columns):
-            blank_end.setdefault(tid, (t, lineno, columns[0]))
-            continue
-        vals = []
-        for c in columns:
-            try:
-                v = float(row[pos[c]])
-            except ValueError:
-                raise DataFileError(path, f"value {row[pos[c]]!r} of column '{c}' is not a number", lineno,
-                                    text=text) from None
-            if not math.isfinite(v):
-                raise DataFileError(path, f"value {row[pos[c]].strip()!r} of column '{c}' is not finite", lineno,
-                                    text=text)
-            vals.append(v)
-        if tid not in data:
-            data[tid] = {}
-            order.append(tid)
-        if t in data[tid]:
-            raise DataFileError(path, f"trace {tid} has time step {t} twice", lineno, text=text)
-        data[tid][t] = vals
-        lines.setdefault(tid, {})[t] = lineno
-    for tid, (t, lineno, c) in blank_end.items():
-        if tid in data and any(s > t for s in data[tid]):  # blank inputs before the end: not a plan's last row
-            raise DataFileError(path, f"value '' of column '{c}' is not a number", lineno, text=text)
-    if not order:
+    except OverflowError:  # a time step past 2^63
+        raise DataFileError(path, "a time step is too large (steps must run 0, 1, 2, ...)", reader.line_num,
+                            text=text) from None
+    if not index:
         raise DataFileError(path, f"the {kind} file has a header but no rows", text=text)
-    lengths = {}
-    for tid in order:
-        steps = sorted(data[tid])
-        if steps != list(range(len(steps))):
-            gap = next(i for i, s in enumerate(steps) if s != i)
-            after = lines[tid][steps[gap]]  # the first row past the gap
-            raise DataFileError(path, f"trace {tid} is missing time step {gap} (steps must run 0, 1, 2, ...)",
-                                after, text=text)
-        lengths[tid] = len(steps)
-    if len(set(lengths.values())) > 1:
-        desc = ", ".join(f"{k}: {v}" for k, v in list(lengths.items())[:5])
-        odd = next(k for k in order if lengths[k] != lengths[order[0]])
-        last = lines[odd][lengths[odd] - 1]
+    order = list(index)
+    tr, ln = np.frombuffer(trace_of, dtype=np.intc), np.frombuffer(line_of, dtype=np.intc)
+    st = np.frombuffer(step_of, dtype=np.int64)
+    values = np.frombuffer(vals, dtype=float).reshape(len(tr), len(columns))
+    # Rows sorted by trace, then step; among equal keys in file order (a stable sort).
+    by = np.lexsort((st, tr))
+    tr, st, ln, values = tr[by], st[by], ln[by], values[by]
+    del by, trace_of, step_of, line_of, vals
+    same = (tr[1:] == tr[:-1]) & (st[1:] == st[:-1])
+    if same.any():  # the earliest row that repeats a step, as a reading in file order meets it
+        i = 1 + np.flatnonzero(same)[np.argmin(ln[1:][same])]
+        raise DataFileError(path, f"trace {order[tr[i]]} has time step {st[i]} twice", int(ln[i]), text=text)
+    starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]])  # where each trace's rows begin
+    lengths = np.diff(np.r_[starts, len(tr)])
+    expected = np.arange(len(tr)) - np.repeat(starts, lengths)  # 0, 1, 2, ... within each trace
+    for tid, (t, lineno, c) in blank_end.items():
+        if tid in index and st[starts[index[tid]] + lengths[index[tid]] - 1] > t:
+            # blank inputs before the end: not a plan's last row
+            raise DataFileError(path, f"value '' of column '{c}' is not a number", lineno, text=text)
+    off = st != expected
+    if off.any():
+        i = int(np.flatnonzero(off)[0])  # the first trace (in order of appearance) with a gap, at its first
+        raise DataFileError(path, f"trace {order[tr[i]]} is missing time step {expected[i]} (steps must run"
+                                  " 0, 1, 2, ...)", int(ln[i]), text=text)
+    if (lengths != lengths[0]).any():
+        desc = ", ".join(f"{order[k]}: {lengths[k]}" for k in range(min(5, len(order))))
+        odd = int(np.flatnonzero(lengths != lengths[0])[0])
+        last = int(ln[starts[odd] + lengths[odd] - 1])
         raise DataFileError(path, f"traces have different lengths ({desc})", last, text=text)
-    values = np.array([[data[tid][t] for t in range(lengths[tid])] for tid in order], dtype=float)
     return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)), path)
 
 

@@ -23,6 +23,7 @@ real entry point behaves the same.  Data-file errors (``monitor --traces``,
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -241,11 +242,18 @@ BAD_TRACES = [
     BadData("traces_different_lengths.csv", "traces have different lengths", 14),
     BadData("traces_too_few_samples.csv", "the traces have 4 samples but the formula looks 6 steps ahead", None),
     BadData("traces_not_finite.csv", "not finite", 4),
+    # .npz files (issue 15): each of these was an internal error, a warning, or a misleading message
+    BadData("traces_empty.npz", "array 'traces' has shape (0, 7, 1): the file holds no traces", None),
+    BadData("traces_complex.npz", "array 'traces' holds complex numbers (complex128); signals are real", None),
+    BadData("traces_strings.npz", "array 'traces' holds <U1 values, not numbers", None),
+    BadData("traces_not_a_zip.npz", "cannot read traces file: it is not an .npz (zip) archive", None),
+    BadData("traces_header_claims_too_much.npz", "array 'traces' declares shape (1000000000, 7, 1) of float64"
+            " (56,000,000,000 bytes), but its member has 184 bytes: the file is damaged", None),
 ]
 
 
 def _data_id(d: BadData) -> str:
-    return d.file.removesuffix(".csv")
+    return d.file.removesuffix(".csv").replace(".npz", "_npz")
 
 
 @pytest.mark.parametrize("bad", BAD_TRACES, ids=_data_id)
@@ -273,6 +281,105 @@ def test_monitor_bad_traces_names_file_and_line(bad, capsys):
         row = path.read_text(encoding="utf-8").split("\n")[bad.line - 1]
         assert err.split("\n")[1] == "  " + row, err
     assert bad.message in first, err
+
+
+@pytest.mark.parametrize("bad,line,col,row", [
+    ("traces_latin1.csv", 4, 4, "caf\ufffd,0,0"),  # 'café' in Latin-1
+    ("traces_binary.csv", 2, 1, "\ufffdPNG"),  # the start of a PNG
+])
+def test_monitor_traces_not_utf8_is_located(bad, line, col, row, capsys):
+    """A file of another encoding is bad input at the first byte that is not UTF-8, with the row shown."""
+    path = DATA / bad
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err
+    lines = err.split("\n")
+    assert lines[0].startswith(f"{path}:{line}:{col}: error: cannot read traces file: it is not UTF-8 text"), err
+    assert lines[1] == "  " + row and lines[2] == "  " + " " * (col - 1) + "^", err
+    assert "hint: save it as UTF-8" in err
+
+
+def test_simulate_inputs_not_utf8_is_bad_input(capsys):
+    rc, out, err = run_inprocess(capsys, ["simulate", str(GOOD_WALKER), "--inputs", str(DATA / "traces_binary.csv")])
+    assert rc == 2 and out == "", err
+    assert "cannot read inputs file: it is not UTF-8 text (byte 0x89: invalid start byte)" in err, err
+
+
+def test_traces_csv_with_byte_order_mark_is_accepted(capsys, tmp_path):
+    """A spreadsheet's "CSV UTF-8" starts with a BOM: the header's first column is still 'trace'."""
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD_TRACES.read_bytes())
+    with_bom = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path), "--json"])
+    plain = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES), "--json"])
+    assert with_bom[0] == plain[0] == 0 and with_bom[2] == "", with_bom[2]
+    got, want = json.loads(with_bom[1]), json.loads(plain[1])
+    for k in ("verdict", "robustness", "trace_count", "samples", "choices"):
+        assert got[k] == want[k], k
+
+
+def test_npz_of_integers_reads_as_numbers(tmp_path):
+    """Only complex and non-numeric arrays are refused: integer states are numbers."""
+    import numpy as np
+
+    from hypercheck.traceio import read_signals
+
+    path = tmp_path / "ints.npz"
+    np.savez(path, traces=np.array([[[0], [1], [2]]], dtype=np.int16), ids=np.array(["up"]))
+    sig = read_signals(path, ("x",), "traces")
+    assert sig.ids == ("up",) and sig.values.dtype == float and sig.values[0, :, 0].tolist() == [0.0, 1.0, 2.0]
+
+
+def test_error_in_a_long_row_quotes_its_start(capsys, tmp_path):
+    """A bad row of 100,000 characters is quoted cut, not echoed whole."""
+    path = tmp_path / "wide.csv"
+    path.write_text("trace,t,x\nup,0,0\nup,1," + "9" * 50_000 + "z" * 50_000 + "\n", encoding="utf-8")
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err[:300]
+    first, quote, caret, *_ = err.split("\n")
+    assert first.startswith(f"{path}:3:1: error: value '999") and caret == "  ^", err[:300]
+    assert "... (100,000 characters) of column 'x' is not a number" in first and len(first) < 300, first[:300]
+    assert quote.startswith("  up,1,999") and quote.endswith(" ...") and len(quote) < 300, quote[:300]
+
+
+def test_traces_over_a_lowered_size_limit_are_refused(capsys, monkeypatch):
+    """The data limit is read where it is used: with a limit below the fixture's size, the fixture is refused."""
+    from hypercheck import traceio
+
+    size = GOOD_TRACES.stat().st_size
+    monkeypatch.setattr(traceio, "MAX_DATA_BYTES", size - 1)
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{GOOD_TRACES}: error: cannot read traces file: it has {size:,} bytes, more than the"
+                          " limit of"), err
+
+
+def test_large_csv_is_read_in_bounded_memory(tmp_path):
+    """A CSV is read row by row into arrays: the peak is a few times the file, not tens of times.
+
+    (Reading into lists of rows took about 50 bytes per byte of file, so 10^7 rows, 120 MB,
+    ran out of memory under a 4 GB cap.)  The values read are checked against the rows written.
+    """
+    import tracemalloc
+
+    import numpy as np
+
+    from hypercheck.traceio import read_signals
+
+    path = tmp_path / "long.csv"
+    n, traces = 50_000, 4
+    with open(path, "w", encoding="utf-8") as f:
+        f.write("trace,t,x,y\n")
+        f.writelines(f"tr{i % traces},{i // traces},{i * 0.5},{-i}\n" for i in range(n * traces))
+    size = path.stat().st_size
+    tracemalloc.start()
+    try:
+        sig = read_signals(path, ("y", "x"), "traces")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 12 * size, (peak, size)
+    assert sig.ids == tuple(f"tr{k}" for k in range(traces)) and sig.values.shape == (traces, n, 2)
+    i = np.arange(n)[None, :] * traces + np.arange(traces)[:, None]  # the row number of (trace, t)
+    assert np.array_equal(sig.values[:, :, 0], -i) and np.array_equal(sig.values[:, :, 1], i * 0.5)
 
 
 def test_monitor_traces_files_of_different_lengths_exit_2(capsys):
