@@ -37,7 +37,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .errors import InputDataError, Span
+from .errors import InputDataError, Span, UsageError
 
 
 @dataclass(frozen=True)
@@ -428,15 +428,87 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
     return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)), path)
 
 
+class OutputFileError(UsageError):
+    """A file that cannot be written where the command was told to write it; rendered with its path."""
+
+    def __init__(self, path: str | Path, message: str, hint: str | None = None):
+        super().__init__(message, None, hint)
+        self.path = str(path)
+
+    def render(self, path: str = "", source: str | None = None) -> str:  # noqa: ARG002 - own path
+        return super().render(self.path, None)
+
+
+def check_destination(path: str | Path, what: str = "output") -> None:
+    """Nothing if a file can be written at ``path``; else raises :class:`OutputFileError` saying why.
+
+    Run before the work whose result goes there, so that a typo in ``--out`` costs no solve.
+    A directory, a missing or unwritable directory are refused; the directory is tried for real
+    (a temporary file is made and removed), so a read-only file system or missing permission is
+    found whoever runs it.  An existing device or FIFO (``/dev/null``) is written in place.
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except (FileNotFoundError, NotADirectoryError):
+        st = None
+    except OSError as e:
+        raise OutputFileError(p, f"cannot write the {what} file: {e.strerror or e}") from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
+        raise OutputFileError(p, f"cannot write the {what} file: it is a directory",
+                              "give the path of a file (in that directory or elsewhere), not of a directory")
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        return  # a device or a FIFO: written in place (see replacing)
+    target = _target(p)
+    parent = target.parent
+    if not parent.is_dir():
+        first = next(d for d in [*reversed(parent.parents), parent] if not d.is_dir())  # from the root down
+        if first.exists():
+            raise OutputFileError(p, f"cannot write the {what} file: {first} is not a directory")
+        raise OutputFileError(p, f"cannot write the {what} file: directory {first} does not exist")
+    if st is not None and not os.access(target, os.W_OK):
+        raise OutputFileError(p, f"cannot write the {what} file: it is read-only")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=parent)
+    except OSError as e:
+        raise OutputFileError(p, f"cannot write the {what} file: cannot create a file in {parent}:"
+                                 f" {e.strerror or e}") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _target(path: Path) -> Path:
+    """The file a write to ``path`` changes: symbolic links followed, as ``open`` follows them."""
+    return Path(os.path.realpath(path))
+
+
 @contextlib.contextmanager
 def replacing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same suffix) to write to; it replaces ``path`` when the block ends.
 
     The file appears whole or not at all: an interrupted or failed write leaves ``path``
     as it was and removes the temporary file (``os.replace`` is atomic on one file system).
+    A symbolic link is followed: the file it points to is replaced, not the link.  A path that
+    exists and is not a regular file (``/dev/null``, a FIFO) is written in place: replacing
+    would put a regular file where the device was.  An OSError (a full disk, ``/dev/full``,
+    a missing directory) becomes an :class:`OutputFileError` naming the path.
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp", dir=path.parent or ".")
+    given = Path(path)
+    path = _target(given)
+    try:
+        special = path.exists() and not path.is_file() and not path.is_dir()
+    except OSError:
+        special = False
+    if special:
+        try:
+            yield path
+        except OSError as e:
+            raise OutputFileError(given, f"cannot write the file: {e.strerror or e}") from None
+        return
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp", dir=path.parent)
+    except OSError as e:
+        raise OutputFileError(given, f"cannot write the file: {e.strerror or e}") from None
     os.close(fd)
     try:
         yield Path(tmp)
@@ -444,9 +516,11 @@ def replacing(path: str | Path) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # the permissions of a file opened for writing, not mkstemp's 0600
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise OutputFileError(given, f"cannot write the file: {e.strerror or e}") from None
         raise
 
 

@@ -243,3 +243,158 @@ def test_a_json_that_is_not_a_trace_document_is_bad_input(capsys, tmp_path):
     other["states"] = ["x"]
     other["traces"]["a"]["states"][1] = [None]  # a value that was not finite
     assert "is not finite" in refused(json.dumps(other))
+
+
+# ---------------------------------------------------------------------------- output files (issue 15)
+
+TINY = """system s
+  state x in [0, 1]
+  input u in [0, 1]
+  next x = u
+  init x = 0
+end
+horizon 2
+formula exists a. F[0, 2] (a.x >= 0.5)
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    spec = tmp_path / "tiny.hstl"
+    spec.write_text(TINY, encoding="utf-8")
+    return spec
+
+
+@pytest.fixture
+def no_solving(monkeypatch):
+    """synth and verify fail the test if called: a destination must be refused before any solving."""
+    from hypercheck import api
+
+    def refuse(*_a, **_k):
+        raise AssertionError("the solve started before the destination was checked")
+
+    monkeypatch.setattr(api, "synth", refuse)
+    monkeypatch.setattr(api, "verify", refuse)
+
+
+def _bad_destinations(tmp_path: Path, suffix: str = ".csv") -> dict[str, tuple[Path, str]]:
+    (tmp_path / f"adir{suffix}").mkdir()
+    (tmp_path / "afile").write_text("x")
+    return {
+        "missing directory": (tmp_path / "nope" / "deeper" / f"out{suffix}",
+                              f"directory {tmp_path / 'nope'} does not exist"),
+        "a directory": (tmp_path / f"adir{suffix}", "it is a directory"),
+        "a file as directory": (tmp_path / "afile" / f"out{suffix}", f"{tmp_path / 'afile'} is not a directory"),
+    }
+
+
+@pytest.mark.parametrize("kind", ["missing directory", "a directory", "a file as directory"])
+@pytest.mark.parametrize("command,option", [("synth", "--out"), ("verify", "--out"), ("synth", "--plot"),
+                                            ("verify", "--plot")])
+def test_a_bad_destination_is_refused_before_solving(command, option, kind, capsys, tmp_path, tiny, no_solving):
+    path, why = _bad_destinations(tmp_path, ".png" if option == "--plot" else ".csv")[kind]
+    code, out, err = run(capsys, command, tiny, option, path)
+    assert code == 2 and out == "", err
+    assert err.startswith(f"{path}: error: cannot write the {option} file: {why}"), err
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("kind", ["missing directory", "a directory", "a file as directory"])
+def test_a_bad_simulate_output_is_refused(kind, capsys, tmp_path):
+    path, why = _bad_destinations(tmp_path)[kind]
+    code, out, err = run(capsys, "simulate", WALKER, "--inputs", EX / "walker_inputs.csv", "-o", path)
+    assert code == 2 and out == "", err
+    assert err.startswith(f"{path}: error: cannot write the -o file: {why}"), err
+
+
+def test_a_bad_monitor_plot_is_refused(capsys, tmp_path):
+    path = tmp_path / "nope" / "p.png"
+    code, out, err = run(capsys, "monitor", WALKER, "--traces", EX / "walker_traces.csv", "--plot", path)
+    assert code == 2 and out == "", err
+    assert err.startswith(f"{path}: error: cannot write the --plot file: directory {path.parent} does not exist")
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc, where no file can be created")
+def test_a_directory_where_no_file_can_be_made_is_refused(capsys, tiny, no_solving):
+    """The directory is tried for real (a file made and removed), so this holds even for root."""
+    code, out, err = run(capsys, "synth", tiny, "--out", "/proc/hypercheck-plan.csv")
+    assert code == 2 and out == "", err
+    assert err.startswith("/proc/hypercheck-plan.csv: error: cannot write the --out file: cannot create a file"
+                          " in /proc"), err
+
+
+def _device(tmp_path: Path, name: str, minor: int) -> Path:
+    """A character device like /dev/null (minor 3) or /dev/full (minor 7), made in tmp_path (root only)."""
+    import os
+    import stat
+
+    p = tmp_path / name
+    try:
+        os.mknod(p, 0o666 | stat.S_IFCHR, os.makedev(1, minor))
+    except (PermissionError, AttributeError, OSError):
+        pytest.skip("cannot make a device node here")
+    return p
+
+
+def test_a_full_device_is_a_clear_error_and_stays_a_device(capsys, tmp_path, tiny):
+    """A write that fails (no space) is bad input naming the path; the device is not replaced by a file."""
+    import stat
+
+    full = _device(tmp_path, "full", 7)
+    code, out, err = run(capsys, "synth", tiny, "--out", full)
+    assert code == 2 and out == "", err
+    assert err.startswith(f"{full}: error: cannot write the file: No space left on device"), err
+    assert "Traceback" not in err and "internal error" not in err
+    assert stat.S_ISCHR(full.stat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["full", "tiny.hstl"]  # no temporary file left
+
+
+def test_a_null_device_is_written_in_place(capsys, tmp_path):
+    """`-o /dev/null` discards the output; replacing it atomically would put a regular file where it was."""
+    import stat
+
+    null = _device(tmp_path, "null", 3)
+    code, out, err = run(capsys, "simulate", WALKER, "--inputs", EX / "walker_inputs.csv", "-o", null)
+    assert code == 0, err
+    assert stat.S_ISCHR(null.stat().st_mode)
+
+
+def test_out_naming_the_spec_is_refused(capsys, tmp_path, tiny, no_solving):
+    link = tmp_path / "link.hstl"
+    link.symlink_to(tiny)
+    for target in (tiny, tmp_path / "." / "tiny.hstl", link):
+        code, out, err = run(capsys, "synth", tiny, "--out", target)
+        assert code == 2 and out == "", err
+        assert err.startswith(f"{target}: error: --out names a file this run reads ({tiny})"), err
+    assert tiny.read_text(encoding="utf-8") == TINY
+
+
+def test_out_and_plot_naming_one_file_are_refused(capsys, tmp_path, tiny, no_solving):
+    (tmp_path / "sub").mkdir()
+    for other in (tmp_path / "x.png", tmp_path / "sub" / ".." / "x.png"):
+        code, out, err = run(capsys, "verify", tiny, "--out", tmp_path / "x.png", "--plot", other)
+        assert code == 2 and out == "", err
+        assert err.startswith(f"{other}: error: --out and --plot name the same file: one would replace the other")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_simulate_output_naming_its_inputs_is_refused(capsys, tmp_path):
+    inputs = tmp_path / "u.csv"
+    inputs.write_bytes((EX / "walker_inputs.csv").read_bytes())
+    code, out, err = run(capsys, "simulate", WALKER, "--inputs", inputs, "-o", inputs)
+    assert code == 2 and out == "", err
+    assert err.startswith(f"{inputs}: error: -o names a file this run reads ({inputs})"), err
+    assert inputs.read_bytes() == (EX / "walker_inputs.csv").read_bytes()
+
+
+def test_out_through_a_symbolic_link_replaces_the_target(capsys, tmp_path, tiny):
+    """A link is followed, as open() follows it: the file it points to gets the plan, the link stays."""
+    target = tmp_path / "plan.csv"
+    target.write_text("old\n")
+    link = tmp_path / "plan-link.csv"
+    link.symlink_to(target)
+    code, out, err = run(capsys, "synth", tiny, "--out", link, "-q")
+    assert code == 0, err
+    assert link.is_symlink() and link.resolve() == target
+    plan = read_signals(target, ("x",), "traces")
+    assert plan.values.shape == (1, 3, 1) and plan.values[0, :, 0].max() >= 0.5 - 1e-7

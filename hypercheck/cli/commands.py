@@ -200,6 +200,40 @@ def _load(args):
     return spec, source
 
 
+def _check_outputs(outputs: dict[str, str | None], inputs: list[str]) -> None:
+    """Refuse, before any work, outputs that cannot be written or that would overwrite an input or each other.
+
+    ``outputs`` maps each option (``--out``) to its path; ``inputs`` are the files the run reads
+    (the spec, traces, inputs).  Paths are compared as files (links and ``..`` resolved).
+    """
+    from ..traceio import OutputFileError, check_destination
+
+    given = {opt: path for opt, path in outputs.items() if path}
+    for opt, path in given.items():
+        check_destination(path, opt)
+    seen: list[tuple[str, str]] = []
+    for opt, path in given.items():
+        for src in inputs:
+            if _same_file(path, src):
+                raise OutputFileError(path, f"{opt} names a file this run reads ({src}): it would be overwritten",
+                                      "write the output to another file")
+        for other, before in seen:
+            if _same_file(path, before):
+                raise OutputFileError(path, f"{other} and {opt} name the same file: one would replace the other")
+        seen.append((opt, path))
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` are one regular file (existing or to be made); a device is never one."""
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.exists() and pb.exists():
+            return pa.is_file() and os.path.samefile(pa, pb)
+    except OSError:
+        return False
+    return os.path.realpath(pa) == os.path.realpath(pb)
+
+
 def _cmd_check(args) -> int:
     spec, _ = _load(args)
     if args.json:
@@ -238,6 +272,7 @@ def _cmd_monitor(args) -> int:
 
     if args.plot:
         check_path(args.plot)
+        _check_outputs({"--plot": args.plot}, [args.spec, *args.traces])
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     if args.scheduler:
@@ -264,6 +299,7 @@ def _cmd_simulate(args) -> int:
     from ..present.results import document
     from ..traceio import format_csv, read_signals, write_signals
 
+    _check_outputs({"-o": args.output}, [p for p in (args.spec, args.inputs, args.x0) if p])
     spec, _ = _load(args)
     inputs = read_signals(args.inputs, spec.system.input_names, "inputs")
     x0 = read_signals(args.x0, spec.system.state_names, "initial states") if args.x0 else None
@@ -300,6 +336,7 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
 
     if args.plot:
         check_path(args.plot)  # a bad picture name is refused before the solving starts
+    _check_outputs({"--out": args.out, "--plot": args.plot}, [args.spec])  # so is a bad destination
     spec, source = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, node_limit=args.node_limit,

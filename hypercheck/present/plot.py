@@ -296,10 +296,16 @@ def plot_traces(spec: C.Spec, names, states, roles, path, title: str = "", subti
 
 
 def _save(fig, p: Path) -> Path:
+    """Write the figure to ``p`` atomically (traceio.replacing: whole or not at all; an OSError named)."""
     import matplotlib.pyplot as plt
 
-    fig.savefig(p)
-    plt.close(fig)
+    from ..traceio import replacing
+
+    try:
+        with replacing(p) as tmp:
+            fig.savefig(tmp, format=p.suffix[1:].lower())
+    finally:
+        plt.close(fig)
     return p
 
 
