@@ -387,3 +387,86 @@ def test_a_spec_under_node_limits_gives_the_same_json_under_any_load(argv):
             b.wait()
     assert not quiet["wall_clock_limited"] and not loaded["wall_clock_limited"]
     assert _without_timings(quiet) == _without_timings(loaded)
+
+
+# ---------------------------------------------------------------------------- signals in a real process (issue 15)
+
+# Run in a subprocess: the code sends itself the signal from inside the third MILP solve (as
+# if it came while that solve ran), then the command line runs as `python -m hypercheck`.
+SIGNAL_IN_SOLVE = """
+import os, runpy, signal, sys
+from hypercheck.solve.backends.highs import Highs
+real, calls, stop = Highs.solve, [], getattr(signal, sys.argv.pop(1))
+def solve_then_signal(self, problem, limits, *, hint=None):
+    calls.append(1)
+    if len(calls) == 3:
+        os.kill(os.getpid(), stop)
+    return real(self, problem, limits, hint=hint)
+Highs.solve = solve_then_signal
+sys.argv[0] = "hypercheck"
+runpy.run_module("hypercheck", run_name="__main__", alter_sys=True)
+"""
+
+
+def _python(code: str, *argv) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code, *map(str, argv)], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=600)
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP on this platform")
+@pytest.mark.parametrize("name", ["SIGHUP", "SIGTERM", "SIGINT"])
+def test_a_stop_signal_keeps_the_candidate_writes_out_and_exits_128_plus_its_number(name, tmp_path):
+    out_file = tmp_path / "plan.json"
+    p = _python(SIGNAL_IN_SOLVE, name, "synth", ANON, "--out", out_file)
+    assert p.returncode == 128 + getattr(signal, name), p.stderr
+    assert f"hypercheck: stopped by {name}" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert f"interrupted by {name}" in " ".join(p.stdout.split())
+    doc = json.loads(out_file.read_text())
+    assert doc["verdict"] == "unknown" and doc["traces"]  # the best candidate, kept
+    assert [f.name for f in tmp_path.iterdir()] == ["plan.json"]
+
+
+# Sends SIGINT to itself when the named module is first looked for: a Ctrl-C during start-up,
+# at a chosen import rather than at a chosen moment.
+SIGINT_AT_IMPORT = """
+import os, runpy, signal, sys
+target = sys.argv.pop(1)
+class Interrupt:
+    fired = False
+    def find_spec(self, name, path=None, target_=None):
+        if name == target and not Interrupt.fired:
+            Interrupt.fired = True
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, Interrupt())
+sys.argv[0] = "hypercheck"
+if sys.argv.pop(1) == "module":
+    runpy.run_module("hypercheck", run_name="__main__", alter_sys=True)   # python -m hypercheck
+else:
+    from hypercheck.cli import run                                         # the console script
+    run()
+"""
+
+
+@pytest.mark.parametrize("entry", ["module", "script"])
+@pytest.mark.parametrize("module", ["numpy", "numpy._core._multiarray_umath", "lark", "hypercheck.api"])
+def test_ctrl_c_during_start_up_exits_130_without_a_traceback(module, entry):
+    p = _python(SIGINT_AT_IMPORT, module, entry, "check", ROOT / "specs/examples/grid_walker.hstl")
+    assert p.returncode == 130, p.stderr
+    assert p.stderr == "hypercheck: interrupted\n" and p.stdout == "", p.stderr
+
+
+def test_an_interrupt_wrapped_by_an_import_is_an_interruption_not_an_internal_error(capsys, monkeypatch):
+    """An extension module's import can turn a KeyboardInterrupt into its own ImportError: still exit 130."""
+    from hypercheck.cli import commands
+
+    def wrapped(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as e:
+            raise ImportError("numpy._core.multiarray failed to import") from e
+
+    monkeypatch.setitem(commands.COMMANDS, "check", wrapped)
+    assert main(["check", str(REACH)]) == 130
+    err = capsys.readouterr().err
+    assert err == "hypercheck: interrupted\n", err

@@ -398,3 +398,55 @@ def test_out_through_a_symbolic_link_replaces_the_target(capsys, tmp_path, tiny)
     assert link.is_symlink() and link.resolve() == target
     plan = read_signals(target, ("x",), "traces")
     assert plan.values.shape == (1, 3, 1) and plan.values[0, :, 0].max() >= 0.5 - 1e-7
+
+
+# ---------------------------------------------------------------------------- solver faults (issue 15)
+
+REGIONS = ROOT / "docs/examples/regions.hstl"  # its polytopes are tested for emptiness while it is checked
+
+
+@pytest.fixture
+def mystery_status(monkeypatch):
+    """scipy's HiGHS answers every LP with a status code it does not document (7, 'mystery')."""
+    import types
+
+    from hypercheck.solve.backends import scipy_highs
+
+    monkeypatch.setattr(scipy_highs.optimize, "linprog",
+                        lambda *a, **k: types.SimpleNamespace(status=7, message="mystery", x=None, fun=None))
+
+
+@pytest.mark.parametrize("command", ["check", "synth", "verify"])
+def test_an_unknown_solver_status_while_checking_is_unknown_not_bad_input(command, capsys, mystery_status):
+    code, out, err = run(capsys, command, REGIONS)
+    assert code == 3 and out == "", err
+    assert err == "hypercheck: unknown: unexpected solver status 7: mystery\n", err
+
+
+def test_an_unknown_solver_status_is_a_solver_error_in_json(capsys, mystery_status):
+    code, out, err = run(capsys, "check", REGIONS, "--json")
+    doc = json.loads(out)
+    assert code == 3 and doc["exit_code"] == 3 and doc["verdict"] == "error"
+    assert doc["errors"][0]["kind"] == "solver" and doc["errors"][0]["message"].endswith("status 7: mystery")
+
+
+def test_an_unknown_solver_status_in_the_test_runner_is_not_a_spec_error(capsys, mystery_status):
+    from hypercheck.cli.regress import run_one
+    from hypercheck.solve.verdict import RunStatus
+
+    res = run_one(str(REGIONS))
+    assert res.status is RunStatus.ERROR
+    assert res.message == "unknown: the solver failed: unexpected solver status 7: mystery"
+
+
+def test_an_unknown_highs_model_status_while_solving_is_unknown(capsys, monkeypatch):
+    """The highspy backend maps its model statuses through one table; one outside it ends unknown (exit 3)."""
+    from hypercheck.solve.backends import highs
+
+    monkeypatch.setattr(highs, "_status_map", lambda: {})
+    from hypercheck.solve import backends
+
+    monkeypatch.setattr(backends, "_INSTANCES", {})  # a fresh instance, built with the patched table
+    code, out, err = run(capsys, "synth", ROOT / "specs/stlpy/reach_avoid.hstl", "--solver", "highs")
+    assert code == 3 and out == "", err
+    assert err.startswith("hypercheck: unknown: unexpected HiGHS model status "), err

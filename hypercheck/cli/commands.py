@@ -192,6 +192,8 @@ def _load(args):
     source = api.read_spec_text(args.spec)
     try:
         spec = api.loads(source, args.spec)
+    except SolverError:
+        raise  # the checker's emptiness test failed: not the spec's fault, the answer is unknown (main)
     except HypercheckError as e:
         raise _BadSpec(e, source) from None
     if not args.quiet:
@@ -384,12 +386,15 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     return exits.get(verdict_of(out), EXIT_UNKNOWN)
 
 
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as shells report it
+# The signals that stop a run the way Ctrl-C does (SIGHUP: the terminal went away), and the exit
+# status of each: 128 + the signal's number, as shells report it.
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+EXIT_SIGNAL = {s.name: 128 + s.value for s in STOP_SIGNALS}
 
 
 @contextlib.contextmanager
 def _stoppable():
-    """SIGINT and SIGTERM ask the run to stop (the solver is cut short, the best candidate kept).
+    """SIGINT, SIGTERM and SIGHUP ask the run to stop (the solver is cut short, the best candidate kept).
 
     Yields a list that holds the signal's name once one came. A second SIGINT stops at
     once (KeyboardInterrupt: nothing is kept). Outside the main thread, signals cannot be
@@ -408,7 +413,7 @@ def _stoppable():
             request_stop(f"interrupted by {name}")
 
     try:
-        saved = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        saved = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     except ValueError:  # not the main thread
         saved = {}
     clear_stop()
@@ -482,8 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _Parser.json_errors = False
     as_json = bool(getattr(args, "json", False))
-    from .. import api
+    from .. import api  # numpy, lark and the rest: the bulk of start-up
 
+    _end_startup()
     try:
         with api.deep_stack("processed"):
             return COMMANDS[args.command](args)
@@ -512,24 +518,44 @@ def main(argv: list[str] | None = None) -> int:
         # status of a write to a closed pipe (128 + SIGPIPE); it is neither a verdict nor a bug.
         _silence_stdout()
         return EXIT_PIPE
-    except KeyboardInterrupt:
-        print("hypercheck: interrupted", file=sys.stderr)
-        if as_json:
-            from ..present.results import error_entry
-
-            _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
-        return 130
     except Exception as e:  # noqa: BLE001 - a bug must still end in a clear message and exit code
-        if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
-            traceback.print_exc()
-        print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
-              "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
-        if as_json:
-            from ..present.results import error_entry
+        if not _caused_by_interrupt(e):
+            return _internal_error(args, as_json, e)
+        return _interrupted(args, as_json)  # a Ctrl-C that an import turned into its own error
+    except KeyboardInterrupt:
+        return _interrupted(args, as_json)
 
-            _print_error_json(args.command, EXIT_INTERNAL,
-                              [error_entry("internal error", f"{type(e).__name__}: {e}")])
-        return EXIT_INTERNAL
+
+def _interrupted(args, as_json: bool) -> int:
+    print("hypercheck: interrupted", file=sys.stderr)
+    if as_json:
+        from ..present.results import error_entry
+
+        _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
+    return 130
+
+
+def _caused_by_interrupt(e: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``e``'s chain (an extension module's import can wrap one in its own error)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def _internal_error(args, as_json: bool, e: Exception) -> int:
+    if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
+        traceback.print_exception(e)
+    print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
+          "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
+    if as_json:
+        from ..present.results import error_entry
+
+        _print_error_json(args.command, EXIT_INTERNAL, [error_entry("internal error", f"{type(e).__name__}: {e}")])
+    return EXIT_INTERNAL
 
 
 EXIT_PIPE = 141
@@ -545,8 +571,26 @@ def _silence_stdout() -> None:
         pass
 
 
+def _exit_at_once(signum, frame) -> None:  # noqa: ARG001 - a signal handler's signature
+    """During start-up nothing is running or being written: a Ctrl-C ends the process at once, quietly.
+
+    (Raised as KeyboardInterrupt inside numpy's or lark's import, it printed their traceback.)
+    """
+    os.write(2, b"hypercheck: interrupted\n")
+    os._exit(128 + signum)
+
+
+def _end_startup() -> None:
+    """Ctrl-C raises KeyboardInterrupt again (main answers it), once the imports of start-up are done."""
+    with contextlib.suppress(ValueError):  # not the main thread
+        if signal.getsignal(signal.SIGINT) is _exit_at_once:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run() -> None:
     """Console-script entry point."""
+    with contextlib.suppress(ValueError):
+        signal.signal(signal.SIGINT, _exit_at_once)
     # OpenBLAS (numpy's BLAS) starts a worker thread per core when numpy is imported, and each
     # spins for about 2^28 cycles before it sleeps: some 0.05 s of CPU in a process that lives a
     # few tenths of a second. 2^4 cycles lets them sleep at once; they still work in parallel when

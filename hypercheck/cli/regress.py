@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import api
-from ..errors import HypercheckError, UsageError
+from ..errors import HypercheckError, SolverError, UsageError
 from ..present.results import SCHEMA
 from ..solve.verdict import Expect, RunStatus, command_for, expect_word
 
@@ -80,6 +80,9 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
             got = Expect(out.verdict.value)
         status = RunStatus.PASS if got == expected else RunStatus.FAIL
         return Result(path, expected, got, command, status, time.perf_counter() - t0, out.message)
+    except SolverError as e:  # the solver failed: no verdict, and not a fault of the spec
+        return Result(path, expected, None, command, RunStatus.ERROR, time.perf_counter() - t0,
+                      f"unknown: the solver failed: {e.message}")
     except HypercheckError as e:
         try:
             source = Path(path).read_text(encoding="utf-8-sig")
