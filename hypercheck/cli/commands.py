@@ -192,12 +192,48 @@ def _load(args):
     source = api.read_spec_text(args.spec)
     try:
         spec = api.loads(source, args.spec)
+    except SolverError:
+        raise  # the checker's emptiness test failed: not the spec's fault, the answer is unknown (main)
     except HypercheckError as e:
         raise _BadSpec(e, source) from None
     if not args.quiet:
         for w in spec.warnings:
             print(w.render(args.spec, source), file=sys.stderr)
     return spec, source
+
+
+def _check_outputs(outputs: dict[str, str | None], inputs: list[str]) -> None:
+    """Refuse, before any work, outputs that cannot be written or that would overwrite an input or each other.
+
+    ``outputs`` maps each option (``--out``) to its path; ``inputs`` are the files the run reads
+    (the spec, traces, inputs).  Paths are compared as files (links and ``..`` resolved).
+    """
+    from ..traceio import OutputFileError, check_destination
+
+    given = {opt: path for opt, path in outputs.items() if path}
+    for opt, path in given.items():
+        check_destination(path, opt)
+    seen: list[tuple[str, str]] = []
+    for opt, path in given.items():
+        for src in inputs:
+            if _same_file(path, src):
+                raise OutputFileError(path, f"{opt} names a file this run reads ({src}): it would be overwritten",
+                                      "write the output to another file")
+        for other, before in seen:
+            if _same_file(path, before):
+                raise OutputFileError(path, f"{other} and {opt} name the same file: one would replace the other")
+        seen.append((opt, path))
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` are one regular file (existing or to be made); a device is never one."""
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.exists() and pb.exists():
+            return pa.is_file() and os.path.samefile(pa, pb)
+    except OSError:
+        return False
+    return os.path.realpath(pa) == os.path.realpath(pb)
 
 
 def _cmd_check(args) -> int:
@@ -238,6 +274,7 @@ def _cmd_monitor(args) -> int:
 
     if args.plot:
         check_path(args.plot)
+        _check_outputs({"--plot": args.plot}, [args.spec, *args.traces])
     spec, _ = _load(args)
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     if args.scheduler:
@@ -264,6 +301,7 @@ def _cmd_simulate(args) -> int:
     from ..present.results import document
     from ..traceio import format_csv, read_signals, write_signals
 
+    _check_outputs({"-o": args.output}, [p for p in (args.spec, args.inputs, args.x0) if p])
     spec, _ = _load(args)
     inputs = read_signals(args.inputs, spec.system.input_names, "inputs")
     x0 = read_signals(args.x0, spec.system.state_names, "initial states") if args.x0 else None
@@ -300,6 +338,7 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
 
     if args.plot:
         check_path(args.plot)  # a bad picture name is refused before the solving starts
+    _check_outputs({"--out": args.out, "--plot": args.plot}, [args.spec])  # so is a bad destination
     spec, source = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, node_limit=args.node_limit,
@@ -347,12 +386,15 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     return exits.get(verdict_of(out), EXIT_UNKNOWN)
 
 
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}  # 128 + the signal's number, as shells report it
+# The signals that stop a run the way Ctrl-C does (SIGHUP: the terminal went away), and the exit
+# status of each: 128 + the signal's number, as shells report it.
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+EXIT_SIGNAL = {s.name: 128 + s.value for s in STOP_SIGNALS}
 
 
 @contextlib.contextmanager
 def _stoppable():
-    """SIGINT and SIGTERM ask the run to stop (the solver is cut short, the best candidate kept).
+    """SIGINT, SIGTERM and SIGHUP ask the run to stop (the solver is cut short, the best candidate kept).
 
     Yields a list that holds the signal's name once one came. A second SIGINT stops at
     once (KeyboardInterrupt: nothing is kept). Outside the main thread, signals cannot be
@@ -371,7 +413,7 @@ def _stoppable():
             request_stop(f"interrupted by {name}")
 
     try:
-        saved = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        saved = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     except ValueError:  # not the main thread
         saved = {}
     clear_stop()
@@ -445,8 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _Parser.json_errors = False
     as_json = bool(getattr(args, "json", False))
-    from .. import api
+    from .. import api  # numpy, lark and the rest: the bulk of start-up
 
+    _end_startup()
     try:
         with api.deep_stack("processed"):
             return COMMANDS[args.command](args)
@@ -475,24 +518,44 @@ def main(argv: list[str] | None = None) -> int:
         # status of a write to a closed pipe (128 + SIGPIPE); it is neither a verdict nor a bug.
         _silence_stdout()
         return EXIT_PIPE
-    except KeyboardInterrupt:
-        print("hypercheck: interrupted", file=sys.stderr)
-        if as_json:
-            from ..present.results import error_entry
-
-            _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
-        return 130
     except Exception as e:  # noqa: BLE001 - a bug must still end in a clear message and exit code
-        if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
-            traceback.print_exc()
-        print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
-              "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
-        if as_json:
-            from ..present.results import error_entry
+        if not _caused_by_interrupt(e):
+            return _internal_error(args, as_json, e)
+        return _interrupted(args, as_json)  # a Ctrl-C that an import turned into its own error
+    except KeyboardInterrupt:
+        return _interrupted(args, as_json)
 
-            _print_error_json(args.command, EXIT_INTERNAL,
-                              [error_entry("internal error", f"{type(e).__name__}: {e}")])
-        return EXIT_INTERNAL
+
+def _interrupted(args, as_json: bool) -> int:
+    print("hypercheck: interrupted", file=sys.stderr)
+    if as_json:
+        from ..present.results import error_entry
+
+        _print_error_json(args.command, 130, [error_entry("interrupted", "interrupted")])
+    return 130
+
+
+def _caused_by_interrupt(e: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``e``'s chain (an extension module's import can wrap one in its own error)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def _internal_error(args, as_json: bool, e: Exception) -> int:
+    if args.debug or os.environ.get("HYPERCHECK_DEBUG"):
+        traceback.print_exception(e)
+    print(f"hypercheck: internal error: {type(e).__name__}: {e}\n"
+          "  this is a bug in hypercheck; re-run with --debug for the traceback", file=sys.stderr)
+    if as_json:
+        from ..present.results import error_entry
+
+        _print_error_json(args.command, EXIT_INTERNAL, [error_entry("internal error", f"{type(e).__name__}: {e}")])
+    return EXIT_INTERNAL
 
 
 EXIT_PIPE = 141
@@ -508,8 +571,26 @@ def _silence_stdout() -> None:
         pass
 
 
+def _exit_at_once(signum, frame) -> None:  # noqa: ARG001 - a signal handler's signature
+    """During start-up nothing is running or being written: a Ctrl-C ends the process at once, quietly.
+
+    (Raised as KeyboardInterrupt inside numpy's or lark's import, it printed their traceback.)
+    """
+    os.write(2, b"hypercheck: interrupted\n")
+    os._exit(128 + signum)
+
+
+def _end_startup() -> None:
+    """Ctrl-C raises KeyboardInterrupt again (main answers it), once the imports of start-up are done."""
+    with contextlib.suppress(ValueError):  # not the main thread
+        if signal.getsignal(signal.SIGINT) is _exit_at_once:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run() -> None:
     """Console-script entry point."""
+    with contextlib.suppress(ValueError):
+        signal.signal(signal.SIGINT, _exit_at_once)
     # OpenBLAS (numpy's BLAS) starts a worker thread per core when numpy is imported, and each
     # spins for about 2^28 cycles before it sleeps: some 0.05 s of CPU in a process that lives a
     # few tenths of a second. 2^4 cycles lets them sleep at once; they still work in parallel when
