@@ -10,7 +10,7 @@ import pytest
 
 from hypercheck import core as C
 from hypercheck.api import loads
-from hypercheck.errors import SpecErrors
+from hypercheck.errors import HypercheckError, SpecErrors
 from hypercheck.core.expr import evaluate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -423,3 +423,101 @@ def test_the_language_layer_imports_no_solver():
                 continue
             for name in names:
                 assert "solve" not in name.split(".") and not name.startswith("scipy.optimize"), (path, name)
+
+
+# ---------------------------------------------------------------- definition arguments (issue 15, item 1)
+
+ARG_SYSTEM = """system s
+  state x in [0, 10], y in [0, 10]
+  input u in [-1, 1]
+  next x = x + u
+  next y = y
+  init x = 0, y = 0
+  output pos = (x, y)
+end
+horizon 4
+tolerance 0.1
+param k = 2
+region A = box(pos: [0, 2] x [0, 2])
+region B = box(x: [0, 1])
+define t1(z) = z.x >= 0
+define n1(z) = F[0, z] true
+"""
+
+
+@pytest.mark.parametrize("arg", ["1", "pi", "k", "1+1", "n"])
+def test_a_number_where_a_trace_is_used_is_an_error_at_the_argument(arg):
+    text = ARG_SYSTEM + "define p(r) = r.x >= 0\nformula exists a. any n in [1, 2]: p(" + arg + ")"
+    with pytest.raises(SpecErrors) as ei:
+        loads(text)
+    (e,) = ei.value.errors
+    line = text.split("\n")[-1]
+    assert e.span.line == text.count("\n") + 1 and e.span.column == line.index("p(") + 3
+    assert e.message == ("'p' uses its parameter 'r' as a trace variable (at line 16, column 15),"
+                         " but this argument is a number")
+
+
+@pytest.mark.parametrize("body, arg, used_as, is_", [
+    ("t1(r)", "1", "a trace variable", "a number"),       # passed on to another definition
+    ("n1(r)", "a", "a number", "a trace variable"),
+    ("a0.pos in r", "k", "a region", "a number"),
+    ("a0.pos in union(A, r)", "a", "a region", "a trace variable"),
+    ("G[0, r] a0.x >= 0", "A", "a number", "a region"),
+    ("a0.x >= r * 2", "A", "a number", "a region"),
+])
+def test_each_kind_of_use_is_checked_against_the_argument(body, arg, used_as, is_):
+    text = ARG_SYSTEM + f"define p(r, a0) = {body}\nformula exists a. p({arg}, a)"
+    with pytest.raises(SpecErrors) as ei:
+        loads(text)
+    (e,) = ei.value.errors
+    assert e.message.startswith(f"'p' uses its parameter 'r' as {used_as} (at line 16, column ")
+    assert e.message.endswith(f"but this argument is {is_}")
+    assert (e.span.line, e.span.column) == (17, len("formula exists a. p(") + 1)
+
+
+def test_a_name_an_expansion_binds_again_is_not_the_parameter():
+    # 'r' inside the expansion is the region bound there, not the (number) parameter.
+    text = ARG_SYSTEM + "define p(r, a0) = F[0, r] (any r in [A]: a0.pos in r)\nformula exists a. p(2, a)"
+    assert loads(text).body is not None
+
+
+# Kinds a definition's parameter can be used as, and kinds of argument (with how their names get bound).
+_USES = ["r.x >= 0", "r.pos[0] >= 0", "r.pos in A", "true & 1 >= r", "1 + r * 2 >= 0", "F[0, r] true",
+         "G[r, 3] true", "q.pos in r", "q.x not in r", "q.x in box([0, r])", "q.x in polytope([r] <= 1)",
+         "q.pos[r] >= 0", "any z in [r]: z.x >= 0", "any z in [r, A]: q.pos in z",
+         "all t in combinations([q, q], r): true", "t1(r)", "n1(r)", "r", "r(q)", "r == q.x", "r == q.pos",
+         "true", "sin(r) >= 0", "-r <= 0", "(r, 1) == q.pos"]
+_ARGS = ["a", "1", "pi", "k", "1+1", "-1", "sin(0)", "A", "B", "box(x: [0, 1])", "box([0,1])", "a.x", "a.pos",
+         "a.pos[0]", "true", "a.x >= 0", "(1, 2)", "(a, a)", "t1(a)", "t1", "x", "u", "pos", "nope", "1e999",
+         "1/0", "n", "R", "pr", "zz", "v", "w"]
+_CONTEXTS = ["exists a. exists q. {call}",
+             "exists a. exists q. any n in [1, 2]: {call}",
+             "exists a. exists q. any R in [A, B]: {call}",
+             "exists a. exists q. any (pr, zz) in zip([a, q], [A, B]): {call}",
+             "exists a. exists q. all (v, w) in combinations([a, q], 2): {call}"]
+
+
+def _argument_sweep(contexts):
+    loaded = failed = 0
+    for use in _USES:
+        for arg in _ARGS:
+            for ctx in contexts:
+                text = ARG_SYSTEM + f"define p(r, q) = {use}\nformula " + ctx.format(call=f"p({arg}, q)")
+                try:
+                    loads(text)
+                    loaded += 1
+                except HypercheckError as e:  # anything else is an internal error: the test fails with it
+                    assert e.span is not None, (text, e.message)
+                    failed += 1
+    return loaded, failed
+
+
+def test_definition_argument_sweep_loads_or_raises_positioned_errors():
+    loaded, failed = _argument_sweep(_CONTEXTS[1:2])
+    assert loaded > 50 and failed > 400  # both outcomes are exercised
+
+
+@pytest.mark.slow
+def test_definition_argument_sweep_in_every_binding_context():
+    loaded, failed = _argument_sweep(_CONTEXTS)
+    assert loaded + failed == len(_USES) * len(_ARGS) * len(_CONTEXTS)

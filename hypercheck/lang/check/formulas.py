@@ -79,6 +79,13 @@ def label(n: A.Node, env: dict[str, Value]) -> str:
     """Source text of ``n`` with bound names replaced by what they stand for (for reports)."""
 
     def rename(x):
+        # A trace reference names a trace and a membership a region: a name bound to anything else stays
+        # (the checker reports it; the label must not turn 'r.x' into '1.x', which is not a node it can print).
+        if isinstance(x, A.TraceRef) and not isinstance(env.get(x.trace.id), TraceVal):
+            return x
+        if isinstance(x, A.Member) and isinstance(x.region, A.Name) and not isinstance(
+                env.get(x.region.id, RegionVal(None)), RegionVal):
+            return replace(x, subject=rename(x.subject))
         if isinstance(x, A.Name) and x.id in env:
             v = env[x.id]
             if isinstance(v, TraceVal):
@@ -191,10 +198,136 @@ def call(scope: Scope, n: A.Call, env, stack) -> C.Formula:
         scope.fail(f"'{f}' takes {len(d.params)} argument(s) but {len(n.args)} were given", n.span,
                    f"it is defined as {f}({', '.join(p.id for p in d.params)}) at line {d.span.line}"
                    if d.span else None)
-    inner = {p.id: value(scope, a, env) for p, a in zip(d.params, n.args)}
+    inner = {}
+    for p, a in zip(d.params, n.args):
+        inner[p.id] = v = value(scope, a, env)
+        check_argument(scope, f, p.id, v, a)
     charge(scope, 1, d.body, n.span, f"expanding '{f}' here")
     # A definition sees its own parameters and the global names, never the caller's bindings.
     return formula(scope, d.body, inner, stack + (f,))
+
+
+_KIND_WORDS = {"trace": "a trace variable", "region": "a region", "number": "a number"}
+
+
+def _kind_of(v: Value) -> str | None:
+    match v:
+        case TraceVal():
+            return "trace"
+        case RegionVal():
+            return "region"
+        case NumberVal():
+            return "number"
+    return None
+
+
+def check_argument(scope: Scope, f: str, param: str, v: Value, arg: A.Node) -> None:
+    """Fail at ``arg`` if the definition ``f`` uses ``param`` as another kind of thing than ``v`` is.
+
+    Checked here, at the call, so that the error points at the argument that is
+    wrong rather than at a use inside the definition's body.
+    """
+    uses = parameter_uses(scope, f).get(param, ())
+    kind = _kind_of(v)
+    if not uses or kind is None or any(k == kind for k, _ in uses):
+        return
+    used_as, where = uses[0]
+    at = f" (at line {where.line}, column {where.column})" if where else ""
+    scope.fail(f"'{f}' uses its parameter '{param}' as {_KIND_WORDS[used_as]}{at}, but this argument is"
+               f" {_KIND_WORDS[kind]}", arg.span, f"pass {_KIND_WORDS[used_as]} here")
+
+
+# Fields of syntax nodes whose names are not references to values: a box's or polytope's output
+# (an output of the system), a called function's or definition's name, a trace reference's field.
+_NOT_REFERENCES = {(A.Box, "output"), (A.Polytope, "output"), (A.Call, "func"), (A.TraceRef, "field")}
+# Nodes whose direct children are formulas: a bare name there is a formula (an error the body's check reports).
+_FORMULA_PARENTS = (A.Not, A.And, A.Or, A.Implies, A.Iff, A.Eventually, A.Always, A.Until)
+
+
+def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()) -> dict[str, tuple]:
+    """For each parameter of definition ``f``: the kinds it is used as in the body, with where (in source order).
+
+    A kind is ``"trace"`` (``r.x``), ``"region"`` (``... in r``, ``union(r, ...)``)
+    or ``"number"`` (arithmetic, comparisons, interval bounds, indices); a
+    parameter passed on to another definition has that definition's uses. A
+    name an expansion in the body binds again is not the parameter. Walked
+    without recursion over the syntax (a body may nest as deep as the syntax allows).
+    """
+    if f in scope.param_uses:
+        return scope.param_uses[f]
+    d = scope.defines[f]
+    params = {p.id for p in d.params}
+    uses: dict[str, list] = {p: [] for p in params}
+    stack: list[tuple[object, frozenset[str], bool]] = [(d.body, frozenset(), False)]
+    while stack:
+        x, hidden, as_formula = stack.pop()
+
+        def visit(child, hid=hidden, formula_pos=False):
+            stack.append((child, hid, formula_pos))
+
+        def ref(name: A.Name, kind: str, hid=hidden):
+            if name.id in params and name.id not in hid:
+                uses[name.id].append((kind, name.span))
+
+        match x:
+            case A.Name():
+                if not as_formula:
+                    ref(x, "number")
+                continue
+            case A.TraceRef(t, _):
+                ref(t, "trace")
+                continue
+            case A.Member(subject, reg, _):
+                if isinstance(reg, A.Name):
+                    ref(reg, "region")
+                else:
+                    visit(reg)
+                visit(subject)
+                continue
+            case A.Union_(names):
+                for m in names:
+                    ref(m, "region")
+                continue
+            case A.Call(fn, args) if fn.id in scope.defines:
+                callee = scope.defines[fn.id]
+                cycle = fn.id == f or fn.id in _visiting  # a recursive definition: reported where it is expanded
+                inner = {} if cycle else parameter_uses(scope, fn.id, _visiting | {f})
+                for p, a in zip(callee.params, args):
+                    if isinstance(a, A.Name):
+                        for kind, _ in inner.get(p.id, ()):
+                            ref(a, kind)
+                    else:
+                        visit(a)
+                continue
+            case A.Expansion(_, names, _, source, body):
+                # List elements are whatever the body makes of the binder: only their sub-expressions are numbers.
+                srcs = [source]
+                while srcs:
+                    s = srcs.pop()
+                    if isinstance(s, A.ListLit):
+                        srcs.extend(i for i in s.items if isinstance(i, (A.ListLit, A.ListCall)))
+                        for i in s.items:
+                            if not isinstance(i, (A.Name, A.ListLit, A.ListCall)):
+                                visit(i)
+                    elif isinstance(s, A.ListCall):
+                        for a in s.args:
+                            (srcs.append if isinstance(a, (A.ListLit, A.ListCall)) else visit)(a)
+                visit(body, hidden | {m.id for m in names}, True)
+                continue
+        if not is_dataclass(x) or isinstance(x, type):
+            continue
+        children_are_formulas = isinstance(x, _FORMULA_PARENTS)
+        for fl in reversed(fields(x)):
+            if fl.name == "span" or (type(x), fl.name) in _NOT_REFERENCES:
+                continue
+            val = getattr(x, fl.name)
+            formula_child = children_are_formulas and fl.name != "interval"
+            for c in reversed(val if isinstance(val, tuple) else (val,)):
+                if is_dataclass(c) and not isinstance(c, type):
+                    visit(c, hidden, formula_child)
+    # Cached even when a cycle was cut short: recursive definitions are an error of their own.
+    out = scope.param_uses[f] = {p: tuple(u) for p, u in uses.items()}
+    return out
 
 
 def list_values(scope: Scope, src, env) -> list[Value]:

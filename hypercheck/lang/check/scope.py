@@ -101,6 +101,7 @@ class Scope:
         self.tolerance_needed_at: Span | None = None
         self.failed: set[str] = set()  # declared names whose declaration had an error
         self.used_defines: set[str] = set()
+        self.param_uses: dict[str, dict[str, tuple]] = {}  # definition -> parameter -> ((kind, span), ...)
         # Known once the spec's horizon and quantifier prefix are checked; the
         # objective's robustness(...) and trace terms read them.
         self.horizon = 0
