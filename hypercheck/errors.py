@@ -23,6 +23,35 @@ class Span:
         return Span(line, meta.column, meta.end_line or line, meta.end_column or meta.column + 1)
 
 
+# Columns of a source line an error echoes, and characters of a message it prints: a spec on one
+# 10 MB line (or a message quoting a huge expression) must not echo megabytes to the terminal.
+ECHO_COLUMNS = 100
+MAX_MESSAGE = 500
+_CUT = "..."
+
+
+def _window(text: str, caret: int, width: int) -> tuple[str, int, int]:
+    """``text`` cut to at most :data:`ECHO_COLUMNS` columns around the 0-based ``caret`` (each cut end marked
+    with "..."), the caret's column in what is kept and the underline's width, clipped to it."""
+    if len(text) <= ECHO_COLUMNS:
+        return text, caret, width
+    start = max(0, caret - ECHO_COLUMNS // 3)
+    end = min(len(text), start + ECHO_COLUMNS)
+    start = max(0, end - ECHO_COLUMNS)
+    head = _CUT if start > 0 else ""
+    tail = _CUT if end < len(text) else ""
+    width = max(1, min(width, end - caret))
+    return head + text[start:end] + tail, len(head) + caret - start, width
+
+
+def _shorten(message: str) -> str:
+    """``message``, its middle cut out past :data:`MAX_MESSAGE` characters."""
+    if len(message) <= MAX_MESSAGE:
+        return message
+    keep = (MAX_MESSAGE - len(_CUT)) // 2
+    return message[:keep] + _CUT + message[-keep:]
+
+
 class HypercheckError(Exception):
     """Base class: a message, and where in the spec it applies (if anywhere)."""
 
@@ -37,10 +66,10 @@ class HypercheckError(Exception):
     def render(self, path: str = "<spec>", source: str | None = None) -> str:
         """``path:line:col: error: message``, the source line with a caret, and the hint."""
         if self.span is None:
-            head = f"{path}: {self.kind}: {self.message}"
-            return head + (f"\n  hint: {self.hint}" if self.hint else "")
+            head = f"{path}: {self.kind}: {_shorten(self.message)}"
+            return head + (f"\n  hint: {_shorten(self.hint)}" if self.hint else "")
         sp = self.span
-        out = [f"{path}:{sp.line}:{sp.column}: {self.kind}: {self.message}"]
+        out = [f"{path}:{sp.line}:{sp.column}: {self.kind}: {_shorten(self.message)}"]
         # Lines as the parser counts them: only "\n" ends a line (not form feeds or U+2028).
         lines = source.split("\n") if source is not None else []
         if 1 <= sp.line <= len(lines):
@@ -49,10 +78,11 @@ class HypercheckError(Exception):
             if sp.end_line == sp.line and sp.end_column > sp.column:
                 width = sp.end_column - sp.column
             width = max(1, min(width, len(text) - sp.column + 1))
+            text, caret, width = _window(text, sp.column - 1, width)
             out.append(f"  {text}")
-            out.append("  " + " " * (sp.column - 1) + "^" + "~" * (width - 1))
+            out.append("  " + " " * caret + "^" + "~" * (width - 1))
         if self.hint:
-            out.append(f"  hint: {self.hint}")
+            out.append(f"  hint: {_shorten(self.hint)}")
         return "\n".join(out)
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import pytest
 
 from hypercheck import cli
+from hypercheck.errors import ECHO_COLUMNS
 
 HERE = Path(__file__).resolve().parent
 BAD = HERE / "bad"
@@ -140,10 +141,20 @@ def assert_reports(case: Case, rc: int, out: str, err: str, path: str | None = N
             # The quoted source line is the file's own line; the caret sits under the column.
             assert len(block) >= 3, f"error {k + 1} has no source line and caret:\n{err}"
             quoted = source_lines[exp.line - 1].expandtabs(1)
-            assert block[1] == "  " + quoted, f"quoted line {block[1]!r}, file line {quoted!r}"
             caret = block[2]
             assert re.fullmatch(r" *\^~*", caret), f"not a caret line: {caret!r}"
-            assert caret.index("^") == exp.col - 1 + 2, f"caret at {caret.index('^') - 1}, column {exp.col}"
+            if len(quoted) <= ECHO_COLUMNS:
+                assert block[1] == "  " + quoted, f"quoted line {block[1]!r}, file line {quoted!r}"
+                assert caret.index("^") == exp.col - 1 + 2, f"caret at {caret.index('^') - 1}, column {exp.col}"
+            else:  # a long line is echoed as a window around the column, each cut end marked "..."
+                shown = block[1][2:]
+                head = "..." if shown.startswith("...") else ""
+                kept = shown[len(head):].removesuffix("...")
+                start = (exp.col - 1) - (caret.index("^") - 2 - len(head))
+                assert len(kept) <= ECHO_COLUMNS and quoted[start:start + len(kept)] == kept, (
+                    f"the window {shown!r} with the caret at {caret.index('^') - 1} is not the file's line"
+                    f" around column {exp.col}")
+                assert (start > 0) == bool(head) and (start + len(kept) < len(quoted)) == shown.endswith("...")
         assert exp.message in m["msg"], f"error {k + 1}: {exp.message!r} not in {m['msg']!r}"
         hints = [ln[len("  hint: "):] for ln in block if ln.startswith("  hint: ")]
         for h in exp.hints:

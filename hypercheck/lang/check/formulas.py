@@ -245,7 +245,7 @@ _FORMULA_PARENTS = (A.Not, A.And, A.Or, A.Implies, A.Iff, A.Eventually, A.Always
 
 
 def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()) -> dict[str, tuple]:
-    """For each parameter of definition ``f``: the kinds it is used as in the body, with where (in source order).
+    """For each parameter of definition ``f``: the kinds it is used as in the body, each with where it is first.
 
     A kind is ``"trace"`` (``r.x``), ``"region"`` (``... in r``, ``union(r, ...)``)
     or ``"number"`` (arithmetic, comparisons, interval bounds, indices); a
@@ -257,7 +257,7 @@ def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()
         return scope.param_uses[f]
     d = scope.defines[f]
     params = {p.id for p in d.params}
-    uses: dict[str, list] = {p: [] for p in params}
+    uses: dict[str, dict[str, object]] = {p: {} for p in params}  # the first use of each kind, in source order
     stack: list[tuple[object, frozenset[str], bool]] = [(d.body, frozenset(), False)]
     while stack:
         x, hidden, as_formula = stack.pop()
@@ -267,7 +267,7 @@ def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()
 
         def ref(name: A.Name, kind: str, hid=hidden):
             if name.id in params and name.id not in hid:
-                uses[name.id].append((kind, name.span))
+                uses[name.id].setdefault(kind, name.span)
 
         match x:
             case A.Name():
@@ -326,7 +326,7 @@ def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()
                 if is_dataclass(c) and not isinstance(c, type):
                     visit(c, hidden, formula_child)
     # Cached even when a cycle was cut short: recursive definitions are an error of their own.
-    out = scope.param_uses[f] = {p: tuple(u) for p, u in uses.items()}
+    out = scope.param_uses[f] = {p: tuple(u.items()) for p, u in uses.items()}
     return out
 
 
