@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
+import random
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import lark
@@ -13,6 +16,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hypercheck import api
+from hypercheck.core.expr import evaluate
+from hypercheck.lang import printer
 from hypercheck.lang import syntax as A
 from hypercheck.errors import SpecSyntaxError
 from hypercheck.lang.parse import grammar_path, parse
@@ -474,3 +480,93 @@ def test_bad_cache_file_is_rebuilt_not_trusted(tmp_path, uncached, content):
     source, result = _probe(HYPERCHECK_CACHE_DIR=cache)  # and the rewritten one is good
     assert source == "<deserialized>"
     assert result == uncached
+
+
+# ---------------------------------------------------------------- long sums and products (issue 15, item 5)
+
+
+SYS = "system s\n  state x in [0, 1]\n  input u in [0, 1]\n  next x = u\n  init x = 0\nend\nhorizon 2\n"
+
+
+def _depth(n) -> int:
+    """Levels of Arith/Neg nesting of a syntax node (iterative)."""
+    deepest, stack = 0, [(n, 1)]
+    while stack:
+        x, d = stack.pop()
+        if isinstance(x, A.Arith):
+            deepest = max(deepest, d)
+            stack += [(x.left, d + 1), (x.right, d + 1)]
+    return deepest
+
+
+def _value(n) -> Fraction:
+    """The exact value of a syntax tree of integers and + - * / (an independent reference: no floats)."""
+    if isinstance(n, A.Number):
+        return Fraction(int(n.value))
+    ops = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b, "/": lambda a, b: a / b}
+    return ops[n.op](_value(n.left), _value(n.right))
+
+
+def _left_to_right(terms: list[int], ops: list[str]) -> Fraction:
+    v = Fraction(terms[0])
+    for op, t in zip(ops, terms[1:]):
+        v = {"+": v + t, "-": v - t, "*": v * t, "/": v / t}[op]
+    return v
+
+
+@pytest.mark.parametrize("family", ["+-", "*/"])
+@pytest.mark.parametrize("n", [2, 31, 32, 33, 64, 100, 1000])
+def test_a_long_chain_means_what_it_says_left_to_right_and_nests_logarithmically(family, n):
+    rng = random.Random(n)
+    terms = [rng.randint(1, 9) for _ in range(n)]
+    ops = [rng.choice(family) for _ in range(n - 1)]
+    text = " ".join(f"{t} {o}" for t, o in zip(terms, ops)) + f" {terms[-1]}"
+    tree = body(text + " == 0").operands[0]
+    assert _value(tree) == _left_to_right(terms, ops)
+    assert _depth(tree) <= 32 * (1 + math.ceil(math.log(n, 31)))
+    again = body(printer.expr_text(tree) + " == 0").operands[0]
+    assert again == tree  # printed with the parentheses its grouping needs, it parses back to the same tree
+
+
+def test_a_short_chain_nests_to_the_left_as_written():
+    a, b, c, d = N("p"), N("q"), N("r"), N("s")
+    assert body("p - q + r - s == 0").operands[0] == A.Arith("-", A.Arith("+", A.Arith("-", a, b), c), d)
+    assert body("p / q * r == 0").operands[0] == A.Arith("*", A.Arith("/", a, b), c)
+
+
+def test_a_sum_of_100000_terms_is_long_not_deep():
+    text = SYS + "formula exists a. a.x >= " + " - ".join(["1"] * 100_000) + "\n"
+    spec = api.loads(text)
+    # 1 - 1 - ... - 1 (100,000 ones) = 2 - 100,000: the atom's row is a.x - (2 - 100000)
+    (row,) = spec.body.rows
+    assert evaluate(row, lambda v: 0.0) == 99_998.0
+
+
+def _calls_while_loading(text: str) -> int:
+    """Python function calls made by api.loads(text): an operation count, not a time."""
+    count = 0
+
+    def profile(frame, event, arg):
+        nonlocal count
+        if event == "call":
+            count += 1
+
+    api.loads(SYS + "formula exists a. a.x >= 0\n")  # warm the parser's caches first
+    sys.setprofile(profile)
+    try:
+        api.loads(text)
+    finally:
+        sys.setprofile(None)
+    return count
+
+
+@pytest.mark.parametrize("op", [" + ", " * ", " - ", " & "])
+def test_loading_a_long_chain_takes_work_linear_in_its_length(op):
+    def text(n):
+        if op == " & ":
+            return SYS + "formula exists a. " + op.join(["a.x >= 0"] * n) + "\n"
+        return SYS + "formula exists a. a.x >= " + op.join(["a.x"] + ["1"] * (n - 1)) + "\n"
+
+    small, large = _calls_while_loading(text(1000)), _calls_while_loading(text(4000))
+    # Four times the terms: linear work is about 4x (n log n about 4.8x); quadratic work was 16x.
+    assert large < 5.5 * small, (small, large)

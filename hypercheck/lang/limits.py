@@ -10,8 +10,8 @@ from __future__ import annotations
 MAX_SPEC_BYTES = 1 << 20  # 1 MiB
 
 # Levels the syntax may nest (operators inside operators: ``!!!p``, ``G[0,1] G[0,1] p``,
-# ``p -> q -> r``, the terms of a sum, which nest to the left).  Checked without recursion
-# before anything recurses over the tree.
+# ``p -> q -> r``; the terms of a sum or product are a flat chain, grouped to nest about
+# 32 log32(n) levels, lang/parse.py).  Checked without recursion before anything recurses over the tree.
 MAX_NESTING = 1000
 
 # Levels the checked formula may nest once definitions are expanded (formula operators, then the

@@ -268,23 +268,14 @@ class _ToAst(Transformer):
         return ch[0]
 
     # ------------------------------------------------------------ arithmetic
-    def _arith(self, op, meta, ch):
-        return A.Arith(op, ch[0], ch[1], span=_sp(meta))
+    def sum_chain(self, meta, ch):
+        return _chain(meta, ch, "-", "+")
 
-    def add(self, meta, ch):
-        return self._arith("+", meta, ch)
-
-    def sub(self, meta, ch):
-        return self._arith("-", meta, ch)
-
-    def mul(self, meta, ch):
-        return self._arith("*", meta, ch)
-
-    def div(self, meta, ch):
-        return self._arith("/", meta, ch)
+    def product_chain(self, meta, ch):
+        return _chain(meta, ch, "/", "*")
 
     def pow(self, meta, ch):
-        return self._arith("^", meta, ch)
+        return A.Arith("^", ch[0], ch[1], span=_sp(meta))
 
     def neg(self, meta, ch):
         return A.Neg(ch[0], span=_sp(meta))
@@ -312,6 +303,56 @@ class _ToAst(Transformer):
 
     def tuple(self, meta, ch):
         return A.Tuple(tuple(ch), span=_sp(meta))
+
+
+# Terms a sum or product chain nests to the left as written; a longer chain is grouped in halves.
+CHAIN_LEFT_TERMS = 32
+
+
+def _chain(meta, ch: list, inverse: str, direct: str) -> A.Node:
+    """The ``Arith`` tree of a flat chain ``t0 op1 t1 op2 t2 ...`` (``+``/``-`` or ``*``/``/``).
+
+    Up to :data:`CHAIN_LEFT_TERMS` terms it nests to the left, as written.  A
+    longer chain is the first term followed by at most ``CHAIN_LEFT_TERMS - 1``
+    groups of the rest, each grouped the same way, so that it nests about
+    32 * log32(n) levels rather than n: with groups of two, ``a - b - c - d - e``
+    is ``a - (b + c) - (d + e)``, equal in real arithmetic (the rounding of the
+    last bit may differ).  Printed, the groups get parentheses, and the text
+    parses back to the same tree.
+    """
+    terms = [(direct, ch[0])] + [(str(op), t) for op, t in zip(ch[1::2], ch[2::2])]
+    whole = _sp(meta)
+
+    def span(i: int, j: int) -> Span | None:
+        # From term i to term j; the chain's own span at its ends (it includes a parenthesis a term drops).
+        first = whole if i == 0 else terms[i][1].span
+        last = whole if j == len(terms) - 1 else terms[j][1].span
+        if first is None or last is None:
+            return None
+        return Span(first.line, first.column, last.end_line, last.end_column)
+
+    def left_chain(items: list) -> tuple[str, A.Node]:
+        # items: (sign, node, first term, last term); the chain's value is its node or, with the sign
+        # ``inverse``, the node's inverse (a subtrahend's, a divisor's): later signs are relative to the first.
+        sign, node, i, _ = items[0]
+        for op, t, _, j in items[1:]:
+            node = A.Arith(direct if op == sign else inverse, node, t, span=span(i, j))
+        return sign, node
+
+    def build(i: int, j: int) -> tuple[str, A.Node]:
+        # Terms i..j-1.
+        if j - i <= CHAIN_LEFT_TERMS:
+            return left_chain([(op, t, k, k) for k, (op, t) in enumerate(terms[i:j], i)])
+        size = -(-(j - i - 1) // (CHAIN_LEFT_TERMS - 1))
+        items = [(terms[i][0], terms[i][1], i, i)]
+        for g in range(i + 1, j, size):
+            end = min(g + size, j)
+            items.append((*build(g, end), g, end - 1))
+        return left_chain(items)
+
+    sign, node = build(0, len(terms))
+    assert sign == direct  # the first term is never inverted
+    return node
 
 
 _TRANSFORMER = _ToAst()

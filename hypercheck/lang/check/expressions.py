@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from ... import core as C
-from ...core.expr import evaluate_const, substitute, variables
+from ...core.expr import evaluate_const, substitute
 from .. import syntax as A
 from ..printer import expr_text
 from .scope import CONSTANTS, MATH_FUNCS, NumberVal, Scope, TraceVal, Value, _Abort, _describe, _suggest
@@ -119,7 +119,7 @@ def scalar(scope: Scope, n: A.Node, env: dict[str, Value], allow: frozenset[str]
         case A.Arith(op, l, r):
             left = scalar(scope, l, env, allow, trace_ok)
             right = scalar(scope, r, env, allow, trace_ok)
-            if op == "/" and not variables(right) and evaluate_const(right) == 0.0:
+            if op == "/" and isinstance(right, C.Const) and right.value == 0.0:
                 scope.fail("division by zero: the denominator is the constant 0", r.span)
             return fold(scope, C.Binary(op, left, right), n)
         case A.Call(f, args):
@@ -138,9 +138,15 @@ def scalar(scope: Scope, n: A.Node, env: dict[str, Value], allow: frozenset[str]
     scope.fail("expected a number", getattr(n, "span", None))
 
 
-def fold(scope: Scope, e: C.Expr, n: A.Node) -> C.Expr:
-    """``e``, evaluated to a constant when it has no variables (a non-finite result is an error)."""
-    if variables(e):
+def fold(scope: Scope, e: C.Unary | C.Binary, n: A.Node) -> C.Expr:
+    """``e``, evaluated to a constant when it has no variables (a non-finite result is an error).
+
+    Every expression :func:`scalar` returns is a constant or has a variable, so
+    ``e`` has none exactly when its operands are constants: looking at them,
+    not walking the whole subtree again at every level, keeps a long sum linear.
+    """
+    operands = (e.arg,) if isinstance(e, C.Unary) else (e.left, e.right)
+    if not all(isinstance(x, C.Const) for x in operands):
         return e
     v = evaluate_const(e)
     if not math.isfinite(v):
