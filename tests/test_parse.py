@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import pickle
@@ -570,3 +571,36 @@ def test_loading_a_long_chain_takes_work_linear_in_its_length(op):
     small, large = _calls_while_loading(text(1000)), _calls_while_loading(text(4000))
     # Four times the terms: linear work is about 4x (n log n about 4.8x); quadratic work was 16x.
     assert large < 5.5 * small, (small, large)
+
+
+# ---------------------------------------------------------------- deep nesting (issue 15, item 2)
+
+
+@pytest.mark.parametrize("nested", ["!" * 990 + "a.x >= 0", "G[0,1] " * 990 + "a.x >= 0",
+                                    "a.x >= " + "-" * 990 + "1", "a.x >= " + "^".join(["1"] * 990)])
+def test_parse_holds_nesting_up_to_the_limit_under_the_default_recursion_limit(nested):
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(1000)  # Python's default: parse() is called outside api.deep_stack here
+    try:
+        tree = parse(SYS + "formula exists a. " + nested + "\n")
+    finally:
+        sys.setrecursionlimit(old)
+    assert isinstance(tree.items[-1], A.FormulaDecl)
+
+
+def test_a_stack_overflow_in_the_transformer_is_a_positioned_syntax_error(monkeypatch):
+    import hypercheck.lang.parse as P
+
+    # Pretend parse() has no room to give: the transform overflows, bare or wrapped in lark's VisitError.
+    monkeypatch.setattr(P, "_stack_depth", lambda: -4000)
+    text = SYS + "formula exists a. " + "!" * 900 + "a.x >= 0\n"
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(len(inspect.stack()) + 300)
+    try:
+        with pytest.raises(SpecSyntaxError) as ei:
+            parse(text)
+    finally:
+        sys.setrecursionlimit(old)
+    e = ei.value
+    assert e.message == "the spec nests too deeply to be processed"
+    assert e.span is not None and e.span.line == 8 and e.span.column > 900

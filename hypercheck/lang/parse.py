@@ -517,16 +517,41 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
     if deep is not None:
         raise SpecSyntaxError(f"the spec nests more than {MAX_NESTING} levels deep here", _sp(deep.meta),
                               _TOO_DEEP_HINT)
+    # The transformer recurses, about three frames per level: room for MAX_NESTING levels on top of the
+    # caller's stack, whatever recursion limit the caller runs under (api.deep_stack raises it further).
+    old_limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old_limit, _stack_depth() + 4 * MAX_NESTING + 200))
     try:
         return _TRANSFORMER.transform(tree)
     except lark.exceptions.VisitError as e:  # keep our own error's span, drop lark's wrapper
         if isinstance(e.orig_exc, SpecSyntaxError):
             raise e.orig_exc from None
-        if isinstance(e.orig_exc, RecursionError):  # pragma: no cover - MAX_NESTING is checked first
-            where = getattr(e.obj, "meta", None)
-            raise SpecSyntaxError("the spec nests too deeply to be processed", _sp(where) if where else None,
-                                  _TOO_DEEP_HINT) from None
+        if isinstance(e.orig_exc, RecursionError):
+            raise _too_deep_error(tree) from None
         raise
+    except RecursionError:  # lark's own recursion overflowed outside a callback: no wrapper
+        raise _too_deep_error(tree) from None
+    finally:
+        sys.setrecursionlimit(old_limit)
+
+
+def _stack_depth() -> int:
+    """Frames on the stack now."""
+    depth, frame = 0, sys._getframe()
+    while frame is not None:
+        depth, frame = depth + 1, frame.f_back
+    return depth
+
+
+def _too_deep_error(tree: lark.Tree) -> SpecSyntaxError:
+    """The error for a tree the stack could not hold, at its deepest node (found without recursion)."""
+    deepest, best, stack = tree, 0, [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        if d > best:
+            deepest, best = node, d
+        stack.extend((c, d + 1) for c in reversed(node.children) if isinstance(c, lark.Tree))
+    return SpecSyntaxError("the spec nests too deeply to be processed", _sp(deepest.meta), _TOO_DEEP_HINT)
 
 
 def _syntax_error(e: lark.UnexpectedInput, text: str, parser: lark.Lark) -> SpecSyntaxError:
