@@ -138,7 +138,7 @@ def _data_error(sig: SignalSet, message: str) -> InputDataError:
 
 
 def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solver=None, witness=None,
-            min_robustness=None, confirm=None, solve_time_limit=None, node_limit=None) -> Limits:
+            min_robustness=None, confirm=None, solve_time_limit=None, node_limit=None, max_size=None) -> Limits:
     from .solve.limits import Limits
 
     if confirm is True:
@@ -147,7 +147,7 @@ def _limits(spec: C.Spec, time_limit, mip_gap, iterations, max_iterations, solve
         confirm = "off"
     return Limits.of(spec.options, time_limit=time_limit, mip_gap=mip_gap, lin_iterations=iterations,
                      max_iterations=max_iterations, solver=solver, witness=witness, min_robustness=min_robustness,
-                     confirm=confirm, solve_time_limit=solve_time_limit, node_limit=node_limit)
+                     confirm=confirm, solve_time_limit=solve_time_limit, node_limit=node_limit, max_size=max_size)
 
 
 # ---------------------------------------------------------------------------- the commands
@@ -157,7 +157,7 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
           iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
           non_vacuous: bool | None = None, min_robustness: float | None = None,
           confirm: bool | str | None = None, solve_time_limit: float | None = None,
-          node_limit: int | None = None) -> SynthOutcome:
+          node_limit: int | None = None, max_size: int | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
 
     The keyword arguments override the spec's options (``time_limit``: seconds for the whole
@@ -168,25 +168,29 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     or "scipy"); ``non_vacuous=True`` asks for a plan in which the premise of every top-level
     implication over the first block's traces holds at least once (option ``witness = nonvacuous``);
     ``min_robustness`` is the least robustness the plan must have (option ``min_robustness``);
-    ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``).
+    ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``);
+    ``max_size``: the variables plus rows the MILP may have, estimated before it is built
+    (option ``max_size``; a larger spec is refused with a :class:`SpecError` at its horizon).
     """
     from .solve import engine
 
     witness = None if non_vacuous is None else ("nonvacuous" if non_vacuous else "any")
     with deep_stack("solved"):
         return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
-                                               witness, min_robustness, confirm, solve_time_limit, node_limit))
+                                               witness, min_robustness, confirm, solve_time_limit, node_limit,
+                                               max_size))
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,
            iterations: int | None = None, max_iterations: int | None = None,
            solver: str | None = None, confirm: bool | str | None = None,
-           solve_time_limit: float | None = None, node_limit: int | None = None) -> VerifyOutcome:
+           solve_time_limit: float | None = None, node_limit: int | None = None,
+           max_size: int | None = None) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?
 
     The keyword arguments override the spec's options, as for :func:`synth` (``time_limit``
     is the whole run's budget, ``solve_time_limit`` that of one MILP solve, ``node_limit`` its
-    branch-and-bound nodes).
+    branch-and-bound nodes, ``max_size`` the MILP's estimated size).
     ``confirm=True`` has SCIP confirm every infeasibility that becomes a proof (option ``confirm``).
     """
     from .solve import engine
@@ -194,7 +198,7 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     with deep_stack("solved"):
         return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
                                                 confirm=confirm, solve_time_limit=solve_time_limit,
-                                                node_limit=node_limit))
+                                                node_limit=node_limit, max_size=max_size))
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> MonitorOutcome:

@@ -125,6 +125,9 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--node-limit", type=_positive_int, metavar="N",
                         help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
                              " load (overrides option node_limit)")
+        sp.add_argument("--max-size", type=_positive_int, metavar="N",
+                        help="variables plus rows the MILP may have, estimated before it is built; a larger"
+                             " spec is refused (default 20,000,000; overrides option max_size)")
         sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
         sp.add_argument("--iterations", type=_positive_int, metavar="K",
                         help="linearisation iterations (overrides option lin_iterations)")
@@ -303,6 +306,7 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
     spec, source = _load(args)
     console = _console(args)
     kw = dict(time_limit=args.time_limit, solve_time_limit=args.solve_time_limit, node_limit=args.node_limit,
+              max_size=args.max_size,
               mip_gap=args.mip_gap,
               iterations=args.iterations,
               max_iterations=args.max_iterations, solver=args.solver, confirm=args.confirm)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Literal
 
+from ..errors import Span
 from .expr import Expr
 from .formula import Formula
 
@@ -141,6 +142,9 @@ class Options:
     witness: str = "any"  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
     min_robustness: float = 0.0  # synth: a plan's robustness must be at least this (0: any plan that holds)
     confirm: str = "off"  # one of CONFIRMERS: a second solver confirms every infeasibility that becomes a proof
+    # Variables plus rows the MILP of synth/verify may have, estimated from below before it is built
+    # (solve/size.py): a huge horizon is refused at once rather than failing with MemoryError.
+    max_size: int = 20_000_000
 
 
 # The words of the options whose value is a name.
@@ -178,6 +182,7 @@ class Spec:
     regions: tuple[Region, ...] = ()
     warnings: tuple = field(default=(), compare=False)  # errors.SpecWarning, in source order
     path: str = field(default="<spec>", compare=False)
+    horizon_span: Span | None = field(default=None, compare=False)  # where the horizon is declared
     # Seconds spent reading the spec: {"parse": ..., "check": ...} (filled by api.loads).
     front_seconds: dict = field(default_factory=dict, compare=False)
 

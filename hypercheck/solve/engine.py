@@ -21,6 +21,7 @@ from .limits import Limits, stop_requested
 from .outcome import SynthOutcome, VerifyOutcome
 from .plan import objective_value
 from .restrict import nonvacuous
+from .size import check_model_size
 from .verdict import Certainty, How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
 
 
@@ -32,6 +33,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         raise UnsupportedSpec(
             "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
             "use 'hypercheck verify' to check whether the system satisfies it")
+    check_model_size(spec, limits)
     t0 = time.perf_counter()
     limits = limits.started()
     eng = Cegis(spec, limits, backend)
@@ -84,6 +86,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to verify")
+    check_model_size(spec, limits)
     t0 = time.perf_counter()
     limits = limits.started()
     eng = Cegis(spec, limits, backend)

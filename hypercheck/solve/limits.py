@@ -42,6 +42,7 @@ class Limits:
     confirm: str = "off"  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
     solve_time_limit: float | None = None  # seconds per MILP solve; None: no limit but the run's
     node_limit: int | None = None  # branch-and-bound nodes per MILP solve (deterministic, unlike seconds)
+    max_size: int = 20_000_000  # variables plus rows a MILP may have, estimated before it is built (solve/size.py)
     deadline: float | None = None  # time.monotonic() at which the run's budget ends (set by started())
 
     @classmethod
@@ -66,7 +67,7 @@ class Limits:
             raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
         if not (math.isfinite(self.mip_gap) and 0 <= self.mip_gap <= 1):
             raise UsageError(f"the MIP gap must be a relative gap between 0 and 1, not {self.mip_gap!r}")
-        for name in ("lin_iterations", "max_iterations", "node_limit"):
+        for name in ("lin_iterations", "max_iterations", "node_limit", "max_size"):
             value = getattr(self, name)
             if name == "node_limit" and value is None:
                 continue

@@ -125,7 +125,8 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
     assert checked_system is not None
     return C.Spec(system=checked_system, horizon=horizon, tolerance=scope.tolerance, prefix=tuple(prefix), body=body,
                   objective=checked_objective, options=checked_options, expect=expect,
-                  regions=tuple(scope.regions.values()), warnings=tuple(scope.warnings), path=scope.path)
+                  regions=tuple(scope.regions.values()), warnings=tuple(scope.warnings), path=scope.path,
+                  horizon_span=hz[0].value.span if hz else None)
 
 
 def too_deep_at(scope: Scope, span, fn, *args):
@@ -160,7 +161,7 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
                 scope.attempt(scope.fail, f"option {name} must be one of: {', '.join(words)}", od.value.span,
                               _suggest(v, set(words)) if v else None)
                 v = None
-        elif name in ("max_iterations", "lin_iterations", "node_limit"):
+        elif name in ("max_iterations", "lin_iterations", "node_limit", "max_size"):
             v = scope.attempt(const_int, scope, od.value, f"option {name}", 1)
         elif name == "seed":
             v = scope.attempt(const_int, scope, od.value, "option seed", 0)
