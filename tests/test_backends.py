@@ -154,3 +154,31 @@ def test_a_failing_solver_ends_the_command_unknown_with_the_cause(monkeypatch, c
     assert "unknown: the highs solver failed: ValueError: invalid option value" in err
     doc = json.loads(out)
     assert doc["exit_code"] == 3 and doc["errors"][0]["kind"] == "solver"
+
+
+def test_a_partial_start_hands_highs_only_its_known_integers(monkeypatch):
+    # NaN marks what a start does not know (a CEGIS re-solve knows the earlier instances only):
+    # HiGHS gets the known integer entries as an index subset, and the optimum does not move.
+    spec, milp = _reach_avoid()
+    first = Highs().solve(milp, Limits.of(spec.options))
+    calls = []
+
+    class Spy(highspy.Highs):
+        def setSolution(self, *args):
+            calls.append(args)
+            return super().setSolution(*args)
+
+    monkeypatch.setattr(highspy, "Highs", Spy)
+    ints = np.flatnonzero(milp.integrality)
+    start = np.full(milp.n_vars, np.nan)
+    start[ints[: len(ints) // 2]] = first.x[ints[: len(ints) // 2]]
+    start[np.flatnonzero(milp.integrality == 0)[:5]] = 0.0  # known continuous values: not handed over
+    res = Highs().solve(milp, Limits.of(spec.options), hint=Hint(start=start))
+    assert res.status is SolveStatus.OPTIMAL and res.objective == pytest.approx(first.objective, abs=1e-7)
+    (n, idx, vals), = calls
+    assert n == len(ints) // 2 and list(idx) == list(ints[: len(ints) // 2])
+    assert np.array_equal(vals, np.round(first.x[idx]))
+    # A partial start that contradicts the optimum (every known binary flipped) changes nothing either.
+    start[ints[: len(ints) // 2]] = 1 - np.round(first.x[ints[: len(ints) // 2]])
+    again = Highs().solve(milp, Limits.of(spec.options), hint=Hint(start=start))
+    assert again.status is SolveStatus.OPTIMAL and again.objective == pytest.approx(first.objective, abs=1e-7)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from systems import SYSTEMS, FormulaGen, all_traces
 
@@ -79,3 +80,22 @@ def test_confirm_is_a_flag_and_an_option(tmp_path, capsys):
     spec.write_text(text + "option confirm = gurobi\n", encoding="utf-8")
     assert main(["verify", str(spec)]) == 2
     assert "option confirm must be one of: off, scip" in capsys.readouterr().err
+
+
+def test_an_exact_solve_with_a_start_is_still_confirmed():
+    # A CEGIS re-solve passes a start alone: its 'infeasible' is a proof, so it needs the second
+    # opinion like any other; only hints that may stop early (linearised steps) skip it.
+    from hypercheck.solve.backends import Hint, Confirmed
+
+    spec = api.load(ROOT / "specs/stlpy/reach_avoid.hstl")
+    from hypercheck.solve.encode import encode
+    from hypercheck.solve.plan import instances_of
+    from hypercheck.solve.problem import Problem
+
+    n, insts = instances_of(spec, None)
+    milp = encode(Problem(spec, spec.body, n, insts)).milp
+    both = Confirmed(Liar(), backends.get("highs"))
+    start = Hint(start=np.full(milp.n_vars, np.nan))
+    assert both.solve(milp, Limits.of(spec.options), hint=start).status is SolveStatus.DISAGREED
+    linearised = Hint(start=None, target=0.0, abs_gap=1e-3)
+    assert both.solve(milp, Limits.of(spec.options), hint=linearised).status is SolveStatus.INFEASIBLE

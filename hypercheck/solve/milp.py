@@ -8,6 +8,7 @@ without the encoder's indices leaking out.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -176,6 +177,7 @@ class Builder:
         self._ub_cache: np.ndarray | None = None
         self._ub_mods: list[tuple[np.ndarray, float]] = []
         self._int_mods: list[np.ndarray] = []
+        self.sections: dict[tuple, np.ndarray] = {}  # key -> the variables added under it (see ``section``)
 
     # ------------------------------------------------------------ variables
     def add_vars(self, shape, lb, ub, integer: bool = False, name: str | None = None) -> np.ndarray:
@@ -191,6 +193,17 @@ class Builder:
         if name is not None:
             self.groups[name] = idx
         return idx
+
+    @contextlib.contextmanager
+    def section(self, key: tuple):
+        """Record the variables added inside the ``with`` block as section ``key`` (one contiguous range).
+
+        Sections name the parts of a model that a related model shares (a decision trace's
+        dynamics, an instance's formula), so that a solution of one can start the other.
+        """
+        first = self.n
+        yield
+        self.sections[key] = np.arange(first, self.n)
 
     def binaries(self, shape, name: str | None = None) -> np.ndarray:
         return self.add_vars(shape, 0.0, 1.0, integer=True, name=name)

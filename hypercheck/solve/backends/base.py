@@ -49,9 +49,11 @@ class MILPResult:
 
 @dataclass(frozen=True)
 class Hint:
-    """What a caller that does not need the optimum (a linearised step) lets the solver do.
+    """What a caller lets the solver do: start somewhere, and (callers that need no optimum) stop early.
 
-    ``start``: a previous solution vector (it may be infeasible now: the solver checks it);
+    ``start``: a previous solution vector, NaN where nothing is known (a partial start); it
+    may be infeasible now: the solver checks or completes it, or drops it. A start changes
+    only the search, never the answer, so an exact solve may take one;
     ``target``: any solution with objective at most this will do (stop there);
     ``abs_gap``: an absolute optimality gap at which to stop.
     """
@@ -59,6 +61,11 @@ class Hint:
     start: np.ndarray | None = None
     target: float | None = None
     abs_gap: float | None = None
+
+    @property
+    def start_only(self) -> bool:
+        """True when the hint only starts the search: the solve stays exact (its optimum and its 'infeasible')."""
+        return self.target is None and self.abs_gap is None
 
 
 class SolverBackend(ABC):
@@ -75,7 +82,8 @@ class SolverBackend(ABC):
         (a start, a target, an absolute gap) may make a solve faster and may be ignored.
         A solve stopped at the target is ``TARGET``; one stopped at the absolute gap is
         ``OPTIMAL`` within that gap, as with the relative one: only callers that claim no
-        optimum (linearised steps) pass a hint.
+        optimum (linearised steps) pass a target or an absolute gap. A start alone
+        (:attr:`Hint.start_only`) leaves the solve exact: CEGIS re-solves pass one.
         """
 
     @abstractmethod

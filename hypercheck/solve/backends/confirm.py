@@ -10,8 +10,8 @@ from .base import Hint, MILPResult, SolverBackend, SolveStatus
 class Confirmed(SolverBackend):
     """``primary``, with every 'infeasible' it gives on an exact solve confirmed by ``second``.
 
-    A linearised step (one that passes a hint) never becomes a proof, so it is not
-    confirmed.  When the second solver does not agree, the answer is
+    A linearised step (one that passes a target or an absolute gap) never becomes a proof,
+    so it is not confirmed; a solve with only a start is exact, and is.  When the second solver does not agree, the answer is
     ``SolveStatus.DISAGREED`` with both answers in its message: the caller then decides
     nothing from this MILP.
     """
@@ -25,7 +25,9 @@ class Confirmed(SolverBackend):
 
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
         res = self.primary.solve(problem, limits, hint=hint)
-        if res.status is not SolveStatus.INFEASIBLE or hint is not None:
+        # A hint that may stop early comes from a caller that claims nothing (a linearised step);
+        # a start alone leaves the solve exact, and its 'infeasible' is confirmed like any other.
+        if res.status is not SolveStatus.INFEASIBLE or (hint is not None and not hint.start_only):
             return res
         other = self.second.solve(problem, limits)
         if other.status is SolveStatus.INFEASIBLE:

@@ -165,8 +165,9 @@ class Highs(SolverBackend):
             if problem.n_integer:
                 h.cbMipInterrupt.subscribe(_Watch(problem.c0))
             if warm and hint is not None and hint.start is not None and len(hint.start) == problem.n_vars:
-                # The integer part of the start: HiGHS completes it (an LP with those fixed) or drops it.
-                idx = np.flatnonzero(problem.integrality).astype(np.int32)
+                # The known integer part of the start: HiGHS completes it (an LP with those fixed, or,
+                # when some are unknown, a sub-MIP of at most mip_max_start_nodes nodes) or drops it.
+                idx = np.flatnonzero((problem.integrality != 0) & np.isfinite(hint.start)).astype(np.int32)
                 if len(idx):
                     h.setSolution(len(idx), idx, np.round(hint.start[idx]).astype(np.float64))
             self._run(h)

@@ -34,7 +34,7 @@ rows), :mod:`.margins` (margins and big-M rows), :mod:`.objective`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -64,6 +64,30 @@ class Encoding:
     system: C.System
     infeasible: str | None = None  # set when the bounds alone make the formula false
     nodes: tuple = ()  # a relaxation's nonlinear nodes (``relax.Node``), for refinement
+    # The variables of each part of the model that a related model may share: ("trace", d), a
+    # decision trace's own dynamics variables; ("instance", i), the formula variables of instance i.
+    layout: dict = field(default_factory=dict)
+
+    def start_from(self, previous: "Encoding", x: np.ndarray, keys) -> np.ndarray:
+        """A partial start for this MILP: ``x`` (a solution of ``previous``) on the sections ``keys``, NaN elsewhere.
+
+        A section is carried over only where both encodings have it with the same number of
+        variables, the same integrality, and ``x`` within this MILP's bounds on it: the mark
+        of the same part encoded twice. Anything else stays unknown; a start changes only
+        where the solver looks, never what it answers.
+        """
+        out = np.full(self.milp.n_vars, np.nan)
+        for key in keys:
+            new, old = self.layout.get(key), previous.layout.get(key)
+            if new is None or old is None or len(new) != len(old) or not len(new):
+                continue
+            if not np.array_equal(self.milp.integrality[new], previous.milp.integrality[old]):
+                continue
+            v = x[old]
+            lb, ub = self.milp.lb[new], self.milp.ub[new]
+            if np.all((v >= lb - 1e-9 * (1 + np.abs(lb))) & (v <= ub + 1e-9 * (1 + np.abs(ub)))):
+                out[new] = np.clip(v, lb, ub)
+        return out
 
     def decode(self, sol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(inputs (n, N, nu), initial states (n, nx))`` of the decision traces in a solution vector.
@@ -107,7 +131,8 @@ def encode(problem: Problem, *, reference: Reference | None = None, margins: Mar
     blocks = add_formula(ctx, problem.body, problem.instances, states, reference, cuts=cuts)
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon, reference)
-    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible, nodes)
+    return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible, nodes,
+                    dict(ctx.builder.sections))
 
 
 def formula_is_affine(f: C.Formula) -> bool:

@@ -109,15 +109,16 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             ctx.infeasible_because(f"no trace stays within the state bounds up to step {t_bad}"
                                    + (" (under the linearisation)" if model is None else ""))
             hi = np.maximum(hi, lo)
-        if tie is None:
-            xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
-            uc = _input_vars(ctx, system, N, ulo_t, uhi_t, name=f"u{d}")
-        else:
-            own_x = b.add_vars((N - T, nx), lo[T + 1:], hi[T + 1:])
-            own_u = _input_vars(ctx, system, N - T, ulo_t[T:], uhi_t[T:])
-            xc = np.concatenate([xs[tie.leader][:T + 1], own_x])
-            uc = np.concatenate([us[tie.leader][:T], own_u])
-            b.groups[f"x{d}"], b.groups[f"u{d}"] = xc, uc
+        with b.section(("trace", d)):  # this trace's own variables (a tied trace's after its tie)
+            if tie is None:
+                xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
+                uc = _input_vars(ctx, system, N, ulo_t, uhi_t, name=f"u{d}")
+            else:
+                own_x = b.add_vars((N - T, nx), lo[T + 1:], hi[T + 1:])
+                own_u = _input_vars(ctx, system, N - T, ulo_t[T:], uhi_t[T:])
+                xc = np.concatenate([xs[tie.leader][:T + 1], own_x])
+                uc = np.concatenate([us[tie.leader][:T], own_u])
+                b.groups[f"x{d}"], b.groups[f"u{d}"] = xc, uc
         xs.append(xc)
         us.append(uc)
         los.append(lo)

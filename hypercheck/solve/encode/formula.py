@@ -203,8 +203,9 @@ def add_formula(ctx: Context, body: C.Formula, instances, states: StateVars,
     """
     enc = _FormulaEncoder(ctx, states, reference, cuts)
     root, order = _prepared(body)
-    for inst in instances:
-        enc.instance(root, order, inst)
+    for i, inst in enumerate(instances):
+        with ctx.builder.section(("instance", i)):
+            enc.instance(root, order, inst)
     return enc.blocks
 
 
