@@ -330,3 +330,144 @@ def test_verify_agrees_with_brute_force_on_real_valued_states():
             continue
         assert out.verdict == ("holds" if truth.satisfied else "violated"), (prefix, body, out.message)
     assert len(unknown) < 0.01 * n, unknown
+
+
+# ------------------------------------------------------------ warm starts of CEGIS re-solves
+class _Recording:
+    """The highs backend, recording each exact solve with a start (or dropping the starts: ``keep=False``)."""
+
+    def __init__(self, keep: bool = True):
+        from hypercheck.solve import backends
+
+        self.inner = backends.get("highs")
+        self.name = self.inner.name
+        self.keep = keep
+        self.solves: list[tuple[object, object, object]] = []  # (MILP, hint, result)
+
+    def solve(self, problem, limits, *, hint=None):
+        if hint is not None and hint.start_only and not self.keep:
+            hint = None
+        res = self.inner.solve(problem, limits, hint=hint)
+        self.solves.append((problem, hint, res))
+        return res
+
+    def feasible_point(self, A, b, lo, hi):
+        return self.inner.feasible_point(A, b, lo, hi)
+
+    def is_empty(self, A, b, lo, hi):
+        return self.inner.is_empty(A, b, lo, hi)
+
+
+JUMPY_TWIN = SYSTEMS["jumpy"][0] + "horizon 3\ntolerance 0.5\nformula forall a. exists b. G[1, 3] (b.p == a.p)\n"
+
+
+def test_a_cegis_re_solve_starts_from_the_last_re_solve():
+    # 'Every trace has a twin': verified on its dual, a CEGIS loop of one round per trace (27),
+    # each re-solve with the instances of the last one and one more.
+    from hypercheck.solve import engine
+    from hypercheck.solve.limits import Limits
+
+    spec = api.loads(JUMPY_TWIN)
+    be = _Recording()
+    out = engine.model_check(spec, Limits.of(spec.options), be)
+    assert out.verdict.value == "holds"
+    started = [i for i, (_, hint, _) in enumerate(be.solves) if hint is not None and hint.start_only]
+    assert len(started) >= 20  # every re-solve from the second one on
+    checked_rows = 0
+    for i in started:
+        milp, hint, _ = be.solves[i]
+        # The previous exact solve with a solution: the last re-solve, with one instance fewer.
+        prev, _, prev_res = next(s for s in reversed(be.solves[:i]) if s[2].has_solution)
+        assert prev.n_vars < milp.n_vars
+        start = hint.start
+        assert start.shape == (milp.n_vars,)
+        known = np.isfinite(start)
+        assert known.any()
+        # The candidate (decision trace 0) is not carried: the new counterexample refutes it.
+        assert not known[milp.groups["x0"]].any() and not known[milp.groups["u0"]].any()
+        # Carried integer values are integers within the new bounds.
+        ints = known & (milp.integrality == 1)
+        assert ints.any() and np.all(start[ints] == np.round(start[ints]))
+        assert np.all((start[known] >= milp.lb[known]) & (start[known] <= milp.ub[known]))
+        # Put back into the new MILP with the previous candidate and margin, the carried values are
+        # the previous solution: every row they fully determine holds (a misplaced value breaks some).
+        x = start.copy()
+        for g in ("x0", "u0", "rho"):
+            x[milp.groups[g].reshape(-1)] = prev_res.x[prev.groups[g].reshape(-1)]
+        A = milp.A.tocsr()
+        determined = np.array([np.isfinite(x[A.indices[A.indptr[r]:A.indptr[r + 1]]]).all()
+                               for r in range(milp.n_rows)])
+        act = A[determined] @ np.nan_to_num(x)
+        tol = 1e-6 * (1 + np.abs(act))
+        assert np.all(act >= milp.row_lo[determined] - tol) and np.all(act <= milp.row_hi[determined] + tol)
+        checked_rows += int(determined.sum())
+    assert checked_rows > 100
+
+
+def _brute_min_effort(spec) -> float | None:
+    """The least effort of a plan for position 0 over every trace (walk-like systems: the input is the step)."""
+    traces = all_traces(spec)
+    costs = [float(np.abs(np.diff(t[:, 0])).sum()) for t in traces if _quantified_with_first_fixed(spec, t, traces)]
+    return min(costs) if costs else None
+
+
+def _warm_cases(n: int, seed: int):
+    rng = random.Random(seed)
+    out = []
+    while len(out) < n:
+        name = rng.choice(["walk", "jumpy", "fenced"])
+        text, states, dim = SYSTEMS[name]
+        traces = ["a", "b"] if rng.random() < 0.7 else ["a", "b", "c"]
+        prefix = "exists a. forall b." + (" exists c." if len(traces) == 3 else "")
+        body = FormulaGen(rng, traces, states, dim, 3).formula(3, rng.randint(2, 6))
+        out.append(pytest.param(text + f"horizon 3\ntolerance 0.5\nformula {prefix} {body}\nminimize effort(a)\n",
+                                id=f"{len(out)}-{name}-{len(traces)}"))
+    return out
+
+
+@pytest.mark.parametrize("text", _warm_cases(40, 20270114))
+def test_cegis_optima_do_not_depend_on_the_start(text):
+    # The same status and the same least cost with and without the re-solves' starts, both equal
+    # to brute force over every trace of the system.
+    from hypercheck.solve import engine
+    from hypercheck.solve.limits import Limits
+
+    spec = api.loads(text)
+    best = _brute_min_effort(spec)
+    got = {}
+    for keep in (True, False):
+        out = engine.synthesise(spec, Limits.of(spec.options), _Recording(keep))
+        got[keep] = (out.status.value, out.objective if out.status.value == "plan" else None)
+        assert out.status.value == ("infeasible" if best is None else "plan"), out.message
+        if best is not None:
+            assert out.optimal and out.objective == pytest.approx(best, abs=1e-6)
+    assert got[True] == pytest.approx(got[False])
+
+
+@pytest.mark.parametrize("text", [c.values[0] for c in _cases(300, 20261213)
+                                  if "forall" in c.values[0] and "exists" in c.values[0]][:40])
+def test_cegis_verdicts_do_not_depend_on_the_start(text):
+    from hypercheck.solve import engine
+    from hypercheck.solve.limits import Limits
+
+    spec = api.loads(text)
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec)).satisfied
+    for keep in (True, False):
+        out = engine.model_check(spec, Limits.of(spec.options), _Recording(keep))
+        assert out.verdict.value == ("holds" if truth else "violated")
+
+
+@pytest.mark.parametrize("path", ["specs/examples/grid_walker.hstl", "specs/unicycle/leader_stays_ahead.hstl"])
+def test_shipped_cegis_specs_decide_the_same_with_and_without_starts(path):
+    from hypercheck.solve import engine
+    from hypercheck.solve.limits import Limits
+    from systems import ROOT
+
+    verdicts = set()
+    for keep in (True, False):
+        spec = api.load(ROOT / path)
+        if spec.prefix[0].kind == "exists":
+            verdicts.add(engine.synthesise(spec, Limits.of(spec.options), _Recording(keep)).status.value)
+        else:
+            verdicts.add(engine.model_check(spec, Limits.of(spec.options), _Recording(keep)).verdict.value)
+    assert len(verdicts) == 1

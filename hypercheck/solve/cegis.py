@@ -35,7 +35,7 @@ from . import backends
 from .backends import SolverBackend
 from .falsify import falsify
 from .limits import Limits
-from .plan import PlanOutcome, SolveRecord, is_nonlinear, solve_instances
+from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear, solve_instances
 from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
 from .verdict import SynthStatus
@@ -119,8 +119,8 @@ class Cegis:
 
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
-               min_robustness: float = 0.0, prove_first: bool = False,
-               start: np.ndarray | None = None) -> tuple[PlanOutcome, tuple[Instance, ...]]:
+               min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
+               carry: Carry | None = None) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed) or to :data:`COPY` (a fresh decision
@@ -146,11 +146,31 @@ class Cegis:
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
         problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
                           prove_first=prove_first)
-        out = solve_instances(problem, self.limits, self.backend, start=start)
+        out = solve_instances(problem, self.limits, self.backend, start=start, carry=carry)
         self.solves.extend(out.solves)
         if out.refinements is not None and out.status is SynthStatus.INFEASIBLE:
             self.relaxation_proofs.append(out.refinements)
         return out, tuple(insts)
+
+    @staticmethod
+    def _carry(solved: tuple[PlanOutcome, tuple[Instance, ...]]) -> Carry | None:
+        """A start for the next CEGIS re-solve from this one: what its instances had, the candidate left out.
+
+        The next re-solve has these instances and one more (the new counterexample), so their
+        formula variables and their own copies of the later traces keep their keys. The
+        candidate's inputs are not carried: the new counterexample refutes them, so with them
+        fixed the start could never be completed.
+        """
+        out, insts = solved
+        if out.solution is None:
+            return None
+        enc, x = out.solution
+        shared = {s.index for s in insts[0].sources if isinstance(s, Decision)}
+        for inst in insts[1:]:
+            shared &= {s.index for s in inst.sources if isinstance(s, Decision)}
+        copies = sorted({s.index for inst in insts for s in inst.sources if isinstance(s, Decision)} - shared)
+        keys = tuple(("trace", d) for d in copies) + tuple(("instance", i) for i in range(len(insts)))
+        return Carry(enc, x, keys)
 
     @staticmethod
     def _traces(solved: tuple[PlanOutcome, tuple[Instance, ...]], positions: list[int],
@@ -242,7 +262,10 @@ class Cegis:
             domain.append(cex)
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
             instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
-            solved = self._solve(body, b0, instances, objective, robust=True, min_robustness=min_robustness)
+            # From the second re-solve on, the last one's instances are this one's first ones.
+            carry = self._carry(solved) if rnd > 1 else None
+            solved = self._solve(body, b0, instances, objective, robust=True, min_robustness=min_robustness,
+                                 carry=carry)
             nxt = solved[0]
             if nxt.status is SynthStatus.INFEASIBLE:
                 return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))

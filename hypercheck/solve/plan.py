@@ -94,6 +94,23 @@ class PlanOutcome:
     boundary: bool = False  # undecided only because the best robustness is 0 (``candidate`` reaches it)
     refinements: int | None = None  # decided on the sound relaxation of the dynamics, after this many splits
     relaxation: str = ""  # why the sound relaxation decided nothing (when it was tried)
+    # The exact MILP's encoding and solution the candidate was read from (linear dynamics), so a
+    # related problem can start from it (:class:`Carry`); None otherwise.
+    solution: tuple[Encoding, np.ndarray] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Carry:
+    """A solution of a related MILP to start the first exact solve from: its sections ``keys`` (a partial start).
+
+    CEGIS re-solves with one instance more than the last round: the decision traces and
+    instances they share keep their keys (:attr:`Encoding.layout`), and the solver completes
+    the start or drops it. A start changes the search, never the answer.
+    """
+
+    encoding: Encoding
+    x: np.ndarray
+    keys: tuple[tuple, ...]
 
 
 def margin_floor(min_robustness: float) -> float:
@@ -302,8 +319,10 @@ class Planner:
     """SolvePlan for one problem under one budget; ``solve()`` gives its :class:`PlanOutcome`."""
 
     def __init__(self, problem: Problem, limits: Limits, backend: SolverBackend, *, seeding: bool = True,
-                 start: np.ndarray | None = None, position_trust: bool = False, frozen: int = 0):
+                 start: np.ndarray | None = None, position_trust: bool = False, frozen: int = 0,
+                 carry: Carry | None = None):
         self.problem = problem
+        self.carry = carry  # a partial start of the first exact MILP (linear dynamics)
         self.frozen = frozen  # the first inputs of the start held fixed (a branch's shared prefix)
         self.position_trust = position_trust  # a trust region on every state, not only the curved ones
         self.limits = limits
@@ -393,9 +412,13 @@ class Planner:
         return None
 
     # ------------------------------------------------------------ solving and recording
-    def _solve(self, phase: str, hint: Hint | None = None, **kw) -> _Pending:
+    def _solve(self, phase: str, hint: Hint | None = None, carry: Carry | None = None, **kw) -> _Pending:
         t0 = time.perf_counter()
         enc = encode(self.problem, **kw)
+        if carry is not None:
+            start = enc.start_from(carry.encoding, carry.x, carry.keys)
+            if np.isfinite(start).any():
+                hint = Hint(start=start)
         t_enc = time.perf_counter() - t0
         self.big_m = enc.milp.big_m
         defect = enc.milp.defect()
@@ -447,9 +470,11 @@ class Planner:
 
     def _out(self, status: SynthStatus, exact: bool, message: str, cand: Candidate | None = None,
              linearised: bool = False, optimal: bool = False, boundary: bool = False,
-             refinements: int | None = None) -> PlanOutcome:
+             refinements: int | None = None, solution: _Pending | None = None) -> PlanOutcome:
+        """The outcome; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
+        sol = None if solution is None or solution.res.x is None else (solution.enc, solution.res.x)
         return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal,
-                           boundary, refinements)
+                           boundary, refinements, solution=sol)
 
     def _good(self, cand: Candidate) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
@@ -464,7 +489,8 @@ class Planner:
             cap = max(cap, margin_floor(want))  # a plan reaching the cap must still reach the floor
         # A margin of at least 0: rows that cannot reach 0 within the bounds are pruned at
         # encoding time, and an infeasible MILP proves that no plan has robustness >= 0.
-        first = self._solve("max robustness", margins=Margins("shared", 0.0, cap=cap), phase_one=True)
+        first = self._solve("max robustness", carry=self.carry, margins=Margins("shared", 0.0, cap=cap),
+                            phase_one=True)
         res = first.res
         if res.status is SolveStatus.INFEASIBLE:
             self._record(first)
@@ -488,7 +514,7 @@ class Planner:
             if self._good(cand):
                 return self._out(S.PLAN, True, "plan found", cand,
                                  optimal=optimal and self.problem.objective is not None
-                                 and not self._needs_second_phase())
+                                 and not self._needs_second_phase(), solution=first)
             if optimal and (bound is None or bound < want - EPS * max(1.0, want)):
                 return self._out(S.INFEASIBLE, True,
                                  f"infeasible: no plan has robustness {_num(want)} (option min_robustness);"
@@ -504,13 +530,14 @@ class Planner:
                 cand, t_val = self._evaluate(first)
                 self._record(first, cand, t_val)
                 if cand.satisfied:
-                    return self._boundary_plan(cand)
-                return self.boundary(cand, rho)
+                    return self._boundary_plan(cand, first)
+                return self.boundary(cand, rho, first)
             self._record(first)
             return self._out(S.UNKNOWN, False,
                              f"no plan with positive robustness found before the solver stopped ({res.status.value})")
         best, t_val = self._evaluate(first)
         self._record(first, best, t_val)
+        best_solve = first
         # Phase 1 is the whole answer for 'maximize robustness': its margin is the body's robustness.
         optimum = optimal and self.problem.objective is not None
         if self._needs_second_phase():
@@ -524,7 +551,7 @@ class Planner:
                 kept = self._good(cand2)
                 self._record(second, cand2, t_val, note="" if kept else "plan failed validation; kept the phase-1 plan")
                 if kept:
-                    best = cand2
+                    best, best_solve = cand2, second
                     optimum = second.res.status is SolveStatus.OPTIMAL
             else:
                 self._record(second)
@@ -532,15 +559,16 @@ class Planner:
             return self._out(S.UNKNOWN, False,
                              f"the solver's plan does not satisfy the formula on the true dynamics"
                              f" (true robustness {best.robustness:.3g})")
-        return self._out(S.PLAN, True, "plan found", best, optimal=optimum)
+        return self._out(S.PLAN, True, "plan found", best, optimal=optimum, solution=best_solve)
 
-    def _boundary_plan(self, cand: Candidate) -> PlanOutcome:
+    def _boundary_plan(self, cand: Candidate, solution: _Pending) -> PlanOutcome:
         return self._out(SynthStatus.PLAN, True,
                          "plan found, but with robustness 0: it satisfies the formula only on a boundary"
                          " (an arbitrarily small perturbation can break it)", cand,
-                         optimal=self.problem.objective is not None and not self._needs_second_phase())
+                         optimal=self.problem.objective is not None and not self._needs_second_phase(),
+                         solution=solution)
 
-    def boundary(self, cand: Candidate, rho: float) -> PlanOutcome:
+    def boundary(self, cand: Candidate, rho: float, first: _Pending) -> PlanOutcome:
         """Decide a body whose best robustness is 0 with its Boolean semantics.
 
         Non-strict rows must be ``>= 0`` and strict ones ``> 0``: the MILP holds the non-strict
@@ -548,7 +576,7 @@ class Planner:
         A positive maximum gives a plan. A maximum of 0 proves that none exists only where
         every row value lies on a lattice whose positive points are above the solver's
         tolerance (:func:`on_lattice`); elsewhere the answer is unknown (boundary).
-        ``cand`` is the phase-1 plan, kept as the best candidate.
+        ``cand`` is the phase-1 plan (of the solve ``first``), kept as the best candidate.
         """
         S = SynthStatus
         lattice = on_lattice(self.problem)
@@ -559,10 +587,10 @@ class Planner:
             plan, t_val = self._evaluate(step)
             self._record(step, plan, t_val)
             if plan.satisfied and self.problem.min_robustness == 0:
-                return self._boundary_plan(plan)
+                return self._boundary_plan(plan, step)
             return self._out(S.UNKNOWN, False, "the best achievable robustness is 0, and the plan of the Boolean"
                                                " semantics failed validation on the true dynamics", cand,
-                             boundary=True)
+                             boundary=True, solution=first)
         self._record(step)
         if res.status is SolveStatus.INFEASIBLE:
             # Not even a margin of 0 on the strict rows (those over known traces only taken at
@@ -575,7 +603,8 @@ class Planner:
                                                  " lattice of this integer system)")
         return self._out(S.UNKNOWN, False,
                          f"the best achievable robustness is {_num(rho)}: a boundary case, and the Boolean semantics"
-                         " cannot be decided exactly here (real-valued states or data)", cand, boundary=True)
+                         " cannot be decided exactly here (real-valued states or data)", cand, boundary=True,
+                         solution=first)
 
     # ------------------------------------------------------------ nonlinear
     def nonlinear(self, iterations: int) -> PlanOutcome:
@@ -990,12 +1019,13 @@ def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
 
 
 def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None,
-                    start: np.ndarray | None = None) -> PlanOutcome:
+                    start: np.ndarray | None = None, carry: Carry | None = None) -> PlanOutcome:
     """Inputs for the problem's decision traces that satisfy its body in every instance.
 
-    ``start``: first inputs ``(n_decision, N, nu)`` of a linearisation (nonlinear dynamics).
+    ``start``: first inputs ``(n_decision, N, nu)`` of a linearisation (nonlinear dynamics);
+    ``carry``: a partial start of the first exact MILP from a related problem's (linear dynamics).
     """
-    return Planner(problem, limits, backend or backends.get(limits.solver), start=start).solve()
+    return Planner(problem, limits, backend or backends.get(limits.solver), start=start, carry=carry).solve()
 
 
 def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,
