@@ -4,13 +4,13 @@ The Python API is :mod:`hypercheck.api` (docs/api.md)::
 
     import hypercheck
     spec = hypercheck.load("spec.hstl")           # or hypercheck.loads(text)
-    out = hypercheck.synth(spec)                  # verify(spec), monitor(spec, traces), simulate(spec, inputs)
+    out = hypercheck.synth(spec)                  # verify(spec), falsify(spec), monitor(spec, traces), simulate(spec, inputs)
     print(hypercheck.report(out)); hypercheck.plot(out, "out.png"); hypercheck.to_dict(out)
 """
 
 __version__ = "0.1.0"
 
-__all__ = ["load", "loads", "synth", "verify", "monitor", "simulate", "report", "plot", "to_dict", "__version__"]
+__all__ = ["load", "loads", "synth", "verify", "falsify", "monitor", "simulate", "report", "plot", "to_dict", "__version__"]
 
 
 def __getattr__(name: str):

@@ -30,7 +30,7 @@ from . import core as C
 from .errors import HypercheckError, InputDataError, SpecError, UnsupportedSpec
 from .lang.check import check
 from .lang.parse import parse
-from .solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
+from .solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from .lang.limits import MAX_SPEC_BYTES
 from .traceio import DataFileError, SignalSet, UnreadableFile, read_bounded
 
@@ -41,13 +41,13 @@ if TYPE_CHECKING:
 # loading and checking a spec (`hypercheck check`) needs none of them.
 
 __all__ = [
-    "load", "loads", "read_spec_text", "synth", "verify", "monitor", "simulate", "initial_states",
+    "load", "loads", "read_spec_text", "synth", "verify", "falsify", "monitor", "simulate", "initial_states",
     "to_dict", "report", "plot",
-    "SynthOutcome", "VerifyOutcome", "MonitorOutcome", "SimulationOutcome",
+    "SynthOutcome", "VerifyOutcome", "FalsifyOutcome", "MonitorOutcome", "SimulationOutcome",
     "SpecFileError", "UnsupportedSpec", "InputDataError",
 ]
 
-Outcome = SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome
+Outcome = SynthOutcome | VerifyOutcome | FalsifyOutcome | MonitorOutcome | SimulationOutcome
 
 
 class SpecFileError(HypercheckError):
@@ -199,6 +199,29 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
         return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
                                                 confirm=confirm, solve_time_limit=solve_time_limit,
                                                 node_limit=node_limit, max_size=max_size))
+
+
+def falsify(spec: C.Spec, *, budget: int = 1000, time_limit: float | None = None, seed: int | None = None,
+            optimizer: str = "de", control_points: int = 6, interpolation: str = "linear",
+            jobs: int = 1) -> FalsifyOutcome:
+    """Search for traces that violate a forall-prefixed formula, within ``budget`` simulations (docs/falsify.md).
+
+    A simulation is one trace rolled out over the horizon (a candidate of a prefix of m
+    universal traces costs m); the budget includes re-simulating the counterexample and is
+    never exceeded. ``optimizer``: "de" (differential evolution), "dual_annealing", "random" or
+    "cma" (CMA-ES, ``pip install 'hypercheck[cma]'``); each input is ``control_points`` values
+    over the horizon, held ("constant") or interpolated ("linear"). ``seed`` (default: option
+    ``seed``) makes the search reproducible; ``time_limit`` ends it after that many seconds;
+    ``jobs`` > 1 evaluates each population in that many processes. The verdict is ``violated``
+    (a counterexample re-simulated and re-checked by the monitor) or ``unknown``, never ``holds``.
+    """
+    from .solve import engine
+    from .solve.limits import Limits
+
+    limits = Limits.of(spec.options, time_limit=time_limit, seed=seed)
+    with deep_stack("falsified"):
+        return engine.falsification(spec, limits, budget=budget, optimizer=optimizer, control_points=control_points,
+                                    interpolation=interpolation, jobs=jobs)
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> MonitorOutcome:

@@ -196,7 +196,7 @@ def _read_json(path: str, text: str, columns, kind) -> SignalSet:
         raise bad(f"the document reports an error (exit {doc.get('exit_code')}) of the {command} command:"
                   " it holds no traces")
     if "traces" not in doc:
-        raise bad(f"the {command} document holds no traces (only synth, verify and simulate documents do)")
+        raise bad(f"the {command} document holds no traces (only synth, verify, falsify and simulate documents do)")
     traces = doc["traces"]
     field = "inputs" if kind == "inputs" else "states"
     names = doc.get(field)

@@ -27,6 +27,8 @@ from ..errors import ClusterLost, HypercheckError, InputDataError, SolverError, 
 # core.SOLVERS, spelled out so that building the parser does not import core (and numpy);
 # tests/test_startup.py checks that the two agree.
 SOLVER_CHOICES = ("highs", "scipy")
+# solve.backends.optimizers.OPTIMIZERS, spelled out for the same reason (tests/test_falsify_cmd.py checks them).
+OPTIMIZER_CHOICES = ("de", "dual_annealing", "random", "cma")
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
@@ -76,6 +78,16 @@ def _number(text: str, ok, what: str) -> float:
     if not (math.isfinite(v) and ok(v)):
         raise argparse.ArgumentTypeError(f"needs {what}, not '{text}'")
     return v
+
+
+def _seed(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"needs a whole number of at least 0, not '{text}'")
+    return n
 
 
 def _positive_seconds(text: str) -> float:
@@ -155,6 +167,27 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--out", metavar="FILE",
                    help="write the witness or counterexample traces (.csv, .npz or .json)")
     solver_options(v)
+    f = sub.add_parser("falsify", help="search for traces that violate a forall-prefixed formula, within a budget"
+                                       " of simulations")
+    common(f)
+    f.add_argument("--budget", type=_positive_int, default=1000, metavar="N",
+                   help="simulations (one trace rolled out over the horizon is one; re-simulating the"
+                        " counterexample counts too) the search may run; never exceeded (default 1000)")
+    f.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+                   help="seconds for the search; then it ends with what it found (overrides option time_limit)")
+    f.add_argument("--seed", type=_seed, metavar="N", help="the search's seed (overrides option seed; default 0)")
+    f.add_argument("--optimizer", choices=OPTIMIZER_CHOICES, default="de",
+                   help="de (differential evolution, the default), dual_annealing, random (uniform random"
+                        " search) or cma (CMA-ES: pip install 'hypercheck[cma]')")
+    f.add_argument("--control-points", type=_positive_int, default=6, metavar="K",
+                   help="values per input over the horizon that the search chooses (default 6)")
+    f.add_argument("--interpolation", choices=("constant", "linear"), default="linear",
+                   help="between control points: held piecewise constant, or linear (the default)")
+    f.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
+                   help="evaluate each population in N processes")
+    f.add_argument("--out", metavar="FILE", help="write the counterexample (.csv, .npz or .json)")
+    f.add_argument("--plot", metavar="FILE", help="draw the counterexample (.png, .svg or .pdf)")
+    f.add_argument("-v", "--verbose", action="store_true", help="also print the inputs and the progress")
     s = sub.add_parser("simulate", help="roll input sequences out on the system")
     common(s)
     s.add_argument("--inputs", required=True, metavar="FILE",
@@ -445,6 +478,51 @@ def _cmd_synth(args) -> int:
                        {SynthStatus.PLAN: EXIT_OK, SynthStatus.INFEASIBLE: EXIT_VIOLATED})
 
 
+def _cmd_falsify(args) -> int:
+    from .. import api
+    from ..present import report as R
+    from ..present.plot import check_path, plot_outcome
+    from ..present.results import document
+
+    if args.plot:
+        check_path(args.plot)
+    _check_outputs({"--out": args.out, "--plot": args.plot}, [args.spec])
+    spec, source = _load(args)
+    console = _console(args)
+    with R.live_progress(console, enabled=not (args.json or args.quiet)), _stoppable() as stopped:
+        try:
+            out = api.falsify(spec, budget=args.budget, time_limit=args.time_limit, seed=args.seed,
+                              optimizer=args.optimizer, control_points=args.control_points,
+                              interpolation=args.interpolation, jobs=args.jobs)
+        except HypercheckError as e:
+            if e.span is None or isinstance(e, SolverError):
+                raise
+            raise _BadSpec(e, source) from None
+    written = None
+    # A CSV has no column for a role: the closest traces of a search that found nothing (they
+    # satisfy the formula) go only into a JSON document, where each is marked 'closest'.
+    skipped_out = bool(args.out and out.traces is not None and not out.falsified and Path(args.out).suffix != ".json")
+    if args.out and out.traces is not None and not skipped_out:
+        _write_traces(args.out, out)
+        written = args.out
+    wrote = plot_outcome(out, args.plot) if args.plot and out.traces is not None else None
+    if args.json:
+        print(json.dumps(document(out), indent=2))
+    else:
+        R.report(out, console, verbose=args.verbose, wrote=written)
+        if written:
+            console.print(f"wrote {written}")
+        if skipped_out:
+            console.print(f"[yellow]note:[/] {args.out} not written: no counterexample, only the closest traces,"
+                          " which satisfy the formula (use a .json file to keep them, marked as closest)")
+        if args.plot:
+            console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
+    if stopped:
+        print(f"hypercheck: stopped by {stopped[0]}", file=sys.stderr)
+        return EXIT_SIGNAL[stopped[0]]
+    return EXIT_VIOLATED if out.falsified else EXIT_UNKNOWN
+
+
 def _cmd_test(args) -> int:
     from ..present import report as R
     from .regress import collect, regression_document, run_all
@@ -475,7 +553,8 @@ def _cmd_test(args) -> int:
 
 
 COMMANDS = {"test": _cmd_test, "check": _cmd_check, "monitor": _cmd_monitor, "simulate": _cmd_simulate,
-            "synth": _cmd_synth, "verify": _cmd_verify}
+            "synth": _cmd_synth, "verify": _cmd_verify,
+            "falsify": _cmd_falsify}
 
 
 def main(argv: list[str] | None = None) -> int:

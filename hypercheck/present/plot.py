@@ -15,7 +15,7 @@ from ..core.expr import evaluate, to_text
 from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
 from ..semantics.violation import violation_time
-from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.verdict import Certainty, How, TraceRole, Verdict
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -26,7 +26,7 @@ PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#0
 # The colour a role asks for first (the plan blue, a counterexample vermillion, ...); a trace whose
 # colour is taken has the next free one, so no two highlighted traces share a colour.
 _ROLE_COLOUR = {"plan": "#0072B2", "counterexample": "#D55E00", "witness": "#009E73", "sample": "#CC79A7",
-                "candidate": "#E69F00"}
+                "candidate": "#E69F00", "closest": "#E69F00"}
 # Role -> line style: the plan bold and solid, witnesses dashed, counterexamples dotted, samples dash-dotted.
 _LINE = {
     "plan": dict(lw=2.6, ls="-", zorder=5),
@@ -34,6 +34,7 @@ _LINE = {
     "counterexample": dict(lw=1.8, ls=":", zorder=4),
     "sample": dict(lw=1.3, ls="-.", zorder=3),
     "candidate": dict(lw=1.8, ls="--", zorder=4),
+    "closest": dict(lw=1.8, ls="--", zorder=4),
 }
 _PLAIN = dict(color="#7f7f7f", lw=0.8, ls="-", zorder=2, alpha=0.6)  # a trace of a monitored set, not chosen
 
@@ -506,6 +507,19 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
         violation = None if out.satisfied else _violation(spec, [sig.values[c.trace] for c in out.choices])
         return figure_traces(spec, list(sig.ids), sig.values, roles, title,
                              f"robustness {out.robustness:.4g}", labels, violation)
+    if isinstance(out, FalsifyOutcome):
+        if out.traces is None:
+            raise PlotError(f"nothing to plot: the falsification reached no trace of the system ({out.message})")
+        low = "" if out.robustness is None else f", robustness {out.robustness:.4g}"
+        if out.falsified:
+            sub = f"falsified after {out.simulations_to_falsify} simulations{low}"
+            violation = _violation(spec, list(out.traces))
+        else:
+            sub = f"not falsified in {out.simulations} simulations{low}\nthe closest traces reached; they satisfy" \
+                  " the formula"
+            violation = None
+        return figure_traces(spec, list(out.names), out.traces, list(out.roles), Path(spec.path).name, sub, {},
+                             violation)
     if out.traces is None:
         command = "synth" if isinstance(out, SynthOutcome) else "verify"
         raise PlotError(f"nothing to plot: the {command} outcome has no traces ({out.message})")

@@ -10,7 +10,7 @@ from rich.panel import Panel
 from rich.table import Table
 
 from .. import core as C
-from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.progress import listening
 from ..solve.verdict import Certainty, How, RunStatus, SynthStatus, Verdict
 from .summary import alternation_depth, count_nodes, prefix_text
@@ -333,7 +333,55 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
                 console.print(_plan_table(outcome.spec, n, u, True, r))
 
 
-def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, console: Console,
+_FALSIFY_CERTAINTY = {
+    Certainty.WITNESS: "shown by a counterexample re-simulated on the system and checked by the monitor",
+    Certainty.NOT_PROVED: "NOT proved: no counterexample found within the budget; 'hypercheck verify' can prove it",
+}
+_OPTIMIZER_NAMES = {"de": "differential evolution", "dual_annealing": "dual annealing",
+                    "random": "uniform random search", "cma": "CMA-ES"}
+
+
+def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = False, wrote: str | None = None) -> None:
+    """Print the falsification's answer, the lowest robustness and simulations, and the counterexample."""
+    spec = outcome.spec
+    style = _VERIFY_STYLE.get(outcome.verdict, "white")
+    verdict = "falsified" if outcome.falsified else "not falsified"
+    low = "none (no trace of the system reached)" if outcome.robustness is None else _fmt(outcome.robustness)
+    search = (f"{_OPTIMIZER_NAMES.get(outcome.optimizer, outcome.optimizer)}, seed {outcome.seed},"
+              f" {outcome.control_points} control point(s) per input, {outcome.interpolation}")
+    rows = [("spec", spec.path), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
+            ("horizon", str(spec.horizon)),
+            ("verdict", f"[{style}]{verdict}[/]: {outcome.message}"),
+            ("certainty", _FALSIFY_CERTAINTY.get(outcome.certainty, outcome.certainty)),
+            ("robustness", f"{low} ({'of the counterexample' if outcome.falsified else 'the lowest reached'})"),
+            ("simulations", f"{outcome.simulations} of {outcome.budget}"
+                            + (f" ({outcome.simulations_to_falsify} to the counterexample)"
+                               if outcome.simulations_to_falsify is not None else "")),
+            ("search", search),
+            ("time", f"{outcome.seconds['total']:.3f} s")]
+    console.print(Panel(_kv_table(rows), title="hypercheck falsify", expand=False))
+    for r in outcome.reasons:
+        console.print(f"[yellow]note:[/] {r}")
+    for w in outcome.warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    if verbose:
+        t = Table(title="lowest robustness by simulations")
+        t.add_column("simulations", justify="right")
+        t.add_column("robustness", justify="right")
+        for n, r in outcome.progress:
+            t.add_row(str(n), _fmt(r))
+        console.print(t)
+        console.print(timings_table(outcome.seconds))
+    if outcome.traces is not None:
+        hint = "" if wrote else " (write them with --out FILE, draw them with --plot FILE)"
+        console.print("traces: " + ", ".join(f"{n} ({r})" for n, r in zip(outcome.names, outcome.roles)) + hint)
+        if verbose and outcome.inputs is not None:
+            for n, u, r in zip(outcome.names, outcome.inputs, outcome.roles):
+                console.print(_plan_table(spec, n, u, True, r))
+
+
+def report(outcome: SynthOutcome | VerifyOutcome | FalsifyOutcome | MonitorOutcome | SimulationOutcome,
+           console: Console,
            verbose: bool = False, wrote: str | None = None) -> None:
     """Print the report of any outcome; ``wrote``: the file its traces were written to (``--out``)."""
     match outcome:
@@ -341,6 +389,8 @@ def report(outcome: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOu
             synth_report(outcome, console, verbose)
         case VerifyOutcome():
             verify_report(outcome, console, verbose, wrote)
+        case FalsifyOutcome():
+            falsify_report(outcome, console, verbose, wrote)
         case MonitorOutcome():
             monitor_report(outcome, console, verbose)
         case SimulationOutcome():
@@ -382,6 +432,11 @@ def live_progress(console: Console, enabled: bool = True):
             state["rounds"] += event.kind == "round"
             if event.kind == "start":
                 state["running"] = event.phase
+                return
+            if event.kind == "falsify":
+                low = "no trace of the system yet" if event.best is None else f"lowest robustness {_fmt(event.best)}"
+                status.update(f"falsifying ({event.phase}): {low} after {event.simulations}/{event.budget}"
+                              f" simulations ({time.perf_counter() - t0:.1f} s)")
                 return
             if event.kind == "milp":
                 line = f"{state['last']}; running {state['running']}: {milp_progress(event)}"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from ..solve.outcome import MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
+from ..solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 
 SCHEMA = "hypercheck-result/1"
 
@@ -109,6 +109,34 @@ def verify_document(out) -> dict:
     return doc
 
 
+def falsify_document(out) -> dict:
+    """The JSON document of a falsification: violated with a counterexample, or unknown (never holds)."""
+    doc = _head(out, "falsify")
+    doc.update({
+        "verdict": out.verdict,
+        "certainty": out.certainty,
+        "message": out.message,
+        "falsified": out.falsified,
+        "robustness": _num(out.robustness),
+        "simulations": out.simulations,
+        "simulations_to_falsify": out.simulations_to_falsify,
+        "budget": out.budget,
+        "optimizer": out.optimizer,
+        "control_points": out.control_points,
+        "interpolation": out.interpolation,
+        "seed": out.seed,
+        "progress": [{"simulations": n, "robustness": _num(r)} for n, r in out.progress],
+        "timings": dict(out.seconds),
+        "reasons": list(out.reasons),
+        "warnings": list(out.warnings),
+        "wall_clock_limited": out.wall_clock_limited,
+        "states": list(out.spec.system.state_names),
+        "inputs": list(out.spec.system.input_names),
+        "traces": _traces(out),
+    })
+    return doc
+
+
 def monitor_document(out) -> dict:
     """The JSON document of a monitoring outcome (exact over the given traces)."""
     sig = out.traces
@@ -149,13 +177,15 @@ def simulate_document(out) -> dict:
     return doc
 
 
-def document(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome) -> dict:
+def document(out: SynthOutcome | VerifyOutcome | FalsifyOutcome | MonitorOutcome | SimulationOutcome) -> dict:
     """The JSON document of any outcome."""
     match out:
         case SynthOutcome():
             return synth_document(out)
         case VerifyOutcome():
             return verify_document(out)
+        case FalsifyOutcome():
+            return falsify_document(out)
         case MonitorOutcome():
             return monitor_document(out)
         case SimulationOutcome():

@@ -1,4 +1,4 @@
-"""The two deciding commands end to end: ``synthesise`` (a plan) and ``model_check`` (a verdict).
+"""The deciding commands end to end: ``synthesise`` (a plan), ``model_check`` (a verdict), ``falsification``.
 
 Each runs Algorithm 2 (``solve.cegis``) once and turns its answer into an
 outcome with the rules of ``solve.verdict``; the outcome carries everything
@@ -14,18 +14,20 @@ import time
 import numpy as np
 
 from .. import core as C
-from ..errors import UnsupportedSpec
+from ..errors import UnsupportedSpec, UsageError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
 from .backends import Confirmed, SolverBackend, SolveStatus
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
-from .outcome import SynthOutcome, VerifyOutcome
+from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
 from .plan import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
-from .verdict import Certainty, How, SynthStatus, Verdict, check_answer, synth_answer, trace_roles
+from .progress import Event, emit
+from .verdict import (Certainty, How, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer, synth_answer,
+                      trace_roles)
 
 
 def _quiet_overflow(run):
@@ -131,6 +133,74 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
                          tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
                          tuple(d.reasons), warnings, wall)
+
+
+DEFAULT_BUDGET = 1000  # simulations (trace rollouts) of one falsify run
+
+
+@_quiet_overflow
+def falsification(spec: C.Spec, limits: Limits, *, budget: int = DEFAULT_BUDGET, optimizer: str = "de",
+                  control_points: int = 6, interpolation: str = "linear", jobs: int = 1) -> FalsifyOutcome:
+    """A search for a counterexample of a forall-prefixed formula within ``budget`` simulations (never a proof)."""
+    from .backends.optimizers import OPTIMIZERS
+    from .falsify import INTERPOLATIONS, search
+
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to falsify")
+    kinds = [q.kind for q in spec.prefix]
+    if "exists" in kinds:
+        first = "starts with 'exists'" if kinds[0] == "exists" else "has 'exists' after its 'forall's"
+        raise UnsupportedSpec(
+            f"falsify searches for universal traces that violate the formula; this prefix {first}, so a"
+            " counterexample would need the existential traces decided for every choice", None,
+            "use 'hypercheck verify' to check it")
+    m = len(spec.prefix)
+    _whole("budget", budget, 2 * m, f" (one candidate of {m} trace(s) and its confirmation)")
+    _whole("control points", control_points, 1)
+    _whole("jobs", jobs, 1)
+    if optimizer not in OPTIMIZERS:
+        raise UsageError(f"unknown optimizer {optimizer!r}: use one of {', '.join(OPTIMIZERS)}")
+    if interpolation not in INTERPOLATIONS:
+        raise UsageError(f"unknown interpolation {interpolation!r}: use one of {', '.join(INTERPOLATIONS)}")
+    t0 = time.perf_counter()
+    limits = limits.started()
+
+    def progress(n, lowest):
+        emit(Event("falsify", optimizer, best=lowest, simulations=n, budget=budget))
+
+    found = search(spec, budget=budget, optimizer=optimizer, control_points=control_points,
+                   interpolation=interpolation, seed=limits.seed, stop=limits.stop_reason, jobs=jobs,
+                   on_progress=progress)
+    seconds_search = time.perf_counter() - t0
+    words = falsify_answer(found.counterexample is not None, budget=budget, simulations=found.simulations,
+                           reasons=found.reasons)
+    shown = found.counterexample.traces if found.counterexample is not None else found.closest
+    names = tuple(q.name for q in spec.prefix) if shown else ()
+    role = TraceRole.COUNTEREXAMPLE if found.counterexample is not None else TraceRole.CLOSEST
+    inputs = states = None
+    if shown:
+        inputs, _, states = stack(shown)
+    # A wall-clock limit (not a signal) ended a search that found nothing: that answer depends on the machine.
+    wall = (found.counterexample is None and limits.time_limit is not None and not stop_requested()
+            and any("time limit" in r for r in found.reasons))
+    front = spec.front_seconds
+    total = time.perf_counter() - t0
+    seconds = {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0), "falsify": seconds_search,
+               "other": total - seconds_search}
+    seconds["total"] = seconds["parse"] + seconds["check"] + total
+    return FalsifyOutcome(spec, words.verdict, words.certainty, words.message, names, tuple(role for _ in names),
+                          inputs, states, found.lowest, found.simulations, found.simulations_to_falsify, budget,
+                          optimizer, min(control_points, max(spec.horizon, 1)), interpolation, limits.seed,
+                          found.progress, seconds, found.reasons, found.warnings + _FALSIFY_WALL * wall, wall)
+
+
+_FALSIFY_WALL = ("a wall-clock time limit ended this search: its answer depends on the machine's speed and load;"
+                 " the budget of simulations limits it reproducibly",)
+
+
+def _whole(what: str, value, least: int, why: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise UsageError(f"the {what} must be a whole number of at least {least}{why}, not {value!r}")
 
 
 def _cut(d, limits: Limits):

@@ -25,7 +25,7 @@ from .. import core as C
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate
-from ..semantics.traces import TOLERANCE, are_traces, init_violations, snap_inputs
+from ..semantics.traces import TOLERANCE, Trace, are_traces, init_violations, snap_inputs
 from .backends.scipy_de import minimise_de
 from .problem import Candidate
 
@@ -45,20 +45,23 @@ class Falsification:
 class _Param:
     """Decision vector <-> input sequences and initial states of the free traces."""
 
-    def __init__(self, system: C.System, N: int, n_free: int):
+    def __init__(self, system: C.System, N: int, n_free: int, control_points: int = CONTROL_POINTS,
+                 interpolation: str = "linear"):
         self.sys, self.N, self.n_free = system, N, n_free
         self.nu, self.nx = len(system.inputs), len(system.states)
-        self.K = max(1, min(N, CONTROL_POINTS))
+        self.K = max(1, min(N, control_points))
         knots = np.linspace(0, max(N - 1, 0), self.K)
         t = np.arange(N)
         W = np.zeros((N, self.K))
-        for i in range(N):  # linear interpolation weights between neighbouring knots
+        for i in range(N):
             if self.K == 1:
                 W[i, 0] = 1.0
-                continue
-            j = min(int(np.searchsorted(knots, t[i], side="right")) - 1, self.K - 2)
-            w = (t[i] - knots[j]) / (knots[j + 1] - knots[j])
-            W[i, j], W[i, j + 1] = 1 - w, w
+            elif interpolation == "constant":  # K equal segments of the horizon, one value each
+                W[i, min(self.K - 1, i * self.K // N)] = 1.0
+            else:  # linear interpolation weights between neighbouring knots
+                j = min(int(np.searchsorted(knots, t[i], side="right")) - 1, self.K - 2)
+                w = (t[i] - knots[j]) / (knots[j + 1] - knots[j])
+                W[i, j], W[i, j + 1] = 1 - w, w
         self.W, self.knots = W, knots
         init = system.init
         # Initial states inside the box are searched; a polytope's rows are a penalty (see value()).
@@ -149,3 +152,193 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     if holds or not are_traces(sysm, traces):
         return Falsification(None, evaluations)
     return Falsification(Candidate(traces, r, False), evaluations)
+
+
+# ---------------------------------------------------------------------------- the falsify command
+
+INTERPOLATIONS = ("constant", "linear")
+RESTART_SEED_STEP = 7919  # restart k of an optimiser that ended by itself runs with seed + k * this
+
+
+@dataclass(frozen=True)
+class Search:
+    """What ``hypercheck falsify``'s search gives back (``solve.engine.falsification`` turns it into an outcome).
+
+    ``counterexample``: confirmed (re-simulated, re-monitored: the Boolean semantics is false and
+    its traces are traces of the system), or None. ``closest``: without one, the traces of the
+    system of lowest robustness the search reached (None if it reached none). ``lowest``: their
+    robustness (the counterexample's when there is one). ``simulations``: trace rollouts run,
+    the confirmation's included, never more than the budget; ``simulations_to_falsify``: the
+    rollouts run up to and including the candidate that was confirmed. ``progress``: (rollouts,
+    lowest robustness) at each improvement.
+    """
+
+    counterexample: Candidate | None
+    closest: tuple | None
+    lowest: float | None
+    simulations: int
+    simulations_to_falsify: int | None
+    progress: tuple[tuple[int, float], ...]
+    reasons: tuple[str, ...]
+    warnings: tuple[str, ...]
+
+
+def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
+    """``(robustness, penalty, violated, states)`` of candidates: inputs ``(S, m, N, nu)``, initial states ``(S, m, nx)``.
+
+    ``penalty`` is how far a candidate is from being traces of the system (0: it is, within the
+    tolerance ``is_trace`` uses); ``violated``: a trace of the system on which the body is false.
+    """
+    S, m, N = u.shape[:3]
+    with np.errstate(all="ignore"):
+        tr = simulate(system, x0.reshape(S * m, -1), u.reshape(S * m, N, -1)).reshape(S, m, N + 1, -1)
+        clean = np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)
+        r = monitor_robustness(body, [clean[:, q] for q in range(m)])[:, 0]
+        lo = np.array([s.lo for s in system.states])
+        hi = np.array([s.hi for s in system.states])
+        out = np.maximum(lo - tr, 0) + np.maximum(tr - hi, 0)
+        viol = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
+        viol = viol + np.maximum(init_violations(system, x0) - TOLERANCE, 0.0).sum(axis=(1, 2))
+    viol = np.where(np.isfinite(viol), viol, 1e6)
+    violated = (viol == 0) & (r <= 0)
+    if violated.any():  # robustness 0 decides nothing: the Boolean semantics does
+        idx = np.nonzero(violated)[0]
+        sat = monitor_satisfaction(body, [tr[idx, q] for q in range(m)])[:, 0]
+        violated[idx] = ~sat.astype(bool)
+    return r, viol, violated, tr
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(system: C.System, body: C.Formula) -> None:
+    _WORKER["ctx"] = (system, body)
+
+
+def _score_chunk(u: np.ndarray, x0: np.ndarray):
+    return _score(*_WORKER["ctx"], u, x0)
+
+
+class _Objective:
+    """The optimiser's objective: counts rollouts against the budget, keeps the lowest and the first violation."""
+
+    def __init__(self, spec: C.Spec, par: _Param, budget: int, stop: Callable[[], str | None], pool, jobs: int,
+                 on_progress: Callable[[int, float | None], None]):
+        self.spec, self.par, self.budget, self.stop, self.pool, self.jobs = spec, par, budget, stop, pool, jobs
+        self.m = len(spec.prefix)
+        self.on_progress = on_progress
+        self.simulations = 0
+        self.lowest: float | None = None
+        self.closest = None  # (u, x0, states) of the lowest, each (m, ...)
+        self.found = None  # (u, x0, simulations) of the first violating candidate
+        self.progress: list[tuple[int, float]] = []
+        self.reason: str | None = None
+
+    def _room(self) -> int:
+        """Candidates the budget still allows, keeping one candidate's rollouts for the confirmation."""
+        return max(0, (self.budget - self.m - self.simulations) // self.m)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        from .backends.optimizers import Halt
+
+        room = self._room()
+        if room == 0 or self.found is not None:
+            self.reason = self.reason or f"the budget of {self.budget} simulations was spent"
+            raise Halt
+        S = len(X)
+        take = min(S, room)
+        u, x0 = self.par.decode(X[:take].T)
+        r, viol, violated, tr = self._evaluate(u, x0)
+        self.simulations += take * self.m
+        values = np.full(S, np.inf)
+        values[:take] = np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
+        ok = np.nonzero(viol == 0)[0]
+        if len(ok):
+            i = int(ok[np.argmin(r[ok])])
+            if self.lowest is None or r[i] < self.lowest:
+                self.lowest = float(r[i])
+                self.closest = (u[i].copy(), x0[i].copy(), tr[i].copy())
+                self.progress.append((self.simulations, self.lowest))
+        if violated.any():
+            i = int(np.nonzero(violated)[0][0])
+            # The rollouts up to this candidate: those of the batch after it were run too, but they
+            # are counted in ``simulations``; a sequential search would have stopped here.
+            self.found = (u[i].copy(), x0[i].copy(), self.simulations - (take - 1 - i) * self.m)
+        self.on_progress(self.simulations, self.lowest)
+        if self.found is not None:
+            raise Halt
+        if take < S:
+            self.reason = f"the budget of {self.budget} simulations was spent"
+            raise Halt
+        why = self.stop()
+        if why is not None:
+            self.reason = why
+            raise Halt
+        return values
+
+    def _evaluate(self, u, x0):
+        if self.pool is None:
+            return _score(self.spec.system, self.spec.body, u, x0)
+        chunks = [c for c in np.array_split(np.arange(len(u)), self.jobs) if len(c)]
+        parts = list(self.pool.map(_score_chunk, [u[c] for c in chunks], [x0[c] for c in chunks]))
+        return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+
+
+def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, interpolation: str, seed: int,
+           stop: Callable[[], str | None], jobs: int = 1,
+           on_progress: Callable[[int, float | None], None] = lambda n, r: None) -> Search:
+    """A search for universal traces of ``spec`` (a forall-only prefix) that violate its body, within ``budget`` rollouts.
+
+    The inputs of every trace are ``control_points`` values per input, held (``constant``) or
+    interpolated (``linear``) over the horizon; a box initial set is searched too. ``stop()``
+    returns why the run must end now (time limit, a signal), or None.
+    """
+    from .backends.optimizers import minimise
+
+    sysm, N, m = spec.system, spec.horizon, len(spec.prefix)
+    par = _Param(sysm, N, m, control_points, interpolation)
+    pool = None
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(sysm, spec.body))
+    obj = _Objective(spec, par, budget, stop, pool, jobs, on_progress)
+    population = int(min(max(POPULATION, 2 * par.D), 80))
+    warnings: list[str] = []
+    counterexample = None
+    try:
+        k = 0
+        while True:
+            before = obj.simulations
+            minimise(optimizer, obj, par.bounds(), seed=seed + k * RESTART_SEED_STEP, population=population)
+            k += 1
+            if obj.found is not None:
+                u, x0, at = obj.found
+                obj.simulations += m  # the confirmation's rollouts (kept free by _room)
+                traces = rollout(sysm, x0, u)
+                sig = [t.states[None] for t in traces]
+                r = float(monitor_robustness(spec.body, sig)[0, 0])
+                holds = bool(monitor_satisfaction(spec.body, sig)[0, 0])
+                if not holds and are_traces(sysm, traces):
+                    counterexample = (Candidate(traces, r, False), at)
+                    break
+                warnings.append(f"a candidate found after {at} simulations did not violate the formula when"
+                                " re-simulated (a simulator that is not deterministic?): the search went on")
+                obj.found = None
+                continue
+            if par.D == 0 and obj.reason is None:
+                obj.reason = "nothing to search: no inputs and a point initial set (the one behaviour was checked)"
+            if obj.reason is not None or obj.simulations == before:
+                break  # halted, or an optimiser that ends without evaluating anything
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    if counterexample is not None:
+        cand, at = counterexample
+        return Search(cand, None, cand.robustness, obj.simulations, at, tuple(obj.progress), (), tuple(warnings))
+    closest = None
+    if obj.closest is not None:
+        u, x0, tr = obj.closest
+        closest = tuple(Trace(u[q], x0[q], tr[q]) for q in range(m))
+    reasons = (obj.reason,) if obj.reason else ()
+    return Search(None, closest, obj.lowest, obj.simulations, None, tuple(obj.progress), reasons, tuple(warnings))

@@ -173,6 +173,61 @@ class VerifyOutcome:
 
 
 @dataclass(frozen=True, repr=False)
+class FalsifyOutcome:
+    """A falsification: a counterexample re-simulated and re-monitored (violated), or none found (unknown).
+
+    ``traces`` are the counterexample (roles ``counterexample``), or, without one, the universal
+    traces of lowest robustness the search reached (roles ``closest``; None if it reached no trace
+    of the system). ``robustness`` is the body's on the traces shown (the lowest reached).
+    ``simulations`` counts trace rollouts (one trace over the horizon is one; a candidate of a
+    prefix of m traces costs m), the confirmation's included, never more than ``budget``;
+    ``simulations_to_falsify``: those up to and including the counterexample's candidate.
+    ``progress``: (simulations, lowest robustness) at each improvement.
+    """
+
+    spec: C.Spec
+    verdict: Verdict
+    certainty: Certainty
+    message: str
+    names: tuple[str, ...]
+    roles: tuple[TraceRole, ...]
+    inputs: np.ndarray | None  # (m, N, nu)
+    traces: np.ndarray | None  # (m, N+1, nx), simulated on the true dynamics
+    robustness: float | None
+    simulations: int
+    simulations_to_falsify: int | None
+    budget: int
+    optimizer: str
+    control_points: int
+    interpolation: str
+    seed: int
+    progress: tuple[tuple[int, float], ...]
+    seconds: dict
+    reasons: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    wall_clock_limited: bool = False  # a wall-clock limit ended the search: another load may answer otherwise
+
+    @property
+    def falsified(self) -> bool:
+        return self.verdict is Verdict.VIOLATED
+
+    def table(self, name: str | None = None) -> dict[str, np.ndarray]:
+        """One trace (the first shown by default, else ``name``) as columns: ``t``, the states, the inputs."""
+        return _table(self.spec, self.names, self.inputs, self.traces, name)
+
+    def __repr__(self) -> str:
+        return (f"FalsifyOutcome({self.verdict.value} ({self.certainty.value}), robustness {_rob(self.robustness)},"
+                f" {self.simulations}/{self.budget} simulations, spec {_where(self.spec)})")
+
+    def _repr_html_(self) -> str:
+        rows = [("verdict", self.verdict.value), ("certainty", self.certainty.value), ("message", self.message),
+                ("lowest robustness", _rob(self.robustness)),
+                ("simulations", f"{self.simulations} of {self.budget} ({self.optimizer})"),
+                ("traces", _traces_text(self.names, self.roles)), ("spec", _where(self.spec))]
+        return _html("FalsifyOutcome", rows + [("warning", w) for w in self.warnings])
+
+
+@dataclass(frozen=True, repr=False)
 class MonitorOutcome:
     """Verdict of a HyperSTL formula over a finite trace set (exact)."""
 

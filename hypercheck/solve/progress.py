@@ -16,7 +16,7 @@ from typing import Callable, Iterator
 @dataclass(frozen=True)
 class Event:
     kind: str  # "start" (a MILP solve starts), "milp" (a running MILP's progress), "solve" (a MILP
-    #            finished), "round" (a CEGIS round finished)
+    #            finished), "round" (a CEGIS round finished), "falsify" (a batch of simulations ran)
     phase: str  # what ran, e.g. "linearised 3" or "level 0 round 2" ("" for "milp": the running solve's)
     best: float | None = None  # best true robustness so far, when known
     seconds: float | None = None
@@ -24,6 +24,8 @@ class Event:
     bound: float | None = None  # "milp": the solver's lower bound on the objective
     gap: float | None = None  # "milp": the relative gap between them
     nodes: int | None = None  # "milp": branch-and-bound nodes so far
+    simulations: int | None = None  # "falsify": trace rollouts so far (``best``: the lowest robustness reached)
+    budget: int | None = None  # "falsify": the budget of rollouts
 
 
 _listener: contextvars.ContextVar[Callable[[Event], None] | None] = contextvars.ContextVar(

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from ..core.spec import Expect, Word
 
 __all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "SynthAnswer",
-           "CheckAnswer", "synth_answer", "check_answer", "command_for", "expect_word", "synth_certainty",
+           "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word", "synth_certainty",
            "trace_roles"]
 
 
@@ -63,6 +63,7 @@ class TraceRole(Word):
     COUNTEREXAMPLE = "counterexample"  # a universal trace that violates it
     SAMPLE = "sample"  # a universal trace the plan was checked against (the last one handled)
     CANDIDATE = "candidate"  # the best an undecided search reached: it does not satisfy the formula
+    CLOSEST = "closest"  # falsify, not falsified: the universal traces of lowest robustness reached (they satisfy it)
 
 
 class RunStatus(Word):
@@ -157,6 +158,21 @@ def check_answer(value: bool | None, exact: bool, reasons, *, starts_exists: boo
     if by_traces:
         message += ": a witness" if value else ": a counterexample"
     return CheckAnswer(verdict, Certainty.WITNESS if by_traces else Certainty.PROVED, message, False)
+
+
+def falsify_answer(falsified: bool, *, budget: int, simulations: int, reasons) -> CheckAnswer:
+    """The words of a falsification: violated (shown by a counterexample) or unknown, never holds.
+
+    A search that found no counterexample proves nothing: its verdict is ``unknown`` with the
+    certainty ``no counterexample found``, and the message says within what it looked.
+    """
+    if falsified:
+        return CheckAnswer(Verdict.VIOLATED, Certainty.WITNESS,
+                           "falsified: a counterexample, re-simulated and checked by the monitor", False)
+    why = "; ".join(reasons)
+    return CheckAnswer(Verdict.UNKNOWN, Certainty.NOT_PROVED,
+                       f"not falsified within the budget ({simulations} of {budget} simulations used"
+                       + (f"; {why}" if why else "") + "): not a proof that the formula holds", False)
 
 
 def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:

@@ -1,0 +1,103 @@
+"""The optimisers of ``hypercheck falsify``: black-box minimisers over a box, driven by the objective's budget.
+
+Each takes ``fun``, which maps a batch of points ``(S, D)`` to their values ``(S,)``
+and raises :class:`Halt` when the search must end (the budget of simulations is
+spent, a counterexample was found, the clock ran out); the objective keeps the best
+point itself, so an optimiser returns nothing. An optimiser may also end on its own
+(it converged); the caller then restarts it with another seed while budget remains.
+
+* ``de``: scipy's differential evolution, the population evaluated in one call;
+* ``dual_annealing``: scipy's generalised simulated annealing (one point per call);
+* ``random``: uniform random search, a population per call;
+* ``cma``: CMA-ES from the ``cma`` package (an optional extra), in the unit cube.
+
+Coordinates whose bounds are equal are held fixed (scipy's annealing refuses them).
+This module and ``scipy_de.py`` are the only importers of ``scipy.optimize``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy import optimize
+
+from ...errors import UsageError
+
+OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
+
+
+class Halt(Exception):
+    """Raised by the objective: the search must end now (what it found is kept by the objective)."""
+
+
+def minimise(name: str, fun: Callable[[np.ndarray], np.ndarray], bounds: np.ndarray, *, seed: int,
+             population: int) -> None:
+    """Run optimiser ``name`` on ``fun`` over the box ``bounds`` (D, 2) until it halts or ends by itself."""
+    if name not in OPTIMIZERS:
+        raise UsageError(f"unknown optimizer {name!r}: use one of {', '.join(OPTIMIZERS)}")
+    lo, hi = bounds[:, 0].astype(float), bounds[:, 1].astype(float)
+    free = hi > lo
+    if not free.any():  # nothing to search: one evaluation says everything
+        try:
+            fun(lo[None])
+        except Halt:
+            pass
+        return
+
+    def full(Z: np.ndarray) -> np.ndarray:  # points over the free coordinates -> whole points
+        X = np.broadcast_to(lo, (len(Z), len(lo))).copy()
+        X[:, free] = Z
+        return X
+
+    sub = np.stack([lo[free], hi[free]], axis=1)
+    run = {"de": _de, "dual_annealing": _dual_annealing, "random": _random, "cma": _cma}[name]
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            run(lambda Z: np.asarray(fun(full(Z)), dtype=float), sub, seed, population)
+    except Halt:
+        pass
+
+
+def _finite(v: np.ndarray) -> np.ndarray:
+    # Robustness may be +-inf (a formula of constants); the optimisers' arithmetic needs numbers.
+    return np.nan_to_num(v, nan=1e300, posinf=1e300, neginf=-1e300)
+
+
+def _de(fun, bounds, seed, population):
+    rng = np.random.default_rng(seed)
+    S = max(population, 5)
+    init = bounds[:, 0] + rng.random((S, len(bounds))) * (bounds[:, 1] - bounds[:, 0])
+    optimize.differential_evolution(
+        lambda x: _finite(fun(np.atleast_2d(x.T))), bounds=list(map(tuple, bounds)), init=init,
+        maxiter=10**9, seed=seed, polish=False, vectorized=True, updating="deferred", tol=0.0)
+
+
+def _dual_annealing(fun, bounds, seed, population):
+    optimize.dual_annealing(lambda x: float(_finite(fun(x[None]))[0]), bounds=list(map(tuple, bounds)),
+                            seed=seed, maxiter=10**9, maxfun=10**12)
+
+
+def _random(fun, bounds, seed, population):
+    rng = np.random.default_rng(seed)
+    lo, span = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+    while True:
+        fun(lo + rng.random((population, len(bounds))) * span)
+
+
+def _cma(fun, bounds, seed, population):
+    try:
+        import cma
+    except ImportError:
+        raise UsageError("--optimizer cma needs the cma package, which is not installed",
+                         None, "pip install 'hypercheck[cma]' (or pip install cma)") from None
+    D = len(bounds)
+    lo, span = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+    pad = D == 1  # cma needs at least two coordinates: a dummy one is added and ignored
+    n = D + pad
+    # cma reads a seed of 0 as "from the clock": seeds are shifted by one to stay reproducible.
+    # Its own population size (4 + 3 ln n) is kept: CMA-ES adapts faster with small ones.
+    es = cma.CMAEvolutionStrategy(np.full(n, 0.5), 0.3, {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9})
+    while not es.stop():
+        Z = np.asarray(es.ask())
+        es.tell(list(Z), list(_finite(fun(lo + Z[:, :D] * span))))
