@@ -303,7 +303,9 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
 
         pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(sysm, spec.body))
     obj = _Objective(spec, par, budget, stop, pool, jobs, on_progress)
-    population = int(min(max(POPULATION, 2 * par.D), 80))
+    # Small populations: with budgets of hundreds of simulations, more generations beat a wider
+    # spread (measured on the known-answer walkers of tests/test_falsify_cmd.py).
+    population = int(min(max(10, par.D), 40))
     warnings: list[str] = []
     counterexample = None
     try:

@@ -27,6 +27,9 @@ from ...errors import UsageError
 OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
 
 
+MARGIN = {"de": 0.1, "dual_annealing": 0.1}  # of each coordinate's range (see minimise); random search is uniform
+
+
 class Halt(Exception):
     """Raised by the objective: the search must end now (what it found is kept by the objective)."""
 
@@ -45,12 +48,17 @@ def minimise(name: str, fun: Callable[[np.ndarray], np.ndarray], bounds: np.ndar
             pass
         return
 
-    def full(Z: np.ndarray) -> np.ndarray:  # points over the free coordinates -> whole points
+    def full(Z: np.ndarray) -> np.ndarray:  # points over the free coordinates -> whole points, within the box
         X = np.broadcast_to(lo, (len(Z), len(lo))).copy()
-        X[:, free] = Z
+        X[:, free] = np.clip(Z, lo[free], hi[free])
         return X
 
-    sub = np.stack([lo[free], hi[free]], axis=1)
+    # Falsifying inputs often sit on the box's faces and corners (an input at its bound for a
+    # while), which scipy's optimisers reach with probability 0: they re-sample or reflect a
+    # point that leaves the box. They search a box widened by MARGIN on each side instead, and
+    # a point outside is clipped onto the face, so faces and corners get a share of the space.
+    w = MARGIN.get(name, 0.0) * (hi[free] - lo[free])
+    sub = np.stack([lo[free] - w, hi[free] + w], axis=1)
     run = {"de": _de, "dual_annealing": _dual_annealing, "random": _random, "cma": _cma}[name]
     try:
         with np.errstate(over="ignore", invalid="ignore"):
