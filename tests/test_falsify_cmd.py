@@ -292,3 +292,13 @@ def test_bad_api_arguments_are_usage_errors():
                {"jobs": 0}):
         with pytest.raises(UsageError):
             api.falsify(walk(7), **kw)
+
+
+def test_the_report_says_what_was_found_and_how_many_simulations_it_took():
+    out = api.falsify(walk(10.5), budget=50, seed=0)
+    text = " ".join(api.report(out, width=200).split())
+    assert "unknown: not falsified within the budget" in text and f"{out.simulations} of 50" in text
+    assert "NOT proved" in text and "closest" in text
+    out = api.falsify(walk(7), budget=300, seed=0)
+    text = " ".join(api.report(out, width=200).split())
+    assert "violated: falsified" in text and f"({out.simulations_to_falsify} to the counterexample)" in text

@@ -345,13 +345,12 @@ def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = Fa
     """Print the falsification's answer, the lowest robustness and simulations, and the counterexample."""
     spec = outcome.spec
     style = _VERIFY_STYLE.get(outcome.verdict, "white")
-    verdict = "falsified" if outcome.falsified else "not falsified"
     low = "none (no trace of the system reached)" if outcome.robustness is None else _fmt(outcome.robustness)
     search = (f"{_OPTIMIZER_NAMES.get(outcome.optimizer, outcome.optimizer)}, seed {outcome.seed},"
               f" {outcome.control_points} control point(s) per input, {outcome.interpolation}")
     rows = [("spec", spec.path), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
             ("horizon", str(spec.horizon)),
-            ("verdict", f"[{style}]{verdict}[/]: {outcome.message}"),
+            ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
             ("certainty", _FALSIFY_CERTAINTY.get(outcome.certainty, outcome.certainty)),
             ("robustness", f"{low} ({'of the counterexample' if outcome.falsified else 'the lowest reached'})"),
             ("simulations", f"{outcome.simulations} of {outcome.budget}"
