@@ -78,15 +78,28 @@ def deep_stack(what: str):
         sys.setrecursionlimit(old)
 
 
-def loads(text: str, path: str = "<spec>") -> C.Spec:
-    """The checked core spec of ``text``."""
+def loads(text: str, path: str = "<spec>", *, allow_python: bool = False, folder: str | Path | None = None
+          ) -> C.Spec:
+    """The checked core spec of ``text``.
+
+    ``allow_python=True`` imports the Python simulator that a black-box system names
+    (``system car from "module:attribute"``), searching ``folder`` first (for :func:`load`,
+    the spec's own folder), then ``sys.path``; importing a module runs its code. Without it
+    nothing the spec names is imported, and simulating such a system raises a
+    :class:`~hypercheck.errors.SimulatorError` that says how to allow it.
+    """
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
     with deep_stack("processed"), _no_cycle_collection():
         t0 = time.perf_counter()
         tree = parse(text, path)
         t1 = time.perf_counter()
         spec = check(tree, path, is_empty=_is_empty)
-        return dataclasses.replace(spec, front_seconds={"parse": t1 - t0, "check": time.perf_counter() - t1})
+        spec = dataclasses.replace(spec, front_seconds={"parse": t1 - t0, "check": time.perf_counter() - t1})
+    if allow_python and spec.system.simulator is not None:
+        from .semantics import blackbox  # the one module that imports code a spec names
+
+        spec = dataclasses.replace(spec, system=blackbox.bind(spec.system, folder))
+    return spec
 
 
 @contextlib.contextmanager
@@ -125,9 +138,14 @@ def read_spec_text(path: str | Path) -> str:
         raise SpecFileError(f"cannot read spec file: {reason}") from None
 
 
-def load(path: str | Path) -> C.Spec:
-    """The checked core spec in the file at ``path``."""
-    return loads(read_spec_text(path), str(path))
+def load(path: str | Path, *, allow_python: bool = False) -> C.Spec:
+    """The checked core spec in the file at ``path``.
+
+    ``allow_python=True`` imports the Python simulator a black-box system names, the spec's
+    folder searched before ``sys.path`` (see :func:`loads`).
+    """
+    return loads(read_spec_text(path), str(path), allow_python=allow_python,
+                 folder=Path(path).resolve().parent if allow_python else None)
 
 
 def _data_error(sig: SignalSet, message: str) -> InputDataError:
@@ -299,6 +317,10 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
     ``inputs`` is a :class:`SignalSet` or an array of shape (traces, horizon, inputs) (or
     (horizon, inputs) for one trace); ``x0`` likewise, or an array of shape (traces, states)
     (or (states,)), checked against the initial set.
+
+    A black-box system is run by its Python simulator, which must have been allowed
+    (``load(..., allow_python=True)``); a trace it gets wrong raises a
+    :class:`~hypercheck.errors.SimulatorError` naming the simulator and the trace.
     """
     if not isinstance(inputs, SignalSet):
         inputs = _as_signals(inputs, spec.system.input_names, "inputs", spec.horizon)
@@ -314,7 +336,7 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
         raise _data_error(inputs, "inputs outside their declared domains: " + "; ".join(problems))
     t0 = time.perf_counter()
     with deep_stack("simulated"):
-        states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values)
+        states = _sim.simulate(spec.system, initial_states(spec, inputs.ids, x0), inputs.values, labels=inputs.ids)
     t_sim = time.perf_counter() - t0
     warnings = list(_sim.state_bound_violations(spec.system, states, labels=inputs.ids))
     traces = SignalSet(inputs.ids, spec.system.state_names, states)

@@ -124,6 +124,11 @@ class InputDataError(HypercheckError):
     """A traces or inputs file that cannot be used with this spec."""
 
 
+class SimulatorError(HypercheckError):
+    """A spec's Python simulator that may not run (no ``--allow-python``), cannot be imported, or returned
+    something that is not a trace; located at the spec's ``from "..."``."""
+
+
 class EncodingError(HypercheckError):
     """A spec the encoder cannot express (e.g. outside the supported fragment)."""
 

@@ -18,7 +18,8 @@ import traceback
 from pathlib import Path
 
 from .. import __version__
-from ..errors import ClusterLost, HypercheckError, InputDataError, SolverError, SpecErrors, UsageError
+from ..errors import (ClusterLost, HypercheckError, InputDataError, SimulatorError, SolverError, SpecErrors,
+                      UsageError)
 
 # The rest of the package is imported by the command that needs it, not here: `hypercheck --help`
 # then costs the interpreter and argparse, and `check` never loads the monitor, the solver side,
@@ -96,6 +97,13 @@ def scheduler_option(sp) -> None:
                          " LocalCluster on this machine (pip install 'hypercheck[cluster]')")
 
 
+def python_option(sp) -> None:
+    """``--allow-python``: the commands that may run a black-box system's simulator (simulate, monitor, falsify)."""
+    sp.add_argument("--allow-python", action="store_true",
+                    help="import and run the Python simulator the spec names (system NAME from \"module:attribute\");"
+                         " importing a module runs its code, so allow only code you trust")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
     p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
@@ -116,6 +124,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     scheduler_option(m)
+    python_option(m)
     def solver_options(sp):
         sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
                         help="seconds for the whole run; then the answer is unknown, with the best candidate"
@@ -161,6 +170,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="CSV, .npz or .json input sequences (a .json: a document of synth, verify or simulate)")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
     s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
+    python_option(s)
     t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
     t.add_argument("paths", nargs="*", default=["specs"], metavar="PATH", help="spec files or folders (default: specs)")
     t.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
@@ -193,8 +203,10 @@ def _load(args):
     from .. import api
 
     source = api.read_spec_text(args.spec)
+    allow = bool(getattr(args, "allow_python", False))
     try:
-        spec = api.loads(source, args.spec)
+        spec = api.loads(source, args.spec, allow_python=allow,
+                         folder=Path(args.spec).resolve().parent if allow else None)
     except SolverError:
         raise  # the checker's emptiness test failed: not the spec's fault, the answer is unknown (main)
     except HypercheckError as e:
@@ -305,10 +317,13 @@ def _cmd_simulate(args) -> int:
     from ..traceio import format_csv, read_signals, write_signals
 
     _check_outputs({"-o": args.output}, [p for p in (args.spec, args.inputs, args.x0) if p])
-    spec, _ = _load(args)
+    spec, source = _load(args)
     inputs = read_signals(args.inputs, spec.system.input_names, "inputs")
     x0 = read_signals(args.x0, spec.system.state_names, "initial states") if args.x0 else None
-    out = api.simulate(spec, inputs, x0)
+    try:
+        out = api.simulate(spec, inputs, x0)
+    except SimulatorError as e:
+        raise _BadSpec(e, source) from None  # at the spec's 'from "..."': show the line
     if args.output:
         write_signals(args.output, out.traces, out.inputs)
     if args.json:

@@ -55,7 +55,15 @@ class Output:
 
 @dataclass(frozen=True, slots=True)
 class System:
-    """``x[t+1] = update(x[t], u[t])`` (discrete) or ``dx/dt = update(x, u)`` (continuous)."""
+    """``x[t+1] = update(x[t], u[t])`` (discrete) or ``dx/dt = update(x, u)`` (continuous).
+
+    A black-box system names a Python ``simulator`` (``"module.path:attribute"``)
+    and may have no ``update`` at all; with equations too, synth and verify use
+    the equations.  The callable itself is never imported by the checker: it is
+    bound, on the user's explicit choice, by ``semantics.blackbox.bind``, which
+    fills ``bound_simulator`` (not compared: the same spec with and without it
+    is the same system).
+    """
 
     name: str
     states: tuple[StateDecl, ...]
@@ -65,7 +73,15 @@ class System:
     outputs: tuple[Output, ...] = ()
     time: Literal["discrete", "continuous"] = "discrete"
     step: float | None = None  # sampling period, continuous time only
-    method: Literal["euler", "rk4", "zoh"] | None = None
+    method: Literal["euler", "rk4", "zoh"] | None = None  # None for a black box without 'der' equations
+    simulator: str | None = None  # "module.path:attribute" of a black-box system's Python simulator
+    simulator_span: Span | None = field(default=None, compare=False)  # the quoted reference in the spec
+    bound_simulator: object = field(default=None, compare=False, repr=False)  # semantics.blackbox.Bound
+
+    @property
+    def is_black_box(self) -> bool:
+        """Whether the system has no equations, only a simulator."""
+        return self.simulator is not None and not self.update
 
     @property
     def state_names(self) -> tuple[str, ...]:

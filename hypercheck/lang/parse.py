@@ -112,7 +112,10 @@ class _ToAst(Transformer):
         return A.SpecFile(tuple(items), span=_sp(meta))
 
     def system(self, meta, ch):
-        return A.SystemDecl(_name(ch[0]), tuple(ch[1:]), span=_sp(meta))
+        return A.SystemDecl(_name(ch[0]), tuple(ch[2:]), ch[1], span=_sp(meta))
+
+    def simulator_ref(self, meta, ch):
+        return A.SimulatorRef(str(ch[0])[1:-1], span=_sp(ch[0]))
 
     def state_decl(self, meta, ch):
         return A.StateDecl(tuple(ch), span=_sp(meta))

@@ -179,9 +179,10 @@ def _system_item(it) -> str:
 def item_text(it) -> str:
     """The text of one top-level item (a system spans several lines)."""
     match it:
-        case A.SystemDecl(name, items):
+        case A.SystemDecl(name, items, simulator):
             body = "".join(f"  {_system_item(x)}\n" for x in items)
-            return f"system {name.id}\n{body}end"
+            source = f' from "{simulator.reference}"' if simulator is not None else ""
+            return f"system {name.id}{source}\n{body}end"
         case A.HorizonDecl(v):
             return f"horizon {expr_text(v)}"
         case A.ToleranceDecl(v):

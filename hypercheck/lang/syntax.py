@@ -327,9 +327,18 @@ SystemItem = Union[StateDecl, InputDecl, ParamDecl, Update, StepDecl, InitDecl, 
 
 
 @dataclass(frozen=True, slots=True)
+class SimulatorRef:
+    """``from "module.path:attribute"``: the Python callable that simulates a black-box system, as written."""
+
+    reference: str  # the text between the quotes
+    span: Span | None = _span()  # the quoted string
+
+
+@dataclass(frozen=True, slots=True)
 class SystemDecl:
     name: Name
     items: tuple[SystemItem, ...]
+    simulator: SimulatorRef | None = None
     span: Span | None = _span()
 
 

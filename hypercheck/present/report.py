@@ -52,10 +52,13 @@ def _kv_table(rows: list[tuple[str, str]]) -> Table:
 def check_report(spec: C.Spec, console: Console) -> None:
     """Print what the spec declares: system, formula shape, horizon, objective."""
     s = spec.system
-    time = "discrete" if s.time == "discrete" else f"continuous, step {s.step:g}, {s.method}"
+    time = "discrete" if s.time == "discrete" else f"continuous, step {s.step:g}, {s.method or 'simulator'}"
     rows = [
         ("spec", spec.path),
         ("system", f"{s.name} ({time})"),
+        *([("simulator", f"{s.simulator} (Python, runs only with --allow-python)"
+                         + ("" if s.update else "; no equations: synth and verify refuse it"))]
+          if s.simulator is not None else []),
         ("states", ", ".join(f"{x.name} in [{_fmt(x.lo)}, {_fmt(x.hi)}]" for x in s.states)),
         ("inputs", ", ".join(_input_text(u) for u in s.inputs) or "none"),
         ("init", _init_text(spec)),

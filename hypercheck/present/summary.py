@@ -40,7 +40,7 @@ def spec_summary(spec: C.Spec) -> dict:
         "path": spec.path,
         "system": {
             "name": s.name,
-            "time": s.time if s.time == "discrete" else f"continuous (step {s.step:g}, {s.method})",
+            "time": s.time if s.time == "discrete" else f"continuous (step {s.step:g}, {s.method or 'simulator'})",
             "states": [{"name": x.name, "bounds": [x.lo, x.hi]} for x in s.states],
             "inputs": [
                 {"name": u.name, "domain": u.domain, "bounds": [u.lo, u.hi], **({"values": list(u.values)}
@@ -49,6 +49,7 @@ def spec_summary(spec: C.Spec) -> dict:
             ],
             "outputs": {o.name: len(o.exprs) for o in s.outputs},
             "init": "point" if s.init.is_point else "set",
+            **({"simulator": s.simulator, "equations": bool(s.update)} if s.simulator is not None else {}),
         },
         "horizon": spec.horizon,
         "tolerance": spec.tolerance,

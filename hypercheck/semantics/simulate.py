@@ -17,6 +17,14 @@ Numerical overflow does not raise and does not emit numpy warnings: trajectories
 that blow up simply contain ``inf``/``nan`` from then on.  Callers decide what
 that means -- ``np.isfinite(traces).all()``, or :func:`state_bound_violations`,
 which reports non-finite states.
+
+A system that names a Python simulator (``system car from "m:f"``) is run by
+that simulator (``semantics.blackbox``), equations or not; it must have been
+bound (``api.load(..., allow_python=True)``).  Its results are checked:
+:func:`simulate` raises a :class:`~hypercheck.errors.SimulatorError` for the
+first trace the simulator got wrong (nan, inf, an exception, a wrong shape),
+while :func:`simulate_each` keeps going and marks such traces invalid, which is
+what a search over many candidate inputs wants.
 """
 
 from __future__ import annotations
@@ -30,6 +38,8 @@ import numpy as np
 
 from ..core import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, System, Unary, Var
 from ..core import expr as _expr
+from ..errors import SimulatorError
+from . import blackbox
 from .traces import (TOLERANCE, Trace, input_problems, outside_state_bounds, range_within_state_bounds,
                      value_range)
 
@@ -40,6 +50,8 @@ __all__ = [
     "discrete_affine_model",
     "step",
     "simulate",
+    "simulate_each",
+    "Rollouts",
     "check_inputs",
     "state_bound_violations",
     "rollout",
@@ -164,6 +176,9 @@ def _discrete_from(model_affine, time: str, h: float | None, method: str | None)
 
 def _compile(system: System) -> _Model:
     nx, nu = len(system.states), len(system.inputs)
+    if system.is_black_box:
+        raise DynamicsError(f"system {system.name!r} is a black box (simulated by {system.simulator!r}):"
+                            " it has no equations")
     update = tuple(system.update)
     if len(update) != nx:
         raise DynamicsError(
@@ -337,6 +352,10 @@ def step(system: System, x: np.ndarray, u: np.ndarray) -> np.ndarray:
 
     May contain inf/nan where the dynamics overflow; no numpy warning is emitted.
     """
+    if system.simulator is not None:
+        x = _as_float(x, "state", len(system.states), 1)
+        u = _as_float(u, "input", len(system.inputs), 1)
+        return simulate(system, x, u[..., None, :])[..., 1, :]
     m = _ready(system)
     x = _as_float(x, "state", m.nx, 1)
     u = _as_float(u, "input", m.nu, 1)
@@ -346,7 +365,7 @@ def step(system: System, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return out if out.shape == shape else np.broadcast_to(out, shape).copy()
 
 
-def simulate(system: System, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+def simulate(system: System, x0: np.ndarray, inputs: np.ndarray, *, labels=None) -> np.ndarray:
     """The traces ``(batch, N+1, nx)`` from initial states and input sequences; ``(N+1, nx)`` when neither is batched.
 
     ``x0`` is ``(nx,)`` or ``(batch, nx)``; ``inputs`` is ``(N, nu)`` or
@@ -356,7 +375,20 @@ def simulate(system: System, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
 
     Trajectories that overflow contain inf/nan from then on (no exception, no
     numpy warning): check ``np.isfinite`` or use :func:`state_bound_violations`.
+
+    A system with a Python simulator is run by it, and a trace it gets wrong
+    (an exception, a result that is not an ``(n, N+1, nx)`` real array, nan or
+    inf, a wrong start) raises a :class:`SimulatorError` naming the simulator
+    and the trace (by its label in ``labels``, one per trace of a single batch
+    axis, else its index); so does a simulator that was not bound.
     """
+    if system.simulator is not None:
+        run = _run_black_box(system, x0, inputs, labels)
+        if run.problems:
+            more = len(run.problems) - 1
+            raise SimulatorError(run.problems[0] + (f" (and {more} more trace(s))" if more else ""),
+                                 system.simulator_span)
+        return run.traces
     m = _ready(system)
     x0 = _as_float(x0, "x0", m.nx, 1)
     inputs = _as_float(inputs, "inputs", m.nu, 2)
@@ -378,6 +410,62 @@ def simulate(system: System, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
             for t in range(n):
                 traces[..., t + 1, :] = advance(traces[..., t, :], inputs[..., t, :])
     return traces
+
+
+@dataclass(frozen=True, slots=True)
+class Rollouts:
+    """Simulated traces with, per trace, whether it is one: what a search over many candidates reads.
+
+    ``traces (..., N+1, nx)`` is nan throughout for an invalid trace; ``valid (...)``
+    says which are valid; ``problems`` has one message per invalid trace, in order.
+    """
+
+    traces: np.ndarray
+    valid: np.ndarray
+    problems: tuple[str, ...]
+
+
+def simulate_each(system: System, x0: np.ndarray, inputs: np.ndarray, *, labels=None) -> Rollouts:
+    """The traces of :func:`simulate`, with the invalid ones marked (nan) instead of raising.
+
+    A trace is invalid when a Python simulator got it wrong (see ``semantics.blackbox``),
+    or when it is not finite (equations that overflow).  A black-box system that
+    was not bound still raises its :class:`SimulatorError`: that is no trace's fault.
+    """
+    if system.simulator is not None:
+        return _run_black_box(system, x0, inputs, labels)
+    traces = simulate(system, x0, inputs)
+    valid = np.isfinite(traces).all(axis=(-2, -1))
+    problems = []
+    for idx in np.argwhere(~valid):
+        t, k = (int(i) for i in np.argwhere(~np.isfinite(traces[tuple(idx)]))[0])
+        name = _trace_name(tuple(int(i) for i in idx), labels)
+        problems.append(f"trace {name}: state {system.states[k].name!r} is {traces[tuple(idx)][t, k]} at t={t}"
+                        " (the dynamics overflow)")
+    traces[~valid] = np.nan
+    return Rollouts(traces, valid, tuple(problems))
+
+
+def _trace_name(idx: tuple[int, ...], labels) -> str:
+    if labels is not None and len(idx) == 1:
+        return str(labels[idx[0]])
+    return str(idx[0] if len(idx) == 1 else idx)
+
+
+def _run_black_box(system: System, x0, inputs, labels) -> Rollouts:
+    nx, nu = len(system.states), len(system.inputs)
+    x0 = _as_float(x0, "x0", nx, 1)
+    inputs = _as_float(inputs, "inputs", nu, 2)
+    n = inputs.shape[-2]
+    batch = _batch_shape(x0.shape[:-1], inputs.shape[:-2])
+    flat_x0 = np.broadcast_to(x0, batch + (nx,)).reshape(-1, nx)
+    flat_u = np.broadcast_to(inputs, batch + (n, nu)).reshape(-1, n, nu)
+    names = labels if labels is not None and len(batch) == 1 else (
+        None if len(batch) <= 1 else [str(i) for i in np.ndindex(batch)])
+    traces, failed = blackbox.run(system, flat_x0, flat_u, names)
+    valid = np.ones(len(flat_u), dtype=bool)
+    valid[list(failed)] = False
+    return Rollouts(traces.reshape(batch + (n + 1, nx)), valid.reshape(batch), tuple(failed.values()))
 
 
 def rollout(system: System, x0: np.ndarray, inputs: np.ndarray) -> tuple[Trace, ...]:

@@ -47,6 +47,7 @@ def _quiet_overflow(run):
 @_quiet_overflow
 def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
+    spec = _with_equations(spec, "synth")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
     if spec.prefix[0].kind != "exists":
@@ -105,6 +106,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
 @_quiet_overflow
 def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?"""
+    spec = _with_equations(spec, "verify")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to verify")
     check_model_size(spec, limits)
@@ -131,6 +133,24 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
                          tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
                          tuple(d.reasons), warnings, wall)
+
+
+def _with_equations(spec: C.Spec, command: str) -> C.Spec:
+    """``spec`` decided on its system's equations alone: a black box without equations is refused.
+
+    synth and verify encode the equations as a MILP and re-simulate plans and
+    counterexamples on them; a Python simulator the spec also names is not run.
+    """
+    system = spec.system
+    if system.simulator is None:
+        return spec
+    if system.is_black_box:
+        raise UnsupportedSpec(
+            f"{command} needs the system's equations to build its MILP, and system '{system.name}' is a black box"
+            f" (simulated by \"{system.simulator}\", no 'next' or 'der' equations)", system.simulator_span,
+            "add the equations to the system, or search for counterexamples with 'hypercheck falsify'")
+    plain = dataclasses.replace(system, simulator=None, simulator_span=None, bound_simulator=None)
+    return dataclasses.replace(spec, system=plain)
 
 
 def _cut(d, limits: Limits):

@@ -7,6 +7,7 @@ language layer needs no LP backend of its own.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -86,14 +87,26 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
     if len(kinds) > 1:
         scope.attempt(scope.fail, "the system mixes 'next' (discrete-time) and 'der' (continuous-time) updates",
                       sd.name.span)
-    continuous = kinds == {True}
+    simulator = scope.attempt(simulator_reference, scope, sd.simulator) if sd.simulator is not None else None
+    # A black box: a simulator and no equations at all. Its time is discrete unless a step gives its period.
+    black_box = sd.simulator is not None and not kinds
+    continuous = kinds == {True} or (black_box and step is not None)
     for name, i in scope.states.items():
+        if black_box:
+            break
         if i not in updates and not any(isinstance(it, A.Update) and it.name.id == name for it in sd.items):
             scope.attempt(scope.fail, f"state '{name}' has no update", sd.name.span,
                           f"add 'next {name} = ...' (or 'der {name} = ...' for continuous time)")
     method = None
     h = None
-    if continuous:
+    if black_box:
+        if step is not None:
+            h = step[0]
+            if step[2].method is not None:
+                scope.attempt(scope.fail, "a black-box system has no equations to integrate: 'method' applies to"
+                              " 'der' equations", step[2].method.span,
+                              "drop 'method ...': the simulator steps the system itself, 'step H' is its period")
+    elif continuous:
         if step is None:
             scope.attempt(scope.fail, "a continuous-time ('der') system needs a sampling step", sd.name.span,
                           "add e.g. 'step 0.5 method rk4'")
@@ -103,9 +116,9 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
         scope.attempt(scope.fail, "'step' only applies to continuous-time ('der') systems", step[2].span,
                       "discrete-time updates ('next x = ...') already define one step")
     init = scope.attempt(init_set, scope, init_items, sd, state_decls, default=None)
-    if len(updates) != len(state_decls) or init is None or scope.errors:
+    if (len(updates) != len(state_decls) and not black_box) or init is None or scope.errors:
         return None
-    update = tuple(updates[i][0] for i in range(len(state_decls)))
+    update = () if black_box else tuple(updates[i][0] for i in range(len(state_decls)))
     if method == "zoh":
         for i, (e, it) in sorted(updates.items()):
             if linear_form(e) is None:
@@ -115,7 +128,26 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
         name=sd.name.id, states=tuple(state_decls), inputs=tuple(input_decls), update=update, init=init,
         outputs=tuple(C.Output(k, v) for k, v in scope.outputs.items()),
         time="continuous" if continuous else "discrete", step=h, method=method,
+        simulator=simulator, simulator_span=sd.simulator.span if sd.simulator is not None else None,
     )
+
+
+# module.path:attribute, each part a Python identifier (ASCII), the attribute possibly dotted (Class.method).
+_IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
+_REFERENCE = re.compile(rf"{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*")
+
+
+def simulator_reference(scope: Scope, ref: A.SimulatorRef) -> str:
+    """The reference ``module.path:attribute`` of a black-box system's simulator, checked as text only.
+
+    Nothing is imported here: running code that a spec names is the user's choice, made later
+    (``--allow-python``, ``semantics.blackbox``).
+    """
+    text = ref.reference
+    if not _REFERENCE.fullmatch(text):
+        scope.fail(f'a simulator is named "module.path:attribute" (Python names), not "{text}"', ref.span,
+                   'for example: system car from "mypkg.models:car"')
+    return text
 
 
 def input_item(scope: Scope, u: A.InputItem) -> C.InputDecl:
