@@ -325,7 +325,9 @@ def spec_files():
         st.builds(A.StepDecl, exprs, st.none() | name_nodes),
         st.builds(A.OutputDecl, name_nodes, exprs),
     )
-    system = st.builds(A.SystemDecl, name_nodes, st.lists(sys_items, max_size=5).map(tuple))
+    # The parser keeps any text between the quotes; the checker validates it as a reference.
+    simulators = st.none() | st.builds(A.SimulatorRef, st.sampled_from(["m:f", "pkg.models:car", "a b", ""]))
+    system = st.builds(A.SystemDecl, name_nodes, st.lists(sys_items, max_size=5).map(tuple), simulators)
     quant = st.builds(A.QuantifierDecl, st.sampled_from(["exists", "forall"]),
                       st.lists(name_nodes, min_size=1, max_size=2).map(tuple))
     items = st.one_of(
