@@ -365,3 +365,18 @@ def test_a_bad_simulator_on_the_command_line_is_exit_2_with_its_message_never_a_
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.startswith(f'{spec}:1:16: error: simulator "bbm_bad:nan_after_full_throttle", trace run2:'
                                " returned nan for state 'px' at t=2")
+
+
+def test_the_shipped_example_runs_its_model_from_the_specs_folder():
+    path = ROOT / "specs/examples/blackbox_car.hstl"
+    assert "car_model" not in sys.modules
+    spec = api.load(path, allow_python=True)
+    from hypercheck.traceio import read_signals
+
+    inputs = read_signals(ROOT / "specs/examples/car_inputs.csv", spec.system.input_names, "inputs")
+    out = api.simulate(spec, inputs)
+    v = out.traces.values[:, :, 1]
+    assert out.traces.ids == ("cruise", "floored")
+    # full throttle: the speed rises towards the drag's limit sqrt(2 / 0.01) = 14.1 and passes the 12 of the formula
+    assert (np.diff(v[1]) > 0).all() and 12 < v[1, -1] < np.sqrt(200)
+    assert [api.monitor(spec, out.traces.values[i : i + 1]).satisfied for i in range(2)] == [True, False]
