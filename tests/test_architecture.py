@@ -174,3 +174,22 @@ def test_nothing_in_the_package_calls_eval_or_exec():
         tree, _ = _calls_and_imports(f)
         calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)]
         assert not [c for c in calls if c.func.id in ("eval", "exec")], f
+
+
+def test_only_the_black_box_module_imports_code_by_a_name_from_a_spec():
+    # import_module / __import__ take a name at run time. The backend registry's names are its own
+    # (solve/backends/__init__.py); a name from a spec is imported in semantics/blackbox.py alone,
+    # and only when the user allows it (--allow-python).
+    allowed = {"semantics/blackbox.py", "solve/backends/__init__.py"}
+    offenders = []
+    for f in package_files():
+        rel = f.relative_to(PKG).as_posix()
+        tree, _ = _calls_and_imports(f)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call):
+                fn = node.func
+                name = fn.attr if isinstance(fn, ast.Attribute) else fn.id if isinstance(fn, ast.Name) else None
+                if name in ("import_module", "__import__") and rel not in allowed:
+                    offenders.append(f"{rel}:{node.lineno}")
+    assert not offenders, offenders
+    assert "import_module" in (PKG / "semantics/blackbox.py").read_text()

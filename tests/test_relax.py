@@ -134,6 +134,8 @@ def _nonlinear_specs():
     for path in sorted((ROOT / "specs").rglob("*.hstl")):
         spec = api.load(path)
         from hypercheck.semantics.simulate import discrete_affine_model
+        if spec.system.is_black_box:  # no equations to relax (specs/examples/blackbox_car.hstl)
+            continue
         if discrete_affine_model(spec.system) is None:
             out.append(pytest.param(path, id=str(path.relative_to(ROOT))))
     return out

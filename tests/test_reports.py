@@ -479,6 +479,9 @@ def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
     assert rows and all(len(ln) <= 80 for ln in rows)
     for ln in rows:
         cells = [c.strip() for c in ln.strip("│").split("│")]
+        if cells[0].startswith("specs/examples/blackbox"):  # a black box has no 'expect': skipped, in full
+            assert cells[-1] == "skipped", cells
+            continue
         assert cells[1] in ("synth", "verify") and cells[-1] == "pass", cells
         assert cells[2] in ("sat", "holds", "violated") and cells[3] == cells[2], cells
 
