@@ -24,7 +24,7 @@ import numpy as np
 from .. import core as C
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
-from ..semantics.simulate import rollout, simulate
+from ..semantics.simulate import rollout, simulate, simulate_each
 from ..semantics.traces import TOLERANCE, Trace, are_traces, init_violations, snap_inputs
 from .backends.scipy_de import minimise_de
 from .problem import Candidate
@@ -184,14 +184,18 @@ class Search:
 
 
 def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
-    """``(robustness, penalty, violated, states)`` of candidates: inputs ``(S, m, N, nu)``, initial states ``(S, m, nx)``.
+    """``(robustness, penalty, violated, states, problems)`` of candidates: inputs ``(S, m, N, nu)``, initial states ``(S, m, nx)``.
 
     ``penalty`` is how far a candidate is from being traces of the system (0: it is, within the
-    tolerance ``is_trace`` uses); ``violated``: a trace of the system on which the body is false.
+    tolerance ``is_trace`` uses); ``violated``: a trace of the system on which the body is false;
+    ``problems``: the messages of the traces the simulator got wrong (they get the largest penalty).
     """
     S, m, N = u.shape[:3]
     with np.errstate(all="ignore"):
-        tr = simulate(system, x0.reshape(S * m, -1), u.reshape(S * m, N, -1)).reshape(S, m, N + 1, -1)
+        # A trace a Python simulator got wrong (it raised, or returned nan, inf or a wrong shape)
+        # comes back all nan with its message: it is no trace of the system, and the search goes on.
+        run = simulate_each(system, x0.reshape(S * m, -1), u.reshape(S * m, N, -1))
+        tr = run.traces.reshape(S, m, N + 1, -1)
         clean = np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)
         r = monitor_robustness(body, [clean[:, q] for q in range(m)])[:, 0]
         lo = np.array([s.lo for s in system.states])
@@ -205,7 +209,7 @@ def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
         idx = np.nonzero(violated)[0]
         sat = monitor_satisfaction(body, [tr[idx, q] for q in range(m)])[:, 0]
         violated[idx] = ~sat.astype(bool)
-    return r, viol, violated, tr
+    return r, viol, violated, tr, run.problems
 
 
 _WORKER: dict = {}
@@ -233,6 +237,8 @@ class _Objective:
         self.found = None  # (u, x0, simulations) of the first violating candidate
         self.progress: list[tuple[int, float]] = []
         self.reason: str | None = None
+        self.failed = 0  # rollouts the simulator got wrong (skipped: not traces)
+        self.first_problem: str | None = None
 
     def _room(self) -> int:
         """Candidates the budget still allows, keeping one candidate's rollouts for the confirmation."""
@@ -248,8 +254,11 @@ class _Objective:
         S = len(X)
         take = min(S, room)
         u, x0 = self.par.decode(X[:take].T)
-        r, viol, violated, tr = self._evaluate(u, x0)
+        r, viol, violated, tr, problems = self._evaluate(u, x0)
         self.simulations += take * self.m
+        if problems:
+            self.failed += len(problems)
+            self.first_problem = self.first_problem or problems[0]
         values = np.full(S, np.inf)
         values[:take] = np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
         ok = np.nonzero(viol == 0)[0]
@@ -281,7 +290,7 @@ class _Objective:
             return _score(self.spec.system, self.spec.body, u, x0)
         chunks = [c for c in np.array_split(np.arange(len(u)), self.jobs) if len(c)]
         parts = list(self.pool.map(_score_chunk, [u[c] for c in chunks], [x0[c] for c in chunks]))
-        return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
+        return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), tuple(q for p in parts for q in p[4]))
 
 
 def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, interpolation: str, seed: int,
@@ -335,6 +344,9 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+    if obj.failed:
+        warnings.append(f"the simulator got {obj.failed} of {obj.simulations} rollout(s) wrong; they are not traces"
+                        f" and were skipped (the first: {obj.first_problem})")
     if counterexample is not None:
         cand, at = counterexample
         return Search(cand, None, cand.robustness, obj.simulations, at, tuple(obj.progress), (), tuple(warnings))
