@@ -33,6 +33,7 @@ import proof_bench  # noqa: E402
 import reliability_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
+import warmstart_bench  # noqa: E402
 
 
 def _stlpy_section(quick: bool) -> str:
@@ -44,6 +45,16 @@ def _stlpy_section(quick: bool) -> str:
 
 
 # (name, function of quick) in the order of docs/performance.md
+def _warm_section(runs: int) -> str:
+    return "\n".join([
+        "## Warm starts", "",
+        "Each case solved with and without the starts the planner hands HiGHS, in one process: the linearised"
+        " case studies (each linearised step starts from the last accepted one) and the CEGIS loops (each"
+        f" re-solve starts from the previous re-solve's instances); CPU seconds, medians of {runs}.", "",
+        "### Linearised steps", "", warmstart_bench.run(runs), "",
+        "### CEGIS re-solves", "", warmstart_bench.run_cegis(runs)])
+
+
 SECTIONS = [
     ("stlpy", _stlpy_section),
     ("case studies", casestudy_bench.run),
@@ -53,6 +64,7 @@ SECTIONS = [
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
     ("start-up", startup_bench.run),
+    ("warm starts", lambda quick: _warm_section(1 if quick else 3)),
 ]
 
 
