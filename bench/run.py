@@ -26,6 +26,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import casestudy_bench  # noqa: E402
+import falsification_vs_psy  # noqa: E402
 import falsify_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
@@ -52,6 +53,7 @@ SECTIONS = [
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
+    ("falsification vs PSY-TaLiRo", falsification_vs_psy.run),
     ("start-up", startup_bench.run),
 ]
 
