@@ -166,10 +166,10 @@ def _psy_run(req: Requirement, seed: int, budget: int, optimizer: str) -> RunRes
 def _hypercheck_spec(req: Requirement):
     from hypercheck import api
 
-    text = (MODELS_DIR / req.model.hstl).read_text() + f"formula forall a. {req.hypercheck}\n"
-    path = Path("/tmp") / f"falsification_vs_psy_{req.name.split()[0]}.hstl"
-    path.write_text(text)
-    return api.load(str(path), allow_python=True)
+    path = MODELS_DIR / req.model.hstl
+    text = path.read_text() + f"formula forall a. {req.hypercheck}\n"
+    # bench/ is searched first for the simulator's module, the one this script imported (one counter).
+    return api.loads(text, str(path), allow_python=True, folder=HERE)
 
 
 def _hypercheck_run(spec, req: Requirement, seed: int, budget: int) -> RunResult:
