@@ -214,7 +214,7 @@ def _summary(results: list[RunResult]) -> tuple[str, str, str, str]:
     sims = statistics.median(r.simulations for r in hits)
     wall = statistics.median(r.wall for r in hits)
     cpu = statistics.median(r.cpu for r in hits)
-    return rate, f"{sims:g}", f"{wall:.2f}", f"{cpu:.2f}"
+    return rate, f"{sims:g}", f"{wall:.3f}", f"{cpu:.3f}"
 
 
 def run(quick: bool = False, random_floor: bool = True) -> str:
@@ -240,7 +240,11 @@ def run(quick: bool = False, random_floor: bool = True) -> str:
         f"Black-box Python simulators (bench/falsification_models/), {len(seeds)} seeds per tool and requirement,"
         f" a budget of {budget} simulations per run, inputs piecewise constant on the same K segments for both"
         " tools. Rate: runs that found a trace of negative robustness. Sims, wall and CPU seconds: medians over"
-        " the falsifying runs; a simulation is one trace rolled out, counted inside the simulator.",
+        " the falsifying runs; a simulation is one trace rolled out, counted inside the simulator (for hypercheck"
+        " every simulation it ran: the rest of the last population and the counterexample's re-simulation too)."
+        " Every hypercheck counterexample is re-checked by PSY-TaLiRo's RTAMT monitor. Time per simulation differs"
+        " by design: hypercheck hands each population to the batched simulator in one call and monitors it"
+        " vectorised; PSY-TaLiRo simulates one trace per call and parses the RTAMT formula at every evaluation.",
         "",
         head,
         "|---|" + "---|" * (4 * len(tools)),
