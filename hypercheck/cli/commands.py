@@ -384,8 +384,7 @@ def _write_traces(path: str, out) -> None:
 def _run_solver(args, solve, verdict_of, exits) -> int:
     """The shared body of synth and verify: solve, write --out and --plot, print JSON or the report."""
     from ..present import report as R
-    from ..present.plot import check_path, plot_outcome
-    from ..present.results import document
+    from ..present.plot import check_path
     from ..solve.verdict import TraceRole
 
     if args.plot:
@@ -409,19 +408,31 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
             if e.span is None or isinstance(e, SolverError):
                 raise
             raise _BadSpec(e, source) from None  # an error about a place in the spec: show the line
-    skipped_out = False
+    # A CSV has no column for a role: the best traces of an undecided run (which do not
+    # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
+    keep_in_json = out.inputs is not None and TraceRole.CANDIDATE in out.roles
+    return _deliver(args, out, console, stopped, exits.get(verdict_of(out), EXIT_UNKNOWN),
+                    writable=out.inputs is not None, json_only=keep_in_json,
+                    json_only_note="no plan, only candidates that do not satisfy the formula (use a .json file to"
+                                   " keep them, marked as candidates)")
+
+
+def _deliver(args, out, console, stopped, code: int, *, writable: bool, json_only: bool, json_only_note: str) -> int:
+    """Write ``--out`` and ``--plot``, print the report or the JSON document, and give the exit code.
+
+    ``writable``: the outcome has traces to write; ``json_only``: they may only go into a JSON
+    document (their role has no column in a CSV), else ``json_only_note`` says why nothing was written.
+    """
+    from ..present import report as R
+    from ..present.plot import plot_outcome
+    from ..present.results import document
+
+    skipped_out = bool(args.out and writable and json_only and Path(args.out).suffix != ".json")
     written = None
-    if args.out and out.inputs is not None:
-        # A CSV has no column for a role: the best traces of an undecided run (which do not
-        # satisfy the formula) go only into a JSON document, where each is marked 'candidate'.
-        if Path(args.out).suffix != ".json" and TraceRole.CANDIDATE in out.roles:
-            skipped_out = True
-        else:
-            _write_traces(args.out, out)
-            written = args.out
-    wrote = None
-    if args.plot and out.traces is not None:
-        wrote = plot_outcome(out, args.plot)
+    if args.out and writable and not skipped_out:
+        _write_traces(args.out, out)
+        written = args.out
+    wrote = plot_outcome(out, args.plot) if args.plot and out.traces is not None else None
     if args.json:
         print(json.dumps(document(out), indent=2))
     else:
@@ -429,14 +440,13 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
         if written:
             console.print(f"wrote {written}")
         if skipped_out:
-            console.print(f"[yellow]note:[/] {args.out} not written: no plan, only candidates that do not satisfy"
-                          " the formula (use a .json file to keep them, marked as candidates)")
+            console.print(f"[yellow]note:[/] {args.out} not written: {json_only_note}")
         if args.plot:
             console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
     if stopped:
         print(f"hypercheck: stopped by {stopped[0]}", file=sys.stderr)
         return EXIT_SIGNAL[stopped[0]]
-    return exits.get(verdict_of(out), EXIT_UNKNOWN)
+    return code
 
 
 # The signals that stop a run the way Ctrl-C does (SIGHUP: the terminal went away), and the exit
@@ -497,8 +507,7 @@ def _cmd_synth(args) -> int:
 def _cmd_falsify(args) -> int:
     from .. import api
     from ..present import report as R
-    from ..present.plot import check_path, plot_outcome
-    from ..present.results import document
+    from ..present.plot import check_path
 
     if args.plot:
         check_path(args.plot)
@@ -514,29 +523,12 @@ def _cmd_falsify(args) -> int:
             if e.span is None or isinstance(e, SolverError):
                 raise
             raise _BadSpec(e, source) from None
-    written = None
     # A CSV has no column for a role: the closest traces of a search that found nothing (they
     # satisfy the formula) go only into a JSON document, where each is marked 'closest'.
-    skipped_out = bool(args.out and out.traces is not None and not out.falsified and Path(args.out).suffix != ".json")
-    if args.out and out.traces is not None and not skipped_out:
-        _write_traces(args.out, out)
-        written = args.out
-    wrote = plot_outcome(out, args.plot) if args.plot and out.traces is not None else None
-    if args.json:
-        print(json.dumps(document(out), indent=2))
-    else:
-        R.report(out, console, verbose=args.verbose, wrote=written)
-        if written:
-            console.print(f"wrote {written}")
-        if skipped_out:
-            console.print(f"[yellow]note:[/] {args.out} not written: no counterexample, only the closest traces,"
-                          " which satisfy the formula (use a .json file to keep them, marked as closest)")
-        if args.plot:
-            console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
-    if stopped:
-        print(f"hypercheck: stopped by {stopped[0]}", file=sys.stderr)
-        return EXIT_SIGNAL[stopped[0]]
-    return EXIT_VIOLATED if out.falsified else EXIT_UNKNOWN
+    return _deliver(args, out, console, stopped, EXIT_VIOLATED if out.falsified else EXIT_UNKNOWN,
+                    writable=out.traces is not None, json_only=not out.falsified,
+                    json_only_note="no counterexample, only the closest traces, which satisfy the formula (use a"
+                                   " .json file to keep them, marked as closest)")
 
 
 def _cmd_test(args) -> int:
