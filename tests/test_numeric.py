@@ -121,6 +121,53 @@ formula exists a. F[0, 2] (a.x - a.y >= 3) | G[0, 2] (a.x >= 5)
         assert "not a finite number" in out.out
 
 
+def test_linearised_steps_reach_the_solver_as_encoded_and_exact_solves_in_the_solver_form():
+    """Only an exact MILP's infeasibility is a proof: only it is handed over in the sound solver form.
+
+    pre_opacity_visit's linearisations have coefficients below 1e-9 (cos near a right angle).
+    Widening their rows by ~1e-15 changed nothing a proof needs and sent the linearisation down
+    another path (74 MILPs instead of 12), so a linearised step goes to HiGHS as encoded (HiGHS
+    drops such coefficients itself); its solution is still checked against the MILP.
+    """
+    seen = []
+
+    class Recording(SolverBackend):
+        name = "highs"
+
+        def __init__(self):
+            self.inner = backends.get("highs")
+
+        def solve(self, problem, limits, *, hint=None):
+            A = problem.A.tocoo()
+            seen.append(bool(((A.data != 0) & (np.abs(A.data) < 1e-9)).any()))
+            return self.inner.solve(problem, limits, hint=hint)
+
+        def feasible_point(self, A, b, lo, hi):
+            return self.inner.feasible_point(A, b, lo, hi)
+
+    spec = api.load(ROOT / "specs/paper/pre_opacity_visit.hstl")
+    plan = synthesise(spec, Limits.of(spec.options), Recording())
+    assert plan.status.value == "plan"
+    assert any(seen), "no MILP with tiny coefficients reached the solver: the linearised steps were altered"
+    # The exact case: a linear spec's MILP with a tiny coefficient reaches the solver without it.
+    exact = api.loads(LINEAR_TINY)
+    seen.clear()
+    synthesise(exact, Limits.of(exact.options), Recording())
+    assert seen and not any(seen)
+
+
+LINEAR_TINY = """system s
+  state x in [0, 10], y in [0, 10]
+  input u in [-1, 1]
+  next x = x + u
+  next y = y + 1e-12 * u
+  init x = 0, y = 0
+end
+horizon 3
+formula exists a. F[0, 3] (a.x >= 2)
+"""
+
+
 # ---------------------------------------------------------------------------- lying backends
 
 

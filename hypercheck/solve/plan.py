@@ -436,12 +436,22 @@ class Planner:
             return _Pending(phase, enc, MILPResult(status, None, None, None, None, 0.0, stop, None), t_enc,
                             by_bounds=False)
         emit(Event("start", phase))
-        return _Pending(phase, enc, self._backend_solve(enc, hint), t_enc, by_bounds=False)
+        # A linearised step's MILP proves nothing (its 'infeasible' only shrinks the trust region):
+        # it goes to the solver as it is, which drops its tiny coefficients itself. An exact MILP's
+        # infeasibility is a proof, so it gets the solver form that drops them soundly. (Widening
+        # the linearised steps' rows by ~1e-15 sent pre_opacity_visit down another path: 74 MILPs, not 12.)
+        exact = kw.get("reference") is None
+        return _Pending(phase, enc, self._backend_solve(enc, hint, exact=exact), t_enc, by_bounds=False)
 
-    def _backend_solve(self, enc: Encoding, hint: Hint | None) -> MILPResult:
-        """The backend's answer; anything it raises leaves as the one :class:`SolverError` (not a verdict)."""
+    def _backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True) -> MILPResult:
+        """The backend's answer; anything it raises leaves as the one :class:`SolverError` (not a verdict).
+
+        ``exact``: the MILP is handed over in its solver form (:meth:`MILP.solver_form`), whose
+        infeasibility is this MILP's; a linearised step's is handed over as it is. Either way the
+        solution is checked against the MILP itself.
+        """
         try:
-            res = self.backend.solve(enc.milp.solver_form(), self.limits, hint=hint)
+            res = self.backend.solve(enc.milp.solver_form() if exact else enc.milp, self.limits, hint=hint)
         except SolverError:
             raise
         except Exception as exc:  # noqa: BLE001 - a solver's own failure is reported, never a verdict
