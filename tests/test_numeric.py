@@ -374,3 +374,43 @@ def test_the_brute_force_reference_of_huge_input_is_the_plain_loop():
     got = sorted(tuple(t[:, 0]) for t in _traces_with_v_zero(spec))
     want = sorted({(0.0, float(u0), float(u0 + u1)) for u0, u1 in itertools.product((-1, 0, 1), repeat=2)})
     assert got == want
+
+
+def test_a_coefficient_of_exactly_1e_9_is_dropped_soundly_not_by_the_solver():
+    """HiGHS drops |a| <= 1e-9: at exactly 1e-9 too, the row must be widened, or 'infeasible' is a wrong proof."""
+    text = """system s
+  state x in [0, 3000000000]
+  input u in [0, 3000000000]
+  next x = u
+  init x = 0
+end
+horizon 1
+formula exists a. F[1, 1] (0.000000001 * a.x >= 1)
+"""
+    out = api.synth(api.loads(text))  # u = 3e9 gives 1e-9 * 3e9 = 3 >= 1: satisfiable
+    assert out.status.value != "infeasible", out.message
+    m = MILP(np.zeros(1), 0.0, sp.csr_matrix(np.array([[1e-9]])), np.array([1.0]), np.array([np.inf]),
+             np.array([0.0]), np.array([2e9]), np.zeros(1))
+    s = m.solver_form()
+    assert s.A.nnz == 0 and s.row_lo[0] <= 1.0 - 2.0  # dropped, and the row widened by 1e-9 * 2e9
+
+
+@pytest.mark.parametrize("optimizer", ["de", "dual_annealing", "random", "cma"])
+def test_falsify_searches_bounds_near_the_float_range(optimizer):
+    """Input and state bounds of +-1e308: the search box's width would overflow; the search still works."""
+    text = """system s
+  state x in [-1e308, 1e308]
+  input u in [-1e308, 1e308]
+  next x = u
+  init x = 0
+end
+horizon 3
+formula forall a. G[0, 3] (a.x <= 1e300)
+"""
+    pytest.importorskip("cma") if optimizer == "cma" else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = api.falsify(api.loads(text), budget=200, seed=0, optimizer=optimizer)
+    assert out.falsified, (out.message, out.warnings)
+    assert not out.warnings, out.warnings
+    assert np.isfinite(out.traces).all() and (out.traces[0, :, 0] > 1e300).any()

@@ -345,8 +345,9 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
         if pool is not None:
             pool.shutdown(cancel_futures=True)
     if obj.failed:
-        warnings.append(f"the simulator got {obj.failed} of {obj.simulations} rollout(s) wrong; they are not traces"
-                        f" and were skipped (the first: {obj.first_problem})")
+        warnings.append(f"{obj.failed} of {obj.simulations} rollout(s) could not be simulated (the simulator got them"
+                        f" wrong, or the dynamics overflow); they are not traces and were skipped (the first:"
+                        f" {obj.first_problem})")
     if counterexample is not None:
         cand, at = counterexample
         return Search(cand, None, cand.robustness, obj.simulations, at, tuple(obj.progress), (), tuple(warnings))

@@ -84,7 +84,7 @@ class MILP:
         return None
 
     def solver_form(self) -> "MILP":
-        """This form as a solver is handed it: a relaxation of it, with no coefficient below ``SMALLEST_COEFFICIENT``.
+        """This form as a solver is handed it: a relaxation of it, with no coefficient of at most ``SMALLEST_COEFFICIENT``.
 
         HiGHS drops such coefficients itself, which would change the problem (a proof of
         'infeasible' would be about another one).  Here each is dropped and its row widened
@@ -93,7 +93,9 @@ class MILP:
         for this one.  Its solutions are checked against this form (:meth:`check_solution`).
         """
         A = self.A.tocoo()
-        tiny = (A.data != 0) & (np.abs(A.data) < SMALLEST_COEFFICIENT)
+        # HiGHS drops |a| <= small_matrix_value (1e-9 included): so must this, or a coefficient of
+        # exactly 1e-9 would vanish inside the solver with its row unwidened (a wrong 'infeasible').
+        tiny = (A.data != 0) & (np.abs(A.data) <= SMALLEST_COEFFICIENT)
         if not tiny.any():
             return self
         with np.errstate(over="ignore", invalid="ignore"):

@@ -36,7 +36,10 @@ class Halt(Exception):
 
 def minimise(name: str, fun: Callable[[np.ndarray], np.ndarray], bounds: np.ndarray, *, seed: int,
              population: int) -> None:
-    """Run optimiser ``name`` on ``fun`` over the box ``bounds`` (D, 2) until it halts or ends by itself."""
+    """Run optimiser ``name`` on ``fun`` over the box ``bounds`` (D, 2) until it halts or ends by itself.
+
+    Each optimiser works in the unit cube (widened by ``MARGIN``), which is mapped onto the box.
+    """
     if name not in OPTIMIZERS:
         raise UsageError(f"unknown optimizer {name!r}: use one of {', '.join(OPTIMIZERS)}")
     lo, hi = bounds[:, 0].astype(float), bounds[:, 1].astype(float)
@@ -48,17 +51,23 @@ def minimise(name: str, fun: Callable[[np.ndarray], np.ndarray], bounds: np.ndar
             pass
         return
 
-    def full(Z: np.ndarray) -> np.ndarray:  # points over the free coordinates -> whole points, within the box
+    a, b = lo[free], hi[free]
+
+    def full(Z: np.ndarray) -> np.ndarray:  # unit-cube points over the free coordinates -> whole points in the box
+        z = np.clip(Z, 0.0, 1.0)
         X = np.broadcast_to(lo, (len(Z), len(lo))).copy()
-        X[:, free] = np.clip(Z, lo[free], hi[free])
+        # a (1 - z) + b z, not a + z (b - a): legal bounds near the float range (an input in
+        # [-1e308, 1e308]) would overflow b - a.
+        X[:, free] = np.clip(a * (1.0 - z) + b * z, a, b)
         return X
 
-    # Falsifying inputs often sit on the box's faces and corners (an input at its bound for a
-    # while), which scipy's optimisers reach with probability 0: they re-sample or reflect a
-    # point that leaves the box. They search a box widened by MARGIN on each side instead, and
-    # a point outside is clipped onto the face, so faces and corners get a share of the space.
-    w = MARGIN.get(name, 0.0) * (hi[free] - lo[free])
-    sub = np.stack([lo[free] - w, hi[free] + w], axis=1)
+    # The optimisers search the unit cube, mapped onto the box. Falsifying inputs often sit on
+    # the box's faces and corners (an input at its bound for a while), which scipy's optimisers
+    # reach with probability 0: they re-sample or reflect a point that leaves the box. They
+    # search a cube widened by MARGIN on each side instead, and a point outside is clipped onto
+    # the face, so faces and corners get a share of the space.
+    m = MARGIN.get(name, 0.0)
+    sub = np.tile([-m, 1.0 + m], (int(free.sum()), 1))
     run = {"de": _de, "dual_annealing": _dual_annealing, "random": _random, "cma": _cma}[name]
     try:
         with np.errstate(over="ignore", invalid="ignore"):
