@@ -68,8 +68,9 @@ def _problem(spec, ties=()):
 
 def test_without_ties_the_milp_is_the_one_encoded_before_ties_existed():
     # The digests are of F as choice binaries, the only form of F when ties came (issue 14 made
-    # the hull form the default): the formulation is given, so that this stays a test of ties.
-    old = Formulation(eventually="free")
+    # the hull form and exactly-one choices the defaults): the formulation is given, so that this stays a
+    # test of ties.
+    old = Formulation(eventually="free", choices="any")
     for text, (one, two) in zip(_digest_specs(), BEFORE_TIES, strict=True):
         p = _problem(api.loads(text))
         assert _digest(encode(p, margins=Margins("shared", 0.0), formulation=old).milp) == one

@@ -2,7 +2,8 @@
 
 Each formulation of :class:`hypercheck.solve.encode.Formulation` (the convex-hull or big-M form
 of a union of polytopes and of a union of faces; ``F`` as free binaries, exactly one, or the
-"reached by" chain) must give the same MILP optimum: phase 1's ``max rho`` is the best
+"reached by" chain; the alternatives of ``|`` and ``U`` chosen exactly once or at least once) must
+give the same MILP optimum: phase 1's ``max rho`` is the best
 robustness over every trace, which brute force computes with the monitor over every input
 sequence of a small integer system.  The Boolean mode (non-strict rows at 0, the margin over
 the strict ones) must be positive exactly when some trace satisfies the formula.
@@ -27,10 +28,12 @@ from hypercheck.solve.plan import instances_of
 from hypercheck.solve.problem import Problem
 
 FORMULATIONS = [
-    Formulation("bigm", "bigm", "free"),
+    Formulation(),  # the defaults
+    Formulation("bigm", "bigm", "hull", "any"),  # the defaults before exactly-one choices
+    Formulation("bigm", "bigm", "free", "any"),
     Formulation("hull", "bigm", "free"),
     Formulation("hull", "hull", "one"),
-    Formulation("bigm", "hull", "chain"),
+    Formulation("bigm", "hull", "chain", "any"),
     Formulation("hull", "hull", "chain"),
 ]
 

@@ -57,7 +57,11 @@ class Formulation:
       ``G`` of a polytope), or by choice binaries: ``"free"`` (at least one chosen),
       ``"one"`` (exactly one), ``"chain"`` (exactly one, branched on the monotone "reached by
       step j" binaries whose differences are the choices).  A body that does not flatten
-      is encoded as ``"free"`` under ``"hull"``.
+      is encoded by choice binaries under ``"hull"``, chosen as ``choices`` says;
+    * ``choices``: how the alternatives of a disjunction ``|`` in big-M form, of ``U`` and of
+      such an ``F`` are chosen: ``"one"`` (their indicators add up to the indicator of the
+      whole: exactly one where it must hold, a set partition) or ``"any"`` (at least one).
+      Both are exact: a plan in which several alternatives hold keeps one of them.
 
     The defaults are the ones the benchmarks chose (``docs/encoding.md``).
     """
@@ -65,6 +69,7 @@ class Formulation:
     unions: Literal["hull", "bigm"] = "bigm"
     faces: Literal["hull", "bigm"] = "bigm"
     eventually: Literal["hull", "free", "one", "chain"] = "hull"
+    choices: Literal["one", "any"] = "one"
 
 
 class Context:

@@ -3,8 +3,9 @@
 A subformula is requested at a set of (time, indicator) pairs; conjunctions and
 ``G`` pass their indicator on (no variable), disjunctions and ``F`` choose with
 binaries (n - 1 of them for n alternatives, the last indicator can stay
-continuous), and a (subformula, time) requested under several indicators is
-encoded once under a continuous indicator that dominates them all.  What comes
+continuous; by default exactly one is chosen, see :class:`.Formulation`), and a
+(subformula, time) requested under several indicators is encoded once under a
+continuous indicator that dominates them all.  What comes
 out is a list of :class:`RowBlock`: linear rows over the state columns that
 must reach the margin where their indicator is 1 (margins are the next stage),
 and of :class:`HullBlock`: a disjunction of polytopes in the convex-hull form
@@ -479,7 +480,7 @@ class _FormulaEncoder:
                 if parts is not None:
                     self._hull(t, ind, parts)
                     return
-                ch = self._choose(ind, len(args))
+                ch = self._choose(ind, len(args), self.ctx.formulation.choices == "one")
                 for j, a in enumerate(args):
                     requests[a].append((t, ch[:, j]))
             case C.Always(lo, hi, a):
@@ -491,12 +492,15 @@ class _FormulaEncoder:
                     self._hull(t, ind, parts)
                     return
                 ks = np.arange(lo, hi + 1)
-                how = self.ctx.formulation.eventually
-                ch = self._chain(ind, len(ks)) if how == "chain" else self._choose(ind, len(ks), how == "one")
+                form = self.ctx.formulation
+                how = form.eventually
+                one = how == "one" or (how == "hull" and form.choices == "one")
+                ch = self._chain(ind, len(ks)) if how == "chain" else self._choose(ind, len(ks), one)
                 requests[a].append(((t[:, None] + ks[None, :]).reshape(-1), ch.reshape(-1)))
             case C.Until(lo, hi, a, b):
                 w = hi - lo + 1
-                ch = self._choose(ind, w)  # choice k: b at t+lo+k, a on [t+lo, t+lo+k]
+                # choice k: b at t+lo+k, a on [t+lo, t+lo+k]
+                ch = self._choose(ind, w, self.ctx.formulation.choices == "one")
                 ks = np.arange(w)
                 requests[b].append(((t[:, None] + lo + ks[None, :]).reshape(-1), ch.reshape(-1)))
                 kk, jj = np.nonzero(ks[None, :] <= ks[:, None])  # pairs j <= k
