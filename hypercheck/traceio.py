@@ -263,7 +263,7 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
             ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as e:
         raise bad(f"cannot read {kind} file: {e}") from None
-    values = values.astype(float)  # integers and Booleans as numbers; complex was refused
+    values = values.astype(float, copy=False)  # integers and Booleans as numbers; complex was refused
     if values.ndim == 2:  # one trace
         values = values[None]
     if values.ndim != 3 or values.shape[2] != len(columns):

@@ -26,6 +26,12 @@ class _Console(Console):
     def on_broken_pipe(self) -> None:
         raise BrokenPipeError
 
+    def print(self, *objects, **kwargs) -> None:
+        # rich renders a quiet console's output and then drops it; -q skips the rendering
+        # (a report of a long trace set costs milliseconds that nobody sees).
+        if not self.quiet:
+            super().print(*objects, **kwargs)
+
 
 def make_console(quiet: bool = False, width: int | None = None, file=None, color: bool = True) -> Console:
     """The console reports print to (colour follows the terminal and NO_COLOR; ``color=False``: never)."""
