@@ -188,6 +188,29 @@ def _cli_cpu(args: list[str], runs: int) -> float:
     return statistics.median(times[1:])
 
 
+def _cli_in_process(args: list[str], runs: int) -> float:
+    """Median CPU seconds of ``hypercheck.cli.main(args)`` called in this (warm) process.
+
+    Everything one invocation does (argument parsing, reading and checking the spec, reading
+    the traces, monitoring, the report), without the interpreter's start-up and the imports,
+    which the start-up column and the start-up section measure.
+    """
+    import contextlib
+    import io
+
+    from hypercheck.cli import main
+
+    times = []
+    for _ in range(runs + 1):  # the first call warms the caches (grammar, file system)
+        out = io.StringIO()
+        c0 = time.process_time()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            code = main(args)
+        times.append(time.process_time() - c0)
+        assert code in (0, 1), f"hypercheck {' '.join(args)} exited {code}: {out.getvalue()[-500:]}"
+    return statistics.median(times[1:])
+
+
 _NOISE = 0.005  # seconds: differences of whole-process CPU times below this are noise
 
 
@@ -209,7 +232,7 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
     runs = 1 if quick else 3
     rng = np.random.default_rng(1)
     x = _signal(n)
-    api_up, cli_up, rows, disagree = [], [], [], 0
+    api_up, cli_up, warm_up, rows, disagree = [], [], [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
         traces = {ext: str(Path(tmp) / f"x.{ext}") for ext in ("npz", "csv")}
         for path in traces.values():
@@ -227,14 +250,16 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
             write_signals(short, SignalSet(("0",), ("x",), x[None, : _depth(spec) + 1, None]))
             start = _cli_cpu(["monitor", str(spec_path), "--traces", short, "-q"], runs)
             whole = {ext: _cli_cpu(["monitor", str(spec_path), "--traces", p, "-q"], runs) for ext, p in traces.items()}
+            warm = _cli_in_process(["monitor", str(spec_path), "--traces", traces["npz"], "-q"], 5 * runs)
             r = statistics.median(rt)
             h = statistics.median(ht)
             api_up.append(r / h)
+            warm_up.append(r / warm)
             extra = whole["npz"] - start
             cli_up.append(r / max(extra, _NOISE))
             cli = f"{r / extra:,.0f}x" if extra > _NOISE else f"over {r / _NOISE:,.0f}x (extra < {_NOISE:g} s)"
             rows.append(f"| {i + 1} | `{body if len(body) <= 70 else body[:67] + '...'}` | {h:.5f} | {r:.3f} |"
-                        f" {r / h:,.0f}x | {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} |"
+                        f" {r / h:,.0f}x | {warm:.4f} | {r / warm:,.0f}x | {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} |"
                         f" {cli} | {'yes' if hv == rv else '**NO**'} |")
     return "\n".join([
         f"### Random nested formulas over {n:,} samples: api.monitor and `hypercheck monitor` vs RTAMT", "",
@@ -243,13 +268,18 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
         " traces in an .npz (and, beside it, a CSV) file; `start-up` is the same command on the shortest trace"
         " the formula accepts (depth + 1 samples), and the CLI speed-up is RTAMT's time over the extra CPU of"
         f" the whole .npz trace (below {_NOISE:g} s, the noise of whole-process timing, it is given as a bound;"
-        " the median then counts it as that bound).", "",
-        f"Median speed-up: **api.monitor {statistics.median(api_up):,.0f}x**, **`hypercheck monitor`"
-        f" (minus start-up) {statistics.median(cli_up):,.0f}x** RTAMT; robustness at 0 agrees on"
+        " the median then counts it as that bound). `CLI call` is the command line's entry point,"
+        f" `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, in a warm process (median CPU"
+        f" of {5 * runs} calls after one warm-up): everything an invocation does (its arguments, reading and"
+        " checking the spec, reading the traces, the monitor, the report) but the interpreter's start-up and"
+        " the imports, which the start-up column (and the start-up section) give.", "",
+        f"Median speed-up: **api.monitor {statistics.median(api_up):,.0f}x**, **the CLI call"
+        f" {statistics.median(warm_up):,.0f}x**, **`hypercheck monitor` as a whole process minus start-up"
+        f" {statistics.median(cli_up):,.0f}x** RTAMT; robustness at 0 agrees on"
         f" {count - disagree} of {count}.", "",
-        "| # | formula | api.monitor s | RTAMT s | speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s |"
+        "| # | formula | api.monitor s | RTAMT s | speed-up | CLI call CPU s | CLI call speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s |"
         " CLI speed-up | agree |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
     ])
 

@@ -123,13 +123,14 @@ def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path) -> tuple[float, d
 
 # ------------------------------------------------------------------ solving with highspy
 
-def _highs(time_limit: float):
+def _highs(time_limit: float, seed: int = 0):
     import highspy
 
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("mip_rel_gap", MIP_GAP)
     h.setOptionValue("time_limit", float(time_limit))
+    h.setOptionValue("random_seed", int(seed))
     return h
 
 
@@ -148,10 +149,10 @@ def _result(h, t0, c0):
             "rho": None if obj is None else -obj, "bound": -info.mip_dual_bound if has else None}
 
 
-def solve_hypercheck_on_highs(milp, time_limit: float) -> dict:
+def solve_hypercheck_on_highs(milp, time_limit: float, seed: int = 0) -> dict:
     import highspy
 
-    h = _highs(time_limit)
+    h = _highs(time_limit, seed)
     A = milp.A.tocsc()
     lp = highspy.HighsLp()
     lp.num_col_, lp.num_row_ = milp.n_vars, milp.n_rows
@@ -169,8 +170,8 @@ def solve_hypercheck_on_highs(milp, time_limit: float) -> dict:
     return _result(h, t0, c0)
 
 
-def solve_mps_on_highs(path: Path, time_limit: float) -> dict:
-    h = _highs(time_limit)
+def solve_mps_on_highs(path: Path, time_limit: float, seed: int = 0) -> dict:
+    h = _highs(time_limit, seed)
     h.readModel(str(path))
     t0, c0 = time.perf_counter(), time.process_time()
     h.run()
@@ -192,15 +193,17 @@ def compare(name, file, make, x0, bounds, T, time_limit, runs):
             enc_times.append(enc)
             build, ssize = stlpy_mps(name, make, x0, bounds, T, mps)
             build_times.append(build)
-            # Alternate the order, so that neither always runs on a warm cache.
-            if k % 2 == 0:
-                hc.append(solve_hypercheck_on_highs(milp, time_limit))
-                st.append(solve_mps_on_highs(mps, time_limit))
-            else:
-                st.append(solve_mps_on_highs(mps, time_limit))
-                hc.append(solve_hypercheck_on_highs(milp, time_limit))
-            if any(r["status"] == "time limit" for r in hc + st):
-                break  # a run cut off at the limit says all a repeat would
+            # Run k uses HiGHS's random seed k on both models: HiGHS is deterministic for a seed, so
+            # repeats with one seed measure only the machine's noise, while the seeds' median measures
+            # the encoding rather than the luck of one branching path.  The order alternates, so that
+            # neither always runs on a warm cache; a side cut off at the limit is not run again (its
+            # figure is a bound, and more runs would say the same at the limit's cost).
+            jobs = [("hc", lambda: solve_hypercheck_on_highs(milp, time_limit, k)),
+                    ("st", lambda: solve_mps_on_highs(mps, time_limit, k))]
+            for side, job in (jobs if k % 2 == 0 else jobs[::-1]):
+                done = hc if side == "hc" else st
+                if not any(r["status"] == "time limit" for r in done):
+                    done.append(job())
         t0 = time.perf_counter()
         out = solve_plan(spec, limits=Limits.of(spec.options, time_limit=time_limit))
         e2e.append(time.perf_counter() - t0)
@@ -213,11 +216,25 @@ def _med(rs, key="seconds"):
     return statistics.median(r[key] for r in rs)
 
 
+def _limited(rs) -> bool:
+    """A side cut off at the time limit in any of its runs (its figures are then bounds)."""
+    return any(r["status"] == "time limit" for r in rs)
+
+
+def _last(rs) -> dict:
+    """The run whose result a cell shows: the one cut off, if any, else the last."""
+    return next((r for r in rs if r["status"] == "time limit"), rs[-1])
+
+
+def _nodes(rs) -> str:
+    return f"{statistics.median(r['nodes'] for r in rs):.0f}"
+
+
 def _cell(rs, limit):
-    r = rs[-1]
+    r = _last(rs)
     t = _med(rs)
     spread = f" ({min(x['seconds'] for x in rs):.3g}-{max(x['seconds'] for x in rs):.3g})" if len(rs) > 1 else ""
-    if r["status"] == "time limit":
+    if _limited(rs):
         return f">{limit:g} (limit)", f"time limit, incumbent {_r(r['rho'])}, bound {_r(r['bound'])}"
     return f"{t:.3g}{spread}", f"{r['status']}, rho {_r(r['rho'])}"
 
@@ -227,9 +244,10 @@ def _r(v):
 
 
 def _agree(c) -> str:
-    a, b = c["hc"][-1], c["st"][-1]
+    a, b = _last(c["hc"]), _last(c["st"])
     if a["status"] == b["status"] == "optimal":
-        ok = abs(a["rho"] - b["rho"]) <= 2 * MIP_GAP * max(1.0, abs(a["rho"])) + 1e-6
+        ok = all(abs(x["rho"] - y["rho"]) <= 2 * MIP_GAP * max(1.0, abs(x["rho"])) + 1e-6
+                 for x in c["hc"] for y in c["st"])
         return "yes" if ok else f"**NO** ({_r(a['rho'])} vs {_r(b['rho'])})"
     if a["status"] == "optimal" and b["rho"] is not None:
         # stlpy's run was cut off: its incumbent must not beat the proved optimum, its bound must not undercut it.
@@ -240,7 +258,7 @@ def _agree(c) -> str:
 
 def _ratio(c) -> str:
     """stlpy's CPU seconds over hypercheck's (medians), the target's measure."""
-    a, b = c["hc"][-1], c["st"][-1]
+    a, b = _last(c["hc"]), _last(c["st"])
     ta, tb = max(_med(c["hc"], "cpu"), 1e-6), _med(c["st"], "cpu")
     if b["status"] == "time limit" and a["status"] == "optimal":
         return f">{tb / ta:.0f}x"
@@ -261,8 +279,10 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         "## STL planning: hypercheck's encoding vs stlpy's, same HiGHS",
         "",
         f"Both MILPs solved by highspy {_highs_version()} in this process, MIP gap {MIP_GAP:g}, same time limit,"
-        " HiGHS's default threads; solve times are medians over up to "
-        f"{runs} runs (a run that hits the time limit is not repeated). stlpy {_version('stlpy')}, its model"
+        " HiGHS's default threads; solve times and node counts are medians over up to "
+        f"{runs} runs, run k with HiGHS's random seed k on both models (HiGHS is deterministic for a seed, so"
+        " the seeds' median measures the encoding, not the luck of one branching path; a side that hits the"
+        " time limit is not run again). stlpy {_version('stlpy')}, its model"
         " exported as MPS by gurobipy. `hc` is hypercheck, `stlpy` stlpy's encoding; `end to end` is `hypercheck"
         " synth`'s own path (encode, HiGHS through highspy on one thread, decode, re-simulation, monitor). `speed-up` is the ratio of"
         " the CPU seconds of the solves (medians), `nodes` the branch-and-bound nodes HiGHS reports (hc / stlpy)."
@@ -281,7 +301,7 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         lines.append(
             f"| {c['name']} | {c['T']} | {hs['variables']} / {hs['binaries']} / {hs['rows']} |"
             f" {ss['variables']} / {ss['binaries']} / {ss['rows']} | {ht} | {hr} | {st_} | {sr} | {_ratio(c)} |"
-            f" {c['hc'][-1]['nodes']} / {c['st'][-1]['nodes']} |"
+            f" {_nodes(c['hc'])} / {_nodes(c['st'])} |"
             f" {_agree(c)} | {enc:.3f} ({share:.0f}%) | {statistics.median(c['build']):.2f} |"
             f" {c['e2e']:.2f} ({c['e2e_status']}, rho {_r(c['e2e_rho'])}) |")
     return "\n".join(lines), rows
