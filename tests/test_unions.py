@@ -189,3 +189,25 @@ def test_a_union_of_boxes_is_encoded_in_the_convex_hull_form():
                 # ... and appears in the member's face rows, over (copy, lam, margin copy), not big-M.
                 faces = [r for r in A[:, c].nonzero()[0] if A[r].nnz == 3 and milp.row_lo[r] == 0.0]
                 assert len(faces) >= 1 and all(lams <= set(A[r].indices.tolist()) for r in faces)
+
+
+def test_the_choices_of_a_must_hold_union_are_a_set_partition_by_default():
+    # G (A | B | C) in big-M form: at each step 2 binaries and a continuous last choice whose sum
+    # is exactly 1 by default (choices="one"), at least 1 with choices="any".  (The union cannot
+    # hold at step 0, where the state is fixed outside it: there the choices are bounded to 0.)
+    def choice_rows(formulation):
+        milp = _union_milp(formulation)
+        A = milp.A.tocsr()
+        integer = np.asarray(milp.integrality, bool)
+        rows = []
+        for r in range(milp.n_rows):
+            cols, vals = A[r].indices, A[r].data
+            if len(cols) == 3 and np.all(vals == 1.0) and integer[cols].sum() == 2:
+                rows.append((milp.row_lo[r], milp.row_hi[r]))
+        return rows
+
+    one = choice_rows(Formulation(unions="bigm"))
+    anyof = choice_rows(Formulation(unions="bigm", choices="any"))
+    assert len(one) == len(anyof) == 4  # one per step 0..3
+    assert all(lo == hi == 1.0 for lo, hi in one)
+    assert all(lo == 1.0 and hi == np.inf for lo, hi in anyof)
