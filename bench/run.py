@@ -137,15 +137,20 @@ def _replace(args) -> int:
         if name not in args.replace:
             continue
         print(f"running {name} ...", file=sys.stderr, flush=True)
-        new = fn(args.quick).strip()
-        title = new.splitlines()[0]
-        at = next((i for i, c in enumerate(body) if c.splitlines()[0] == title), None)
-        if at is None:
-            # A new section: at its place in SECTIONS' order (each earlier section is one chunk or more).
-            at = min(len(body), [n for n, _ in SECTIONS].index(name))
-            body.insert(at, new)
-        else:
-            body[at] = new
+        # A section may print several '## ' chunks (monitor: one trace, then trace sets): each
+        # replaces the chunk of its own title, or goes in after the previous one.
+        prev = None
+        for new in [c for c in _chunks(fn(args.quick).strip()) if c]:
+            title = new.splitlines()[0]
+            at = next((i for i, c in enumerate(body) if c.splitlines()[0] == title), None)
+            if at is None:
+                # A new chunk: after the section's previous chunk, else at the section's place in
+                # SECTIONS' order (each earlier section is one chunk or more).
+                at = prev + 1 if prev is not None else min(len(body), [n for n, _ in SECTIONS].index(name))
+                body.insert(at, new)
+            else:
+                body[at] = new
+            prev = at
     note = (f"Sections re-run on {datetime.date.today().isoformat()} with `python bench/run.py --replace"
             f" {' '.join(repr(n) if ' ' in n else n for n in args.replace)}`; {machine()}. The other sections"
             " are from the date above.")
