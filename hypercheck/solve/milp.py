@@ -157,6 +157,13 @@ class MILP:
                 "rows": self.n_rows, "nonzeros": int(self.A.nnz)}
 
 
+def _filled(shape, value) -> np.ndarray:
+    """A new float array of ``shape`` holding ``value`` broadcast to it (an error if it does not broadcast)."""
+    out = np.empty(shape)
+    out[...] = value
+    return out
+
+
 class Builder:
     """Accumulates variables, rows (as COO triplets) and objective coefficients."""
 
@@ -188,8 +195,8 @@ class Builder:
         k = int(np.prod(shape)) if shape else 1
         idx = np.arange(self.n, self.n + k).reshape(shape)
         self.n += k
-        self._lb.append(np.broadcast_to(np.asarray(lb, dtype=float), shape).reshape(-1).copy())
-        self._ub.append(np.broadcast_to(np.asarray(ub, dtype=float), shape).reshape(-1).copy())
+        self._lb.append(_filled(shape, lb).reshape(-1))
+        self._ub.append(_filled(shape, ub).reshape(-1))
         self._int.append(np.full(k, 1 if integer else 0, dtype=np.int8))
         self._lb_cache = self._ub_cache = None
         if name is not None:
@@ -234,18 +241,22 @@ class Builder:
 
         A column index of -1 marks an unused slot (rows of different lengths in one block).
         """
-        cols = np.atleast_2d(np.asarray(cols, dtype=np.int64))
-        vals = np.broadcast_to(np.asarray(vals, dtype=float), cols.shape)
+        # The encoder adds thousands of small blocks per MILP: broadcasting by assignment into a new
+        # array (numpy's C loop) rather than np.broadcast_to (a Python-level view) is most of its speed.
+        cols = np.asarray(cols, dtype=np.int64)
+        if cols.ndim != 2:
+            cols = np.atleast_2d(cols)
         r = cols.shape[0]
         if r == 0:
             return np.zeros(0, dtype=np.int64)
-        rows = np.broadcast_to(np.arange(self.m, self.m + r)[:, None], cols.shape)
+        vals = _filled(cols.shape, vals)
         keep = (cols >= 0) & (vals != 0.0)
-        self._rows_i.append(rows[keep])
+        ri = np.nonzero(keep)[0]  # row-major, the order of cols[keep]
+        self._rows_i.append(ri + self.m)
         self._rows_j.append(cols[keep])
         self._rows_v.append(vals[keep])
-        self._row_lo.append(np.broadcast_to(np.asarray(lo, dtype=float), (r,)).copy())
-        self._row_hi.append(np.broadcast_to(np.asarray(hi, dtype=float), (r,)).copy())
+        self._row_lo.append(_filled((r,), lo))
+        self._row_hi.append(_filled((r,), hi))
         out = np.arange(self.m, self.m + r)
         self.m += r
         return out

@@ -82,26 +82,31 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         else:
             s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
             s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))
-        for t in range(T, N):
-            # Midpoints and radii as lo/2 + hi/2 and hi/2 - lo/2: legal bounds near the float
-            # range (an input in [-9e307, 9e307]) would overflow ``hi - lo``.
-            m, r = _centre(lo[t], hi[t])
-            um, ur = _centre(ulo_t[t], uhi_t[t])
-            with np.errstate(over="ignore", invalid="ignore"):
-                mid = A[t] @ m + B[t] @ um + c[t]
-                rad = np.abs(A[t]) @ r + np.abs(B[t]) @ ur
+        # Midpoints and radii as lo/2 + hi/2 and hi/2 - lo/2: legal bounds near the float
+        # range (an input in [-9e307, 9e307]) would overflow ``hi - lo``. The inputs' and the
+        # absolute values of the matrices are taken for all steps at once; the recursion is per step.
+        UM, UR = _centre(ulo_t, uhi_t)
+        absA, absB = np.abs(A), np.abs(B)
+        exact = model is not None
+        with np.errstate(over="ignore", invalid="ignore"):
+            for t in range(T, N):
+                m, r = _centre(lo[t], hi[t])
+                mid = A[t] @ m + B[t] @ UM[t] + c[t]
+                rad = absA[t] @ r + absB[t] @ UR[t]
                 # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
                 # proof): the interval arithmetic rounds differently from the simulator, and a
                 # bound a few ulps inside a true trajectory would cut it off.  A linearisation
                 # proves nothing, so its bounds stay as computed.
-                slack = SLACK * (1.0 + np.abs(mid) + rad) if model is not None else 0.0
-                new_lo, new_hi = mid - rad - slack, mid + rad + slack
-            # Where the propagated interval leaves the float range (or is NaN: inf - inf), it
-            # bounds nothing: the state bounds alone are kept, which every trace obeys anyway.
-            new_lo = np.where(np.isnan(new_lo), -np.inf, new_lo)
-            new_hi = np.where(np.isnan(new_hi), np.inf, new_hi)
-            lo[t + 1] = np.maximum(new_lo, s_lo_t[t + 1])
-            hi[t + 1] = np.minimum(new_hi, s_hi_t[t + 1])
+                if exact:
+                    slack = SLACK * (1.0 + np.abs(mid) + rad)
+                    new_lo, new_hi = mid - rad - slack, mid + rad + slack
+                else:
+                    new_lo, new_hi = mid - rad, mid + rad
+                # Where the propagated interval leaves the float range (or is NaN: inf - inf), it
+                # bounds nothing: the state bounds alone are kept, which every trace obeys anyway
+                # (fmax and fmin take the other operand where one is NaN).
+                lo[t + 1] = np.fmax(new_lo, s_lo_t[t + 1])
+                hi[t + 1] = np.fmin(new_hi, s_hi_t[t + 1])
         # Halved, so that bounds near the float range do not overflow: lo > hi beyond rounding.
         empty = lo / 2 - hi / 2 > SLACK * (0.5 + np.abs(lo) / 2 + np.abs(hi) / 2)
         if empty.any():

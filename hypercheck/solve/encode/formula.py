@@ -224,6 +224,88 @@ def add_subformula(ctx: Context, f: C.Formula, inst: Instance, states: StateVars
     return enc.blocks
 
 
+_SHAPES: dict[tuple, tuple] = {}
+_SHAPES_SIZE = 4096
+
+
+def _hull_shape(node: C.Formula, form, inst: Instance):
+    """The structure of ``node``'s hull form for the trace sources of ``inst``, or None (big-M); cached.
+
+    Everything that does not depend on the requested steps or the state bounds: the members,
+    the state columns they read (decision, state, step offset), the copies and the rows over
+    them. A linearised solve encodes the same body 17-40 times, so this is computed once per
+    node, formulation and pattern of sources (which positions are decision traces, and which),
+    keyed by the node's identity (the entry holds the node, so its id is not reused while cached).
+    The arrays are read-only: every encoding shares them.
+    """
+    sources = tuple(s.index if isinstance(s, Decision) else None for s in inst.sources)
+    key = (id(node), form, sources)
+    hit = _SHAPES.get(key)
+    if hit is not None and hit[0] is node:
+        return hit[1]
+    out = _hull_shape_of(node, form, sources)
+    if len(_SHAPES) >= _SHAPES_SIZE:
+        _SHAPES.pop(next(iter(_SHAPES)))  # the oldest entry
+    _SHAPES[key] = (node, out)
+    return out
+
+
+def _hull_shape_of(node: C.Formula, form, sources: tuple):
+    members = _flatten(node)
+    if members is None or len(members) < 2:
+        return None
+    if isinstance(node, C.Eventually):
+        # Members over one step only (F of a predicate or of a union): measured, F of a G
+        # window (members of many steps) gave HiGHS a larger LP for no fewer nodes.
+        shape = form.eventually if all(len({dt for _, dt in m}) == 1 for m in members) else "free"
+    elif all(len(m) == 1 and len(m[0][0].rows) == 1 for m in members):
+        shape = form.faces
+    else:
+        shape = form.unions
+    if shape != "hull":
+        return None
+    keys: dict[tuple[int, int, int], int] = {}  # (decision, state, step offset) -> column of x
+    copies: dict[tuple[int, int], int] = {}  # (member, column of x) -> copy
+    rows = []  # (member, {copy: coef}, const, strict)
+    for j, m in enumerate(members):
+        for atom, dt in m:
+            if atom.kind is C.AtomKind.EQUAL:
+                return None
+            for row in atom.rows:
+                lf = linear_form(row)
+                if lf is None:
+                    return None
+                coefs, c0 = lf
+                terms: dict[int, float] = {}
+                for v, c in coefs.items():
+                    if c == 0.0:
+                        continue
+                    d = sources[v.trace]
+                    if d is None:  # a fixed trace
+                        return None
+                    col = keys.setdefault((d, v.index, dt), len(keys))
+                    cp = copies.setdefault((j, col), len(copies))
+                    terms[cp] = terms.get(cp, 0.0) + c
+                rows.append((j, terms, c0, atom.strict))
+    if not keys:
+        return None
+    order = tuple(sorted(keys, key=keys.get))
+    reach = max(dt for m in members for _, dt in m)
+    W = max(1, max(len(r[1]) for r in rows))
+    copy = np.full((len(rows), W), -1, dtype=np.int64)
+    vals = np.zeros((len(rows), W))
+    for r, (_, terms, _, _) in enumerate(rows):
+        copy[r, :len(terms)] = list(terms)
+        vals[r, :len(terms)] = list(terms.values())
+    cp_order = sorted(copies, key=copies.get)
+    arrays = (np.array([c[0] for c in cp_order]), np.array([c[1] for c in cp_order]),
+              np.array([r[0] for r in rows]), copy, vals,
+              np.array([r[2] for r in rows], dtype=float), np.array([r[3] for r in rows], dtype=bool))
+    for a in arrays:
+        a.flags.writeable = False
+    return (len(members), order, reach, *arrays)
+
+
 class _FormulaEncoder:
     def __init__(self, ctx: Context, states: StateVars, reference: Reference | None, cuts: bool = False):
         self.ctx = ctx
@@ -272,6 +354,19 @@ class _FormulaEncoder:
 
     def _dedupe(self, t: np.ndarray, ind: np.ndarray):
         """One indicator per requested time: ONE if any request must hold, else a dominating one."""
+        # Fast paths, with the general path's result: every request must hold (the distinct
+        # steps under ONE), or no step is requested twice (the must-hold steps, then the rest,
+        # each in time order, under their own indicators).
+        must = ind == ONE
+        if must.all():
+            t = np.unique(t)
+            return t, np.full(len(t), ONE, dtype=np.int64)
+        by_t = np.argsort(t, kind="stable")
+        ts = t[by_t]
+        if len(ts) < 2 or (ts[1:] != ts[:-1]).all():
+            m = must[by_t]
+            return np.concatenate([ts[m], ts[~m]]), np.concatenate([np.full(int(m.sum()), ONE, dtype=np.int64),
+                                                                   ind[by_t][~m]])
         # The distinct (t, ind) pairs in lexicographic order, as one integer key each (np.unique
         # over columns of a 2-row array is many times slower, and this runs per node and encode).
         off = int(ind.min())
@@ -353,68 +448,20 @@ class _FormulaEncoder:
         """
         if self.cuts:
             return None
-        members = _flatten(node)
-        if members is None or len(members) < 2:
+        shape = _hull_shape(node, self.ctx.formulation, inst)
+        if shape is None:
             return None
-        form = self.ctx.formulation
-        if isinstance(node, C.Eventually):
-            # Members over one step only (F of a predicate or of a union): measured, F of a G
-            # window (members of many steps) gave HiGHS a larger LP for no fewer nodes.
-            shape = form.eventually if all(len({dt for _, dt in m}) == 1 for m in members) else "free"
-        elif all(len(m) == 1 and len(m[0][0].rows) == 1 for m in members):
-            shape = form.faces
-        else:
-            shape = form.unions
-        if shape != "hull":
-            return None
+        k, order, reach, cp_member, cp_col, member, copy, vals, const, strict = shape
         N = self.states.x[0].shape[0] - 1
-        if t.max() + max(dt for m in members for _, dt in m) > N:
-            return None
-        keys: dict[tuple[int, int, int], int] = {}  # (decision, state, step offset) -> column of x
-        copies: dict[tuple[int, int], int] = {}  # (member, column of x) -> copy
-        rows = []  # (member, {copy: coef}, const, strict)
-        for j, m in enumerate(members):
-            for atom, dt in m:
-                if atom.kind is C.AtomKind.EQUAL:
-                    return None
-                for row in atom.rows:
-                    lf = linear_form(row)
-                    if lf is None:
-                        return None
-                    coefs, c0 = lf
-                    terms: dict[int, float] = {}
-                    for v, c in coefs.items():
-                        if c == 0.0:
-                            continue
-                        src = inst.sources[v.trace]
-                        if not isinstance(src, Decision):
-                            return None
-                        col = keys.setdefault((src.index, v.index, dt), len(keys))
-                        cp = copies.setdefault((j, col), len(copies))
-                        terms[cp] = terms.get(cp, 0.0) + c
-                    rows.append((j, terms, c0, atom.strict))
-        if not keys:
+        if t.max() + reach > N:
             return None
         st = self.states
-        order = sorted(keys, key=keys.get)
         x = np.stack([st.x[d][t + dt, i] for d, i, dt in order], axis=1)
         xlo = np.stack([st.lo[d][t + dt, i] for d, i, dt in order], axis=1)
         xhi = np.stack([st.hi[d][t + dt, i] for d, i, dt in order], axis=1)
         if not (np.isfinite(xlo).all() and np.isfinite(xhi).all()) or max(np.abs(xlo).max(), np.abs(xhi).max()) >= INF_BOUND:
             return None
-        W = max(1, max(len(r[1]) for r in rows))
-        copy = np.full((len(rows), W), -1, dtype=np.int64)
-        vals = np.zeros((len(rows), W))
-        for r, (_, terms, _, _) in enumerate(rows):
-            copy[r, :len(terms)] = list(terms)
-            vals[r, :len(terms)] = list(terms.values())
-        cp_order = sorted(copies, key=copies.get)
-        cp_member = np.array([c[0] for c in cp_order])
-        cp_col = np.array([c[1] for c in cp_order])
-        member = np.array([r[0] for r in rows])
-        const = np.array([r[2] for r in rows], dtype=float)
-        strict = np.array([r[3] for r in rows], dtype=bool)
-        return len(members), x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict
+        return k, x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict
 
     def _hull(self, t: np.ndarray, ind: np.ndarray, parts) -> None:
         """The convex-hull form of a disjunction of polytopes (see :class:`HullBlock`)."""
@@ -425,27 +472,37 @@ class _FormulaEncoder:
         lam = self._choose(ind, k, exact=True)
         xs = b.add_vars((n, C_), np.minimum(xlo, 0.0)[:, cp_col], np.maximum(xhi, 0.0)[:, cp_col])
         must = ind == ONE
-        # x_v - sum_(i uses v) xs_iv within (1 - sum_(i uses v) lam_i) [lo_v, hi_v]
+        # x_v - sum_(i uses v) xs_iv within (1 - sum_(i uses v) lam_i) [lo_v, hi_v]; where every member
+        # uses v and ind is 1, the copies add up to x_v instead. All columns at once, the rows in the
+        # order (column v, kind: sum / lower / upper, request), one block.
         users = [np.nonzero(cp_col == v)[0] for v in range(V)]
         width = max(len(u) for u in users)
-        for v in range(V):
-            u = users[v]
-            pad = width - len(u)
-            cols = np.concatenate([x[:, v:v + 1], xs[:, u], lam[:, cp_member[u]], np.full((n, 2 * pad), -1)], axis=1)
-            lo_v, hi_v = xlo[:, v], xhi[:, v]
-            base = np.concatenate([np.ones((n, 1)), -np.ones((n, len(u)))], axis=1)
-            if len(u) == k:  # every member uses v: where ind is 1 the copies add up to x
-                e = np.concatenate([x[must, v:v + 1], xs[must][:, u]], axis=1)
-                b.add_rows(e, base[must], 0.0, 0.0)
-                sel = ~must
-            else:
-                sel = np.ones(n, dtype=bool)
-            if sel.any():
-                def block(c):
-                    return np.concatenate([base[sel], np.repeat(c[sel, None], len(u), axis=1),
-                                           np.zeros((sel.sum(), 2 * pad))], axis=1)
-                b.add_rows(cols[sel], block(lo_v), lo_v[sel], np.inf)
-                b.add_rows(cols[sel], block(hi_v), -np.inf, hi_v[sel])
+        U = np.full((V, width), -1, dtype=np.int64)
+        for v, u in enumerate(users):
+            U[v, :len(u)] = u
+        has = U >= 0
+        Uc = np.maximum(U, 0)
+        XS = np.where(has[None], xs[:, Uc], -1)  # (n, V, width)
+        LAM = np.where(has[None], lam[:, cp_member[Uc]], -1)
+        X = x[:, :, None]
+        none = np.full((n, V, width), -1, dtype=np.int64)
+        rcols = np.stack([np.concatenate([X, XS, none], axis=2),
+                          np.concatenate([X, XS, LAM], axis=2),
+                          np.concatenate([X, XS, LAM], axis=2)], axis=0)  # (kind, n, V, 1 + 2 width)
+        one = np.ones((n, V, 1))
+        minus = np.where(has[None], -1.0, 0.0) * np.ones((n, 1, 1))
+        rvals = np.stack([np.concatenate([one, minus, np.zeros((n, V, width))], axis=2),
+                          np.concatenate([one, minus, np.repeat(xlo[:, :, None], width, axis=2)], axis=2),
+                          np.concatenate([one, minus, np.repeat(xhi[:, :, None], width, axis=2)], axis=2)], axis=0)
+        full = np.array([len(u) == k for u in users])  # (V,)
+        sel = np.where(full[None, :], ~must[:, None], True)  # (n, V): the requests with bound rows
+        exists = np.stack([full[None, :] & must[:, None], sel, sel], axis=0)  # (kind, n, V)
+        lo_b = np.stack([np.zeros((n, V)), xlo, np.full((n, V), -np.inf)], axis=0)
+        hi_b = np.stack([np.zeros((n, V)), np.full((n, V), np.inf), xhi], axis=0)
+        order = (2, 0, 1)  # (V, kind, n): column by column, as the rows are read
+        keep = exists.transpose(order)
+        b.add_rows(rcols.transpose(order + (3,))[keep], rvals.transpose(order + (3,))[keep],
+                   lo_b.transpose(order)[keep], hi_b.transpose(order)[keep])
         # xs_iv within lam_i [lo_v, hi_v]
         lam_c = lam[:, cp_member]
         pair = np.stack([xs.reshape(-1), lam_c.reshape(-1)], axis=1)
