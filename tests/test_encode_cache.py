@@ -121,6 +121,7 @@ def test_every_linearisation_step_encodes_the_milp_a_fresh_encoding_gives(path, 
         for kw in kinds:
             warm = encode(problem, reference=ref, **kw).milp
             F._PREPARED.clear()
+            F._SHAPES.clear()
             fresh_spec = _spec(path)  # new objects: nothing hashed, nothing normalised yet
             fresh = Problem(fresh_spec, fresh_spec.body, n, instances_of(fresh_spec, {})[1], fresh_spec.objective,
                             ties=ties)
@@ -135,6 +136,31 @@ def test_the_normal_form_of_a_body_is_computed_once_per_body_object():
     # An equal body that is another object is normalised on its own (its atoms keep their labels).
     other = _spec("specs/paper/anonymity3.hstl").body
     assert other == spec.body and F._prepared(other)[0] is not root
+
+
+def test_the_hull_forms_structure_is_cached_per_pattern_of_sources():
+    # The same body over other trace sources (the decision traces swapped, a fixed trace in a
+    # position): each encoding, made after the others filled the cache, is the one an empty cache gives.
+    from hypercheck.solve.problem import Decision, Fixed, Instance
+
+    spec = api.loads(double_integrator() + "horizon 8\nregion G = box(pos: [7, 8] x [8, 9])\n"
+                     "region H = box(pos: [1, 2] x [0, 3])\nformula exists a. exists b."
+                     " F[0, 8] (a.pos in G | b.pos in H) & G[0, 8] (b.pos not in G)\n")
+    n, (inst,) = instances_of(spec, {})
+    fixed = Fixed(np.full((spec.horizon + 1, len(spec.system.states)), 7.5))
+    patterns = [inst.sources, inst.sources[::-1], (inst.sources[0], fixed), (fixed, inst.sources[1])]
+    assert all(isinstance(s, Decision) for s in inst.sources)
+
+    def milp(sources):
+        return encode(Problem(spec, spec.body, n, (Instance(tuple(sources)),), None),
+                      margins=Margins("shared", 0.0)).milp
+
+    F._SHAPES.clear()
+    warm = [milp(s) for s in patterns]
+    assert any(shape is not None for _, shape in F._SHAPES.values())  # the hull form was used
+    for sources, m in zip(patterns, warm, strict=True):
+        F._SHAPES.clear()
+        _assert_same_milp(m, milp(sources))
 
 
 def _dedupe_reference(self, t, ind):
