@@ -9,6 +9,7 @@ without the encoder's indices leaking out.
 from __future__ import annotations
 
 import contextlib
+import math
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -192,7 +193,7 @@ class Builder:
     def add_vars(self, shape, lb, ub, integer: bool = False, name: str | None = None) -> np.ndarray:
         """Indices (of the given shape) of new variables with these bounds."""
         shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
-        k = int(np.prod(shape)) if shape else 1
+        k = int(math.prod(shape))
         idx = np.arange(self.n, self.n + k).reshape(shape)
         self.n += k
         self._lb.append(_filled(shape, lb).reshape(-1))

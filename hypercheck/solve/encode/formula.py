@@ -15,6 +15,7 @@ and of :class:`HullBlock`: a disjunction of polytopes in the convex-hull form
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -289,8 +290,8 @@ def _hull_shape_of(node: C.Formula, form, sources: tuple):
                 rows.append((j, terms, c0, atom.strict))
     if not keys:
         return None
-    order = tuple(sorted(keys, key=keys.get))
-    reach = max(dt for m in members for _, dt in m)
+    k = len(members)
+    order = np.array(sorted(keys, key=keys.get), dtype=np.int64).reshape(-1, 3)  # (decision, state, offset)
     W = max(1, max(len(r[1]) for r in rows))
     copy = np.full((len(rows), W), -1, dtype=np.int64)
     vals = np.zeros((len(rows), W))
@@ -298,12 +299,39 @@ def _hull_shape_of(node: C.Formula, form, sources: tuple):
         copy[r, :len(terms)] = list(terms)
         vals[r, :len(terms)] = list(terms.values())
     cp_order = sorted(copies, key=copies.get)
-    arrays = (np.array([c[0] for c in cp_order]), np.array([c[1] for c in cp_order]),
-              np.array([r[0] for r in rows]), copy, vals,
-              np.array([r[2] for r in rows], dtype=float), np.array([r[3] for r in rows], dtype=bool))
-    for a in arrays:
-        a.flags.writeable = False
-    return (len(members), order, reach, *arrays)
+    cp_member = np.array([c[0] for c in cp_order], dtype=np.int64)
+    cp_col = np.array([c[1] for c in cp_order], dtype=np.int64)
+    users = [np.nonzero(cp_col == v)[0] for v in range(len(order))]
+    U = np.full((len(order), max(len(u) for u in users)), -1, dtype=np.int64)
+    for v, u in enumerate(users):
+        U[v, :len(u)] = u
+    shape = _HullShape(k, order[:, 0], order[:, 1], order[:, 2], int(order[:, 2].max()), cp_member, cp_col,
+                       np.array([r[0] for r in rows], dtype=np.int64), copy, vals,
+                       np.array([r[2] for r in rows], dtype=float), np.array([r[3] for r in rows], dtype=bool),
+                       U, np.array([len(u) == k for u in users]))
+    for a in shape:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return shape
+
+
+class _HullShape(NamedTuple):
+    """The structure of a union's hull form (see :func:`_hull_shape`); every array read-only."""
+
+    k: int  # members
+    dec: np.ndarray  # (V,) per state column of the form: its decision trace,
+    state: np.ndarray  # (V,) its state,
+    offset: np.ndarray  # (V,) and its step offset from the requested step
+    reach: int  # the largest offset
+    cp_member: np.ndarray  # (C,) per copy: its member
+    cp_col: np.ndarray  # (C,) and the column it copies
+    member: np.ndarray  # (R,) per row: its member,
+    copy: np.ndarray  # (R, W) the copies it reads (-1 unused),
+    vals: np.ndarray  # (R, W) their coefficients,
+    const: np.ndarray  # (R,) its constant,
+    strict: np.ndarray  # (R,) and whether it is strict
+    users: np.ndarray  # (V, width) per column: the copies of it (-1 padding)
+    full: np.ndarray  # (V,) whether every member uses the column
 
 
 class _FormulaEncoder:
@@ -317,6 +345,7 @@ class _FormulaEncoder:
         self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
         self.label = ""  # the source text of the atom being encoded
         self.span = None  # and where it is written
+        self._stack = None  # the decision traces' state columns and bounds, stacked (see _stacked)
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
@@ -451,21 +480,27 @@ class _FormulaEncoder:
         shape = _hull_shape(node, self.ctx.formulation, inst)
         if shape is None:
             return None
-        k, order, reach, cp_member, cp_col, member, copy, vals, const, strict = shape
         N = self.states.x[0].shape[0] - 1
-        if t.max() + reach > N:
+        if t.max() + shape.reach > N:
             return None
-        st = self.states
-        x = np.stack([st.x[d][t + dt, i] for d, i, dt in order], axis=1)
-        xlo = np.stack([st.lo[d][t + dt, i] for d, i, dt in order], axis=1)
-        xhi = np.stack([st.hi[d][t + dt, i] for d, i, dt in order], axis=1)
+        X, LO, HI = self._stacked()
+        at = (shape.dec[None, :], t[:, None] + shape.offset[None, :], shape.state[None, :])  # (n, V) each
+        x, xlo, xhi = X[at], LO[at], HI[at]
         if not (np.isfinite(xlo).all() and np.isfinite(xhi).all()) or max(np.abs(xlo).max(), np.abs(xhi).max()) >= INF_BOUND:
             return None
-        return k, x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict
+        return shape, x, xlo, xhi
+
+    def _stacked(self):
+        """The state columns and bounds of every decision trace as ``(n_dec, N+1, nx)`` arrays (once per encoding)."""
+        if self._stack is None:
+            st = self.states
+            self._stack = (np.stack(st.x), np.stack(st.lo), np.stack(st.hi))
+        return self._stack
 
     def _hull(self, t: np.ndarray, ind: np.ndarray, parts) -> None:
         """The convex-hull form of a disjunction of polytopes (see :class:`HullBlock`)."""
-        k, x, xlo, xhi, cp_member, cp_col, member, copy, vals, const, strict = parts
+        shape, x, xlo, xhi = parts
+        k, cp_member, cp_col, U = shape.k, shape.cp_member, shape.cp_col, shape.users
         n, V = x.shape
         C_ = len(cp_member)
         b = self.b
@@ -475,11 +510,7 @@ class _FormulaEncoder:
         # x_v - sum_(i uses v) xs_iv within (1 - sum_(i uses v) lam_i) [lo_v, hi_v]; where every member
         # uses v and ind is 1, the copies add up to x_v instead. All columns at once, the rows in the
         # order (column v, kind: sum / lower / upper, request), one block.
-        users = [np.nonzero(cp_col == v)[0] for v in range(V)]
-        width = max(len(u) for u in users)
-        U = np.full((V, width), -1, dtype=np.int64)
-        for v, u in enumerate(users):
-            U[v, :len(u)] = u
+        width = U.shape[1]
         has = U >= 0
         Uc = np.maximum(U, 0)
         XS = np.where(has[None], xs[:, Uc], -1)  # (n, V, width)
@@ -494,7 +525,7 @@ class _FormulaEncoder:
         rvals = np.stack([np.concatenate([one, minus, np.zeros((n, V, width))], axis=2),
                           np.concatenate([one, minus, np.repeat(xlo[:, :, None], width, axis=2)], axis=2),
                           np.concatenate([one, minus, np.repeat(xhi[:, :, None], width, axis=2)], axis=2)], axis=0)
-        full = np.array([len(u) == k for u in users])  # (V,)
+        full = shape.full
         sel = np.where(full[None, :], ~must[:, None], True)  # (n, V): the requests with bound rows
         exists = np.stack([full[None, :] & must[:, None], sel, sel], axis=0)  # (kind, n, V)
         lo_b = np.stack([np.zeros((n, V)), xlo, np.full((n, V), -np.inf)], axis=0)
@@ -510,13 +541,14 @@ class _FormulaEncoder:
         b.add_rows(pair, np.stack([np.ones_like(hi_c), -hi_c], axis=1), -np.inf, 0.0)
         b.add_rows(pair, np.stack([np.ones_like(lo_c), -lo_c], axis=1), 0.0, np.inf)
         # each row's range over the bounds of the columns its copies stand for
+        copy, vals, const = shape.copy, shape.vals, shape.const
         used = copy >= 0
         colv = np.where(used, cp_col[np.maximum(copy, 0)], 0)
         a_lo = vals[None] * xlo[:, colv]
         a_hi = vals[None] * xhi[:, colv]
         lo = const[None, :] + np.where(used[None], np.minimum(a_lo, a_hi), 0.0).sum(axis=2)
         hi = const[None, :] + np.where(used[None], np.maximum(a_lo, a_hi), 0.0).sum(axis=2)
-        self.blocks.append(HullBlock(ind.copy(), lam, xs, member, copy, vals, const, strict, lo, hi))
+        self.blocks.append(HullBlock(ind.copy(), lam, xs, shape.member, copy, vals, const, shape.strict, lo, hi))
 
     def _node(self, node, t, ind, inst, requests):
         match node:
