@@ -8,6 +8,7 @@ without the encoder's indices leaking out.
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import math
 import dataclasses
@@ -173,7 +174,7 @@ class Builder:
         self._ub: list[np.ndarray] = []
         self._int: list[np.ndarray] = []
         self.n = 0
-        self._rows_i: list[np.ndarray] = []
+        self._row_shape: list[tuple[int, int]] = []  # (rows, slots per row) of each block
         self._rows_j: list[np.ndarray] = []
         self._rows_v: list[np.ndarray] = []
         self._row_lo: list[np.ndarray] = []
@@ -183,6 +184,7 @@ class Builder:
         self.c0 = 0.0
         self.groups: dict[str, np.ndarray] = {}
         self._big_ms: list[np.ndarray] = []
+        self._starts: list[int] = []  # the first variable of each chunk of _lb / _ub
         self._lb_cache: np.ndarray | None = None
         self._ub_cache: np.ndarray | None = None
         self._ub_mods: list[tuple[np.ndarray, float]] = []
@@ -195,6 +197,7 @@ class Builder:
         shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
         k = int(math.prod(shape))
         idx = np.arange(self.n, self.n + k).reshape(shape)
+        self._starts.append(self.n)
         self.n += k
         self._lb.append(_filled(shape, lb).reshape(-1))
         self._ub.append(_filled(shape, ub).reshape(-1))
@@ -225,6 +228,19 @@ class Builder:
         return self._lb_cache, self._ub_cache
 
     def bounds_of(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds given to variables ``idx`` when they were added (before ``tighten_ub``)."""
+        idx = np.asarray(idx)
+        if idx.size <= 4:
+            # A margin variable, asked for once per row block while variables are still being
+            # added: read from its own chunk (concatenating every chunk each time is quadratic).
+            flat = idx.reshape(-1)
+            lo, hi = np.empty(flat.size), np.empty(flat.size)
+            for j, i in enumerate(flat.tolist()):
+                if not 0 <= i < self.n:
+                    raise IndexError(f"variable {i} is not in the model ({self.n} variables)")
+                c = bisect.bisect_right(self._starts, i) - 1
+                lo[j], hi[j] = self._lb[c][i - self._starts[c]], self._ub[c][i - self._starts[c]]
+            return lo.reshape(idx.shape), hi.reshape(idx.shape)
         lb, ub = self._bounds()
         return lb[idx], ub[idx]
 
@@ -242,20 +258,18 @@ class Builder:
 
         A column index of -1 marks an unused slot (rows of different lengths in one block).
         """
-        # The encoder adds thousands of small blocks per MILP: broadcasting by assignment into a new
-        # array (numpy's C loop) rather than np.broadcast_to (a Python-level view) is most of its speed.
-        cols = np.asarray(cols, dtype=np.int64)
+        # The encoder adds thousands of small blocks per MILP, so a block is only stored here
+        # (flattened, row-major); the unused slots and zero coefficients are dropped in ``build``,
+        # for all blocks at once, in the same order.
+        cols = np.array(cols, dtype=np.int64)  # a copy: the caller may reuse its array
         if cols.ndim != 2:
             cols = np.atleast_2d(cols)
-        r = cols.shape[0]
+        r, k = cols.shape
         if r == 0:
             return np.zeros(0, dtype=np.int64)
-        vals = _filled(cols.shape, vals)
-        keep = (cols >= 0) & (vals != 0.0)
-        ri = np.nonzero(keep)[0]  # row-major, the order of cols[keep]
-        self._rows_i.append(ri + self.m)
-        self._rows_j.append(cols[keep])
-        self._rows_v.append(vals[keep])
+        self._rows_j.append(cols.reshape(-1))
+        self._rows_v.append(_filled(cols.shape, vals).reshape(-1))
+        self._row_shape.append((r, k))
         self._row_lo.append(_filled((r,), lo))
         self._row_hi.append(_filled((r,), hi))
         out = np.arange(self.m, self.m + r)
@@ -287,11 +301,12 @@ class Builder:
         c = np.zeros(self.n)
         for i, v in self._obj.items():
             c[i] = v
-        if self._rows_i:
-            A = sp.csr_matrix(
-                (np.concatenate(self._rows_v), (np.concatenate(self._rows_i), np.concatenate(self._rows_j))),
-                shape=(self.m, self.n),
-            )
+        if self._rows_j:
+            J, V = np.concatenate(self._rows_j), np.concatenate(self._rows_v)
+            shape = np.array(self._row_shape, dtype=np.int64)
+            I = np.repeat(np.arange(self.m), np.repeat(shape[:, 1], shape[:, 0]))
+            keep = (J >= 0) & (V != 0.0)
+            A = sp.csr_matrix((V[keep], (I[keep], J[keep])), shape=(self.m, self.n))
             row_lo, row_hi = np.concatenate(self._row_lo), np.concatenate(self._row_hi)
         else:
             A = sp.csr_matrix((0, self.n))
