@@ -188,30 +188,40 @@ def _cli_cpu(args: list[str], runs: int) -> float:
     return statistics.median(times[1:])
 
 
-def _cli_in_process(args: list[str], runs: int) -> float:
-    """Median CPU seconds of ``hypercheck.cli.main(args)`` called in this (warm) process.
-
-    Everything one invocation does (argument parsing, reading and checking the spec, reading
-    the traces, monitoring, the report), without the interpreter's start-up and the imports,
-    which the start-up column and the start-up section measure.
-    """
+def _cli_call(args: list[str]) -> float:
+    """CPU seconds of one ``hypercheck.cli.main(args)`` call in this process (its output swallowed)."""
     import contextlib
     import io
 
     from hypercheck.cli import main
 
-    times = []
-    for _ in range(runs + 1):  # the first call warms the caches (grammar, file system)
-        out = io.StringIO()
-        c0 = time.process_time()
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-            code = main(args)
-        times.append(time.process_time() - c0)
-        assert code in (0, 1), f"hypercheck {' '.join(args)} exited {code}: {out.getvalue()[-500:]}"
-    return statistics.median(times[1:])
+    out = io.StringIO()
+    c0 = time.process_time()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        code = main(args)
+    seconds = time.process_time() - c0
+    assert code in (0, 1), f"hypercheck {' '.join(args)} exited {code}: {out.getvalue()[-500:]}"
+    return seconds
 
 
-_NOISE = 0.005  # seconds: differences of whole-process CPU times below this are noise
+def _cli_in_process(full: list[str], short: list[str], runs: int) -> tuple[float, float]:
+    """The CLI entry point in a warm process: (median CPU s of a call on ``full``, median paired extra over ``short``).
+
+    A call is everything one invocation does (argument parsing, reading and checking the spec,
+    reading the traces, monitoring, the report) without the interpreter's start-up and the
+    imports. ``short`` is the same command on the shortest trace the formula accepts: the
+    extra CPU of ``full`` over it is what the command costs per trace beyond its fixed costs
+    (the arguments and the spec), which is what RTAMT's figure is (its ``parse()`` is not timed).
+    The two calls alternate and the extra is the median of the pairs' differences, so a
+    change of the machine's speed during the run moves both sides of a pair alike.
+    """
+    _cli_call(full), _cli_call(short)  # warm the caches (grammar, file system)
+    calls, extras = [], []
+    for _ in range(runs):
+        a, b = _cli_call(full), _cli_call(short)
+        calls.append(a)
+        extras.append(a - b)
+    return statistics.median(calls), statistics.median(extras)
 
 
 def _depth(spec) -> int:
@@ -232,7 +242,7 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
     runs = 1 if quick else 3
     rng = np.random.default_rng(1)
     x = _signal(n)
-    api_up, cli_up, warm_up, rows, disagree = [], [], [], [], 0
+    api_up, warm_up, extra_up, rows, disagree = [], [], [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
         traces = {ext: str(Path(tmp) / f"x.{ext}") for ext in ("npz", "csv")}
         for path in traces.values():
@@ -248,38 +258,40 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
             spec_path.write_text(SYSTEM + f"horizon {n - 1}\nformula exists a. {body}\n")
             # Start-up: the same command on the shortest trace the formula accepts (depth + 1 samples).
             write_signals(short, SignalSet(("0",), ("x",), x[None, : _depth(spec) + 1, None]))
-            start = _cli_cpu(["monitor", str(spec_path), "--traces", short, "-q"], runs)
-            whole = {ext: _cli_cpu(["monitor", str(spec_path), "--traces", p, "-q"], runs) for ext, p in traces.items()}
-            warm = _cli_in_process(["monitor", str(spec_path), "--traces", traces["npz"], "-q"], 5 * runs)
+            cmd = ["monitor", str(spec_path), "--traces"]
+            start = _cli_cpu([*cmd, short, "-q"], runs)
+            whole = {ext: _cli_cpu([*cmd, p, "-q"], runs) for ext, p in traces.items()}
+            warm, extra = _cli_in_process([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 10 * runs)
             r = statistics.median(rt)
             h = statistics.median(ht)
             api_up.append(r / h)
             warm_up.append(r / warm)
-            extra = whole["npz"] - start
-            cli_up.append(r / max(extra, _NOISE))
-            cli = f"{r / extra:,.0f}x" if extra > _NOISE else f"over {r / _NOISE:,.0f}x (extra < {_NOISE:g} s)"
+            # A trace this short can cost less than the noise of a pair: no figure then, and none in the median.
+            per_trace = f"{r / extra:,.0f}x" if extra > 0 else "not measurable (extra <= 0)"
+            if extra > 0:
+                extra_up.append(r / extra)
             rows.append(f"| {i + 1} | `{body if len(body) <= 70 else body[:67] + '...'}` | {h:.5f} | {r:.3f} |"
-                        f" {r / h:,.0f}x | {warm:.4f} | {r / warm:,.0f}x | {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} |"
-                        f" {cli} | {'yes' if hv == rv else '**NO**'} |")
+                        f" {r / h:,.0f}x | {warm:.4f} | {r / warm:,.0f}x | {extra:.4f} | {per_trace} |"
+                        f" {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} | {'yes' if hv == rv else '**NO**'} |")
     return "\n".join([
         f"### Random nested formulas over {n:,} samples: api.monitor and `hypercheck monitor` vs RTAMT", "",
-        f"{count} random formulas (seed 1); api.monitor: median of {5 * runs} calls; RTAMT: median of {runs};"
-        f" the command line: median CPU seconds (user + system) of {runs} whole processes after a warm-up, the"
-        " traces in an .npz (and, beside it, a CSV) file; `start-up` is the same command on the shortest trace"
-        " the formula accepts (depth + 1 samples), and the CLI speed-up is RTAMT's time over the extra CPU of"
-        f" the whole .npz trace (below {_NOISE:g} s, the noise of whole-process timing, it is given as a bound;"
-        " the median then counts it as that bound). `CLI call` is the command line's entry point,"
-        f" `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, in a warm process (median CPU"
-        f" of {5 * runs} calls after one warm-up): everything an invocation does (its arguments, reading and"
-        " checking the spec, reading the traces, the monitor, the report) but the interpreter's start-up and"
-        " the imports, which the start-up column (and the start-up section) give.", "",
-        f"Median speed-up: **api.monitor {statistics.median(api_up):,.0f}x**, **the CLI call"
-        f" {statistics.median(warm_up):,.0f}x**, **`hypercheck monitor` as a whole process minus start-up"
-        f" {statistics.median(cli_up):,.0f}x** RTAMT; robustness at 0 agrees on"
-        f" {count - disagree} of {count}.", "",
-        "| # | formula | api.monitor s | RTAMT s | speed-up | CLI call CPU s | CLI call speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s |"
-        " CLI speed-up | agree |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"{count} random formulas (seed 1). api.monitor: median of {5 * runs} calls; RTAMT: median of {runs}"
+        " `evaluate` calls (its `parse()` is not timed). `CLI call` is the command line's entry point,"
+        " `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, in a warm process: everything"
+        " an invocation does (its arguments, reading and checking the spec, reading the traces, the monitor,"
+        " the report) but the interpreter's start-up and the imports; `CLI per trace` is what such a call"
+        " costs beyond the same call on the shortest trace the formula accepts (depth + 1 samples): the"
+        " command's cost for the trace, without its fixed costs (the arguments and the spec), as RTAMT's"
+        f" figure is without its parse. Both from {10 * runs} alternating pairs of calls (the extra is the"
+        " median of the pairs' differences). The last three columns are whole processes (median CPU"
+        f" seconds, user + system, of {runs} after a warm-up): on the shortest trace (`start-up`), and on the"
+        " whole trace in an .npz and in a CSV file.", "",
+        f"Median speed-up over RTAMT: **api.monitor {statistics.median(api_up):,.0f}x**, **the CLI per trace"
+        f" {statistics.median(extra_up) if extra_up else float('nan'):,.0f}x**, the CLI call with its fixed costs"
+        f" {statistics.median(warm_up):,.0f}x; robustness at 0 agrees on {count - disagree} of {count}.", "",
+        "| # | formula | api.monitor s | RTAMT s | speed-up | CLI call CPU s | speed-up | CLI per trace CPU s |"
+        " speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s | agree |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
     ])
 

@@ -116,69 +116,73 @@ def python_option(sp) -> None:
                          " importing a module runs its code, so allow only code you trust")
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
-    p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+def _common(sp) -> None:
+    sp.add_argument("spec", help="the .hstl spec file")
+    sp.add_argument("--json", action="store_true", help="print the result as one JSON document")
+    sp.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    sp.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
 
-    def common(sp):
-        sp.add_argument("spec", help="the .hstl spec file")
-        sp.add_argument("--json", action="store_true", help="print the result as one JSON document")
-        sp.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
-        sp.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
 
-    c = sub.add_parser("check", help="parse and check a spec, print its summary")
-    common(c)
-    m = sub.add_parser("monitor", help="evaluate the formula over recorded traces")
-    common(m)
+def _solver_options(sp) -> None:
+    sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+                    help="seconds for the whole run; then the answer is unknown, with the best candidate"
+                         " (overrides option time_limit)")
+    sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
+                    help="seconds per MILP solve (overrides option solve_time_limit)")
+    sp.add_argument("--node-limit", type=_positive_int, metavar="N",
+                    help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
+                         " load (overrides option node_limit)")
+    sp.add_argument("--max-size", type=_positive_int, metavar="N",
+                    help="variables plus rows the MILP may have, estimated before it is built; a larger"
+                         " spec is refused (default 20,000,000; overrides option max_size)")
+    sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
+    sp.add_argument("--iterations", type=_positive_int, metavar="K",
+                    help="linearisation iterations (overrides option lin_iterations)")
+    sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
+                    help="CEGIS iterations (overrides option max_iterations)")
+    sp.add_argument("--solver", choices=SOLVER_CHOICES,
+                    help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
+    sp.add_argument("--confirm", action="store_const", const="scip", default=None,
+                    help="confirm every infeasibility that becomes a proof with SCIP, an independent solver"
+                         " (pip install 'hypercheck[confirm]'; option confirm = scip)")
+    sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
+    sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
+                                                  " (.png, .svg or .pdf)")
+
+
+def _check_args(c) -> None:
+    _common(c)
+
+
+def _monitor_args(m) -> None:
+    _common(m)
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE",
                    help="CSV, .npz or .json trace files (a .json: a document of synth, verify or simulate)")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     scheduler_option(m)
     python_option(m)
-    def solver_options(sp):
-        sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
-                        help="seconds for the whole run; then the answer is unknown, with the best candidate"
-                             " (overrides option time_limit)")
-        sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
-                        help="seconds per MILP solve (overrides option solve_time_limit)")
-        sp.add_argument("--node-limit", type=_positive_int, metavar="N",
-                        help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
-                             " load (overrides option node_limit)")
-        sp.add_argument("--max-size", type=_positive_int, metavar="N",
-                        help="variables plus rows the MILP may have, estimated before it is built; a larger"
-                             " spec is refused (default 20,000,000; overrides option max_size)")
-        sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
-        sp.add_argument("--iterations", type=_positive_int, metavar="K",
-                        help="linearisation iterations (overrides option lin_iterations)")
-        sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
-                        help="CEGIS iterations (overrides option max_iterations)")
-        sp.add_argument("--solver", choices=SOLVER_CHOICES,
-                        help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
-        sp.add_argument("--confirm", action="store_const", const="scip", default=None,
-                        help="confirm every infeasibility that becomes a proof with SCIP, an independent solver"
-                             " (pip install 'hypercheck[confirm]'; option confirm = scip)")
-        sp.add_argument("-v", "--verbose", action="store_true", help="show every MILP solve")
-        sp.add_argument("--plot", metavar="FILE", help="draw the plan, witnesses and counterexamples"
-                                                      " (.png, .svg or .pdf)")
 
-    y = sub.add_parser("synth", help="find a control plan for an exists-prefixed formula")
-    common(y)
+
+def _synth_args(y) -> None:
+    _common(y)
     y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv, .npz or .json)")
     y.add_argument("--non-vacuous", action="store_true", default=None,
                    help="ask that every top-level implication's premise hold at least once (option witness)")
     y.add_argument("--min-robustness", type=_non_negative, metavar="R",
                    help="the least robustness the plan must have (overrides option min_robustness; default 0)")
-    solver_options(y)
-    v = sub.add_parser("verify", help="check whether the system satisfies the formula (any prefix)")
-    common(v)
+    _solver_options(y)
+
+
+def _verify_args(v) -> None:
+    _common(v)
     v.add_argument("--out", metavar="FILE",
                    help="write the witness or counterexample traces (.csv, .npz or .json)")
-    solver_options(v)
-    f = sub.add_parser("falsify", help="search for traces that violate a forall-prefixed formula, within a budget"
-                                       " of simulations")
-    common(f)
+    _solver_options(v)
+
+
+def _falsify_args(f) -> None:
+    _common(f)
     f.add_argument("--budget", type=_positive_int, default=1000, metavar="N",
                    help="simulations (one trace rolled out over the horizon is one; re-simulating the"
                         " counterexample counts too) the search may run; never exceeded (default 1000)")
@@ -198,14 +202,18 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--plot", metavar="FILE", help="draw the counterexample (.png, .svg or .pdf)")
     f.add_argument("-v", "--verbose", action="store_true", help="also print the inputs and the progress")
     python_option(f)
-    s = sub.add_parser("simulate", help="roll input sequences out on the system")
-    common(s)
+
+
+def _simulate_args(s) -> None:
+    _common(s)
     s.add_argument("--inputs", required=True, metavar="FILE",
                    help="CSV, .npz or .json input sequences (a .json: a document of synth, verify or simulate)")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
     s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
     python_option(s)
-    t = sub.add_parser("test", help="run every spec under the paths and compare with its 'expect' clause")
+
+
+def _test_args(t) -> None:
     t.add_argument("paths", nargs="*", default=["specs"], metavar="PATH", help="spec files or folders (default: specs)")
     t.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
                    help="run N specs in parallel processes (with --scheduler local: N worker processes)")
@@ -215,7 +223,41 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--time-limit", type=_positive_seconds, metavar="S",
                    help="seconds for each spec's whole run (overrides the specs' option time_limit)")
     t.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+
+
+# The subcommands in the order of --help: their one-line help and the function that adds their arguments.
+_SUBCOMMANDS = {
+    "check": ("parse and check a spec, print its summary", _check_args),
+    "monitor": ("evaluate the formula over recorded traces", _monitor_args),
+    "synth": ("find a control plan for an exists-prefixed formula", _synth_args),
+    "verify": ("check whether the system satisfies the formula (any prefix)", _verify_args),
+    "falsify": ("search for traces that violate a forall-prefixed formula, within a budget of simulations",
+                _falsify_args),
+    "simulate": ("roll input sequences out on the system", _simulate_args),
+    "test": ("run every spec under the paths and compare with its 'expect' clause", _test_args),
+}
+
+
+def _parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; with ``only`` (a subcommand), the other subcommands get no arguments.
+
+    A run parses one subcommand's arguments, and adding the ~90 arguments of all seven is most
+    of the parser's cost (a few milliseconds of every invocation); the others are still
+    listed, so ``--help`` and the message for an unknown command are the same.
+    """
+    p = _Parser(prog="hypercheck", description="Model checking and planning for HyperSTL.")
+    p.add_argument("--version", action="version", version=f"hypercheck {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, (text, add_args) in _SUBCOMMANDS.items():
+        sp = sub.add_parser(name, help=text)
+        if only is None or only == name:
+            add_args(sp)
     return p
+
+
+def _subcommand(argv: list[str]) -> str | None:
+    """The subcommand ``argv`` starts with, or None (an option, nothing, or an unknown word)."""
+    return argv[0] if argv and argv[0] in _SUBCOMMANDS else None
 
 
 def _console(args):
@@ -574,7 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     _Parser.json_errors = "--json" in argv
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(_subcommand(argv)).parse_args(argv)
     finally:
         _Parser.json_errors = False
     as_json = bool(getattr(args, "json", False))
