@@ -450,3 +450,28 @@ def test_an_unknown_highs_model_status_while_solving_is_unknown(capsys, monkeypa
     code, out, err = run(capsys, "synth", ROOT / "specs/stlpy/reach_avoid.hstl", "--solver", "highs")
     assert code == 3 and out == "", err
     assert err.startswith("hypercheck: unknown: unexpected HiGHS model status "), err
+
+
+def _subparser(parser, name):
+    import argparse
+
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return sub.choices[name]
+
+
+def test_a_run_builds_its_subcommands_arguments_as_the_full_parser_has_them():
+    # main builds only the invoked subcommand's arguments: they must be the full parser's, and the
+    # top-level parser (its choices, usage and help) must not change with it.
+    from hypercheck.cli import commands as K
+
+    full = K._parser()
+    for name in K._SUBCOMMANDS:
+        one = K._parser(name)
+        assert one.format_help() == full.format_help()
+        mine, theirs = _subparser(one, name), _subparser(full, name)
+        assert mine.format_help() == theirs.format_help()
+        assert [(a.option_strings, a.dest, a.nargs, a.default, a.required, a.choices, a.type)
+                for a in mine._actions] == [(a.option_strings, a.dest, a.nargs, a.default, a.required,
+                                             a.choices, a.type) for a in theirs._actions]
+    assert K._subcommand(["monitor", "x.hstl"]) == "monitor"
+    assert K._subcommand(["--version"]) is None and K._subcommand([]) is None and K._subcommand(["mon"]) is None
