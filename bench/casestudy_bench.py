@@ -36,12 +36,14 @@ def run(quick: bool = False, runs: int = 5) -> str:
              f"`api.synth` on each spec from its own start, {runs} run(s) in this process; wall seconds"
              " (median, min-max) and CPU seconds of the process (median, compared with the target); phases are"
              " medians. `verdict` is in the words of `expect` (`candidate`: a plan with no counterexample"
-             " found, not proved).", "",
-             "| case | verdict | total s | CPU s | " + " | ".join(PHASES) + " | MILP solves | CEGIS rounds | target |"
-             " met |",
-             "|---|---|---|---|" + "---|" * len(PHASES) + "---|---|---|---|"]
+             " found, not proved)."
+             " `lin. encode` is the encoding of the linearised steps' MILPs as a share of the total (issue 14's"
+             " target: under 10%; a relaxation's one encoding, a proof step, is not in it).", "",
+             "| case | verdict | total s | CPU s | " + " | ".join(PHASES) + " | lin. encode | MILP solves | CEGIS rounds |"
+             " target | met |",
+             "|---|---|---|---|" + "---|" * len(PHASES) + "---|---|---|---|---|"]
     for path, label, target, kw in CASES:
-        totals, cpus, phases, outs = [], [], {p: [] for p in PHASES}, []
+        totals, cpus, phases, outs, lin = [], [], {p: [] for p in PHASES}, [], []
         for _ in range(runs):
             t0, c0 = time.perf_counter(), time.process_time()
             spec = api.load(ROOT / path)
@@ -51,6 +53,7 @@ def run(quick: bool = False, runs: int = 5) -> str:
             for p in PHASES:
                 phases[p].append(out.seconds.get(p, 0.0))
             outs.append(out)
+            lin.append(sum(r.encode_seconds for r in out.solves if "linearised" in r.phase) / out.seconds["total"])
         out = outs[-1]
         verdicts = sorted({synth_word(o) for o in outs})
         med = statistics.median(cpus)
@@ -61,5 +64,6 @@ def run(quick: bool = False, runs: int = 5) -> str:
         lines.append(f"| {label} | {'/'.join(verdicts)} | {statistics.median(totals):.2f} ({min(totals):.2f}-"
                      f"{max(totals):.2f}) | {med:.2f} | "
                      + " | ".join(f"{statistics.median(phases[p]):.3f}" for p in PHASES)
-                     + f" | {len(out.solves)} | {len(out.iterations)} | < {target:g} | {met} |")
+                     + f" | {100 * statistics.median(lin):.0f}% | {len(out.solves)} | {len(out.iterations)} | < {target:g}"
+                       f" | {met} |")
     return "\n".join(lines)
