@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import bisect
 import contextlib
-import math
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
