@@ -204,21 +204,46 @@ def _cli_call(args: list[str]) -> float:
     return seconds
 
 
+_PAIR = """
+import sys, json
+sys.path.insert(0, sys.argv[1])
+from monitor_bench import _cli_call
+full, short = json.loads(sys.argv[2]), json.loads(sys.argv[3])
+_cli_call(short)  # imports, the grammar cache, the file system: what every invocation's start-up pays
+a = _cli_call(full)
+b = _cli_call(short)
+print(json.dumps([a, b]))
+"""
+
+
 def _cli_in_process(full: list[str], short: list[str], runs: int) -> tuple[float, float]:
-    """The CLI entry point in a warm process: (median CPU s of a call on ``full``, median paired extra over ``short``).
+    """The CLI entry point after start-up: (median CPU s of a call on ``full``, median extra over ``short``).
 
     A call is everything one invocation does (argument parsing, reading and checking the spec,
     reading the traces, monitoring, the report) without the interpreter's start-up and the
     imports. ``short`` is the same command on the shortest trace the formula accepts: the
     extra CPU of ``full`` over it is what the command costs per trace beyond its fixed costs
     (the arguments and the spec), which is what RTAMT's figure is (its ``parse()`` is not timed).
-    The two calls alternate and the extra is the median of the pairs' differences, so a
-    change of the machine's speed during the run moves both sides of a pair alike.
+
+    Each of the ``runs`` pairs is measured in a new process, after one call on ``short`` that
+    pays the start-up: the call on ``full`` is then the first to allocate arrays of the trace's
+    size, as in a real invocation. (In a long-lived process the allocator keeps such memory
+    mapped after the first large arrays, and the same call costs a millisecond less.) The
+    extra is the median of the pairs' differences.
     """
-    _cli_call(full), _cli_call(short)  # warm the caches (grammar, file system)
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": str(here.parent)}
     calls, extras = [], []
     for _ in range(runs):
-        a, b = _cli_call(full), _cli_call(short)
+        out = subprocess.run([sys.executable, "-c", _PAIR, str(here), json.dumps(full), json.dumps(short)],
+                             env=env, check=True, capture_output=True, text=True).stdout
+        a, b = json.loads(out.strip().splitlines()[-1])
         calls.append(a)
         extras.append(a - b)
     return statistics.median(calls), statistics.median(extras)
@@ -261,7 +286,7 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
             cmd = ["monitor", str(spec_path), "--traces"]
             start = _cli_cpu([*cmd, short, "-q"], runs)
             whole = {ext: _cli_cpu([*cmd, p, "-q"], runs) for ext, p in traces.items()}
-            warm, extra = _cli_in_process([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 10 * runs)
+            warm, extra = _cli_in_process([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 5 * runs)
             r = statistics.median(rt)
             h = statistics.median(ht)
             api_up.append(r / h)
@@ -277,13 +302,15 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
         f"### Random nested formulas over {n:,} samples: api.monitor and `hypercheck monitor` vs RTAMT", "",
         f"{count} random formulas (seed 1). api.monitor: median of {5 * runs} calls; RTAMT: median of {runs}"
         " `evaluate` calls (its `parse()` is not timed). `CLI call` is the command line's entry point,"
-        " `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, in a warm process: everything"
+        " `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, after the start-up: everything"
         " an invocation does (its arguments, reading and checking the spec, reading the traces, the monitor,"
         " the report) but the interpreter's start-up and the imports; `CLI per trace` is what such a call"
         " costs beyond the same call on the shortest trace the formula accepts (depth + 1 samples): the"
         " command's cost for the trace, without its fixed costs (the arguments and the spec), as RTAMT's"
-        f" figure is without its parse. Both from {10 * runs} alternating pairs of calls (the extra is the"
-        " median of the pairs' differences). The last three columns are whole processes (median CPU"
+        f" figure is without its parse. Both are medians over {5 * runs} new processes, each of which pays"
+        " its start-up with a call on the short trace and then times one call on the whole trace and one on"
+        " the short one (the extra is the median of the differences): the call on the whole trace is the"
+        " process's first with arrays of its size, as in a real invocation. The last three columns are whole processes (median CPU"
         f" seconds, user + system, of {runs} after a warm-up): on the shortest trace (`start-up`), and on the"
         " whole trace in an .npz and in a CSV file.", "",
         f"Median speed-up over RTAMT: **api.monitor {statistics.median(api_up):,.0f}x**, **the CLI per trace"
