@@ -216,7 +216,7 @@ print(json.dumps([a, b]))
 """
 
 
-def _cli_in_process(full: list[str], short: list[str], runs: int) -> tuple[float, float]:
+def _cli_after_startup(full: list[str], short: list[str], runs: int) -> tuple[float, float]:
     """The CLI entry point after start-up: (median CPU s of a call on ``full``, median extra over ``short``).
 
     A call is everything one invocation does (argument parsing, reading and checking the spec,
@@ -228,7 +228,7 @@ def _cli_in_process(full: list[str], short: list[str], runs: int) -> tuple[float
     Each of the ``runs`` pairs is measured in a new process, after one call on ``short`` that
     pays the start-up: the call on ``full`` is then the first to allocate arrays of the trace's
     size, as in a real invocation. (In a long-lived process the allocator keeps such memory
-    mapped after the first large arrays, and the same call costs a millisecond less.) The
+    mapped after the first large arrays, and the same call costs 1-2 ms less.) The
     extra is the median of the pairs' differences.
     """
     import json
@@ -286,7 +286,7 @@ def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> s
             cmd = ["monitor", str(spec_path), "--traces"]
             start = _cli_cpu([*cmd, short, "-q"], runs)
             whole = {ext: _cli_cpu([*cmd, p, "-q"], runs) for ext, p in traces.items()}
-            warm, extra = _cli_in_process([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 5 * runs)
+            warm, extra = _cli_after_startup([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 5 * runs)
             r = statistics.median(rt)
             h = statistics.median(ht)
             api_up.append(r / h)
