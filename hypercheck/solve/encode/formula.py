@@ -517,9 +517,8 @@ class _FormulaEncoder:
         LAM = np.where(has[None], lam[:, cp_member[Uc]], -1)
         X = x[:, :, None]
         none = np.full((n, V, width), -1, dtype=np.int64)
-        rcols = np.stack([np.concatenate([X, XS, none], axis=2),
-                          np.concatenate([X, XS, LAM], axis=2),
-                          np.concatenate([X, XS, LAM], axis=2)], axis=0)  # (kind, n, V, 1 + 2 width)
+        bound = np.concatenate([X, XS, LAM], axis=2)  # the lower and the upper rows read the same columns
+        rcols = np.stack([np.concatenate([X, XS, none], axis=2), bound, bound], axis=0)  # (kind, n, V, 1 + 2 width)
         one = np.ones((n, V, 1))
         minus = np.where(has[None], -1.0, 0.0) * np.ones((n, 1, 1))
         rvals = np.stack([np.concatenate([one, minus, np.zeros((n, V, width))], axis=2),
