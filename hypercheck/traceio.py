@@ -29,8 +29,10 @@ import json
 import math
 import os
 import stat
+import struct
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -259,7 +261,9 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
             arrays = {n.removesuffix(".npy"): n for n in zf.namelist() if n.endswith(".npy")}
             if key not in arrays:
                 raise bad(f"the .npz file has no array '{key}' (it has: {', '.join(arrays) or 'none'})")
-            values = _read_member(zf, arrays[key], key, bad, numeric=True)
+            values = _stored_member(data, zf, arrays[key])
+            if values is None:
+                values = _read_member(zf, arrays[key], key, bad, numeric=True)
             ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as e:
         raise bad(f"cannot read {kind} file: {e}") from None
@@ -278,6 +282,59 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
         i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
         raise bad(f"value {values[i, t, k]} of column '{columns[k]}' (trace {ids[i]}, t={t}) is not finite")
     return SignalSet(ids, tuple(columns), values, str(path))
+
+
+_LOCAL_HEADER = struct.Struct("<4s22xHH")  # a zip member's local header: signature, ..., name and extra lengths
+_NPY_PREFIX = 12  # a .npy's magic string and version, and the header's length (2 bytes in version 1, 4 in 2)
+
+
+def _stored_member(data: bytes, zf: zipfile.ZipFile, member: str) -> np.ndarray | None:
+    """The numeric array of an uncompressed .npy member, read in place from ``data``; None for any other case.
+
+    ``numpy.savez`` stores its members uncompressed, so the array's bytes are a slice of the
+    file: they are checked against the member's CRC-32 and viewed, not copied twice through
+    zipfile's and numpy's reads (a read-only array over ``data``). Anything out of the
+    ordinary (compressed or encrypted, a header that does not check out, a CRC that does not
+    match, non-numeric values, a declared size the member does not hold) returns None, and
+    :func:`_read_member` reads the member, with its messages.
+    """
+    from numpy.lib import format as npy
+
+    info = zf.getinfo(member)
+    if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1 or info.compress_size != info.file_size:
+        return None
+    at = info.header_offset
+    if at < 0 or at + _LOCAL_HEADER.size > len(data):
+        return None
+    signature, name_len, extra_len = _LOCAL_HEADER.unpack_from(data, at)
+    start = at + _LOCAL_HEADER.size + name_len + extra_len
+    end = start + info.file_size
+    if signature != b"PK\x03\x04" or end > len(data) or info.file_size < _NPY_PREFIX:
+        return None
+    view = memoryview(data)[start:end]
+    if zlib.crc32(view) != info.CRC:
+        return None
+    try:
+        version = npy.read_magic(io.BytesIO(view[:_NPY_PREFIX]))
+        if version == (1, 0):
+            prefix, (length,) = 10, struct.unpack_from("<H", view, 8)
+        elif version == (2, 0):
+            prefix, (length,) = 12, struct.unpack_from("<I", view, 8)
+        else:
+            return None
+        head = io.BytesIO(view[:prefix + length])  # the header alone is copied
+        npy.read_magic(head)
+        read_header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+        shape, fortran, dtype = read_header(head)
+    except ValueError:
+        return None
+    if dtype.kind not in "biuf" or dtype.hasobject:
+        return None
+    offset, count = head.tell(), math.prod(shape)
+    if offset + count * dtype.itemsize > len(view):
+        return None
+    array = np.frombuffer(view, dtype=dtype, count=count, offset=offset)
+    return array.reshape(shape[::-1]).transpose() if fortran else array.reshape(shape)
 
 
 def _read_member(zf: zipfile.ZipFile, member: str, name: str, bad, numeric: bool) -> np.ndarray:
