@@ -265,7 +265,7 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
             if values is None:
                 values = _read_member(zf, arrays[key], key, bad, numeric=True)
             ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error) as e:
         raise bad(f"cannot read {kind} file: {e}") from None
     values = values.astype(float, copy=False)  # integers and Booleans as numbers; complex was refused
     if values.ndim == 2:  # one trace

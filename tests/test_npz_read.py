@@ -132,3 +132,34 @@ def test_what_the_in_place_read_does_not_take_goes_to_the_general_path(tmp_path,
     path.write_bytes(data)
     with pytest.raises(DataFileError):
         read_signals(path, ("x",), "traces")
+
+
+def test_a_damaged_compressed_archive_is_refused_or_reads_its_true_values(tmp_path, capsys):
+    """A flipped byte in a deflated member: an error (the stream's or the CRC's), never other values, never a crash."""
+    from hypercheck.cli import main
+
+    a = np.linspace(0.0, 1.0, 5000).reshape(1, 5000, 1)
+    path = tmp_path / "c.npz"
+    np.savez_compressed(path, traces=a)
+    raw = path.read_bytes()
+    zf, names = _members(raw)
+    info = zf.getinfo(names["traces"])
+    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    spec = tmp_path / "s.hstl"
+    spec.write_text("system s\n  state x in [-10, 10]\n  input u in [-1, 1]\n  next x = x + u\n  init x = 0\nend\n"
+                    "horizon 10\nformula exists a. G[0, 10] (a.x >= 0)\n")
+    messages = set()
+    for at in range(start, start + info.compress_size, max(1, info.compress_size // 60)):
+        damaged = bytearray(raw)
+        damaged[at] ^= 0x55
+        bad = tmp_path / "d.npz"
+        bad.write_bytes(bytes(damaged))
+        try:
+            sig = read_signals(bad, ("x",), "traces")
+        except DataFileError as e:
+            messages.add(str(e).split(":")[0])
+            assert main(["monitor", str(spec), "--traces", str(bad), "-q"]) == 2
+            assert "internal error" not in capsys.readouterr().err
+        else:
+            assert np.array_equal(sig.values, a)  # the damage fell where no value is read
+    assert messages == {"cannot read traces file"}
