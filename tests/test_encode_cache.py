@@ -20,7 +20,7 @@ from hypercheck import core as C
 from hypercheck.semantics.simulate import rollout
 from hypercheck.solve import backends
 from hypercheck.solve.backends import Hint
-from hypercheck.solve.encode import Margins, Reference, encode
+from hypercheck.solve.encode import Formulation, Margins, Reference, encode
 from hypercheck.solve.encode import formula as F
 from hypercheck.solve.encode.context import ONE
 from hypercheck.solve.limits import Limits
@@ -122,6 +122,8 @@ def test_every_linearisation_step_encodes_the_milp_a_fresh_encoding_gives(path, 
             warm = encode(problem, reference=ref, **kw).milp
             F._PREPARED.clear()
             F._SHAPES.clear()
+            F._LAYOUTS.clear()
+            F._DEDUPED.clear()
             fresh_spec = _spec(path)  # new objects: nothing hashed, nothing normalised yet
             fresh = Problem(fresh_spec, fresh_spec.body, n, instances_of(fresh_spec, {})[1], fresh_spec.objective,
                             ties=ties)
@@ -156,11 +158,50 @@ def test_the_hull_forms_structure_is_cached_per_pattern_of_sources():
                       margins=Margins("shared", 0.0)).milp
 
     F._SHAPES.clear()
+    F._LAYOUTS.clear()
     warm = [milp(s) for s in patterns]
     assert any(shape is not None for _, shape in F._SHAPES.values())  # the hull form was used
     for sources, m in zip(patterns, warm, strict=True):
         F._SHAPES.clear()
+        F._LAYOUTS.clear()
         _assert_same_milp(m, milp(sources))
+
+
+def test_the_hull_forms_bound_rows_from_the_cached_layout_are_the_rows_built_from_the_bounds():
+    # The layout is keyed by the requests that must hold and the columns: each combination, asked
+    # after the others filled the cache, with new bounds each time (as a linearisation step has),
+    # gives the rows built directly from those bounds.
+    spec = api.loads(double_integrator() + "horizon 8\nregion G = box(pos: [7, 8] x [8, 9])\n"
+                     "region H = box(pos: [1, 2] x [0, 3])\nformula exists a. F[0, 8] (a.pos in G | a.pos in H)\n")
+    n_dec, (inst,) = instances_of(spec, {})
+    root, order = F._prepared(spec.body)
+    shapes = [s for s in (F._hull_shape(node, Formulation(), inst) for node in order) if s is not None]
+    assert shapes
+    shape = shapes[0]
+    rng = np.random.default_rng(3)
+    V, k, C = len(shape.dec), shape.k, len(shape.cp_member)
+    F._LAYOUTS.clear()
+    cases = []
+    for n, x0, lam0, xs0 in [(3, 0, 1000, 2000), (3, 100, 1000, 2000), (3, 0, 3000, 2000), (3, 0, 1000, 4000),
+                             (5, 0, 1000, 2000)]:  # each column offset on its own
+        x = x0 + np.arange(n * V).reshape(n, V)
+        lam = lam0 + np.arange(n * k).reshape(n, k)
+        xs = xs0 + np.arange(n * C).reshape(n, C)
+        for must in (np.zeros(n, bool), np.ones(n, bool), np.arange(n) % 2 == 0):
+            cases.append((must, x, lam, xs))
+    for rep in range(2):  # the second pass reads every layout from the cache
+        for must, x, lam, xs in cases:
+            xlo = rng.uniform(-5, 0, x.shape)
+            xhi = xlo + rng.uniform(0, 5, x.shape)
+            xlo[0, 0] = -0.0
+            lay = F._hull_layout(shape, must, x, lam, xs)
+            bounds = np.concatenate([xlo.reshape(-1), xhi.reshape(-1)])
+            got = (lay.cols, lay.vals.fill(bounds), lay.lo.fill(bounds), lay.hi.fill(bounds))
+            want = F._hull_bound_rows(shape, must, x, lam, xs, xlo, xhi)
+            for g, w in zip(got, want, strict=True):
+                assert g.shape == w.shape and g.dtype == w.dtype
+                assert np.array_equal(g, w) and np.array_equal(np.signbit(g), np.signbit(w))
+    assert len(F._LAYOUTS) == len(cases)
 
 
 def _dedupe_reference(self, t, ind):
@@ -187,6 +228,27 @@ def _dedupe_reference(self, t, ind):
     return np.concatenate([must_t, ut]), np.concatenate([np.full(len(must_t), ONE), out_ind])
 
 
+def test_a_cached_deduplication_numbers_its_dominating_indicators_from_where_the_model_is():
+    # The same requests deduplicated with the model at other sizes (the cache filled by the first):
+    # the dominating indicators are the next variables each time, as the reference adds them.
+    from hypercheck.solve.encode.context import Context
+
+    t = np.array([3, 0, 0, 1, 2, 2, 3])
+    ind = np.array([4, 5, 6, ONE, 7, 8, 9])  # steps 0, 2 and 3 asked twice: a dominating indicator each
+    F._DEDUPED.clear()
+    for offset in (10, 25, 10):
+        made = []
+        for dedupe in (F._FormulaEncoder._dedupe, _dedupe_reference):
+            ctx = Context()
+            ctx.builder.add_vars(offset, 0.0, 1.0)
+            out = dedupe(F._FormulaEncoder(ctx, None, None), t.copy(), ind.copy())
+            made.append((out, ctx.builder.build()))
+        (got, ours), (want, ref) = made
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+        assert ours.n_vars == ref.n_vars == offset + 3
+        _assert_same_milp(ours, ref)
+
+
 def _linear_specs() -> list[str]:
     rng = random.Random(11)
     out = []
@@ -210,10 +272,14 @@ def test_the_pairs_are_deduplicated_as_the_reference_implementation_does(monkeyp
     n, inst = instances_of(spec, {})
     problems.append((Problem(spec, spec.body, n, inst, spec.objective), _reference(spec, n, 4)))
     for p, ref in problems:
-        ours = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp
+        F._DEDUPED.clear()
+        cold = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp
+        warm = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp  # from the cache
         with monkeypatch.context() as m:
             m.setattr(F._FormulaEncoder, "_dedupe", _dedupe_reference)
-            _assert_same_milp(ours, encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp)
+            want = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp
+        _assert_same_milp(cold, want)
+        _assert_same_milp(warm, want)
 
 
 # ---------------------------------------------------------------- warm starts

@@ -172,7 +172,7 @@ class Builder:
     def __init__(self):
         self._lb: list[np.ndarray] = []
         self._ub: list[np.ndarray] = []
-        self._int: list[np.ndarray] = []
+        self._int: list[tuple[int, int]] = []  # (variables, integrality) of each chunk, run-length
         self.n = 0
         self._row_shape: list[tuple[int, int]] = []  # (rows, slots per row) of each block
         self._rows_j: list[np.ndarray] = []
@@ -201,7 +201,7 @@ class Builder:
         self.n += k
         self._lb.append(_filled(shape, lb).reshape(-1))
         self._ub.append(_filled(shape, ub).reshape(-1))
-        self._int.append(np.full(k, 1 if integer else 0, dtype=np.int8))
+        self._int.append((k, 1 if integer else 0))
         self._lb_cache = self._ub_cache = None
         if name is not None:
             self.groups[name] = idx
@@ -253,8 +253,8 @@ class Builder:
         self._int_mods.append(np.asarray(idx).reshape(-1))
 
     # ------------------------------------------------------------ rows
-    def add_rows(self, cols: np.ndarray, vals: np.ndarray, lo, hi) -> np.ndarray:
-        """Rows ``lo <= sum_k vals[r,k] x[cols[r,k]] <= hi``; ``cols``/``vals`` are (rows, k) arrays.
+    def add_rows(self, cols: np.ndarray, vals: np.ndarray, lo, hi) -> range:
+        """Rows ``lo <= sum_k vals[r,k] x[cols[r,k]] <= hi``; ``cols``/``vals`` are (rows, k) arrays; their indices.
 
         A column index of -1 marks an unused slot (rows of different lengths in one block).
         """
@@ -266,13 +266,13 @@ class Builder:
             cols = np.atleast_2d(cols)
         r, k = cols.shape
         if r == 0:
-            return np.zeros(0, dtype=np.int64)
+            return range(self.m, self.m)
         self._rows_j.append(cols.reshape(-1))
         self._rows_v.append(_filled(cols.shape, vals).reshape(-1))
         self._row_shape.append((r, k))
         self._row_lo.append(_filled((r,), lo))
         self._row_hi.append(_filled((r,), hi))
-        out = np.arange(self.m, self.m + r)
+        out = range(self.m, self.m + r)
         self.m += r
         return out
 
@@ -295,7 +295,8 @@ class Builder:
         for idx, v in self._ub_mods:
             ub[idx] = np.minimum(ub[idx], v)
             lb[idx] = np.minimum(lb[idx], ub[idx])  # a forced-off indicator: [0, 0]
-        integrality = np.concatenate(self._int) if self._int else np.zeros(0, dtype=np.int8)
+        counts, flags = zip(*self._int) if self._int else ((), ())
+        integrality = np.repeat(np.array(flags, dtype=np.int8), np.array(counts, dtype=np.int64))
         for idx in self._int_mods:
             integrality[idx] = 1
         c = np.zeros(self.n)

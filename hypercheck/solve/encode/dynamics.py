@@ -86,13 +86,17 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         # range (an input in [-9e307, 9e307]) would overflow ``hi - lo``. The inputs' and the
         # absolute values of the matrices are taken for all steps at once; the recursion is per step.
         UM, UR = _centre(ulo_t, uhi_t)
-        absA, absB = np.abs(A), np.abs(B)
+        absA = np.abs(A)
         exact = model is not None
         with np.errstate(over="ignore", invalid="ignore"):
+            # The inputs' parts of every step at once; the step's sums keep their order
+            # (A m, then B u_mid, then c; |A| r, then |B| u_rad).
+            BU = np.matmul(B, UM[:, :, None])[:, :, 0]
+            BR = np.matmul(np.abs(B), UR[:, :, None])[:, :, 0]
             for t in range(T, N):
                 m, r = _centre(lo[t], hi[t])
-                mid = A[t] @ m + B[t] @ UM[t] + c[t]
-                rad = absA[t] @ r + absB[t] @ UR[t]
+                mid = A[t] @ m + BU[t] + c[t]
+                rad = absA[t] @ r + BR[t]
                 # Widened by a relative hair where the encoding is exact (its 'infeasible' is a
                 # proof): the interval arithmetic rounds differently from the simulator, and a
                 # bound a few ulps inside a true trajectory would cut it off.  A linearisation

@@ -315,6 +315,110 @@ def _hull_shape_of(node: C.Formula, form, sources: tuple):
     return shape
 
 
+def _hull_bound_rows(shape: "_HullShape", must, x, lam, xs, xlo, xhi):
+    """The rows tying each state column to its copies in a hull form: ``(cols, vals, lo, hi)``.
+
+    ``x_v - sum_(i uses v) xs_iv`` within ``(1 - sum_(i uses v) lam_i) [lo_v, hi_v]``; where every
+    member uses v and the request must hold, the copies add up to ``x_v`` instead. All columns
+    at once, the rows in the order (column v, kind: sum / lower / upper, request), one block.
+    The state bounds ``xlo``, ``xhi`` are only copied into the values, never computed with
+    (:func:`_hull_layout` relies on it).
+    """
+    n, V = x.shape
+    U = shape.users
+    width = U.shape[1]
+    has = U >= 0
+    Uc = np.maximum(U, 0)
+    XS = np.where(has[None], xs[:, Uc], -1)  # (n, V, width)
+    LAM = np.where(has[None], lam[:, shape.cp_member[Uc]], -1)
+    X = x[:, :, None]
+    none = np.full((n, V, width), -1, dtype=np.int64)
+    bound = np.concatenate([X, XS, LAM], axis=2)  # the lower and the upper rows read the same columns
+    rcols = np.stack([np.concatenate([X, XS, none], axis=2), bound, bound], axis=0)  # (kind, n, V, 1 + 2 width)
+    one = np.ones((n, V, 1))
+    minus = np.where(has[None], -1.0, 0.0) * np.ones((n, 1, 1))
+    rvals = np.stack([np.concatenate([one, minus, np.zeros((n, V, width))], axis=2),
+                      np.concatenate([one, minus, np.repeat(xlo[:, :, None], width, axis=2)], axis=2),
+                      np.concatenate([one, minus, np.repeat(xhi[:, :, None], width, axis=2)], axis=2)], axis=0)
+    full = shape.full
+    sel = np.where(full[None, :], ~must[:, None], True)  # (n, V): the requests with bound rows
+    exists = np.stack([full[None, :] & must[:, None], sel, sel], axis=0)  # (kind, n, V)
+    lo_b = np.stack([np.zeros((n, V)), xlo, np.full((n, V), -np.inf)], axis=0)
+    hi_b = np.stack([np.zeros((n, V)), np.full((n, V), np.inf), xhi], axis=0)
+    order = (2, 0, 1)  # (V, kind, n): column by column, as the rows are read
+    keep = exists.transpose(order)
+    return (rcols.transpose(order + (3,))[keep], rvals.transpose(order + (3,))[keep],
+            lo_b.transpose(order)[keep], hi_b.transpose(order)[keep])
+
+
+class _Gather(NamedTuple):
+    """An array whose entries are constants or entries of a per-encoding vector: ``fill(src)``."""
+
+    const: np.ndarray
+    mask: np.ndarray
+    index: np.ndarray
+
+    @classmethod
+    def of(cls, template: np.ndarray, first: float) -> "_Gather":
+        mask = np.isfinite(template) & (template >= first)
+        return cls(np.where(mask, 0.0, template), mask, (template[mask] - first).astype(np.int64))
+
+    def fill(self, src: np.ndarray) -> np.ndarray:
+        out = self.const.copy()
+        out[self.mask] = src[self.index]
+        return out
+
+
+class _HullLayout(NamedTuple):
+    cols: np.ndarray  # the bound rows' columns
+    vals: _Gather  # their coefficients, lower and upper ends, from the state bounds
+    lo: _Gather
+    hi: _Gather
+    pair: np.ndarray  # (copy, its member's indicator) per copy and request
+
+
+class _Dominating(NamedTuple):
+    """The dominating indicators a deduplication adds: ``n`` new variables, a row ``w - ind >= 0`` per ``cols`` row."""
+
+    n: int
+    cols: np.ndarray
+
+
+_DEDUPED: dict[tuple, tuple] = {}
+_DEDUPED_SIZE = 8192
+_LAYOUTS: dict[tuple, tuple] = {}
+_LAYOUTS_SIZE = 1024
+
+
+def _hull_layout(shape: "_HullShape", must, x, lam, xs) -> _HullLayout:
+    """Where the state bounds go in a hull form's bound rows, for these columns and requests; cached.
+
+    A linearisation loop encodes the same unions over the same columns at every step; only the
+    state bounds change. The rows are built once with codes in place of the bounds (2, 3, ...:
+    no constant of the rows is 2 or more and finite), and each code becomes a gather from the
+    bounds, so ``fill`` gives the values :func:`_hull_bound_rows` gives. Keyed by the shape's
+    identity (held by the entry) and the values of everything else the rows read.
+    """
+    key = (id(shape), must.tobytes(), x.tobytes(), lam.tobytes(), xs.shape, int(xs.flat[0]) if xs.size else -1)
+    hit = _LAYOUTS.get(key)
+    if hit is not None and hit[0] is shape:
+        return hit[1]
+    n, V = x.shape
+    first = 2.0
+    codes = first + np.arange(2 * n * V, dtype=float)
+    cols, vals, lo, hi = _hull_bound_rows(shape, must, x, lam, xs, codes[:n * V].reshape(n, V),
+                                          codes[n * V:].reshape(n, V))
+    lam_c = lam[:, shape.cp_member]
+    out = _HullLayout(cols, _Gather.of(vals, first), _Gather.of(lo, first), _Gather.of(hi, first),
+                      np.stack([xs.reshape(-1), lam_c.reshape(-1)], axis=1))
+    for a in (out.cols, out.pair, *out.vals, *out.lo, *out.hi):
+        a.flags.writeable = False
+    if len(_LAYOUTS) >= _LAYOUTS_SIZE:
+        _LAYOUTS.pop(next(iter(_LAYOUTS)))  # the oldest entry
+    _LAYOUTS[key] = (shape, out)
+    return out
+
+
 class _HullShape(NamedTuple):
     """The structure of a union's hull form (see :func:`_hull_shape`); every array read-only."""
 
@@ -382,20 +486,49 @@ class _FormulaEncoder:
             self.b.add_rows(np.stack([ia[free], ib[free]], axis=1), 1.0, -np.inf, 1.0)
 
     def _dedupe(self, t: np.ndarray, ind: np.ndarray):
-        """One indicator per requested time: ONE if any request must hold, else a dominating one."""
+        """One indicator per requested time: ONE if any request must hold, else a dominating one; cached.
+
+        The result depends only on the requests and on where the builder is (the dominating
+        indicators are new variables): a linearisation loop asks the same at every step, so
+        the answer and the rows it adds are kept and the rows added again.
+        """
+        b = self.b
+        key = (t.dtype.str, ind.dtype.str, t.tobytes(), ind.tobytes(), b.n)
+        hit = _DEDUPED.get(key)
+        if hit is None:
+            hit = self._dedupe_of(t, ind, b.n)
+            for a in hit[:2]:
+                if a is not None:
+                    a.flags.writeable = False
+            if len(_DEDUPED) >= _DEDUPED_SIZE:
+                _DEDUPED.pop(next(iter(_DEDUPED)))  # the oldest entry
+            _DEDUPED[key] = hit
+        t_all, ind_all, dominating = hit
+        if dominating is not None:
+            # w >= each indicator that asks for this (subformula, time)
+            b.add_vars(dominating.n, 0.0, 1.0)
+            b.add_rows(dominating.cols, np.array([1.0, -1.0]), 0.0, np.inf)
+        return t_all, ind_all
+
+    @staticmethod
+    def _dedupe_of(t: np.ndarray, ind: np.ndarray, n_vars: int):
+        """``(t, ind, dominating)``: the requests deduplicated, and the dominating indicators they need or None.
+
+        The dominating indicators are the next variables of the model, from ``n_vars`` on.
+        """
         # Fast paths, with the general path's result: every request must hold (the distinct
         # steps under ONE), or no step is requested twice (the must-hold steps, then the rest,
         # each in time order, under their own indicators).
         must = ind == ONE
         if must.all():
             t = np.unique(t)
-            return t, np.full(len(t), ONE, dtype=np.int64)
+            return t, np.full(len(t), ONE, dtype=np.int64), None
         by_t = np.argsort(t, kind="stable")
         ts = t[by_t]
         if len(ts) < 2 or (ts[1:] != ts[:-1]).all():
             m = must[by_t]
             return np.concatenate([ts[m], ts[~m]]), np.concatenate([np.full(int(m.sum()), ONE, dtype=np.int64),
-                                                                   ind[by_t][~m]])
+                                                                   ind[by_t][~m]]), None
         # The distinct (t, ind) pairs in lexicographic order, as one integer key each (np.unique
         # over columns of a 2-row array is many times slower, and this runs per node and encode).
         off = int(ind.min())
@@ -412,17 +545,19 @@ class _FormulaEncoder:
         first[inv[::-1]] = np.arange(len(t_r))[::-1]
         out_ind[single] = ind_r[first[single]]
         multi = ~single
+        dominating = None
         if multi.any():
-            w = self.b.add_vars(int(multi.sum()), 0.0, 1.0)
+            w = n_vars + np.arange(int(multi.sum()))
             wmap = np.full(len(ut), -2, dtype=np.int64)
             wmap[multi] = w
             out_ind[multi] = w
             sel = multi[inv]
-            # w >= each indicator that asks for this (subformula, time)
-            self.b.add_rows(np.stack([wmap[inv[sel]], ind_r[sel]], axis=1), np.array([1.0, -1.0]), 0.0, np.inf)
+            cols = np.stack([wmap[inv[sel]], ind_r[sel]], axis=1)  # (w, an indicator it dominates) per row
+            cols.flags.writeable = False
+            dominating = _Dominating(len(w), cols)
         t_all = np.concatenate([must_t, ut])
         ind_all = np.concatenate([np.full(len(must_t), ONE), out_ind])
-        return t_all, ind_all
+        return t_all, ind_all, dominating
 
     def _choose(self, ind: np.ndarray, k: int, exact: bool = False) -> np.ndarray:
         """Indicators (len(ind), k) of k alternatives, at least one of which holds when ``ind`` is 1.
@@ -500,45 +635,19 @@ class _FormulaEncoder:
     def _hull(self, t: np.ndarray, ind: np.ndarray, parts) -> None:
         """The convex-hull form of a disjunction of polytopes (see :class:`HullBlock`)."""
         shape, x, xlo, xhi = parts
-        k, cp_member, cp_col, U = shape.k, shape.cp_member, shape.cp_col, shape.users
-        n, V = x.shape
-        C_ = len(cp_member)
+        k, cp_member, cp_col = shape.k, shape.cp_member, shape.cp_col
+        n, C_ = len(x), len(cp_member)
         b = self.b
         lam = self._choose(ind, k, exact=True)
         xs = b.add_vars((n, C_), np.minimum(xlo, 0.0)[:, cp_col], np.maximum(xhi, 0.0)[:, cp_col])
         must = ind == ONE
-        # x_v - sum_(i uses v) xs_iv within (1 - sum_(i uses v) lam_i) [lo_v, hi_v]; where every member
-        # uses v and ind is 1, the copies add up to x_v instead. All columns at once, the rows in the
-        # order (column v, kind: sum / lower / upper, request), one block.
-        width = U.shape[1]
-        has = U >= 0
-        Uc = np.maximum(U, 0)
-        XS = np.where(has[None], xs[:, Uc], -1)  # (n, V, width)
-        LAM = np.where(has[None], lam[:, cp_member[Uc]], -1)
-        X = x[:, :, None]
-        none = np.full((n, V, width), -1, dtype=np.int64)
-        bound = np.concatenate([X, XS, LAM], axis=2)  # the lower and the upper rows read the same columns
-        rcols = np.stack([np.concatenate([X, XS, none], axis=2), bound, bound], axis=0)  # (kind, n, V, 1 + 2 width)
-        one = np.ones((n, V, 1))
-        minus = np.where(has[None], -1.0, 0.0) * np.ones((n, 1, 1))
-        rvals = np.stack([np.concatenate([one, minus, np.zeros((n, V, width))], axis=2),
-                          np.concatenate([one, minus, np.repeat(xlo[:, :, None], width, axis=2)], axis=2),
-                          np.concatenate([one, minus, np.repeat(xhi[:, :, None], width, axis=2)], axis=2)], axis=0)
-        full = shape.full
-        sel = np.where(full[None, :], ~must[:, None], True)  # (n, V): the requests with bound rows
-        exists = np.stack([full[None, :] & must[:, None], sel, sel], axis=0)  # (kind, n, V)
-        lo_b = np.stack([np.zeros((n, V)), xlo, np.full((n, V), -np.inf)], axis=0)
-        hi_b = np.stack([np.zeros((n, V)), np.full((n, V), np.inf), xhi], axis=0)
-        order = (2, 0, 1)  # (V, kind, n): column by column, as the rows are read
-        keep = exists.transpose(order)
-        b.add_rows(rcols.transpose(order + (3,))[keep], rvals.transpose(order + (3,))[keep],
-                   lo_b.transpose(order)[keep], hi_b.transpose(order)[keep])
+        lay = _hull_layout(shape, must, x, lam, xs)
+        bounds = np.concatenate([xlo.reshape(-1), xhi.reshape(-1)])
+        b.add_rows(lay.cols, lay.vals.fill(bounds), lay.lo.fill(bounds), lay.hi.fill(bounds))
         # xs_iv within lam_i [lo_v, hi_v]
-        lam_c = lam[:, cp_member]
-        pair = np.stack([xs.reshape(-1), lam_c.reshape(-1)], axis=1)
         lo_c, hi_c = xlo[:, cp_col].reshape(-1), xhi[:, cp_col].reshape(-1)
-        b.add_rows(pair, np.stack([np.ones_like(hi_c), -hi_c], axis=1), -np.inf, 0.0)
-        b.add_rows(pair, np.stack([np.ones_like(lo_c), -lo_c], axis=1), 0.0, np.inf)
+        b.add_rows(lay.pair, np.stack([np.ones_like(hi_c), -hi_c], axis=1), -np.inf, 0.0)
+        b.add_rows(lay.pair, np.stack([np.ones_like(lo_c), -lo_c], axis=1), 0.0, np.inf)
         # each row's range over the bounds of the columns its copies stand for
         copy, vals, const = shape.copy, shape.vals, shape.const
         used = copy >= 0
