@@ -228,6 +228,24 @@ def _dedupe_reference(self, t, ind):
     return np.concatenate([must_t, ut]), np.concatenate([np.full(len(must_t), ONE), out_ind])
 
 
+def test_the_encoders_memos_are_bounded_by_entries_and_by_bytes_oldest_out_first():
+    memo = F._Memo(3, budget=1600)
+    for k in range(5):
+        memo.put(k, str(k), 10)
+    assert list(memo.values()) == ["2", "3", "4"] and memo.nbytes == 30  # three entries, the newest
+    memo.put("big", "b", 101)  # more than a sixteenth of the budget: not kept
+    assert memo.get("big") is None and len(memo) == 3
+    memo.clear()
+    for k in range(3):
+        memo.put(k, k, 90)
+    memo.put("next", 1, 90)  # 360 bytes would fit, but four entries would not
+    assert memo.get(0) is None and memo.get("next") == 1 and memo.nbytes == 270
+    memo = F._Memo(100, budget=1600)
+    for k in range(20):
+        memo.put(k, k, 100)
+    assert memo.nbytes <= 1600 and len(memo) == 16 and memo.get(19) == 19 and memo.get(3) is None
+
+
 def test_a_cached_deduplication_numbers_its_dominating_indicators_from_where_the_model_is():
     # The same requests deduplicated with the model at other sizes (the cache filled by the first):
     # the dominating indicators are the next variables each time, as the reference adds them.

@@ -171,8 +171,45 @@ def _topological(root: C.Formula) -> list[C.Formula]:
     return order
 
 
-_PREPARED: dict[int, tuple[C.Formula, C.Formula, list[C.Formula]]] = {}
-_PREPARED_SIZE = 64
+class _Memo:
+    """A bounded first-in-first-out memo of the encoder: at most ``entries`` entries and ``budget`` bytes.
+
+    ``put`` is told what an entry holds (its key's bytes and its arrays); an entry of more than
+    a sixteenth of the budget is not kept, so a long horizon costs recomputation, not memory.
+    """
+
+    def __init__(self, entries: int, budget: int = 32 << 20):
+        self._items: dict = {}
+        self._sizes: dict = {}
+        self.entries, self.budget, self.nbytes = entries, budget, 0
+
+    def get(self, key):
+        return self._items.get(key)
+
+    def put(self, key, value, nbytes: int = 0) -> None:
+        if nbytes > self.budget // 16:
+            return
+        while self._items and (len(self._items) >= self.entries or self.nbytes + nbytes > self.budget):
+            oldest = next(iter(self._items))
+            del self._items[oldest]
+            self.nbytes -= self._sizes.pop(oldest)
+        self._items[key] = value
+        self._sizes[key] = nbytes
+        self.nbytes += nbytes
+
+    def values(self):
+        return self._items.values()
+
+    def clear(self) -> None:
+        self._items.clear()
+        self._sizes.clear()
+        self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+_PREPARED = _Memo(64)
 
 
 def _prepared(body: C.Formula) -> tuple[C.Formula, list[C.Formula]]:
@@ -187,9 +224,7 @@ def _prepared(body: C.Formula) -> tuple[C.Formula, list[C.Formula]]:
         return hit[1], hit[2]
     root = simplify(nnf(simplify(body)))
     order = _topological(root)
-    if len(_PREPARED) >= _PREPARED_SIZE:
-        _PREPARED.pop(next(iter(_PREPARED)))  # the oldest entry
-    _PREPARED[id(body)] = (body, root, order)
+    _PREPARED.put(id(body), (body, root, order))
     return root, order
 
 
@@ -225,8 +260,7 @@ def add_subformula(ctx: Context, f: C.Formula, inst: Instance, states: StateVars
     return enc.blocks
 
 
-_SHAPES: dict[tuple, tuple] = {}
-_SHAPES_SIZE = 4096
+_SHAPES = _Memo(4096)
 
 
 def _hull_shape(node: C.Formula, form, inst: Instance):
@@ -245,9 +279,7 @@ def _hull_shape(node: C.Formula, form, inst: Instance):
     if hit is not None and hit[0] is node:
         return hit[1]
     out = _hull_shape_of(node, form, sources)
-    if len(_SHAPES) >= _SHAPES_SIZE:
-        _SHAPES.pop(next(iter(_SHAPES)))  # the oldest entry
-    _SHAPES[key] = (node, out)
+    _SHAPES.put(key, (node, out))
     return out
 
 
@@ -384,10 +416,8 @@ class _Dominating(NamedTuple):
     cols: np.ndarray
 
 
-_DEDUPED: dict[tuple, tuple] = {}
-_DEDUPED_SIZE = 8192
-_LAYOUTS: dict[tuple, tuple] = {}
-_LAYOUTS_SIZE = 1024
+_DEDUPED = _Memo(4096)
+_LAYOUTS = _Memo(1024)
 
 
 def _hull_layout(shape: "_HullShape", must, x, lam, xs) -> _HullLayout:
@@ -413,9 +443,8 @@ def _hull_layout(shape: "_HullShape", must, x, lam, xs) -> _HullLayout:
                       np.stack([xs.reshape(-1), lam_c.reshape(-1)], axis=1))
     for a in (out.cols, out.pair, *out.vals, *out.lo, *out.hi):
         a.flags.writeable = False
-    if len(_LAYOUTS) >= _LAYOUTS_SIZE:
-        _LAYOUTS.pop(next(iter(_LAYOUTS)))  # the oldest entry
-    _LAYOUTS[key] = (shape, out)
+    _LAYOUTS.put(key, (shape, out), sum(len(k) for k in key[1:4]) + out.cols.nbytes + out.pair.nbytes
+                 + sum(a.nbytes for g in (out.vals, out.lo, out.hi) for a in g))
     return out
 
 
@@ -500,9 +529,8 @@ class _FormulaEncoder:
             for a in hit[:2]:
                 if a is not None:
                     a.flags.writeable = False
-            if len(_DEDUPED) >= _DEDUPED_SIZE:
-                _DEDUPED.pop(next(iter(_DEDUPED)))  # the oldest entry
-            _DEDUPED[key] = hit
+            _DEDUPED.put(key, hit, len(key[2]) + len(key[3]) + hit[0].nbytes + hit[1].nbytes
+                         + (hit[2].cols.nbytes if hit[2] is not None else 0))
         t_all, ind_all, dominating = hit
         if dominating is not None:
             # w >= each indicator that asks for this (subformula, time)
