@@ -129,6 +129,23 @@ def _chunks(text: str) -> list[str]:
     return ["\n".join(c).strip() for c in out]
 
 
+def _header(header: str, replaced: list[str], today: str, machine_line: str) -> str:
+    """The file's header with its "Sections re-run on" line saying what this run replaced.
+
+    A line of another day is replaced; a line of ``today`` is kept and this run added to it,
+    so that the runs of one day are all named (the machine is repeated only where it differs).
+    """
+    run = f"`python bench/run.py --replace {' '.join(repr(n) if ' ' in n else n for n in replaced)}`"
+    lines = header.splitlines()
+    old = next((ln for ln in lines if ln.startswith("Sections re-run on")), None)
+    kept = "\n".join(ln for ln in lines if not ln.startswith("Sections re-run on")).rstrip()
+    if old is not None and old.startswith(f"Sections re-run on {today} "):
+        note = f"{old} Later the same day: {run}" + ("." if machine_line in old else f"; {machine_line}.")
+    else:
+        note = f"Sections re-run on {today} with {run}; {machine_line}. The other sections are from the date above."
+    return kept + "\n\n" + note
+
+
 def _replace(args) -> int:
     path = Path(args.out)
     chunks = _chunks(path.read_text())
@@ -151,10 +168,7 @@ def _replace(args) -> int:
             else:
                 body[at] = new
             prev = at
-    note = (f"Sections re-run on {datetime.date.today().isoformat()} with `python bench/run.py --replace"
-            f" {' '.join(repr(n) if ' ' in n else n for n in args.replace)}`; {machine()}. The other sections"
-            " are from the date above.")
-    header = "\n".join(ln for ln in header.splitlines() if not ln.startswith("Sections re-run on")) + "\n\n" + note
+    header = _header(header, args.replace, datetime.date.today().isoformat(), machine())
     parts = [header, ""] + [x for c in body for x in (c, "")]
     notes = HERE / "notes.md"
     if notes.exists():
