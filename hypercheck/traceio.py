@@ -333,6 +333,8 @@ def _stored_member(data: bytes, zf: zipfile.ZipFile, member: str) -> np.ndarray 
     offset, count = head.tell(), math.prod(shape)
     if offset + count * dtype.itemsize > len(view):
         return None
+    # numpy.savez's members start at odd offsets (its zip64 extra field), so the view is often not
+    # aligned to 8 bytes: numpy computes on such arrays exactly, and a copy would cost what was saved.
     array = np.frombuffer(view, dtype=dtype, count=count, offset=offset)
     return array.reshape(shape[::-1]).transpose() if fortran else array.reshape(shape)
 

@@ -244,6 +244,10 @@ def test_the_encoders_memos_are_bounded_by_entries_and_by_bytes_oldest_out_first
     for k in range(20):
         memo.put(k, k, 100)
     assert memo.nbytes <= 1600 and len(memo) == 16 and memo.get(19) == 19 and memo.get(3) is None
+    memo.put(19, "again", 50)  # a key put again replaces its entry, and its size
+    assert memo.get(19) == "again" and len(memo) == 16 and memo.nbytes == 15 * 100 + 50
+    memo.put(18, "too big", 1000)  # replaced by nothing: the old entry goes too
+    assert memo.get(18) is None and len(memo) == 15 and memo.nbytes == 14 * 100 + 50
 
 
 def test_a_cached_deduplication_numbers_its_dominating_indicators_from_where_the_model_is():

@@ -163,3 +163,23 @@ def test_a_damaged_compressed_archive_is_refused_or_reads_its_true_values(tmp_pa
         else:
             assert np.array_equal(sig.values, a)  # the damage fell where no value is read
     assert messages == {"cannot read traces file"}
+
+
+def test_a_member_at_an_unaligned_offset_monitors_as_the_same_values_in_aligned_memory(tmp_path):
+    """numpy.savez's members start at odd offsets: the view is unaligned, and every result is the aligned copy's."""
+    from hypercheck import api
+
+    spec = api.loads("system s\n  state x in [-10, 10]\n  input u in [-1, 1]\n  next x = x + u\n  init x = 0\nend\n"
+                     "horizon 30\nformula exists a. G[0, 5] (F[0, 9] (a.x >= 0.3) & a.x <= 0.9) | F[2, 20] (a.x <= -0.7)\n")
+    rng = np.random.default_rng(5)
+    a = rng.uniform(-1, 1, (4, 40, 1))
+    path = tmp_path / "t.npz"
+    for pad in range(8):  # a first member whose name puts the values at an odd offset
+        path.write_bytes(_npz({"x" * pad + "ids": np.arange(4), "traces": a}))
+        sig = read_signals(path, ("x",), "traces")
+        if sig.values.ctypes.data % 8:
+            break
+    assert sig.values.ctypes.data % 8 != 0 and not sig.values.flags.writeable  # an unaligned view
+    got = api.monitor(spec, sig)
+    want = api.monitor(spec, np.array(a))
+    assert got.robustness == want.robustness and got.satisfied == want.satisfied and got.choices == want.choices

@@ -187,6 +187,9 @@ class _Memo:
         return self._items.get(key)
 
     def put(self, key, value, nbytes: int = 0) -> None:
+        if key in self._items:  # an entry replaced (an identity key whose object is gone)
+            del self._items[key]
+            self.nbytes -= self._sizes.pop(key)
         if nbytes > self.budget // 16:
             return
         while self._items and (len(self._items) >= self.entries or self.nbytes + nbytes > self.budget):
