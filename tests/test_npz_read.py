@@ -8,6 +8,7 @@ The reference for the values is numpy's own reader (``numpy.load``) and, for arc
 from __future__ import annotations
 
 import io
+import struct
 import zipfile
 
 import numpy as np
@@ -183,3 +184,21 @@ def test_a_member_at_an_unaligned_offset_monitors_as_the_same_values_in_aligned_
     got = api.monitor(spec, sig)
     want = api.monitor(spec, np.array(a))
     assert got.robustness == want.robustness and got.satisfied == want.satisfied and got.choices == want.choices
+
+
+def test_a_directory_entry_pointing_at_another_members_bytes_is_left_to_zipfile():
+    """The directory says where 'traces.npy' is; the member there must be named so, or zipfile judges the file."""
+    a, b = np.zeros((1, 5, 1)), np.ones((1, 5, 1))
+    data = bytearray(_npz({"traces": a, "other": b}))
+    zf, _ = _members(bytes(data))
+    other = zf.getinfo("other.npy")  # as large as 'traces.npy'
+    # Point the directory's 'traces.npy' at the other member, with its CRC: a forged archive.
+    entry = bytes(data).index(b"PK\x01\x02")  # the central directory's first entry
+    assert data[entry + 46:entry + 46 + 10] == b"traces.npy"
+    data[entry + 16:entry + 20] = struct.pack("<I", other.CRC)
+    data[entry + 42:entry + 46] = struct.pack("<I", other.header_offset)
+    forged = bytes(data)
+    zf2, names = _members(forged)
+    assert traceio._stored_member(forged, zf2, names["traces"]) is None
+    with pytest.raises(zipfile.BadZipFile):
+        zf2.read("traces.npy")  # zipfile refuses it: the names differ
