@@ -228,7 +228,8 @@ def _cli_after_startup(full: list[str], short: list[str], runs: int) -> tuple[fl
     Each of the ``runs`` pairs is measured in a new process, after one call on ``short`` that
     pays the start-up: the call on ``full`` is then the first to allocate arrays of the trace's
     size, as in a real invocation. (In a long-lived process the allocator keeps such memory
-    mapped after the first large arrays, and the same call costs 1-2 ms less.) The
+    mapped after the first large arrays, and the same call costs less: 0.5 against 2.3 ms
+    per trace when it was measured so.) The
     extra is the median of the pairs' differences.
     """
     import json

@@ -312,7 +312,7 @@ def _stored_member(data: bytes, zf: zipfile.ZipFile, member: str) -> np.ndarray 
     if signature != b"PK\x03\x04" or end > len(data) or info.file_size < _NPY_PREFIX:
         return None
     # The member's own header must name it, as zipfile requires before it reads a member.
-    name = bytes(data[at + _LOCAL_HEADER.size:at + _LOCAL_HEADER.size + name_len])
+    name = data[at + _LOCAL_HEADER.size:at + _LOCAL_HEADER.size + name_len]
     if name.decode("utf-8" if info.flag_bits & 0x800 else "cp437", "replace") != info.orig_filename:
         return None
     view = memoryview(data)[start:end]

@@ -530,8 +530,7 @@ class _FormulaEncoder:
         if hit is None:
             hit = self._dedupe_of(t, ind, b.n)
             for a in hit[:2]:
-                if a is not None:
-                    a.flags.writeable = False
+                a.flags.writeable = False
             _DEDUPED.put(key, hit, len(key[2]) + len(key[3]) + hit[0].nbytes + hit[1].nbytes
                          + (hit[2].cols.nbytes if hit[2] is not None else 0))
         t_all, ind_all, dominating = hit
