@@ -351,6 +351,34 @@ def test_a_frozen_prefix_keeps_the_start_and_the_rest_is_planned():
     assert not np.array_equal(out.candidate.inputs[0, 5:], start[0, 5:])
 
 
+def test_a_linearisation_that_cannot_reach_a_plan_stops_when_it_stalls():
+    # The unicycle cannot get px to 6.2 in 12 steps (from 0.5 at heading pi/4, at most 0.5 per
+    # step and a slow turn). The linearisation climbs to its best rollout (robustness about -0.15)
+    # and then each MILP's own optimum lies within 1% of the way to a plan: it stops there instead of
+    # spending the rest of its 20 iterations, and says why.
+    from hypercheck.solve import backends
+    from hypercheck.solve.plan import STALL_FRACTION, STALL_STEPS, Planner
+    from hypercheck.solve.verdict import SynthStatus
+
+    spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + "horizon 12\nformula exists a. F[12, 12] (a.px >= 6.2)\n")
+    p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
+    out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False).nonlinear(20)
+    assert out.status is SynthStatus.UNKNOWN and "stalled at true robustness" in out.message
+    assert STALL_STEPS <= len(out.solves) < 20
+    # The last STALL_STEPS solves each had an optimum (objective = -margin) within the fraction of
+    # the way from the robustness of the rollout they started from.
+    cur, before = None, []
+    for r in out.solves:
+        before.append(cur)
+        if r.accepted:
+            cur = r.true_robustness
+    for r, c in list(zip(out.solves, before))[-STALL_STEPS:]:
+        assert c is not None and -r.value - c < STALL_FRACTION * (0 - c)
+    # Nothing was lost: no plan exists, which synth proves on the sound relaxation.
+    whole = api.synth(spec)
+    assert whole.status.value == "infeasible" and whole.certainty.value == "proved"
+
+
 def test_a_predicate_without_a_gradient_at_the_start_still_linearises():
     # synth docs/examples/predicates.hstl exited 2 with "a predicate is not finite at the
     # linearisation point": sqrt(px^2 + py^2) has no gradient at the start (0, 0), though its value

@@ -53,6 +53,11 @@ from .verdict import SynthStatus
 
 EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
+# A linearisation without a plan stops when, STALL_STEPS steps running, its MILP's own bound on
+# the margin is less than STALL_FRACTION of the way from the current robustness to a plan: at that
+# rate the iteration budget cannot reach one (a local optimum of the true robustness below zero).
+STALL_FRACTION = 0.01
+STALL_STEPS = 3
 RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
 RELAX_CAP = 1e-3  # a relaxation asks for any solution (feasibility), not the most robust one
 
@@ -652,7 +657,7 @@ class Planner:
         sqp_margins = Margins("split", None, tol / 2) if _has_equality(problem.body) and tol else Margins("shared")
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
         more_robust = problem.objective is not None and not optimise_cost
-        small_steps = rejected = 0
+        small_steps = rejected = stalled = 0
         last_x = None
         if feasible and not (optimise_cost or more_robust):
             iterations = 0  # the start is already a plan, and any plan will do
@@ -688,6 +693,13 @@ class Planner:
                 if np.all(radius < 1e-4 * width):
                     break
                 continue
+            if not feasible:
+                # How far the model could go at best (its bound, not its incumbent), against the way to a plan.
+                bound = res.bound if res.bound is not None else (
+                    res.objective if res.status is SolveStatus.OPTIMAL else None)
+                way = problem.min_robustness - cur.robustness
+                stuck = bound is not None and way > EPS and -bound - cur.robustness < STALL_FRACTION * way
+                stalled = stalled + 1 if stuck else 0
             new, t_val = self._evaluate(step)
             if cost_phase:
                 ok = self._good(new) and new.cost is not None
@@ -734,10 +746,17 @@ class Planner:
                 # (its trust region is then a quarter of what it was; the plan in hand is kept).
                 if small_steps >= 2 or rejected >= 2:
                     break
+            elif stalled >= STALL_STEPS:
+                break
             if np.all(radius < 1e-4 * width):
                 break
         if best is not None:
             return self._out(S.PLAN, True, "plan found by sequential linearisation", best, linearised=True)
+        if stalled >= STALL_STEPS:
+            return self._out(S.UNKNOWN, False,
+                             f"no plan found: for {STALL_STEPS} linearisation steps running the model could not go"
+                             f" {STALL_FRACTION:.0%} of the way to a plan (stalled at true robustness"
+                             f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
         return self._out(S.UNKNOWN, False,
                          f"no plan found in {iterations} linearisation iterations (best true robustness"
                          f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
