@@ -55,7 +55,7 @@ EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
 # A linearisation without a plan stops when, STALL_STEPS steps running, its MILP's own bound on
 # the margin is less than STALL_FRACTION of the way from the current robustness to a plan: at that
-# rate the iteration budget cannot reach one (a local optimum of the true robustness below zero).
+# rate the iteration budget is not going to reach one (a local optimum below a plan's robustness).
 STALL_FRACTION = 0.01
 STALL_STEPS = 3
 RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
