@@ -41,6 +41,10 @@ import numpy as np
 
 from .errors import InputDataError, Span, UsageError
 
+# The columns a CSV file of signals gives the trace label and the time step, beside one column
+# per state (or input): no state or input may take these names (the checker refuses them).
+LABEL_COLUMNS = ("trace", "t")
+
 
 @dataclass(frozen=True)
 class SignalSet:
@@ -408,7 +412,11 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
         if first is None or not any(c.strip() for c in first):
             raise DataFileError(path, f"the {kind} file is empty", text=text)
         header = [c.strip() for c in first]
-        need = ["trace", "t", *columns]
+        need = [*LABEL_COLUMNS, *columns]
+        twice = sorted({c for c in header if c and header.count(c) > 1})
+        if twice:
+            raise DataFileError(path, f"column(s) {', '.join(twice)} appear more than once in the header", 1,
+                                text=text)
         missing = [c for c in need if c not in header]
         if missing:
             raise DataFileError(path, f"missing column(s) {', '.join(missing)}", 1,
@@ -614,7 +622,7 @@ def format_csv(sig: SignalSet, extra: SignalSet | None = None) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     cols = list(sig.columns) + (list(extra.columns) if extra is not None else [])
-    w.writerow(["trace", "t", *cols])
+    w.writerow([*LABEL_COLUMNS, *cols])
     for i, tid in enumerate(sig.ids):
         for t in range(sig.values.shape[1]):
             row = [tid, t, *(repr(float(v)) for v in sig.values[i, t])]

@@ -253,6 +253,7 @@ BAD_TRACES = [
     BadData("traces_different_lengths.csv", "traces have different lengths", 14),
     BadData("traces_too_few_samples.csv", "the traces have 4 samples but the formula looks 6 steps ahead", None),
     BadData("traces_not_finite.csv", "not finite", 4),
+    BadData("traces_column_twice.csv", "column(s) x appear more than once in the header", 1),
     # .npz files (issue 15): each of these was an internal error, a warning, or a misleading message
     BadData("traces_empty.npz", "array 'traces' has shape (0, 7, 1): the file holds no traces", None),
     BadData("traces_complex.npz", "array 'traces' holds complex numbers (complex128); signals are real", None),

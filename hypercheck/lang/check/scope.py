@@ -16,6 +16,7 @@ import numpy as np
 
 from ... import core as C
 from ...errors import HypercheckError, Span, SpecError, SpecWarning
+from ...traceio import LABEL_COLUMNS
 from .. import syntax as A
 
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "abs")
@@ -131,6 +132,12 @@ class Scope:
         if name.id in CONSTANTS or name.id in MATH_FUNCS or name.id in OBJECTIVE_NAMES:
             self.attempt(self.fail, f"'{name.id}' is a built-in name and cannot be redefined", name.span)
             return False
+        if kind in ("state", "input") and name.id in LABEL_COLUMNS:
+            # A trace file's columns are named after the states and inputs, beside these two.
+            self.attempt(self.fail, f"'{name.id}' cannot name {'an' if kind == 'input' else 'a'} {kind}: trace files"
+                         f" (CSV) use the columns {' and '.join(repr(c) for c in LABEL_COLUMNS)} for the trace and"
+                         " its time step", name.span, f"rename it, e.g. '{name.id}_'")
+            # Declared all the same: its uses are not errors of their own.
         if name.id in self.declared:
             prev_kind, where = self.declared[name.id]
             at = f" at line {where.line}" if where else ""
