@@ -586,3 +586,14 @@ def test_spec_with_crlf_line_ends_reads_as_before(capsys, tmp_path):
     rc, out, err = run_inprocess(capsys, ["check", str(bad)])
     assert rc == 2 and err.startswith(f"{bad}:6:9: error: "), err
     assert "\r" not in err
+
+
+@pytest.mark.parametrize("args,message", [
+    (["verify", str(GOOD_WALKER), "--node-limit", "2147483648"], "from 1 to 2,147,483,647"),
+    (["falsify", str(GOOD_WALKER), "--seed", "4294967296"], "from 0 to 4,294,967,295"),
+])
+def test_limits_past_what_the_solvers_take_are_usage_errors(args, message, capsys):
+    """A seed numpy refuses, or a node limit HiGHS refuses, was an internal error or 'unknown' mid-run."""
+    rc, out, err = run_inprocess(capsys, args)
+    assert rc == 2 and out == "" and message in err, err
+    assert "Traceback" not in err and "internal error" not in err

@@ -28,6 +28,8 @@ from ..errors import (ClusterLost, HypercheckError, InputDataError, SimulatorErr
 # core.SOLVERS, spelled out so that building the parser does not import core (and numpy);
 # tests/test_startup.py checks that the two agree.
 SOLVER_CHOICES = ("highs", "scipy")
+# core.SEED_MAX and core.NODE_LIMIT_MAX, for the same reason (tests/test_startup.py checks them).
+SEED_MAX, NODE_LIMIT_MAX = 2**32 - 1, 2**31 - 1
 # solve.backends.optimizers.OPTIMIZERS, spelled out for the same reason (tests/test_falsify_cmd.py checks them).
 OPTIMIZER_CHOICES = ("de", "dual_annealing", "random", "cma")
 
@@ -86,8 +88,15 @@ def _seed(text: str) -> int:
         n = int(text)
     except ValueError:
         n = -1
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"needs a whole number of at least 0, not '{text}'")
+    if not 0 <= n <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"needs a whole number from 0 to {SEED_MAX:,}, not '{text}'")
+    return n
+
+
+def _node_limit(text: str) -> int:
+    n = _positive_int(text)
+    if n > NODE_LIMIT_MAX:
+        raise argparse.ArgumentTypeError(f"needs a whole number from 1 to {NODE_LIMIT_MAX:,} (HiGHS's largest), not '{text}'")
     return n
 
 
@@ -129,7 +138,7 @@ def _solver_options(sp) -> None:
                          " (overrides option time_limit)")
     sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
                     help="seconds per MILP solve (overrides option solve_time_limit)")
-    sp.add_argument("--node-limit", type=_positive_int, metavar="N",
+    sp.add_argument("--node-limit", type=_node_limit, metavar="N",
                     help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
                          " load (overrides option node_limit)")
     sp.add_argument("--max-size", type=_positive_int, metavar="N",

@@ -168,6 +168,10 @@ SOLVERS = ("highs", "scipy")
 WITNESSES = ("any", "nonvacuous")
 CONFIRMERS = ("off", "scip")
 WORD_OPTIONS = {"solver": SOLVERS, "witness": WITNESSES, "confirm": CONFIRMERS}
+# The largest values the solvers take: a seed is numpy's (32 bits unsigned), a node limit HiGHS's
+# (a 32-bit int); larger ones are refused where they are written, not by the solver mid-run.
+SEED_MAX = 2**32 - 1
+NODE_LIMIT_MAX = 2**31 - 1
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,12 +25,15 @@ def const(scope: Scope, n: A.Node, what: str = "value", env: dict[str, Value] | 
     return v
 
 
-def const_int(scope: Scope, n: A.Node, what: str, minimum: int | None = 0, env=None, unit: str = " of steps") -> int:
+def const_int(scope: Scope, n: A.Node, what: str, minimum: int | None = 0, env=None, unit: str = " of steps",
+              maximum: int | None = None) -> int:
     v = const(scope, n, what, env)
     if not float(v).is_integer():
         scope.fail(f"{what} must be a whole number{unit}, not {v:g}", n.span)
     if minimum is not None and v < minimum:
         scope.fail(f"{what} must be at least {minimum}, not {v:g}", n.span)
+    if maximum is not None and v > maximum:
+        scope.fail(f"{what} must be at most {maximum:,}, not {f'{int(v):,}' if v < 1e16 else f'{v:g}'}", n.span)
     return int(v)
 
 

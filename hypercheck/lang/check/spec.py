@@ -162,9 +162,10 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
                               _suggest(v, set(words)) if v else None)
                 v = None
         elif name in ("max_iterations", "lin_iterations", "node_limit", "max_size"):
-            v = scope.attempt(const_int, scope, od.value, f"option {name}", 1)
+            v = scope.attempt(const_int, scope, od.value, f"option {name}", 1, None, "",
+                              C.NODE_LIMIT_MAX if name == "node_limit" else None)
         elif name == "seed":
-            v = scope.attempt(const_int, scope, od.value, "option seed", 0)
+            v = scope.attempt(const_int, scope, od.value, "option seed", 0, None, "", C.SEED_MAX)
         else:
             v = scope.attempt(const, scope, od.value, f"option {name}")
             if v is not None and not math.isfinite(v):
