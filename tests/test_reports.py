@@ -399,6 +399,27 @@ def test_runner_reports_a_broken_spec_as_an_error(tmp_path, capsys):
     assert main(["test", str(tmp_path / "nowhere")]) == 2
 
 
+@pytest.mark.parametrize("kind", ["not utf-8", "fifo", "device"])
+def test_runner_reports_a_spec_it_cannot_read_as_an_error_row(kind, tmp_path, capsys):
+    """A spec load refuses to read stays refused when the row quotes it: no crash, no hang, no endless read."""
+    import os
+
+    d = _suite(tmp_path)
+    bad = d / "bad.hstl"
+    if kind == "not utf-8":
+        bad.write_bytes(b"system s\n  state x in [0, 1]\xff\nend\n")
+    elif kind == "fifo":
+        os.mkfifo(bad)
+    else:
+        bad.symlink_to("/dev/zero")
+    code, doc = _json(["test", str(d)], capsys)
+    assert code == 1
+    rows = {Path(r["path"]).name: r for r in doc["results"]}
+    assert rows["bad.hstl"]["status"] == "error" and "cannot read spec file" in rows["bad.hstl"]["message"], rows
+    assert "internal error" not in rows["bad.hstl"]["message"]
+    assert rows["b.hstl"]["status"] == "pass"  # the rest of the run goes on
+
+
 @pytest.mark.slow
 def test_runner_over_the_shipped_specs(capsys):
     """Every spec under specs/ gives the verdict its file states."""

@@ -84,9 +84,9 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
         return Result(path, expected, None, command, RunStatus.ERROR, time.perf_counter() - t0,
                       f"unknown: the solver failed: {e.message}")
     except HypercheckError as e:
-        try:
-            source = Path(path).read_text(encoding="utf-8-sig")
-        except OSError:
+        try:  # the quoted lines, read the way load read them (a FIFO, a device, bad UTF-8: none)
+            source = api.read_spec_text(path)
+        except HypercheckError:
             source = None
         return Result(path, expected, None, command, RunStatus.ERROR, time.perf_counter() - t0, e.render(path, source))
     except Exception as e:  # noqa: BLE001 - one broken spec must not stop the others
