@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 
@@ -28,6 +29,17 @@ class Span:
 ECHO_COLUMNS = 100
 MAX_MESSAGE = 500
 _CUT = "..."
+
+
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(line: str) -> str:
+    """A quoted source line with its control characters (an escape sequence, a form feed) as U+FFFD.
+
+    One column each, so a caret keeps its place, and the line cannot drive the terminal.
+    """
+    return _CONTROL.sub("\ufffd", line)
 
 
 def _window(text: str, caret: int, width: int) -> tuple[str, int, int]:
@@ -73,7 +85,7 @@ class HypercheckError(Exception):
         # Lines as the parser counts them: only "\n" ends a line (not form feeds or U+2028).
         lines = source.split("\n") if source is not None else []
         if 1 <= sp.line <= len(lines):
-            text = lines[sp.line - 1].rstrip("\r").expandtabs(1)
+            text = printable(lines[sp.line - 1].rstrip("\r").expandtabs(1))
             width = 1
             if sp.end_line == sp.line and sp.end_column > sp.column:
                 width = sp.end_column - sp.column

@@ -39,7 +39,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .errors import InputDataError, Span, UsageError
+from .errors import InputDataError, Span, UsageError, printable
 
 # The columns a CSV file of signals gives the trace label and the time step, beside one column
 # per state (or input): no state or input may take these names (the checker refuses them).
@@ -70,7 +70,7 @@ class DataFileError(InputDataError):
         head = super().render(self.path, None)  # the first line, and the hint
         if self.span is None or self.quote is None:
             return head
-        quote = self.quote.rstrip("\r").expandtabs(1)
+        quote = printable(self.quote.rstrip("\r").expandtabs(1))
         col = self.span.column
         if len(quote) > _QUOTE_WIDTH:  # a line of megabytes is cut, the caret's place kept
             quote = quote[:max(_QUOTE_WIDTH, col + 20)] + " ..."
@@ -181,13 +181,31 @@ _DOCUMENT = "hypercheck-result/1"
 _WHICH = "a .json file must be a document of synth or verify (--out FILE.json, --json) or of simulate (--json)"
 
 
+def _label_fault(label: str) -> str | None:
+    """Why a trace label cannot be one (it is printed in reports and written to files), or None."""
+    try:
+        label.encode("utf-8")
+    except UnicodeEncodeError:
+        return f"trace label {label!r} is not valid Unicode text (it holds a lone surrogate)"
+    if any(ord(ch) < 32 or 127 <= ord(ch) < 160 for ch in label):
+        return f"trace label {label!r} holds a control character (a line break, an escape, ...)"
+    return None
+
+
+def _json_int(digits: str) -> int | float:
+    """A JSON integer; one too long for a float is read as one (and refused below as not finite)."""
+    return int(digits) if len(digits) <= 300 else float(digits)
+
+
 def _read_json(path: str, text: str, columns, kind) -> SignalSet:
     """The traces (or inputs) of a result document, labelled by their trace names."""
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_int=_json_int)
     except json.JSONDecodeError as e:
         raise DataFileError(path, f"the {kind} file is not valid JSON: {e.msg} (column {e.colno})", e.lineno,
                             text=text) from None
+    except RecursionError:
+        raise DataFileError(path, f"the {kind} file nests arrays or objects too deeply to be read") from None
 
     def bad(message: str, hint: str | None = _WHICH) -> DataFileError:
         return DataFileError(path, message, hint=hint)
@@ -222,7 +240,7 @@ def _read_json(path: str, text: str, columns, kind) -> SignalSet:
             arr = np.array(rows, dtype=float)
             if arr.size == 0 and isinstance(rows, list):  # no inputs at all: N rows of nothing
                 arr = arr.reshape(len(rows), len(names))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise bad(f"'{field}' of trace {tid} is not a matrix of numbers (a null is a value that was not"
                       " finite)", None) from None
         if arr.ndim != 2 or arr.shape[1] != len(names):
@@ -236,6 +254,9 @@ def _read_json(path: str, text: str, columns, kind) -> SignalSet:
         i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
         raise bad(f"value {values[i, t, k]} of column '{columns[k]}' (trace {list(traces)[i]}, t={t})"
                   " is not finite", None)
+    for tid in traces:
+        if fault := _label_fault(tid):
+            raise bad(fault, None)
     return SignalSet(tuple(str(t) for t in traces), tuple(columns), values, path)
 
 
@@ -285,6 +306,9 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
     if not np.isfinite(values).all():
         i, t, k = (int(v) for v in np.argwhere(~np.isfinite(values))[0])
         raise bad(f"value {values[i, t, k]} of column '{columns[k]}' (trace {ids[i]}, t={t}) is not finite")
+    for tid in ids:
+        if fault := _label_fault(tid):
+            raise bad(fault, None)
     return SignalSet(ids, tuple(columns), values, str(path))
 
 
@@ -456,6 +480,8 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
                     raise DataFileError(path, f"value {_field(row[k].strip())} of column '{c}' is not finite", lineno,
                                         text=text)
                 vals.append(v)
+            if tid not in index and (fault := _label_fault(tid)):
+                raise DataFileError(path, fault, lineno, text=text)
             trace_of.append(index.setdefault(tid, len(index)))
             step_of.append(t)
             line_of.append(lineno)

@@ -597,3 +597,31 @@ def test_limits_past_what_the_solvers_take_are_usage_errors(args, message, capsy
     rc, out, err = run_inprocess(capsys, args)
     assert rc == 2 and out == "" and message in err, err
     assert "Traceback" not in err and "internal error" not in err
+
+
+def _document(label: str, first: str) -> str:
+    """A result document of the walker's states, one trace, its first value written as ``first``."""
+    rows = ",".join(f"[{v}]" for v in [first, 1, 2, 3, 4, 5, 6])
+    return ('{"schema": "hypercheck-result/1", "states": ["x"], "traces": {' + json.dumps(label)
+            + ': {"states": [' + rows + ']}}}')
+
+
+@pytest.mark.parametrize("name,content,message", [
+    ("huge.json", _document("a", "1" * 400), "value inf of column 'x' (trace a, t=0) is not finite"),
+    ("huger.json", _document("a", "1" * 5000), "value inf of column 'x' (trace a, t=0) is not finite"),
+    ("surrogate.json", _document("\ud800", "0"), "is not valid Unicode text (it holds a lone surrogate)"),
+    ("escape.json", _document("a\x1b[31mb", "0"), "holds a control character"),
+    ("deep.json", "[" * 100_000 + "]" * 100_000, "nests arrays or objects too deeply"),
+    ("escape.csv", 'trace,t,x\n"a\x1b[31mb",0,0\n', "holds a control character"),
+    ("newline.csv", 'trace,t,x\n"a\nb",0,0\n', "holds a control character"),
+])
+def test_trace_files_that_were_internal_errors_are_bad_input(name, content, message, capsys, tmp_path):
+    """Each was an internal error (an integer too large for a float, a label the terminal cannot print), a
+    message that blamed the spec (deep nesting), or a label echoed raw to the terminal."""
+    path = tmp_path / name
+    path.write_text(content, encoding="utf-8", errors="surrogatepass")
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err
+    assert err.startswith(f"{path}") and message in err.split("\n")[0], err
+    assert "Traceback" not in err and "internal error" not in err
+    assert not any(ord(ch) < 32 and ch != "\n" for ch in err), repr(err)  # nothing raw reaches the terminal
