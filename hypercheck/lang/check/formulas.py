@@ -157,8 +157,36 @@ def member(scope: Scope, subject, reg, negated, env, n) -> C.Formula:
         scope.fail(f"'{label(subject, env)}' has {len(vec)} dimension(s) but region {target.name}"
                    f" has {target.dim}", n.span)
     subj = label(subject, env)
+    leaves = region_leaves(scope, target)
+    if leaves > 1:  # a union is shared by name, but each use builds one atom per box or polytope it holds
+        charge_nodes(scope, leaves, n.span, f"'{region_text(reg) if not isinstance(reg, A.Name) else reg.id}'"
+                     f" (a union of {leaves:,} boxes and polytopes)")
     f = region_atom(vec, target, subj)
     return C.Not(f) if negated else f
+
+
+def region_leaves(scope: Scope, region: C.Region) -> int:
+    """The boxes and polytopes a region flattens to, counted over its unions without expanding them.
+
+    A union of unions is shared, not copied (``R2 = union(R1, R1)``), so the count can
+    double per level; each region's count is kept (with the region, so that its id is not
+    reused), and the walk is a loop, not a recursion.
+    """
+    memo = scope.region_leaves
+    stack = [region]
+    while stack:
+        r = stack[-1]
+        if id(r) in memo:
+            stack.pop()
+        elif r.kind != "union":
+            memo[id(r)] = (r, 1)
+            stack.pop()
+        elif todo := [m for m in r.members if id(m) not in memo]:
+            stack.extend(todo)
+        else:
+            memo[id(r)] = (r, sum(memo[id(m)][1] for m in r.members))
+            stack.pop()
+    return memo[id(region)][1]
 
 
 def value(scope: Scope, n: A.Node, env: dict[str, Value]) -> Value:
@@ -406,6 +434,18 @@ def syntax_size(scope: Scope, n: A.Node) -> int:
                     stack.append(v)
         scope.sizes[key] = count
     return scope.sizes[key]
+
+
+def charge_nodes(scope: Scope, nodes: int, span, what: str) -> None:
+    """Count ``nodes`` about to be built against the expansion limit; fail at ``span`` past it (see charge)."""
+    if scope.expansion_over:
+        raise _Abort
+    scope.expanded += nodes
+    if scope.expanded > MAX_EXPANSION_NODES:
+        scope.expansion_over = True
+        scope.fail(f"{what} makes the formula larger than {MAX_EXPANSION_NODES:,} nodes, the limit of"
+                   " definitions and expansions", span,
+                   "a union of unions is shared, but each use of it builds every box and polytope it holds")
 
 
 def charge(scope: Scope, copies: int, body: A.Node, span, what: str) -> None:

@@ -111,6 +111,7 @@ class Scope:
         # and whether the limit has been reported (it is reported once, at the use that crossed it).
         self.expanded = 0
         self.expansion_over = False
+        self.region_leaves: dict[int, tuple] = {}  # id(region) -> (it, the boxes and polytopes it flattens to)
         self.sizes: dict[int, int] = {}  # id(syntax node) -> its number of nodes, for bodies expanded
 
     def fail(self, message: str, span: Span | None, hint: str | None = None):
