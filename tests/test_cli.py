@@ -314,6 +314,28 @@ def test_a_bad_monitor_plot_is_refused(capsys, tmp_path):
     assert err.startswith(f"{path}: error: cannot write the --plot file: directory {path.parent} does not exist")
 
 
+@pytest.mark.parametrize("value", ["-1.7e308", "1e308"])
+def test_values_no_axes_can_span_are_refused_by_the_plot(value, capsys, tmp_path):
+    """matplotlib's axis arithmetic overflowed on them: an internal error, or a leaked overflow warning."""
+    rows = (EX / "walker_traces.csv").read_text().splitlines()
+    rows[4] = ",".join(rows[4].split(",")[:2] + [value])
+    traces = tmp_path / "t.csv"
+    traces.write_text("\n".join(rows) + "\n")
+    picture = tmp_path / "p.png"
+    code, out, err = run(capsys, "monitor", WALKER, "--traces", traces, "--plot", picture)
+    assert code == 2 and not picture.exists(), err
+    assert err.startswith(f"{picture}: error: cannot plot: a plotted value reaches "), err
+    assert "Warning" not in err and "internal error" not in err, err
+
+
+def test_a_data_files_error_names_that_file_in_json(capsys, tmp_path):
+    bad = tmp_path / "t.csv"
+    bad.write_text("trace,t,x\nup,0,zero\n")
+    code, out, err = run(capsys, "monitor", WALKER, "--traces", bad, "--json")
+    (entry,) = json.loads(out)["errors"]
+    assert code == 2 and entry["path"] == str(bad) and entry["line"] == 2, entry
+
+
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc, where no file can be created")
 def test_a_directory_where_no_file_can_be_made_is_refused(capsys, tiny, no_solving):
     """The directory is tried for real (a file made and removed), so this holds even for root."""

@@ -59,7 +59,8 @@ def _entries(e: HypercheckError, path: str | None) -> list[dict]:
     from ..present.results import error_entry
 
     parts = e.errors if isinstance(e, SpecErrors) else [e]
-    return [error_entry(x.kind, x.message, path, x.span, x.hint) for x in parts]
+    # An error of a data file or a picture names its own file, as its rendering does.
+    return [error_entry(x.kind, x.message, getattr(x, "path", None) or path, x.span, x.hint) for x in parts]
 
 
 def _positive_int(text: str) -> int:

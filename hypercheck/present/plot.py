@@ -6,6 +6,7 @@ comes with the ``plot`` extra (``pip install 'hypercheck[plot]'``).
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +65,20 @@ def _style(roles, colours, i) -> dict:
     return st
 
 
+# The largest magnitude a picture shows: beyond it matplotlib's limits and ticks overflow.
+PLOT_SPAN = 1e300
+
+
 class PlotError(HypercheckError):
-    """The picture cannot be made (missing matplotlib, unknown file type)."""
+    """The picture cannot be made (missing matplotlib, unknown file type, values no axes can span).
+
+    ``path``: the picture's file, named in the message when it is known (the spec is not at fault).
+    """
+
+    path: str | None = None
+
+    def render(self, path: str = "<spec>", source: str | None = None) -> str:
+        return super().render(self.path or path, source)
 
 
 # hypercheck is installed from a checkout (it is on no package index), so the extra's name
@@ -210,6 +223,10 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
     plt = _pyplot()
     out_name, exprs = _output_of(spec)
     ys = [output_values(exprs, np.asarray(x)) for x in states]
+    big = max((float(np.max(np.abs(y))) for y in ys if y.size), default=0.0)
+    if not big <= PLOT_SPAN:  # matplotlib's axis arithmetic overflows near the largest float
+        raise PlotError(f"cannot plot: a plotted value reaches {big:.3g}, more than a picture's axes can span"
+                        f" (values up to {PLOT_SPAN:g} in size)")
     fig, ax = plt.subplots(figsize=(6.4, 5.6) if len(exprs) >= 2 else (7.5, 4.2), dpi=120)
     rank = {"trace": 0, "sample": 1, "counterexample": 2, "witness": 3}
     order = sorted(range(len(names)), key=lambda i: rank.get(roles[i], 4))
@@ -278,7 +295,9 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         leg = ax.legend([h for h, _ in pairs], [t for _, t in pairs], loc="best", fontsize=8, framealpha=0.85)
     if title:
         ax.set_title(title + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
-    fig.tight_layout()
+    with warnings.catch_warnings():  # a legend too wide to fit is drawn as it is: not the user's to fix
+        warnings.filterwarnings("ignore", "Tight layout not applied", UserWarning)
+        fig.tight_layout()
     if len(exprs) >= 2:
         fig.canvas.draw()  # the layout and the legend's place are fixed before step labels are placed
         if leg is not None:
@@ -545,4 +564,9 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
 def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, path) -> Path:
     """The picture of a synth, verify, monitor or simulation outcome, written to ``path``."""
     p = check_path(path)
-    return _save(figure_of(out), p)
+    try:
+        fig = figure_of(out)
+    except PlotError as e:
+        e.path = e.path or str(p)
+        raise
+    return _save(fig, p)
