@@ -97,6 +97,20 @@ def test_simulate_writes_csv_with_inputs(capsys, tmp_path):
     assert [float(line.split(",")[2]) for line in lines[1:]] == [0, 1, 2, 3, 3, 2, 1]
 
 
+def test_simulate_to_json_writes_the_document_monitor_reads(capsys, tmp_path):
+    """-o x.json wrote CSV under that name, which monitor then refused as 'not valid JSON'."""
+    doc = tmp_path / "up.json"
+    code, _, err = run(capsys, "simulate", WALKER, "--inputs", EX / "walker_inputs.csv", "-o", doc, "-q")
+    assert code == 0, err
+    written = json.loads(doc.read_text())
+    assert written["command"] == "simulate"
+    code, out, _ = run(capsys, "monitor", WALKER, "--traces", doc, "--json")
+    csv_path = tmp_path / "up.csv"
+    run(capsys, "simulate", WALKER, "--inputs", EX / "walker_inputs.csv", "-o", csv_path, "-q")
+    code2, out2, _ = run(capsys, "monitor", WALKER, "--traces", csv_path, "--json")
+    assert code == code2 and json.loads(out)["robustness"] == json.loads(out2)["robustness"]
+
+
 def test_simulate_with_initial_states(capsys, tmp_path):
     spec = EX / "double_integrator.hstl"
     inputs = tmp_path / "u.csv"

@@ -219,7 +219,7 @@ def _simulate_args(s) -> None:
     s.add_argument("--inputs", required=True, metavar="FILE",
                    help="CSV, .npz or .json input sequences (a .json: a document of synth, verify or simulate)")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
-    s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz)")
+    s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz, or .json: the whole document)")
     python_option(s)
 
 
@@ -400,7 +400,7 @@ def _cmd_simulate(args) -> int:
     from .. import api
     from ..present import report as R
     from ..present.results import document
-    from ..traceio import format_csv, read_signals, write_signals
+    from ..traceio import format_csv, read_signals, write_signals, write_text
 
     _check_outputs({"-o": args.output}, [p for p in (args.spec, args.inputs, args.x0) if p])
     spec, source = _load(args)
@@ -410,7 +410,9 @@ def _cmd_simulate(args) -> int:
         out = api.simulate(spec, inputs, x0)
     except SimulatorError as e:
         raise _BadSpec(e, source) from None  # at the spec's 'from "..."': show the line
-    if args.output:
+    if args.output and Path(args.output).suffix == ".json":  # the whole document, as synth --out writes it
+        write_text(args.output, json.dumps(document(out), indent=2))
+    elif args.output:
         write_signals(args.output, out.traces, out.inputs)
     if args.json:
         print(json.dumps(document(out), indent=2))
