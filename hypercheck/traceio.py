@@ -360,8 +360,8 @@ def _stored_member(data: bytes, zf: zipfile.ZipFile, member: str) -> np.ndarray 
         shape, fortran, dtype = read_header(head)
     except ValueError:
         return None
-    if dtype.kind not in "biuf" or dtype.hasobject:
-        return None
+    if dtype.kind not in "biuf" or dtype.hasobject or any(d < 0 for d in shape):
+        return None  # a negative extent is refused by the reading below
     offset, count = head.tell(), math.prod(shape)
     if offset + count * dtype.itemsize > len(view):
         return None
@@ -394,6 +394,8 @@ def _read_member(zf: zipfile.ZipFile, member: str, name: str, bad, numeric: bool
             raise bad(f"array '{name}' holds {dtype} values, not numbers")
         if dtype.hasobject:
             raise bad(f"array '{name}' holds Python objects, which are not read (they would need pickle)")
+        if any(d < 0 for d in shape):
+            raise bad(f"array '{name}' declares shape {shape}, with a negative extent: the file is damaged")
         nbytes = math.prod(shape) * dtype.itemsize
         if nbytes > size:
             raise bad(f"array '{name}' declares shape {shape} of {dtype} ({nbytes:,} bytes), but its member"

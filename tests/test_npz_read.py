@@ -202,3 +202,19 @@ def test_a_directory_entry_pointing_at_another_members_bytes_is_left_to_zipfile(
     assert traceio._stored_member(forged, zf2, names["traces"]) is None
     with pytest.raises(zipfile.BadZipFile):
         zf2.read("traces.npy")  # zipfile refuses it: the names differ
+
+
+@pytest.mark.parametrize("shape", [b"(1,-7, 1)", b"(-1,7, 1)"])
+@pytest.mark.parametrize("compression", [zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED])
+def test_a_header_with_a_negative_extent_is_refused_as_damaged(shape, compression, tmp_path):
+    """numpy's header reader takes any integers; the bytes were reshaped to the negative shape's guess."""
+    buf = io.BytesIO()
+    np.save(buf, np.arange(7.0).reshape(1, 7, 1))
+    raw = buf.getvalue()
+    damaged = raw.replace(b"(1, 7, 1)", shape.ljust(9))
+    assert damaged != raw and len(damaged) == len(raw)
+    path = tmp_path / "t.npz"
+    with zipfile.ZipFile(path, "w", compression=compression) as zf:
+        zf.writestr("traces.npy", damaged)
+    with pytest.raises(DataFileError, match="with a negative extent: the file is damaged"):
+        read_signals(path, ("x",), "traces")
