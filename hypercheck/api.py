@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import core as C
-from .errors import HypercheckError, InputDataError, SpecError, UnsupportedSpec
+from .errors import HypercheckError, InputDataError, Span, SpecError, UnsupportedSpec
 from .lang.check import check
 from .lang.parse import parse
 from .solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
@@ -51,7 +51,16 @@ Outcome = SynthOutcome | VerifyOutcome | FalsifyOutcome | MonitorOutcome | Simul
 
 
 class SpecFileError(HypercheckError):
-    """The spec file itself cannot be read."""
+    """The spec file itself cannot be read.
+
+    ``text``: what was read, shown with undecodable bytes replaced, when the error has a
+    place in it (a byte that is not UTF-8): its line is quoted under the message.
+    """
+
+    text: str | None = None
+
+    def render(self, path: str = "<spec>", source: str | None = None) -> str:
+        return super().render(path, source if source is not None else self.text)
 
 
 # Parsing, checking, printing, encoding and monitoring recurse over the formula;
@@ -129,13 +138,23 @@ def read_spec_text(path: str | Path) -> str:
     over ``lang.limits.MAX_SPEC_BYTES`` (1 MiB) is refused without reading it.
     """
     try:
-        text = read_bounded(path, MAX_SPEC_BYTES).decode("utf-8-sig")
-        return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+        data = read_bounded(path, MAX_SPEC_BYTES)
     except UnreadableFile as e:
         raise SpecFileError(f"cannot read spec file: {e.reason}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        reason = getattr(e, "strerror", None) or str(e)
-        raise SpecFileError(f"cannot read spec file: {reason}") from None
+    except OSError as e:
+        raise SpecFileError(f"cannot read spec file: {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:  # located at the first bad byte, as a data file's is
+        shown = data.decode("utf-8", "replace")  # lines counted as below: by "\n" alone
+        line = data.count(b"\n", 0, e.start) + 1
+        start = data.rfind(b"\n", 0, e.start) + 1
+        column = len(data[start:e.start].decode("utf-8", "replace")) + 1
+        err = SpecFileError(f"cannot read spec file: it is not UTF-8 text (byte 0x{data[e.start]:02x}: {e.reason})",
+                            Span(line, column, line, column + 1), "save it as UTF-8: specs are UTF-8 text")
+        err.text = shown
+        raise err from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
 
 
 def load(path: str | Path, *, allow_python: bool = False) -> C.Spec:

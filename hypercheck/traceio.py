@@ -166,12 +166,12 @@ def _decode(path: str, data: bytes, kind: str) -> str:
         end = data.find(b"\n", e.start)
         row = data[start:end if end >= 0 else len(data)].decode("utf-8", "replace")
         column = len(data[start:e.start].decode("utf-8", "replace")) + 1
-        printable = row.replace("\t", " ").rstrip("\r").isprintable()
+        quotable = row.replace("\t", " ").rstrip("\r").isprintable()
         raise DataFileError(path, f"cannot read {kind} file: it is not UTF-8 text (byte 0x{data[e.start]:02x}:"
                                   f" {e.reason})", line,
                             "save it as UTF-8 (a spreadsheet's 'CSV UTF-8'); a file of another encoding"
                             " (Latin-1, UTF-16) or a binary file is not read", column=column,
-                            quote=row if printable else None) from None
+                            quote=row if quotable else None) from None
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
     return text

@@ -625,3 +625,15 @@ def test_trace_files_that_were_internal_errors_are_bad_input(name, content, mess
     assert err.startswith(f"{path}") and message in err.split("\n")[0], err
     assert "Traceback" not in err and "internal error" not in err
     assert not any(ord(ch) < 32 and ch != "\n" for ch in err), repr(err)  # nothing raw reaches the terminal
+
+
+def test_a_spec_that_is_not_utf8_is_located_at_its_first_bad_byte(capsys, tmp_path):
+    """It said only "'utf-8' codec can't decode byte 0xe9 in position 32", with no line or column."""
+    spec = tmp_path / "latin1.hstl"
+    spec.write_bytes(b"system s\n  state x in [0, 1] # caf\xe9\nend\n")
+    rc, out, err = run_inprocess(capsys, ["check", str(spec)])
+    lines = err.split("\n")
+    assert rc == 2 and out == "", err
+    assert lines[0] == (f"{spec}:2:26: error: cannot read spec file: it is not UTF-8 text"
+                        " (byte 0xe9: invalid continuation byte)"), err
+    assert lines[1] == "    state x in [0, 1] # caf\ufffd" and lines[2].index("^") == 2 + 25, err
