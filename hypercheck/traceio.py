@@ -466,6 +466,8 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
             tid = row[pos["trace"]].strip()
             try:
                 t = int(row[pos["t"]])
+                if "_" in row[pos["t"]] or not row[pos["t"]].isascii():
+                    raise ValueError(row[pos["t"]])
             except ValueError:
                 raise DataFileError(path, f"time step {_field(row[pos['t']])} is not a whole number", lineno,
                                     text=text) from None
@@ -475,6 +477,8 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
             for c, k in zip(columns, vpos):
                 try:
                     v = float(row[k])
+                    if "_" in row[k] or not row[k].isascii():  # float() also reads '1_0' and other scripts' digits
+                        raise ValueError(row[k])
                 except ValueError:
                     raise DataFileError(path, f"value {_field(row[k])} of column '{c}' is not a number", lineno,
                                         text=text) from None

@@ -637,3 +637,15 @@ def test_a_spec_that_is_not_utf8_is_located_at_its_first_bad_byte(capsys, tmp_pa
     assert lines[0] == (f"{spec}:2:26: error: cannot read spec file: it is not UTF-8 text"
                         " (byte 0xe9: invalid continuation byte)"), err
     assert lines[1] == "    state x in [0, 1] # caf\ufffd" and lines[2].index("^") == 2 + 25, err
+
+
+@pytest.mark.parametrize("written", ["1_0", "\u0663", "\uff13"])
+def test_numbers_python_reads_but_the_language_does_not_write_are_refused(written, capsys, tmp_path):
+    """float() and int() read '1_0', Arabic-Indic and full-width digits: in a CSV value, a time step, a flag."""
+    for row, what in ((f"up,0,{written}", "of column 'x' is not a number"), (f"up,{written},0", "is not a whole number")):
+        path = tmp_path / "t.csv"
+        path.write_text(f"trace,t,x\n{row}\n", encoding="utf-8")
+        rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+        assert rc == 2 and what in err.split("\n")[0], err
+    rc, out, err = run_inprocess(capsys, ["verify", str(GOOD_WALKER), "--time-limit", written])
+    assert rc == 2 and "needs a positive number of seconds" in err, err

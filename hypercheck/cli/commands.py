@@ -63,9 +63,20 @@ def _entries(e: HypercheckError, path: str | None) -> list[dict]:
     return [error_entry(x.kind, x.message, getattr(x, "path", None) or path, x.span, x.hint) for x in parts]
 
 
+def _plain(text: str) -> str:
+    """``text`` if it is written in ASCII without underscores, else a ValueError.
+
+    Python's int() and float() also read '1_0', Arabic-Indic and full-width digits; a number
+    on the command line is written as the spec language writes one.
+    """
+    if not text.isascii() or "_" in text:
+        raise ValueError(text)
+    return text
+
+
 def _positive_int(text: str) -> int:
     try:
-        n = int(text)
+        n = int(_plain(text))
     except ValueError:
         n = 0
     if n < 1:
@@ -76,7 +87,7 @@ def _positive_int(text: str) -> int:
 def _number(text: str, ok, what: str) -> float:
     """``text`` as a finite number that ``ok`` accepts, or an argparse error naming ``what`` is needed."""
     try:
-        v = float(text)
+        v = float(_plain(text))
     except ValueError:
         v = math.nan
     if not (math.isfinite(v) and ok(v)):
@@ -86,7 +97,7 @@ def _number(text: str, ok, what: str) -> float:
 
 def _seed(text: str) -> int:
     try:
-        n = int(text)
+        n = int(_plain(text))
     except ValueError:
         n = -1
     if not 0 <= n <= SEED_MAX:
