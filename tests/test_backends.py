@@ -182,3 +182,42 @@ def test_a_partial_start_hands_highs_only_its_known_integers(monkeypatch):
     start[ints[: len(ints) // 2]] = 1 - np.round(first.x[ints[: len(ints) // 2]])
     again = Highs().solve(milp, Limits.of(spec.options), hint=Hint(start=start))
     assert again.status is SolveStatus.OPTIMAL and again.objective == pytest.approx(first.objective, abs=1e-7)
+
+
+def test_an_optimum_reached_only_on_the_scaled_model_is_not_taken(monkeypatch):
+    """scipy's HiGHS, once the model failed with and without presolve, is asked the model with its rows
+    scaled; that path once called a plan of effort 8 optimal where one of effort 4 exists
+    (tests/test_cegis.py, OPTIMUM_CASES). Its solution stays; its claim and bound go."""
+    import scipy.sparse as sp
+
+    from hypercheck import core as C
+    from hypercheck.solve.backends import scipy_highs as mod
+    from hypercheck.solve.limits import Limits
+    from hypercheck.solve.milp import MILP
+
+    # min x + y over integers, x + y >= 1.5, 0 <= x, y <= 3: optimum 2.
+    problem = MILP(c=np.array([1.0, 1.0]), c0=0.0, A=sp.csr_matrix([[1.0, 1.0]]), row_lo=np.array([1.5]),
+                   row_hi=np.array([np.inf]), lb=np.zeros(2), ub=np.full(2, 3.0), integrality=np.ones(2, dtype=int))
+    b, limits = mod.ScipyHighs(), Limits.of(C.Options())
+    plain = b.solve(problem, limits)
+    assert plain.status is SolveStatus.OPTIMAL and plain.objective == pytest.approx(2.0)
+    real, calls = mod.optimize.milp, []
+
+    def failing(fails):
+        def milp(*args, **kw):
+            calls.append(1)
+            res = real(*args, **kw)
+            if len(calls) <= fails:  # HiGHS's "Solve error" (scipy's status 4)
+                res.status, res.x, res.fun = 4, None, None
+            return res
+        return milp
+
+    monkeypatch.setattr(mod.optimize, "milp", failing(1))  # presolve off, unscaled, solves: taken
+    res = b.solve(problem, limits)
+    assert res.status is SolveStatus.OPTIMAL and res.bound == pytest.approx(2.0)
+    calls.clear()
+    monkeypatch.setattr(mod.optimize, "milp", failing(2))  # only the scaled model solves: not taken
+    res = b.solve(problem, limits)
+    assert res.status is SolveStatus.FEASIBLE and res.has_solution
+    assert res.objective == pytest.approx(2.0) and res.bound is None and res.gap is None
+    assert "optimality not taken" in res.message

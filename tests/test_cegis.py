@@ -411,6 +411,40 @@ def _brute_min_effort(spec) -> float | None:
     return min(costs) if costs else None
 
 
+def _robustness_with_first_fixed(spec, plan, traces) -> float:
+    """Brute-force robustness of the prefix's remaining quantifiers (max for exists, min for forall)."""
+    import itertools
+
+    rest = spec.prefix[1:]
+    k, n = len(rest), len(traces)
+    rob = {tup: float(robustness(spec.body, [plan[None]] + [traces[i][None] for i in tup])[0, 0])
+           for tup in itertools.product(range(n), repeat=k)}
+
+    def value(level: int, chosen: tuple) -> float:
+        if level == k:
+            return rob[chosen]
+        vals = [value(level + 1, chosen + (i,)) for i in range(n)]
+        return max(vals) if rest[level].kind == "exists" else min(vals)
+
+    return value(0, ())
+
+
+def _brute_min_effort_robust(spec) -> float | None:
+    """The least effort over the plans that ``optimal`` is a claim about: robustness at least the floor.
+
+    ``optimal`` means that no plan of robustness at least :func:`margin_floor` (1e-6 above
+    ``min_robustness``) costs less; a plan that satisfies the formula only on a boundary
+    (robustness in [0, floor)) may cost less, and the claim says nothing about it.
+    """
+    from hypercheck.solve.plan import margin_floor
+
+    floor = margin_floor(spec.options.min_robustness)
+    traces = all_traces(spec)
+    costs = [float(np.abs(np.diff(t[:, 0])).sum()) for t in traces
+             if _robustness_with_first_fixed(spec, t, traces) >= floor]
+    return min(costs) if costs else None
+
+
 def _warm_cases(n: int, seed: int):
     rng = random.Random(seed)
     out = []
@@ -434,13 +468,20 @@ def test_cegis_optima_do_not_depend_on_the_start(text):
 
     spec = api.loads(text)
     best = _brute_min_effort(spec)
+    robust = _brute_min_effort_robust(spec)
     got = {}
     for keep in (True, False):
         out = engine.synthesise(spec, Limits.of(spec.options), _Recording(keep))
         got[keep] = (out.status.value, out.objective if out.status.value == "plan" else None)
         assert out.status.value == ("infeasible" if best is None else "plan"), out.message
         if best is not None:
-            assert out.optimal and out.objective == pytest.approx(best, abs=1e-6)
+            # A plan satisfies the formula, so it costs at least the least satisfying plan; an optimal
+            # one costs no more than any plan of robustness at least the floor.
+            assert out.objective >= best - 1e-6
+            if out.optimal and robust is not None:
+                assert out.objective <= robust + 1e-6
+            if robust is not None and robust == best:
+                assert out.optimal and out.objective == pytest.approx(best, abs=1e-6)
     assert got[True] == pytest.approx(got[False])
 
 
@@ -471,3 +512,50 @@ def test_shipped_cegis_specs_decide_the_same_with_and_without_starts(path):
         else:
             verdicts.add(engine.model_check(spec, Limits.of(spec.options), _Recording(keep)).verdict.value)
     assert len(verdicts) == 1
+
+
+_WALK1 = """system walk
+  state x in [-10, 10]
+  input u in {-1, 0, 1}
+  next x = x + u
+  init x = 0
+end
+horizon 1
+"""
+
+# Found by a brute-force stress run (2026-12-23): a cheaper plan than the one claimed optimal, each.
+OPTIMUM_CASES = {
+    # scipy's HiGHS failed the model ("Solve error"), and the model with its rows scaled by 2 then
+    # called a plan of effort 8 optimal; x = 1, 1, -1, -3, -3 has effort 4 and robustness 2 against every b.
+    "retried optimum": """system jumpy
+  state x in [-20, 20]
+  input u in {-2, 0, 3}
+  next x = x + u
+  init x = 1
+  output p = x
+end
+horizon 4
+tolerance 0.5
+formula exists a. forall b. !((F[1, 1] (2 * a.x - a.x > (-1.0))) U[2, 3] ((a.x + a.x < (-1.0)) <-> (a.p != b.p)))
+minimize effort(a)
+""",
+    # Every plan has robustness exactly 0 over all b: staying put (effort 0) satisfies the formula
+    # only on a boundary, which 'optimal' (among plans of robustness at least the floor) leaves out.
+    "boundary, alternation": _WALK1 + "tolerance 0.5\nformula exists a. forall b. ((b.x >= 0) -> (a.x <= -1.5))"
+                             " -> ((b.x <= 0) U[1, 1] (b.x == a.x))\nminimize effort(a)\n",
+    "boundary": _WALK1 + "formula exists a. F[1, 1] (a.x >= 0)\nminimize effort(a)\n",
+    "boundary, forall": _WALK1 + "formula exists a. forall b. F[1, 1] (a.x >= 0 & b.x <= 1)\nminimize effort(a)\n",
+}
+
+
+@pytest.mark.parametrize("solver", ["highs", "scipy"])
+@pytest.mark.parametrize("name", list(OPTIMUM_CASES))
+def test_a_claimed_optimum_is_never_beaten_by_a_plan_it_is_a_claim_about(name, solver):
+    """Brute force over every trace: no plan of robustness at least the floor costs less than an optimum."""
+    spec = api.loads(OPTIMUM_CASES[name])
+    out = api.synth(spec, solver=solver)
+    best, robust = _brute_min_effort(spec), _brute_min_effort_robust(spec)
+    assert out.status.value == "plan" and best is not None, out.message
+    assert out.cost >= best - 1e-6
+    if out.optimal and robust is not None:
+        assert out.cost <= robust + 1e-6, f"claimed optimal at {out.cost}, but a plan of robustness >= the floor costs {robust}"

@@ -225,8 +225,11 @@ def _optimality(outcome: SynthOutcome) -> str:
         return ""
     if not outcome.optimal:
         return ", not proved optimal"
-    floor = f" robustness >= {_fmt(outcome.min_robustness)}" if outcome.min_robustness > 0 else " positive robustness"
-    return f", optimal within the MIP gap among plans of{floor}"
+    from ..solve.plan import margin_floor
+
+    # The claim's exact set: plans at or above the floor the MILP held them to (a plan that holds
+    # only on a boundary, robustness 0, is not in it and may cost less).
+    return f", optimal within the MIP gap among plans of robustness >= {margin_floor(outcome.min_robustness):.3g}"
 
 
 def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False) -> None:

@@ -71,9 +71,11 @@ class SynthOutcome:
     ``robustness`` is the body's on the traces shown. Without alternation that is the plan's
     robustness; with it (``robustness_of == "samples"``) it is the plan's against the universal
     traces shown only, and ``robustness_floor`` is what is proved over all of them (0 when no
-    counterexample exists, None when that is not proved). ``optimal``: the cost is proved
-    minimal within the MIP gap among plans of robustness at least ``min_robustness`` (None: no
-    objective).
+    counterexample exists, None when that is not proved). ``optimal``: no plan of robustness
+    at least the floor (``min_robustness`` lifted by 1e-6, :func:`~hypercheck.solve.plan.margin_floor`)
+    costs less, within the MIP gap (None: no objective). A plan that satisfies the formula only
+    on a boundary, with robustness below the floor (exactly 0, say), is outside the claim and
+    may cost less.
     """
 
     spec: C.Spec

@@ -84,8 +84,9 @@ class SolveRecord:
 class PlanOutcome:
     """SolvePlan's answer.  ``exact``: the status is certain (a validated plan, or infeasibility proved).
 
-    ``optimal``: the plan minimises the objective (within the MIP gap) among all plans of the
-    problem whose robustness is at least the floor (:func:`margin_floor`).
+    ``optimal``: no plan of the problem whose robustness is at least the floor
+    (:func:`margin_floor`) costs less, within the MIP gap; plans below the floor (on a boundary,
+    robustness 0) are outside the claim.
     """
 
     status: SynthStatus

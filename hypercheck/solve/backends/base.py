@@ -24,6 +24,9 @@ class SolveStatus(Enum):
     TIME_LIMIT = "time limit"  # never infeasibility
     ITERATION_LIMIT = "iteration limit"
     TARGET = "target reached"  # stopped at a solution as good as the caller's target: not optimal
+    # A solution whose optimality the solver claimed only on a path it is not trusted on (scipy's
+    # HiGHS on the model with its rows scaled, after the model failed): the claim and the bound go.
+    FEASIBLE = "feasible, optimality not proved"
     INTERRUPTED = "interrupted"
     NUMERICAL = "numerical trouble"
     DISAGREED = "solvers disagree"  # --confirm: the second solver did not confirm an infeasibility

@@ -97,13 +97,22 @@ class ScipyHighs(SolverBackend):
             second = run({**options, "presolve": False})
             second_status = _status(second)
             if second_status is not SolveStatus.INFEASIBLE:
-                res, status = second, second_status
+                res, status, scale = second, second_status, 1.0
+        unproved = scale != 1.0 and status is SolveStatus.OPTIMAL and bool(problem.n_integer)
+        if unproved:
+            # Reached only on the model with its rows scaled, after the model itself failed with and
+            # without presolve: that "optimal" is not taken. On a small MIP, HiGHS 1.12 with the rows
+            # scaled by 2 called a plan of cost 8 optimal where one of cost 4 exists (by 3, 4 and 5 it
+            # answered 8, 2 and 4). The solution is kept (it is validated like any other); its
+            # optimality and its bound are not.
+            status = SolveStatus.FEASIBLE
         seconds = time.perf_counter() - start
         x = None if res.x is None else np.asarray(res.x)
         obj = None if res.fun is None else float(res.fun) + problem.c0
-        bound = getattr(res, "mip_dual_bound", None)
+        bound = None if unproved else getattr(res, "mip_dual_bound", None)
         bound = None if bound is None or not np.isfinite(bound) else float(bound) + problem.c0
         gap = getattr(res, "mip_gap", None)
         nodes = getattr(res, "mip_node_count", None)
-        return MILPResult(status, x, obj, bound, None if gap is None else float(gap), seconds, str(res.message),
+        message = str(res.message) + (" (after a failed first solve: optimality not taken)" if unproved else "")
+        return MILPResult(status, x, obj, bound, None if gap is None or unproved else float(gap), seconds, message,
                           None if nodes is None else int(nodes))
