@@ -514,27 +514,12 @@ def test_shipped_cegis_specs_decide_the_same_with_and_without_starts(path):
     assert len(verdicts) == 1
 
 
-_WALK1 = """system walk
-  state x in [-10, 10]
-  input u in {-1, 0, 1}
-  next x = x + u
-  init x = 0
-end
-horizon 1
-"""
+_WALK1 = WALK.replace("horizon 3", "horizon 1")
 
-# Found by a brute-force stress run (2026-12-23): a cheaper plan than the one claimed optimal, each.
 OPTIMUM_CASES = {
     # scipy's HiGHS failed the model ("Solve error"), and the model with its rows scaled by 2 then
     # called a plan of effort 8 optimal; x = 1, 1, -1, -3, -3 has effort 4 and robustness 2 against every b.
-    "retried optimum": """system jumpy
-  state x in [-20, 20]
-  input u in {-2, 0, 3}
-  next x = x + u
-  init x = 1
-  output p = x
-end
-horizon 4
+    "retried optimum": SYSTEMS["jumpy"][0] + """horizon 4
 tolerance 0.5
 formula exists a. forall b. !((F[1, 1] (2 * a.x - a.x > (-1.0))) U[2, 3] ((a.x + a.x < (-1.0)) <-> (a.p != b.p)))
 minimize effort(a)
