@@ -439,7 +439,7 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
             raise DataFileError(path, f"the {kind} file is empty", text=text)
         header = [c.strip() for c in first]
         need = [*LABEL_COLUMNS, *columns]
-        twice = sorted({c for c in header if c and header.count(c) > 1})
+        twice = [c for c in need if header.count(c) > 1]  # which of them would be read is a guess
         if twice:
             raise DataFileError(path, f"column(s) {', '.join(twice)} appear more than once in the header", 1,
                                 text=text)

@@ -108,7 +108,8 @@ def _seed(text: str) -> int:
 def _node_limit(text: str) -> int:
     n = _positive_int(text)
     if n > NODE_LIMIT_MAX:
-        raise argparse.ArgumentTypeError(f"needs a whole number from 1 to {NODE_LIMIT_MAX:,} (HiGHS's largest), not '{text}'")
+        raise argparse.ArgumentTypeError(f"needs a whole number from 1 to {NODE_LIMIT_MAX:,} (HiGHS's largest),"
+                                         f" not '{text}'")
     return n
 
 
@@ -230,7 +231,8 @@ def _simulate_args(s) -> None:
     s.add_argument("--inputs", required=True, metavar="FILE",
                    help="CSV, .npz or .json input sequences (a .json: a document of synth, verify or simulate)")
     s.add_argument("--x0", metavar="FILE", help="initial states (CSV with trace,t=0 and state columns, or .npz)")
-    s.add_argument("-o", "--output", metavar="FILE", help="where to write the traces (.csv or .npz, or .json: the whole document)")
+    s.add_argument("-o", "--output", metavar="FILE",
+                   help="where to write the traces (.csv or .npz, or .json: the whole document)")
     python_option(s)
 
 

@@ -223,7 +223,7 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
     plt = _pyplot()
     out_name, exprs = _output_of(spec)
     ys = [output_values(exprs, np.asarray(x)) for x in states]
-    big = max((float(np.max(np.abs(y))) for y in ys if y.size), default=0.0)
+    big = max((float(np.max(np.abs(y[np.isfinite(y)]), initial=0.0)) for y in ys), default=0.0)
     if not big <= PLOT_SPAN:  # matplotlib's axis arithmetic overflows near the largest float
         raise PlotError(f"cannot plot: a plotted value reaches {big:.3g}, more than a picture's axes can span"
                         f" (values up to {PLOT_SPAN:g} in size)")
