@@ -544,3 +544,5 @@ def test_a_claimed_optimum_is_never_beaten_by_a_plan_it_is_a_claim_about(name, s
     assert out.cost >= best - 1e-6
     if out.optimal and robust is not None:
         assert out.cost <= robust + 1e-6, f"claimed optimal at {out.cost}, but a plan of robustness >= the floor costs {robust}"
+    if out.optimal:  # the report names the set the claim is about
+        assert "among plans of robustness >= 1e-06" in " ".join(api.report(out, width=400).split())
