@@ -187,7 +187,7 @@ def _label_fault(label: str) -> str | None:
         label.encode("utf-8")
     except UnicodeEncodeError:
         return f"trace label {label!r} is not valid Unicode text (it holds a lone surrogate)"
-    if any(ord(ch) < 32 or 127 <= ord(ch) < 160 for ch in label):
+    if printable(label) != label:  # the characters a quoted line shows as U+FFFD
         return f"trace label {label!r} holds a control character (a line break, an escape, ...)"
     return None
 

@@ -436,7 +436,9 @@ def syntax_size(scope: Scope, n: A.Node) -> int:
     return scope.sizes[key]
 
 
-def charge_nodes(scope: Scope, nodes: int, span, what: str) -> None:
+def charge_nodes(scope: Scope, nodes: int, span, what: str,
+                 hint: str = "a union of unions is shared, but each use of it builds every box and polytope it holds"
+                 ) -> None:
     """Count ``nodes`` about to be built against the expansion limit; fail at ``span`` past it (see charge)."""
     if scope.expansion_over:
         raise _Abort
@@ -444,8 +446,7 @@ def charge_nodes(scope: Scope, nodes: int, span, what: str) -> None:
     if scope.expanded > MAX_EXPANSION_NODES:
         scope.expansion_over = True
         scope.fail(f"{what} makes the formula larger than {MAX_EXPANSION_NODES:,} nodes, the limit of"
-                   " definitions and expansions", span,
-                   "a union of unions is shared, but each use of it builds every box and polytope it holds")
+                   " definitions and expansions", span, hint)
 
 
 def charge(scope: Scope, copies: int, body: A.Node, span, what: str) -> None:
@@ -458,9 +459,5 @@ def charge(scope: Scope, copies: int, body: A.Node, span, what: str) -> None:
     """
     if scope.expansion_over:
         raise _Abort
-    scope.expanded += copies * syntax_size(scope, body)
-    if scope.expanded > MAX_EXPANSION_NODES:
-        scope.expansion_over = True
-        scope.fail(f"{what} makes the formula larger than {MAX_EXPANSION_NODES:,} nodes, the limit of"
-                   " definitions and expansions", span,
-                   "a definition that uses another twice doubles in size per level; nested expansions multiply")
+    charge_nodes(scope, copies * syntax_size(scope, body), span, what,
+                 "a definition that uses another twice doubles in size per level; nested expansions multiply")
