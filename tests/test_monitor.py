@@ -8,6 +8,7 @@ It shares no code with the monitor beyond the expression evaluator.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import tracemalloc
@@ -36,6 +37,7 @@ from hypercheck.core import (
     depth,
 )
 from hypercheck.core.expr import evaluate
+from hypercheck.semantics import monitor as monitor_module
 from hypercheck.semantics.monitor import (
     Choice,
     TraceSetResult,
@@ -748,6 +750,22 @@ def test_trace_set_truth_at_boundaries_and_nan_is_exact():
 # ---------------------------------------------------------------------------
 # The pruned search (method='prune') against brute force, on sets large enough to prune
 
+# The default leaves sets whose grid is small to the grid, and evaluates the search's small
+# subtrees as grids: these tests force the search on every set, with the inner grids off (0),
+# at a few sizes, and on from the root (2**40).
+INNER_GRIDS = [0, 64, 512, 2**40]
+
+
+@contextlib.contextmanager
+def searching(grid_elements: int):
+    """The search on every set, its inner nodes evaluated as grids up to ``grid_elements`` elements."""
+    saved = monitor_module.SEARCH_FROM, monitor_module._Search.GRID_ELEMENTS
+    monitor_module.SEARCH_FROM, monitor_module._Search.GRID_ELEMENTS = -1, grid_elements
+    try:
+        yield
+    finally:
+        monitor_module.SEARCH_FROM, monitor_module._Search.GRID_ELEMENTS = saved
+
 
 @st.composite
 def search_problems(draw):
@@ -760,11 +778,12 @@ def search_problems(draw):
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(search_problems(), st.sampled_from([2**27, 1]))
-def test_search_matches_brute_force(problem, budget):
+@given(search_problems(), st.sampled_from([2**27, 1]), st.sampled_from(INNER_GRIDS))
+def test_search_matches_brute_force(problem, budget, inner):
     """Robustness, truth and choices of the search equal itertools.product's, ties included."""
     prefix, body, traces = problem
-    got = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="prune")
+    with searching(inner):
+        got = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="prune")
     r, s, choices = reference_trace_set(prefix, body, traces)
     assert got.satisfied == s
     assert_rho_equal(got.robustness, r, body)
@@ -772,6 +791,8 @@ def test_search_matches_brute_force(problem, budget):
         assert got.choices == choices
     grid = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="grid")
     assert (got.robustness == grid.robustness or math.isnan(grid.robustness)) and got.choices == grid.choices
+    default = evaluate_trace_set(prefix, body, traces, memory_budget=budget)
+    assert (default.robustness == grid.robustness or math.isnan(grid.robustness)) and default.choices == grid.choices
 
 
 def _walk_sets(n, T, seed):
@@ -786,57 +807,78 @@ NEAR3 = And((Always(0, 4, atom(sub(C(0.5), sub(x(0, 1), x(0, 0))), sub(x(0, 2), 
              Eventually(0, 8, atom(sub(x(0, 1), C(1)), sub(C(-1), x(0, 2))))))
 
 
+@pytest.mark.parametrize("inner", [0, monitor_module._Search.GRID_ELEMENTS])
 @pytest.mark.parametrize("kinds", [("forall", "exists"), ("exists", "forall"), ("forall", "forall"),
                                    ("exists", "exists")])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_search_on_random_walks_matches_brute_force(kinds, seed):
+def test_search_on_random_walks_matches_brute_force(kinds, seed, inner):
     """Sets of 40 float traces, where bounds prune: the result is still the brute-force one."""
     traces = _walk_sets(40, 12, seed)
     prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
-    got = evaluate_trace_set(prefix, NEAR, traces)
+    with searching(inner):
+        got = evaluate_trace_set(prefix, NEAR, traces)
     assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
 
 
+@pytest.mark.parametrize("inner", [0, 2**12, monitor_module._Search.GRID_ELEMENTS])
 @pytest.mark.parametrize("kinds", [("forall", "exists", "exists"), ("exists", "forall", "exists"),
                                    ("forall", "exists", "forall")])
-def test_search_three_traces_matches_brute_force(kinds):
+def test_search_three_traces_matches_brute_force(kinds, inner):
     traces = _walk_sets(12, 12, 3)
     prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
-    got = evaluate_trace_set(prefix, NEAR3, traces)
+    with searching(inner):
+        got = evaluate_trace_set(prefix, NEAR3, traces)
     assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR3, traces)
 
 
-def test_search_ties_go_to_the_lowest_index():
+@pytest.mark.parametrize("inner", [0, 2**40])
+def test_search_ties_go_to_the_lowest_index(inner):
     """Identical traces tie everywhere: every quantifier picks trace 0's copy with the lowest index."""
     base = _walk_sets(5, 12, 4)
     traces = np.concatenate([base, base, base])  # trace i == trace i + 5 == trace i + 10
     for kinds in [("forall", "exists"), ("exists", "forall"), ("exists", "exists")]:
         prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
-        got = evaluate_trace_set(prefix, NEAR, traces)
+        with searching(inner):
+            got = evaluate_trace_set(prefix, NEAR, traces)
         assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
         assert all(c.trace < 5 for c in got.choices)
 
 
-def test_search_prunes_most_tuples():
-    """Most pairs are decided by their bounds alone (counts tuples, not time)."""
+@pytest.mark.parametrize("kinds, tied", [(("forall",) * 9, True), (("exists",) * 9, False),
+                                         (("forall", "exists") * 4 + ("forall",), False)])
+def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
+    """Nine quantifiers over three traces: the search's subtrees below the root are grids, not up
+    to 3^8 calls of its nodes (counts calls, not time), and the answer is still brute force's.
+    Where every tuple ties, bounds skip nothing, and node by node the search makes every call."""
     from hypercheck.semantics.bounds import TupleBounds
     from hypercheck.semantics.monitor import _Search
 
-    traces = _walk_sets(300, 12, 5)
-    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
-    search = _Search(prefix, NEAR, traces, 2**27, TupleBounds(NEAR, traces))
-    st_, R, B, path = search.node(0, (), -INF, INF)
-    grid = evaluate_trace_set(prefix, NEAR, traces, method="grid")
-    assert (R, B) == (grid.robustness, grid.satisfied) and path == tuple(c.trace for c in grid.choices)
-    assert search.evaluated < 300 * 300 / 4
+    traces = _walk_sets(1, 2, 7).repeat(3, axis=0) if tied else _walk_sets(3, 2, 7)
+    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    body = And(tuple(atom(sub(x(0, q), C(-0.1 * q))) for q in range(len(kinds))))
+    want = reference_trace_set(prefix, body, traces)
+    calls = {}
+    for inner in [monitor_module._Search.GRID_ELEMENTS, 0]:
+        search = _Search(prefix, body, traces, 2**27, TupleBounds(body, traces))
+        search.GRID_ELEMENTS = inner
+        st_, R, B, path = search.node(0, (), -INF, INF)
+        assert (R, B) == want[:2] and path == tuple(c.trace for c in want[2])
+        calls[inner] = search.nodes
+    assert calls[monitor_module._Search.GRID_ELEMENTS] <= 1 + 3
+    if tied:
+        assert calls[0] == (3**9 - 1) // 2  # every node of levels 0 to 8
+    got = evaluate_trace_set(prefix, body, traces)
+    assert (got.robustness, got.satisfied, got.choices) == want
 
 
-def test_search_falls_back_on_nan():
+@pytest.mark.parametrize("inner", [0, 2**40])
+def test_search_falls_back_on_nan(inner):
     """A nan robustness (log of a negative) is outside the search's order: the grid's answer."""
     body = atom(Unary("log", sub(x(0, 0), x(0, 1))))
     traces = _walk_sets(6, 3, 6)
     prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
-    got = evaluate_trace_set(prefix, body, traces)
+    with searching(inner):
+        got = evaluate_trace_set(prefix, body, traces)
     grid = evaluate_trace_set(prefix, body, traces, method="grid")
     assert math.isnan(got.robustness) and got.choices == grid.choices and got.satisfied == grid.satisfied
 

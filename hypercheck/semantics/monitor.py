@@ -660,6 +660,10 @@ class _Search:
 
     BLOCK_FIRST = 64
     BLOCK_MAX = 4096
+    # An inner node whose grid needs at most this many array elements (_TraceSet._cost) is
+    # evaluated as one grid (_whole): below that, the search's Python calls cost more than the
+    # tuples they may skip (13 foralls over 3 traces: 0.6 s so, over 60 s node by node).
+    GRID_ELEMENTS = 2**15
 
     def __init__(self, prefix, body, traces: np.ndarray, budget: int, bounds, first: range | None = None):
         self.first = None if first is None else np.arange(first.start, first.stop)  # the outer candidates
@@ -676,7 +680,10 @@ class _Search:
         self._index_single(body)
         self.cache: dict[tuple[int, int, bool], np.ndarray] = {}
         self.block_max = self._block_max(budget)
+        self.budget = budget
+        self.grids = _TraceSet(prefix, body, traces, budget)
         self.evaluated = 0  # tuples whose body was evaluated (the work pruning saves)
+        self.nodes = 0  # calls of node (the search's own overhead)
 
     def _index_single(self, f: Formula) -> frozenset[int]:
         match f:
@@ -756,6 +763,7 @@ class _Search:
 
     def node(self, l: int, fixed: tuple[int, ...], alpha: float, beta: float):
         """``(status, R, B, path)``: the exact value and critical path if ``alpha <= R <= beta``."""
+        self.nodes += 1
         s = 1.0 if self.kinds[l] == "exists" else -1.0
         # Work in the maximising orientation: v = s*R, truth flipped for forall.
         a, b = (alpha, beta) if s > 0 else (-beta, -alpha)
@@ -768,6 +776,8 @@ class _Search:
         up, dn = (hi, lo) if s > 0 else (-lo, -hi)
         if (dn > b).any():
             return self._status(_ABOVE, s)
+        if l < self.k - 1 and self.grids._cost(fixed, m) <= min(self.GRID_ELEMENTS, self.budget):
+            return self._whole(l, fixed, cand, alpha, beta)
         best = None  # (key, R, B, path) with key = (truth, v, -index)
         if l == self.k - 1:
             best = self._leaf(fixed, s, a, b, up, cand)
@@ -792,6 +802,33 @@ class _Search:
         if best is None or best[0][1] < a:
             return self._status(_BELOW, s)
         return _EXACT, best[1], best[2], best[3]
+
+    def _whole(self, l: int, fixed: tuple[int, ...], cand: np.ndarray, alpha: float, beta: float):
+        """:meth:`node` from the grid of every tuple below it, the choices made by :func:`_choose`.
+
+        Exact at every level, and the same value and path as the search's: both take the extreme
+        pair (truth first) and the lowest index on ties.  ``cand`` is a contiguous range.
+        """
+        start = int(cand[0])
+        R, B = self.grids.grid(fixed, start, start + cand.size)
+        self.evaluated += R.size
+        if np.isnan(R).any():
+            raise _Fallback
+        top = None
+        path = []
+        for q in range(l, self.k):
+            Rv, Bv = self.grids.reduce_inner(R, B, q)
+            if top is None:
+                top = _quantify(self.kinds[q], Rv, Bv)
+            i = _choose(self.grids.prefix[q], Rv, Bv).trace
+            path.append(i)
+            R, B = R[i], B[i]
+        R0, B0 = float(top[0]), bool(top[1])
+        if R0 < alpha:
+            return _BELOW, None, None, ()
+        if R0 > beta:
+            return _ABOVE, None, None, ()
+        return _EXACT, R0, B0, (path[0] + start,) + tuple(path[1:])
 
     @staticmethod
     def _status(st, s):
@@ -829,6 +866,14 @@ class _Search:
         return best
 
 
+# 'prune' evaluates a set whose whole grid needs at most this many array elements
+# (_TraceSet._cost) as the grid.  The grid is faster there on the benchmark's formulas (2 traces
+# x 300 of 100 steps, 3.4e7 elements: 0.023-0.039 s against the search's 0.025-0.060 s;
+# 3 traces x 40, 2.4e7: 0.006 s against 0.024-0.051 s), and where bounds would have pruned
+# nearly everything it loses a few hundredths of a second at most.
+SEARCH_FROM = 2**26
+
+
 def evaluate_trace_set(
     prefix: Sequence[Quantifier],
     body: Formula,
@@ -859,7 +904,9 @@ def evaluate_trace_set(
     decide the result; ``method='grid'`` evaluates every tuple.  Both give the
     same robustness, truth and choices (ties go to the lowest index).  The
     search needs finite traces and a robustness that is never nan; otherwise
-    it falls back to the grid by itself.
+    it falls back to the grid by itself, as it does for a set whose grid is
+    small (:data:`SEARCH_FROM` elements), and for the subtrees of the nest
+    whose grid is smaller still (:attr:`_Search.GRID_ELEMENTS`).
     """
     if method not in ("prune", "grid"):
         raise ValueError(f"unknown method {method!r}: expected 'prune' or 'grid'")
@@ -891,7 +938,8 @@ def evaluate_trace_set(
     if not prefix:
         R, B = ts.grid(())
         return TraceSetResult(float(R), bool(B), ())
-    if method == "prune" and np.isfinite(ts.traces).all():
+    count = (ts.m[0] if hi is None else hi) - lo
+    if method == "prune" and ts._cost((), count) > SEARCH_FROM and np.isfinite(ts.traces).all():
         result = _search_trace_set(ts, memory_budget, None if hi is None else range(lo, hi))
         if result is not None:
             return result
