@@ -92,8 +92,12 @@ def hypercheck_milp(spec):
     return enc.milp, time.perf_counter() - t0
 
 
-def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path) -> tuple[float, dict]:
-    """Build stlpy's model and write it as MPS; (Python-side build seconds, its size)."""
+def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path, plan=None) -> tuple[float, dict]:
+    """Build stlpy's model and write it as MPS; (Python-side build seconds, its size).
+
+    ``plan``: ``(states (T+1, nx), inputs (T, nu))`` to fix in the model (its last input, which
+    reaches no state, stays free), so that solving it asks stlpy's encoding what the plan is worth.
+    """
     import contextlib
     import io
 
@@ -105,8 +109,8 @@ def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path) -> tuple[float, d
     if name.split()[0] in SIMPLIFY:
         spec.simplify()
     with contextlib.redirect_stdout(io.StringIO()):
-        # stlpy counts time steps, not transitions: horizon T is x_0 .. x_T, T + 1 steps.
-        solver = GurobiMICPSolver(spec, sc.GetSystem(), np.array(x0, float), T + 1, robustness_cost=True,
+        # stlpy's horizon T is x_0 .. x_T (its solvers add the 1 themselves), as hypercheck's is.
+        solver = GurobiMICPSolver(spec, sc.GetSystem(), np.array(x0, float), T, robustness_cost=True,
                                   verbose=False)
         solver.AddControlBounds(np.array([-0.5, -0.5]), np.array([0.5, 0.5]))
         solver.AddStateBounds(np.array(bounds[0], float), np.array(bounds[1], float))
@@ -114,6 +118,10 @@ def stlpy_mps(name: str, make, x0, bounds, T: int, path: Path) -> tuple[float, d
         import gurobipy as gp
 
         solver.model.setObjective(solver.cost, gp.GRB.MINIMIZE)
+        if plan is not None:
+            states, inputs = plan
+            solver.model.addConstr(solver.x == np.asarray(states, float).T)
+            solver.model.addConstr(solver.u[:, :T] == np.asarray(inputs, float).T)
         solver.model.update()
     build = time.perf_counter() - t0
     m = solver.model
@@ -180,7 +188,7 @@ def solve_mps_on_highs(path: Path, time_limit: float, seed: int = 0) -> dict:
 
 # ------------------------------------------------------------------ one comparison
 
-def compare(name, file, make, x0, bounds, T, time_limit, runs):
+def compare(name, file, make, x0, bounds, T, time_limit, runs, check_plan=True):
     from hypercheck.solve.limits import Limits
     from hypercheck.solve.plan import solve_plan
 
@@ -207,9 +215,17 @@ def compare(name, file, make, x0, bounds, T, time_limit, runs):
         t0 = time.perf_counter()
         out = solve_plan(spec, limits=Limits.of(spec.options, time_limit=time_limit))
         e2e.append(time.perf_counter() - t0)
+        in_stlpy = None
+        if check_plan and out.candidate is not None:
+            # The same problem on both sides: hypercheck's plan, fixed in stlpy's model, must be a
+            # solution there of the robustness hypercheck's monitor gives it.
+            tr = out.candidate.traces[0]
+            stlpy_mps(name, make, x0, bounds, T, mps, plan=(tr.states, tr.inputs))
+            in_stlpy = solve_mps_on_highs(mps, 60.0)
     return {"name": name, "T": T, "hsize": milp.size(), "ssize": ssize, "hc": hc, "st": st, "enc": enc_times,
             "build": build_times, "e2e": e2e[0], "e2e_status": out.status,
-            "e2e_rho": out.candidate.robustness if out.candidate is not None else None, "limit": time_limit}
+            "e2e_rho": out.candidate.robustness if out.candidate is not None else None, "limit": time_limit,
+            "in_stlpy": in_stlpy}
 
 
 def _med(rs, key="seconds"):
@@ -256,6 +272,17 @@ def _agree(c) -> str:
     return "n/a"
 
 
+def _plan_in_stlpy(c) -> str:
+    """What stlpy's model makes of hypercheck's end-to-end plan."""
+    r = c["in_stlpy"]
+    if r is None:
+        return "n/a"
+    if r["status"] != "optimal":
+        return f"**{r['status']}**"
+    same = abs(r["rho"] - c["e2e_rho"]) <= 1e-6 * max(1.0, abs(c["e2e_rho"]))
+    return f"rho {_r(r['rho'])}" if same else f"**rho {_r(r['rho'])}** (hc {_r(c['e2e_rho'])})"
+
+
 def _ratio(c) -> str:
     """stlpy's CPU seconds over hypercheck's (medians), the target's measure."""
     a, b = _last(c["hc"]), _last(c["st"])
@@ -287,11 +314,15 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
         " exported as MPS by gurobipy. `hc` is hypercheck, `stlpy` stlpy's encoding; `end to end` is `hypercheck"
         " synth`'s own path (encode, HiGHS through highspy on one thread, decode, re-simulation, monitor). `speed-up` is the ratio of"
         " the CPU seconds of the solves (medians), `nodes` the branch-and-bound nodes HiGHS reports (hc / stlpy)."
+        " `hc plan in stlpy` is stlpy's model solved with the end-to-end plan's states and inputs fixed: the"
+        " robustness stlpy's encoding gives that plan (it must be hypercheck's, so that both sides solve the same"
+        " problem)."
         " The rows after the six scenarios are variants (other horizons, seeds, door counts).",
         "",
         "| scenario | T | hc vars / bin / rows | stlpy vars / bin / rows | hc solve s | hc result | stlpy solve s |"
-        " stlpy result | speed-up | nodes | optima agree | hc encode s (% of solve) | stlpy build s | end to end s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " stlpy result | speed-up | nodes | optima agree | hc plan in stlpy | hc encode s (% of solve) |"
+        " stlpy build s | end to end s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in rows:
         hs, ss = c["hsize"], c["ssize"]
@@ -303,7 +334,7 @@ def run(quick: bool = False, main_limit: float = 120.0, sweep_limit: float = 60.
             f"| {c['name']} | {c['T']} | {hs['variables']} / {hs['binaries']} / {hs['rows']} |"
             f" {ss['variables']} / {ss['binaries']} / {ss['rows']} | {ht} | {hr} | {st_} | {sr} | {_ratio(c)} |"
             f" {_nodes(c['hc'])} / {_nodes(c['st'])} |"
-            f" {_agree(c)} | {enc:.3f} ({share:.0f}%) | {statistics.median(c['build']):.2f} |"
+            f" {_agree(c)} | {_plan_in_stlpy(c)} | {enc:.3f} ({share:.0f}%) | {statistics.median(c['build']):.2f} |"
             f" {c['e2e']:.2f} ({c['e2e_status']}, rho {_r(c['e2e_rho'])}) |")
     return "\n".join(lines), rows
 
@@ -317,7 +348,7 @@ def sweep(quick: bool = False, limit: float = 60.0) -> tuple[str, list]:
         if name not in names:
             continue
         for T in horizons:
-            out.append(compare(name, file, make, x0, bounds, T, 20.0 if quick else limit, 1))
+            out.append(compare(name, file, make, x0, bounds, T, 20.0 if quick else limit, 1, check_plan=False))
     lines = ["### Time vs horizon (one run each, time limit {:g} s)".format(20.0 if quick else limit), "",
              "| scenario | T | hc binaries | stlpy binaries | hc solve s | stlpy solve s | speed-up | hc / stlpy nodes |"
              " optima agree |",
