@@ -662,7 +662,8 @@ class _Search:
     BLOCK_MAX = 4096
     # An inner node whose grid needs at most this many array elements (_TraceSet._cost) is
     # evaluated as one grid (_whole): below that, the search's Python calls cost more than the
-    # tuples they may skip (13 foralls over 3 traces: 0.6 s so, over 60 s node by node).
+    # tuples they may skip (13 foralls over 3 traces, every set searched: 0.3 s so, over 60 s node
+    # by node).
     GRID_ELEMENTS = 2**15
 
     def __init__(self, prefix, body, traces: np.ndarray, budget: int, bounds, first: range | None = None):
