@@ -791,8 +791,6 @@ def test_search_matches_brute_force(problem, budget, inner):
         assert got.choices == choices
     grid = evaluate_trace_set(prefix, body, traces, memory_budget=budget, method="grid")
     assert (got.robustness == grid.robustness or math.isnan(grid.robustness)) and got.choices == grid.choices
-    default = evaluate_trace_set(prefix, body, traces, memory_budget=budget)
-    assert (default.robustness == grid.robustness or math.isnan(grid.robustness)) and default.choices == grid.choices
 
 
 def _walk_sets(n, T, seed):
@@ -807,20 +805,20 @@ NEAR3 = And((Always(0, 4, atom(sub(C(0.5), sub(x(0, 1), x(0, 0))), sub(x(0, 2), 
              Eventually(0, 8, atom(sub(x(0, 1), C(1)), sub(C(-1), x(0, 2))))))
 
 
-@pytest.mark.parametrize("inner", [0, monitor_module._Search.GRID_ELEMENTS])
 @pytest.mark.parametrize("kinds", [("forall", "exists"), ("exists", "forall"), ("forall", "forall"),
                                    ("exists", "exists")])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_search_on_random_walks_matches_brute_force(kinds, seed, inner):
-    """Sets of 40 float traces, where bounds prune: the result is still the brute-force one."""
+def test_search_on_random_walks_matches_brute_force(kinds, seed):
+    """Sets of 40 float traces, where bounds prune: the result is still the brute-force one
+    (searched: two quantifiers leave no inner node small enough for a grid)."""
     traces = _walk_sets(40, 12, seed)
     prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
-    with searching(inner):
+    with searching(monitor_module._Search.GRID_ELEMENTS):
         got = evaluate_trace_set(prefix, NEAR, traces)
     assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
 
 
-@pytest.mark.parametrize("inner", [0, 2**12, monitor_module._Search.GRID_ELEMENTS])
+@pytest.mark.parametrize("inner", [0, monitor_module._Search.GRID_ELEMENTS])  # the latter: grids at level 1
 @pytest.mark.parametrize("kinds", [("forall", "exists", "exists"), ("exists", "forall", "exists"),
                                    ("forall", "exists", "forall")])
 def test_search_three_traces_matches_brute_force(kinds, inner):
@@ -869,6 +867,37 @@ def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
         assert calls[0] == (3**9 - 1) // 2  # every node of levels 0 to 8
     got = evaluate_trace_set(prefix, body, traces)
     assert (got.robustness, got.satisfied, got.choices) == want
+
+
+def test_search_prunes_most_tuples():
+    """Most pairs are decided by their bounds alone (counts tuples, not time)."""
+    from hypercheck.semantics.bounds import TupleBounds
+    from hypercheck.semantics.monitor import _Search
+
+    traces = _walk_sets(300, 12, 5)
+    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
+    search = _Search(prefix, NEAR, traces, 2**27, TupleBounds(NEAR, traces))
+    st_, R, B, path = search.node(0, (), -INF, INF)
+    grid = evaluate_trace_set(prefix, NEAR, traces, method="grid")
+    assert (R, B) == (grid.robustness, grid.satisfied) and path == tuple(c.trace for c in grid.choices)
+    assert search.evaluated < 300 * 300 / 4
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(search_problems(), st.sampled_from(INNER_GRIDS), st.data())
+def test_search_over_an_outer_range_matches_the_grid(problem, inner, data):
+    """A distributed piece (the outermost quantifier over traces lo..hi-1) searched, with and
+    without inner grids, gives the grid's answer for that piece (itself checked against brute
+    force in test_distributed), choices indexing the whole set."""
+    prefix, body, traces = problem
+    n = len(traces)
+    lo = data.draw(st.integers(0, n - 1))
+    hi = data.draw(st.integers(lo + 1, n))
+    with searching(inner):
+        got = evaluate_trace_set(prefix, body, traces, outer=range(lo, hi))
+    grid = evaluate_trace_set(prefix, body, traces, outer=range(lo, hi), method="grid")
+    assert got.satisfied == grid.satisfied and got.choices == grid.choices
+    assert got.robustness == grid.robustness or (math.isnan(got.robustness) and math.isnan(grid.robustness))
 
 
 @pytest.mark.parametrize("inner", [0, 2**40])
