@@ -129,21 +129,27 @@ def _chunks(text: str) -> list[str]:
     return ["\n".join(c).strip() for c in out]
 
 
-def _header(header: str, replaced: list[str], today: str, machine_line: str) -> str:
-    """The file's header with its "Sections re-run on" line saying what this run replaced.
+OTHERS = "Each section is from the latest of these lines that names it; the others are from the date above."
 
-    A line of another day is replaced; a line of ``today`` is kept and this run added to it,
-    so that the runs of one day are all named (the machine is repeated only where it differs).
+
+def _header(header: str, replaced: list[str], today: str, machine_line: str) -> str:
+    """The file's header with a "Sections re-run on" line per day saying what each run replaced.
+
+    The lines of earlier days are kept (a section is from the latest line that names it); a line
+    of ``today`` has this run added to it, so that the runs of one day are all named (the
+    machine is repeated only where it differs).
     """
     run = f"`python bench/run.py --replace {' '.join(repr(n) if ' ' in n else n for n in replaced)}`"
     lines = header.splitlines()
-    old = next((ln for ln in lines if ln.startswith("Sections re-run on")), None)
-    kept = "\n".join(ln for ln in lines if not ln.startswith("Sections re-run on")).rstrip()
-    if old is not None and old.startswith(f"Sections re-run on {today} "):
-        note = f"{old} Later the same day: {run}" + ("." if machine_line in old else f"; {machine_line}.")
+    days = [ln.replace(" The other sections are from the date above.", "")
+            for ln in lines if ln.startswith("Sections re-run on")]
+    kept = "\n".join(ln for ln in lines if not ln.startswith("Sections re-run on") and ln != OTHERS).rstrip()
+    if days and days[-1].startswith(f"Sections re-run on {today} "):
+        old = days.pop()
+        days.append(f"{old} Later the same day: {run}" + ("." if machine_line in old else f"; {machine_line}."))
     else:
-        note = f"Sections re-run on {today} with {run}; {machine_line}. The other sections are from the date above."
-    return kept + "\n\n" + note
+        days.append(f"Sections re-run on {today} with {run}; {machine_line}.")
+    return kept + "\n\n" + "\n\n".join(days + [OTHERS])
 
 
 def _replace(args) -> int:
