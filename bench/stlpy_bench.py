@@ -11,7 +11,10 @@ For each stlpy scenario and horizon:
 
 Both solves use the same highspy, the same options (MIP gap 1e-4, the same time
 limit, HiGHS's default threads) and run back to back.  hypercheck's own path
-(scipy.optimize.milp, validation by the monitor) is timed as well.
+(solve_plan: encode, the default backend, decode, validation by the monitor) is
+timed as well, and its plan is then fixed in stlpy's model: solved, that must
+give the plan the robustness hypercheck gives it, or the two models are not of
+the same problem.
 
 Needs bench/requirements.txt.
 """
@@ -261,6 +264,10 @@ def _r(v):
 
 def _agree(c) -> str:
     a, b = _last(c["hc"]), _last(c["st"])
+    if a["status"] == b["status"] == "infeasible":
+        return "both infeasible"
+    if "infeasible" in (a["status"], b["status"]) and "optimal" in (a["status"], b["status"]):
+        return f"**NO** (hc {a['status']}, stlpy {b['status']})"
     if a["status"] == b["status"] == "optimal":
         ok = all(abs(x["rho"] - y["rho"]) <= 2 * MIP_GAP * max(1.0, abs(x["rho"])) + 1e-6
                  for x in c["hc"] for y in c["st"])
