@@ -683,6 +683,7 @@ class _Search:
         self.block_max = self._block_max(budget)
         self.budget = budget
         self.grids = _TraceSet(prefix, body, traces, budget)
+        self.small: dict[tuple[int, int], bool] = {}  # (position, candidates) -> evaluated whole
         self.evaluated = 0  # tuples whose body was evaluated (the work pruning saves)
         self.nodes = 0  # calls of node (the search's own overhead)
 
@@ -777,7 +778,7 @@ class _Search:
         up, dn = (hi, lo) if s > 0 else (-lo, -hi)
         if (dn > b).any():
             return self._status(_ABOVE, s)
-        if l < self.k - 1 and self.grids._cost(fixed, m) <= min(self.GRID_ELEMENTS, self.budget):
+        if l < self.k - 1 and self._small(l, m):
             return self._whole(l, fixed, cand, alpha, beta)
         best = None  # (key, R, B, path) with key = (truth, v, -index)
         if l == self.k - 1:
@@ -803,6 +804,15 @@ class _Search:
         if best is None or best[0][1] < a:
             return self._status(_BELOW, s)
         return _EXACT, best[1], best[2], best[3]
+
+    def _small(self, l: int, m: int) -> bool:
+        """Whether a node of position ``l`` with ``m`` candidates is evaluated whole (by its grid's
+        size, which depends on ``l`` and ``m`` only: computed once for each)."""
+        key = (l, m)
+        small = self.small.get(key)
+        if small is None:
+            small = self.small[key] = self.grids._cost((0,) * l, m) <= min(self.GRID_ELEMENTS, self.budget)
+        return small
 
     def _whole(self, l: int, fixed: tuple[int, ...], cand: np.ndarray, alpha: float, beta: float):
         """:meth:`node` from the grid of every tuple below it, the choices made by :func:`_choose`.
