@@ -417,6 +417,14 @@ def _lines(text: str, block: int = 1 << 20) -> Iterator[str]:
         start = end
 
 
+def _plain(text: str) -> str:
+    """``text`` if it is ASCII without underscores, else a ValueError: int() and float() also read
+    '1_0' and other scripts' digits, which a number in a trace file is not written with."""
+    if "_" in text or not text.isascii():
+        raise ValueError(text)
+    return text
+
+
 def _field(text: str, width: int = 40) -> str:
     """A CSV field quoted for a message, cut if it is long."""
     return repr(text) if len(text) <= width else repr(text[:width]) + f"... ({len(text):,} characters)"
@@ -465,9 +473,7 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
                                     text=text)
             tid = row[pos["trace"]].strip()
             try:
-                t = int(row[pos["t"]])
-                if "_" in row[pos["t"]] or not row[pos["t"]].isascii():
-                    raise ValueError(row[pos["t"]])
+                t = int(_plain(row[pos["t"]]))
             except ValueError:
                 raise DataFileError(path, f"time step {_field(row[pos['t']])} is not a whole number", lineno,
                                     text=text) from None
@@ -476,9 +482,7 @@ def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
                 continue
             for c, k in zip(columns, vpos):
                 try:
-                    v = float(row[k])
-                    if "_" in row[k] or not row[k].isascii():  # float() also reads '1_0' and other scripts' digits
-                        raise ValueError(row[k])
+                    v = float(_plain(row[k]))
                 except ValueError:
                     raise DataFileError(path, f"value {_field(row[k])} of column '{c}' is not a number", lineno,
                                         text=text) from None
