@@ -6,7 +6,9 @@
 2. The CEGIS specs (the shipped ones with an alternation, and integer systems whose loops
    run many rounds) are decided with and without the partial start of each exact re-solve
    (``Hint.start_only``: the last re-solve's instances; linearised starts kept in both),
-   interleaved, medians of 3 CPU seconds; nodes and MILP CPU from the last run.
+   interleaved, medians of 3 CPU seconds; nodes and MILP CPU from the last run. The loops run
+   with counterexamples kept as points (no ties, ``cegis.Tied``): a tie ends the 'twin' loop
+   in one round and shortens 'iff', and this section measures the starts of long loops.
 Run: ``PYTHONPATH=$PWD python bench/warmstart_bench.py [--cegis-only]``.
 """
 
@@ -137,8 +139,12 @@ def run_cegis(runs: int = 3) -> str:
     from hypercheck import api
     from hypercheck.solve import backends
 
+    from hypercheck.solve import cegis
+
     cases = [(Path(p).stem, lambda p=p: api.load(ROOT / p)) for p in CEGIS_SPECS]
     cases += [(name, lambda t=t: api.loads(t)) for name, t in CEGIS_TEXTS.items()]
+    # Counterexamples as points: the loops this section measures are the long ones (docstring).
+    cegis._generalise = lambda cex, candidate: dict(cex)
     lines = ["| case | CEGIS rounds | starts | verdict | B&B nodes warm / cold | MILP CPU s warm / cold |"
              " re-solves with a start, solved: nodes, CPU s warm / cold | the same, no solution (a proof) |"
              " CPU s warm / cold (median) | ratio |", "|---|---|---|---|---|---|---|---|---|---|"]

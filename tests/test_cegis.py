@@ -122,6 +122,55 @@ def test_alternation_depth_two_and_three(formula, holds):
     assert out.iterations  # decided by the CEGIS loop, not by a single solve
 
 
+WALK4 = """
+system walk
+  state x in [-20, 20]
+  input u in {-1, 0, 1}
+  next x = x + u
+  init x = 0
+end
+horizon 4
+tolerance 0.5
+"""
+
+
+def test_a_copy_of_the_universal_trace_answers_forall_exists_without_enumerating():
+    # b = a answers every a: the first counterexample the dual loop meets is a copy of its
+    # candidate, generalised to the tie 'b is a', and the re-solve with it is infeasible. Without
+    # the tie the loop meets the 3^4 traces of a one at a time (about 80 rounds).
+    spec = api.loads(WALK4 + "formula forall a. exists b. G[0, 4] (a.x == b.x)\n")
+    assert evaluate_trace_set(spec.prefix, spec.body, all_traces(spec)).satisfied  # brute force
+    out = api.verify(spec)
+    assert out.verdict == "holds" and out.certainty == "proved"
+    assert len(out.iterations) <= 2, [it.source for it in out.iterations]
+
+
+def _tie_prone_cases(n_cases: int, seed: int):
+    """forall-exists bodies in which b copying a (a tie) often answers, often not."""
+    rng = random.Random(seed)
+    text, states, dim = SYSTEMS["walk"]
+    out = []
+    for i in range(n_cases):
+        horizon = rng.choice([3, 4])
+        gen = FormulaGen(rng, ["a", "b"], states, dim, horizon)
+        lo = rng.randint(0, horizon)
+        copy = f"G[{lo}, {horizon}] (a.x == b.x)"
+        body = f"({copy}) {rng.choice(['&', '|'])} ({gen.formula(horizon, rng.randint(1, 4))})"
+        prefix = rng.choice(["forall a. exists b.", "exists a. forall b.", "forall a. exists b."])
+        spec = text + f"horizon {horizon}\ntolerance 0.5\nformula {prefix} {body}\n"
+        out.append(pytest.param(spec, id=f"tie-{i}"))
+    return out
+
+
+@pytest.mark.parametrize("text", _tie_prone_cases(24, 20261224))
+def test_tied_counterexamples_agree_with_brute_force(text):
+    spec = api.loads(text)
+    truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
+    out = api.verify(spec)
+    assert out.verdict == ("holds" if truth.satisfied else "violated"), (out.message, out.reasons)
+    assert out.certainty in ("proved", "witness")
+
+
 def test_inner_alternation_runs_its_own_loop():
     # exists a. forall b. exists c: checking a candidate a against 'forall b. exists c' is itself a
     # CEGIS loop (on the dual 'exists b. forall c. not ...'), one level down.
@@ -361,11 +410,14 @@ class _Recording:
 JUMPY_TWIN = SYSTEMS["jumpy"][0] + "horizon 3\ntolerance 0.5\nformula forall a. exists b. G[1, 3] (b.p == a.p)\n"
 
 
-def test_a_cegis_re_solve_starts_from_the_last_re_solve():
-    # 'Every trace has a twin': verified on its dual, a CEGIS loop of one round per trace (27),
-    # each re-solve with the instances of the last one and one more.
-    from hypercheck.solve import engine
+def test_a_cegis_re_solve_starts_from_the_last_re_solve(monkeypatch):
+    # 'Every trace has a twin': verified on its dual with counterexamples kept as points (a tie
+    # would end it in one round), a CEGIS loop of one round per trace (27), each re-solve with the
+    # instances of the last one and one more.
+    from hypercheck.solve import cegis, engine
     from hypercheck.solve.limits import Limits
+
+    monkeypatch.setattr(cegis, "_generalise", lambda cex, candidate: dict(cex))
 
     spec = api.loads(JUMPY_TWIN)
     be = _Recording()

@@ -45,6 +45,34 @@ COPY = "copy"  # in an instance description: a fresh decision trace for this ins
 
 
 @dataclass(frozen=True)
+class Tied:
+    """In an instance description: this universal position *is* the decision trace of ``position``.
+
+    A counterexample that copies the candidate's own trace (``b`` answering ``a`` with ``b = a``)
+    is generalised to this symbolic instance: it says the body must fail with the universal trace
+    equal to the candidate, whatever the candidate is, instead of only for the one candidate seen.
+    It is still one of the universal block's instances (every decision trace is a trace of the
+    system), so a re-solve with it relaxes the sentence no more than one with the concrete trace.
+    """
+
+    position: int
+
+
+def _resolve(instance: dict, traces: dict[int, Trace]) -> dict[int, Trace]:
+    """An instance description's concrete traces, its ties read from ``traces`` (a candidate's)."""
+    return {q: traces[v.position] if isinstance(v, Tied) else v for q, v in instance.items()}
+
+
+def _generalise(cex: dict[int, Trace], candidate: dict[int, Trace]) -> dict[int, Trace | Tied]:
+    """Each counterexample trace that copies a candidate trace (the same states) becomes a :class:`Tied`."""
+    out: dict[int, Trace | Tied] = {}
+    for q, t in cex.items():
+        same = [p for p, c in candidate.items() if np.allclose(t.states, c.states, rtol=0.0, atol=1e-9)]
+        out[q] = Tied(same[0]) if same else t
+    return out
+
+
+@dataclass(frozen=True)
 class Block:
     kind: str  # "exists" | "forall"
     positions: tuple[int, ...]
@@ -123,8 +151,9 @@ class Cegis:
                carry: Carry | None = None) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
-        Each instance maps positions to a Trace (fixed) or to :data:`COPY` (a fresh decision
-        trace for that instance); positions in ``free`` are shared decisions.
+        Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
+        trace for that instance) or to :class:`Tied` (the decision trace of a position in
+        ``free``); positions in ``free`` are shared decisions.
         """
         n_dec = len(free)
         insts = []
@@ -136,6 +165,8 @@ class Cegis:
                 elif inst.get(q) == COPY:
                     src.append(Decision(n_dec))
                     n_dec += 1
+                elif isinstance(inst.get(q), Tied):
+                    src.append(Decision(free.index(inst[q].position)))
                 else:
                     src.append(Fixed(inst[q].states))
             insts.append(Instance(tuple(src)))
@@ -224,7 +255,7 @@ class Cegis:
             return Answer(None, False, reasons=(first.message,))
         candidate = self._traces(solved, b0)
         companions = self._traces(solved, b1 + later)
-        domain: list[dict[int, Trace]] = [{q: companions[q] for q in b1}]
+        domain: list[dict[int, Trace | Tied]] = [{q: companions[q] for q in b1}]
         exact = True
         reasons: tuple[str, ...] = ()
         cand_rob = first.candidate.robustness
@@ -253,13 +284,14 @@ class Cegis:
                 return Answer(True, exact, {**candidate, **companions}, reasons, optimal=exact and optimal)
             cex = {q: check.witness[q] for q in b1}
             self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source, time.perf_counter() - t0))
-            if any(all(cex[q].same_as(u[q]) for q in b1) for u in domain):
+            if any(all(cex[q].same_as(c[q]) for q in b1) for c in (_resolve(u, candidate) for u in domain)):
                 # With more than one alternation after this block the relaxed re-solve cannot
                 # exclude a counterexample it has seen: stop rather than loop.
                 return Answer(None, False, candidate,
                               ("a counterexample repeated: the candidate solve relaxes the quantifiers"
                                " after the next block, so it cannot exclude it",))
-            domain.append(cex)
+            # A counterexample that copies the candidate stands for every candidate (Tied).
+            domain.append(_generalise(cex, candidate))
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
             instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
             # From the second re-solve on, the last one's instances are this one's first ones.
@@ -272,7 +304,7 @@ class Cegis:
             if nxt.status is not SynthStatus.PLAN and not _goes_on(nxt):
                 return Answer(None, False, candidate, reasons + (nxt.message,))
             candidate = self._traces(solved, b0)
-            companions = {**domain[-1], **self._traces(solved, later, instance=len(domain) - 1)}
+            companions = {**_resolve(domain[-1], candidate), **self._traces(solved, later, instance=len(domain) - 1)}
             cand_rob = nxt.candidate.robustness
             optimal = nxt.optimal and by_cost
         return Answer(None, False, candidate,
