@@ -12,6 +12,7 @@ from hypercheck.errors import InputDataError
 from hypercheck.semantics.monitor import robustness, satisfaction
 
 from test_simulate import bound_violations_loop
+import lanes
 
 SPEC = """system s
   state x in [-1, 1], y in [0, 2]
@@ -25,7 +26,7 @@ formula {prefix} G[0, 3] (F[0, 2] (a.x >= 0.2) | a.y - a.x <= 1.5)
 """
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=lanes.examples(100), deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from(["exists a.", "forall a."]), st.floats(0.0, 0.3))
 def test_monitor_warnings_and_robustness_match_references(seed, prefix, p_out):
     rng = np.random.default_rng(seed)

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -93,8 +94,13 @@ def layering_violations(source: str, module: str, is_package: bool = False) -> l
     return bad
 
 
+@functools.cache
+def _package_files() -> tuple[Path, ...]:
+    return tuple(sorted(PKG.rglob("*.py")))
+
+
 def package_files():
-    return sorted(PKG.rglob("*.py"))
+    return list(_package_files())
 
 
 def test_every_module_is_in_a_room():
@@ -118,8 +124,15 @@ def test_the_layering_check_catches_an_upward_import():
     assert not layering_violations("from ..core import Spec\n", "hypercheck.solve.plan")
 
 
+@functools.cache
+def _parsed(f: Path) -> ast.Module:
+    """Each package file is parsed once for the whole module (the checks only read the trees)."""
+    return ast.parse(f.read_text())
+
+
+@functools.cache
 def _calls_and_imports(f: Path):
-    tree = ast.parse(f.read_text())
+    tree = _parsed(f)
     names = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):

@@ -364,6 +364,7 @@ def test_traces_over_a_lowered_size_limit_are_refused(capsys, monkeypatch):
                           " limit of"), err
 
 
+@pytest.mark.slow
 def test_large_csv_is_read_in_bounded_memory(tmp_path):
     """A CSV is read row by row into arrays: the peak is a few times the file, not tens of times.
 

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from hypercheck.core import Always, Binary, Eventually, depth
 from hypercheck.semantics.bounds import TupleBounds
 from test_monitor import NX, C, Reference, atom, formulas, sub, trace_arrays, x
+import lanes
 
 
 @st.composite
@@ -48,7 +49,7 @@ def _check(body, traces, sel):
                 assert l_c <= r <= h_c, (tup, l_c, r, h_c)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(partial_tuples())
 def test_bounds_hold_every_completion(problem):
     _check(*problem)

@@ -279,6 +279,7 @@ formula exists a. F[0, 3000] (a.x >= 1)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["simulate", "synth"])
 def test_a_closed_stdout_ends_quietly_with_status_141(tmp_path, command):
     spec = tmp_path / "long.hstl"
@@ -413,6 +414,7 @@ def _python(code: str, *argv) -> subprocess.CompletedProcess:
                           env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=600)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP on this platform")
 @pytest.mark.parametrize("name", ["SIGHUP", "SIGTERM", "SIGINT"])
 def test_a_stop_signal_keeps_the_candidate_writes_out_and_exits_128_plus_its_number(name, tmp_path):

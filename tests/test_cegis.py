@@ -12,6 +12,7 @@ from hypercheck.solve.falsify import falsify
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
 from systems import REAL_STATE_SYSTEMS, SYSTEMS, FormulaGen, all_traces, system_of
+import lanes
 
 
 def _prefixes(rng: random.Random, names: list[str]) -> str:
@@ -36,7 +37,8 @@ def _cases(n_cases: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text", _cases(300, 20261213))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(300, 20261213), "test_verify_agrees_with_brute_force"))
 def test_verify_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
@@ -54,7 +56,8 @@ def test_verify_agrees_with_brute_force(text, solver):
         assert _quantified_with_first_fixed(spec, out.traces[0], all_traces(spec)) == starts_exists
 
 
-@pytest.mark.parametrize("text", [c for c in _cases(120, 7) if "formula exists" in c.values[0]])
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family([c for c in _cases(120, 7) if "formula exists" in c.values[0]], "test_synth_agrees_with_brute_force"))
 def test_synth_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
@@ -162,7 +165,8 @@ def _tie_prone_cases(n_cases: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text", _tie_prone_cases(24, 20261224))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_tie_prone_cases(24, 20261224), "test_tied_counterexamples_agree_with_brute_force"))
 def test_tied_counterexamples_agree_with_brute_force(text):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))
@@ -244,6 +248,7 @@ def _in_a3(a):
     return (a[:, 0] >= 8) & (a[:, 0] <= 10) & (a[:, 1] >= 8) & (a[:, 1] <= 10)
 
 
+@pytest.mark.slow
 def test_distinguishability_vacuity_warning_matches_the_plan_and_the_reach_variant_is_not_vacuous():
     literal = api.synth(api.load("specs/paper/distinguishability.hstl"))
     assert literal.inputs is not None
@@ -257,6 +262,7 @@ def test_distinguishability_vacuity_warning_matches_the_plan_and_the_reach_varia
     assert reach.robustness_of == "samples" and reach.robustness_floor == 0.0
 
 
+@pytest.mark.slow
 def test_a_distinguishability_plan_that_enters_a3_a_step_early_has_a_real_counterexample():
     # In A3 at step 40 already: the premise holds at step 38, and a companion at a's place then
     # can wait a step and still end in A3 at 41 without entering it by step 40.
@@ -361,6 +367,7 @@ minimize effort(a) + effort(c) - 0.1 * robustness
     assert out.objective == pytest.approx(effort - 0.1 * rob)
 
 
+@pytest.mark.slow
 def test_verify_agrees_with_brute_force_on_real_valued_states():
     # Every prefix, with and without 'maximize robustness': no wrong verdict, unknown under 1%.
     rng = random.Random(7)
@@ -410,6 +417,7 @@ class _Recording:
 JUMPY_TWIN = SYSTEMS["jumpy"][0] + "horizon 3\ntolerance 0.5\nformula forall a. exists b. G[1, 3] (b.p == a.p)\n"
 
 
+@pytest.mark.slow
 def test_a_cegis_re_solve_starts_from_the_last_re_solve(monkeypatch):
     # 'Every trace has a twin': verified on its dual with counterexamples kept as points (a tie
     # would end it in one round), a CEGIS loop of one round per trace (27), each re-solve with the
@@ -511,7 +519,9 @@ def _warm_cases(n: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text", _warm_cases(40, 20270114))
+@pytest.mark.slow
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_warm_cases(40, 20270114), "test_cegis_optima_do_not_depend_on_the_start"))
 def test_cegis_optima_do_not_depend_on_the_start(text):
     # The same status and the same least cost with and without the re-solves' starts, both equal
     # to brute force over every trace of the system.
@@ -537,8 +547,9 @@ def test_cegis_optima_do_not_depend_on_the_start(text):
     assert got[True] == pytest.approx(got[False])
 
 
-@pytest.mark.parametrize("text", [c.values[0] for c in _cases(300, 20261213)
-                                  if "forall" in c.values[0] and "exists" in c.values[0]][:40])
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family([c.values[0] for c in _cases(300, 20261213)
+                                  if "forall" in c.values[0] and "exists" in c.values[0]][:40], "test_cegis_verdicts_do_not_depend_on_the_start"))
 def test_cegis_verdicts_do_not_depend_on_the_start(text):
     from hypercheck.solve import engine
     from hypercheck.solve.limits import Limits
@@ -585,6 +596,7 @@ minimize effort(a)
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["highs", "scipy"])
 @pytest.mark.parametrize("name", list(OPTIMUM_CASES))
 def test_a_claimed_optimum_is_never_beaten_by_a_plan_it_is_a_claim_about(name, solver):

@@ -512,6 +512,7 @@ def _argument_sweep(contexts):
     return loaded, failed
 
 
+@pytest.mark.slow
 def test_definition_argument_sweep_loads_or_raises_positioned_errors():
     loaded, failed = _argument_sweep(_CONTEXTS[1:2])
     assert loaded > 50 and failed > 400  # both outcomes are exercised

@@ -16,6 +16,7 @@ from hypercheck.solve import backends
 from hypercheck.solve.backends import MILPResult, SolverBackend, SolveStatus
 from hypercheck.solve.engine import model_check, synthesise
 from hypercheck.solve.limits import Limits
+import lanes
 
 pytest.importorskip("pyscipopt")
 ROOT = Path(__file__).resolve().parent.parent
@@ -59,7 +60,8 @@ def _cases(n: int):
     return out
 
 
-@pytest.mark.parametrize("text", _cases(30))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(30), "test_confirmed_verdicts_agree_with_brute_force"))
 def test_confirmed_verdicts_agree_with_brute_force(text):
     spec = api.loads(text)
     truth = evaluate_trace_set(spec.prefix, spec.body, all_traces(spec))

@@ -28,6 +28,7 @@ from hypercheck.cli.commands import main
 from hypercheck.core import traces_used
 from hypercheck.semantics.monitor import ChoiceRole, evaluate_trace_set
 from test_monitor import Reference, problems, reference_trace_set
+import lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -79,7 +80,7 @@ def reference_restricted(prefix, body, traces, outer):
     return (*value(()), first)
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(80), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_n=4), st.data())
 def test_outer_restricts_the_outermost_quantifier_only(problem, data):
     prefix, body, traces = problem
@@ -113,7 +114,7 @@ def _walker_problem():
     return spec.prefix, spec.body, traces
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(80), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_n=5), st.integers(1, 5))
 def test_pieces_combine_to_the_local_result_exactly(problem, pieces):
     """Split the outermost traces, evaluate each piece as a worker would, combine: the local monitor's answer."""
@@ -235,6 +236,7 @@ def _suite(tmp_path, expect_a="sat"):
     return d
 
 
+@pytest.mark.slow
 def test_regression_on_the_cluster_equals_the_local_run(cluster, tmp_path, capsys):
     address = cluster[0].scheduler_address
     paths = [str(ROOT / "specs/examples"), str(ROOT / "specs/unicycle/stays_near_start.hstl"),
@@ -263,6 +265,7 @@ def test_a_wrong_expectation_fails_on_the_cluster_as_locally(cluster, tmp_path, 
         ("a.hstl", "fail"), ("b.hstl", "pass"), ("c.hstl", "skipped")]
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_leaves_its_spec_as_an_error(cluster, tmp_path, capsys):
     c, client = cluster
     plugin = kill_plugin()
@@ -323,6 +326,7 @@ def test_monitor_command_on_the_cluster(cluster, capsys, tmp_path):
                  "--scheduler", address]) == 1
 
 
+@pytest.mark.slow
 def test_scheduler_local_starts_its_own_cluster(tmp_path, capsys):
     pytest.importorskip("distributed")
     d = _suite(tmp_path)

@@ -37,6 +37,7 @@ def test_every_example_spec_says_what_solving_it_gives_and_why():
     assert all(len(entry[-1]) > 5 for entry in [*doc.SOLVES.values(), *doc.EXPECTED_FAILURES.values()])
 
 
+@pytest.mark.slow
 def test_an_example_that_does_not_solve_as_listed_fails_the_doc_check(monkeypatch):
     doc = _check_doc()
     f = ROOT / "docs/examples/until_seed.hstl"  # infeasible in the seed convention (docs/language.md)

@@ -16,6 +16,7 @@ from hypothesis.extra.lark import from_lark
 from hypercheck import api
 from hypercheck.errors import HypercheckError
 from hypercheck.lang.parse import _parser
+import lanes
 
 # Terminals whose regexes hypothesis would fill with arbitrary text: short, plausible values instead.
 _EXPLICIT = {
@@ -27,7 +28,7 @@ _EXPLICIT = {
 
 @pytest.mark.slow
 @seed(13)
-@settings(max_examples=300, deadline=None, derandomize=True,
+@settings(max_examples=lanes.examples(300), deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 @given(from_lark(_parser(), explicit=_EXPLICIT))
 def test_generated_sentences_load_or_raise_the_error_family(text):

@@ -89,6 +89,7 @@ def _rollouts(spec, rng: np.random.Generator, count: int):
     return api.simulate(spec, lo + (hi - lo) * rng.random((count, spec.horizon, len(lo))))
 
 
+@pytest.mark.slow
 def test_mutated_shipped_specs_load_or_raise_the_error_family():
     rng = np.random.default_rng(15)
     loaded = simulated = 0
@@ -241,6 +242,7 @@ def test_random_formulas_on_the_shipped_systems_verify_without_internal_errors()
     assert decided > 800 and rechecked > 500, (decided, rechecked)
 
 
+@pytest.mark.slow
 def test_mutants_through_the_command_line_exit_0_to_3_and_never_internally(tmp_path, capsys):
     """``check`` and ``verify --json`` on mutants: a verdict, bad input (2) or unknown (3), never exit 4."""
     path = tmp_path / "mutant.hstl"

@@ -47,6 +47,7 @@ from hypercheck.semantics.monitor import (
     sliding_max,
     sliding_min,
 )
+import lanes
 
 INF = math.inf
 NX = 2
@@ -292,7 +293,7 @@ def assert_rho_equal(actual, expected, f):
         np.testing.assert_array_equal(actual, expected)
 
 
-FAST = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=lanes.examples(120), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 # ---------------------------------------------------------------------------
@@ -355,7 +356,7 @@ THREE_TRACE_BODY = Or(
 
 
 @pytest.mark.parametrize("kinds", PREFIXES, ids=lambda ks: "".join(k[0].upper() for k in ks))
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=lanes.examples(15), deadline=None)
 @given(data=st.data())
 def test_every_prefix_up_to_three(kinds, data):
     k = len(kinds)
@@ -378,7 +379,7 @@ def test_every_prefix_up_to_three(kinds, data):
 # Chunking and choices
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_n=4), st.sampled_from([1, 40, 200, 1000]))
 def test_chunked_equals_unchunked(problem, budget):
     prefix, body, traces = problem
@@ -392,7 +393,7 @@ def test_chunked_equals_unchunked(problem, budget):
     )
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems(max_n=4), st.sampled_from([1, 300, 2**27]))
 def test_choices_satisfy_their_definitions(problem, budget):
     """Re-evaluate the sub-formula at each level with the chosen outer traces fixed."""
@@ -656,7 +657,7 @@ def test_sliding_against_brute_force():
     assert sliding_min(v, 0, 49).tolist() == [v.min()]
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=lanes.examples(100), deadline=None)
 @given(
     st.integers(1, 60).flatmap(
         lambda L: st.tuples(
@@ -777,7 +778,7 @@ def search_problems(draw):
     return prefix, body, traces
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(search_problems(), st.sampled_from([2**27, 1]), st.sampled_from(INNER_GRIDS))
 def test_search_matches_brute_force(problem, budget, inner):
     """Robustness, truth and choices of the search equal itertools.product's, ties included."""
@@ -842,6 +843,7 @@ def test_search_ties_go_to_the_lowest_index(inner):
         assert all(c.trace < 5 for c in got.choices)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kinds, tied", [(("forall",) * 9, True), (("exists",) * 9, False),
                                          (("forall", "exists") * 4 + ("forall",), False)])
 def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
@@ -883,7 +885,7 @@ def test_search_prunes_most_tuples():
     assert search.evaluated < 300 * 300 / 4
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(search_problems(), st.sampled_from(INNER_GRIDS), st.data())
 def test_search_over_an_outer_range_matches_the_grid(problem, inner, data):
     """A distributed piece (the outermost quantifier over traces lo..hi-1) searched, with and

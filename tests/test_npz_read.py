@@ -19,6 +19,7 @@ from numpy.lib import format as npy
 
 from hypercheck import traceio
 from hypercheck.traceio import DataFileError, read_signals
+import lanes
 
 DTYPES = ["<f8", ">f8", "<f4", "<i2", ">i4", "|u1", "|b1", "<i8"]
 
@@ -52,7 +53,7 @@ def _arrays(draw):
     return a
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=lanes.examples(80), deadline=None)
 @given(a=_arrays(), version=st.sampled_from([(1, 0), (2, 0)]))
 def test_a_stored_member_reads_in_place_as_numpys_reader_reads_it(tmp_path_factory, a, version):
     """Every dtype, byte order, memory order and header version: the values numpy.load gives."""

@@ -30,6 +30,7 @@ from hypercheck.solve.backends import MILPResult, SolverBackend, SolveStatus
 from hypercheck.solve.engine import model_check, synthesise
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.milp import MILP
+import lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -121,6 +122,7 @@ formula exists a. F[0, 2] (a.x - a.y >= 3) | G[0, 2] (a.x >= 5)
         assert "not a finite number" in out.out
 
 
+@pytest.mark.slow
 def test_linearised_steps_reach_the_solver_as_encoded_and_exact_solves_in_the_solver_form():
     """Only an exact MILP's infeasibility is a proof: only it is handed over in the sound solver form.
 
@@ -323,7 +325,8 @@ def _truth(name, spec):
     return evaluate_trace_set(spec.prefix, spec.body, traces).satisfied
 
 
-@pytest.mark.parametrize("name,text", _cases(40, 1515))
+@pytest.mark.family
+@pytest.mark.parametrize("name,text", lanes.family(_cases(40, 1515), "test_extreme_magnitudes_never_give_a_wrong_verdict"))
 def test_extreme_magnitudes_never_give_a_wrong_verdict(name, text):
     spec = api.loads(text)
     truth = _truth(name, spec)

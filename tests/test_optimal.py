@@ -23,7 +23,9 @@ from hypercheck.semantics.monitor import robustness as monitor_robustness
 from hypercheck.semantics.simulate import simulate
 from hypercheck.solve.limits import Limits
 from hypercheck.semantics.traces import Trace
-from hypercheck.solve.plan import margin_floor, objective_value, solve_plan
+from hypercheck.semantics.plans import objective_value
+from hypercheck.solve.plan import margin_floor, solve_plan
+import lanes
 
 DRIFT = """
 system drift
@@ -66,7 +68,8 @@ def _cases(count: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text", _cases(40, 20261215))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(40, 20261215), "test_maximize_robustness_is_at_least_the_best_grid_plan"))
 def test_maximize_robustness_is_at_least_the_best_grid_plan(text, solver):
     spec = api.loads(text + "maximize robustness\n")
     _, _, states = _grid(spec)
@@ -85,7 +88,8 @@ def test_maximize_robustness_is_at_least_the_best_grid_plan(text, solver):
         assert grid_best < 0
 
 
-@pytest.mark.parametrize("text", _cases(30, 7))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(30, 7), "test_a_cost_optimum_is_at_most_every_grid_plan_of_the_same_robustness"))
 def test_a_cost_optimum_is_at_most_every_grid_plan_of_the_same_robustness(text, solver):
     spec = api.loads(text + "minimize effort(a) - 0.1 * robustness\n")
     x0, u, states = _grid(spec)

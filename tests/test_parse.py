@@ -24,6 +24,7 @@ from hypercheck.lang import syntax as A
 from hypercheck.errors import SpecSyntaxError
 from hypercheck.lang.parse import grammar_path, parse
 from hypercheck.lang.printer import to_text
+import lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -345,7 +346,7 @@ def spec_files():
     return st.builds(A.SpecFile, st.lists(items, max_size=5).map(tuple))
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(400), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(exprs)
 def test_round_trip_of_expressions(e):
     spec = A.SpecFile((A.FormulaDecl((), e),))
@@ -353,7 +354,7 @@ def test_round_trip_of_expressions(e):
     assert parse(text) == spec, text
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(spec_files())
 def test_round_trip_of_whole_specs(spec):
     text = to_text(spec)
@@ -517,6 +518,7 @@ def _left_to_right(terms: list[int], ops: list[str]) -> Fraction:
     return v
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family", ["+-", "*/"])
 @pytest.mark.parametrize("n", [2, 31, 32, 33, 64, 100, 1000])
 def test_a_long_chain_means_what_it_says_left_to_right_and_nests_logarithmically(family, n):
@@ -537,6 +539,7 @@ def test_a_short_chain_nests_to_the_left_as_written():
     assert body("p / q * r == 0").operands[0] == A.Arith("*", A.Arith("/", a, b), c)
 
 
+@pytest.mark.slow
 def test_a_sum_of_100000_terms_is_long_not_deep():
     text = SYS + "formula exists a. a.x >= " + " - ".join(["1"] * 100_000) + "\n"
     spec = api.loads(text)
@@ -563,6 +566,7 @@ def _calls_while_loading(text: str) -> int:
     return count
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("op", [" + ", " * ", " - ", " & "])
 def test_loading_a_long_chain_takes_work_linear_in_its_length(op):
     def text(n):

@@ -18,6 +18,7 @@ from systems import SYSTEMS, FormulaGen, all_traces, double_integrator, system_o
 from hypercheck.semantics.monitor import evaluate_trace_set
 from hypercheck.solve.plan import solve_plan
 from hypercheck.semantics.simulate import simulate
+import lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -41,7 +42,8 @@ def _cases():
     return cases
 
 
-@pytest.mark.parametrize("text", _cases())
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(), "test_exists_only_agrees_with_brute_force"))
 def test_exists_only_agrees_with_brute_force(text, solver):
     spec = api.loads(text)
     assert depth(spec.body) <= spec.horizon
@@ -107,6 +109,7 @@ def test_either_or_task(solver):
     assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_multi_target_task(solver):
     f = "(F[0, 25] (a.pos in T1)) & (F[0, 25] (a.pos in T2)) & (F[0, 25] (a.pos in G)) & G[0, 25] (a.pos not in O)"
     out = solve_plan(di(f, T=25, x0=(5, 2)), limits=_on(solver))
@@ -183,6 +186,7 @@ def test_encoding_size_is_pinned():
 # ---------------------------------------------------------------------------- nonlinear
 
 
+@pytest.mark.slow
 def test_unicycle_single_trace_task_of_the_seed():
     text = (ROOT / "specs/paper/pre_opacity.hstl").read_text()
     system = system_of("specs/paper/pre_opacity.hstl")
@@ -200,6 +204,7 @@ def test_unicycle_single_trace_task_of_the_seed():
     assert np.allclose(x, c.states[0][-1])
 
 
+@pytest.mark.slow
 def test_pre_opacity_two_traces_of_the_seed():
     spec = api.load(ROOT / "specs/paper/pre_opacity.hstl")
     out = solve_plan(spec)

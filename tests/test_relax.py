@@ -26,6 +26,7 @@ from hypercheck.semantics.monitor import satisfaction
 from hypercheck.semantics.simulate import simulate
 from hypercheck.solve.encode.context import Context
 from hypercheck.solve.encode.relax import RelaxationError, _Lin, _Relaxer, add_relaxed_dynamics
+import lanes
 
 ROOT = Path(__file__).resolve().parent.parent
 X = [C.Var("x", 0), C.Var("x", 1)]
@@ -89,7 +90,7 @@ def _relax(e: C.Expr, lo, hi, splits=None):
     return ctx, rel
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(300), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(e=_exprs(), lo=st.lists(st.floats(-3, 3), min_size=2, max_size=2),
        width=st.lists(st.floats(0, 4), min_size=2, max_size=2), seed=st.integers(0, 2 ** 16))
 def test_every_point_of_the_box_satisfies_every_envelope_row(e, lo, width, seed):
@@ -216,7 +217,8 @@ def _cases(n: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text", _cases(40, 2026))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(40, 2026), "test_the_relaxation_never_proves_what_sampling_violates"))
 def test_the_relaxation_never_proves_what_sampling_violates(text):
     spec = api.loads(text)
     out = api.verify(spec)

@@ -219,6 +219,7 @@ def test_the_hand_made_outcomes_are_what_the_engine_gives(run, made):
     assert len(getattr(got, "solves", ())) == len(getattr(want, "solves", ()))
 
 
+@pytest.mark.slow
 def test_reports_respect_no_color(tmp_path):
     spec = tmp_path / "w.hstl"
     spec.write_text(SYNTH_SPEC)
@@ -379,6 +380,7 @@ def test_runner_passes_a_correct_suite(tmp_path, capsys):
     assert "2 passed, 0 failed, 0 errors, 1 skipped" in out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_runner_fails_on_a_wrong_expectation(tmp_path, capsys, jobs):
     d = _suite(tmp_path, expect_a="unsat")

@@ -21,6 +21,7 @@ from hypercheck.errors import HypercheckError
 from hypercheck.semantics.monitor import robustness as monitor_robustness
 from hypercheck.semantics.monitor import satisfaction as monitor_satisfaction
 from hypercheck.solve.plan import margin_floor
+import lanes
 
 SHAPES = ("&", "|", "F", "G", "U")
 
@@ -83,7 +84,8 @@ def _own_cost(spec, traces: np.ndarray, sub) -> float:
     return cost
 
 
-@pytest.mark.parametrize("text", _cases(40, 20260413))
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family(_cases(40, 20260413), "test_the_optimum_with_a_subformula_robustness_is_the_brute_force_minimum"))
 def test_the_optimum_with_a_subformula_robustness_is_the_brute_force_minimum(text, solver):
     spec = api.loads(text)
     costs, eligible, sub, _ = _brute_force(spec, text)

@@ -23,6 +23,7 @@ from hypercheck.semantics.simulate import (
     state_bound_violations,
     step,
 )
+import lanes
 
 # ---------------------------------------------------------------------------
 # Building systems by hand
@@ -544,7 +545,7 @@ def test_check_inputs_set():
     assert any("outside" in m and "t=2" in m for m in msgs)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=lanes.examples(30), deadline=None)
 @given(st.lists(st.integers(-3, 3), min_size=1, max_size=8))
 def test_check_inputs_int_property(values):
     sys = int_system()
@@ -598,7 +599,7 @@ def affine_case(draw):
     return A, B, c, x0, us
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=lanes.examples(60), deadline=None)
 @given(affine_case())
 def test_affine_discrete_matches_closed_form(case):
     A, B, c, x0, us = case
@@ -707,7 +708,7 @@ def _bounded_system(bounds):
 _EDGE = [-2.0, -2.0 - 5e-8, -2.0 - 2e-7, 3.0, 3.0 + 5e-8, 3.0 + 2e-7, 0.0, np.inf, -np.inf, np.nan, 1e308]
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=lanes.examples(200), deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(0.0, 0.2), st.booleans())
 def test_state_bound_violations_match_a_plain_loop(seed, p_edge, infinite_bounds):
     rng = np.random.default_rng(seed)

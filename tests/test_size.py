@@ -23,6 +23,7 @@ horizon {h}
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", ["specs/stlpy/reach_avoid.hstl", "specs/paper/pre_opacity.hstl",
                                   "specs/examples/grid_walker.hstl"])
 def test_the_estimate_is_a_lower_bound_of_the_milp_built(path):

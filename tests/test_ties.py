@@ -25,6 +25,7 @@ from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner, instances_of
 from hypercheck.solve.problem import Problem, Tie
 from systems import SYSTEMS, FormulaGen, all_traces, double_integrator
+import lanes
 
 
 def _digest(m) -> str:
@@ -115,7 +116,8 @@ def _tie_cases(n: int, seed: int):
     return out
 
 
-@pytest.mark.parametrize("text,until", _tie_cases(24, 11))
+@pytest.mark.family
+@pytest.mark.parametrize("text,until", lanes.family(_tie_cases(24, 11), "test_the_tied_optimum_is_never_better_than_the_untied_one"))
 def test_the_tied_optimum_is_never_better_than_the_untied_one(text, until, solver):
     spec = api.loads(text)
     limits = Limits.of(spec.options, solver=solver)

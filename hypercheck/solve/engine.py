@@ -22,7 +22,7 @@ from .backends import Confirmed, SolverBackend, SolveStatus
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
 from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
-from .plan import objective_value
+from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit

@@ -34,13 +34,14 @@ from fractions import Fraction
 import numpy as np
 
 from .. import core as C
-from ..core.expr import derivative, evaluate, linear_form, substitute, variables
+from ..core.expr import derivative, linear_form, substitute, variables
 from ..core.walk import atoms, map_atoms
 from ..errors import SolverError
 from ..semantics.monitor import robustness as monitor_robustness
+from ..semantics.plans import objective_value
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
-from ..semantics.traces import Trace, are_traces, snap_inputs, stack
+from ..semantics.traces import are_traces, snap_inputs, stack
 from . import backends
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
@@ -242,58 +243,6 @@ def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Candi
     by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
     known = {q: s.states for q, s in enumerate(first) if isinstance(s, Fixed)}
     return Candidate(traces, rob, sat, objective_value(problem.objective, by_position, rob, known))
-
-
-def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustness: float,
-                    known: dict[int, np.ndarray] | None = None) -> float | None:
-    """The objective on true traces (prefix position -> trace); its robustness term is ``robustness``.
-
-    ``robustness(phi)`` is the monitor's robustness of ``phi`` at time 0 on these traces, with
-    the states of ``known`` positions (fixed traces) where ``phi`` uses them.  A term on
-    positions without a trace (fixed ones, in a plan) is a constant and left out, as the
-    encoder leaves it out.
-    """
-    if obj is None:
-        return None
-    K = C.ObjectiveTermKind
-    known = known or {}
-    total = obj.constant
-    for term in obj.terms:
-        if term.kind is K.ROBUSTNESS:
-            if term.formula is None:
-                total += term.coef * robustness
-            else:
-                total += term.coef * subformula_robustness(term.formula, traces, known)
-            continue
-        tr = traces.get(term.trace)
-        if tr is None:
-            continue
-        if term.kind is K.PATHLENGTH:
-            x = tr.states
-            ys = np.stack([np.broadcast_to(evaluate(e, lambda v: x[:, v.index]), x.shape[:1]) for e in term.exprs],
-                          axis=1)
-            steps = np.abs(np.diff(ys, axis=0))
-        else:
-            steps = np.abs(tr.inputs[:, list(term.inputs)])
-        per = steps.sum(axis=1) if term.norm == "1" else steps.max(axis=1, initial=0.0)
-        total += term.coef * float(per.sum())
-    return total
-
-
-def subformula_robustness(f: C.Formula, traces: dict[int, Trace], known: dict[int, np.ndarray]) -> float:
-    """The monitor's robustness of ``f`` at time 0 (prefix position -> trace, or known states); 0 if constant.
-
-    A formula over no position of ``traces`` (only fixed ones, or none) is a constant of the
-    problem and counts 0, like a cost term on a fixed trace.
-    """
-    used = C.traces_used(f)
-    if not used & traces.keys():
-        return 0.0
-    n = max(used) + 1
-    ref = next(iter(traces.values())).states
-    sigs = [traces[q].states if q in traces else (known[q] if q in known else np.zeros_like(ref))
-            for q in range(n)]
-    return float(monitor_robustness(f, [s[None] for s in sigs])[0, 0])
 
 
 def _stopped(res: MILPResult, what: str) -> str:
