@@ -7,7 +7,7 @@ decides ``E B0 . rest . body`` given concrete traces for the earlier positions:
 * otherwise CEGIS: a first candidate from SolvePlan with every later quantifier
   relaxed to ``exists``; then repeatedly check the candidate against
   ``A B1 . rest`` (``forall``), add the counterexample to the finite candidate
-  domain of B1, and re-solve the candidate against every counterexample so far
+  domain of B1 (as a :class:`Tied` instance where it copies the candidate), and re-solve the candidate against every counterexample so far
   (one copy of the body per counterexample, each with its own copies of the
   later existential traces, and one margin maximised across all of them).
 
@@ -15,7 +15,8 @@ decides ``E B0 . rest . body`` given concrete traces for the earlier positions:
 
 * one block (CountCheck): differential evolution first, then the exact MILP on
   the negated body (for linear dynamics its "no solution" is a proof; for
-  nonlinear dynamics sequential linearisation, which proves nothing);
+  nonlinear dynamics the sound relaxation of the dynamics first, whose "no
+  solution" is a proof too, then sequential linearisation, which proves nothing);
 * otherwise by duality: ``A B0 . rest . phi`` holds iff
   ``E B0 . dual(rest) . !phi`` does not.
 
@@ -107,7 +108,7 @@ class Iteration:
     round: int
     candidate_robustness: float | None
     counterexample_robustness: float | None
-    source: str  # "DE", "MILP", "linearised MILP", "recursion" or "none"
+    source: str  # "DE", "MILP", "relaxed MILP", "linearised MILP", "recursion" or "none"
     seconds: float
     note: str = ""
 
@@ -120,7 +121,7 @@ class Answer:
     exact: bool
     witness: dict[int, Trace] = field(default_factory=dict)  # traces of the first block (and companions)
     reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
-    source: str = ""  # how a counterexample check decided: "DE", "MILP", "linearised MILP", "recursion"
+    source: str = ""  # how a counterexample check decided: "DE", "MILP", "relaxed MILP", "linearised MILP", "recursion"
     robustness: float | None = None  # a counterexample's robustness of the body
     optimal: bool = False  # the witness minimises the objective (exact decisions throughout)
 

@@ -6,13 +6,16 @@ Linear dynamics and affine predicates are solved exactly in two phases:
    achievable robustness, so ``max < 0`` proves the formula infeasible and
    ``max > 0`` gives a plan;
 2. if the spec has an objective (or equality atoms, whose tolerance caps the
-   shared margin), solve again for the objective with the margins held at
-   half the phase-1 optimum.
+   shared margin), solve again for the objective with the shared margin held
+   at ``min(margin_floor(min_robustness), rho)``, ``rho`` the phase-1 optimum:
+   the objective over every plan that holds (by at least ``min_robustness``).
 
 Nonlinear dynamics or predicates go through sequential linearisation around
 the true rollout of the current inputs, with a trust region on the inputs,
 accepting a step only when the true robustness (or, once feasible, the true
-cost) improves.
+cost) improves; once a plan is known, its objective steps hold the margins at
+``max(rho / 2, margin_floor(min_robustness))``, ``rho`` the current plan's true
+robustness, a reserve against the linearisation error.
 
 Several decision traces with a guard ``G[lo, hi](P -> Q)`` on the first one
 (the seed's case studies) are planned *leader first* (:meth:`Planner.by_leader`):
