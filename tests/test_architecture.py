@@ -24,7 +24,7 @@ PKG = ROOT / "hypercheck"
 # facade over present/ and solve/; the package's own __init__/__main__ stand above everything.
 LAYERS = ["foundation", "core", "lang", "semantics", "solve", "present", "api", "cli", "package"]
 RANK = {name: i for i, name in enumerate(LAYERS)}
-FOUNDATION = {"hypercheck.errors", "hypercheck.traceio"}
+FOUNDATION = {"hypercheck.errors", "hypercheck.traceio", "hypercheck.tolerances"}
 
 
 def layer_of(module: str) -> str | None:

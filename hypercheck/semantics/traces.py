@@ -13,11 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import tolerances
 from ..core import System
 
-# Absolute: a solver's solution satisfies its bounds to about 1e-7 (HiGHS's feasibility tolerance);
-# a trajectory farther than this outside a bound is not a trace of the system.
-TOLERANCE = 1e-7
+# Absolute: a trajectory farther than this outside a bound is not a trace of the system
+# (hypercheck/tolerances.py: above the solver's feasibility tolerance).
+TOLERANCE = tolerances.TRACE
 
 
 @dataclass(frozen=True, eq=False)

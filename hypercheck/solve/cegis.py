@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import core as C
+from .. import tolerances
 from ..semantics.traces import Trace
 from . import backends
 from .backends import SolverBackend
@@ -41,7 +42,7 @@ from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
 from .verdict import SynthStatus
 
-MARGIN_CAP = 1e-3  # see Cegis._solve
+MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
 
 

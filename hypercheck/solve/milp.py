@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .. import tolerances
 import scipy.sparse as sp
 
 
@@ -22,7 +24,7 @@ import scipy.sparse as sp
 # it refuses a model with a larger coefficient, and silently drops smaller ones; ``solver_form``
 # drops those itself, soundly).
 LARGEST_COEFFICIENT = 1e15
-SMALLEST_COEFFICIENT = 1e-9
+SMALLEST_COEFFICIENT = tolerances.SMALLEST_COEFFICIENT
 
 
 @dataclass(frozen=True)
@@ -112,13 +114,13 @@ class MILP:
         row_hi = np.where(wide, np.nextafter(self.row_hi + widen, np.inf), self.row_hi)
         return dataclasses.replace(self, A=A2, row_lo=row_lo, row_hi=row_hi)
 
-    def check_solution(self, x: np.ndarray, objective: float | None, tol: float = 1e-6) -> str | None:
+    def check_solution(self, x: np.ndarray, objective: float | None, tol: float = tolerances.SOLUTION_ROWS) -> str | None:
         """Why ``x`` (with the claimed ``objective``) is not a solution of this form, or None when it is one.
 
         Each test is within ``tol`` relative to its own magnitude: a row's violation against
         ``1 + max(|a_k x_k| summed, |bound|)``, a variable's against ``1 + |bound|``, the
         objective against ``1 + sum |c_k x_k| + |c0|``; an integer variable may be off an
-        integer by ``1e-5`` (solvers' integrality tolerances are about 1e-6..1e-9).
+        integer by ``tolerances.INTEGRALITY`` (solvers' integrality tolerances are about 1e-6..1e-9).
         """
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_vars,):
@@ -134,7 +136,7 @@ class MILP:
                     j = int(np.flatnonzero(bad)[0])
                     return f"variable {j} is {x[j]:.17g}, outside its {side} bound {bound[j]:.17g}"
             frac = np.abs(x - np.round(x))
-            bad = (self.integrality == 1) & (frac > 1e-5)
+            bad = (self.integrality == 1) & (frac > tolerances.INTEGRALITY)
             if bad.any():
                 j = int(np.flatnonzero(bad)[0])
                 return f"integer variable {j} is {x[j]:.17g}"

@@ -37,6 +37,7 @@ from fractions import Fraction
 import numpy as np
 
 from .. import core as C
+from .. import tolerances
 from ..core.expr import derivative, linear_form, substitute, variables
 from ..core.walk import atoms, map_atoms
 from ..errors import SolverError
@@ -55,7 +56,7 @@ from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .progress import Event, emit
 from .verdict import SynthStatus
 
-EPS = 1e-6  # margins closer to zero than this are boundary cases, not verdicts
+EPS = tolerances.MARGIN  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
 # A linearisation without a plan stops when, STALL_STEPS steps running, its MILP's own bound on
 # the margin is less than STALL_FRACTION of the way from the current robustness to a plan: at that
@@ -63,7 +64,7 @@ INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each i
 STALL_FRACTION = 0.01
 STALL_STEPS = 3
 RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
-RELAX_CAP = 1e-3  # a relaxation asks for any solution (feasibility), not the most robust one
+RELAX_CAP = tolerances.ANY_SOLUTION_CAP  # a relaxation asks for any solution (feasibility), not the most robust one
 
 
 @dataclass(frozen=True)

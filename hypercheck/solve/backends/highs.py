@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ... import tolerances
 from ...errors import SolverError
 from ..limits import Limits, stop_requested
 from ..milp import MILP
@@ -147,7 +148,8 @@ class Highs(SolverBackend):
 
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
         options = {"mip_rel_gap": float(limits.mip_gap), "threads": 1, "random_seed": 0,
-                   "mip_feasibility_tolerance": 1e-9, "primal_feasibility_tolerance": 1e-9}
+                   "mip_feasibility_tolerance": tolerances.SOLVER_FEASIBILITY,
+                   "primal_feasibility_tolerance": tolerances.SOLVER_FEASIBILITY}
         seconds = limits.solve_seconds()
         if seconds is not None:
             options["time_limit"] = float(seconds)

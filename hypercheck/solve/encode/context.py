@@ -7,10 +7,11 @@ from typing import Literal
 
 import numpy as np
 
+from ... import tolerances
 from ..milp import Builder
 
 ONE = -1  # the indicator of something that must hold
-SLACK = 1e-9  # relative widening of computed bounds (rounding), never a change of meaning
+SLACK = tolerances.BOUND_SLACK  # relative widening of computed bounds (rounding), never a change of meaning
 INF_BOUND = 1e9  # bounds beyond this are treated as absent when computing big-M
 
 

@@ -38,12 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import core as C
+from ... import tolerances
 from ...core.expr import substitute
 from ...core.interval import binary, interval, power, unary
 from .context import Context
 from .dynamics import StateVars, _input_vars
 
-ROW_SLACK = 1e-9  # relative loosening of every relaxation row
+ROW_SLACK = tolerances.RELAXATION_ROW_SLACK  # relative loosening of every relaxation row
 
 
 class RelaxationError(Exception):
