@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hypercheck import api
 from hypercheck.solve.falsify import falsify
-from hypercheck.solve.plan import solve_plan
+from hypercheck.solve.portfolio import solve_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 

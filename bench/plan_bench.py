@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from hypercheck import api
-from hypercheck.solve.plan import solve_plan
+from hypercheck.solve.portfolio import solve_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -75,7 +75,7 @@ def _at(spec, x0):
 def _task_alone(spec) -> bool:
     """Whether the single-trace task of the first trace (its own conjuncts) has a validated plan."""
     from hypercheck import core as C
-    from hypercheck.solve.plan import solve_plan
+    from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]

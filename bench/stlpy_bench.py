@@ -193,7 +193,7 @@ def solve_mps_on_highs(path: Path, time_limit: float, seed: int = 0) -> dict:
 
 def compare(name, file, make, x0, bounds, T, time_limit, runs, check_plan=True):
     from hypercheck.solve.limits import Limits
-    from hypercheck.solve.plan import solve_plan
+    from hypercheck.solve.portfolio import solve_plan
 
     spec = hypercheck_spec(file, T)
     hc, st, enc_times, build_times, e2e = [], [], [], [], []

@@ -88,11 +88,16 @@ def parse_case(path: Path) -> Case:
     return Case(path, expects, xfail, text)
 
 
+HEAVY = {"deep_nesting_always"}  # about 0.6 CPU s each: the full lane only (tests/lanes.py)
+
+
 def _corpus_params():
     params = []
     for p in CORPUS:
         case = parse_case(p)
         marks = [pytest.mark.xfail(strict=True, reason=case.xfail)] if case.xfail else []
+        if p.stem in HEAVY:
+            marks.append(pytest.mark.slow)
         params.append(pytest.param(case, id=p.stem, marks=marks))
     return params
 
@@ -185,7 +190,7 @@ def test_check_reports_expected_errors(case, capsys):
     assert_reports(case, rc, out, err)
 
 
-@pytest.mark.parametrize("case", [c for c in _corpus_params() if not c.marks])
+@pytest.mark.parametrize("case", [c for c in _corpus_params() if not any(m.name == "xfail" for m in c.marks)])
 def test_monitor_rejects_bad_spec_the_same_way(case, capsys):
     rc, out, err = run_inprocess(capsys, ["monitor", str(case.path), "--traces", str(GOOD_TRACES)])
     assert_reports(case, rc, out, err)

@@ -134,6 +134,7 @@ def test_without_allow_python_simulating_is_refused_at_the_from_string():
         assert _span_text(text, e.value.span) == '"blackbox_models:double_integrator"'
 
 
+@pytest.mark.slow
 def test_check_and_monitor_need_no_flag_and_never_import_the_module(tmp_path):
     marker = tmp_path / "imported"
     (tmp_path / "tripwire_mod.py").write_text(
@@ -165,6 +166,7 @@ def traces_inputs(folder: Path) -> Path:
     return p
 
 
+@pytest.mark.slow
 def test_the_command_line_refuses_without_the_flag_and_simulates_with_it_from_the_specs_folder(tmp_path):
     shutil.copy(MODELS, tmp_path / "bbm_cli.py")  # found in the spec's folder, not on the test's sys.path
     boxed = tmp_path / "di.hstl"
@@ -185,6 +187,7 @@ def test_the_command_line_refuses_without_the_flag_and_simulates_with_it_from_th
     assert json.loads(r.stdout)["traces"] == json.loads(want.stdout)["traces"]
 
 
+@pytest.mark.slow
 def test_verify_and_synth_refuse_a_black_box_without_equations(tmp_path):
     text = black_box(UNICYCLE, "blackbox_models:unicycle")
     for allow in (False, True):

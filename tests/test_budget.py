@@ -175,6 +175,7 @@ def test_a_per_solve_limit_is_a_time_limit_not_infeasibility():
     assert res.status is SolveStatus.TIME_LIMIT
 
 
+@pytest.mark.slow
 def test_a_running_milp_reports_incumbent_bound_gap_and_nodes(monkeypatch):
     spec, milp = _anonymity_milp()
     monkeypatch.setattr(_Watch, "EVERY", 0.0)
@@ -319,6 +320,7 @@ def test_the_terminal_status_line_shows_the_running_milp(monkeypatch):
 # ---------------------------------------------------------------------------- reproducible limits
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["highs", "scipy"])
 def test_a_node_limit_stops_a_solve_without_calling_it_infeasible(name):
     # stlpy's SteppingStones takes a few hundred nodes to solve; at 5 it stops at a limit. (Through

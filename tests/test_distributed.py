@@ -159,6 +159,7 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch, capsys, tmp_path):
     assert main(args) == 0  # without --scheduler nothing needs Dask
 
 
+@pytest.mark.slow
 def test_dask_is_imported_only_when_a_scheduler_is_asked_for():
     code = ("import sys; from hypercheck.cli.commands import main\n"
             "main(['test', 'specs/unicycle/stays_near_start.hstl', '-q'])\n"

@@ -16,7 +16,7 @@ from hypercheck.solve.limits import Limits
 from hypercheck.solve.problem import Decision, Instance, Problem
 from systems import SYSTEMS, FormulaGen, all_traces, double_integrator, system_of
 from hypercheck.semantics.monitor import evaluate_trace_set
-from hypercheck.solve.plan import solve_plan
+from hypercheck.solve.portfolio import solve_plan
 from hypercheck.semantics.simulate import simulate
 import lanes
 

@@ -37,7 +37,8 @@ from . import backends
 from .backends import SolverBackend
 from .falsify import falsify
 from .limits import Limits
-from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear, solve_instances
+from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear
+from .portfolio import solve_instances
 from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
 from .verdict import SynthStatus

@@ -46,7 +46,6 @@ from ..semantics.plans import objective_value
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import are_traces, snap_inputs, stack
-from . import backends
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
@@ -275,7 +274,12 @@ def checked(milp, res: MILPResult, solver: str) -> MILPResult:
 
 
 class Planner:
-    """SolvePlan for one problem under one budget; ``solve()`` gives its :class:`PlanOutcome`."""
+    """SolvePlan's strategies for one problem under one budget, and what they share.
+
+    Which strategy runs, in what order and with what fallback, is the portfolio's
+    (:func:`.portfolio.decide`); each method here is one strategy (``linear``, ``relaxed``,
+    ``nonlinear``, ``by_leader``), sharing the budget, the backend and the solve records.
+    """
 
     def __init__(self, problem: Problem, limits: Limits, backend: SolverBackend, *, seeding: bool = True,
                  start: np.ndarray | None = None, position_trust: bool = False, frozen: int = 0,
@@ -291,30 +295,7 @@ class Planner:
         self.solves: list[SolveRecord] = []
         self.big_m = (0.0, 0.0)
         self.relax_note = ""  # why the sound relaxation decided nothing
-        self._relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
-
-    def solve(self) -> PlanOutcome:
-        if is_nonlinear(self.problem.spec, self.problem.body, self.problem.objective):
-            first = self.problem.prove_first
-            if first:
-                proof = self.relaxed()
-                if proof is not None:
-                    return proof
-                if self.start is None and self._relaxed_inputs is not None:
-                    # The relaxation's last solution is close to the true dynamics where its nodes
-                    # are tight: a better first reference for the search than constant inputs.
-                    self.start = self._relaxed_inputs
-            out = self.by_leader(self.limits.lin_iterations) if self.seeding else None
-            if out is None:
-                out = self.nonlinear(self.limits.lin_iterations)
-            if out.status is not SynthStatus.PLAN and not first:
-                proof = self.relaxed()
-                if proof is not None:
-                    return proof
-            if out.status is not SynthStatus.PLAN and self.relax_note:
-                out = dataclasses.replace(out, relaxation=self.relax_note, solves=tuple(self.solves))
-            return out
-        return self.linear()
+        self.relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
 
     # ------------------------------------------------------------ sound relaxation
     def relaxed(self) -> PlanOutcome | None:
@@ -354,7 +335,7 @@ class Planner:
                 return None
             cand, t_val = self._evaluate(step)
             self._record(step, cand, t_val)
-            self._relaxed_inputs = cand.inputs
+            self.relaxed_inputs = cand.inputs
             if self._good(cand):
                 return self._out(SynthStatus.PLAN, True, "plan found (the relaxation's solution, validated on the"
                                                          " true dynamics)", cand, refinements=r)
@@ -999,28 +980,6 @@ def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
         return C.Var(v.kind, v.index, new) if v.trace == old else v
 
     return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(substitute(r, var) for r in a.rows)))
-
-
-def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None,
-                    start: np.ndarray | None = None, carry: Carry | None = None) -> PlanOutcome:
-    """Inputs for the problem's decision traces that satisfy its body in every instance.
-
-    ``start``: first inputs ``(n_decision, N, nu)`` of a linearisation (nonlinear dynamics);
-    ``carry``: a partial start of the first exact MILP from a related problem's (linear dynamics).
-    """
-    return Planner(problem, limits, backend or backends.get(limits.solver), start=start, carry=carry).solve()
-
-
-def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,
-               limits: Limits | None = None, use_objective: bool = True,
-               backend: SolverBackend | None = None) -> PlanOutcome:
-    """Inputs for the prefix's free traces that satisfy ``body`` (default: the spec's) with the fixed ones."""
-    body = body if body is not None else spec.body
-    if body is None:
-        raise ValueError("the spec has no formula")
-    n_dec, instances = instances_of(spec, fixed)
-    problem = Problem(spec, body, n_dec, instances, spec.objective if use_objective else None)
-    return solve_instances(problem, limits or Limits.of(spec.options), backend)
 
 
 def is_nonlinear(spec: C.Spec, body: C.Formula, objective: C.Objective | None = None) -> bool:

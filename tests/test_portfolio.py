@@ -1,0 +1,142 @@
+"""The planning portfolio: each strategy accepts what it should, and the portfolio keeps its order and fallbacks.
+
+The strategies' own decisions are tested where they are exercised end to end (test_plan,
+test_relax, test_cegis, test_ties); here each Planner method is replaced by a recorder with a
+canned answer, so what is tested is only which runs, in what order, and what is returned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hypercheck import api
+from hypercheck.solve import backends, portfolio
+from hypercheck.solve.limits import Limits
+from hypercheck.solve.plan import Planner, PlanOutcome, instances_of
+from hypercheck.solve.portfolio import EXACT, LEADER, LINEARISATION, RELAXATION, decide, order
+from hypercheck.solve.problem import Problem
+from hypercheck.solve.verdict import SynthStatus as S
+
+UNICYCLE = """
+system unicycle
+  state px in [0, 10], py in [0, 10], th in [-pi, pi]
+  input v in [0, 1], om in [-pi/15, pi/15]
+  next px = px + 0.5 * v * cos(th)
+  next py = py + 0.5 * v * sin(th)
+  next th = th + 0.5 * om
+  init px = 0.5, py = 6.5, th = pi/4
+end
+horizon 6
+formula exists a. F[0, 6] (a.px >= 1)
+"""
+WALK = """
+system walk
+  state x in [-5, 5]
+  input u in {-1, 0, 1}
+  next x = x + u
+  init x = 0
+end
+horizon 3
+formula exists a. F[0, 3] (a.x >= 1.5)
+"""
+
+
+def _planner(text: str, *, prove_first: bool = False, seeding: bool = True) -> Planner:
+    spec = api.loads(text)
+    n, insts = instances_of(spec, None)
+    problem = Problem(spec, spec.body, n, insts, prove_first=prove_first)
+    return Planner(problem, Limits.of(spec.options), backends.get(), seeding=seeding)
+
+
+def _outcome(status: S) -> PlanOutcome:
+    return PlanOutcome(status, status is not S.UNKNOWN, f"canned {status.value}")
+
+
+def _script(planner: Planner, answers: dict[str, object]) -> list[str]:
+    """Replace the strategies' methods by recorders returning ``answers[name]``; the calls, in order."""
+    calls: list[str] = []
+
+    def method(name):
+        def run(*_args, **_kw):
+            calls.append(name)
+            if name == "relaxed" and answers.get("relaxed") is None:
+                planner.relaxed_inputs = np.zeros((1, 6, 2))
+                planner.relax_note = "canned: the relaxation decided nothing"
+            return answers.get(name)
+        return run
+
+    for name in ("linear", "relaxed", "by_leader", "nonlinear"):
+        setattr(planner, name, method(name))
+    return calls
+
+
+def test_each_strategy_accepts_only_its_dynamics():
+    linear, nonlinear = _planner(WALK), _planner(UNICYCLE)
+    assert EXACT.accepts(linear) and not EXACT.accepts(nonlinear)
+    for strategy in (RELAXATION, LEADER, LINEARISATION):
+        assert strategy.accepts(nonlinear) and not strategy.accepts(linear)
+    assert not LEADER.accepts(_planner(UNICYCLE, seeding=False))  # a sub-planner is never seeded
+
+
+def test_the_order_is_exact_or_search_then_proof_or_proof_first():
+    assert order(_planner(WALK)) == ((EXACT,), ())
+    assert order(_planner(UNICYCLE)) == ((LEADER, LINEARISATION), (RELAXATION,))
+    assert order(_planner(UNICYCLE, prove_first=True)) == ((RELAXATION, LEADER, LINEARISATION), ())
+
+
+def test_linear_dynamics_take_the_exact_milp_alone():
+    p = _planner(WALK)
+    calls = _script(p, {"linear": _outcome(S.INFEASIBLE)})
+    assert decide(p).status is S.INFEASIBLE and calls == ["linear"]
+
+
+def test_a_plan_from_the_search_ends_it_without_the_relaxation():
+    p = _planner(UNICYCLE)
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.PLAN)})
+    assert decide(p).status is S.PLAN and calls == ["by_leader", "nonlinear"]
+    p = _planner(UNICYCLE)
+    calls = _script(p, {"by_leader": _outcome(S.PLAN)})
+    assert decide(p).status is S.PLAN and calls == ["by_leader"]
+
+
+def test_a_search_without_a_plan_falls_back_to_the_relaxations_proof():
+    p = _planner(UNICYCLE)
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.INFEASIBLE)})
+    assert decide(p).status is S.INFEASIBLE and calls == ["by_leader", "nonlinear", "relaxed"]
+
+
+def test_when_nothing_proves_the_search_answers_and_says_why_the_relaxation_did_not():
+    p = _planner(UNICYCLE)
+    calls = _script(p, {"by_leader": _outcome(S.UNKNOWN), "relaxed": None})
+    out = decide(p)
+    assert calls == ["by_leader", "relaxed"]  # leader first answered: no joint linearisation after it
+    assert out.status is S.UNKNOWN and out.relaxation == "canned: the relaxation decided nothing"
+
+
+def test_a_counterexample_search_tries_the_proof_first_and_starts_from_its_inputs():
+    p = _planner(UNICYCLE, prove_first=True)
+    calls = _script(p, {"relaxed": _outcome(S.INFEASIBLE)})
+    assert decide(p).status is S.INFEASIBLE and calls == ["relaxed"]
+    p = _planner(UNICYCLE, prove_first=True)
+    calls = _script(p, {"relaxed": None, "by_leader": None, "nonlinear": _outcome(S.UNKNOWN)})
+    out = decide(p)
+    assert calls == ["relaxed", "by_leader", "nonlinear"]  # no second relaxation after the search
+    assert p.start is not None and p.start.shape == (1, 6, 2)  # the relaxation's inputs
+    assert out.relaxation == "canned: the relaxation decided nothing"
+
+
+def test_an_unseeded_planner_skips_leader_first():
+    p = _planner(UNICYCLE, seeding=False)
+    calls = _script(p, {"nonlinear": _outcome(S.PLAN), "by_leader": _outcome(S.INFEASIBLE)})
+    assert decide(p).status is S.PLAN and calls == ["nonlinear"]
+
+
+@pytest.mark.parametrize("text, status", [(WALK, "plan"), (UNICYCLE, "plan"),
+                                          (WALK.replace(">= 1.5", ">= 3.5"), "infeasible")])
+def test_the_portfolio_decides_real_problems(text, status):
+    spec = api.loads(text)
+    out = portfolio.solve_plan(spec)
+    assert out.status.value == status
+    if status == "plan":
+        assert out.candidate.satisfied  # re-simulated and re-checked by the monitor
