@@ -2,7 +2,7 @@
 
 * The **default lane** (``python -m pytest -q``) is the edit-test loop: every module, each
   brute-force family thinned to a seeded tenth of its cases on one backend, hypothesis at a
-  tenth of its examples, and no test marked ``slow``.  A test that takes more than
+  twentieth of its examples (at least 10), and no test marked ``slow``.  A test that takes more than
   :data:`TEST_CPU_LIMIT` CPU seconds fails there with its name (``conftest.py``).
 * The **full lane** (``python -m pytest -q --full``) runs everything: whole families on
   both backends, every hypothesis example, the slow end-to-end tests.
@@ -25,7 +25,7 @@ import zlib
 # machine can raise it for one run with HYPERCHECK_TEST_CPU_LIMIT.
 TEST_CPU_LIMIT = float(os.environ.get("HYPERCHECK_TEST_CPU_LIMIT", "1.0"))
 FAMILY_SHARE = 10  # the default lane keeps one case in this many of a family
-EXAMPLE_SHARE = 10  # and draws this many times fewer hypothesis examples
+EXAMPLE_SHARE = 20  # and draws this many times fewer hypothesis examples
 
 
 def full() -> bool:
@@ -52,5 +52,5 @@ def family(cases: list, name: str) -> list:
 
 
 def examples(n: int) -> int:
-    """Hypothesis examples for a property: ``n`` in the full lane, a tenth (at least 10) otherwise."""
+    """Hypothesis examples for a property: ``n`` in the full lane, a twentieth (at least 10) otherwise."""
     return n if full() else max(10, n // EXAMPLE_SHARE)

@@ -26,9 +26,9 @@ def test_a_family_keeps_a_tenth_drawn_from_the_seed(monkeypatch):
     assert lanes.family(cases, "f") == cases
 
 
-def test_hypothesis_draws_a_tenth_of_its_examples_in_the_default_lane(monkeypatch):
+def test_hypothesis_draws_a_twentieth_of_its_examples_in_the_default_lane(monkeypatch):
     monkeypatch.setenv("HYPERCHECK_TEST_LANE", "default")
-    assert lanes.examples(300) == 30 and lanes.examples(40) == 10
+    assert lanes.examples(400) == 20 and lanes.examples(40) == 10
     monkeypatch.setenv("HYPERCHECK_TEST_LANE", "full")
     assert lanes.examples(300) == 300
 
