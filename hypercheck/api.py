@@ -310,8 +310,8 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> M
                "monitor": t_mon}
     seconds["other"] = time.perf_counter() - t0 - t_mon
     seconds["total"] = seconds["parse"] + seconds["check"] + time.perf_counter() - t0
-    return MonitorOutcome(spec, traces, float(res.robustness), bool(res.satisfied), tuple(res.choices), warnings,
-                          seconds)
+    return MonitorOutcome(spec=spec, traces=traces, robustness=float(res.robustness), satisfied=bool(res.satisfied),
+                          choices=tuple(res.choices), warnings=warnings, seconds=seconds)
 
 
 def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> np.ndarray:
@@ -385,7 +385,7 @@ def simulate(spec: C.Spec, inputs: SignalSet | np.ndarray, x0: SignalSet | np.nd
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
                "simulate": t_sim, "other": time.perf_counter() - t0 - t_sim}
     seconds["total"] = seconds["parse"] + seconds["check"] + seconds["simulate"] + seconds["other"]
-    return SimulationOutcome(spec, traces, inputs, tuple(warnings), seconds)
+    return SimulationOutcome(spec=spec, traces=traces, inputs=inputs, warnings=tuple(warnings), seconds=seconds)
 
 
 # ---------------------------------------------------------------------------- rendering

@@ -116,8 +116,8 @@ def synth_walker_outcome() -> SynthOutcome:
         certainty=Certainty.WITNESS, message="plan found", names=("a",), roles=(TraceRole.PLAN,),
         inputs=np.array([[[1.0], [1.0], [1.0]]]), traces=np.array([[[0.0], [1.0], [2.0], [3.0]]]),
         robustness=0.5, cost=-0.5,
-        solves=(SolveRecord("max robustness", "optimal", 0.002, 0.001, WALKER_MILP, -0.5, 0.5,
-                            validate_seconds=0.001),),
+        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+                            size=WALKER_MILP, value=-0.5, true_robustness=0.5, validate_seconds=0.001),),
         linearised=False, big_m=(0.0, 0.0), seconds=SECONDS)
 
 
@@ -153,8 +153,10 @@ def undecided_outcome() -> SynthOutcome:
         inputs=np.array([[[1.0], [0.0], [-1.0]], [[-1.0], [-1.0], [1.0]]]),
         traces=np.array([[[0.0], [1.0], [1.0], [0.0]], [[0.0], [-1.0], [-2.0], [-1.0]]]),
         robustness=-1.0, cost=2.0,
-        solves=(SolveRecord("max robustness", "optimal", 0.002, 0.001, {**WALKER_MILP, "binaries": 3}, -1.5, 1.0),
-                SolveRecord("objective", "time limit", 0.002, 0.001, {**WALKER_MILP, "binaries": 3}, 2.0, -1.0,
+        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+                            size={**WALKER_MILP, "binaries": 3}, value=-1.5, true_robustness=1.0),
+                SolveRecord(phase="objective", status="time limit", seconds=0.002, encode_seconds=0.001,
+                            size={**WALKER_MILP, "binaries": 3}, value=2.0, true_robustness=-1.0,
                             note="plan failed validation; kept the phase-1 plan")),
         linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,
         iterations=(Iteration(0, 1, 1.0, -2.0, "DE", 0.003), Iteration(0, 2, 0.5, -1.0, "MILP", 0.003, "a note")),

@@ -99,10 +99,13 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     # With alternation the body's robustness is against the universal traces shown; over all of
     # them it is at least 0 when no counterexample exists (proved), and otherwise not known.
     floor = 0.0 if alternating and plan and words.how is How.PROVED else None
-    return SynthOutcome(spec, words.status, words.how, words.certainty, words.message, names, roles, inputs, traces,
-                        rob, cost, tuple(eng.solves), eng.linearised, big_m, _timings(spec, eng, total),
-                        tuple(eng.iterations), tuple(d.reasons), warnings, optimal,
-                        "samples" if alternating else "plan", floor, limits.min_robustness, wall)
+    return SynthOutcome(spec=spec, status=words.status, how=words.how, certainty=words.certainty,
+                        message=words.message, names=names, roles=roles, inputs=inputs, traces=traces,
+                        robustness=rob, cost=cost, solves=tuple(eng.solves), linearised=eng.linearised,
+                        big_m=big_m, seconds=_timings(spec, eng, total), iterations=tuple(eng.iterations),
+                        reasons=tuple(d.reasons), warnings=warnings, optimal=optimal,
+                        robustness_of="samples" if alternating else "plan", robustness_floor=floor,
+                        min_robustness=limits.min_robustness, wall_clock_limited=wall)
 
 
 @_quiet_overflow
@@ -132,9 +135,11 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     warnings += _wall_warning(wall)
     roles = trace_roles(_kinds(spec, names), synth=False, undecided=words.undecided,
                         violated=words.verdict is Verdict.VIOLATED)
-    return VerifyOutcome(spec, words.verdict, words.certainty, words.message, names, roles, inputs, traces,
-                         tuple(eng.solves), eng.linearised, _timings(spec, eng, total), tuple(eng.iterations),
-                         tuple(d.reasons), warnings, wall)
+    return VerifyOutcome(spec=spec, verdict=words.verdict, certainty=words.certainty, message=words.message,
+                         names=names, roles=roles, inputs=inputs, traces=traces, solves=tuple(eng.solves),
+                         linearised=eng.linearised, seconds=_timings(spec, eng, total),
+                         iterations=tuple(eng.iterations), reasons=tuple(d.reasons), warnings=warnings,
+                         wall_clock_limited=wall)
 
 
 DEFAULT_BUDGET = 1000  # simulations (trace rollouts) of one falsify run
@@ -190,10 +195,13 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = DEFAULT_BUDGET,
     seconds = {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0), "falsify": seconds_search,
                "other": total - seconds_search}
     seconds["total"] = seconds["parse"] + seconds["check"] + total
-    return FalsifyOutcome(spec, words.verdict, words.certainty, words.message, names, tuple(role for _ in names),
-                          inputs, states, found.lowest, found.simulations, found.simulations_to_falsify, budget,
-                          optimizer, min(control_points, max(spec.horizon, 1)), interpolation, limits.seed,
-                          found.progress, seconds, found.reasons, found.warnings + _FALSIFY_WALL * wall, wall)
+    return FalsifyOutcome(spec=spec, verdict=words.verdict, certainty=words.certainty, message=words.message,
+                          names=names, roles=tuple(role for _ in names), inputs=inputs, traces=states,
+                          robustness=found.lowest, simulations=found.simulations,
+                          simulations_to_falsify=found.simulations_to_falsify, budget=budget, optimizer=optimizer,
+                          control_points=min(control_points, max(spec.horizon, 1)), interpolation=interpolation,
+                          seed=limits.seed, progress=found.progress, seconds=seconds, reasons=found.reasons,
+                          warnings=found.warnings + _FALSIFY_WALL * wall, wall_clock_limited=wall)
 
 
 _FALSIFY_WALL = ("a wall-clock time limit ended this search: its answer depends on the machine's speed and load;"

@@ -60,7 +60,7 @@ def _table(spec: C.Spec, names, inputs, traces, name: str | None) -> dict[str, n
     return out
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
 
@@ -136,7 +136,7 @@ class SynthOutcome:
         return _html("SynthOutcome", rows + [("warning", w) for w in self.warnings])
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class VerifyOutcome:
     """Does the system satisfy the formula: holds, violated, or unknown, and how that is known."""
 
@@ -174,7 +174,7 @@ class VerifyOutcome:
         return _html("VerifyOutcome", rows + [("warning", w) for w in self.warnings])
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class FalsifyOutcome:
     """A falsification: a counterexample re-simulated and re-monitored (violated), or none found (unknown).
 
@@ -229,7 +229,7 @@ class FalsifyOutcome:
         return _html("FalsifyOutcome", rows + [("warning", w) for w in self.warnings])
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class MonitorOutcome:
     """Verdict of a HyperSTL formula over a finite trace set (exact)."""
 
@@ -269,7 +269,7 @@ class MonitorOutcome:
         return _html("MonitorOutcome", rows + [("warning", w) for w in self.warnings])
 
 
-@dataclass(frozen=True, repr=False)
+@dataclass(frozen=True, repr=False, kw_only=True)
 class SimulationOutcome:
     """Input sequences rolled out on the system (no formula is evaluated: there is no verdict)."""
 

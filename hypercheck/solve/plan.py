@@ -66,7 +66,7 @@ RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
 RELAX_CAP = tolerances.ANY_SOLUTION_CAP  # a relaxation asks for any solution (feasibility), not the most robust one
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SolveRecord:
     """One MILP solve, for reports."""
 
@@ -319,7 +319,8 @@ class Planner:
                 step = self._solve(f"relaxation {r}", relax=splits, cuts=True,
                                    margins=Margins("shared", 0.0, cap=RELAX_CAP), phase_one=True)
             except RelaxationError as exc:
-                self.solves.append(SolveRecord("relaxation", "not built", 0.0, 0.0, {}, note=str(exc)))
+                self.solves.append(SolveRecord(phase="relaxation", status="not built", seconds=0.0,
+                                               encode_seconds=0.0, size={}, note=str(exc)))
                 self.relax_note = str(exc)
                 return None
             res = step.res
@@ -408,12 +409,15 @@ class Planner:
                 accepted: bool | None = None, note: str | None = None) -> None:
         enc, res = pending.enc, pending.res
         if pending.by_bounds:
-            rec = SolveRecord(pending.phase, "infeasible by bounds", 0.0, pending.encode_seconds, enc.milp.size(),
-                              accepted=accepted, note=enc.infeasible if note is None else note)
+            rec = SolveRecord(phase=pending.phase, status="infeasible by bounds", seconds=0.0,
+                              encode_seconds=pending.encode_seconds, size=enc.milp.size(), accepted=accepted,
+                              note=enc.infeasible if note is None else note)
         else:
-            rec = SolveRecord(pending.phase, res.status.value, res.seconds, pending.encode_seconds, enc.milp.size(),
-                              res.objective, None if cand is None else cand.robustness, accepted, note or "",
-                              enc.milp.big_m, validate_seconds, res.nodes)
+            rec = SolveRecord(phase=pending.phase, status=res.status.value, seconds=res.seconds,
+                              encode_seconds=pending.encode_seconds, size=enc.milp.size(), value=res.objective,
+                              true_robustness=None if cand is None else cand.robustness, accepted=accepted,
+                              note=note or "", big_m=enc.milp.big_m, validate_seconds=validate_seconds,
+                              nodes=res.nodes)
         self.solves.append(rec)
         if cand is not None:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
