@@ -47,3 +47,14 @@ SOLUTION_ROWS = 1e-6
 INTEGRALITY = 1e-5
 MARGIN = 1e-6
 ANY_SOLUTION_CAP = 1e-3
+
+
+def margin_floor(min_robustness: float) -> float:
+    """The margin a plan's rows are held to: ``min_robustness``, lifted just above it.
+
+    The lift (``MARGIN``, relative above 1) keeps the true robustness of the re-simulated plan at
+    least ``min_robustness`` despite the solver's feasibility tolerance, and strictly positive
+    with the default 0, where a strict predicate must hold. A plan reported optimal is optimal
+    among the plans of at least this robustness.
+    """
+    return min_robustness + MARGIN * max(1.0, abs(min_robustness))

@@ -206,3 +206,21 @@ def test_only_the_black_box_module_imports_code_by_a_name_from_a_spec():
                     offenders.append(f"{rel}:{node.lineno}")
     assert not offenders, offenders
     assert "import_module" in (PKG / "semantics/blackbox.py").read_text()
+
+
+def test_presentation_reads_outcomes_and_decides_nothing():
+    # present/ renders what the outcome holds: of solve/ it reads the outcomes, the verdict
+    # vocabulary and progress events; of semantics/ only the monitor's choice roles. Recomputing
+    # a violation step or a margin floor there would be presentation deciding.
+    allowed = {"hypercheck.solve.outcome", "hypercheck.solve.verdict", "hypercheck.solve.progress",
+               "hypercheck.semantics.monitor"}
+    offenders = []
+    for f in package_files():
+        if not f.relative_to(PKG).as_posix().startswith("present/"):
+            continue
+        for line, target in imports(f.read_text(), module_name(f), f.name == "__init__.py"):
+            if target.startswith(("hypercheck.solve", "hypercheck.semantics")) and target not in allowed:
+                offenders.append(f"{f.name}:{line}: {target}")
+    assert not offenders, offenders
+    src = "from ..solve.plan import margin_floor\n"
+    assert [t for _, t in imports(src, "hypercheck.present.report", False)] == ["hypercheck.solve.plan"]

@@ -15,7 +15,6 @@ from .. import core as C
 from ..core.expr import evaluate, to_text
 from ..errors import HypercheckError
 from ..semantics.monitor import ChoiceRole
-from ..semantics.violation import violation_time
 from ..solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 from ..solve.verdict import Certainty, How, TraceRole, Verdict
 
@@ -492,13 +491,6 @@ def _verify_words(verdict, certainty) -> str:
     return f"{verdict}" if certainty == verdict else f"{verdict} ({certainty})"
 
 
-def _violation(spec: C.Spec, signals) -> int | None:
-    """The step at which the critical traces (one per quantifier, in prefix order) violate the body, if one is to blame."""
-    if spec.body is None or len(signals) != len(spec.prefix):
-        return None
-    return violation_time(spec.body, signals)
-
-
 def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome):
     """The matplotlib figure of a synth, verify, monitor or simulation outcome (what :func:`plot_outcome` saves)."""
     spec = out.spec
@@ -523,7 +515,7 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
             notes.setdefault(c.trace, []).append(f"{c.quantifier.name}: {c.role}")
         labels = {i: f"{sig.ids[i]} ({', '.join(n)})" for i, n in notes.items()}
         title = f"{Path(spec.path).name}: {out.verdict} over {len(sig.ids)} traces"
-        violation = None if out.satisfied else _violation(spec, [sig.values[c.trace] for c in out.choices])
+        violation = out.violation_step
         return figure_traces(spec, list(sig.ids), sig.values, roles, title,
                              f"robustness {out.robustness:.4g}", labels, violation)
     if isinstance(out, FalsifyOutcome):
@@ -532,7 +524,7 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
         low = "" if out.robustness is None else f", robustness {out.robustness:.4g}"
         if out.falsified:
             sub = f"falsified after {out.simulations_to_falsify} simulations{low}"
-            violation = _violation(spec, list(out.traces))
+            violation = out.violation_step
         else:
             sub = f"not falsified in {out.simulations} simulations{low}\nthe closest traces reached; they satisfy" \
                   " the formula"
@@ -551,8 +543,7 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
             sub += f", robustness {out.robustness:.4g}"
     else:
         sub = _verify_words(out.verdict, out.certainty)
-        if out.verdict is Verdict.VIOLATED:
-            violation = _violation(spec, list(out.traces))
+        violation = out.violation_step
     if TraceRole.CANDIDATE in roles:
         sub += "\nbest candidate reached; it does NOT satisfy the formula"
     labels = {}

@@ -225,11 +225,9 @@ def _optimality(outcome: SynthOutcome) -> str:
         return ""
     if not outcome.optimal:
         return ", not proved optimal"
-    from ..solve.plan import margin_floor
-
     # The claim's exact set: plans at or above the floor the MILP held them to (a plan that holds
     # only on a boundary, robustness 0, is not in it and may cost less).
-    return f", optimal within the MIP gap among plans of robustness >= {margin_floor(outcome.min_robustness):.3g}"
+    return f", optimal within the MIP gap among plans of robustness >= {outcome.optimal_floor:.3g}"
 
 
 def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False) -> None:

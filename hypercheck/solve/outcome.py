@@ -8,12 +8,14 @@ the rules of ``solve.verdict``; presentation only renders them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from html import escape
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import core as C
+from ..tolerances import margin_floor
 from ..traceio import SignalSet
 from .verdict import Certainty, How, SynthStatus, TraceRole, Verdict
 
@@ -29,6 +31,15 @@ def _where(spec: C.Spec) -> str:
 
 def _rob(v) -> str:
     return "none" if v is None else f"{v + 0.0:.6g}"
+
+
+def _violation_step(spec: C.Spec, signals) -> int | None:
+    """The step at which traces (one per quantifier, in prefix order) violate the body, if one step is to blame."""
+    if spec.body is None or signals is None or len(signals) != len(spec.prefix):
+        return None
+    from ..semantics.violation import violation_time  # the monitor: only when a picture asks
+
+    return violation_time(spec.body, list(signals))
 
 
 def _traces_text(names, roles) -> str:
@@ -112,6 +123,11 @@ class SynthOutcome:
         return self.robustness is not None and self.robustness > 0
 
     @property
+    def optimal_floor(self) -> float:
+        """The least robustness of the plans an ``optimal`` claim is about (``min_robustness`` lifted by 1e-6)."""
+        return margin_floor(self.min_robustness)
+
+    @property
     def objective(self) -> float | None:
         """The objective in the spec's own sense (a maximised objective as its maximum)."""
         if self.cost is None or self.spec.objective is None:
@@ -155,6 +171,11 @@ class VerifyOutcome:
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
+
+    @cached_property
+    def violation_step(self) -> int | None:
+        """For a violated verdict, the step at which the counterexample traces fail the body (for pictures)."""
+        return _violation_step(self.spec, self.traces) if self.verdict is Verdict.VIOLATED else None
 
     @property
     def milp_size(self) -> dict:
@@ -209,6 +230,11 @@ class FalsifyOutcome:
     warnings: tuple[str, ...] = ()
     wall_clock_limited: bool = False  # a wall-clock limit ended the search: another load may answer otherwise
 
+    @cached_property
+    def violation_step(self) -> int | None:
+        """For a falsified formula, the step at which the counterexample fails the body (for pictures)."""
+        return _violation_step(self.spec, self.traces) if self.verdict is Verdict.VIOLATED else None
+
     @property
     def falsified(self) -> bool:
         return self.verdict is Verdict.VIOLATED
@@ -240,6 +266,13 @@ class MonitorOutcome:
     choices: tuple[Choice, ...]  # one per quantifier along the critical path
     warnings: tuple[str, ...] = ()
     seconds: dict = field(default_factory=dict)
+
+    @cached_property
+    def violation_step(self) -> int | None:
+        """When violated, the step at which the critical traces (one per quantifier) fail the body (for pictures)."""
+        if self.satisfied:
+            return None
+        return _violation_step(self.spec, [self.traces.values[c.trace] for c in self.choices])
 
     @property
     def verdict(self) -> Verdict:

@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import core as C
 from .. import tolerances
+from ..tolerances import margin_floor
 from ..core.expr import derivative, linear_form, substitute, variables
 from ..core.walk import atoms, map_atoms
 from ..errors import SolverError
@@ -121,16 +122,6 @@ class Carry:
     encoding: Encoding
     x: np.ndarray
     keys: tuple[tuple, ...]
-
-
-def margin_floor(min_robustness: float) -> float:
-    """The margin a plan's rows are held to: ``min_robustness``, lifted just above it.
-
-    The lift (``EPS``, relative above 1) keeps the true robustness of the re-simulated plan at
-    least ``min_robustness`` despite the solver's feasibility tolerance, and strictly positive
-    with the default 0, where a strict predicate must hold.
-    """
-    return min_robustness + EPS * max(1.0, abs(min_robustness))
 
 
 @dataclass(frozen=True)
