@@ -828,7 +828,7 @@ class Planner:
             if any(rank >= len(b) for b in branches):
                 continue  # no other branch start to try
             for (q, mine), tie, b in zip(companions, ties, branches):
-                start[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b[rank], iterations, n)
+                start[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b[rank:], iterations, n)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -911,18 +911,27 @@ class Planner:
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
     def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate, leader: int,
-                      start: np.ndarray, iterations: int, n: int) -> np.ndarray:
+                      starts: np.ndarray, iterations: int, n: int) -> np.ndarray:
         """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
 
         A small problem (the companion's columns only, the leader's rows constants) that moves the
         branch start onto its side of what it must avoid before the joint linearisation; whatever
-        it reaches is only a start.
+        it reaches is only a start.  ``starts`` are tried in order until one gives a plan of this
+        problem (else the first one's result is kept).
         """
         if not mine:
-            return start
-        out = self._alone(q, mine, iterations, f"branch {n}", known={leader: lead.states[0]}, start=start,
-                          frozen=tie.until, position_trust=True)
-        return start if out.candidate is None else out.candidate.inputs[0]
+            return starts[0]
+        first = None
+        for k, start in enumerate(starts):
+            if self.limits.stop_reason() is not None:
+                break
+            out = self._alone(q, mine, iterations, f"branch {n}.{k + 1}", known={leader: lead.states[0]},
+                              start=start, frozen=tie.until, position_trust=True)
+            got = start if out.candidate is None else out.candidate.inputs[0]
+            if out.status is SynthStatus.PLAN:
+                return got
+            first = got if first is None else first
+        return starts[0] if first is None else first
 
     def _start_state(self) -> np.ndarray:
         """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""
