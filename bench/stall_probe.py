@@ -70,6 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("-n", type=int, default=30)
     ap.add_argument("--seed", type=int, default=None, help="replay a run (default: drawn from the OS)")
     ap.add_argument("--non-vacuous", action="store_true")
+    ap.add_argument("--only", type=int, nargs="*", default=None, help="replay only these start indices of the draw")
     ap.add_argument("--time-limit", type=float, default=60.0, help="wall seconds per start (default 60)")
     args = ap.parse_args(argv)
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
@@ -80,6 +81,8 @@ def main(argv=None) -> int:
     ok = counted = 0
     cpus = []
     for k, x0 in enumerate(starts(seed, args.n)):
+        if args.only is not None and k not in args.only:
+            continue
         spec = _at(spec0, x0)
         c0 = time.process_time()
         out = api.synth(spec, time_limit=args.time_limit, **kw)
@@ -98,7 +101,7 @@ def main(argv=None) -> int:
     lo, hi = wilson(ok, counted)
     med = statistics.median(cpus) if cpus else float("nan")
     print(f"seed {seed}: {ok}/{counted} with the picture (95% Wilson [{lo:.3f}, {hi:.3f}]),"
-          f" {args.n - counted} not counted; CPU median {med:.2f}s, max {max(cpus, default=float('nan')):.2f}s",
+          f" {(len(args.only) if args.only is not None else args.n) - counted} not counted; CPU median {med:.2f}s, max {max(cpus, default=float('nan')):.2f}s",
           flush=True)
     return 0
 

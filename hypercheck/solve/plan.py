@@ -772,8 +772,8 @@ class Planner:
         3. linearise the joint problem from the leader's plan, in one of these ways:
            *tied*: each companion that ``Q`` makes equal to the leader and whose own task the
            leader's plan already does shares the leader's columns up to the first premise time
-           (:class:`Tie`), on the original body, and starts after it on the best constant input
-           (then on the second best);
+           (:class:`Tie`), on the original body, and starts after it on the first constant input
+           (best ranked first) from which its branch alone gives a plan (then on the next such);
            *restricted*: each guard becomes ``Q`` at its premise times and ``not P`` at the
            others (:mod:`.restrict`), and the step-acceptance merit is that restricted body's.
            The last premise time alone is tried first: it leaves one branch time, and the
@@ -808,6 +808,7 @@ class Planner:
         else:
             attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
         best: Candidate | None = None
+        following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
         for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
             if self.limits.stop_reason() is not None:
                 break
@@ -825,10 +826,14 @@ class Planner:
             start = np.repeat(lead.inputs[:1], problem.n_decision, axis=0)
             companions = [self._companion(body, tie, leader) for tie in ties]
             branches = [self._branch_starts(q, mine, tie, lead, leader) for (q, mine), tie in zip(companions, ties)]
-            if any(rank >= len(b) for b in branches):
+            # The first tied attempt takes the first branch start whose branch alone gives a plan;
+            # the second one the next such start (none left: every start was tried, skip it).
+            at = [0 if rank == 0 else following.get(tie.trace, 1) for tie in ties]
+            if any(k >= len(b) for k, b in zip(at, branches)):
                 continue  # no other branch start to try
-            for (q, mine), tie, b in zip(companions, ties, branches):
-                start[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b[rank:], iterations, n)
+            for (q, mine), tie, b, k in zip(companions, ties, branches, at):
+                start[tie.trace], following[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b, k,
+                                                                            iterations, n)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True)
             out = sub.nonlinear(iterations)
@@ -911,27 +916,31 @@ class Planner:
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
     def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate, leader: int,
-                      starts: np.ndarray, iterations: int, n: int) -> np.ndarray:
+                      starts: np.ndarray, first: int, iterations: int, n: int) -> tuple[np.ndarray, int]:
         """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
 
         A small problem (the companion's columns only, the leader's rows constants) that moves the
         branch start onto its side of what it must avoid before the joint linearisation; whatever
-        it reaches is only a start.  ``starts`` are tried in order until one gives a plan of this
-        problem (else the first one's result is kept).
+        it reaches is only a start.  ``starts[first:]`` are tried in turn until one gives a plan of
+        this problem: from a start on the wrong side the linearisation settles on the boundary of
+        what the companion must avoid (pre-opacity's corner of A4, where 'in a destination' and
+        'not in A4' trade off exactly and the linearised optimum is 0), and no trust region around
+        it reaches the plan on the other side.  Returns the inputs and the index after the start
+        that gave a plan (``len(starts)`` when none did; the inputs are then ``starts[first]``'s result).
         """
         if not mine:
-            return starts[0]
-        first = None
-        for k, start in enumerate(starts):
+            return starts[first], len(starts)
+        kept = None
+        for k in range(first, len(starts)):
             if self.limits.stop_reason() is not None:
                 break
             out = self._alone(q, mine, iterations, f"branch {n}.{k + 1}", known={leader: lead.states[0]},
-                              start=start, frozen=tie.until, position_trust=True)
-            got = start if out.candidate is None else out.candidate.inputs[0]
+                              start=starts[k], frozen=tie.until, position_trust=True)
+            got = starts[k] if out.candidate is None else out.candidate.inputs[0]
             if out.status is SynthStatus.PLAN:
-                return got
-            first = got if first is None else first
-        return starts[0] if first is None else first
+                return got, k + 1
+            kept = got if kept is None else kept
+        return (starts[first] if kept is None else kept), len(starts)
 
     def _start_state(self) -> np.ndarray:
         """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""
