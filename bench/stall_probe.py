@@ -74,7 +74,9 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=60.0, help="wall seconds per start (default 60)")
     args = ap.parse_args(argv)
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), "little")
-    print(f"seed {seed}  spec {args.spec}  n {args.n}  non_vacuous {args.non_vacuous}", flush=True)
+    import hypercheck
+    print(f"seed {seed}  spec {args.spec}  n {args.n}  non_vacuous {args.non_vacuous}  ({hypercheck.__file__})",
+          flush=True)
     spec0 = api.load(args.spec)
     picture = anonymity_picture if "anonymity" in Path(args.spec).name else pre_opacity_picture
     kw = {"non_vacuous": True} if args.non_vacuous else {}
@@ -100,9 +102,9 @@ def main(argv=None) -> int:
               + ("" if plan else f"  [a alone: {alone}] {out.message[:90]}"), flush=True)
     lo, hi = wilson(ok, counted)
     med = statistics.median(cpus) if cpus else float("nan")
-    print(f"seed {seed}: {ok}/{counted} with the picture (95% Wilson [{lo:.3f}, {hi:.3f}]),"
-          f" {(len(args.only) if args.only is not None else args.n) - counted} not counted; CPU median {med:.2f}s, max {max(cpus, default=float('nan')):.2f}s",
-          flush=True)
+    ran = len(args.only) if args.only is not None else args.n
+    print(f"seed {seed}: {ok}/{counted} with the picture (95% Wilson [{lo:.3f}, {hi:.3f}]), {ran - counted} not"
+          f" counted; CPU median {med:.2f}s, max {max(cpus, default=float('nan')):.2f}s", flush=True)
     return 0
 
 
