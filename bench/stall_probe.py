@@ -51,7 +51,7 @@ def starts(seed: int, n: int) -> list[np.ndarray]:
 def task_alone(spec) -> str:
     """The status of the task of the first trace alone (its own conjuncts, the others absent)."""
     from hypercheck import core as C
-    from hypercheck.solve.plan import solve_plan
+    from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]

@@ -42,10 +42,10 @@ formula exists a. F[0, 3] (a.x >= 1.5)
 """
 
 
-def _planner(text: str, *, prove_first: bool = False, seeding: bool = True) -> Planner:
+def _planner(text: str, *, prove_first: bool = False, seeding: bool = True, restriction: bool = False) -> Planner:
     spec = api.loads(text)
     n, insts = instances_of(spec, None)
-    problem = Problem(spec, spec.body, n, insts, prove_first=prove_first)
+    problem = Problem(spec, spec.body, n, insts, prove_first=prove_first, restriction=restriction)
     return Planner(problem, Limits.of(spec.options), backends.get(), seeding=seeding)
 
 
@@ -83,6 +83,14 @@ def test_the_order_is_exact_or_search_then_proof_or_proof_first():
     assert order(_planner(WALK)) == ((EXACT,), ())
     assert order(_planner(UNICYCLE)) == ((LEADER, LINEARISATION), (RELAXATION,))
     assert order(_planner(UNICYCLE, prove_first=True)) == ((RELAXATION, LEADER, LINEARISATION), ())
+    assert order(_planner(UNICYCLE, restriction=True)) == ((LEADER, LINEARISATION), ())
+
+
+def test_a_restriction_without_a_plan_seeks_no_proof():
+    # Its caller falls back to the whole body: a proof that the restriction has no plan is thrown away.
+    p = _planner(UNICYCLE, restriction=True)
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.INFEASIBLE)})
+    assert decide(p).status is S.UNKNOWN and calls == ["by_leader", "nonlinear"]
 
 
 def test_linear_dynamics_take_the_exact_milp_alone():

@@ -151,7 +151,7 @@ class Cegis:
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
-               carry: Carry | None = None) -> tuple[PlanOutcome, tuple[Instance, ...]]:
+               carry: Carry | None = None, restriction: bool = False) -> tuple[PlanOutcome, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -179,6 +179,7 @@ class Cegis:
         # counterexamples so far) keep the full margin.
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
         problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
+                          restriction=restriction,
                           prove_first=prove_first)
         out = solve_instances(problem, self.limits, self.backend, start=start, carry=carry)
         self.solves.extend(out.solves)
@@ -223,14 +224,15 @@ class Cegis:
 
     # ------------------------------------------------------------ exists
     def exists(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
-               objective: C.Objective | None = None, min_robustness: float = 0.0) -> Answer:
+               objective: C.Objective | None = None, min_robustness: float = 0.0, restriction: bool = False) -> Answer:
         """Decide ``E blocks[0] . blocks[1:] . body`` with ``fixed`` traces for earlier positions.
 
         ``objective`` and ``min_robustness`` (synth's) apply to the plans of ``blocks[0]``.
         """
         b0 = list(blocks[0].positions)
         if len(blocks) == 1:
-            solved = self._solve(body, b0, [dict(fixed)], objective, min_robustness=min_robustness)
+            solved = self._solve(body, b0, [dict(fixed)], objective, min_robustness=min_robustness,
+                                 restriction=restriction)
             out = solved[0]
             if out.status is SynthStatus.PLAN:
                 return Answer(True, True, self._traces(solved, b0), optimal=out.optimal)
@@ -245,7 +247,8 @@ class Cegis:
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()
         # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula).
-        solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective, min_robustness=min_robustness)
+        solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective, min_robustness=min_robustness,
+                             restriction=restriction)
         first = solved[0]
         # A boundary candidate (best robustness 0, not decided) still asks the right question
         # of the universal traces: if none refutes it, it is a witness; if they do, their
@@ -300,6 +303,7 @@ class Cegis:
             # From the second re-solve on, the last one's instances are this one's first ones.
             carry = self._carry(solved) if rnd > 1 else None
             solved = self._solve(body, b0, instances, objective, robust=True, min_robustness=min_robustness,
+                                 restriction=restriction,
                                  carry=carry)
             nxt = solved[0]
             if nxt.status is SynthStatus.INFEASIBLE:

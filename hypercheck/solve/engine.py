@@ -72,7 +72,8 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         # seed paper's pre-opacity picture, and cheaper plans). It is a restriction, so only
         # its plans count; anything else falls back to the premise at any time.
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
-        d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness)
+        d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness,
+                       restriction=True)
     if d is None or (d.value is not True and limits.stop_reason() is None):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
     cut = _cut(d, limits)

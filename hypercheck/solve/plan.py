@@ -588,6 +588,7 @@ class Planner:
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
         more_robust = problem.objective is not None and not optimise_cost
         small_steps = rejected = stalled = 0
+        reserve = 0.0  # the last robustness step's linearisation error (its predicted margin above the true one)
         last_x = None
         if feasible and not (optimise_cost or more_robust):
             iterations = 0  # the start is already a plan, and any plan will do
@@ -613,7 +614,10 @@ class Planner:
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
-                target = None if feasible else problem.min_robustness
+                # While no plan is known, the step may stop at the first solution whose predicted
+                # margin clears the floor by the last step's linearisation error: one that only
+                # reaches the floor in the model lands below it on the true dynamics.
+                target = None if feasible else -(margin_floor(problem.min_robustness) + reserve)
                 hint = Hint(last_x, target, max(1e-2 * abs(cur.robustness), EPS))
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
             res = step.res
@@ -627,10 +631,20 @@ class Planner:
                 # How far the model could go at best (its bound, not its incumbent), against the way to a plan.
                 bound = res.bound if res.bound is not None else (
                     res.objective if res.status is SolveStatus.OPTIMAL else None)
-                way = problem.min_robustness - cur.robustness
-                stuck = bound is not None and way > EPS and -bound - cur.robustness < STALL_FRACTION * way
+                # The way to a plan ends at the margin floor, not at min_robustness: a rollout a hair
+                # below 0 whose model cannot rise above it is stuck, not almost there. A model whose
+                # best margin is the boundary itself (0, within EPS) for any step in the trust region
+                # is held there by the formula (two atoms that cancel, say), not by the region: it
+                # is stuck too, however far the true rollout still is from it.
+                floor = margin_floor(problem.min_robustness)
+                way = floor - cur.robustness
+                stuck = bound is not None and way > EPS and (
+                    -bound - cur.robustness < STALL_FRACTION * way
+                    or problem.min_robustness - EPS <= -bound < floor)
                 stalled = stalled + 1 if stuck else 0
             new, t_val = self._evaluate(step)
+            if not cost_phase and np.isfinite(new.robustness):
+                reserve = max(0.0, -res.objective - new.robustness)  # predicted margin above the true one
             if cost_phase:
                 ok = self._good(new) and new.cost is not None
                 actual = (cur.cost - new.cost) if ok else -np.inf

@@ -14,7 +14,8 @@ The order, in full:
   proof), then **leader first** where the body has a guard on a leader, else the **sequential
   linearisation**;
 * nonlinear otherwise: **leader first**, else the **linearisation**; and when neither found a
-  plan, the **sound relaxation**, which may still prove that none exists.
+  plan, the **sound relaxation**, which may still prove that none exists (not for a
+  ``restriction`` of the question, whose caller throws such a proof away).
 
 A search that finds no plan is the answer unless a proof comes after it; its outcome then
 carries why the relaxation proved nothing.
@@ -115,6 +116,8 @@ def order(planner: Planner) -> tuple[tuple[Strategy, ...], tuple[Strategy, ...]]
         return (EXACT,), ()
     if planner.problem.prove_first:
         return (RELAXATION, LEADER, LINEARISATION), ()
+    if planner.problem.restriction:  # only its plans count: a proof of no plan would be thrown away
+        return (LEADER, LINEARISATION), ()
     return (LEADER, LINEARISATION), (RELAXATION,)
 
 

@@ -81,6 +81,9 @@ class Problem:
     ties: tuple[Tie, ...] = ()
     min_robustness: float = 0.0
     prove_first: bool = False  # a counterexample search: try the relaxation's proof before linearising
+    # A restriction of the question (only its plans count: a caller falls back to the whole
+    # body when it has none), so a proof that it has no plan is worth nothing and is not sought.
+    restriction: bool = False
 
 
 @dataclass(frozen=True, eq=False)
