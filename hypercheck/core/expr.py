@@ -7,7 +7,7 @@ Evaluation is a tree walk (never ``eval``); ``linear_form``, ``substitute``, ``d
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Literal, Union
+from typing import Any, Callable, ClassVar, Literal, Union
 
 import numpy as np
 
@@ -21,6 +21,8 @@ class CachedHash:
     """
 
     __slots__ = ("_hash",)
+    # Set by @dataclass on each node class (an annotation only: no class attribute here).
+    __dataclass_fields__: ClassVar[dict[str, Any]]
 
     # A pickle carries the fields only: a hash of strings differs from process to process.
     def __getstate__(self):
@@ -87,7 +89,7 @@ class Binary(CachedHash):
 Expr = Union[Const, Var, Unary, Binary]
 
 
-_UNARY = {
+_UNARY: dict[str, Callable[..., Any]] = {
     "neg": np.negative,
     "sin": np.sin,
     "cos": np.cos,
@@ -103,7 +105,7 @@ def _pow(a, b):
     return np.power(a, b)
 
 
-_BINARY = {
+_BINARY: dict[str, Callable[..., Any]] = {
     "+": np.add,
     "-": np.subtract,
     "*": np.multiply,
@@ -171,8 +173,8 @@ def linear_form(e: Expr) -> tuple[dict[Var, float], float] | None:
             if op in ("+", "-"):
                 s = 1.0 if op == "+" else -1.0
                 coefs = dict(la[0])
-                for v, c in lb[0].items():
-                    coefs[v] = coefs.get(v, 0.0) + s * c
+                for w, c in lb[0].items():  # w, not v: v is Const(v)'s float above
+                    coefs[w] = coefs.get(w, 0.0) + s * c
                 return {v: c for v, c in coefs.items() if c != 0.0}, la[1] + s * lb[1]
             if op == "*":
                 if not la[0]:
@@ -278,7 +280,8 @@ def derivative(e: Expr, v: Var) -> Expr:
             da = derivative(a, v)
             if isinstance(da, Const) and da.value == 0.0:
                 return Const(0.0)
-            outer = {
+            # A typed table: a dict literal's value type would be the join of its nodes, `object`.
+            outers: dict[str, Expr] = {
                 "neg": Const(-1.0),
                 "sin": Unary("cos", a),
                 "cos": Unary("neg", Unary("sin", a)),
@@ -288,8 +291,8 @@ def derivative(e: Expr, v: Var) -> Expr:
                 "sqrt": Binary("/", Const(0.5), Unary("sqrt", a)),
                 # d|a| = sign(a) da; at a = 0 this gives 0, a valid subgradient.
                 "abs": _sign(a),
-            }[op]
-            return _mul(outer, da)
+            }
+            return _mul(outers[op], da)
         case Binary(op, a, b):
             da, db = derivative(a, v), derivative(b, v)
             if op == "+":
