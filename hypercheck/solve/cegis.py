@@ -138,6 +138,7 @@ class Cegis:
         if limits.confirm != "off":
             self.backend = backends.Confirmed(self.backend, backends.get(limits.confirm))
         # Whether any solve of this spec linearises (the negated body is affine iff the body is).
+        assert spec.body is not None  # synthesise and verify refuse a spec without a formula first
         self.linearised = is_nonlinear(spec, spec.body, spec.objective)
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends
         # with an exact answer; the cap only guards against the unexpected.
@@ -161,7 +162,7 @@ class Cegis:
         n_dec = len(free)
         insts = []
         for inst in instances:
-            src = []
+            src: list[Decision | Fixed] = []
             for q in range(len(self.spec.prefix)):
                 if q in free:
                     src.append(Decision(free.index(q)))
@@ -212,8 +213,9 @@ class Cegis:
         """Traces of the given positions in a solved plan (from its instance ``instance``)."""
         out, insts = solved
         c = out.candidate
+        assert c is not None  # called on plans and on undecided solves that kept their candidate
         inst = insts[instance]
-        return {q: c.traces[inst.sources[q].index] for q in positions if isinstance(inst.sources[q], Decision)}
+        return {q: c.traces[src.index] for q in positions if isinstance(src := inst.sources[q], Decision)}
 
     def _record(self, it: Iteration) -> None:
         """Keep a CEGIS round for the report and tell a progress listener about it."""
@@ -261,6 +263,7 @@ class Cegis:
         domain: list[dict[int, Trace | Tied]] = [{q: companions[q] for q in b1}]
         exact = True
         reasons: tuple[str, ...] = ()
+        assert first.candidate is not None  # a plan, or a boundary that goes on, carries its candidate
         cand_rob = first.candidate.robustness
         # The candidate minimises the objective over a relaxation of the sentence (fewer universal
         # traces); once no counterexample exists, it is a plan, so it minimises it over the plans.
@@ -308,6 +311,7 @@ class Cegis:
                 return Answer(None, False, candidate, reasons + (nxt.message,))
             candidate = self._traces(solved, b0)
             companions = {**_resolve(domain[-1], candidate), **self._traces(solved, later, instance=len(domain) - 1)}
+            assert nxt.candidate is not None  # a plan, or a boundary that goes on, carries its candidate
             cand_rob = nxt.candidate.robustness
             optimal = nxt.optimal and by_cost
         return Answer(None, False, candidate,
@@ -342,6 +346,7 @@ class Cegis:
         out = solved[0]
         source = "relaxed MILP" if out.refinements is not None else "linearised MILP" if out.linearised else "MILP"
         if out.status is SynthStatus.PLAN:
+            assert out.candidate is not None  # a plan carries its candidate
             return Answer(False, True, self._traces(solved, b0), source=source,
                           robustness=-out.candidate.robustness)
         if out.status is SynthStatus.INFEASIBLE and out.exact:

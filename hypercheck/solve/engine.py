@@ -61,6 +61,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     limits = limits.started()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
+    notes: tuple[str, ...]
     body, notes = spec.body, ()
     if limits.witness == "nonvacuous":
         body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
@@ -307,10 +308,12 @@ def _body_robustness(spec: C.Spec, witness: dict[int, Trace]) -> float | None:
     if set(witness) != set(range(len(spec.prefix))):
         return None
     sig = [witness[q].states[None] for q in range(len(spec.prefix))]
+    assert spec.body is not None  # synthesise and verify refuse a spec without a formula first
     return float(monitor_robustness(spec.body, sig)[0, 0])
 
 
 def _vacuity(spec: C.Spec, blocks: list[Block], witness: dict[int, Trace]) -> tuple[str, ...]:
     """Vacuity warnings judged on the first block's traces (the others depend on choices made later)."""
     first = set(blocks[0].positions) if len(blocks) > 1 else set(witness)
+    assert spec.body is not None  # synthesise and verify refuse a spec without a formula first
     return tuple(vacuous_implications(spec.body, {q: t.states for q, t in witness.items() if q in first}))

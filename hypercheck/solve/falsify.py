@@ -212,7 +212,7 @@ def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
     return r, viol, violated, tr, run.problems
 
 
-_WORKER: dict = {}
+_WORKER: dict[str, tuple[C.System, C.Formula]] = {}
 
 
 def _init_worker(system: C.System, body: C.Formula) -> None:
@@ -233,8 +233,8 @@ class _Objective:
         self.on_progress = on_progress
         self.simulations = 0
         self.lowest: float | None = None
-        self.closest = None  # (u, x0, states) of the lowest, each (m, ...)
-        self.found = None  # (u, x0, simulations) of the first violating candidate
+        self.closest: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (u, x0, states) of the lowest, each (m, ...)
+        self.found: tuple[np.ndarray, np.ndarray, int] | None = None  # (u, x0, simulations) of the first violating candidate
         self.progress: list[tuple[int, float]] = []
         self.reason: str | None = None
         self.failed = 0  # rollouts the simulator got wrong (skipped: not traces)
@@ -287,6 +287,7 @@ class _Objective:
 
     def _evaluate(self, u, x0):
         if self.pool is None:
+            assert self.spec.body is not None  # search() is only given a spec with a formula
             return _score(self.spec.system, self.spec.body, u, x0)
         chunks = [c for c in np.array_split(np.arange(len(u)), self.jobs) if len(c)]
         parts = list(self.pool.map(_score_chunk, [u[c] for c in chunks], [x0[c] for c in chunks]))
@@ -304,6 +305,7 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
     """
     from .backends.optimizers import minimise
 
+    assert spec.body is not None  # engine.falsification refuses a spec without a formula first
     sysm, N, m = spec.system, spec.horizon, len(spec.prefix)
     par = _Param(sysm, N, m, control_points, interpolation)
     pool = None

@@ -102,6 +102,7 @@ class Limits:
             return _stop_reason[0]
         left = self.remaining()
         if left is not None and left <= 0:
+            assert self.time_limit is not None  # a deadline is only set by started(), from time_limit
             return f"the time limit of {_seconds(self.time_limit)} for the whole run ran out"
         return None
 

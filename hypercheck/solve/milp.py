@@ -104,7 +104,7 @@ class MILP:
             return self
         with np.errstate(over="ignore", invalid="ignore"):
             reach = np.maximum(np.abs(self.lb), np.abs(self.ub))[A.col[tiny]] * np.abs(A.data[tiny])
-            widen = np.bincount(A.row[tiny], weights=reach, minlength=self.n_rows)
+            widen: np.ndarray = np.bincount(A.row[tiny], weights=reach, minlength=self.n_rows)
             widen = np.where(np.isnan(widen), np.inf, widen) * (1.0 + 1e-12)
         keep = ~tiny
         A2 = sp.csr_matrix((A.data[keep], (A.row[keep], A.col[keep])), shape=A.shape)
@@ -227,6 +227,7 @@ class Builder:
         if self._lb_cache is None:
             self._lb_cache = np.concatenate(self._lb) if self._lb else np.zeros(0)
             self._ub_cache = np.concatenate(self._ub) if self._ub else np.zeros(0)
+        assert self._ub_cache is not None  # set and cleared together with _lb_cache
         return self._lb_cache, self._ub_cache
 
     def bounds_of(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -255,7 +256,7 @@ class Builder:
         self._int_mods.append(np.asarray(idx).reshape(-1))
 
     # ------------------------------------------------------------ rows
-    def add_rows(self, cols: np.ndarray, vals: np.ndarray, lo, hi) -> range:
+    def add_rows(self, cols: np.ndarray, vals: np.ndarray | float, lo, hi) -> range:
         """Rows ``lo <= sum_k vals[r,k] x[cols[r,k]] <= hi``; ``cols``/``vals`` are (rows, k) arrays; their indices.
 
         A column index of -1 marks an unused slot (rows of different lengths in one block).

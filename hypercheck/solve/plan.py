@@ -33,6 +33,7 @@ import itertools
 import time
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import cast
 
 import numpy as np
 
@@ -294,7 +295,7 @@ class Planner:
         self.start = start  # first inputs of the decision traces for the linearisation
         self.solves: list[SolveRecord] = []
         self.big_m = (0.0, 0.0)
-        self.relax_note = ""  # why the sound relaxation decided nothing
+        self.relax_note: str | None = ""  # why the sound relaxation decided nothing
         self.relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
 
     # ------------------------------------------------------------ sound relaxation
@@ -340,6 +341,7 @@ class Planner:
             if self._good(cand):
                 return self._out(SynthStatus.PLAN, True, "plan found (the relaxation's solution, validated on the"
                                                          " true dynamics)", cand, refinements=r)
+            assert res.x is not None  # has_solution, checked above
             nxt = refine(step.enc.nodes, res.x, splits)
             if nxt is None:
                 # Every node is tight at the solution: it is a true trajectory up to the rows'
@@ -402,6 +404,7 @@ class Planner:
     def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
         t0 = time.perf_counter()
+        assert pending.res.x is not None  # only solves with a solution are evaluated
         cand = evaluate_plan(self.problem, *pending.enc.decode(pending.res.x))
         return cand, time.perf_counter() - t0
 
@@ -409,6 +412,7 @@ class Planner:
                 accepted: bool | None = None, note: str | None = None) -> None:
         enc, res = pending.enc, pending.res
         if pending.by_bounds:
+            assert enc.infeasible is not None  # by_bounds: the encoder said why (Planner._solve)
             rec = SolveRecord(phase=pending.phase, status="infeasible by bounds", seconds=0.0,
                               encode_seconds=pending.encode_seconds, size=enc.milp.size(), accepted=accepted,
                               note=enc.infeasible if note is None else note)
@@ -454,6 +458,7 @@ class Planner:
             self._record(first)
             why = _stopped(res, "the solver stopped")
             return self._out(S.UNKNOWN, False, why)
+        assert res.objective is not None  # a solution comes with its objective
         rho = -res.objective
         bound = -res.bound if res.bound is not None else None
         optimal = res.status is SolveStatus.OPTIMAL
@@ -537,7 +542,7 @@ class Planner:
         step = self._solve("boolean semantics (strict predicates > 0)", margins=Margins("boolean", 0.0),
                            phase_one=True)
         res = step.res
-        if res.has_solution and -res.objective > EPS:
+        if res.has_solution and -cast(float, res.objective) > EPS:  # has_solution: the objective is set
             plan, t_val = self._evaluate(step)
             self._record(step, plan, t_val)
             if plan.satisfied and self.problem.min_robustness == 0:
@@ -616,6 +621,7 @@ class Planner:
             # the first solution the model predicts to satisfy the body (while no plan is known) or
             # to lower the cost by 1% (once one is).
             if cost_phase:
+                assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
                 floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
                 hint = Hint(last_x, cur.cost - 1e-2 * scale, 1e-3 * scale)
@@ -632,6 +638,7 @@ class Planner:
                 if np.all(radius < 1e-4 * width):
                     break
                 continue
+            assert res.objective is not None  # a solution comes with its objective
             if not feasible:
                 # How far the model could go at best (its bound, not its incumbent), against the way to a plan.
                 bound = res.bound if res.bound is not None else (
@@ -642,7 +649,8 @@ class Planner:
             new, t_val = self._evaluate(step)
             if cost_phase:
                 ok = self._good(new) and new.cost is not None
-                actual = (cur.cost - new.cost) if ok else -np.inf
+                assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
+                actual = (cur.cost - cast(float, new.cost)) if ok else -np.inf  # ok: new.cost is not None
                 predicted = cur.cost - res.objective
             else:
                 actual = new.robustness - cur.robustness
@@ -670,7 +678,9 @@ class Planner:
                     if not (optimise_cost or more_robust):
                         break
                     continue
+                assert best is not None  # set when feasible became true
                 if cost_phase:
+                    assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
                     if cur.cost is not None and (best.cost is None or cur.cost < best.cost):
                         best = cur
                     scale = max(abs(cur.cost), 1e-9)
@@ -737,9 +747,10 @@ class Planner:
         if any(t is None for t in times.values()):
             return None
         ties = self._ties(gs, times, leader)
-        last_only = {k: ts[-1:] for k, ts in times.items()}
+        last_only = {k: ts[-1:] for k, ts in times.items()}  # type: ignore[index]  # no None: returned above
         restricted_ways = [("restricted", last_only)] + ([("restricted", times)] if last_only != times else [])
         # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
+        attempts: list[tuple[str, dict | None, tuple[Tie, ...], int]]
         if ties:
             attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, (), 0)]
             attempts += [(w, t, (), 0) for w, t in restricted_ways]
@@ -749,6 +760,7 @@ class Planner:
         for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
             if self.limits.stop_reason() is not None:
                 break
+            lead: Candidate | None  # first (not None), or None when the leader finds no plan again
             lead = first
             if fixed is not None:
                 body = restrict(problem.body, fixed)
@@ -811,7 +823,7 @@ class Planner:
                 if not key or not key <= lead_key:
                     continue  # no task of its own that the leader's plan does: not a copy of the leader
                 until[q] = min(until.get(q, end), end)
-        return tuple(Tie(src[q].index, 0, t) for q, t in sorted(until.items()))
+        return tuple(Tie(src[q].index, 0, t) for q, t in sorted(until.items()))  # type: ignore[union-attr]  # until: decisions only
 
     def _companion(self, body: C.Formula, tie: Tie, leader: int) -> tuple[int, list[C.Formula]]:
         """The prefix position of a tied trace, and the conjuncts of ``body`` over it (and the leader) only."""
@@ -919,7 +931,7 @@ class Planner:
         own: dict[int, list[C.Formula]] = {}
         for g in conj:
             used = C.traces_used(g)
-            decs = {src[q].index for q in used if isinstance(src[q], Decision)}
+            decs = {dec.index for q in used if isinstance(dec := src[q], Decision)}
             if len(decs) == 1 and all(isinstance(src[q], Decision) for q in used):
                 own.setdefault(next(iter(decs)), []).append(g)
         if not own:

@@ -26,7 +26,7 @@ from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_si
 try:  # an import error is reported when the backend is asked for, not when the package is imported
     import highspy
 except ImportError as exc:  # pragma: no cover - highspy is a dependency; this guards a broken install
-    highspy = None
+    highspy = None  # type: ignore[assignment]  # marks its absence; the backend reports it when asked for
     _IMPORT_ERROR = exc
 
 
@@ -44,7 +44,7 @@ def _status_map() -> dict:
         M.kObjectiveTarget: S.TARGET,
         M.kObjectiveBound: S.ITERATION_LIMIT,  # never set by hypercheck; not a proof
         M.kInterrupt: S.INTERRUPTED,
-        M.kHighsInterrupt: S.INTERRUPTED,
+        M.kHighsInterrupt: S.INTERRUPTED,  # type: ignore[attr-defined]  # in highspy at runtime, not in its stubs
         M.kMemoryLimit: S.NUMERICAL,
         M.kSolveError: S.NUMERICAL,
         M.kPresolveError: S.NUMERICAL,

@@ -35,9 +35,10 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
     inputs of steps ``0..until-1``, and has variables and dynamics rows of its own after.
     """
     tie_of = {t.trace: t for t in ties}
-    for t in ties:
-        if not (t.leader < t.trace < n_decision and t.leader not in tie_of and 0 <= t.until <= horizon):
-            raise ValueError(f"bad tie {t}: the leader must be an earlier, untied trace, within the horizon")
+    for given in ties:  # not t: t is a step below
+        if not (given.leader < given.trace < n_decision and given.leader not in tie_of
+                and 0 <= given.until <= horizon):
+            raise ValueError(f"bad tie {given}: the leader must be an earlier, untied trace, within the horizon")
     nx, nu, N = len(system.states), len(system.inputs), horizon
     model = discrete_affine_model(system)
     if model is None and reference is None:
@@ -46,11 +47,16 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
     s_hi = np.array([s.hi for s in system.states])
     u_lo = np.array([u.lo for u in system.inputs]) if nu else np.zeros(0)
     u_hi = np.array([u.hi for u in system.inputs]) if nu else np.zeros(0)
+    xs: list[np.ndarray]
+    us: list[np.ndarray]
+    los: list[np.ndarray]
+    his: list[np.ndarray]
     xs, us, los, his = [], [], [], []
     init = system.init
     b = ctx.builder
     for d in range(n_decision):
         if model is None:
+            assert reference is not None  # nonlinear dynamics without a reference were refused above
             A, B, c = linearise_rollout(system, reference.x[d], reference.u[d])
         else:
             A = np.broadcast_to(model[0], (N, nx, nx))
@@ -136,15 +142,15 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
         # (A tied trace: from step T on.)
         n_own = N - T
         if n_own:
-            cols = [xc[T + 1:, :, None]]
-            vals = [np.ones((n_own, nx, 1))]
-            cols.append(np.broadcast_to(xc[T:-1, None, :], (n_own, nx, nx)))
-            vals.append(-np.asarray(A)[T:])
+            col_parts = [xc[T + 1:, :, None]]
+            val_parts = [np.ones((n_own, nx, 1))]
+            col_parts.append(np.broadcast_to(xc[T:-1, None, :], (n_own, nx, nx)))
+            val_parts.append(-np.asarray(A)[T:])
             if nu:
-                cols.append(np.broadcast_to(uc[T:, None, :], (n_own, nx, nu)))
-                vals.append(-np.asarray(B)[T:])
-            cols = np.concatenate(cols, axis=2).reshape(n_own * nx, -1)
-            vals = np.concatenate(vals, axis=2).reshape(n_own * nx, -1)
+                col_parts.append(np.broadcast_to(uc[T:, None, :], (n_own, nx, nu)))
+                val_parts.append(-np.asarray(B)[T:])
+            cols = np.concatenate(col_parts, axis=2).reshape(n_own * nx, -1)
+            vals = np.concatenate(val_parts, axis=2).reshape(n_own * nx, -1)
             rhs = np.asarray(c)[T:].reshape(-1)
             b.add_rows(cols, vals, rhs, rhs)
         if init.A and tie is None:

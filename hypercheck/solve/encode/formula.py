@@ -15,7 +15,7 @@ and of :class:`HullBlock`: a disjunction of polytopes in the convex-hull form
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -23,7 +23,7 @@ from ... import core as C
 from ...core.expr import derivative, evaluate, linear_form, variables
 from ...core.normal import nnf, simplify
 from ...core.walk import children
-from ...errors import EncodingError
+from ...errors import EncodingError, Span
 from ..problem import Decision, Instance
 from .context import INF_BOUND, ONE, Context, NeedsLinearisation, Reference
 from .dynamics import StateVars
@@ -132,9 +132,12 @@ def _complements(order: list[C.Formula]) -> list[tuple[C.Formula, C.Formula]]:
         parts = node.args if isinstance(node, C.Or) else (node,)
         if not all(isinstance(p, C.Atom) and len(p.rows) == 1 for p in parts):
             continue
-        keys = [(_row_key(p.rows[0]), p.strict) for p in parts]
+        atoms = cast("tuple[C.Atom, ...]", parts)  # just checked: every part is a one-row atom
+        keys = [(_row_key(p.rows[0]), p.strict) for p in atoms]
         if all(k[0] is not None for k in keys):
             as_disjuncts.setdefault(frozenset(keys), node)
+    pairs: list[tuple[C.Formula, C.Formula]]
+    done: set[frozenset[int]]
     pairs, done = [], set()
     for node in order:
         if not isinstance(node, C.Atom):
@@ -316,6 +319,7 @@ def _hull_shape_of(node: C.Formula, form, sources: tuple):
                 for v, c in coefs.items():
                     if c == 0.0:
                         continue
+                    assert v.trace is not None  # a formula's variables name their trace
                     d = sources[v.trace]
                     if d is None:  # a fixed trace
                         return None
@@ -326,20 +330,20 @@ def _hull_shape_of(node: C.Formula, form, sources: tuple):
     if not keys:
         return None
     k = len(members)
-    order = np.array(sorted(keys, key=keys.get), dtype=np.int64).reshape(-1, 3)  # (decision, state, offset)
+    order = np.array(sorted(keys, key=keys.__getitem__), dtype=np.int64).reshape(-1, 3)  # (decision, state, offset)
     W = max(1, max(len(r[1]) for r in rows))
     copy = np.full((len(rows), W), -1, dtype=np.int64)
     vals = np.zeros((len(rows), W))
     for r, (_, terms, _, _) in enumerate(rows):
         copy[r, :len(terms)] = list(terms)
         vals[r, :len(terms)] = list(terms.values())
-    cp_order = sorted(copies, key=copies.get)
+    cp_order = sorted(copies, key=copies.__getitem__)
     cp_member = np.array([c[0] for c in cp_order], dtype=np.int64)
     cp_col = np.array([c[1] for c in cp_order], dtype=np.int64)
     users = [np.nonzero(cp_col == v)[0] for v in range(len(order))]
     U = np.full((len(order), max(len(u) for u in users)), -1, dtype=np.int64)
-    for v, u in enumerate(users):
-        U[v, :len(u)] = u
+    for vi, u in enumerate(users):  # not v: v is a Var above
+        U[vi, :len(u)] = u
     shape = _HullShape(k, order[:, 0], order[:, 1], order[:, 2], int(order[:, 2].max()), cp_member, cp_col,
                        np.array([r[0] for r in rows], dtype=np.int64), copy, vals,
                        np.array([r[2] for r in rows], dtype=float), np.array([r[3] for r in rows], dtype=bool),
@@ -391,7 +395,7 @@ class _Gather(NamedTuple):
 
     const: np.ndarray
     mask: np.ndarray
-    index: np.ndarray
+    index: np.ndarray  # type: ignore[assignment]  # a field that shadows tuple.index, as NamedTuple allows
 
     @classmethod
     def of(cls, template: np.ndarray, first: float) -> "_Gather":
@@ -480,8 +484,8 @@ class _FormulaEncoder:
         self.cuts = cuts
         self._pairs: list[tuple[C.Formula, C.Formula]] | None = None
         self.label = ""  # the source text of the atom being encoded
-        self.span = None  # and where it is written
-        self._stack = None  # the decision traces' state columns and bounds, stacked (see _stacked)
+        self.span: Span | None = None  # and where it is written
+        self._stack: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the decision traces' state columns and bounds, stacked (see _stacked)
 
     def instance(self, root: C.Formula, order: list[C.Formula], inst: Instance) -> None:
         requests: dict[C.Formula, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
@@ -740,6 +744,7 @@ class _FormulaEncoder:
     def _value(self, src, v: C.Var, t: np.ndarray) -> np.ndarray:
         """The reference (decision) or known (fixed) value of state ``v`` of a trace at times ``t``."""
         if isinstance(src, Decision):
+            assert self.ref is not None  # _row evaluates a decision trace's row only with a reference
             return self.ref.x[src.index][t, v.index]
         return src.states[t, v.index]
 
@@ -747,7 +752,8 @@ class _FormulaEncoder:
         lf = linear_form(row)
         # Sorted: a set's order follows the process's hash seed, and the column order of a row is
         # part of the model HiGHS sees (the same spec must give the same MILP in every run).
-        free_vars = sorted((v for v in variables(row) if isinstance(inst.sources[v.trace], Decision)),
+        free_vars = sorted((v for v in variables(row)
+                            if isinstance(inst.sources[v.trace], Decision)),  # type: ignore[index]  # a formula's variables name their trace
                            key=lambda v: (v.trace, v.kind, v.index))
         n = len(t)
         if lf is not None:
@@ -755,6 +761,7 @@ class _FormulaEncoder:
             const = np.full(n, c0)
             terms = []
             for v, c in coefs.items():
+                assert v.trace is not None  # a formula's variables name their trace
                 src = inst.sources[v.trace]
                 if isinstance(src, Decision):
                     terms.append((src.index, v.index, np.full(n, c)))
@@ -785,7 +792,11 @@ class _FormulaEncoder:
                     bad = ~np.isfinite(g)
                     if bad.any():
                         g[bad] = np.broadcast_to(np.asarray(evaluate(dv, nudged), dtype=float), (n,))[bad]
-                d = inst.sources[v.trace].index
+                assert v.trace is not None  # a formula's variables name their trace
+                src = inst.sources[v.trace]
+                # v is free: a decision trace's; without a reference this was refused above
+                assert isinstance(src, Decision) and self.ref is not None
+                d = src.index
                 const = const - g * self.ref.x[d][t, v.index]
                 terms.append((d, v.index, g))
             if not np.isfinite(const).all():

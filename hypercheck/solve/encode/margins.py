@@ -56,9 +56,10 @@ def add_margins(ctx: Context, blocks: list[RowBlock | HullBlock], margins: Margi
             continue
         m_var = rho_e if (eq_split and blk.equal) else rho
         if boolean and not blk.strict:
+            assert zero is not None  # added above in boolean mode
             m_var = zero
-        m_lo, m_hi = b.bounds_of(m_var)
-        m_lo, m_hi = float(m_lo[0]), float(m_hi[0])
+        lo_arr, hi_arr = b.bounds_of(m_var)
+        m_lo, m_hi = float(lo_arr[0]), float(hi_arr[0])
         # Relative tolerance: the row bounds carry the rounding of interval arithmetic.
         impossible = blk.hi < m_lo - SLACK * (1.0 + np.abs(blk.hi) + np.abs(blk.const))
         if boolean and blk.strict and blk.cols.shape[1] == 0:
@@ -85,7 +86,7 @@ def _margin_rows(ctx: Context, blk: RowBlock, keep: np.ndarray, m_var: np.ndarra
     b.add_rows(cols, vals, -const - M, np.inf)
 
 
-def add_free_margin(ctx: Context, blocks: list[RowBlock], what: str) -> np.ndarray:
+def add_free_margin(ctx: Context, blocks: list[RowBlock | HullBlock], what: str) -> np.ndarray:
     """A margin variable ``r`` of its own for ``blocks`` (one subformula's rows), free in sign.
 
     Every row must be ``>= r`` where its indicator is 1, exactly as :func:`add_margins`
@@ -158,9 +159,9 @@ def _hull_rows(ctx: Context, blk: HullBlock, m_var: np.ndarray, uses: np.ndarray
     nn, rr = np.nonzero(keep)
     mem = blk.member[rr]
     cp = blk.copy[rr]
-    cols = [np.where(cp >= 0, blk.xs[nn[:, None], np.maximum(cp, 0)], -1), blk.lam[nn, mem][:, None]]
-    vals = [blk.vals[rr], (blk.const[rr] - np.where(uses[rr], m_lo, 0.0))[:, None]]
+    col_parts = [np.where(cp >= 0, blk.xs[nn[:, None], np.maximum(cp, 0)], -1), blk.lam[nn, mem][:, None]]
+    val_parts = [blk.vals[rr], (blk.const[rr] - np.where(uses[rr], m_lo, 0.0))[:, None]]
     if r_cols is not None:
-        cols.append(np.where(uses[rr], r_cols[nn, mem], -1)[:, None])
-        vals.append(np.full((len(nn), 1), -1.0))
-    b.add_rows(np.concatenate(cols, axis=1), np.concatenate(vals, axis=1), 0.0, np.inf)
+        col_parts.append(np.where(uses[rr], r_cols[nn, mem], -1)[:, None])
+        val_parts.append(np.full((len(nn), 1), -1.0))
+    b.add_rows(np.concatenate(col_parts, axis=1), np.concatenate(val_parts, axis=1), 0.0, np.inf)

@@ -39,6 +39,7 @@ def add_objective(ctx: Context, objective: C.Objective | None, phase_one: bool, 
         if term.coef < 0:
             raise EncodingError(f"{term.kind.value} can only be minimised (it is a norm); its coefficient"
                                 " in the minimisation is negative")
+        assert term.trace is not None  # a norm term always names its trace (lang/check/objective.py)
         src = instance.sources[term.trace]
         if not isinstance(src, Decision):
             continue  # a fixed trace: the term is a constant
@@ -66,6 +67,7 @@ def _subformula_robustness(ctx: Context, term: C.ObjectiveTerm, instance: Instan
     if term.coef > 0:
         raise EncodingError("robustness(...) of a subformula can only be maximised (a negative coefficient"
                             " in the minimisation)")
+    assert term.formula is not None  # called for the robustness of a subformula only
     if all(not isinstance(instance.sources[q], Decision) for q in C.traces_used(term.formula)):
         return  # every trace it measures is fixed: a constant
     blocks = add_subformula(ctx, term.formula, instance, states, reference)

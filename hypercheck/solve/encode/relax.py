@@ -396,6 +396,7 @@ def step_exprs(system: C.System) -> tuple[C.Expr, ...]:
         return tuple(f)
     if system.method not in ("euler", "rk4"):
         raise RelaxationError(f"cannot relax the '{system.method}' discretisation of nonlinear dynamics")
+    assert system.step is not None  # continuous time: the checker always gives a step
     h = float(system.step)
     nx = len(system.states)
     x = [C.Var("x", i) for i in range(nx)]
