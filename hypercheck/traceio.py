@@ -35,7 +35,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -289,7 +289,7 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
             values = _stored_member(data, zf, arrays[key])
             if values is None:
                 values = _read_member(zf, arrays[key], key, bad, numeric=True)
-            ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
+            raw_ids = _read_member(zf, arrays["ids"], "ids", bad, numeric=False) if "ids" in arrays else None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error) as e:
         raise bad(f"cannot read {kind} file: {e}") from None
     values = values.astype(float, copy=False)  # integers and Booleans as numbers; complex was refused
@@ -300,7 +300,7 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
                   f" for columns {', '.join(columns)}")
     if len(values) == 0:
         raise bad(f"array '{key}' has shape {values.shape}: the file holds no traces")
-    ids = tuple(str(i) for i in ids.reshape(-1)) if ids is not None else tuple(str(i) for i in range(len(values)))
+    ids = tuple(str(i) for i in raw_ids.reshape(-1)) if raw_ids is not None else tuple(str(i) for i in range(len(values)))
     if len(ids) != len(values):
         raise bad(f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")
     if not np.isfinite(values).all():
@@ -644,7 +644,7 @@ def write_signals(path: str | Path, sig: SignalSet, extra: SignalSet | None = No
     """
     path = Path(path)
     if path.suffix == ".npz":
-        arrays = {"traces": sig.values, "ids": np.array(sig.ids)}
+        arrays: dict[str, Any] = {"traces": sig.values, "ids": np.array(sig.ids)}  # savez's **kwds (its stub types them as allow_pickle's bool)
         if extra is not None:
             arrays["inputs"] = extra.values
         with replacing(path) as tmp:

@@ -188,10 +188,12 @@ def run(system: System, x0: np.ndarray, inputs: np.ndarray, labels=None) -> tupl
                 except _Invalid as ei:
                     failed[i] = str(ei)
     suspect = ~np.isfinite(traces).all(axis=(1, 2)) | (np.abs(traces[:, 0, :] - x0) > TOLERANCE).any(axis=1)
-    for i in np.nonzero(suspect)[0]:
-        i = int(i)
+    for j in np.nonzero(suspect)[0]:
+        i = int(j)
         if i not in failed:
-            failed[i] = _trace_problem(system, x0[i], traces[i])
+            problem = _trace_problem(system, x0[i], traces[i])
+            assert problem is not None  # suspect is what _trace_problem tests: not finite, or a wrong start
+            failed[i] = problem
     messages = {}
     for i in sorted(failed):
         traces[i] = np.nan

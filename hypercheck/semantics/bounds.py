@@ -118,7 +118,7 @@ class TupleBounds:
             with np.errstate(all="ignore"):
                 vals = np.asarray(evaluate(e, lambda v: self._samples(v, t0, t1)), dtype=np.float64)
             vals = np.broadcast_to(vals, (self.traces.shape[0], t1 - t0 + 1))
-            return ("parts", 0.0, (_Part(qs.pop(), vals),), 0.0)
+            return ("parts", 0.0, (_Part(qs.pop(), vals),), 0.0)  # type: ignore[arg-type]  # a formula's variables name their trace
         lf = linear_form(e)
         if lf is None:
             return ("unknown",)
@@ -128,6 +128,7 @@ class TupleBounds:
         by_q: dict[int, np.ndarray] = {}
         scale = abs(const)
         for v, c in coefs.items():
+            assert v.trace is not None  # a formula's variables name their trace
             x = self._samples(v, t0, t1)
             by_q[v.trace] = by_q.get(v.trace, 0.0) + c * x
             scale += abs(c) * float(np.abs(x).max())

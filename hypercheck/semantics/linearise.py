@@ -61,6 +61,7 @@ def step_jacobians(system: System, x: np.ndarray, u: np.ndarray):
     eye = np.broadcast_to(np.eye(nx), (n, nx, nx))
     if system.time == "discrete":
         return field_and_jacobians(system, x, u)
+    assert system.step is not None  # continuous time: the checker always gives a step
     h = float(system.step)
     if system.method == "euler":
         f, fx, fu = field_and_jacobians(system, x, u)

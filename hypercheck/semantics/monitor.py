@@ -231,6 +231,7 @@ class _Signals:
                 f"{len(self.signals)} signal(s) were given"
             )
         s = self.signals[v.trace]
+        assert s is not None  # refused just above
         if not 0 <= v.index < s.shape[-1]:
             raise ValueError(f"variable {v}: state index out of range for nx = {s.shape[-1]}")
         return s[..., v.index]
@@ -277,7 +278,7 @@ def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None, kno
                 # Rows are user arithmetic: a log/sqrt/division may go out of
                 # domain; the resulting nan/inf is the honest value, not an error.
                 with np.errstate(all="ignore"):
-                    v = np.asarray(evaluate(row, part.lookup), dtype=np.float64)
+                    v: np.ndarray = np.asarray(evaluate(row, part.lookup), dtype=np.float64)
                 if v.ndim == 0:
                     v = np.full(need, v)
                 if boolean:
@@ -834,6 +835,7 @@ class _Search:
             i = _choose(self.grids.prefix[q], Rv, Bv).trace
             path.append(i)
             R, B = R[i], B[i]
+        assert top is not None  # node's level l is below k: the loop ran
         R0, B0 = float(top[0]), bool(top[1])
         if R0 < alpha:
             return _BELOW, None, None, ()
@@ -973,6 +975,7 @@ def evaluate_trace_set(
             c = Choice(q, c.trace + lo, c.role)  # Rv and the grid start at trace lo
         choices.append(c)
         fixed += (c.trace,)
+    assert top is not None  # the prefix is not empty (returned above): the loop ran
     return TraceSetResult(float(top[0]), bool(top[1]), tuple(choices))
 
 

@@ -35,7 +35,7 @@ def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustnes
             else:
                 total += term.coef * subformula_robustness(term.formula, traces, known)
             continue
-        tr = traces.get(term.trace)
+        tr = traces.get(term.trace) if term.trace is not None else None  # no trace: nothing found, as get(None) gives
         if tr is None:
             continue
         if term.kind is K.PATHLENGTH:

@@ -147,6 +147,7 @@ def _discrete_from(model_affine, time: str, h: float | None, method: str | None)
     if time == "discrete":
         return model_affine
     nx, nu = B.shape
+    assert h is not None  # continuous time: _model checked the step before discretising
     M = _augmented(A, B, c)
     Z = np.eye(nx + nu + 1)
     with np.errstate(all="ignore"):
@@ -206,6 +207,7 @@ def _compile(system: System) -> _Model:
         elif method == "zoh" and affine is None:
             time_error = f"system {system.name!r}: method 'zoh' requires affine dynamics"
         else:
+            assert h is not None  # h_ok
             h = float(h)
     elif system.time != "discrete":
         time_error = f"system {system.name!r}: unknown time domain {system.time!r}"
@@ -328,12 +330,14 @@ def _field(m: _Model) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
 
 def _stepper(m: _Model) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     if m.time == "continuous" and m.method == "zoh":
+        assert m.discrete is not None  # zoh is affine: _model discretised it (else _ready raised its time_error)
         Ad, Bd, cd = m.discrete
         return lambda x, u: x @ Ad.T + u @ Bd.T + cd
     f = _field(m)
     if m.time == "discrete":
         return f
     h = m.h
+    assert h is not None  # continuous time: _ready raised the time_error of a missing step
     if m.method == "euler":
         return lambda x, u: x + h * f(x, u)
 
@@ -400,6 +404,7 @@ def simulate(system: System, x0: np.ndarray, inputs: np.ndarray, *, labels=None)
         if m.time == "continuous" and m.method == "zoh":
             # The input part of the exact affine map does not depend on x, so it
             # is done for all times in one product; only A_d x stays in the loop.
+            assert m.discrete is not None  # zoh is affine: _model discretised it (else _ready raised its time_error)
             Ad, Bd, cd = m.discrete
             drive = inputs @ Bd.T + cd
             AdT = Ad.T

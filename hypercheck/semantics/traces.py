@@ -94,7 +94,7 @@ def init_violations(system: System, x0: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(x0).all(axis=-1, keepdims=True), out, np.inf)
 
 
-def outside_initial_set(system: System, x0: np.ndarray, tol: float = TOLERANCE) -> np.ndarray:
+def outside_initial_set(system: System, x0: np.ndarray, tol: float = TOLERANCE) -> np.ndarray | np.bool_:
     """Mask of the starts ``x0 (..., nx)`` outside the initial set (a bound or a row off by more than ``tol``)."""
     return (init_violations(system, x0) > tol).any(axis=-1)
 
