@@ -9,6 +9,7 @@ import stat
 import sys
 from importlib import resources
 from pathlib import Path
+from types import FrameType
 
 import lark
 from lark import Token, Transformer, v_args
@@ -441,6 +442,7 @@ def _hint_for(e: lark.UnexpectedInput, text: str) -> str | None:
     if word is not None:
         return A.stl_hint(word)
     if isinstance(e, lark.UnexpectedCharacters):
+        assert e.pos_in_stream is not None  # a character lark could not lex has its position
         ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else ""
         if ch in _HINT_UNICODE:
             return f"write '{_HINT_UNICODE[ch]}' instead of '{ch}'"
@@ -540,6 +542,7 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
 
 def _stack_depth() -> int:
     """Frames on the stack now."""
+    frame: FrameType | None
     depth, frame = 0, sys._getframe()
     while frame is not None:
         depth, frame = depth + 1, frame.f_back
@@ -562,6 +565,7 @@ def _syntax_error(e: lark.UnexpectedInput, text: str, parser: lark.Lark) -> Spec
     terminals = {t.name: t for t in parser.terminals}
     if isinstance(e, lark.UnexpectedToken):
         tok = e.token
+        span: Span | None
         if tok.type == "$END":
             line, col = _end_position(text)
             msg = "unexpected end of file"
@@ -574,6 +578,7 @@ def _syntax_error(e: lark.UnexpectedInput, text: str, parser: lark.Lark) -> Spec
             msg += f"; expected {expected}"
         return SpecSyntaxError(msg, span, hint)
     if isinstance(e, lark.UnexpectedCharacters):
+        assert e.pos_in_stream is not None  # a character lark could not lex has its position
         ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else "?"
         span = Span(e.line, e.column, e.line, e.column + 1)
         return SpecSyntaxError(f"unexpected character {ch!r}", span, hint)

@@ -100,10 +100,10 @@ def _expr(n) -> str:
         case A.Iff(l, r):
             return f"{expr_text(l, IMPLIES)} <-> {expr_text(r, IMPLIES)}"
         case A.Expansion(kind, names, is_tuple, source, body):
-            b = ", ".join(x.id for x in names)
+            bound = ", ".join(x.id for x in names)  # not b: b is a node in the cases above
             if is_tuple:
-                b = f"({b})"
-            return f"{kind} {b} in {list_text(source)}: {expr_text(body)}"
+                bound = f"({bound})"
+            return f"{kind} {bound} in {list_text(source)}: {expr_text(body)}"
     raise TypeError(f"cannot print {n!r}")
 
 
@@ -148,8 +148,10 @@ def _system_item(it) -> str:
             parts = []
             for u in items:
                 if u.domain == "real":
+                    assert u.interval is not None  # the parser gives a real input its interval
                     parts.append(f"{u.name.id} in {interval_text(u.interval)}")
                 elif u.domain == "int":
+                    assert u.interval is not None  # the parser gives an integer input its interval
                     parts.append(f"{u.name.id} in int {interval_text(u.interval)}")
                 else:
                     parts.append(f"{u.name.id} in {{{', '.join(expr_text(v) for v in u.values)}}}")

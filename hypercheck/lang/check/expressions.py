@@ -71,10 +71,10 @@ def scalar(scope: Scope, n: A.Node, env: dict[str, Value], allow: frozenset[str]
             return C.Const(v)
         case A.Name(i):
             if i in env:
-                v = env[i]
-                if isinstance(v, NumberVal):
-                    return C.Const(v.value)
-                scope.fail(f"'{i}' is {_describe(v)}, not a number", n.span)
+                val = env[i]  # not v: v is Number(v)'s float above
+                if isinstance(val, NumberVal):
+                    return C.Const(val.value)
+                scope.fail(f"'{i}' is {_describe(val)}, not a number", n.span)
             if i in scope.states and "x" in allow:
                 return C.Var("x", scope.states[i])
             if i in scope.inputs and "u" in allow:
@@ -176,7 +176,8 @@ def trace_vector(scope: Scope, ref: A.TraceRef, env: dict[str, Value]) -> tuple[
     if f in scope.states:
         return (C.Var("x", scope.states[f], v.index),)
     if f in scope.outputs:
-        return tuple(substitute(e, lambda var, q=v.index: C.Var(var.kind, var.index, q)) for e in scope.outputs[f])
+        q = v.index  # the trace's position, for every output row (a lambda default mypy cannot type)
+        return tuple(substitute(e, lambda var: C.Var(var.kind, var.index, q)) for e in scope.outputs[f])
     if f in scope.inputs:
         scope.fail(
             f"input '{f}' cannot be used in a predicate; predicates are over states and outputs",

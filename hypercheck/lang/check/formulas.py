@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import fields, is_dataclass, replace
+from typing import Any, cast
 
 from ... import core as C
 from ...core.expr import evaluate_const, variables
@@ -30,12 +31,13 @@ def formula(scope: Scope, n: A.Node, env: dict[str, Value], stack: tuple[str, ..
             return C.And(formulas(scope, args, env, stack))
         case A.Or(args):
             return C.Or(formulas(scope, args, env, stack))
+        # fa, fb, not a, b: a is a syntax node in the cases above
         case A.Implies(l, r):
-            a, b = formulas(scope, (l, r), env, stack)
-            return C.Or((C.Not(a), b), implication=label(l, env))
+            fa, fb = formulas(scope, (l, r), env, stack)
+            return C.Or((C.Not(fa), fb), implication=label(l, env))
         case A.Iff(l, r):
-            a, b = formulas(scope, (l, r), env, stack)
-            return C.Or((C.And((a, b)), C.And((C.Not(a), C.Not(b)))))
+            fa, fb = formulas(scope, (l, r), env, stack)
+            return C.Or((C.And((fa, fb)), C.And((C.Not(fa), C.Not(fb)))))
         case A.Eventually(iv, a):
             lo, hi = time_interval(scope, iv, env)
             return C.Eventually(lo, hi, formula(scope, a, env, stack))
@@ -44,8 +46,8 @@ def formula(scope: Scope, n: A.Node, env: dict[str, Value], stack: tuple[str, ..
             return C.Always(lo, hi, formula(scope, a, env, stack))
         case A.Until(iv, l, r):
             lo, hi = time_interval(scope, iv, env)
-            a, b = formulas(scope, (l, r), env, stack)
-            return C.Until(lo, hi, a, b)
+            fa, fb = formulas(scope, (l, r), env, stack)
+            return C.Until(lo, hi, fa, fb)
         case A.Compare():
             return compare(scope, n, env)
         case A.Member(subject, reg, negated):
@@ -84,7 +86,7 @@ def label(n: A.Node, env: dict[str, Value]) -> str:
         if isinstance(x, A.TraceRef) and not isinstance(env.get(x.trace.id), TraceVal):
             return x
         if isinstance(x, A.Member) and isinstance(x.region, A.Name) and not isinstance(
-                env.get(x.region.id, RegionVal(None)), RegionVal):
+                env.get(x.region.id, RegionVal(None)), RegionVal):  # type: ignore[arg-type]  # a default only its type is looked at
             return replace(x, subject=rename(x.subject))
         if isinstance(x, A.Name) and x.id in env:
             v = env[x.id]
@@ -112,7 +114,7 @@ def label(n: A.Node, env: dict[str, Value]) -> str:
 
 
 def compare(scope: Scope, n: A.Compare, env) -> C.Formula:
-    atoms = []
+    atoms: list[C.Formula] = []
     for op, l, r in zip(n.ops, n.operands, n.operands[1:]):
         text = label(A.Compare((op,), (l, r)), env)
         if op in ("==", "!="):
@@ -197,7 +199,7 @@ def value(scope: Scope, n: A.Node, env: dict[str, Value]) -> Value:
         if n.id in scope.regions:
             return RegionVal(scope.regions[n.id])
         if n.id in scope.params or n.id in CONSTANTS:
-            return NumberVal(scope.params.get(n.id, CONSTANTS.get(n.id)))
+            return NumberVal(cast(float, scope.params.get(n.id, CONSTANTS.get(n.id))))  # in one of them: just checked
         scope.fail(f"unknown name '{n.id}'", n.span, _suggest(n.id, list(env) + list(scope.regions)))
     if isinstance(n, (A.Box, A.Polytope, A.Union_)):
         return RegionVal(region(scope, n, region_text(n), env))
@@ -329,17 +331,18 @@ def parameter_uses(scope: Scope, f: str, _visiting: frozenset[str] = frozenset()
                 continue
             case A.Expansion(_, names, _, source, body):
                 # List elements are whatever the body makes of the binder: only their sub-expressions are numbers.
-                srcs = [source]
+                # A list's items are nodes or, nested, lists.
+                srcs: list[A.Node | A.ListLit | A.ListCall] = [source]
                 while srcs:
-                    s = srcs.pop()
-                    if isinstance(s, A.ListLit):
-                        srcs.extend(i for i in s.items if isinstance(i, (A.ListLit, A.ListCall)))
-                        for i in s.items:
+                    lst = srcs.pop()  # not s: s is a node above
+                    if isinstance(lst, A.ListLit):
+                        srcs.extend(i for i in lst.items if isinstance(i, (A.ListLit, A.ListCall)))
+                        for i in lst.items:
                             if not isinstance(i, (A.Name, A.ListLit, A.ListCall)):
                                 visit(i)
-                    elif isinstance(s, A.ListCall):
-                        for a in s.args:
-                            (srcs.append if isinstance(a, (A.ListLit, A.ListCall)) else visit)(a)
+                    elif isinstance(lst, A.ListCall):
+                        for arg in lst.args:  # not a: a is a node above
+                            (srcs.append if isinstance(arg, (A.ListLit, A.ListCall)) else visit)(arg)
                 visit(body, hidden | {m.id for m in names}, True)
                 continue
         if not is_dataclass(x) or isinstance(x, type):
@@ -367,17 +370,17 @@ def list_values(scope: Scope, src, env) -> list[Value]:
                 if len(args) != 2 or not isinstance(args[0], (A.ListLit, A.ListCall)) or isinstance(
                         args[1], (A.ListLit, A.ListCall)):
                     scope.fail(f"{fn}(list, k) takes a list and a count", src.span)
-                items = list_values(scope, args[0], env)
+                elems = list_values(scope, args[0], env)  # not items: ListLit(items) binds syntax nodes above
                 k = const_int(scope, args[1], f"the count of {fn}", env=env, unit="")
-                if k > len(items):
-                    scope.fail(f"{fn} of {len(items)} elements taken {k} at a time is empty", args[1].span)
-                count = math.comb(len(items), k) if fn == "combinations" else math.perm(len(items), k)
+                if k > len(elems):
+                    scope.fail(f"{fn} of {len(elems)} elements taken {k} at a time is empty", args[1].span)
+                count = math.comb(len(elems), k) if fn == "combinations" else math.perm(len(elems), k)
                 if count > MAX_EXPANSION_NODES:
-                    scope.fail(f"{fn} of {len(items)} elements taken {k} at a time has {count:,} elements,"
+                    scope.fail(f"{fn} of {len(elems)} elements taken {k} at a time has {count:,} elements,"
                                f" more than an expansion may build ({MAX_EXPANSION_NODES:,})", src.span,
                                "use fewer elements or a smaller count")
                 gen = itertools.combinations if fn == "combinations" else itertools.permutations
-                return [TupleVal(tuple(c)) for c in gen(items, k)]
+                return [TupleVal(tuple(c)) for c in gen(elems, k)]
             # zip
             lists = []
             for a in args:
@@ -422,6 +425,7 @@ def syntax_size(scope: Scope, n: A.Node) -> int:
     """The number of syntax nodes in ``n`` (counted once per node, without recursion)."""
     key = id(n)
     if key not in scope.sizes:
+        stack: list[Any]  # syntax nodes and the dataclasses inside them (items, intervals)
         count, stack = 0, [n]
         while stack:
             x = stack.pop()

@@ -54,13 +54,14 @@ def region(scope: Scope, r: A.Region, name: str, env: dict[str, Value] | None = 
         case _:
             raise TypeError(r)
     if region.output is not None:
-        out = region.output
-        if out not in scope.outputs and out not in scope.states:
-            scope.fail(f"unknown output '{out}'", r.output.span,
-                       _suggest(out, list(scope.outputs) + list(scope.states)))
-        odim = len(scope.outputs[out]) if out in scope.outputs else 1
+        oname = region.output  # not out: out is the A.Name of the cases above
+        if oname not in scope.outputs and oname not in scope.states:
+            assert not isinstance(r, A.Union_) and r.output is not None  # only a box or a polytope names an output
+            scope.fail(f"unknown output '{oname}'", r.output.span,
+                       _suggest(oname, list(scope.outputs) + list(scope.states)))
+        odim = len(scope.outputs[oname]) if oname in scope.outputs else 1
         if odim != region.dim:
-            scope.fail(f"region {name} has {region.dim} dimension(s) but output '{out}' has {odim}", r.span)
+            scope.fail(f"region {name} has {region.dim} dimension(s) but output '{oname}' has {odim}", r.span)
     return region
 
 
@@ -116,6 +117,7 @@ def region_atom(vec: tuple[C.Expr, ...], region: C.Region, subj: str) -> C.Formu
                         continue
                     term = C.Binary("*", C.Const(c), y)
                     ay = term if ay is None else C.Binary("+", ay, term)
+                assert ay is not None  # a polytope's row has a non-zero coefficient (_unit_row)
                 rows.append(C.Binary("-", C.Const(b), ay))
             return C.Atom(C.AtomKind.REGION, tuple(rows), False, label)
         case "union":

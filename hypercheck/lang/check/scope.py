@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass, fields
-from typing import Callable, Union
+from typing import Callable, NoReturn, Union
 
 import numpy as np
 
@@ -114,7 +114,7 @@ class Scope:
         self.region_leaves: dict[int, tuple] = {}  # id(region) -> (it, the boxes and polytopes it flattens to)
         self.sizes: dict[int, int] = {}  # id(syntax node) -> its number of nodes, for bodies expanded
 
-    def fail(self, message: str, span: Span | None, hint: str | None = None):
+    def fail(self, message: str, span: Span | None, hint: str | None = None) -> NoReturn:
         self.errors.append(SpecError(message, span, hint))
         raise _Abort
 

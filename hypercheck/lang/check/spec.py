@@ -8,6 +8,7 @@ then the objective) and for reporting each independent mistake once.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ... import core as C
 from ...errors import SpecErrors, SpecWarning
@@ -86,9 +87,9 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
                     scope.attempt(scope.fail, f"trace variable '{nm.id}' is quantified twice", nm.span)
                     continue
                 if nm.id in scope.declared:
-                    kind, _ = scope.declared[nm.id]
-                    article = "an" if kind[0] in "aeiou" else "a"
-                    scope.attempt(scope.fail, f"trace variable '{nm.id}' has the name of {article} {kind}", nm.span)
+                    what, _ = scope.declared[nm.id]  # not kind: kind is a declaration class above
+                    article = "an" if what[0] in "aeiou" else "a"
+                    scope.attempt(scope.fail, f"trace variable '{nm.id}' has the name of {article} {what}", nm.span)
                     continue
                 env[nm.id] = TraceVal(len(prefix), nm.id)
                 prefix.append(C.Quantifier(q.kind, nm.id))
@@ -111,10 +112,10 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
                               f"raise the horizon to at least {d} or shorten the intervals")
     checked_objective = None
     od = (by_kind.get(A.ObjectiveDecl) or [None])[0]
-    for name, d in scope.defines.items():
+    for name, define in scope.defines.items():  # not d: d is the formula's depth above
         if name not in scope.used_defines:
             scope.warnings.append(SpecWarning(
-                f"definition '{name}' is never used, so its body was not checked", d.name.span))
+                f"definition '{name}' is never used, so its body was not checked", define.name.span))
     if od is not None and systems:
         checked_objective = too_deep_at(scope, od.span, objective, scope, od, env, body)
     if scope.tolerance is None and scope.tolerance_needed_at is not None:
@@ -144,7 +145,7 @@ def too_deep_at(scope: Scope, span, fn, *args):
 
 
 def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
-    values = {}
+    values: dict[str, Any] = {}  # by option name: a word, an integer or a number, as each field of Options takes
     for od in decls:
         name = od.name.id
         if name not in OPTION_NAMES:

@@ -63,13 +63,14 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
                 e = scope.attempt(scalar, scope, value, {}, frozenset({"x", "u"}))
                 if e is not None:
                     updates[i] = (e, it)
-            case A.StepDecl(value, method):
+            case A.StepDecl(value, method_name):  # not method: that is the core's below
                 h = scope.attempt(const, scope, value, "the step")
                 if h is not None and h <= 0:
                     scope.attempt(scope.fail, f"the step must be positive, not {h:g}", value.span)
-                m = method.id if method else "rk4"
+                m = method_name.id if method_name else "rk4"
                 if m not in METHODS:
-                    scope.attempt(scope.fail, f"unknown integration method '{m}'", method.span,
+                    assert method_name is not None  # the default, rk4, is a method
+                    scope.attempt(scope.fail, f"unknown integration method '{m}'", method_name.span,
                                   "choose one of: " + ", ".join(METHODS))
                 if step is not None:
                     scope.attempt(scope.fail, "the step is declared twice", it.span)
@@ -91,12 +92,12 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
     # A black box: a simulator and no equations at all. Its time is discrete unless a step gives its period.
     black_box = sd.simulator is not None and not kinds
     continuous = kinds == {True} or (black_box and step is not None)
-    for name, i in scope.states.items():
+    for state, i in scope.states.items():  # not name: name is an A.Name above
         if black_box:
             break
-        if i not in updates and not any(isinstance(it, A.Update) and it.name.id == name for it in sd.items):
-            scope.attempt(scope.fail, f"state '{name}' has no update", sd.name.span,
-                          f"add 'next {name} = ...' (or 'der {name} = ...' for continuous time)")
+        if i not in updates and not any(isinstance(it, A.Update) and it.name.id == state for it in sd.items):
+            scope.attempt(scope.fail, f"state '{state}' has no update", sd.name.span,
+                          f"add 'next {state} = ...' (or 'der {state} = ...' for continuous time)")
     method = None
     h = None
     if black_box:
@@ -127,7 +128,7 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
     return C.System(
         name=sd.name.id, states=tuple(state_decls), inputs=tuple(input_decls), update=update, init=init,
         outputs=tuple(C.Output(k, v) for k, v in scope.outputs.items()),
-        time="continuous" if continuous else "discrete", step=h, method=method,
+        time="continuous" if continuous else "discrete", step=h, method=method,  # type: ignore[arg-type]  # a name of METHODS: any other was an error, and no system is made
         simulator=simulator, simulator_span=sd.simulator.span if sd.simulator is not None else None,
     )
 
@@ -155,6 +156,7 @@ def input_item(scope: Scope, u: A.InputItem) -> C.InputDecl:
     if u.domain == "set":
         vals = sorted({const(scope, v, f"a value of input '{name}'") for v in u.values})
         return C.InputDecl(name, vals[0], vals[-1], "set", tuple(vals))
+    assert u.interval is not None  # the parser gives a real or an integer input its interval
     lo, hi = interval(scope, u.interval, f"input '{name}'")
     if u.domain == "int":
         if math.ceil(lo) > math.floor(hi):
@@ -188,10 +190,11 @@ def init_set(scope: Scope, items, sd: A.SystemDecl, states: list[C.StateDecl]) -
                     i = scope.states[name.id]
                     if pinned[i]:
                         scope.fail(f"the initial value of '{name.id}' is given twice", it.span)
+                    # it.value, it.interval: value itself, with the type of its own case
                     if isinstance(it, A.InitPoint):
-                        a = b = const(scope, value, f"the initial value of '{name.id}'")
+                        a = b = const(scope, it.value, f"the initial value of '{name.id}'")
                     else:
-                        a, b = interval(scope, value, f"the initial value of '{name.id}'")
+                        a, b = interval(scope, it.interval, f"the initial value of '{name.id}'")
                     s = states[i]
                     if a < s.lo or b > s.hi:
                         shown = f"{a:g}" if a == b else f"[{a:g}, {b:g}]"
