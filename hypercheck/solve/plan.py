@@ -593,7 +593,6 @@ class Planner:
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
         more_robust = problem.objective is not None and not optimise_cost
         small_steps = rejected = stalled = 0
-        reserve = 0.0  # the last robustness step's linearisation error (its predicted margin above the true one)
         last_x = None
         if feasible and not (optimise_cost or more_robust):
             iterations = 0  # the start is already a plan, and any plan will do
@@ -620,10 +619,11 @@ class Planner:
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
-                # While no plan is known, the step may stop at the first solution whose predicted
-                # margin clears the floor by the last step's linearisation error: one that only
-                # reaches the floor in the model lands below it on the true dynamics.
-                target = None if feasible else -(margin_floor(problem.min_robustness) + reserve)
+                # While no plan is known, the step may stop at the first solution predicted to reach
+                # the margin floor (the objective is the margin negated). Asking it to clear the floor
+                # by the last step's linearisation error as well was measured: 3-anonymity took 2.7x
+                # the CPU, and no failing pre-opacity start was rescued.
+                target = None if feasible else -margin_floor(problem.min_robustness)
                 hint = Hint(last_x, target, max(1e-2 * abs(cur.robustness), EPS))
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
             res = step.res
@@ -650,8 +650,6 @@ class Planner:
                     or problem.min_robustness - EPS <= -bound < floor)
                 stalled = stalled + 1 if stuck else 0
             new, t_val = self._evaluate(step)
-            if not cost_phase and np.isfinite(new.robustness):
-                reserve = max(0.0, -res.objective - new.robustness)  # predicted margin above the true one
             if cost_phase:
                 ok = self._good(new) and new.cost is not None
                 assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
