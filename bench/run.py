@@ -25,6 +25,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
+import acceptance_bench  # noqa: E402
 import casestudy_bench  # noqa: E402
 import falsification_vs_psy  # noqa: E402
 import falsify_bench  # noqa: E402
@@ -60,6 +61,7 @@ SECTIONS = [
     ("stlpy", _stlpy_section),
     ("case studies", casestudy_bench.run),
     ("reliability", reliability_bench.run),
+    ("acceptance", acceptance_bench.run),
     ("proofs", proof_bench.run),
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),
