@@ -165,7 +165,7 @@ def _task_alone(spec, time_limit: float) -> tuple[str, str, float]:
     """What planning the first trace's own conjuncts gives (the other traces fixed): status, message, CPU s."""
     from hypercheck import core as C
     from hypercheck.solve.limits import Limits
-    from hypercheck.solve.plan import solve_plan
+    from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]
