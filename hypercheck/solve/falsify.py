@@ -88,6 +88,27 @@ class _Param:
         return u, x0
 
 
+FAR = 1e6  # what a non-finite state reads as to the monitor, and the penalty of a non-finite distance
+
+
+def _trace_penalty(system: C.System, traces: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(states the monitor can read, penalty)`` of candidates: states ``(S, m, N+1, nx)``, initial states ``(S, m, nx)``.
+
+    The penalty is how far each candidate is from being traces of the system, beyond the
+    tolerance that decides it (so what a search finds is what ``is_trace`` accepts): 0 for
+    traces of the system, :data:`FAR` where the distance is not finite. Non-finite states read
+    as +-``FAR``, which the monitor evaluates without nan.
+    """
+    with np.errstate(all="ignore"):
+        clean = np.nan_to_num(traces, nan=FAR, posinf=FAR, neginf=-FAR)
+        lo = np.array([s.lo for s in system.states])
+        hi = np.array([s.hi for s in system.states])
+        out = np.maximum(lo - traces, 0) + np.maximum(traces - hi, 0)
+        penalty = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
+        penalty = penalty + np.maximum(init_violations(system, x0) - TOLERANCE, 0.0).sum(axis=(1, 2))
+    return clean, np.where(np.isfinite(penalty), penalty, FAR)
+
+
 def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *, seed: int = 0,
             generations: int = GENERATIONS, stop: Callable[[], object] | None = None) -> Falsification:
     """A search for an assignment of the ``free`` positions that makes ``body`` false.
@@ -118,23 +139,15 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
                 out.append(traces[:, free.index(q)])
         return out
 
-    lo_s = np.array([s.lo for s in sysm.states])
-    hi_s = np.array([s.hi for s in sysm.states])
-
     evaluations = 0  # simulations run (scipy's nfev counts the vectorised calls instead)
 
     def value(X):
         nonlocal evaluations
         evaluations += X.shape[1]
         _, x0, tr = rollout_population(X)
+        clean, viol = _trace_penalty(sysm, tr, x0)
         with np.errstate(all="ignore"):
-            r = monitor_robustness(body, signals(np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)))[:, 0]
-            # How far each candidate is from being a trace of the system: beyond the tolerance that
-            # decides it, so that what the search finds is what is_trace accepts.
-            out = np.maximum(lo_s - tr, 0) + np.maximum(tr - hi_s, 0)
-            viol = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
-            viol = viol + np.maximum(init_violations(sysm, x0) - TOLERANCE, 0.0).sum(axis=(1, 2))
-        viol = np.where(np.isfinite(viol), viol, 1e6)
+            r = monitor_robustness(body, signals(clean))[:, 0]
         return np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
 
     rng = np.random.default_rng(seed)
@@ -196,14 +209,8 @@ def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
         # comes back all nan with its message: it is no trace of the system, and the search goes on.
         run = simulate_each(system, x0.reshape(S * m, -1), u.reshape(S * m, N, -1))
         tr = run.traces.reshape(S, m, N + 1, -1)
-        clean = np.nan_to_num(tr, nan=1e6, posinf=1e6, neginf=-1e6)
+        clean, viol = _trace_penalty(system, tr, x0)
         r = monitor_robustness(body, [clean[:, q] for q in range(m)])[:, 0]
-        lo = np.array([s.lo for s in system.states])
-        hi = np.array([s.hi for s in system.states])
-        out = np.maximum(lo - tr, 0) + np.maximum(tr - hi, 0)
-        viol = np.maximum(out - TOLERANCE, 0.0).sum(axis=(1, 2, 3))
-        viol = viol + np.maximum(init_violations(system, x0) - TOLERANCE, 0.0).sum(axis=(1, 2))
-    viol = np.where(np.isfinite(viol), viol, 1e6)
     violated = (viol == 0) & (r <= 0)
     if violated.any():  # robustness 0 decides nothing: the Boolean semantics does
         idx = np.nonzero(violated)[0]
