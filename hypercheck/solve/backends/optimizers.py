@@ -23,6 +23,7 @@ import numpy as np
 from scipy import optimize
 
 from ...errors import UsageError
+from .scipy_de import minimise_de
 
 OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
 
@@ -85,9 +86,9 @@ def _de(fun, bounds, seed, population):
     rng = np.random.default_rng(seed)
     S = max(population, 5)
     init = bounds[:, 0] + rng.random((S, len(bounds))) * (bounds[:, 1] - bounds[:, 0])
-    optimize.differential_evolution(
-        lambda x: _finite(fun(np.atleast_2d(x.T))), bounds=list(map(tuple, bounds)), init=init,
-        maxiter=10**9, seed=seed, polish=False, vectorized=True, updating="deferred", tol=0.0)
+    # The one differential-evolution wrapper (verify's falsifier uses it too); it runs until the
+    # budget inside ``fun`` ends it. ``fun`` takes rows of candidates, the wrapper columns.
+    minimise_de(lambda x: _finite(fun(x.T)), bounds, init=init, maxiter=10**9, seed=seed)
 
 
 def _dual_annealing(fun, bounds, seed, population):
