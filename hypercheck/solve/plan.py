@@ -59,6 +59,24 @@ from .verdict import SynthStatus
 
 EPS = tolerances.MARGIN  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
+# The trust region's ratio test (actual over predicted improvement, on the true dynamics): below
+# SHRINK_BELOW the region halves, above GROW_ABOVE it doubles (up to the whole range); the
+# linearisation gives up when it is below SMALLEST_TRUST of every range.
+SHRINK_BELOW = 0.25
+GROW_ABOVE = 0.75
+SMALLEST_TRUST = 1e-4
+# A step is accepted only for a true improvement above MIN_GAIN (below, it is rounding); a
+# predicted improvement below MIN_PREDICTED makes the ratio a sign test.
+MIN_GAIN = 1e-9
+MIN_PREDICTED = 1e-12
+# How much each linearised step asks before it stops early (it needs a good step, not the
+# optimum of its model): the objective predicted STEP_COST_CUT lower (relative), within an
+# absolute gap of STEP_COST_GAP, or a robustness gap of STEP_ROBUSTNESS_GAP (relative).
+STEP_COST_CUT = 1e-2
+STEP_COST_GAP = 1e-3
+STEP_ROBUSTNESS_GAP = 1e-2
+# Converged once two accepted steps running improve by less than CONVERGED (relative).
+CONVERGED = 1e-3
 # A linearisation without a plan stops when, STALL_STEPS steps running, its MILP's own bound on
 # the margin is less than STALL_FRACTION of the way from the current robustness to a plan: at that
 # rate the iteration budget is not going to reach one (a local optimum below a plan's robustness).
@@ -615,7 +633,7 @@ class Planner:
                 assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
                 floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
-                hint = Hint(last_x, cur.cost - 1e-2 * scale, 1e-3 * scale)
+                hint = Hint(last_x, cur.cost - STEP_COST_CUT * scale, STEP_COST_GAP * scale)
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
@@ -624,13 +642,13 @@ class Planner:
                 # by the last step's linearisation error as well was measured: 3-anonymity took 2.7x
                 # the CPU, and no failing pre-opacity start was rescued.
                 target = None if feasible else -margin_floor(problem.min_robustness)
-                hint = Hint(last_x, target, max(1e-2 * abs(cur.robustness), EPS))
+                hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS))
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
             res = step.res
             if not res.has_solution:
                 self._record(step, accepted=False, note="no solution of the linearisation; trust region shrunk")
                 radius = radius / 2
-                if np.all(radius < 1e-4 * width):
+                if np.all(radius < SMALLEST_TRUST * width):
                     break
                 continue
             assert res.objective is not None  # a solution comes with its objective
@@ -658,11 +676,11 @@ class Planner:
             else:
                 actual = new.robustness - cur.robustness
                 predicted = -res.objective - cur.robustness
-            ratio = actual / predicted if predicted > 1e-12 else (1.0 if actual > 0 else -1.0)
+            ratio = actual / predicted if predicted > MIN_PREDICTED else (1.0 if actual > 0 else -1.0)
             # Once a plan is known, a step must keep one: a more robust rollout that is not a
             # trace of the system (it leaves the state bounds) is no progress.
-            accepted = actual > 1e-9 and (not feasible or self._good(new))
-            if not accepted and ratio > 0.25:
+            accepted = actual > MIN_GAIN and (not feasible or self._good(new))
+            if not accepted and ratio > SHRINK_BELOW:
                 ratio = 0.0  # a rejected step shrinks the trust region
             self._record(step, new, t_val, accepted=accepted)
             rejected = 0 if accepted else rejected + 1
@@ -670,9 +688,9 @@ class Planner:
                 cur = new
                 last_x = res.x
             # Trust the model more where it predicted well, less where it did not.
-            if ratio < 0.25:
+            if ratio < SHRINK_BELOW:
                 radius = radius / 2
-            elif ratio > 0.75:
+            elif ratio > GROW_ABOVE:
                 radius = np.minimum(radius * 2, width)
             if self._good(cur):
                 if not feasible:
@@ -686,21 +704,21 @@ class Planner:
                     assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
                     if cur.cost is not None and (best.cost is None or cur.cost < best.cost):
                         best = cur
-                    scale = max(abs(cur.cost), 1e-9)
+                    scale = max(abs(cur.cost), MIN_GAIN)
                 elif cur.robustness > best.robustness:
                     best = cur
-                    scale = max(abs(cur.robustness), 1e-9)
+                    scale = max(abs(cur.robustness), MIN_GAIN)
                 else:
                     scale = 1.0
                 if accepted:
-                    small_steps = small_steps + 1 if actual / scale < 1e-3 else 0
+                    small_steps = small_steps + 1 if actual / scale < CONVERGED else 0
                 # Converged: improvements have become negligible, or the model failed twice in a row
                 # (its trust region is then a quarter of what it was; the plan in hand is kept).
                 if small_steps >= 2 or rejected >= 2:
                     break
             elif stalled >= STALL_STEPS:
                 break
-            if np.all(radius < 1e-4 * width):
+            if np.all(radius < SMALLEST_TRUST * width):
                 break
         if best is not None:
             return self._out(S.PLAN, True, "plan found by sequential linearisation", best, linearised=True)
