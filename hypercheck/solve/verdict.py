@@ -5,6 +5,14 @@ check ends in a :class:`Verdict` known with a :class:`Certainty`; each trace an
 outcome shows has a :class:`TraceRole`; a spec's ``expect`` clause is an
 :class:`Expect`.  Presentation (JSON, reports, pictures, the regression runner)
 reads these values; it never decides them.
+
+``How`` and ``Certainty`` are kept apart on purpose: ``How`` is synth's account of a
+plan's evidence (a validated witness, proved against every universal trace, on a
+boundary, only no counterexample found, or the linearisation's failure), which the JSON
+and the report show as ``how``; ``Certainty`` is the one scale every command is ranked
+on (proved > witness > no counterexample found > unknown; ``exact`` for the monitor).
+A synthesis has both: :func:`synth_certainty` maps its ``How`` onto the common scale,
+and that mapping is the only place where the two meet.
 """
 
 from __future__ import annotations
