@@ -16,8 +16,9 @@ are of a warm process; a start that overruns its budget by far is killed and the
 worker replaced):
 
 1. the task of `a` alone (the conjuncts of the body that mention `a` only, the
-   other traces fixed) is planned, bounded by the time limit.  A start counts only
-   if that gives a validated plan; otherwise the table says what it gave.
+   other traces fixed) is planned, bounded by the time limit.  A start is left out
+   only when that is proved infeasible; one the planner merely fails to plan counts
+   (a failure to plan proves nothing).  The table says what it gave.
 2. ``api.synth`` (``api.verify`` for the walker) runs with ``time_limit`` set to
    ``--time-limit`` (the whole run's budget, passed through the API's limits); CPU
    seconds (``time.process_time`` of the worker) and wall seconds are taken around
@@ -206,7 +207,7 @@ def _run_start(key: str, x0, time_limit: float, task_limit: float) -> dict:
         res["task"] = _task_alone(spec, task_limit)
     except Exception as exc:  # noqa: BLE001 - reported, never hidden
         res["task"] = ("error", f"{type(exc).__name__}: {exc}", float("nan"))
-    if res["task"][0] != "plan":
+    if res["task"][0] == "infeasible":  # proved: no plan of a's own task exists from this start
         res["counted"] = False
         return res
     c0, w0 = time.process_time(), time.perf_counter()
@@ -405,8 +406,8 @@ def _section(seed, chosen, counts, offs, results, time_limit, total, starts=None
              + (f" --cases {' '.join(c.key for c in chosen)}" if len(chosen) < len(CASES) else "")
              + (f" --starts {starts}" if starts is not None else "") + "`). "
              "Starts: the spec's initial state plus offsets drawn from the seed (positions uniform in +-0.2, heading in"
-             " +-0.1), case `k` of a row takes offset `k`. A start counts when the task of `a` alone (its own"
-             " conjuncts, the other traces fixed) gives a validated plan. A success is a plan re-simulated and"
+             " +-0.1), case `k` of a row takes offset `k`. A start is left out only when the task of `a` alone"
+             " (its own conjuncts, the other traces fixed) is proved infeasible. A success is a plan re-simulated and"
              " re-checked by the monitor against the spec's body here, with the paper's picture on its traces"
              " (pre-opacity: `a` enters A4, `b` never does and ends in A5; K-anonymity: at every premise time the K"
              " traces are at one place (the chain of `==`) and reach K distinct destinations within 4 steps); for distinguishability"
@@ -463,7 +464,7 @@ def _section(seed, chosen, counts, offs, results, time_limit, total, starts=None
                          + f" ({min(cpu):.2f}-{max(cpu):.2f} CPU s)")
     if tasks:
         lines += ["", "The task of `a` alone, per case (what planning it gave, over the starts drawn): "
-                  + "; ".join(tasks) + ". Only a start whose task alone gave `plan` is counted."]
+                  + "; ".join(tasks) + ". Only a start whose task alone is proved `infeasible` is left out."]
     walker = [c for c in chosen if c.kind == "verify"]
     for case in walker:
         rs = results.get(case.key, [])
