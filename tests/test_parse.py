@@ -346,6 +346,7 @@ def spec_files():
     return st.builds(A.SpecFile, st.lists(items, max_size=5).map(tuple))
 
 
+@pytest.mark.slow  # 20 examples took 1.05-1.11 CPU s under load; whole specs (below) round-trip expressions too
 @settings(max_examples=lanes.examples(400), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(exprs)
 def test_round_trip_of_expressions(e):
