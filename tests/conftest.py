@@ -51,7 +51,7 @@ def pytest_unconfigure(config):
 
 import pytest  # noqa: E402
 
-from hypercheck.core import SOLVERS  # noqa: E402
+from hypercheck.options import SOLVERS  # noqa: E402
 
 
 def pytest_report_header(config):

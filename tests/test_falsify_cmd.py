@@ -16,10 +16,8 @@ import pytest
 
 from hypercheck import api
 from hypercheck.cli import main
-from hypercheck.cli.commands import OPTIMIZER_CHOICES
 from hypercheck.semantics import simulate as sim_module
 from hypercheck.solve import falsify as falsify_module
-from hypercheck.solve.backends.optimizers import OPTIMIZERS
 from hypercheck.solve.progress import listening
 from hypercheck.solve.verdict import Certainty, TraceRole, Verdict
 from test_reports import SCHEMA, _check
@@ -58,10 +56,6 @@ def walk(c) -> object:
 def rollout_by_hand(x0: float, u: np.ndarray) -> np.ndarray:
     """The walker's states, independently of the simulator: x0 followed by the running sums of u."""
     return np.concatenate([[x0], x0 + np.cumsum(u)])
-
-
-def test_the_command_offers_the_optimizers_there_are():
-    assert OPTIMIZER_CHOICES == OPTIMIZERS
 
 
 @pytest.mark.parametrize("optimizer", sorted(KNOWN))

@@ -67,20 +67,6 @@ def test_check_loads_neither_monitor_nor_solve_stages_nor_plots():
         assert not _loaded(modules, name), f"hypercheck check imported {name}"
 
 
-def test_the_parsers_solver_choices_are_the_cores():
-    from hypercheck import core
-    from hypercheck.cli.commands import SOLVER_CHOICES
-
-    assert SOLVER_CHOICES == core.SOLVERS
-
-
-def test_the_parsers_largest_seed_and_node_limit_are_the_cores():
-    from hypercheck import core
-    from hypercheck.cli.commands import NODE_LIMIT_MAX, SEED_MAX
-
-    assert (SEED_MAX, NODE_LIMIT_MAX) == (core.SEED_MAX, core.NODE_LIMIT_MAX)
-
-
 def test_the_package_facade_is_there_on_first_use():
     out = subprocess.run([sys.executable, "-c", "import sys, hypercheck; a = 'hypercheck.api' in sys.modules;"
                           " from hypercheck import monitor, loads; import hypercheck.api as api;"

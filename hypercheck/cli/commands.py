@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import os
 import signal
 import sys
@@ -20,18 +19,12 @@ from pathlib import Path
 from .. import __version__
 from ..errors import (ClusterLost, HypercheckError, InputDataError, SimulatorError, SolverError, SpecErrors,
                       UsageError)
+# The option schema imports nothing (not core, not numpy): the parser is built from it at no cost.
+from ..options import INTERPOLATIONS, MAX_SIZE, OPTIMIZERS, OPTIONS, SOLVERS, Option, Place, Reason
 
 # The rest of the package is imported by the command that needs it, not here: `hypercheck --help`
 # then costs the interpreter and argparse, and `check` never loads the monitor, the solver side,
 # the plotter or the regression runner (tests/test_startup.py checks which modules each loads).
-
-# core.SOLVERS, spelled out so that building the parser does not import core (and numpy);
-# tests/test_startup.py checks that the two agree.
-SOLVER_CHOICES = ("highs", "scipy")
-# core.SEED_MAX and core.NODE_LIMIT_MAX, for the same reason (tests/test_startup.py checks them).
-SEED_MAX, NODE_LIMIT_MAX = 2**32 - 1, 2**31 - 1
-# solve.backends.optimizers.OPTIMIZERS, spelled out for the same reason (tests/test_falsify_cmd.py checks them).
-OPTIMIZER_CHOICES = ("de", "dual_annealing", "random", "cma")
 
 EXIT_OK, EXIT_VIOLATED, EXIT_BAD_INPUT, EXIT_UNKNOWN, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
@@ -84,45 +77,30 @@ def _positive_int(text: str) -> int:
     return n
 
 
-def _number(text: str, ok, what: str) -> float:
-    """``text`` as a finite number that ``ok`` accepts, or an argparse error naming ``what`` is needed."""
-    try:
-        v = float(_plain(text))
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and ok(v)):
-        raise argparse.ArgumentTypeError(f"needs {what}, not '{text}'")
-    return v
+class _Flag:
+    """The type of a flag that sets an option: its text read as a number, then judged by the option schema.
+
+    One instance per option, made once, so that every parser built has the same types.
+    """
+
+    def __init__(self, option: Option):
+        self.option = option
+        self.__name__ = option.name  # what argparse calls the type
+
+    def __call__(self, text: str):
+        option = self.option
+        value: int | float | None
+        try:
+            value = int(_plain(text)) if option.kind == "int" else float(_plain(text))
+        except ValueError:
+            value = None
+        reason = option.refusal(value) if value is not None else Reason.TYPE  # not a number at all
+        if reason is not None:
+            raise argparse.ArgumentTypeError(option.message(Place.FLAG, reason, text))
+        return value
 
 
-def _seed(text: str) -> int:
-    try:
-        n = int(_plain(text))
-    except ValueError:
-        n = -1
-    if not 0 <= n <= SEED_MAX:
-        raise argparse.ArgumentTypeError(f"needs a whole number from 0 to {SEED_MAX:,}, not '{text}'")
-    return n
-
-
-def _node_limit(text: str) -> int:
-    n = _positive_int(text)
-    if n > NODE_LIMIT_MAX:
-        raise argparse.ArgumentTypeError(f"needs a whole number from 1 to {NODE_LIMIT_MAX:,} (HiGHS's largest),"
-                                         f" not '{text}'")
-    return n
-
-
-def _positive_seconds(text: str) -> float:
-    return _number(text, lambda v: v > 0, "a positive number of seconds")
-
-
-def _non_negative(text: str) -> float:
-    return _number(text, lambda v: v >= 0, "a number of at least 0")
-
-
-def _gap(text: str) -> float:
-    return _number(text, lambda v: 0 <= v <= 1, "a relative gap between 0 and 1 (1e-4 is 0.01%)")
+_FLAG = {name: _Flag(option) for name, option in OPTIONS.items() if option.kind != "word"}
 
 
 def scheduler_option(sp) -> None:
@@ -146,23 +124,23 @@ def _common(sp) -> None:
 
 
 def _solver_options(sp) -> None:
-    sp.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+    sp.add_argument("--time-limit", type=_FLAG["time_limit"], metavar="S",
                     help="seconds for the whole run; then the answer is unknown, with the best candidate"
                          " (overrides option time_limit)")
-    sp.add_argument("--solve-time-limit", type=_positive_seconds, metavar="S",
+    sp.add_argument("--solve-time-limit", type=_FLAG["solve_time_limit"], metavar="S",
                     help="seconds per MILP solve (overrides option solve_time_limit)")
-    sp.add_argument("--node-limit", type=_node_limit, metavar="N",
+    sp.add_argument("--node-limit", type=_FLAG["node_limit"], metavar="N",
                     help="branch-and-bound nodes per MILP solve: unlike seconds, the same answer under any"
                          " load (overrides option node_limit)")
-    sp.add_argument("--max-size", type=_positive_int, metavar="N",
+    sp.add_argument("--max-size", type=_FLAG["max_size"], metavar="N",
                     help="variables plus rows the MILP may have, estimated before it is built; a larger"
-                         " spec is refused (default 20,000,000; overrides option max_size)")
-    sp.add_argument("--mip-gap", type=_gap, metavar="G", help="relative MIP gap (overrides the spec)")
-    sp.add_argument("--iterations", type=_positive_int, metavar="K",
+                         f" spec is refused (default {MAX_SIZE.default:,}; overrides option max_size)")
+    sp.add_argument("--mip-gap", type=_FLAG["mip_gap"], metavar="G", help="relative MIP gap (overrides the spec)")
+    sp.add_argument("--iterations", type=_FLAG["lin_iterations"], metavar="K",
                     help="linearisation iterations (overrides option lin_iterations)")
-    sp.add_argument("--max-iterations", type=_positive_int, metavar="K",
+    sp.add_argument("--max-iterations", type=_FLAG["max_iterations"], metavar="K",
                     help="CEGIS iterations (overrides option max_iterations)")
-    sp.add_argument("--solver", choices=SOLVER_CHOICES,
+    sp.add_argument("--solver", choices=SOLVERS,
                     help="the MILP backend: HiGHS through highspy or through scipy (overrides option solver)")
     sp.add_argument("--confirm", action="store_const", const="scip", default=None,
                     help="confirm every infeasibility that becomes a proof with SCIP, an independent solver"
@@ -191,7 +169,7 @@ def _synth_args(y) -> None:
     y.add_argument("--out", metavar="FILE", help="write the plan and all traces (.csv, .npz or .json)")
     y.add_argument("--non-vacuous", action="store_true", default=None,
                    help="ask that every top-level implication's premise hold at least once (option witness)")
-    y.add_argument("--min-robustness", type=_non_negative, metavar="R",
+    y.add_argument("--min-robustness", type=_FLAG["min_robustness"], metavar="R",
                    help="the least robustness the plan must have (overrides option min_robustness; default 0)")
     _solver_options(y)
 
@@ -208,15 +186,16 @@ def _falsify_args(f) -> None:
     f.add_argument("--budget", type=_positive_int, default=1000, metavar="N",
                    help="simulations (one trace rolled out over the horizon is one; re-simulating the"
                         " counterexample counts too) the search may run; never exceeded (default 1000)")
-    f.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+    f.add_argument("--time-limit", type=_FLAG["time_limit"], metavar="S",
                    help="seconds for the search; then it ends with what it found (overrides option time_limit)")
-    f.add_argument("--seed", type=_seed, metavar="N", help="the search's seed (overrides option seed; default 0)")
-    f.add_argument("--optimizer", choices=OPTIMIZER_CHOICES, default="de",
+    f.add_argument("--seed", type=_FLAG["seed"], metavar="N",
+                   help="the search's seed (overrides option seed; default 0)")
+    f.add_argument("--optimizer", choices=OPTIMIZERS, default="de",
                    help="de (differential evolution, the default), dual_annealing, random (uniform random"
                         " search) or cma (CMA-ES: pip install 'hypercheck[cma]')")
     f.add_argument("--control-points", type=_positive_int, default=6, metavar="K",
                    help="values per input over the horizon that the search chooses (default 6)")
-    f.add_argument("--interpolation", choices=("constant", "linear"), default="linear",
+    f.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear",
                    help="between control points: held piecewise constant, or linear (the default)")
     f.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
                    help="evaluate each population in N processes")
@@ -243,7 +222,7 @@ def _test_args(t) -> None:
     scheduler_option(t)
     t.add_argument("--json", action="store_true", help="print the results as one JSON document")
     t.add_argument("-q", "--quiet", action="store_true", help="print only mismatches and the summary")
-    t.add_argument("--time-limit", type=_positive_seconds, metavar="S",
+    t.add_argument("--time-limit", type=_FLAG["time_limit"], metavar="S",
                    help="seconds for each spec's whole run (overrides the specs' option time_limit)")
     t.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Literal
 
+from .. import options as O
 from ..errors import Span
 from .expr import Expr
 from .formula import Formula
@@ -147,31 +148,28 @@ EXPECT_VALUES = tuple(e.value for e in Expect)
 
 @dataclass(frozen=True, slots=True)
 class Options:
-    time_limit: float | None = None  # seconds of the whole run (synth, verify): the total budget
-    solve_time_limit: float | None = None  # seconds per MILP solve
-    node_limit: int | None = None  # branch-and-bound nodes per MILP solve: a limit that does not depend on load
-    max_iterations: int = 30  # CEGIS iterations
-    lin_iterations: int = 20  # sequential-linearisation iterations
-    mip_gap: float = 1e-4
-    seed: int = 0
-    solver: str = "highs"  # the MILP backend: one of SOLVERS
-    witness: str = "any"  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
-    min_robustness: float = 0.0  # synth: a plan's robustness must be at least this (0: any plan that holds)
-    confirm: str = "off"  # one of CONFIRMERS: a second solver confirms every infeasibility that becomes a proof
+    """A spec's options: one field per option of :mod:`hypercheck.options`, its default the schema's."""
+
+    time_limit: float | None = O.TIME_LIMIT.default  # seconds of the whole run (synth, verify): the total budget
+    solve_time_limit: float | None = O.SOLVE_TIME_LIMIT.default  # seconds per MILP solve
+    node_limit: int | None = O.NODE_LIMIT.default  # branch-and-bound nodes per MILP solve: does not depend on load
+    max_iterations: int = O.MAX_ITERATIONS.default  # CEGIS iterations
+    lin_iterations: int = O.LIN_ITERATIONS.default  # sequential-linearisation iterations
+    mip_gap: float = O.MIP_GAP.default
+    seed: int = O.SEED.default
+    solver: str = O.SOLVER.default  # the MILP backend: one of SOLVERS
+    witness: str = O.WITNESS.default  # one of WITNESSES: "nonvacuous" asks every top-level premise to hold once
+    min_robustness: float = O.MIN_ROBUSTNESS.default  # synth: a plan's robustness must be at least this
+    confirm: str = O.CONFIRM.default  # one of CONFIRMERS: a second solver confirms every infeasibility proof
     # Variables plus rows the MILP of synth/verify may have, estimated from below before it is built
     # (solve/size.py): a huge horizon is refused at once rather than failing with MemoryError.
-    max_size: int = 20_000_000
+    max_size: int = O.MAX_SIZE.default
 
 
-# The words of the options whose value is a name.
-SOLVERS = ("highs", "scipy")
-WITNESSES = ("any", "nonvacuous")
-CONFIRMERS = ("off", "scip")
-WORD_OPTIONS = {"solver": SOLVERS, "witness": WITNESSES, "confirm": CONFIRMERS}
-# The largest values the solvers take: a seed is numpy's (32 bits unsigned), a node limit HiGHS's
-# (a 32-bit int); larger ones are refused where they are written, not by the solver mid-run.
-SEED_MAX = 2**32 - 1
-NODE_LIMIT_MAX = 2**31 - 1
+# The words of the options whose value is a name, and the largest seed and node limit: the schema's
+# (hypercheck/options.py), named here too for the core's users.
+SOLVERS, WITNESSES, CONFIRMERS, WORD_OPTIONS = O.SOLVERS, O.WITNESSES, O.CONFIRMERS, O.WORD_OPTIONS
+SEED_MAX, NODE_LIMIT_MAX = O.SEED_MAX, O.NODE_LIMIT_MAX
 
 
 @dataclass(frozen=True, slots=True)

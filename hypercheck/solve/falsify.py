@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .. import core as C
+from ..options import INTERPOLATIONS  # noqa: F401  (the command's words: the engine checks them from here)
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate, simulate_each
@@ -169,7 +170,6 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
 
 # ---------------------------------------------------------------------------- the falsify command
 
-INTERPOLATIONS = ("constant", "linear")
 RESTART_SEED_STEP = 7919  # restart k of an optimiser that ended by itself runs with seed + k * this
 
 

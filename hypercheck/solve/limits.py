@@ -11,13 +11,14 @@ end with the best candidate so far, as when the budget runs out.
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 import time
 from dataclasses import dataclass
 
-from ..core import WORD_OPTIONS, Options
+from .. import options as O
+from ..core import Options
 from ..errors import UsageError
+from ..options import OPTIONS, Place
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,13 @@ class Limits:
     lin_iterations: int
     max_iterations: int
     seed: int
-    solver: str = "highs"  # the backend's name (``solve.backends``)
-    witness: str = "any"  # "nonvacuous": synth asks every top-level premise on the exists traces to hold once
-    min_robustness: float = 0.0  # synth: the least robustness of a plan (0: any plan that satisfies the formula)
-    confirm: str = "off"  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
-    solve_time_limit: float | None = None  # seconds per MILP solve; None: no limit but the run's
-    node_limit: int | None = None  # branch-and-bound nodes per MILP solve (deterministic, unlike seconds)
-    max_size: int = 20_000_000  # variables plus rows a MILP may have, estimated before it is built (solve/size.py)
+    solver: str = O.SOLVER.default  # the backend's name (``solve.backends``)
+    witness: str = O.WITNESS.default  # "nonvacuous": synth asks every top-level premise (exists traces) to hold once
+    min_robustness: float = O.MIN_ROBUSTNESS.default  # synth: the least robustness of a plan (0: any plan that holds)
+    confirm: str = O.CONFIRM.default  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
+    solve_time_limit: float | None = O.SOLVE_TIME_LIMIT.default  # seconds per MILP solve; None: only the run's
+    node_limit: int | None = O.NODE_LIMIT.default  # branch-and-bound nodes per MILP solve (deterministic)
+    max_size: int = O.MAX_SIZE.default  # variables plus rows a MILP may have, estimated before it is built (size.py)
     deadline: float | None = None  # time.monotonic() at which the run's budget ends (set by started())
 
     @classmethod
@@ -56,28 +57,13 @@ class Limits:
         return cls(**values)
 
     def __post_init__(self):
-        # The checker holds a spec's options to the same rules; these guard the overrides.
-        for name in ("time_limit", "solve_time_limit"):
-            value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
-                                      or not (math.isfinite(value) and value > 0)):
-                raise UsageError(f"{name} must be a positive number of seconds, not {value!r}")
-        if isinstance(self.min_robustness, bool) or not (math.isfinite(self.min_robustness)
-                                                         and self.min_robustness >= 0):
-            raise UsageError(f"min_robustness must be a number of at least 0, not {self.min_robustness!r}")
-        if not (math.isfinite(self.mip_gap) and 0 <= self.mip_gap <= 1):
-            raise UsageError(f"the MIP gap must be a relative gap between 0 and 1, not {self.mip_gap!r}")
-        for name in ("lin_iterations", "max_iterations", "node_limit", "max_size"):
-            value = getattr(self, name)
-            if name == "node_limit" and value is None:
-                continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise UsageError(f"{name} must be a whole number of at least 1, not {value!r}")
-        for name, words in WORD_OPTIONS.items():
-            if getattr(self, name) not in words:
-                raise UsageError(f"{name} must be one of {', '.join(words)}, not {getattr(self, name)!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise UsageError(f"the seed must be a whole number of at least 0, not {self.seed!r}")
+        # Every option's value is judged by the option schema, as the checker judges a spec's and the
+        # command line a flag's; here that guards the overrides (the API's keyword arguments included).
+        for option in OPTIONS.values():
+            value = getattr(self, option.name)
+            reason = option.refusal(value)
+            if reason is not None:
+                raise UsageError(option.message(Place.LIMITS, reason, value))
 
     # ------------------------------------------------------------ the run's clock
     def started(self) -> "Limits":

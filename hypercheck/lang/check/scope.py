@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Callable, NoReturn, Union
 
 import numpy as np
 
 from ... import core as C
 from ...errors import HypercheckError, Span, SpecError, SpecWarning
+from ...options import OPTIONS
 from ...traceio import LABEL_COLUMNS
 from .. import syntax as A
 
@@ -27,7 +28,7 @@ OBJECTIVE_NAMES = ("robustness", "pathlength", "effort", "inf")
 # one could never be referred to.  (F, G, any, all are keywords only where a
 # formula can start: a region called G works after 'in', as stlpy's examples have it.)
 KEYWORDS = frozenset({"true", "false"})
-OPTION_NAMES = {f.name for f in fields(C.Options)}
+OPTION_NAMES = set(OPTIONS)  # the option schema's (hypercheck/options.py)
 
 # Whether {x : A x <= b, lo <= x <= hi} is empty, as is_empty(A, b, lo, hi).  The
 # caller supplies it so that the language layer never depends on an LP backend.

@@ -7,11 +7,11 @@ then the objective) and for reporting each independent mistake once.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from ... import core as C
 from ...errors import SpecErrors, SpecWarning
+from ...options import OPTIONS, Option, Place
 from .. import syntax as A
 from ..limits import MAX_FORMULA_NESTING
 from .expressions import const, const_int
@@ -145,6 +145,7 @@ def too_deep_at(scope: Scope, span, fn, *args):
 
 
 def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
+    """The spec's ``option`` lines, each value judged by the option schema (:mod:`hypercheck.options`)."""
     values: dict[str, Any] = {}  # by option name: a word, an integer or a number, as each field of Options takes
     for od in decls:
         name = od.name.id
@@ -155,31 +156,24 @@ def options(scope: Scope, decls: list[A.OptionDecl]) -> C.Options:
         if name in values:
             scope.attempt(scope.fail, f"option '{name}' is set twice", od.span)
             continue
-        if name in C.WORD_OPTIONS:
-            words = C.WORD_OPTIONS[name]
-            v = od.value.id if isinstance(od.value, A.Name) else None
-            if v not in words:
-                scope.attempt(scope.fail, f"option {name} must be one of: {', '.join(words)}", od.value.span,
-                              _suggest(v, set(words)) if v else None)
-                v = None
-        elif name in ("max_iterations", "lin_iterations", "node_limit", "max_size"):
-            v = scope.attempt(const_int, scope, od.value, f"option {name}", 1, None, "",
-                              C.NODE_LIMIT_MAX if name == "node_limit" else None)
-        elif name == "seed":
-            v = scope.attempt(const_int, scope, od.value, "option seed", 0, None, "", C.SEED_MAX)
-        else:
-            v = scope.attempt(const, scope, od.value, f"option {name}")
-            if v is not None and not math.isfinite(v):
-                scope.attempt(scope.fail, f"option {name} must be a finite number", od.value.span)
-                v = None
-            positive = name in ("time_limit", "solve_time_limit")
-            if v is not None and (v <= 0 if positive else v < 0):
-                must = "positive" if positive else "non-negative"
-                scope.attempt(scope.fail, f"option {name} must be {must}", od.value.span)
-                v = None
-            if v is not None and name == "mip_gap" and v > 1:
-                scope.attempt(scope.fail, "option mip_gap is a relative gap: at most 1 (1e-4 is 0.01%)", od.value.span)
-                v = None
+        v = scope.attempt(option_value, scope, OPTIONS[name], od.value)
         if v is not None:
             values[name] = v
     return C.Options(**values)
+
+
+def option_value(scope: Scope, option: Option[Any], node: A.Node) -> Any:
+    """The value ``node`` gives ``option``: a word, or a constant (a whole one made an int for an int option)."""
+    hint = None
+    value: Any
+    if option.kind == "word":
+        value = node.id if isinstance(node, A.Name) else None
+        shown = value
+        hint = _suggest(value, set(option.words)) if value else None
+    else:
+        shown = const(scope, node, f"option {option.name}")  # a constant that is not finite is refused here
+        value = int(shown) if option.kind == "int" and float(shown).is_integer() else shown
+    reason = option.refusal(value)
+    if reason is not None:
+        scope.fail(option.message(Place.SPEC, reason, shown), node.span, hint)
+    return value

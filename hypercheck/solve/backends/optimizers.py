@@ -23,9 +23,9 @@ import numpy as np
 from scipy import optimize
 
 from ...errors import UsageError
+from ...options import OPTIMIZERS  # the falsify command's words, numpy-free for its parser
 from .scipy_de import minimise_de
 
-OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
 
 
 MARGIN = {"de": 0.1, "dual_annealing": 0.1}  # of each coordinate's range (see minimise); random search is uniform
