@@ -124,10 +124,11 @@ CEGIS_TEXTS = {
 
 
 def _decide(spec, be):
+    from hypercheck.core import QuantifierKind
     from hypercheck.solve import engine
     from hypercheck.solve.limits import Limits
 
-    if spec.prefix[0].kind == "exists":
+    if spec.prefix[0].kind is QuantifierKind.EXISTS:
         out = engine.synthesise(spec, Limits.of(spec.options), be)
         return out.status.value, len(out.iterations)
     out = engine.model_check(spec, Limits.of(spec.options), be)

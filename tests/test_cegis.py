@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hypercheck import api
+from hypercheck.core import QuantifierKind
 from hypercheck.solve.falsify import falsify
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
@@ -47,7 +48,7 @@ def test_verify_agrees_with_brute_force(text, solver):
     # constant against integer states) is decided by the Boolean semantics, so nothing is unknown.
     assert out.verdict == ("holds" if truth.satisfied else "violated"), (out.message, out.reasons)
     assert out.certainty in ("proved", "witness")
-    starts_exists = spec.prefix[0].kind == "exists"
+    starts_exists = spec.prefix[0].kind is QuantifierKind.EXISTS
     if out.traces is not None and (out.verdict == "holds") == starts_exists:
         # The reported trace for the first position is a witness (exists first, holds) or a
         # counterexample (forall first, violated): with it fixed, brute force over the rest of
@@ -92,7 +93,7 @@ def _quantified_with_first_fixed(spec, plan, traces) -> bool:
         if level == k:
             return sat[chosen]
         vals = (value(level + 1, chosen + (i,)) for i in range(n))
-        return any(vals) if rest[level].kind == "exists" else all(vals)
+        return any(vals) if rest[level].kind is QuantifierKind.EXISTS else all(vals)
 
     return value(0, ())
 
@@ -279,7 +280,7 @@ def test_a_distinguishability_plan_that_enters_a3_a_step_early_has_a_real_counte
     from hypercheck.semantics.traces import Trace
     a = Trace(early.inputs[0], early.traces[0][0], early.traces[0])
     eng = Cegis(spec, Limits.of(spec.options))
-    check = eng.forall([Block("forall", (1,))], {0: a}, spec.body, 1)
+    check = eng.forall([Block(QuantifierKind.FORALL, (1,))], {0: a}, spec.body, 1)
     assert check.value is False and check.exact and check.witness
     b = check.witness[1].states
     # The counterexample is real: it does the task, is where a is at a premise time, and does
@@ -484,7 +485,7 @@ def _robustness_with_first_fixed(spec, plan, traces) -> float:
         if level == k:
             return rob[chosen]
         vals = [value(level + 1, chosen + (i,)) for i in range(n)]
-        return max(vals) if rest[level].kind == "exists" else min(vals)
+        return max(vals) if rest[level].kind is QuantifierKind.EXISTS else min(vals)
 
     return value(0, ())
 
@@ -570,7 +571,7 @@ def test_shipped_cegis_specs_decide_the_same_with_and_without_starts(path):
     verdicts = set()
     for keep in (True, False):
         spec = api.load(ROOT / path)
-        if spec.prefix[0].kind == "exists":
+        if spec.prefix[0].kind is QuantifierKind.EXISTS:
             verdicts.add(engine.synthesise(spec, Limits.of(spec.options), _Recording(keep)).status.value)
         else:
             verdicts.add(engine.model_check(spec, Limits.of(spec.options), _Recording(keep)).verdict.value)

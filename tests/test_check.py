@@ -189,7 +189,7 @@ def test_paper_specs_check():
         s = loads((ROOT / f"specs/paper/{name}.hstl").read_text())
         assert C.depth(s.body) <= s.horizon == 41
     s = loads((ROOT / "specs/paper/distinguishability.hstl").read_text())
-    assert [q.kind for q in s.prefix] == ["exists", "forall"]
+    assert [q.kind for q in s.prefix] == [C.QuantifierKind.EXISTS, C.QuantifierKind.FORALL]
 
 
 # ---------------------------------------------------------------- system

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from hypercheck import api
 from hypercheck.cli import distributed as D
 from hypercheck.cli.commands import main
-from hypercheck.core import traces_used
+from hypercheck.core import QuantifierKind, traces_used
 from hypercheck.semantics.monitor import ChoiceRole, evaluate_trace_set
 from test_monitor import Reference, problems, reference_trace_set
 import lanes
@@ -65,7 +65,7 @@ def reference_restricted(prefix, body, traces, outer):
             ref = Reference(tuple(traces[j] for j in fixed))
             return ref.rho(body, 0), ref.sat(body, 0)
         vals = [value(fixed + (i,)) for i in (outer if not fixed else range(n))]
-        if prefix[len(fixed)].kind == "exists":
+        if prefix[len(fixed)].kind is QuantifierKind.EXISTS:
             return max(r for r, _ in vals), any(s for _, s in vals)
         return min(r for r, _ in vals), all(s for _, s in vals)
 
@@ -73,7 +73,7 @@ def reference_restricted(prefix, body, traces, outer):
     vals = {i: value((i,)) for i in outer}
     sats = [i for i in outer if vals[i][1]]
     unsats = [i for i in outer if not vals[i][1]]
-    if prefix[0].kind == "exists":
+    if prefix[0].kind is QuantifierKind.EXISTS:
         first = max(sats or outer, key=lambda j: vals[j][0])
     else:
         first = min(unsats or outer, key=lambda j: vals[j][0])
@@ -132,7 +132,7 @@ def test_combination_keeps_the_lowest_trace_of_tied_pieces():
     traces = np.array([[[0.0], [1.0], [2.0], [3.0]], [[0.0], [-1.0], [0.0], [1.0]],
                        [[0.0], [1.0], [1.0], [1.0]], [[0.0], [-1.0], [-1.0], [1.0]]])
     parts = [D._piece(spec.prefix, spec.body, traces, r.start, r.stop) for r in D.split(4, 2)]
-    got = D.combine("forall", parts)
+    got = D.combine(QuantifierKind.FORALL, parts)
     assert got.robustness == -0.5 and not got.satisfied
     assert [(c.trace, c.role) for c in got.choices] == [(1, ChoiceRole.COUNTEREXAMPLE)]
 

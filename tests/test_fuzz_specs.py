@@ -203,7 +203,7 @@ def _recheck(spec, out, rng: np.random.Generator) -> bool:
     verdict = str(out.verdict)
     if len(spec.prefix) != 1 or verdict == "unknown":
         return False
-    kind = str(spec.prefix[0].kind)
+    kind = spec.prefix[0].kind.value
     if out.traces is not None:
         assert str(api.monitor(spec, out.traces).verdict) == verdict, (verdict, kind)
         return True

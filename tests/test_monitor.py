@@ -31,6 +31,7 @@ from hypercheck.core import (
     Not,
     Or,
     Quantifier,
+    QuantifierKind,
     Unary,
     Until,
     Var,
@@ -160,7 +161,7 @@ def reference_trace_set(prefix, body, traces):
         if len(fixed) == k:
             return table[fixed]
         vals = [value(fixed + (i,)) for i in range(n)]
-        if prefix[len(fixed)].kind == "exists":
+        if prefix[len(fixed)].kind is QuantifierKind.EXISTS:
             return max(r for r, _ in vals), any(s for _, s in vals)
         return min(r for r, _ in vals), all(s for _, s in vals)
 
@@ -171,9 +172,9 @@ def reference_trace_set(prefix, body, traces):
         sats = [i for i in range(n) if vals[i][1]]
         unsats = [i for i in range(n) if not vals[i][1]]
         # max()/min() return the first of equal keys: lowest index on ties.
-        if q.kind == "exists" and sats:
+        if q.kind is QuantifierKind.EXISTS and sats:
             i, role = max(sats, key=lambda j: vals[j][0]), "witness"
-        elif q.kind == "exists":
+        elif q.kind is QuantifierKind.EXISTS:
             i, role = max(range(n), key=lambda j: vals[j][0]), "best"
         elif not unsats:
             i, role = min(range(n), key=lambda j: vals[j][0]), "worst"
@@ -279,7 +280,7 @@ def problems(draw, max_k: int = 3, max_n: int = 3):
     T = depth(body) + 1 + draw(st.integers(0, 2))
     traces = draw(trace_arrays(n, T))
     prefix = tuple(
-        Quantifier(draw(st.sampled_from(["exists", "forall"])), f"p{q}") for q in range(k)
+        Quantifier(draw(st.sampled_from(list(QuantifierKind))), f"p{q}") for q in range(k)
     )
     return prefix, body, traces
 
@@ -360,7 +361,7 @@ THREE_TRACE_BODY = Or(
 @given(data=st.data())
 def test_every_prefix_up_to_three(kinds, data):
     k = len(kinds)
-    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
     if k == 3 and data.draw(st.booleans()):
         body = THREE_TRACE_BODY
     else:
@@ -420,7 +421,7 @@ def test_choices_satisfy_their_definitions(problem, budget):
                 if len(fixed) == k - l - 1:
                     return table[fixed]
                 vs = [value(fixed + (j,)) for j in range(n)]
-                if prefix[l + 1 + len(fixed)].kind == "exists":
+                if prefix[l + 1 + len(fixed)].kind is QuantifierKind.EXISTS:
                     return max(v[0] for v in vs), any(v[1] for v in vs)
                 return min(v[0] for v in vs), all(v[1] for v in vs)
 
@@ -429,10 +430,10 @@ def test_choices_satisfy_their_definitions(problem, budget):
         rhos = [v[0] for v in vals]
         if l == 0:
             assert res.satisfied == (
-                any(v[1] for v in vals) if c.quantifier.kind == "exists" else all(v[1] for v in vals)
+                any(v[1] for v in vals) if c.quantifier.kind is QuantifierKind.EXISTS else all(v[1] for v in vals)
             )
         tol = 1e-12 if uses_transcendental(body) else 0.0
-        if c.quantifier.kind == "exists":
+        if c.quantifier.kind is QuantifierKind.EXISTS:
             if any(v[1] for v in vals):
                 assert c.role == "witness" and sat_i
                 assert rho_i >= max(v[0] for v in vals if v[1]) - tol
@@ -459,7 +460,8 @@ def test_chunking_bounds_memory():
         Always(0, 5, atom(sub(x(0, 0), x(0, 1)), sub(x(1, 2), x(1, 0)))),
         Eventually(0, 3, atom(sub(Binary("^", x(0, 2), C(2)), x(1, 1)))),
     )
-    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"), Quantifier("forall", "c"))
+    E, A = QuantifierKind.EXISTS, QuantifierKind.FORALL
+    prefix = (Quantifier(A, "a"), Quantifier(E, "b"), Quantifier(A, "c"))
 
     def peak(budget, method="grid"):
         tracemalloc.start()
@@ -487,7 +489,7 @@ def test_unused_prefix_positions():
     """Quantifiers over traces the body never mentions are no-ops (choice: trace 0)."""
     traces = np.array([[[1.0, 0]], [[-1.0, 0]], [[3.0, 0]]])  # n=3, T=1
     body = atom(x(0, 1))  # only position 1
-    E, A = Quantifier("exists", "a"), Quantifier("forall", "b")
+    E, A = Quantifier(QuantifierKind.EXISTS, "a"), Quantifier(QuantifierKind.FORALL, "b")
     res = evaluate_trace_set((A, E, A), body, traces)
     assert res == TraceSetResult(3.0, True, (Choice(A, 0, "worst"), Choice(E, 2, "witness"), Choice(A, 0, "worst")))
     res = evaluate_trace_set((E, A), body, traces, memory_budget=1)
@@ -615,7 +617,7 @@ def test_until_matches_brute_force_with_infinities():
 def test_trace_set_by_hand():
     # Two traces of one component: a = [2, 0], b = [1, 3].
     traces = np.array([[[2.0], [0.0]], [[1.0], [3.0]]])
-    A, E = Quantifier("forall", "p"), Quantifier("exists", "q")
+    A, E = Quantifier(QuantifierKind.FORALL, "p"), Quantifier(QuantifierKind.EXISTS, "q")
     # forall p exists q: F[0,1] (x@p - x@q >= 0)... with p, q over {a, b}
     body = Eventually(0, 1, atom(sub(x(0, 0), x(0, 1))))
     # rho(p, q) = max over t of x_p(t) - x_q(t):
@@ -719,7 +721,7 @@ def test_errors():
     with pytest.raises(ValueError, match="depth"):
         robustness(Eventually(0, 4, atom(x(0))), [s])
     traces = np.zeros((2, 3, 1))
-    E = Quantifier("exists", "p")
+    E = Quantifier(QuantifierKind.EXISTS, "p")
     with pytest.raises(ValueError, match="empty"):
         evaluate_trace_set((E,), atom(x(0)), np.zeros((0, 3, 1)))
     with pytest.raises(ValueError, match="depth"):
@@ -734,7 +736,7 @@ def test_trace_set_truth_at_boundaries_and_nan_is_exact():
     """The trace-set evaluator takes the truth from the robustness's sign only where that is
     non-zero and defined; at 0 and at nan it runs the Boolean semantics."""
     traces = np.array([[[0.0], [2.0]], [[1.0], [3.0]]])  # two traces, two samples
-    fa, ex = Quantifier("forall", "a"), Quantifier("exists", "a")
+    fa, ex = Quantifier(QuantifierKind.FORALL, "a"), Quantifier(QuantifierKind.EXISTS, "a")
     strict, weak = atom(x(0), strict=True), atom(x(0))
     r = evaluate_trace_set((fa,), strict, traces)
     assert r.robustness == 0 and r.satisfied is False  # x > 0 fails on the trace at 0
@@ -774,7 +776,7 @@ def search_problems(draw):
     body = draw(formulas(k, max_leaves=5))
     n = draw(st.integers(2, 7 if k == 2 else 5))
     traces = draw(trace_arrays(n, depth(body) + 1 + draw(st.integers(0, 1))))
-    prefix = tuple(Quantifier(draw(st.sampled_from(["exists", "forall"])), f"p{q}") for q in range(k))
+    prefix = tuple(Quantifier(draw(st.sampled_from(list(QuantifierKind))), f"p{q}") for q in range(k))
     return prefix, body, traces
 
 
@@ -813,7 +815,7 @@ def test_search_on_random_walks_matches_brute_force(kinds, seed):
     """Sets of 40 float traces, where bounds prune: the result is still the brute-force one
     (searched: two quantifiers leave no inner node small enough for a grid)."""
     traces = _walk_sets(40, 12, seed)
-    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
     with searching(monitor_module._Search.GRID_ELEMENTS):
         got = evaluate_trace_set(prefix, NEAR, traces)
     assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
@@ -824,7 +826,7 @@ def test_search_on_random_walks_matches_brute_force(kinds, seed):
                                    ("forall", "exists", "forall")])
 def test_search_three_traces_matches_brute_force(kinds, inner):
     traces = _walk_sets(12, 12, 3)
-    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
     with searching(inner):
         got = evaluate_trace_set(prefix, NEAR3, traces)
     assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR3, traces)
@@ -836,7 +838,7 @@ def test_search_ties_go_to_the_lowest_index(inner):
     base = _walk_sets(5, 12, 4)
     traces = np.concatenate([base, base, base])  # trace i == trace i + 5 == trace i + 10
     for kinds in [("forall", "exists"), ("exists", "forall"), ("exists", "exists")]:
-        prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+        prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
         with searching(inner):
             got = evaluate_trace_set(prefix, NEAR, traces)
         assert (got.robustness, got.satisfied, got.choices) == reference_trace_set(prefix, NEAR, traces)
@@ -854,7 +856,7 @@ def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
     from hypercheck.semantics.monitor import _Search
 
     traces = _walk_sets(1, 2, 7).repeat(3, axis=0) if tied else _walk_sets(3, 2, 7)
-    prefix = tuple(Quantifier(kind, f"p{q}") for q, kind in enumerate(kinds))
+    prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
     body = And(tuple(atom(sub(x(0, q), C(-0.1 * q))) for q in range(len(kinds))))
     want = reference_trace_set(prefix, body, traces)
     calls = {}
@@ -877,7 +879,7 @@ def test_search_prunes_most_tuples():
     from hypercheck.semantics.monitor import _Search
 
     traces = _walk_sets(300, 12, 5)
-    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
+    prefix = (Quantifier(QuantifierKind.FORALL, "a"), Quantifier(QuantifierKind.EXISTS, "b"))
     search = _Search(prefix, NEAR, traces, 2**27, TupleBounds(NEAR, traces))
     st_, R, B, path = search.node(0, (), -INF, INF)
     grid = evaluate_trace_set(prefix, NEAR, traces, method="grid")
@@ -907,13 +909,19 @@ def test_search_falls_back_on_nan(inner):
     """A nan robustness (log of a negative) is outside the search's order: the grid's answer."""
     body = atom(Unary("log", sub(x(0, 0), x(0, 1))))
     traces = _walk_sets(6, 3, 6)
-    prefix = (Quantifier("forall", "a"), Quantifier("exists", "b"))
+    prefix = (Quantifier(QuantifierKind.FORALL, "a"), Quantifier(QuantifierKind.EXISTS, "b"))
     with searching(inner):
         got = evaluate_trace_set(prefix, body, traces)
     grid = evaluate_trace_set(prefix, body, traces, method="grid")
     assert math.isnan(got.robustness) and got.choices == grid.choices and got.satisfied == grid.satisfied
 
 
+def test_a_quantifier_kind_is_an_enum_not_a_word():
+    # A word where the kind belongs would compare unequal to every kind, so it is refused, not read as forall.
+    with pytest.raises(ValueError, match="unknown quantifier kind 'exists'"):
+        evaluate_trace_set((Quantifier("exists", "a"),), atom(x(0)), np.zeros((1, 1, NX)))  # type: ignore[arg-type]
+
+
 def test_unknown_method():
     with pytest.raises(ValueError, match="method"):
-        evaluate_trace_set((Quantifier("exists", "a"),), atom(x(0)), np.zeros((1, 1, NX)), method="fast")
+        evaluate_trace_set((Quantifier(QuantifierKind.EXISTS, "a"),), atom(x(0)), np.zeros((1, 1, NX)), method="fast")

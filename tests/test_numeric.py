@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from systems import FormulaGen, all_traces
 
 from hypercheck import api
+from hypercheck.core import QuantifierKind
 from hypercheck.cli import main
 from hypercheck.semantics.monitor import evaluate_trace_set
 from hypercheck.solve import backends
@@ -336,7 +337,7 @@ def test_extreme_magnitudes_never_give_a_wrong_verdict(name, text):
     # The propagated bounds keep every number of these MILPs small: they are decided exactly
     # (an unknown here would be a regression, not honesty).
     assert out.verdict == ("holds" if truth else "violated"), out.message
-    if spec.prefix[0].kind == "exists" and len(spec.prefix) == 1:
+    if spec.prefix[0].kind is QuantifierKind.EXISTS and len(spec.prefix) == 1:
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
             plan = api.synth(spec)
@@ -366,7 +367,7 @@ def test_coefficients_of_1e_300_never_give_a_wrong_verdict(formula):
         warnings.simplefilter("error", RuntimeWarning)
         out = api.verify(spec)
     assert out.verdict in ("holds" if truth else "violated", "unknown"), out.message
-    if spec.prefix[0].kind == "exists" and len(spec.prefix) == 1:
+    if spec.prefix[0].kind is QuantifierKind.EXISTS and len(spec.prefix) == 1:
         plan = api.synth(spec)
         assert plan.status in ("plan" if truth else "infeasible", "unknown"), plan.message
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from hypercheck import api, cli
+from hypercheck.core import QuantifierKind
 from hypercheck.errors import SpecError, SpecErrors
 from hypercheck.solve.size import model_size
 
@@ -28,7 +29,7 @@ horizon {h}
                                   "specs/examples/grid_walker.hstl"])
 def test_the_estimate_is_a_lower_bound_of_the_milp_built(path):
     spec = api.load(ROOT / path)
-    verb = api.synth if spec.prefix[0].kind == "exists" else api.verify
+    verb = api.synth if spec.prefix[0].kind is QuantifierKind.EXISTS else api.verify
     out = verb(spec, node_limit=2000, max_iterations=3)
     sizes = [s.size for s in out.solves if s.size]
     assert sizes, "no MILP was solved"

@@ -16,7 +16,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 
 from ..api import deep_stack
-from ..core import traces_used
+from ..core import QuantifierKind, traces_used
 from ..errors import ClusterLost, UsageError
 from ..semantics.monitor import Choice, TraceSetResult, evaluate_trace_set
 from ..solve.verdict import RunStatus
@@ -124,14 +124,14 @@ def _piece(prefix, body, traces: np.ndarray, lo: int, hi: int):
     return res, own.robustness, own.satisfied
 
 
-def _pick(kind: str, R: np.ndarray, B: np.ndarray) -> int:
+def _pick(kind: QuantifierKind, R: np.ndarray, B: np.ndarray) -> int:
     """The index the local monitor's tie rule picks among per-trace results (lowest index on ties).
 
     The same rule as ``semantics.monitor``'s choice of a quantifier's trace: an
     exists picks the most robust true trace (or the most robust one if none is
     true), a forall the least robust false trace (or the least robust one).
     """
-    if kind == "exists":
+    if kind is QuantifierKind.EXISTS:
         if B.any():
             idx = np.flatnonzero(B)
             return int(idx[np.argmax(R[idx])])
@@ -142,7 +142,7 @@ def _pick(kind: str, R: np.ndarray, B: np.ndarray) -> int:
     return int(idx[np.argmin(R[idx])])
 
 
-def combine(kind: str, pieces: Sequence[tuple[TraceSetResult, float, bool]]) -> TraceSetResult:
+def combine(kind: QuantifierKind, pieces: Sequence[tuple[TraceSetResult, float, bool]]) -> TraceSetResult:
     """The result over the whole set from the pieces' results, in the order of their traces.
 
     Exact: the top value is the min (forall) or max (exists) of the pieces' top
@@ -152,7 +152,7 @@ def combine(kind: str, pieces: Sequence[tuple[TraceSetResult, float, bool]]) -> 
     """
     tops_r = np.array([p[0].robustness for p in pieces])
     tops_b = np.array([p[0].satisfied for p in pieces])
-    if kind == "exists":
+    if kind is QuantifierKind.EXISTS:
         robustness, satisfied = tops_r.max(), tops_b.any()
     else:
         robustness, satisfied = tops_r.min(), tops_b.all()

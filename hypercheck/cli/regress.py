@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 from .. import api
+from ..core import QuantifierKind
 from ..errors import HypercheckError, SolverError, UsageError
 from ..present.results import SCHEMA
 from ..solve.verdict import Expect, RunStatus, command_for, expect_word
@@ -67,7 +68,7 @@ def run_one(path: str, time_limit: float | None = None) -> Result:
         if expected is None or spec.body is None:
             why = "no 'expect' clause" if expected is None else "no formula"
             return Result(path, expected, None, None, RunStatus.SKIPPED, time.perf_counter() - t0, why)
-        exists_first = spec.prefix[0].kind == "exists"
+        exists_first = spec.prefix[0].kind is QuantifierKind.EXISTS
         command = command_for(expected, exists_first)
         if command == "synth":
             if not exists_first:

@@ -19,8 +19,8 @@ a sliding max/min than for an until with a constant-true left side.
 from .expr import BINARY_OPS, UNARY_OPS, Binary, Const, Expr, Unary, Var
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
 from .spec import (EXPECT_VALUES, Expect, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
-                   Output, Quantifier, Region, Spec, StateDecl, System, Word, SOLVERS, WITNESSES, WORD_OPTIONS,
-                   NODE_LIMIT_MAX, SEED_MAX)
+                   Output, Quantifier, QuantifierKind, Region, Spec, StateDecl, System, Word, SOLVERS, WITNESSES,
+                   WORD_OPTIONS, NODE_LIMIT_MAX, SEED_MAX)
 from .walk import depth, nesting, traces_used
 
 __all__ = [
@@ -28,6 +28,6 @@ __all__ = [
     "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until",
     "depth", "nesting", "traces_used",
     "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind",
-    "Options", "Output", "Quantifier", "Region", "Spec", "StateDecl", "System",
+    "Options", "Output", "Quantifier", "QuantifierKind", "Region", "Spec", "StateDecl", "System",
     "SOLVERS", "WITNESSES", "WORD_OPTIONS", "NODE_LIMIT_MAX", "SEED_MAX",
 ]

@@ -92,9 +92,21 @@ class System:
         return tuple(u.name for u in self.inputs)
 
 
+class QuantifierKind(Enum):
+    """Which quantifier binds a trace variable.  Text (JSON, reports, the language) shows its ``value``."""
+
+    EXISTS = "exists"
+    FORALL = "forall"
+
+    @property
+    def dual(self) -> QuantifierKind:
+        """The other kind: the quantifier a negation turns this one into."""
+        return QuantifierKind.FORALL if self is QuantifierKind.EXISTS else QuantifierKind.EXISTS
+
+
 @dataclass(frozen=True, slots=True)
 class Quantifier:
-    kind: Literal["exists", "forall"]
+    kind: QuantifierKind
     name: str
 
 

@@ -150,7 +150,7 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
         t.add_column("trace")
         t.add_column("role")
         for c in outcome.choices:
-            t.add_row(f"{c.quantifier.kind} {c.quantifier.name}", sig.ids[c.trace], c.role)
+            t.add_row(f"{c.quantifier.kind.value} {c.quantifier.name}", sig.ids[c.trace], c.role)
         console.print(t)
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")

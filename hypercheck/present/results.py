@@ -48,7 +48,7 @@ def _head(out, command: str) -> dict:
         "command": command,
         "spec": spec.path,
         "system": spec.system.name,
-        "prefix": [{"quantifier": q.kind, "trace": q.name} for q in spec.prefix],
+        "prefix": [{"quantifier": q.kind.value, "trace": q.name} for q in spec.prefix],
         "horizon": spec.horizon,
         "expect": spec.expect,
     }
@@ -148,7 +148,7 @@ def monitor_document(out) -> dict:
         "robust": out.robust,
         "trace_count": len(sig.ids),
         "samples": int(sig.values.shape[1]),
-        "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
+        "choices": [{"quantifier": c.quantifier.kind.value, "variable": c.quantifier.name,
                      "trace": sig.ids[c.trace], "role": c.role} for c in out.choices],
         "timings": dict(out.seconds),
         "warnings": list(out.warnings),

@@ -12,7 +12,7 @@ def alternation_depth(prefix: tuple[C.Quantifier, ...]) -> int:
 
 
 def prefix_text(prefix: tuple[C.Quantifier, ...]) -> str:
-    return " ".join(f"{q.kind} {q.name}." for q in prefix)
+    return " ".join(f"{q.kind.value} {q.name}." for q in prefix)
 
 
 def count_nodes(f: C.Formula) -> dict[str, int]:

@@ -47,6 +47,7 @@ from ..core import (
     Not,
     Or,
     Quantifier,
+    QuantifierKind,
     Unary,
     Until,
     Var,
@@ -481,9 +482,9 @@ class TraceSetResult:
     choices: tuple[Choice, ...]
 
 
-def _quantify(kind: str, R: np.ndarray, B: np.ndarray, axis: int = 0):
+def _quantify(kind: QuantifierKind, R: np.ndarray, B: np.ndarray, axis: int = 0):
     """``(robustness, truth)`` reduced over ``axis`` by the quantifier ``kind``."""
-    if kind == "exists":
+    if kind is QuantifierKind.EXISTS:
         return R.max(axis=axis), B.any(axis=axis)
     return R.min(axis=axis), B.all(axis=axis)
 
@@ -492,7 +493,7 @@ def _choose(q: Quantifier, R: np.ndarray, B: np.ndarray) -> Choice:
     """The :class:`Choice` for quantifier ``q`` given its per-trace sub-results (lowest index on ties)."""
     # Filtering by the Boolean result (rather than by the sign of R) keeps the
     # choice right when robustness is 0 and when rows are nan.
-    if q.kind == "exists":
+    if q.kind is QuantifierKind.EXISTS:
         if B.any():
             idx = np.flatnonzero(B)
             return Choice(q, int(idx[np.argmax(R[idx])]), ChoiceRole.WITNESS)
@@ -767,7 +768,7 @@ class _Search:
     def node(self, l: int, fixed: tuple[int, ...], alpha: float, beta: float):
         """``(status, R, B, path)``: the exact value and critical path if ``alpha <= R <= beta``."""
         self.nodes += 1
-        s = 1.0 if self.kinds[l] == "exists" else -1.0
+        s = 1.0 if self.kinds[l] is QuantifierKind.EXISTS else -1.0
         # Work in the maximising orientation: v = s*R, truth flipped for forall.
         a, b = (alpha, beta) if s > 0 else (-beta, -alpha)
         cand = self.first if l == 0 and self.first is not None else np.arange(self.m[l])  # trace indices
@@ -930,8 +931,8 @@ def evaluate_trace_set(
     if n == 0:
         raise ValueError("the trace set is empty: quantifiers need at least one trace")
     for q in prefix:
-        if q.kind not in ("exists", "forall"):
-            raise ValueError(f"unknown quantifier kind {q.kind!r}")
+        if not isinstance(q.kind, QuantifierKind):
+            raise ValueError(f"unknown quantifier kind {q.kind!r}: expected a core.QuantifierKind")
     d = depth(body)
     if T - 1 < d:
         raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
@@ -991,7 +992,8 @@ def _search_trace_set(ts: _TraceSet, budget: int, first: range | None = None) ->
     assert st == _EXACT, "the root's window is the whole line"
     # Each node on the critical path has its chosen child's value, so every
     # level sees the same truth B: that decides the roles, as in _choose.
-    roles = {("exists", True): ChoiceRole.WITNESS, ("exists", False): ChoiceRole.BEST,
-             ("forall", True): ChoiceRole.WORST, ("forall", False): ChoiceRole.COUNTEREXAMPLE}
+    E, A = QuantifierKind.EXISTS, QuantifierKind.FORALL
+    roles = {(E, True): ChoiceRole.WITNESS, (E, False): ChoiceRole.BEST,
+             (A, True): ChoiceRole.WORST, (A, False): ChoiceRole.COUNTEREXAMPLE}
     choices = tuple(Choice(q, i, roles[q.kind, bool(B)]) for q, i in zip(ts.prefix, path))
     return TraceSetResult(float(R), bool(B), choices)

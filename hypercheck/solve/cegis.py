@@ -77,7 +77,7 @@ def _generalise(cex: dict[int, Trace], candidate: dict[int, Trace]) -> dict[int,
 
 @dataclass(frozen=True)
 class Block:
-    kind: str  # "exists" | "forall"
+    kind: C.QuantifierKind
     positions: tuple[int, ...]
 
 
@@ -98,8 +98,7 @@ def _goes_on(out: PlanOutcome) -> bool:
 
 
 def _dual(blocks: list[Block]) -> list[Block]:
-    flip = {"exists": "forall", "forall": "exists"}
-    return [Block(flip[b.kind], b.positions) for b in blocks]
+    return [Block(b.kind.dual, b.positions) for b in blocks]
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     spec = _with_equations(spec, "synth")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
-    if spec.prefix[0].kind != "exists":
+    if spec.prefix[0].kind is not C.QuantifierKind.EXISTS:
         raise UnsupportedSpec(
             "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
             "use 'hypercheck verify' to check whether the system satisfies it")
@@ -121,7 +121,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     limits = limits.started()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
-    starts_exists = blocks[0].kind == "exists"
+    starts_exists = blocks[0].kind is C.QuantifierKind.EXISTS
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
     cut = _cut(d, limits)
     wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
@@ -157,8 +157,8 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = DEFAULT_BUDGET,
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to falsify")
     kinds = [q.kind for q in spec.prefix]
-    if "exists" in kinds:
-        first = "starts with 'exists'" if kinds[0] == "exists" else "has 'exists' after its 'forall's"
+    if C.QuantifierKind.EXISTS in kinds:
+        first = "starts with 'exists'" if kinds[0] is C.QuantifierKind.EXISTS else "has 'exists' after its 'forall's"
         raise UnsupportedSpec(
             f"falsify searches for universal traces that violate the formula; this prefix {first}, so a"
             " counterexample would need the existential traces decided for every choice", None,
@@ -277,7 +277,7 @@ def _relaxed(eng: Cegis) -> str:
     return out
 
 
-def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:
+def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[C.QuantifierKind]:
     return [spec.prefix[spec.trace_names.index(n)].kind for n in names]
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.spec import Expect, Word
+from ..core.spec import Expect, QuantifierKind, Word
 
 __all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "SynthAnswer",
            "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word", "synth_certainty",
@@ -185,8 +185,9 @@ def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:
     return Certainty.NOT_PROVED if how is How.NOT_PROVED else Certainty.UNKNOWN
 
 
-def trace_roles(kinds: list[str], *, synth: bool, undecided: bool, violated: bool = False) -> tuple[TraceRole, ...]:
-    """The role of each shown trace, given the quantifier kind ("exists"/"forall") of its variable.
+def trace_roles(kinds: list[QuantifierKind], *, synth: bool, undecided: bool,
+                violated: bool = False) -> tuple[TraceRole, ...]:
+    """The role of each shown trace, given the quantifier kind of its variable.
 
     ``undecided``: the run reached no verdict and its traces are only the best candidates
     (not a plan against which merely no counterexample was found: that one is a plan).
@@ -194,13 +195,14 @@ def trace_roles(kinds: list[str], *, synth: bool, undecided: bool, violated: boo
     if undecided:
         return tuple(TraceRole.CANDIDATE for _ in kinds)
     roles = []
+    E = QuantifierKind.EXISTS
     for i, kind in enumerate(kinds):
         if synth:
-            roles.append(TraceRole.PLAN if i == 0 else (TraceRole.WITNESS if kind == "exists" else TraceRole.SAMPLE))
+            roles.append(TraceRole.PLAN if i == 0 else (TraceRole.WITNESS if kind is E else TraceRole.SAMPLE))
         elif violated:
-            roles.append(TraceRole.COUNTEREXAMPLE if kind == "forall" else TraceRole.SAMPLE)
+            roles.append(TraceRole.COUNTEREXAMPLE if kind is QuantifierKind.FORALL else TraceRole.SAMPLE)
         else:
-            roles.append(TraceRole.WITNESS if kind == "exists" else TraceRole.SAMPLE)
+            roles.append(TraceRole.WITNESS if kind is E else TraceRole.SAMPLE)
     return tuple(roles)
 
 

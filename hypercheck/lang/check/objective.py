@@ -104,7 +104,7 @@ def objective_term(scope: Scope, n, coef, env, body) -> C.ObjectiveTerm:
             if scope.horizon and C.depth(sub) > scope.horizon:
                 scope.fail(f"this formula looks {C.depth(sub)} steps ahead but the horizon is {scope.horizon}",
                            args[0].span)
-            universal = sorted(q for q in C.traces_used(sub) if scope.prefix_kinds[q] != "exists")
+            universal = sorted(q for q in C.traces_used(sub) if scope.prefix_kinds[q] is not C.QuantifierKind.EXISTS)
             if universal:
                 scope.fail("the objective can only measure existentially quantified traces; this formula uses a"
                            " universal one", args[0].span,
@@ -153,7 +153,7 @@ def trace_of(scope: Scope, n: A.Name, env) -> TraceVal:
     v = env.get(n.id)
     if not isinstance(v, TraceVal):
         scope.fail(f"'{n.id}' is not a quantified trace variable", n.span)
-    if scope.prefix_kinds[v.index] != "exists":
+    if scope.prefix_kinds[v.index] is not C.QuantifierKind.EXISTS:
         scope.fail(f"the objective can only measure existentially quantified traces; '{n.id}' is universal",
                    n.span, "a plan's cost is about the traces it chooses, not the ones it must withstand")
     return v

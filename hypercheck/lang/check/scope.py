@@ -106,7 +106,7 @@ class Scope:
         # Known once the spec's horizon and quantifier prefix are checked; the
         # objective's robustness(...) and trace terms read them.
         self.horizon = 0
-        self.prefix_kinds: list[str] = []
+        self.prefix_kinds: list[C.QuantifierKind] = []
         # Syntax nodes built by expanding definitions and expansions so far (limits.MAX_EXPANSION_NODES),
         # and whether the limit has been reported (it is reported once, at the use that crossed it).
         self.expanded = 0

@@ -92,8 +92,9 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
                     scope.attempt(scope.fail, f"trace variable '{nm.id}' has the name of {article} {what}", nm.span)
                     continue
                 env[nm.id] = TraceVal(len(prefix), nm.id)
-                prefix.append(C.Quantifier(q.kind, nm.id))
-                scope.prefix_kinds.append(q.kind)
+                qkind = C.QuantifierKind(q.kind)  # the grammar admits only these two words
+                prefix.append(C.Quantifier(qkind, nm.id))
+                scope.prefix_kinds.append(qkind)
         if not fd.prefix:
             scope.attempt(scope.fail, "the formula has no quantifier prefix", fd.span,
                           "start it with e.g. 'exists a.' and refer to states as a.x")
