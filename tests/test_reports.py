@@ -20,12 +20,13 @@ import pytest
 
 from hypercheck import api
 from hypercheck.cli import main
+from hypercheck.core import QuantifierKind
 from hypercheck.present.report import make_console
 from hypercheck.semantics.monitor import Choice, ChoiceRole
 from hypercheck.solve.cegis import Iteration
 from hypercheck.solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 from hypercheck.solve.plan import SolveRecord
-from hypercheck.solve.verdict import Certainty, How, SynthStatus, TraceRole, Verdict
+from hypercheck.solve.verdict import Certainty, CheckSource, How, SynthStatus, TraceRole, Verdict
 from hypercheck.traceio import SignalSet
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -159,7 +160,8 @@ def undecided_outcome() -> SynthOutcome:
                             size={**WALKER_MILP, "binaries": 3}, value=2.0, true_robustness=-1.0,
                             note="plan failed validation; kept the phase-1 plan")),
         linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,
-        iterations=(Iteration(0, 1, 1.0, -2.0, "DE", 0.003), Iteration(0, 2, 0.5, -1.0, "MILP", 0.003, "a note")),
+        iterations=(Iteration(0, 1, 1.0, -2.0, CheckSource.DE, 0.003),
+                    Iteration(0, 2, 0.5, -1.0, CheckSource.MILP, 0.003, "a note")),
         reasons=("the CEGIS loop reached its budget of 2 iterations (option max_iterations)",),
         warnings=("the implication with premise 'a.x >= b.x - 1' holds vacuously: the premise is false at every"
                   " step where it is evaluated",))
@@ -295,6 +297,24 @@ def test_monitor_and_test_documents_follow_the_schema(capsys):
     assert code == 0 and _check(doc, SCHEMA) == [] and doc["trace_count"] == 3
     code, doc = _json(["test", "specs/stlpy/reach_avoid.hstl"], capsys)
     assert code == 0 and _check(doc, SCHEMA) == [] and doc["counts"]["pass"] == 1
+
+
+def _enums_of(schema, key):
+    """The ``enum`` lists of every property ``key`` in ``schema``."""
+    if isinstance(schema, dict):
+        if isinstance(schema.get(key), dict) and "enum" in schema[key]:
+            yield schema[key]["enum"]
+        for v in schema.values():
+            yield from _enums_of(v, key)
+    elif isinstance(schema, list):
+        for v in schema:
+            yield from _enums_of(v, key)
+
+
+def test_the_schema_lists_every_value_of_the_vocabulary_enums():
+    for key, enum in (("source", CheckSource), ("quantifier", QuantifierKind)):
+        found = list(_enums_of(SCHEMA, key))
+        assert found and all(e == [m.value for m in enum] for e in found), (key, found)
 
 
 def test_every_schema_field_is_documented():

@@ -304,7 +304,7 @@ def _iterations_table(iterations) -> Table:
         t.add_row(str(it.level), str(it.round),
                   "" if it.candidate_robustness is None else _fmt(it.candidate_robustness),
                   "" if it.counterexample_robustness is None else _fmt(it.counterexample_robustness),
-                  it.source, f"{it.seconds:.3f}", it.note)
+                  it.source.value, f"{it.seconds:.3f}", it.note)
     return t
 
 

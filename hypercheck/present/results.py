@@ -23,7 +23,7 @@ def _num(v):
 
 def _iteration(it) -> dict:
     return {"level": it.level, "round": it.round, "candidate_robustness": _num(it.candidate_robustness),
-            "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source,
+            "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source.value,
             "seconds": it.seconds, "note": it.note}
 
 

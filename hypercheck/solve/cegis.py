@@ -41,7 +41,7 @@ from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear
 from .portfolio import solve_instances
 from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
-from .verdict import SynthStatus
+from .verdict import CheckSource, SynthStatus
 
 MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
@@ -109,7 +109,7 @@ class Iteration:
     round: int
     candidate_robustness: float | None
     counterexample_robustness: float | None
-    source: str  # "DE", "MILP", "relaxed MILP", "linearised MILP", "recursion" or "none"
+    source: CheckSource
     seconds: float
     note: str = ""
 
@@ -122,7 +122,7 @@ class Answer:
     exact: bool
     witness: dict[int, Trace] = field(default_factory=dict)  # traces of the first block (and companions)
     reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
-    source: str = ""  # how a counterexample check decided: "DE", "MILP", "relaxed MILP", "linearised MILP", "recursion"
+    source: CheckSource | None = None  # how a counterexample check decided (None: not a decided check)
     robustness: float | None = None  # a counterexample's robustness of the body
     optimal: bool = False  # the witness minimises the objective (exact decisions throughout)
 
@@ -220,7 +220,7 @@ class Cegis:
     def _record(self, it: Iteration) -> None:
         """Keep a CEGIS round for the report and tell a progress listener about it."""
         self.iterations.append(it)
-        emit(Event("round", f"CEGIS level {it.level} round {it.round} ({it.source})", it.candidate_robustness,
+        emit(Event("round", f"CEGIS level {it.level} round {it.round} ({it.source.value})", it.candidate_robustness,
                    it.seconds))
 
     # ------------------------------------------------------------ exists
@@ -255,7 +255,7 @@ class Cegis:
         # of the universal traces: if none refutes it, it is a witness; if they do, their
         # counterexamples can still make the re-solve infeasible. So the loop goes on from it.
         if first.status is not SynthStatus.PLAN and not _goes_on(first):
-            self._record(Iteration(level, 0, None, None, "none", time.perf_counter() - t0,
+            self._record(Iteration(level, 0, None, None, CheckSource.NONE, time.perf_counter() - t0,
                                    f"relaxed problem: {first.status}"))
             if first.status is SynthStatus.INFEASIBLE:
                 return Answer(False, first.exact, reasons=() if first.exact else (first.message,))
@@ -281,9 +281,10 @@ class Cegis:
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
             if check.value is None:
-                self._record(Iteration(level, rnd, cand_rob, None, "none", time.perf_counter() - t0,
+                self._record(Iteration(level, rnd, cand_rob, None, CheckSource.NONE, time.perf_counter() - t0,
                                        "the counterexample check could not decide"))
                 return Answer(None, False, candidate, check.reasons)
+            assert check.source is not None  # a decided check says what decided it
             if check.value:
                 exact = exact and check.exact
                 reasons += check.reasons
@@ -329,7 +330,7 @@ class Cegis:
             d = self.exists(_dual(blocks), fixed, C.Not(body), level)
             if d.value is None:
                 return Answer(None, False, reasons=d.reasons)
-            return Answer(not d.value, d.exact, d.witness if d.value else {}, d.reasons, source="recursion")
+            return Answer(not d.value, d.exact, d.witness if d.value else {}, d.reasons, source=CheckSource.RECURSION)
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
@@ -338,7 +339,7 @@ class Cegis:
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))
-            return Answer(False, True, witness, source="DE", robustness=found.robustness)
+            return Answer(False, True, witness, source=CheckSource.DE, robustness=found.robustness)
         # A counterexample is often a near copy of a trace it is checked against (a companion that
         # waits a step): over nonlinear dynamics its search starts from that trace's inputs.
         start = None
@@ -347,7 +348,8 @@ class Cegis:
             start = np.repeat(first.inputs[None], len(b0), axis=0)
         solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start)
         out = solved[0]
-        source = "relaxed MILP" if out.refinements is not None else "linearised MILP" if out.linearised else "MILP"
+        source = (CheckSource.RELAXED_MILP if out.refinements is not None
+                  else CheckSource.LINEARISED_MILP if out.linearised else CheckSource.MILP)
         if out.status is SynthStatus.PLAN:
             assert out.candidate is not None  # a plan carries its candidate
             return Answer(False, True, self._traces(solved, b0), source=source,
@@ -361,4 +363,4 @@ class Cegis:
                if out.linearised else f"no counterexample found by differential evolution; the MILP: {out.message}")
         if out.relaxation:
             why += f"; no proof: {out.relaxation}"
-        return Answer(True, False, reasons=(why,), source="none")
+        return Answer(True, False, reasons=(why,), source=CheckSource.NONE)

@@ -3,19 +3,21 @@
 A synthesis ends in a :class:`SynthStatus` known with a :class:`How`; a model
 check ends in a :class:`Verdict` known with a :class:`Certainty`; each trace an
 outcome shows has a :class:`TraceRole`; a spec's ``expect`` clause is an
-:class:`Expect`.  Presentation (JSON, reports, pictures, the regression runner)
+:class:`Expect`; a CEGIS round's counterexample check was decided by a
+:class:`CheckSource`.  Presentation (JSON, reports, pictures, the regression runner)
 reads these values; it never decides them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 from ..core.spec import Expect, QuantifierKind, Word
 
-__all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "SynthAnswer",
-           "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word", "synth_certainty",
-           "trace_roles"]
+__all__ = ["Certainty", "CheckSource", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict",
+           "SynthAnswer", "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word",
+           "synth_certainty", "trace_roles"]
 
 
 class SynthStatus(Word):
@@ -77,6 +79,17 @@ class RunStatus(Word):
     @property
     def passed(self) -> bool:
         return self in (RunStatus.PASS, RunStatus.SKIPPED)
+
+
+class CheckSource(Enum):
+    """What decided a counterexample check of CEGIS (a round's ``source``).  JSON and reports show its value."""
+
+    DE = "DE"  # differential evolution found a counterexample
+    MILP = "MILP"  # the exact MILP on the negated body (linear dynamics)
+    RELAXED_MILP = "relaxed MILP"  # the sound relaxation of nonlinear dynamics
+    LINEARISED_MILP = "linearised MILP"  # sequential linearisation (nonlinear dynamics): "none found" proves nothing
+    RECURSION = "recursion"  # a deeper alternation, decided by duality
+    NONE = "none"  # nothing decided the check (or the round had none)
 
 
 @dataclass(frozen=True)
