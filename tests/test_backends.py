@@ -14,6 +14,7 @@ from hypercheck.solve.encode import Margins, encode
 from hypercheck.errors import SolverError
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import instances_of
+from hypercheck.solve.verdict import RecordStatus
 from hypercheck.solve.problem import Problem
 from systems import ROOT, double_integrator
 
@@ -39,6 +40,14 @@ def test_every_highs_model_status_is_mapped_or_refused():
     assert table[highspy.HighsModelStatus.kTimeLimit] is SolveStatus.TIME_LIMIT
     assert table[highspy.HighsModelStatus.kUnboundedOrInfeasible] is not SolveStatus.INFEASIBLE
     assert table[highspy.HighsModelStatus.kObjectiveTarget] is SolveStatus.TARGET
+
+
+def test_every_solve_status_has_its_record_status_with_the_same_text():
+    # A solve record shows the solver's status as it is (reports and JSON); the two extra records say no solver ran.
+    for s in SolveStatus:
+        assert RecordStatus.of(s).value == s.value
+    extra = {r.value for r in RecordStatus} - {s.value for s in SolveStatus}
+    assert extra == {"infeasible by bounds", "not built"}
 
 
 def test_both_backends_give_the_same_optimum(solver):

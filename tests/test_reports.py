@@ -26,7 +26,7 @@ from hypercheck.semantics.monitor import Choice, ChoiceRole
 from hypercheck.solve.cegis import Iteration
 from hypercheck.solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 from hypercheck.solve.plan import SolveRecord
-from hypercheck.solve.verdict import Certainty, CheckSource, How, SynthStatus, TraceRole, Verdict
+from hypercheck.solve.verdict import Certainty, CheckSource, How, RecordStatus, SynthStatus, TraceRole, Verdict
 from hypercheck.traceio import SignalSet
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -117,7 +117,7 @@ def synth_walker_outcome() -> SynthOutcome:
         certainty=Certainty.WITNESS, message="plan found", names=("a",), roles=(TraceRole.PLAN,),
         inputs=np.array([[[1.0], [1.0], [1.0]]]), traces=np.array([[[0.0], [1.0], [2.0], [3.0]]]),
         robustness=0.5, cost=-0.5,
-        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+        solves=(SolveRecord(phase="max robustness", status=RecordStatus.OPTIMAL, seconds=0.002, encode_seconds=0.001,
                             size=WALKER_MILP, value=-0.5, true_robustness=0.5, validate_seconds=0.001),),
         linearised=False, big_m=(0.0, 0.0), seconds=SECONDS)
 
@@ -154,9 +154,9 @@ def undecided_outcome() -> SynthOutcome:
         inputs=np.array([[[1.0], [0.0], [-1.0]], [[-1.0], [-1.0], [1.0]]]),
         traces=np.array([[[0.0], [1.0], [1.0], [0.0]], [[0.0], [-1.0], [-2.0], [-1.0]]]),
         robustness=-1.0, cost=2.0,
-        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+        solves=(SolveRecord(phase="max robustness", status=RecordStatus.OPTIMAL, seconds=0.002, encode_seconds=0.001,
                             size={**WALKER_MILP, "binaries": 3}, value=-1.5, true_robustness=1.0),
-                SolveRecord(phase="objective", status="time limit", seconds=0.002, encode_seconds=0.001,
+                SolveRecord(phase="objective", status=RecordStatus.TIME_LIMIT, seconds=0.002, encode_seconds=0.001,
                             size={**WALKER_MILP, "binaries": 3}, value=2.0, true_robustness=-1.0,
                             note="plan failed validation; kept the phase-1 plan")),
         linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,

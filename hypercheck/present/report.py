@@ -261,7 +261,7 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
                     "time (s)"):
             t.add_column(col, no_wrap=col == "phase")
         for r in outcome.solves:
-            t.add_row(r.phase, r.status, str(r.size.get("binaries", "")), "" if r.nodes is None else str(r.nodes),
+            t.add_row(r.phase, r.status.value, str(r.size.get("binaries", "")), "" if r.nodes is None else str(r.nodes),
                       "" if r.value is None else _fmt(r.value),
                       "" if r.true_robustness is None else _fmt(r.true_robustness),
                       "" if r.accepted is None else ("yes" if r.accepted else "no"), f"{r.seconds:.3f}")

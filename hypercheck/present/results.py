@@ -28,7 +28,7 @@ def _iteration(it) -> dict:
 
 
 def _solve(r) -> dict:
-    return {"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
+    return {"phase": r.phase, "status": r.status.value, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
             "validate_seconds": r.validate_seconds, "variables": r.size.get("variables"),
             "binaries": r.size.get("binaries"), "rows": r.size.get("rows"), "value": _num(r.value),
             "true_robustness": _num(r.true_robustness), "accepted": r.accepted, "nodes": r.nodes}

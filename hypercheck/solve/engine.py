@@ -18,7 +18,7 @@ from ..errors import UnsupportedSpec, UsageError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
-from .backends import Confirmed, SolverBackend, SolveStatus
+from .backends import Confirmed, SolverBackend
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
 from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
@@ -26,8 +26,8 @@ from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit
-from .verdict import (Certainty, How, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer, synth_answer,
-                      trace_roles)
+from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer,
+                      synth_answer, trace_roles)
 
 
 def _quiet_overflow(run):
@@ -249,7 +249,7 @@ def _cut(d, limits: Limits):
 
 def _wall_clock_limited(eng: Cegis, cut: bool) -> bool:
     """Whether a wall-clock limit shaped the answer: a solve stopped by time, or the run's budget cut it."""
-    return cut or any(r.status == SolveStatus.TIME_LIMIT.value for r in eng.solves)
+    return cut or any(r.status is RecordStatus.TIME_LIMIT for r in eng.solves)
 
 
 def _wall_warning(wall: bool) -> tuple[str, ...]:

@@ -55,7 +55,7 @@ from .limits import Limits, stop_requested
 from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .progress import Event, emit
-from .verdict import SynthStatus
+from .verdict import RecordStatus, SynthStatus
 
 EPS = tolerances.MARGIN  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
@@ -73,7 +73,7 @@ class SolveRecord:
     """One MILP solve, for reports."""
 
     phase: str
-    status: str
+    status: RecordStatus
     seconds: float
     encode_seconds: float
     size: dict
@@ -311,7 +311,7 @@ class Planner:
                 step = self._solve(f"relaxation {r}", relax=splits, cuts=True,
                                    margins=Margins("shared", 0.0, cap=RELAX_CAP), phase_one=True)
             except RelaxationError as exc:
-                self.solves.append(SolveRecord(phase="relaxation", status="not built", seconds=0.0,
+                self.solves.append(SolveRecord(phase="relaxation", status=RecordStatus.NOT_BUILT, seconds=0.0,
                                                encode_seconds=0.0, size={}, note=str(exc)))
                 self.relax_note = str(exc)
                 return None
@@ -404,11 +404,11 @@ class Planner:
         enc, res = pending.enc, pending.res
         if pending.by_bounds:
             assert enc.infeasible is not None  # by_bounds: the encoder said why (Planner._solve)
-            rec = SolveRecord(phase=pending.phase, status="infeasible by bounds", seconds=0.0,
+            rec = SolveRecord(phase=pending.phase, status=RecordStatus.INFEASIBLE_BY_BOUNDS, seconds=0.0,
                               encode_seconds=pending.encode_seconds, size=enc.milp.size(), accepted=accepted,
                               note=enc.infeasible if note is None else note)
         else:
-            rec = SolveRecord(phase=pending.phase, status=res.status.value, seconds=res.seconds,
+            rec = SolveRecord(phase=pending.phase, status=RecordStatus.of(res.status), seconds=res.seconds,
                               encode_seconds=pending.encode_seconds, size=enc.milp.size(), value=res.objective,
                               true_robustness=None if cand is None else cand.robustness, accepted=accepted,
                               note=note or "", big_m=enc.milp.big_m, validate_seconds=validate_seconds,

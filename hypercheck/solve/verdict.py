@@ -4,20 +4,25 @@ A synthesis ends in a :class:`SynthStatus` known with a :class:`How`; a model
 check ends in a :class:`Verdict` known with a :class:`Certainty`; each trace an
 outcome shows has a :class:`TraceRole`; a spec's ``expect`` clause is an
 :class:`Expect`; a CEGIS round's counterexample check was decided by a
-:class:`CheckSource`.  Presentation (JSON, reports, pictures, the regression runner)
-reads these values; it never decides them.
+:class:`CheckSource`; a MILP solve's record says a :class:`RecordStatus`.
+Presentation (JSON, reports, pictures, the regression runner) reads these
+values; it never decides them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from ..core.spec import Expect, QuantifierKind, Word
 
-__all__ = ["Certainty", "CheckSource", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict",
-           "SynthAnswer", "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word",
-           "synth_certainty", "trace_roles"]
+if TYPE_CHECKING:
+    from .backends.base import SolveStatus
+
+__all__ = ["Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
+           "Verdict", "SynthAnswer", "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for",
+           "expect_word", "synth_certainty", "trace_roles"]
 
 
 class SynthStatus(Word):
@@ -90,6 +95,29 @@ class CheckSource(Enum):
     LINEARISED_MILP = "linearised MILP"  # sequential linearisation (nonlinear dynamics): "none found" proves nothing
     RECURSION = "recursion"  # a deeper alternation, decided by duality
     NONE = "none"  # nothing decided the check (or the round had none)
+
+
+class RecordStatus(Enum):
+    """What a solve record says: the solver's :class:`SolveStatus` (the same members and values), or why no
+    solver ran.  JSON and reports show its value."""
+
+    OPTIMAL = "optimal"
+    INFEASIBLE = "infeasible"
+    UNBOUNDED = "unbounded"
+    TIME_LIMIT = "time limit"
+    ITERATION_LIMIT = "iteration limit"
+    TARGET = "target reached"
+    FEASIBLE = "feasible, optimality not proved"
+    INTERRUPTED = "interrupted"
+    NUMERICAL = "numerical trouble"
+    DISAGREED = "solvers disagree"
+    INFEASIBLE_BY_BOUNDS = "infeasible by bounds"  # the encoder's variable bounds leave no solution: no solver ran
+    NOT_BUILT = "not built"  # the sound relaxation could not be built: no solver ran
+
+    @classmethod
+    def of(cls, status: SolveStatus) -> RecordStatus:
+        """The record of a solver's status (tests/test_backends.py checks that every one has its own)."""
+        return cls[status.name]
 
 
 @dataclass(frozen=True)
