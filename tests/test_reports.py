@@ -20,12 +20,13 @@ import pytest
 
 from hypercheck import api
 from hypercheck.cli import main
+from hypercheck.core import QuantifierKind
 from hypercheck.present.report import make_console
 from hypercheck.semantics.monitor import Choice, ChoiceRole
 from hypercheck.solve.cegis import Iteration
 from hypercheck.solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
 from hypercheck.solve.plan import SolveRecord
-from hypercheck.solve.verdict import Certainty, How, SynthStatus, TraceRole, Verdict
+from hypercheck.solve.verdict import Certainty, CheckSource, How, RecordStatus, SynthStatus, TraceRole, Verdict
 from hypercheck.traceio import SignalSet
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -116,7 +117,7 @@ def synth_walker_outcome() -> SynthOutcome:
         certainty=Certainty.WITNESS, message="plan found", names=("a",), roles=(TraceRole.PLAN,),
         inputs=np.array([[[1.0], [1.0], [1.0]]]), traces=np.array([[[0.0], [1.0], [2.0], [3.0]]]),
         robustness=0.5, cost=-0.5,
-        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+        solves=(SolveRecord(phase="max robustness", status=RecordStatus.OPTIMAL, seconds=0.002, encode_seconds=0.001,
                             size=WALKER_MILP, value=-0.5, true_robustness=0.5, validate_seconds=0.001),),
         linearised=False, big_m=(0.0, 0.0), seconds=SECONDS)
 
@@ -153,13 +154,14 @@ def undecided_outcome() -> SynthOutcome:
         inputs=np.array([[[1.0], [0.0], [-1.0]], [[-1.0], [-1.0], [1.0]]]),
         traces=np.array([[[0.0], [1.0], [1.0], [0.0]], [[0.0], [-1.0], [-2.0], [-1.0]]]),
         robustness=-1.0, cost=2.0,
-        solves=(SolveRecord(phase="max robustness", status="optimal", seconds=0.002, encode_seconds=0.001,
+        solves=(SolveRecord(phase="max robustness", status=RecordStatus.OPTIMAL, seconds=0.002, encode_seconds=0.001,
                             size={**WALKER_MILP, "binaries": 3}, value=-1.5, true_robustness=1.0),
-                SolveRecord(phase="objective", status="time limit", seconds=0.002, encode_seconds=0.001,
+                SolveRecord(phase="objective", status=RecordStatus.TIME_LIMIT, seconds=0.002, encode_seconds=0.001,
                             size={**WALKER_MILP, "binaries": 3}, value=2.0, true_robustness=-1.0,
                             note="plan failed validation; kept the phase-1 plan")),
         linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,
-        iterations=(Iteration(0, 1, 1.0, -2.0, "DE", 0.003), Iteration(0, 2, 0.5, -1.0, "MILP", 0.003, "a note")),
+        iterations=(Iteration(0, 1, 1.0, -2.0, CheckSource.DE, 0.003),
+                    Iteration(0, 2, 0.5, -1.0, CheckSource.MILP, 0.003, "a note")),
         reasons=("the CEGIS loop reached its budget of 2 iterations (option max_iterations)",),
         warnings=("the implication with premise 'a.x >= b.x - 1' holds vacuously: the premise is false at every"
                   " step where it is evaluated",))
@@ -295,6 +297,24 @@ def test_monitor_and_test_documents_follow_the_schema(capsys):
     assert code == 0 and _check(doc, SCHEMA) == [] and doc["trace_count"] == 3
     code, doc = _json(["test", "specs/stlpy/reach_avoid.hstl"], capsys)
     assert code == 0 and _check(doc, SCHEMA) == [] and doc["counts"]["pass"] == 1
+
+
+def _enums_of(schema, key):
+    """The ``enum`` lists of every property ``key`` in ``schema``."""
+    if isinstance(schema, dict):
+        if isinstance(schema.get(key), dict) and "enum" in schema[key]:
+            yield schema[key]["enum"]
+        for v in schema.values():
+            yield from _enums_of(v, key)
+    elif isinstance(schema, list):
+        for v in schema:
+            yield from _enums_of(v, key)
+
+
+def test_the_schema_lists_every_value_of_the_vocabulary_enums():
+    for key, enum in (("source", CheckSource), ("quantifier", QuantifierKind)):
+        found = list(_enums_of(SCHEMA, key))
+        assert found and all(e == [m.value for m in enum] for e in found), (key, found)
 
 
 def test_every_schema_field_is_documented():

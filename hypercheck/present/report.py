@@ -150,7 +150,7 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
         t.add_column("trace")
         t.add_column("role")
         for c in outcome.choices:
-            t.add_row(f"{c.quantifier.kind} {c.quantifier.name}", sig.ids[c.trace], c.role)
+            t.add_row(f"{c.quantifier.kind.value} {c.quantifier.name}", sig.ids[c.trace], c.role)
         console.print(t)
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
@@ -261,7 +261,7 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
                     "time (s)"):
             t.add_column(col, no_wrap=col == "phase")
         for r in outcome.solves:
-            t.add_row(r.phase, r.status, str(r.size.get("binaries", "")), "" if r.nodes is None else str(r.nodes),
+            t.add_row(r.phase, r.status.value, str(r.size.get("binaries", "")), "" if r.nodes is None else str(r.nodes),
                       "" if r.value is None else _fmt(r.value),
                       "" if r.true_robustness is None else _fmt(r.true_robustness),
                       "" if r.accepted is None else ("yes" if r.accepted else "no"), f"{r.seconds:.3f}")
@@ -304,7 +304,7 @@ def _iterations_table(iterations) -> Table:
         t.add_row(str(it.level), str(it.round),
                   "" if it.candidate_robustness is None else _fmt(it.candidate_robustness),
                   "" if it.counterexample_robustness is None else _fmt(it.counterexample_robustness),
-                  it.source, f"{it.seconds:.3f}", it.note)
+                  it.source.value, f"{it.seconds:.3f}", it.note)
     return t
 
 

@@ -23,12 +23,12 @@ def _num(v):
 
 def _iteration(it) -> dict:
     return {"level": it.level, "round": it.round, "candidate_robustness": _num(it.candidate_robustness),
-            "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source,
+            "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source.value,
             "seconds": it.seconds, "note": it.note}
 
 
 def _solve(r) -> dict:
-    return {"phase": r.phase, "status": r.status, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
+    return {"phase": r.phase, "status": r.status.value, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
             "validate_seconds": r.validate_seconds, "variables": r.size.get("variables"),
             "binaries": r.size.get("binaries"), "rows": r.size.get("rows"), "value": _num(r.value),
             "true_robustness": _num(r.true_robustness), "accepted": r.accepted, "nodes": r.nodes}
@@ -48,7 +48,7 @@ def _head(out, command: str) -> dict:
         "command": command,
         "spec": spec.path,
         "system": spec.system.name,
-        "prefix": [{"quantifier": q.kind, "trace": q.name} for q in spec.prefix],
+        "prefix": [{"quantifier": q.kind.value, "trace": q.name} for q in spec.prefix],
         "horizon": spec.horizon,
         "expect": spec.expect,
     }
@@ -148,7 +148,7 @@ def monitor_document(out) -> dict:
         "robust": out.robust,
         "trace_count": len(sig.ids),
         "samples": int(sig.values.shape[1]),
-        "choices": [{"quantifier": c.quantifier.kind, "variable": c.quantifier.name,
+        "choices": [{"quantifier": c.quantifier.kind.value, "variable": c.quantifier.name,
                      "trace": sig.ids[c.trace], "role": c.role} for c in out.choices],
         "timings": dict(out.seconds),
         "warnings": list(out.warnings),

@@ -18,7 +18,7 @@ from ..errors import UnsupportedSpec, UsageError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
-from .backends import Confirmed, SolverBackend, SolveStatus
+from .backends import Confirmed, SolverBackend
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
 from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
@@ -26,8 +26,8 @@ from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit
-from .verdict import (Certainty, How, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer, synth_answer,
-                      trace_roles)
+from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer,
+                      synth_answer, trace_roles)
 
 
 def _quiet_overflow(run):
@@ -52,7 +52,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     spec = _with_equations(spec, "synth")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
-    if spec.prefix[0].kind != "exists":
+    if spec.prefix[0].kind is not C.QuantifierKind.EXISTS:
         raise UnsupportedSpec(
             "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
             "use 'hypercheck verify' to check whether the system satisfies it")
@@ -121,7 +121,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     limits = limits.started()
     eng = Cegis(spec, limits, backend)
     blocks = blocks_of(spec.prefix)
-    starts_exists = blocks[0].kind == "exists"
+    starts_exists = blocks[0].kind is C.QuantifierKind.EXISTS
     d = eng.exists(blocks, {}, spec.body) if starts_exists else eng.forall(blocks, {}, spec.body)
     cut = _cut(d, limits)
     wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
@@ -157,8 +157,8 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = DEFAULT_BUDGET,
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to falsify")
     kinds = [q.kind for q in spec.prefix]
-    if "exists" in kinds:
-        first = "starts with 'exists'" if kinds[0] == "exists" else "has 'exists' after its 'forall's"
+    if C.QuantifierKind.EXISTS in kinds:
+        first = "starts with 'exists'" if kinds[0] is C.QuantifierKind.EXISTS else "has 'exists' after its 'forall's"
         raise UnsupportedSpec(
             f"falsify searches for universal traces that violate the formula; this prefix {first}, so a"
             " counterexample would need the existential traces decided for every choice", None,
@@ -249,7 +249,7 @@ def _cut(d, limits: Limits):
 
 def _wall_clock_limited(eng: Cegis, cut: bool) -> bool:
     """Whether a wall-clock limit shaped the answer: a solve stopped by time, or the run's budget cut it."""
-    return cut or any(r.status == SolveStatus.TIME_LIMIT.value for r in eng.solves)
+    return cut or any(r.status is RecordStatus.TIME_LIMIT for r in eng.solves)
 
 
 def _wall_warning(wall: bool) -> tuple[str, ...]:
@@ -277,7 +277,7 @@ def _relaxed(eng: Cegis) -> str:
     return out
 
 
-def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[str]:
+def _kinds(spec: C.Spec, names: tuple[str, ...]) -> list[C.QuantifierKind]:
     return [spec.prefix[spec.trace_names.index(n)].kind for n in names]
 
 

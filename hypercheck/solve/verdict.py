@@ -3,8 +3,10 @@
 A synthesis ends in a :class:`SynthStatus` known with a :class:`How`; a model
 check ends in a :class:`Verdict` known with a :class:`Certainty`; each trace an
 outcome shows has a :class:`TraceRole`; a spec's ``expect`` clause is an
-:class:`Expect`.  Presentation (JSON, reports, pictures, the regression runner)
-reads these values; it never decides them.
+:class:`Expect`; a CEGIS round's counterexample check was decided by a
+:class:`CheckSource`; a MILP solve's record says a :class:`RecordStatus`.
+Presentation (JSON, reports, pictures, the regression runner) reads these
+values; it never decides them.
 
 ``How`` and ``Certainty`` are kept apart on purpose: ``How`` is synth's account of a
 plan's evidence (a validated witness, proved against every universal trace, on a
@@ -18,12 +20,17 @@ and that mapping is the only place where the two meet.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
+from typing import TYPE_CHECKING
 
-from ..core.spec import Expect, Word
+from ..core.spec import Expect, QuantifierKind, Word
 
-__all__ = ["Certainty", "Expect", "How", "RunStatus", "SynthStatus", "TraceRole", "Verdict", "SynthAnswer",
-           "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for", "expect_word", "synth_certainty",
-           "trace_roles"]
+if TYPE_CHECKING:
+    from .backends.base import SolveStatus
+
+__all__ = ["Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
+           "Verdict", "SynthAnswer", "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for",
+           "expect_word", "synth_certainty", "trace_roles"]
 
 
 class SynthStatus(Word):
@@ -85,6 +92,40 @@ class RunStatus(Word):
     @property
     def passed(self) -> bool:
         return self in (RunStatus.PASS, RunStatus.SKIPPED)
+
+
+class CheckSource(Enum):
+    """What decided a counterexample check of CEGIS (a round's ``source``).  JSON and reports show its value."""
+
+    DE = "DE"  # differential evolution found a counterexample
+    MILP = "MILP"  # the exact MILP on the negated body (linear dynamics)
+    RELAXED_MILP = "relaxed MILP"  # the sound relaxation of nonlinear dynamics
+    LINEARISED_MILP = "linearised MILP"  # sequential linearisation (nonlinear dynamics): "none found" proves nothing
+    RECURSION = "recursion"  # a deeper alternation, decided by duality
+    NONE = "none"  # nothing decided the check (or the round had none)
+
+
+class RecordStatus(Enum):
+    """What a solve record says: the solver's :class:`SolveStatus` (the same members and values), or why no
+    solver ran.  JSON and reports show its value."""
+
+    OPTIMAL = "optimal"
+    INFEASIBLE = "infeasible"
+    UNBOUNDED = "unbounded"
+    TIME_LIMIT = "time limit"
+    ITERATION_LIMIT = "iteration limit"
+    TARGET = "target reached"
+    FEASIBLE = "feasible, optimality not proved"
+    INTERRUPTED = "interrupted"
+    NUMERICAL = "numerical trouble"
+    DISAGREED = "solvers disagree"
+    INFEASIBLE_BY_BOUNDS = "infeasible by bounds"  # the encoder's variable bounds leave no solution: no solver ran
+    NOT_BUILT = "not built"  # the sound relaxation could not be built: no solver ran
+
+    @classmethod
+    def of(cls, status: SolveStatus) -> RecordStatus:
+        """The record of a solver's status (tests/test_backends.py checks that every one has its own)."""
+        return cls[status.name]
 
 
 @dataclass(frozen=True)
@@ -193,8 +234,9 @@ def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:
     return Certainty.NOT_PROVED if how is How.NOT_PROVED else Certainty.UNKNOWN
 
 
-def trace_roles(kinds: list[str], *, synth: bool, undecided: bool, violated: bool = False) -> tuple[TraceRole, ...]:
-    """The role of each shown trace, given the quantifier kind ("exists"/"forall") of its variable.
+def trace_roles(kinds: list[QuantifierKind], *, synth: bool, undecided: bool,
+                violated: bool = False) -> tuple[TraceRole, ...]:
+    """The role of each shown trace, given the quantifier kind of its variable.
 
     ``undecided``: the run reached no verdict and its traces are only the best candidates
     (not a plan against which merely no counterexample was found: that one is a plan).
@@ -202,13 +244,14 @@ def trace_roles(kinds: list[str], *, synth: bool, undecided: bool, violated: boo
     if undecided:
         return tuple(TraceRole.CANDIDATE for _ in kinds)
     roles = []
+    E = QuantifierKind.EXISTS
     for i, kind in enumerate(kinds):
         if synth:
-            roles.append(TraceRole.PLAN if i == 0 else (TraceRole.WITNESS if kind == "exists" else TraceRole.SAMPLE))
+            roles.append(TraceRole.PLAN if i == 0 else (TraceRole.WITNESS if kind is E else TraceRole.SAMPLE))
         elif violated:
-            roles.append(TraceRole.COUNTEREXAMPLE if kind == "forall" else TraceRole.SAMPLE)
+            roles.append(TraceRole.COUNTEREXAMPLE if kind is QuantifierKind.FORALL else TraceRole.SAMPLE)
         else:
-            roles.append(TraceRole.WITNESS if kind == "exists" else TraceRole.SAMPLE)
+            roles.append(TraceRole.WITNESS if kind is E else TraceRole.SAMPLE)
     return tuple(roles)
 
 
