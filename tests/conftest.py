@@ -110,10 +110,14 @@ def pytest_runtest_makereport(item, call):
     if item.config.getoption("--full") or report.failed:
         return
     if spent > lanes.TEST_CPU_LIMIT:
-        report.outcome = "failed"
-        report.longrepr = (f"{item.nodeid} took {spent:.2f} CPU s, over the default lane's limit of "
-                           f"{lanes.TEST_CPU_LIMIT:g} s per test: make it cheaper, or mark it slow "
-                           "(the full lane runs it) — tests/lanes.py")
+        # Over on this machine's clock: is it over on the reference machine's? A loaded machine
+        # stretches CPU time too, so the limit is scaled by how slow the machine runs right now.
+        slow = lanes.slowdown()
+        if spent > lanes.TEST_CPU_LIMIT * slow:
+            report.outcome = "failed"
+            report.longrepr = (f"{item.nodeid} took {spent:.2f} CPU s, over the default lane's limit of "
+                               f"{lanes.TEST_CPU_LIMIT:g} s per test (x{slow:.2f} for this machine's speed now):"
+                               " make it cheaper, or mark it slow (the full lane runs it) — tests/lanes.py")
 
 
 @pytest.fixture(params=SOLVERS)

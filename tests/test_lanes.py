@@ -41,22 +41,33 @@ def test_cheap():
 
 def test_burns_cpu():
     t = time.process_time()
-    while time.process_time() - t < 1.3:
+    while time.process_time() - t < 2.5:
         pass
 """
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("full", [False, True])
-def test_a_test_over_the_cpu_limit_fails_the_default_lane_with_its_name(pytester, monkeypatch, full):
-    # The suite's own conftest and lanes, around a test that spends 1.3 CPU seconds.
+@pytest.mark.parametrize("full, machine", [(False, "reference"), (True, "reference"), (False, "100x slower")])
+def test_a_test_over_the_cpu_limit_fails_the_default_lane_with_its_name(pytester, monkeypatch, full, machine):
+    # The suite's own conftest and lanes, around a test that spends 2.5 CPU seconds: over the
+    # limit on the reference machine (and on one up to 2.5x slower), under it on one 100x slower.
     monkeypatch.delenv("HYPERCHECK_TEST_LANE", raising=False)
     monkeypatch.delenv("HYPERCHECK_TEST_CPU_LIMIT", raising=False)
+    lanes_text = (HERE / "lanes.py").read_text()
+    if machine != "reference":
+        lanes_text = lanes_text.replace(f"REFERENCE_CPU = {lanes.REFERENCE_CPU!r}",
+                                        f"REFERENCE_CPU = {lanes.REFERENCE_CPU / 100!r}")
+        assert lanes_text != (HERE / "lanes.py").read_text()
     pytester.makeconftest((HERE / "conftest.py").read_text())
-    pytester.makepyfile(lanes=(HERE / "lanes.py").read_text(), test_burn=BURN)
+    pytester.makepyfile(lanes=lanes_text, test_burn=BURN)
     result = pytester.runpytest_subprocess("-p", "no:cacheprovider", *(["--full"] if full else []))
-    if full:
+    if full or machine != "reference":
         result.assert_outcomes(passed=2)
     else:
         result.assert_outcomes(passed=1, failed=1)
         result.stdout.fnmatch_lines(["*test_burn.py::test_burns_cpu took * CPU s, over the default lane's limit*"])
+
+
+def test_the_slowdown_is_measured_against_the_reference_and_never_below_one():
+    assert lanes.slowdown() >= 1.0
+    assert 0.0 < lanes._workload() < 100 * lanes.REFERENCE_CPU
