@@ -346,7 +346,7 @@ def spec_files():
     return st.builds(A.SpecFile, st.lists(items, max_size=5).map(tuple))
 
 
-@pytest.mark.slow  # 20 examples took 1.05-1.11 CPU s under load; whole specs (below) round-trip expressions too
+@pytest.mark.slow  # 20 examples took 1.05-1.11 CPU s; the shipped specs' round trips (default lane) parse expressions too
 @settings(max_examples=lanes.examples(400), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(exprs)
 def test_round_trip_of_expressions(e):
@@ -355,6 +355,8 @@ def test_round_trip_of_expressions(e):
     assert parse(text) == spec, text
 
 
+# Ten random whole specs take 0.2-0.4 CPU s, and now and then (a large draw) 1.1 s: the full lane's.
+@pytest.mark.slow
 @settings(max_examples=lanes.examples(150), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(spec_files())
 def test_round_trip_of_whole_specs(spec):
