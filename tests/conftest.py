@@ -28,7 +28,7 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     # Before any test module is imported: lanes.py reads these at collection. Subprocesses and
-    # xdist workers inherit them, so every process of a run thins its families alike.
+    # the runs test_lanes.py starts inherit them, so every process of a run thins its families alike.
     if config.getoption("--full"):
         os.environ["HYPERCHECK_TEST_LANE"] = "full"
     else:
