@@ -126,16 +126,7 @@ def test_alternation_depth_two_and_three(formula, holds):
     assert out.iterations  # decided by the CEGIS loop, not by a single solve
 
 
-WALK4 = """
-system walk
-  state x in [-20, 20]
-  input u in {-1, 0, 1}
-  next x = x + u
-  init x = 0
-end
-horizon 4
-tolerance 0.5
-"""
+WALK4 = SYSTEMS["walk"][0] + "horizon 4\ntolerance 0.5\n"
 
 
 def test_a_copy_of_the_universal_trace_answers_forall_exists_without_enumerating():

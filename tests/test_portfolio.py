@@ -16,6 +16,8 @@ from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner, PlanOutcome, instances_of
 from hypercheck.solve.portfolio import EXACT, LEADER, LINEARISATION, RELAXATION, decide, order
 from hypercheck.solve.problem import Problem
+
+from systems import SYSTEMS
 from hypercheck.solve.verdict import SynthStatus as S
 
 UNICYCLE = """
@@ -30,16 +32,7 @@ end
 horizon 6
 formula exists a. F[0, 6] (a.px >= 1)
 """
-WALK = """
-system walk
-  state x in [-5, 5]
-  input u in {-1, 0, 1}
-  next x = x + u
-  init x = 0
-end
-horizon 3
-formula exists a. F[0, 3] (a.x >= 1.5)
-"""
+WALK = SYSTEMS["walk"][0] + "horizon 3\nformula exists a. F[0, 3] (a.x >= 1.5)\n"
 
 
 def _planner(text: str, *, prove_first: bool = False, seeding: bool = True, restriction: bool = False) -> Planner:

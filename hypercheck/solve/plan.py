@@ -702,7 +702,7 @@ class Planner:
                 assert best is not None  # set when feasible became true
                 if cost_phase:
                     assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
-                    if cur.cost is not None and (best.cost is None or cur.cost < best.cost):
+                    if best.cost is None or cur.cost < best.cost:
                         best = cur
                     scale = max(abs(cur.cost), MIN_GAIN)
                 elif cur.robustness > best.robustness:

@@ -76,7 +76,12 @@ class SoundRelaxation:
         return _nonlinear(planner)
 
     def run(self, planner: Planner) -> PlanOutcome | None:
-        return planner.relaxed()
+        out = planner.relaxed()
+        if out is None and planner.start is None and planner.relaxed_inputs is not None:
+            # The relaxation's last solution is close to the true dynamics where its nodes are
+            # tight: a better first reference for a search after it than constant inputs.
+            planner.start = planner.relaxed_inputs
+        return out
 
 
 class LeaderFirst:
@@ -122,33 +127,22 @@ def order(planner: Planner) -> tuple[tuple[Strategy, ...], tuple[Strategy, ...]]
 
 
 def decide(planner: Planner) -> PlanOutcome:
-    """The portfolio: the planner's problem decided by the strategies of :func:`order`, with their fallbacks."""
+    """The portfolio: the planner's problem decided by the strategies of :func:`order`, with their fallbacks.
+
+    The first search that decides something gives the answer; if that is no plan, the proofs
+    after the searches may still prove that none exists.
+    """
     searches, proofs = order(planner)
-    out: PlanOutcome | None = None
-    for strategy in searches:
-        if not strategy.accepts(planner):
-            continue
-        got = strategy.run(planner)
-        if got is None:
-            if strategy is RELAXATION and planner.start is None and planner.relaxed_inputs is not None:
-                # The relaxation's last solution is close to the true dynamics where its nodes
-                # are tight: a better first reference for the search than constant inputs.
-                planner.start = planner.relaxed_inputs
-            continue
-        if strategy is RELAXATION or strategy is EXACT:
-            return got  # a proof or a validated plan, or the exact MILP's answer
-        out = got
-        break
-    if out is None:  # every search passed (the linearisation never does): nothing to say
+    out = next((got for s in searches if s.accepts(planner) and (got := s.run(planner)) is not None), None)
+    if out is None:  # the linearisation always answers, and the exact MILP too: a bug if reached
         raise AssertionError("no planning strategy accepted the problem")
-    if out.status is not SynthStatus.PLAN:
-        for strategy in proofs:
-            if strategy.accepts(planner):
-                proof = strategy.run(planner)
-                if proof is not None:
-                    return proof
-        if planner.relax_note:
-            out = dataclasses.replace(out, relaxation=planner.relax_note, solves=tuple(planner.solves))
+    if out.status is SynthStatus.PLAN:
+        return out
+    for strategy in proofs:
+        if strategy.accepts(planner) and (proof := strategy.run(planner)) is not None:
+            return proof
+    if planner.relax_note:
+        out = dataclasses.replace(out, relaxation=planner.relax_note, solves=tuple(planner.solves))
     return out
 
 
