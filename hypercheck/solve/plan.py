@@ -54,6 +54,7 @@ from .encode.relax import refine
 from .limits import Limits, stop_requested
 from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
+from .symmetry import symmetric
 from .progress import Event, emit
 from .verdict import RecordStatus, SynthStatus
 
@@ -75,6 +76,12 @@ MIN_PREDICTED = 1e-12
 STEP_COST_CUT = 1e-2
 STEP_COST_GAP = 1e-3
 STEP_ROBUSTNESS_GAP = 1e-2
+# While no plan is known, a linearised step's MILP explores at most STEP_NODES branch-and-bound
+# nodes (fewer than the spec's node_limit): it needs a step that the ratio test accepts, and
+# its incumbent after a few nodes is one as often as its optimum is. Measured on 4-anonymity
+# (docs/performance.md): where a step cannot reach a plan in its trust region, the full node
+# limit spent 1,000 nodes and 4-9 s per step improving an incumbent the next step replaces.
+STEP_NODES = 30
 # Converged once two accepted steps running improve by less than CONVERGED (relative).
 CONVERGED = 1e-3
 # A linearisation without a plan stops when, STALL_STEPS steps running, its MILP's own bound on
@@ -364,7 +371,8 @@ class Planner:
         return None
 
     # ------------------------------------------------------------ solving and recording
-    def _solve(self, phase: str, hint: Hint | None = None, carry: Carry | None = None, **kw) -> _Pending:
+    def _solve(self, phase: str, hint: Hint | None = None, carry: Carry | None = None, *,
+               nodes: int | None = None, **kw) -> _Pending:
         t0 = time.perf_counter()
         enc = encode(self.problem, **kw)
         if carry is not None:
@@ -393,9 +401,14 @@ class Planner:
         # infeasibility is a proof, so it gets the solver form that drops them soundly. (Widening
         # the linearised steps' rows by ~1e-15 sent pre_opacity_visit down another path: 74 MILPs, not 12.)
         exact = kw.get("reference") is None
-        return _Pending(phase, enc, self._backend_solve(enc, hint, exact=exact), t_enc, by_bounds=False)
+        limits = self.limits
+        if nodes is not None and (limits.node_limit is None or nodes < limits.node_limit):
+            limits = dataclasses.replace(limits, node_limit=nodes)
+        return _Pending(phase, enc, self._backend_solve(enc, hint, exact=exact, limits=limits), t_enc,
+                        by_bounds=False)
 
-    def _backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True) -> MILPResult:
+    def _backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True,
+                       limits: Limits | None = None) -> MILPResult:
         """The backend's answer; anything it raises leaves as the one :class:`SolverError` (not a verdict).
 
         ``exact``: the MILP is handed over in its solver form (:meth:`MILP.solver_form`), whose
@@ -403,7 +416,7 @@ class Planner:
         solution is checked against the MILP itself.
         """
         try:
-            res = self.backend.solve(enc.milp.solver_form() if exact else enc.milp, self.limits, hint=hint)
+            res = self.backend.solve(enc.milp.solver_form() if exact else enc.milp, limits or self.limits, hint=hint)
         except SolverError:
             raise
         except Exception as exc:  # noqa: BLE001 - a solver's own failure is reported, never a verdict
@@ -643,7 +656,8 @@ class Planner:
                 # the CPU, and no failing pre-opacity start was rescued.
                 target = None if feasible else -margin_floor(problem.min_robustness)
                 hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS))
-                step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True)
+                step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True,
+                                   nodes=None if feasible else STEP_NODES)
             res = step.res
             if not res.has_solution:
                 self._record(step, accepted=False, note="no solution of the linearisation; trust region shrunk")
@@ -769,7 +783,10 @@ class Planner:
             return None
         ties = self._ties(gs, times, leader)
         last_only = {k: ts[-1:] for k, ts in times.items()}  # type: ignore[index]  # no None: returned above
-        restricted_ways = [("restricted", last_only)] + ([("restricted", times)] if last_only != times else [])
+        # Each restriction is tried first with its interchangeable companions met in one order only
+        # (:mod:`.symmetry`), when that removes anything; then as it is.
+        restricted_ways = [(w, t) for t in [last_only] + ([times] if last_only != times else [])
+                           for w in ("symmetric", "restricted")]
         # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
         attempts: list[tuple[str, dict | None, tuple[Tie, ...], int]]
         if ties:
@@ -786,6 +803,12 @@ class Planner:
             lead = first
             if fixed is not None:
                 body = restrict(problem.body, fixed)
+                if name == "symmetric":
+                    companions_ = frozenset(q for q, s in enumerate(src) if isinstance(s, Decision) and q != leader)
+                    reduced = symmetric(body, companions_, leader, problem.spec.tolerance or 0.0)
+                    if reduced is None:
+                        continue
+                    body = reduced.body
                 if fixed != times:
                     # The leader again, now also keeping its premises false at the other times.
                     mine = [g for g in conjuncts(body) if C.traces_used(g) == {leader}]
