@@ -88,8 +88,9 @@ def anonymity_picture(spec, out) -> tuple[bool, str]:
     paths = [t[n] for n in names]
     a = paths[0]
     xa = lambda p: np.any([_box(p, lo, hi) for lo, hi in dests], axis=0)  # noqa: E731
-    premises = [s for s in range(38) if xa(a[s + DT])]
-    if not xa(a[40:42]).any():
+    H = spec.horizon  # the guard is G[0, H - DT] (in stretched specs too)
+    premises = [s for s in range(H - DT + 1) if xa(a[s + DT])]
+    if not xa(a[H - 2:H + 1]).any():  # the task ends F[H - 1, H] (F[H - 2, H] stretched)
         return False, "a does not end in XA"
     if not premises:
         return False, "no premise time"

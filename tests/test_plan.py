@@ -396,3 +396,34 @@ def test_a_predicate_without_a_gradient_at_the_start_still_linearises():
     out = api.synth(spec)
     assert out.status == "plan" and np.hypot(*out.traces[0][1:, :2].T).max() >= 1.5
     assert main(["synth", str(ROOT / "docs/examples/predicates.hstl"), "-q"]) in (0, 1, 3)
+
+
+BOXED_UNICYCLE = """
+system unicycle
+  state px in [0, 3], py in [0, 3], th in [-pi, pi]
+  input v in [0, 1], om in [-pi/8, pi/8]
+  param dt = 0.5
+  next px = px + dt * v * cos(th)
+  next py = py + dt * v * sin(th)
+  next th = th + dt * om
+  init px = 0.5, py = 0.5, th = pi/4
+  output pos = (px, py)
+end
+horizon 40
+region G = box(pos: [2, 2.5] x [0.5, 1])
+formula exists a. F[30, 40] (a.pos in G)
+"""
+
+
+def test_a_reference_that_leaves_the_state_bounds_is_replaced_by_one_inside_them():
+    # Mid-range inputs drive the unicycle 10 units in 40 steps, out of its 3 x 3 box, and no step
+    # within the first trust region gets back in: the first linearised MILP has no solution. A smaller
+    # region cannot help (before the restart: unknown after 20 steps); constant inputs that keep the
+    # box can, and give a plan, validated on the true dynamics.
+    spec = api.loads(BOXED_UNICYCLE)
+    out = api.synth(spec)
+    assert out.status == "plan"
+    assert "leaves the state bounds" in out.solves[0].note
+    assert api.monitor(spec, out.traces).satisfied
+    sim = api.simulate(spec, out.inputs)
+    assert np.allclose(np.asarray(sim.traces.values), out.traces, atol=1e-9)

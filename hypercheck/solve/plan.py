@@ -624,6 +624,7 @@ class Planner:
         # 'maximize robustness' keeps improving robustness after the first feasible plan.
         more_robust = problem.objective is not None and not optimise_cost
         small_steps = rejected = stalled = 0
+        restarted = False  # once: a reference inside the state bounds replaced one outside them
         last_x = None
         if feasible and not (optimise_cost or more_robust):
             iterations = 0  # the start is already a plan, and any plan will do
@@ -660,6 +661,18 @@ class Planner:
                                    nodes=None if feasible else STEP_NODES)
             res = step.res
             if not res.has_solution:
+                if not (feasible or restarted) and not are_traces(sysm, rollout(sysm, cur.x0, cur.inputs)):
+                    # The reference leaves the state bounds and no step in its trust region gets back
+                    # inside them (mid-range inputs over a long horizon drive the unicycle out of its
+                    # box): a smaller region cannot help, a reference inside the bounds can.
+                    inside = self._inside_start(cur.x0)
+                    if inside is not None:
+                        restarted = True
+                        self._record(step, accepted=False, note="no solution of the linearisation around a"
+                                     " reference that leaves the state bounds; restarted from constant inputs"
+                                     " that keep them")
+                        cur, last_x = inside, None
+                        continue
                 self._record(step, accepted=False, note="no solution of the linearisation; trust region shrunk")
                 radius = radius / 2
                 if np.all(radius < SMALLEST_TRUST * width):
@@ -935,6 +948,26 @@ class Planner:
                 return got, k + 1
             kept = got if kept is None else kept
         return (starts[first] if kept is None else kept), len(starts)
+
+    def _inside_start(self, x0: np.ndarray) -> Candidate | None:
+        """The best constant inputs (each at a bound or in the middle) whose rollouts stay inside the state bounds.
+
+        Judged by the true robustness of the body, the same inputs for every decision trace; None
+        when no such constant input keeps every rollout inside.
+        """
+        problem = self.problem
+        sysm = problem.spec.system
+        n_dec, N = problem.n_decision, problem.spec.horizon
+        levels = [sorted({u.lo, (u.lo + u.hi) / 2, u.hi}) for u in sysm.inputs]
+        best: Candidate | None = None
+        for level in itertools.product(*levels):
+            u = snap_inputs(sysm, np.broadcast_to(np.array(level, dtype=float), (n_dec, N, len(level))).copy())
+            if not are_traces(sysm, rollout(sysm, x0, u)):
+                continue
+            cand = evaluate_plan(problem, u, x0)
+            if not np.isnan(cand.robustness) and (best is None or cand.robustness > best.robustness):
+                best = cand
+        return best
 
     def _start_state(self) -> np.ndarray:
         """The start of every decision trace: the middle of the initial box, or a point of the initial polytope."""
