@@ -66,6 +66,25 @@ def test_a_target_stops_early_and_is_not_called_optimal():
     assert res.x is not None and res.objective <= -0.01 + 1e-9
 
 
+def test_a_light_step_drops_presolve_and_restarts_only_when_it_may_stop_early(monkeypatch):
+    spec, milp = _reach_avoid()
+    seen = []
+    model = Highs._model
+
+    def spy(self, *args):
+        seen.append(dict(args[-1]))
+        return model(self, *args)
+
+    monkeypatch.setattr(Highs, "_model", spy)
+    light = Highs().solve(milp, Limits.of(spec.options), hint=Hint(abs_gap=1e-9, light=True))
+    assert seen[-1].get("presolve") == "off" and seen[-1].get("mip_allow_restart") is False
+    # Its answer is still a checked optimum of the same MILP (HiGHS accepted the options).
+    assert light.status is SolveStatus.OPTIMAL and light.objective == pytest.approx(-0.5, abs=1e-6)
+    # A hint that only starts the search keeps the solve exact: light is ignored there.
+    Highs().solve(milp, Limits.of(spec.options), hint=Hint(light=True))
+    assert "presolve" not in seen[-1] and "mip_allow_restart" not in seen[-1]
+
+
 def test_a_start_from_a_previous_solution_is_used_and_checked():
     spec, milp = _reach_avoid()
     b = Highs()

@@ -300,11 +300,12 @@ class Planner:
 
     def __init__(self, problem: Problem, limits: Limits, backend: SolverBackend, *, seeding: bool = True,
                  start: np.ndarray | None = None, position_trust: bool = False, frozen: int = 0,
-                 carry: Carry | None = None):
+                 carry: Carry | None = None, light_steps: bool = False):
         self.problem = problem
         self.carry = carry  # a partial start of the first exact MILP (linear dynamics)
         self.frozen = frozen  # the first inputs of the start held fixed (a branch's shared prefix)
         self.position_trust = position_trust  # a trust region on every state, not only the curved ones
+        self.light_steps = light_steps  # linearised steps ask the solver for less root work (Hint.light)
         self.limits = limits
         self.backend = backend
         self.seeding = seeding
@@ -648,6 +649,7 @@ class Planner:
                 floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
                 hint = Hint(last_x, cur.cost - STEP_COST_CUT * scale, STEP_COST_GAP * scale)
+                hint = dataclasses.replace(hint, light=self.light_steps)
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
@@ -657,6 +659,7 @@ class Planner:
                 # the CPU, and no failing pre-opacity start was rescued.
                 target = None if feasible else -margin_floor(problem.min_robustness)
                 hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS))
+                hint = dataclasses.replace(hint, light=self.light_steps)
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True,
                                    nodes=None if feasible else STEP_NODES)
             res = step.res
@@ -842,7 +845,7 @@ class Planner:
                 start[tie.trace], following[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b, k,
                                                                             iterations, n)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
-                          seeding=False, start=start, position_trust=True)
+                          seeding=False, start=start, position_trust=True, light_steps=fixed is not None)
             out = sub.nonlinear(iterations)
             self.solves.extend(_relabel(rec, f"{name} {n}") for rec in sub.solves)
             self.big_m = sub.big_m

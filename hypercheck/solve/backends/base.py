@@ -58,12 +58,16 @@ class Hint:
     may be infeasible now: the solver checks or completes it, or drops it. A start changes
     only the search, never the answer, so an exact solve may take one;
     ``target``: any solution with objective at most this will do (stop there);
-    ``abs_gap``: an absolute optimality gap at which to stop.
+    ``abs_gap``: an absolute optimality gap at which to stop;
+    ``light``: the solve is one step of many, replaced by the next (a linearised step): the
+    solver may skip root work that pays off only for a final answer (HiGHS: presolve and root
+    restarts). Only a caller that also gives a target or a gap may ask for it.
     """
 
     start: np.ndarray | None = None
     target: float | None = None
     abs_gap: float | None = None
+    light: bool = False
 
     @property
     def start_only(self) -> bool:

@@ -147,7 +147,7 @@ class Highs(SolverBackend):
         raise SolverError(f"could not decide whether a polytope is empty: {st.value}")
 
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
-        options = {"mip_rel_gap": float(limits.mip_gap), "threads": 1, "random_seed": 0,
+        options: dict[str, object] = {"mip_rel_gap": float(limits.mip_gap), "threads": 1, "random_seed": 0,
                    "mip_feasibility_tolerance": tolerances.SOLVER_FEASIBILITY,
                    "primal_feasibility_tolerance": tolerances.SOLVER_FEASIBILITY}
         seconds = limits.solve_seconds()
@@ -159,6 +159,10 @@ class Highs(SolverBackend):
             options["mip_abs_gap"] = float(hint.abs_gap)
         if hint is not None and hint.target is not None:
             options["objective_target"] = float(hint.target - problem.c0)
+        if hint is not None and hint.light and not hint.start_only:
+            # A step of a linearisation (never a proof): on the leader-first restricted problems
+            # (K-anonymity) the root's presolve and restarts took most of each step's time.
+            options.update(presolve="off", mip_allow_restart=False)
         start = time.perf_counter()
 
         def run(opts, warm: bool):
