@@ -33,6 +33,7 @@ import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
 import proof_bench  # noqa: E402
 import reliability_bench  # noqa: E402
+import scaling_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
 import warmstart_bench  # noqa: E402
@@ -62,6 +63,7 @@ SECTIONS = [
     ("case studies", casestudy_bench.run),
     ("reliability", reliability_bench.run),
     ("acceptance", acceptance_bench.run),
+    ("scaling", scaling_bench.run),
     ("proofs", proof_bench.run),
     ("monitor", monitor_bench.run),
     ("planning", plan_bench.run),

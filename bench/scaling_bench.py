@@ -89,47 +89,46 @@ def _run(text: str, label: str, x0: tuple, time_limit: float) -> dict:
     return {"cpu": cpu, "wall": wall, "ok": ok, "why": why}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seed", type=int, default=None, help="replay the run of this seed (default: drawn at random)")
-    ap.add_argument("--k", type=int, nargs="+", default=[2, 3, 4, 5], choices=[2, 3, 4, 5])
-    ap.add_argument("--stretch", type=float, nargs="+", default=[1.0, 1.5, 2.0])
-    ap.add_argument("--starts", type=int, default=5)
-    ap.add_argument("--time-limit", type=float, default=60.0, help="seconds of each synth (default 60)")
-    ap.add_argument("--out", type=Path, default=None)
-    args = ap.parse_args()
-    seed = secrets.randbelow(2 ** 32) if args.seed is None else args.seed
-    print(f"scaling bench: seed {seed} (replay with --seed {seed})", file=sys.stderr, flush=True)
-    offs = A.offsets(seed, args.starts)
+def run(quick: bool = False, seed: int | None = None, ks=(2, 3, 4, 5), stretches=(1.0, 1.5, 2.0),
+        starts: int | None = None, time_limit: float = 60.0, log=None) -> str:
+    """The section of docs/performance.md (``quick``: K = 2 and 3 at x1 and x2, 2 starts each)."""
     from hypercheck import api
 
+    if quick:
+        ks, stretches = (2, 3), (1.0, 2.0)
+    starts = starts if starts is not None else (2 if quick else 5)
+    seed = secrets.randbelow(2 ** 32) if seed is None else seed
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    log(f"scaling bench: seed {seed} (replay with --seed {seed})")
+    offs = A.offsets(seed, starts)
     rows = []
     t_run = time.perf_counter()
     with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
-        for k in args.k:
+        for k in ks:
             path = ROOT / "specs" / "paper" / f"anonymity{k}.hstl"
             base = path.read_text()
             x00 = np.array(api.load(path).system.init.lo)
-            for s in args.stretch:
+            for s in stretches:
                 text = stretched(base, s)
                 label = f"specs/paper/anonymity{k}.hstl x{s:g}"
                 res = []
-                for j in range(args.starts):
+                for j in range(starts):
                     x0 = tuple(map(float, x00 + offs[j]))
-                    r = pool.submit(_run, text, label, x0, args.time_limit).result()
-                    print(f"  K={k} x{s:g} start {j} ({x0[0]:.4f}, {x0[1]:.4f}, {x0[2]:.4f}): "
-                          f"{'ok' if r['ok'] else 'FAIL ' + r['why']} cpu {r['cpu']:.2f} wall {r['wall']:.2f}",
-                          file=sys.stderr, flush=True)
+                    r = pool.submit(_run, text, label, x0, time_limit).result()
+                    log(f"  K={k} x{s:g} start {j} ({x0[0]:.4f}, {x0[1]:.4f}, {x0[2]:.4f}): "
+                        f"{'ok' if r['ok'] else 'FAIL ' + r['why']} cpu {r['cpu']:.2f} wall {r['wall']:.2f}")
                     res.append(r)
                 rows.append((k, s, math.ceil(BASE_HORIZON * s), res))
     total = time.perf_counter() - t_run
     lines = ["## Scaling: K-anonymity against K and the horizon", "",
              f"Seed **{seed}**, drawn at random for this run (replay: `python bench/scaling_bench.py --seed {seed}"
-             f" --starts {args.starts} --time-limit {args.time_limit:g}`); {args.starts} fresh starts per cell"
-             " (the acceptance bench's offsets), each `synth` with"
-             f" `time_limit={args.time_limit:g}`; a success is a validated plan with the paper's picture. CPU seconds"
-             " of the worker process over every start (failures at the time they took); 95% intervals are Wilson's."
-             f" The whole run took {total / 60:.1f} min of wall time.", "",
+             f" --starts {starts} --time-limit {time_limit:g}`); {starts} fresh starts per cell"
+             " (the acceptance bench's offsets: cell `k` takes offset `k`), each `synth` with"
+             f" `time_limit={time_limit:g}`; a success is a validated plan with the paper's picture. The specs are"
+             " `specs/paper/anonymity{K}.hstl` over K + 1 destinations; a horizon x1.5 or x2 multiplies the"
+             " task's times and the horizon (the prediction time DT stays 4 steps; `bench/scaling_bench.py` says how)."
+             " CPU seconds of the worker process over every start (failures at the time they took); 95% intervals"
+             f" are Wilson's. The whole run took {total / 60:.1f} min of wall time.", "",
              "| K | destinations | horizon | successes | 95% CI | CPU s median | CPU s min | CPU s max | wall s median |",
              "|---|---|---|---|---|---|---|---|---|"]
     for k, s, h, res in rows:
@@ -143,7 +142,19 @@ def main() -> None:
              for k, s, _, res in rows for j, r in enumerate(res) if not r["ok"]]
     if fails:
         lines += ["", "Failures:", ""] + fails
-    text = "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, default=None, help="replay the run of this seed (default: drawn at random)")
+    ap.add_argument("--k", type=int, nargs="+", default=[2, 3, 4, 5], choices=[2, 3, 4, 5])
+    ap.add_argument("--stretch", type=float, nargs="+", default=[1.0, 1.5, 2.0])
+    ap.add_argument("--starts", type=int, default=5)
+    ap.add_argument("--time-limit", type=float, default=60.0, help="seconds of each synth (default 60)")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    text = run(seed=args.seed, ks=args.k, stretches=args.stretch, starts=args.starts, time_limit=args.time_limit)
     print(text)
     if args.out is not None:
         args.out.write_text(text)

@@ -820,8 +820,8 @@ class Planner:
             if fixed is not None:
                 body = restrict(problem.body, fixed)
                 if name == "symmetric":
-                    companions_ = frozenset(q for q, s in enumerate(src) if isinstance(s, Decision) and q != leader)
-                    reduced = symmetric(body, companions_, leader, problem.spec.tolerance or 0.0)
+                    free = frozenset(q for q, s in enumerate(src) if isinstance(s, Decision) and q != leader)
+                    reduced = symmetric(body, free, leader, problem.spec.tolerance or 0.0)
                     if reduced is None:
                         continue
                     body = reduced.body
