@@ -32,9 +32,11 @@ permutation of the companions:
 Every plan of the result is a plan of the body: each kept alternative implies the formula it
 came from, and the star implies the chain (robustness may be lower, never its sign; plans are
 validated on the original body all the same).  It is not equivalent: a body whose companions
-can only meet each other away from the centre has plans that the star has not.  Between the
-star and the result nothing is lost: a plan of the star is one of the result up to a
-permutation of the companions' inputs.
+can only meet each other away from the centre has plans that the star has not.  With one
+choice (one premise time: leader first's first restriction) nothing is lost between the star
+and the result: a plan of the star is one of the result up to a permutation of the companions'
+inputs.  With several choices each is reduced on its own, and a plan of the star may need a
+different permutation for each: then the result is only a restriction of the star.
 """
 
 from __future__ import annotations
