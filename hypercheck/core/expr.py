@@ -216,6 +216,11 @@ def substitute(e: Expr, f: Callable[[Var], Expr]) -> Expr:
     raise TypeError(f"not a core expression: {e!r}")
 
 
+def rename_trace_in(e: Expr, old: int, new: int) -> Expr:
+    """``e`` with the variables of trace position ``old`` moved to position ``new``."""
+    return substitute(e, lambda v: Var(v.kind, v.index, new) if v.trace == old else v)
+
+
 def to_text(e: Expr, name: Callable[[Var], str]) -> str:
     """A readable rendering of ``e`` (for reports), variables named by ``name``."""
     prec = {"+": 1, "-": 1, "*": 2, "/": 2, "^": 4}

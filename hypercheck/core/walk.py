@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable, Iterator, TypeVar
 
-from .expr import Binary, Unary, Var, variables
+from .expr import Binary, Unary, Var, rename_trace_in, variables
 from .formula import Always, And, Atom, BoolConst, Eventually, Formula, Not, Or, Until
 
 R = TypeVar("R")
@@ -107,6 +107,11 @@ def atoms(f: Formula) -> Iterator[Atom]:
 def map_atoms(f: Formula, fn: Callable[[Atom], Formula]) -> Formula:
     """``f`` with every atom replaced by ``fn(atom)``."""
     return transform(f, lambda n: fn(n) if isinstance(n, Atom) else n)
+
+
+def rename_trace(f: Formula, old: int, new: int) -> Formula:
+    """``f`` with trace position ``old`` renamed to ``new`` (e.g. a key for equal per-trace parts)."""
+    return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(rename_trace_in(r, old, new) for r in a.rows)))
 
 
 # ---------------------------------------------------------------------------

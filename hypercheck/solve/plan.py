@@ -40,14 +40,14 @@ import numpy as np
 from .. import core as C
 from .. import tolerances
 from ..tolerances import margin_floor
-from ..core.expr import derivative, linear_form, substitute, variables
-from ..core.walk import atoms, map_atoms
+from ..core.expr import derivative, linear_form, variables
+from ..core.walk import atoms, rename_trace
 from ..errors import SolverError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.plans import objective_value
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
-from ..semantics.traces import are_traces, snap_inputs, stack
+from ..semantics.traces import are_traces, outside_state_bounds, snap_inputs, stack
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
@@ -648,8 +648,7 @@ class Planner:
                 assert cur.cost is not None  # the cost phase has an objective, which gives every candidate a cost
                 floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
-                hint = Hint(last_x, cur.cost - STEP_COST_CUT * scale, STEP_COST_GAP * scale)
-                hint = dataclasses.replace(hint, light=self.light_steps)
+                hint = Hint(last_x, cur.cost - STEP_COST_CUT * scale, STEP_COST_GAP * scale, light=self.light_steps)
                 step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
@@ -658,13 +657,12 @@ class Planner:
                 # by the last step's linearisation error as well was measured: 3-anonymity took 2.7x
                 # the CPU, and no failing pre-opacity start was rescued.
                 target = None if feasible else -margin_floor(problem.min_robustness)
-                hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS))
-                hint = dataclasses.replace(hint, light=self.light_steps)
+                hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS), light=self.light_steps)
                 step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True,
                                    nodes=None if feasible else STEP_NODES)
             res = step.res
             if not res.has_solution:
-                if not (feasible or restarted) and not are_traces(sysm, rollout(sysm, cur.x0, cur.inputs)):
+                if not (feasible or restarted) and outside_state_bounds(sysm, cur.states).any():
                     # The reference leaves the state bounds and no step in its trust region gets back
                     # inside them (mid-range inputs over a long horizon drive the unicycle out of its
                     # box): a smaller region cannot help, a reference inside the bounds can.
@@ -874,7 +872,7 @@ class Planner:
         problem = self.problem
         src = problem.instances[0].sources
         body = problem.body
-        lead_key = frozenset(_rename_trace(g, leader, -1) for g in conjuncts(body) if C.traces_used(g) == {leader})
+        lead_key = frozenset(rename_trace(g, leader, -1) for g in conjuncts(body) if C.traces_used(g) == {leader})
         until: dict[int, int] = {}
         for g in gs:
             ts = times[g.conjunct]
@@ -884,7 +882,7 @@ class Planner:
             for q in equal_to(g.consequent, leader):
                 if not isinstance(src[q], Decision):
                     continue
-                key = frozenset(_rename_trace(c, q, -1) for c in conjuncts(body) if C.traces_used(c) == {q})
+                key = frozenset(rename_trace(c, q, -1) for c in conjuncts(body) if C.traces_used(c) == {q})
                 if not key or not key <= lead_key:
                     continue  # no task of its own that the leader's plan does: not a copy of the leader
                 until[q] = min(until.get(q, end), end)
@@ -965,10 +963,10 @@ class Planner:
         best: Candidate | None = None
         for level in itertools.product(*levels):
             u = snap_inputs(sysm, np.broadcast_to(np.array(level, dtype=float), (n_dec, N, len(level))).copy())
-            if not are_traces(sysm, rollout(sysm, x0, u)):
-                continue
             cand = evaluate_plan(problem, u, x0)
-            if not np.isnan(cand.robustness) and (best is None or cand.robustness > best.robustness):
+            if outside_state_bounds(sysm, cand.states).any() or np.isnan(cand.robustness):
+                continue
+            if best is None or cand.robustness > best.robustness:
                 best = cand
         return best
 
@@ -1042,7 +1040,7 @@ class Planner:
             position = next(q for q in range(len(src)) if src[q] == Decision(d))
             # Conjuncts up to renaming the trace: a trace whose own conjuncts an earlier trace's
             # plan already covers (pre-opacity's companion has the plan's task) starts on that plan.
-            key = frozenset(_rename_trace(g, position, -1) for g in gs)
+            key = frozenset(rename_trace(g, position, -1) for g in gs)
             earlier = next((u for k, u in solved if key <= k), None)
             if earlier is not None:
                 plans[d] = earlier
@@ -1085,15 +1083,6 @@ class Planner:
 
 def _relabel(rec: SolveRecord, prefix: str) -> SolveRecord:
     return dataclasses.replace(rec, phase=f"{prefix.rstrip(': ')}: {rec.phase}")
-
-
-def _rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
-    """``f`` with trace position ``old`` renamed to ``new`` (a key for equal per-trace tasks)."""
-
-    def var(v: C.Var) -> C.Var:
-        return C.Var(v.kind, v.index, new) if v.trace == old else v
-
-    return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(substitute(r, var) for r in a.rows)))
 
 
 def is_nonlinear(spec: C.Spec, body: C.Formula, objective: C.Objective | None = None) -> bool:

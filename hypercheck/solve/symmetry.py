@@ -41,14 +41,13 @@ different permutation for each: then the result is only a restriction of the sta
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections import Counter
 from dataclasses import dataclass
 
 from .. import core as C
-from ..core.expr import substitute
-from ..core.walk import map_atoms
+from ..core.expr import rename_trace_in
+from ..core.walk import rename_trace
 from .restrict import conjuncts
 
 MAX_ALTERNATIVES = 4096  # a choice with more alternatives than this is left as it is
@@ -68,22 +67,6 @@ class Separation:
 
     base: tuple[Part, ...]
     choices: tuple[tuple[Alternative, ...], ...]  # each: its alternatives, at least two
-
-
-def rename_trace(f: C.Formula, old: int, new: int) -> C.Formula:
-    """``f`` with trace position ``old`` renamed to ``new`` (a key for equal per-trace parts)."""
-
-    def var(v: C.Var) -> C.Var:
-        return C.Var(v.kind, v.index, new) if v.trace == old else v
-
-    return map_atoms(f, lambda a: dataclasses.replace(a, rows=tuple(substitute(r, var) for r in a.rows)))
-
-
-def _rename_expr(e: C.Expr, old: int, new: int) -> C.Expr:
-    def var(v: C.Var) -> C.Var:
-        return C.Var(v.kind, v.index, new) if v.trace == old else v
-
-    return substitute(e, var)
 
 
 def _traces(e: C.Expr) -> frozenset[int]:
@@ -113,7 +96,7 @@ def half_equalities(atom: C.Atom, centre: int, tol: float) -> tuple[C.Atom, ...]
         if len(tl) != 1 or len(tr) != 1 or tl == tr:
             raise NotSeparable(atom.label)
         (x,), (y,) = tl, tr
-        if pair not in (None, (x, y)) or _rename_expr(d.left, x, centre) != _rename_expr(d.right, y, centre):
+        if pair not in (None, (x, y)) or rename_trace_in(d.left, x, centre) != rename_trace_in(d.right, y, centre):
             raise NotSeparable(atom.label)  # not one expression of the same two traces
         pair = (x, y)
         sides.append((d.left, d.right))
@@ -127,7 +110,7 @@ def half_equalities(atom: C.Atom, centre: int, tol: float) -> tuple[C.Atom, ...]
         rows_q: list[C.Expr] = []
         for side in sides:
             mine = side[which]
-            diff = C.Binary("-", mine, _rename_expr(mine, q, centre))
+            diff = C.Binary("-", mine, rename_trace_in(mine, q, centre))
             rows_q += [C.Binary("-", half, diff), C.Binary("+", half, diff)]
         out.append(C.Atom(C.AtomKind.EQUAL, tuple(rows_q), False, f"{atom.label} (to the centre, half tolerance)",
                           atom.span))
