@@ -137,10 +137,11 @@ def test_the_tied_optimum_is_never_better_than_the_untied_one(text, until, solve
     if free.status == "infeasible":
         assert tied.status == "infeasible"
     # Brute force over the tied pairs (b a copy of a up to the tie): the tied MILP's answer is their optimum.
+    # (Every pair evaluated by broadcasting, the untied ones masked out: no copies of the pairs.)
     prefix = traces[:, :until + 1].reshape(len(traces), -1)
-    ia, ib = np.nonzero((prefix[:, None, :] == prefix[None, :, :]).all(axis=2))
-    pairs_a, pairs_b = traces[ia], traces[ib]
-    tied_best = float(robustness(spec.body, [np.array(pairs_a), np.array(pairs_b)])[:, 0].max())
+    same = (prefix[:, None, :] == prefix[None, :, :]).all(axis=2)
+    every = robustness(spec.body, [traces[:, None], traces[None, :]])[..., 0]
+    tied_best = float(np.where(same, every, -np.inf).max())
     if tied_best > 1e-9:
         assert tied.status == "plan" and tied.candidate.robustness == pytest.approx(tied_best, abs=1e-6)
     elif tied_best < -1e-9:
