@@ -454,6 +454,7 @@ def test_grammar_cache_default_places(tmp_path, var, where):
     assert (tmp_path / where / CACHE_NAME).is_file()
 
 
+@pytest.mark.slow  # each builds the grammar afresh: about 0.8 CPU s
 @pytest.mark.parametrize("var", ["HYPERCHECK_CACHE_DIR", "XDG_CACHE_HOME", "HOME"])
 def test_unwritable_cache_dir_parses_the_same_and_says_nothing(tmp_path, uncached, var):
     blocker = tmp_path / "a-file"  # already a regular file: nothing can be made under it
@@ -462,6 +463,7 @@ def test_unwritable_cache_dir_parses_the_same_and_says_nothing(tmp_path, uncache
     assert result == uncached
 
 
+@pytest.mark.slow  # builds the grammar afresh: about 0.8 CPU s
 def test_cache_dir_others_can_write_is_not_used(tmp_path, uncached):
     shared = tmp_path / "shared"
     shared.mkdir()
@@ -472,6 +474,7 @@ def test_cache_dir_others_can_write_is_not_used(tmp_path, uncached):
     assert list(shared.iterdir()) == []
 
 
+@pytest.mark.slow  # each builds the grammar afresh: about 1 CPU s
 @pytest.mark.parametrize("content", [
     b"not a lark cache\n" + b"\xff" * 64,                       # garbage: does not unpickle
     b"0" * 64 + b"\n" + pickle.dumps({}) + pickle.dumps({}),   # well formed, for another grammar
