@@ -26,9 +26,6 @@ end
 horizon 1
 formula exists a. a.x >= 0
 """
-# Words a spec cannot write: 'any' is the grammar's keyword of an expansion ('any r in ...: ...'), so
-# 'option witness = any' is a syntax error (it is the default, so nothing is lost; a known gap).
-KEYWORDS = {"any"}
 
 
 def boundary_values(option: Option) -> list:
@@ -102,13 +99,12 @@ def test_the_checker_limits_and_the_command_line_agree_on_the_bounds(name, capsy
         reason = option.refusal(value)
         # The spec evaluates a constant to a float, and makes a whole one an int for an int option.
         spec_value = value if isinstance(value, str) else float(value)
-        if value not in KEYWORDS:
-            ok, got = spec_result(name, value)
-            assert ok == (reason is None), (name, value, got)
-            if ok:
-                assert got == value and type(got) is type(value if option.kind != "float" else spec_value)
-            else:
-                assert reason is not None and got == option.message(Place.SPEC, reason, spec_value)
+        ok, got = spec_result(name, value)
+        assert ok == (reason is None), (name, value, got)
+        if ok:
+            assert got == value and type(got) is type(value if option.kind != "float" else spec_value)
+        else:
+            assert reason is not None and got == option.message(Place.SPEC, reason, spec_value)
         ok, got = limits_result(name, value)
         assert ok == (reason is None), (name, value, got)
         assert got == (value if ok else option.message(Place.LIMITS, reason, value)), (name, value)
@@ -129,3 +125,14 @@ def test_the_flags_that_take_no_value_set_words_of_their_options():
     assert confirm.const in OPTIONS["confirm"].words and confirm.const != OPTIONS["confirm"].default
     assert flag_actions("--non-vacuous") and "nonvacuous" in OPTIONS["witness"].words
     assert dataclasses.replace(Limits.of(core.Options()), witness="nonvacuous").witness == "nonvacuous"
+
+
+@pytest.mark.parametrize("word", ["any", "all"])
+def test_a_keyword_of_the_language_is_an_option_word_like_any_other(word):
+    # 'any' and 'all' open an expansion ('any r in [...]: ...'); after 'option name =' they are words:
+    # 'any' is witness's default, 'all' is refused by the checker with the words it takes, not by the parser.
+    ok, got = spec_result("witness", word)
+    if word in OPTIONS["witness"].words:
+        assert ok and got == word
+    else:
+        assert not ok and got == "option witness must be one of: any, nonvacuous"
