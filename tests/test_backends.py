@@ -249,3 +249,25 @@ def test_an_optimum_reached_only_on_the_scaled_model_is_not_taken(monkeypatch):
     assert res.status is SolveStatus.FEASIBLE and res.has_solution
     assert res.objective == pytest.approx(2.0) and res.bound is None and res.gap is None
     assert "optimality not taken" in res.message
+
+
+@pytest.mark.parametrize("first,second,settle,answer", [
+    ("infeasible", "infeasible", False, ("first", "infeasible")),  # both agree: a proof
+    ("infeasible", "optimal", False, ("second", "optimal")),  # contradicted: the solution found is used
+    ("infeasible", "time limit", False, ("second", "time limit")),  # not confirmed: never a proof
+    ("numerical trouble", "infeasible", True, ("second", "infeasible")),  # settled by the second solve
+    ("numerical trouble", "infeasible", False, ("first", "numerical trouble")),  # the plain backend retries numerics itself
+    ("optimal", None, True, ("first", "optimal")),  # nothing to confirm: no second solve
+])
+def test_infeasible_stands_only_when_a_solve_without_presolve_says_it_too(first, second, settle, answer):
+    from hypercheck.solve.backends.base import infeasible_twice
+
+    calls = []
+
+    def again():
+        calls.append(1)
+        return "second", SolveStatus(second)
+
+    got = infeasible_twice(("first", SolveStatus(first)), again, settle_numerical=settle)
+    assert (got[0], got[1].value) == answer
+    assert len(calls) == (0 if second is None or (first == "numerical trouble" and not settle) else 1)

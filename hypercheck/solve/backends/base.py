@@ -6,8 +6,10 @@ import contextlib
 import os
 import sys
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
+from typing import TypeVar
 
 import numpy as np
 
@@ -103,6 +105,27 @@ class SolverBackend(ABC):
     def is_empty(self, A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
         """True iff ``{x : A x <= b, lo <= x <= hi}`` has no point (the checker's emptiness test)."""
         return self.feasible_point(A, b, lo, hi) is None
+
+
+R = TypeVar("R")
+
+
+def infeasible_twice(first: tuple[R, SolveStatus], without_presolve: Callable[[], tuple[R, SolveStatus]], *,
+                     settle_numerical: bool = False) -> tuple[R, SolveStatus]:
+    """The HiGHS backends' rule for 'infeasible', which the verdicts take as a proof: a second opinion must agree.
+
+    ``first`` is a solve's ``(result, status)``; when it says infeasible (or, with
+    ``settle_numerical``, ended in a numerical failure such as "unbounded or infeasible"), the
+    model is solved again by ``without_presolve`` (presolve off, no hint): HiGHS's known wrong
+    answers on small MIPs come mostly from presolve.  'Infeasible' stands only when both say it;
+    otherwise the second answer is the answer (a solution it finds is validated like any other).
+    """
+    result, status = first
+    if status is SolveStatus.INFEASIBLE or (settle_numerical and status is SolveStatus.NUMERICAL):
+        second, second_status = without_presolve()
+        if status is SolveStatus.NUMERICAL or second_status is not SolveStatus.INFEASIBLE:
+            return second, second_status
+    return result, status
 
 
 @contextlib.contextmanager

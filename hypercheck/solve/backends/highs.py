@@ -21,7 +21,7 @@ from ...errors import SolverError
 from ..limits import Limits, stop_requested
 from ..milp import MILP
 from ..progress import Event, emit
-from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, infeasible_twice, native_output_silenced
 
 try:  # an import error is reported when the backend is asked for, not when the package is imported
     import highspy
@@ -179,14 +179,10 @@ class Highs(SolverBackend):
             self._run(h)
             return h, self._status(h)
 
-        h, status = run(options, warm=True)
-        if status in (SolveStatus.INFEASIBLE, SolveStatus.NUMERICAL):
-            # 'Infeasible' becomes a proof in the verdicts: a second solve without presolve (and
-            # without the hint) must agree; it also settles HiGHS's "unbounded or infeasible".
-            plain = {k: v for k, v in options.items() if k not in ("objective_target", "mip_abs_gap")}
-            h2, status2 = run({**plain, "presolve": "off"}, warm=False)
-            if status is SolveStatus.NUMERICAL or status2 is not SolveStatus.INFEASIBLE:
-                h, status = h2, status2
+        plain = {k: v for k, v in options.items() if k not in ("objective_target", "mip_abs_gap")}
+        # The second opinion also settles HiGHS's "unbounded or infeasible" (mapped to NUMERICAL).
+        h, status = infeasible_twice(run(options, warm=True), lambda: run({**plain, "presolve": "off"}, warm=False),
+                                     settle_numerical=True)
         seconds = time.perf_counter() - start
         info = h.getInfo()
         has = info.primal_solution_status >= 2  # kSolutionStatusFeasible

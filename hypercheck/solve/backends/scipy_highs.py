@@ -15,7 +15,7 @@ from scipy import optimize
 from ...errors import SolverError
 from ..limits import Limits
 from ..milp import MILP
-from .base import Hint, MILPResult, SolverBackend, SolveStatus, native_output_silenced
+from .base import Hint, MILPResult, SolverBackend, SolveStatus, infeasible_twice, native_output_silenced
 
 # scipy.optimize.linprog / milp status codes (HiGHS), one table for both.
 STATUS_MAP = {
@@ -90,14 +90,12 @@ class ScipyHighs(SolverBackend):
             status = _status(res)
             if status is not SolveStatus.NUMERICAL:
                 break
-        if status is SolveStatus.INFEASIBLE and options.get("presolve", True):
-            # 'Infeasible' becomes a proof in the verdicts, and HiGHS's known wrong answers on small
-            # MIPs come mostly from presolve: a second opinion without presolve must agree.  If it
-            # finds a solution instead, that solution is used (and validated like any other).
-            second = run({**options, "presolve": False})
-            second_status = _status(second)
-            if second_status is not SolveStatus.INFEASIBLE:
-                res, status, scale = second, second_status, 1.0
+
+        def without_presolve():
+            again = run({**options, "presolve": False})
+            return (again, 1.0), _status(again)
+
+        (res, scale), status = infeasible_twice(((res, scale), status), without_presolve)
         unproved = scale != 1.0 and status is SolveStatus.OPTIMAL and bool(problem.n_integer)
         if unproved:
             # Reached only on the model with its rows scaled, after the model itself failed with and
