@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import core as C
+from . import options as O
 from .errors import HypercheckError, InputDataError, Span, SpecError, UnsupportedSpec
 from .lang.check import check
 from .lang.parse import parse
@@ -238,8 +239,9 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
                                                 node_limit=node_limit, max_size=max_size))
 
 
-def falsify(spec: C.Spec, *, budget: int = 1000, time_limit: float | None = None, seed: int | None = None,
-            optimizer: str = "de", control_points: int = 6, interpolation: str = "linear",
+def falsify(spec: C.Spec, *, budget: int = O.FALSIFY_BUDGET, time_limit: float | None = None, seed: int | None = None,
+            optimizer: str = O.FALSIFY_OPTIMIZER, control_points: int = O.FALSIFY_CONTROL_POINTS,
+            interpolation: str = O.FALSIFY_INTERPOLATION,
             jobs: int = 1) -> FalsifyOutcome:
     """Search for traces that violate a forall-prefixed formula, within ``budget`` simulations (docs/falsify.md).
 

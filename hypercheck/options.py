@@ -34,6 +34,11 @@ CONFIRMERS = ("off", "scip")  # "scip": every infeasibility that becomes a proof
 # The words of the falsify command's --optimizer and --interpolation (solve/backends/optimizers.py, solve/falsify.py).
 OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
 INTERPOLATIONS = ("constant", "linear")
+# The falsify search's defaults, here once for the command line, the API and the engine.
+FALSIFY_BUDGET = 1000  # simulations (trace rollouts) of one run
+FALSIFY_OPTIMIZER = "de"
+FALSIFY_CONTROL_POINTS = 6  # values per input over the horizon
+FALSIFY_INTERPOLATION = "linear"
 # The largest values the solvers take: a seed is numpy's (32 bits unsigned), a node limit HiGHS's
 # (a 32-bit int); larger ones are refused where they are written, not by the solver mid-run.
 SEED_MAX = 2**32 - 1

@@ -136,3 +136,18 @@ def test_a_keyword_of_the_language_is_an_option_word_like_any_other(word):
         assert ok and got == word
     else:
         assert not ok and got == "option witness must be one of: any, nonvacuous"
+
+
+def test_the_falsify_command_the_api_and_the_engine_start_from_the_same_search():
+    import inspect
+
+    from hypercheck.solve import engine
+
+    api_defaults = {k: p.default for k, p in inspect.signature(api.falsify).parameters.items()
+                    if p.default is not inspect.Parameter.empty}
+    engine_defaults = {k: p.default for k, p in inspect.signature(engine.falsification).parameters.items()
+                       if p.default is not inspect.Parameter.empty}
+    for name, flag in [("budget", "--budget"), ("optimizer", "--optimizer"), ("control_points", "--control-points"),
+                       ("interpolation", "--interpolation"), ("jobs", "--jobs")]:
+        (action,) = [a for command, a in flag_actions(flag) if command == "falsify"]
+        assert action.default == api_defaults[name] == engine_defaults[name], name

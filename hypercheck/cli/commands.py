@@ -20,7 +20,8 @@ from .. import __version__
 from ..errors import (ClusterLost, HypercheckError, InputDataError, SimulatorError, SolverError, SpecErrors,
                       UsageError)
 # The option schema imports nothing (not core, not numpy): the parser is built from it at no cost.
-from ..options import INTERPOLATIONS, MAX_SIZE, OPTIMIZERS, OPTIONS, SOLVERS, Option, Place, Reason
+from ..options import (FALSIFY_BUDGET, FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, FALSIFY_OPTIMIZER,
+                       INTERPOLATIONS, MAX_SIZE, OPTIMIZERS, OPTIONS, SOLVERS, Option, Place, Reason)
 
 # The rest of the package is imported by the command that needs it, not here: `hypercheck --help`
 # then costs the interpreter and argparse, and `check` never loads the monitor, the solver side,
@@ -183,19 +184,19 @@ def _verify_args(v) -> None:
 
 def _falsify_args(f) -> None:
     _common(f)
-    f.add_argument("--budget", type=_positive_int, default=1000, metavar="N",
+    f.add_argument("--budget", type=_positive_int, default=FALSIFY_BUDGET, metavar="N",
                    help="simulations (one trace rolled out over the horizon is one; re-simulating the"
-                        " counterexample counts too) the search may run; never exceeded (default 1000)")
+                        f" counterexample counts too) the search may run; never exceeded (default {FALSIFY_BUDGET})")
     f.add_argument("--time-limit", type=_FLAG["time_limit"], metavar="S",
                    help="seconds for the search; then it ends with what it found (overrides option time_limit)")
     f.add_argument("--seed", type=_FLAG["seed"], metavar="N",
                    help="the search's seed (overrides option seed; default 0)")
-    f.add_argument("--optimizer", choices=OPTIMIZERS, default="de",
+    f.add_argument("--optimizer", choices=OPTIMIZERS, default=FALSIFY_OPTIMIZER,
                    help="de (differential evolution, the default), dual_annealing, random (uniform random"
                         " search) or cma (CMA-ES: pip install 'hypercheck[cma]')")
-    f.add_argument("--control-points", type=_positive_int, default=6, metavar="K",
-                   help="values per input over the horizon that the search chooses (default 6)")
-    f.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear",
+    f.add_argument("--control-points", type=_positive_int, default=FALSIFY_CONTROL_POINTS, metavar="K",
+                   help=f"values per input over the horizon that the search chooses (default {FALSIFY_CONTROL_POINTS})")
+    f.add_argument("--interpolation", choices=INTERPOLATIONS, default=FALSIFY_INTERPOLATION,
                    help="between control points: held piecewise constant, or linear (the default)")
     f.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
                    help="evaluate each population in N processes")

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from .. import core as C
+from .. import options as O
 from ..errors import UnsupportedSpec, UsageError
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
@@ -144,12 +145,12 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
                          wall_clock_limited=wall)
 
 
-DEFAULT_BUDGET = 1000  # simulations (trace rollouts) of one falsify run
 
 
 @_quiet_overflow
-def falsification(spec: C.Spec, limits: Limits, *, budget: int = DEFAULT_BUDGET, optimizer: str = "de",
-                  control_points: int = 6, interpolation: str = "linear", jobs: int = 1) -> FalsifyOutcome:
+def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGET,
+                  optimizer: str = O.FALSIFY_OPTIMIZER, control_points: int = O.FALSIFY_CONTROL_POINTS,
+                  interpolation: str = O.FALSIFY_INTERPOLATION, jobs: int = 1) -> FalsifyOutcome:
     """A search for a counterexample of a forall-prefixed formula within ``budget`` simulations (never a proof)."""
     from .backends.optimizers import OPTIMIZERS
     from .falsify import INTERPOLATIONS, search

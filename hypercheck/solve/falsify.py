@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .. import core as C
-from ..options import INTERPOLATIONS  # noqa: F401  (the command's words: the engine checks them from here)
+from ..options import FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, INTERPOLATIONS  # noqa: F401  (the command's words: the engine checks them from here)
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate, simulate_each
@@ -30,7 +30,6 @@ from ..semantics.traces import TOLERANCE, Trace, are_traces, init_violations, sn
 from .backends.scipy_de import minimise_de
 from .problem import Candidate
 
-CONTROL_POINTS = 6
 POPULATION = 30
 GENERATIONS = 40
 
@@ -46,8 +45,8 @@ class Falsification:
 class _Param:
     """Decision vector <-> input sequences and initial states of the free traces."""
 
-    def __init__(self, system: C.System, N: int, n_free: int, control_points: int = CONTROL_POINTS,
-                 interpolation: str = "linear"):
+    def __init__(self, system: C.System, N: int, n_free: int, control_points: int = FALSIFY_CONTROL_POINTS,
+                 interpolation: str = FALSIFY_INTERPOLATION):
         self.sys, self.N, self.n_free = system, N, n_free
         self.nu, self.nx = len(system.inputs), len(system.states)
         self.K = max(1, min(N, control_points))
