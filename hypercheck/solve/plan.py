@@ -774,7 +774,10 @@ class Planner:
            *restricted*: each guard becomes ``Q`` at its premise times and ``not P`` at the
            others (:mod:`.restrict`), and the step-acceptance merit is that restricted body's.
            The last premise time alone is tried first: it leaves one branch time, and the
-           leader is re-planned to keep its premise false before it;
+           leader is re-planned to keep its premise false before it, starting from its first
+           plan (which does its task and breaks only those premises; from constant inputs the
+           re-plan took up to 5 of 3-anonymity's 8.5 CPU s), once for the symmetric and the
+           plain attempt;
            *joint*: the original body, from the leader's plan;
         4. validate the plan against the *original* body; on failure, try the next way.
 
@@ -810,6 +813,7 @@ class Planner:
             attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
         best: Candidate | None = None
         following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
+        replanned: dict[frozenset, Candidate | None] = {}  # the leader re-planned, by its conjuncts
         for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
             if self.limits.stop_reason() is not None:
                 break
@@ -824,9 +828,15 @@ class Planner:
                         continue
                     body = reduced.body
                 if fixed != times:
-                    # The leader again, now also keeping its premises false at the other times.
+                    # The leader again, now also keeping its premises false at the other times, from
+                    # its first plan (which does its task and breaks only those), once per
+                    # restriction: its symmetric and plain attempts share it.
                     mine = [g for g in conjuncts(body) if C.traces_used(g) == {leader}]
-                    lead = self._plan_alone(leader, mine, iterations, f"leader {n}")
+                    key = frozenset(mine)
+                    if key not in replanned:
+                        replanned[key] = self._plan_alone(leader, mine, iterations, f"leader {n}",
+                                                          start=first.inputs[0])
+                    lead = replanned[key]
                     if lead is None:
                         continue
             else:
@@ -1004,9 +1014,10 @@ class Planner:
         self.solves.extend(_relabel(r, label) for r in planner.solves)
         return out
 
-    def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str) -> Candidate | None:
+    def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
+                    start: np.ndarray | None = None) -> Candidate | None:
         """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
-        out = self._alone(position, gs, iterations, label)
+        out = self._alone(position, gs, iterations, label, start=start)
         return out.candidate if out.status is SynthStatus.PLAN else None
 
     def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
