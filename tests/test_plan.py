@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import random
 from pathlib import Path
@@ -427,3 +428,48 @@ def test_a_reference_that_leaves_the_state_bounds_is_replaced_by_one_inside_them
     assert api.monitor(spec, out.traces).satisfied
     sim = api.simulate(spec, out.inputs)
     assert np.allclose(np.asarray(sim.traces.values), out.traces, atol=1e-9)
+
+
+def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_and_once_per_restriction(monkeypatch):
+    # Leader first's restriction to the last premise time re-plans the leader to keep its premise
+    # false at the other times: from its first plan (which does its task), and from constant inputs
+    # only when that gives nothing; the symmetric and the plain attempt of one restriction share it.
+    from hypercheck import core as C
+    from hypercheck.solve import backends
+    from hypercheck.solve import plan as P
+    from hypercheck.solve.outcome import SynthStatus
+    from hypercheck.solve.plan import instances_of
+    from hypercheck.solve.restrict import guards, premise_times
+
+    spec = api.load(ROOT / "specs/paper/anonymity3.hstl")
+    spec = dataclasses.replace(spec, system=dataclasses.replace(spec.system, init=dataclasses.replace(
+        spec.system.init, lo=REPLAN_START, hi=REPLAN_START)))
+    n_dec, instances = instances_of(spec, None)
+    planner = P.Planner(Problem(spec, spec.body, n_dec, instances), Limits.of(spec.options), backends.get("highs"))
+    real_alone, real_nonlinear = P.Planner._plan_alone, P.Planner.nonlinear
+    calls, first = [], {}
+
+    def plan_alone(self, position, gs, iterations, label, *, start=None):
+        if label == "leader":
+            first["plan"] = real_alone(self, position, gs, iterations, label)
+            return first["plan"]
+        calls.append((label, None if start is None else np.array_equal(start, first["plan"].inputs[0])))
+        return None  # neither re-plan finds anything: the restriction is skipped
+
+    def nonlinear(self, iterations):  # the leader's first plan; then, for the attempts, nothing at once
+        if "plan" not in first:
+            return real_nonlinear(self, iterations)
+        return self._out(SynthStatus.UNKNOWN, False, "stub: no plan")
+
+    monkeypatch.setattr(P.Planner, "_plan_alone", plan_alone)
+    monkeypatch.setattr(P.Planner, "nonlinear", nonlinear)
+    out = planner.by_leader(spec.options.lin_iterations)
+    assert out is not None and out.status is SynthStatus.UNKNOWN
+    (g,) = guards(spec.body, 0)
+    assert len(premise_times(g, 0, first["plan"].states[0])) > 1  # so the last-step restriction re-plans
+    # Once from the first plan, once from constant inputs, and not again for its plain attempt.
+    assert calls == [("leader 1", True), ("leader 1 again", None)], calls
+
+
+# A start of 3-anonymity whose leader plan has its premise at several steps (seed 4278347895's start 2).
+REPLAN_START = (0.6931, 6.4857, 0.7733)

@@ -776,8 +776,8 @@ class Planner:
            The last premise time alone is tried first: it leaves one branch time, and the
            leader is re-planned to keep its premise false before it, starting from its first
            plan (which does its task and breaks only those premises; from constant inputs the
-           re-plan took up to 5 of 3-anonymity's 8.5 CPU s), once for the symmetric and the
-           plain attempt;
+           re-plan took up to 5 of 3-anonymity's 8.5 CPU s), from constant inputs only when that
+           gives no plan, and once for the symmetric and the plain attempt;
            *joint*: the original body, from the leader's plan;
         4. validate the plan against the *original* body; on failure, try the next way.
 
@@ -834,8 +834,12 @@ class Planner:
                     mine = [g for g in conjuncts(body) if C.traces_used(g) == {leader}]
                     key = frozenset(mine)
                     if key not in replanned:
-                        replanned[key] = self._plan_alone(leader, mine, iterations, f"leader {n}",
-                                                          start=first.inputs[0])
+                        # From constant inputs when the first plan leads nowhere (its linearisation
+                        # can stall where that one does not: a 3-anonymity start, seed 4278347895).
+                        again = self._plan_alone(leader, mine, iterations, f"leader {n}", start=first.inputs[0])
+                        if again is None:
+                            again = self._plan_alone(leader, mine, iterations, f"leader {n} again")
+                        replanned[key] = again
                     lead = replanned[key]
                     if lead is None:
                         continue
