@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from hypercheck import api
-from hypercheck.solve.falsify import falsify
+from hypercheck.solve.falsify import first_counterexample
 from hypercheck.solve.portfolio import solve_plan
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,7 +52,7 @@ def run(quick: bool = False) -> str:
         found, times, evals = 0, [], []
         for s in seeds:
             t0 = time.perf_counter()
-            res = falsify(spec, spec.body, {}, [0], seed=s)
+            res = first_counterexample(spec, spec.body, {}, [0], seed=s)
             times.append(time.perf_counter() - t0)
             if res.counterexample is not None:
                 found += 1

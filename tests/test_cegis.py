@@ -9,7 +9,7 @@ import pytest
 
 from hypercheck import api
 from hypercheck.core import QuantifierKind
-from hypercheck.solve.falsify import falsify
+from hypercheck.solve.falsify import first_counterexample
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
 from systems import REAL_STATE_SYSTEMS, SYSTEMS, FormulaGen, all_traces, system_of
@@ -190,7 +190,7 @@ horizon 6
 def test_falsification_finds_a_known_counterexample_on_a_linear_system():
     # 'forall a. G[0,6] a.px <= 4' fails: full thrust reaches px = 1 + 0.5*(1+2+2+...) > 4.
     spec = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 4)\n")
-    found = falsify(spec, spec.body, {}, [0], seed=0).counterexample
+    found = first_counterexample(spec, spec.body, {}, [0], seed=0).counterexample
     assert found is not None and found.robustness < 0
     assert found.states[0][:, 0].max() > 4
     out = api.verify(spec)
@@ -201,7 +201,7 @@ def test_falsification_finds_a_known_counterexample_on_a_linear_system():
 def test_falsification_finds_a_counterexample_on_the_unicycle():
     text = system_of("specs/paper/pre_opacity.hstl")
     spec = api.loads(text + "\nhorizon 10\nformula forall a. G[0, 10] (a.px <= 2)\n")
-    found = falsify(spec, spec.body, {}, [0], seed=1).counterexample
+    found = first_counterexample(spec, spec.body, {}, [0], seed=1).counterexample
     assert found is not None and found.states[0][:, 0].max() > 2
     out = api.verify(spec)
     assert out.verdict == "violated" and out.certainty == "witness"
@@ -295,7 +295,7 @@ end
 def test_counterexamples_start_in_a_polytope_initial_set():
     # Every initial state has x + y >= 1.5: a start at the box's corner (0, 0) is no trace.
     holds = api.loads(POLY + "horizon 2\nformula forall a. G[0, 2] (a.x + a.y >= 1)\n")
-    spec_found = falsify(holds, holds.body, {}, [0], seed=0).counterexample
+    spec_found = first_counterexample(holds, holds.body, {}, [0], seed=0).counterexample
     assert spec_found is None
     assert api.verify(holds).verdict != "violated"
     plan = api.loads(POLY + "horizon 1\nformula exists a. forall b. a.x + a.y <= b.x + b.y + 0.6\n")
@@ -329,10 +329,10 @@ def test_falsification_counts_its_simulations():
     from hypercheck.solve.falsify import GENERATIONS, POPULATION
 
     holds = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 9.5)\n")
-    res = falsify(holds, holds.body, {}, [0], seed=0)
+    res = first_counterexample(holds, holds.body, {}, [0], seed=0)
     assert res.counterexample is None and res.evaluations >= POPULATION * GENERATIONS
     fails = api.loads(DI + "formula forall a. G[0, 6] (a.px <= 4)\n")
-    res = falsify(fails, fails.body, {}, [0], seed=0)
+    res = first_counterexample(fails, fails.body, {}, [0], seed=0)
     assert res.counterexample is not None and 0 < res.evaluations < POPULATION * GENERATIONS
 
 

@@ -35,7 +35,7 @@ from .. import tolerances
 from ..semantics.traces import Trace
 from . import backends
 from .backends import SolverBackend
-from .falsify import falsify
+from .falsify import first_counterexample
 from .limits import Limits
 from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear
 from .portfolio import solve_instances
@@ -334,7 +334,7 @@ class Cegis:
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
-        found = falsify(self.spec, body, fixed_states, b0, seed=self.limits.seed,
+        found = first_counterexample(self.spec, body, fixed_states, b0, seed=self.limits.seed,
                         stop=self.limits.stop_reason).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:

@@ -28,7 +28,7 @@ from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate, simulate_each
 from ..semantics.traces import TOLERANCE, Trace, are_traces, init_violations, snap_inputs
 from .backends.scipy_de import minimise_de
-from .problem import Candidate
+from .problem import Judged
 
 POPULATION = 30
 GENERATIONS = 40
@@ -38,7 +38,7 @@ GENERATIONS = 40
 class Falsification:
     """What a search found: a confirmed counterexample (None if none) and how many simulations it took."""
 
-    counterexample: Candidate | None
+    counterexample: Judged | None
     evaluations: int
 
 
@@ -109,8 +109,9 @@ def _trace_penalty(system: C.System, traces: np.ndarray, x0: np.ndarray) -> tupl
     return clean, np.where(np.isfinite(penalty), penalty, FAR)
 
 
-def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *, seed: int = 0,
-            generations: int = GENERATIONS, stop: Callable[[], object] | None = None) -> Falsification:
+def first_counterexample(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *,
+                         seed: int = 0, generations: int = GENERATIONS,
+                         stop: Callable[[], object] | None = None) -> Falsification:
     """A search for an assignment of the ``free`` positions that makes ``body`` false.
 
     ``fixed`` maps the other prefix positions to their state trajectories; the search ends
@@ -164,7 +165,7 @@ def falsify(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: l
     holds = bool(monitor_satisfaction(body, sig)[0, 0])
     if holds or not are_traces(sysm, traces):
         return Falsification(None, evaluations)
-    return Falsification(Candidate(traces, r, False), evaluations)
+    return Falsification(Judged(traces, r, False), evaluations)
 
 
 # ---------------------------------------------------------------------------- the falsify command
@@ -185,7 +186,7 @@ class Search:
     lowest robustness) at each improvement.
     """
 
-    counterexample: Candidate | None
+    counterexample: Judged | None
     closest: tuple | None
     lowest: float | None
     simulations: int
@@ -339,7 +340,7 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
                 r = float(monitor_robustness(spec.body, sig)[0, 0])
                 holds = bool(monitor_satisfaction(spec.body, sig)[0, 0])
                 if not holds and are_traces(sysm, traces):
-                    counterexample = (Candidate(traces, r, False), at)
+                    counterexample = (Judged(traces, r, False), at)
                     break
                 warnings.append(f"a candidate found after {at} simulations did not violate the formula when"
                                 " re-simulated (a simulator that is not deterministic?): the search went on")

@@ -52,7 +52,7 @@ from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
 from .limits import Limits, stop_requested
-from .problem import Candidate, Decision, Fixed, Instance, Problem, Tie
+from .problem import Judged, Decision, Fixed, Instance, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .symmetry import symmetric
 from .progress import Event, emit
@@ -123,7 +123,7 @@ class PlanOutcome:
     status: SynthStatus
     exact: bool
     message: str
-    candidate: Candidate | None = None
+    candidate: Judged | None = None
     solves: tuple[SolveRecord, ...] = ()
     linearised: bool = False
     big_m: tuple[float, float] = (0.0, 0.0)
@@ -244,7 +244,7 @@ def instances_of(spec: C.Spec, fixed: dict[int, np.ndarray] | None) -> tuple[int
     return d, (Instance(tuple(src)),)
 
 
-def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Candidate:
+def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Judged:
     """True rollouts of the decision inputs and the monitor's verdict over every instance."""
     spec = problem.spec
     traces = rollout(spec.system, x0, inputs)
@@ -262,7 +262,7 @@ def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Candi
     first = problem.instances[0].sources
     by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
     known = {q: s.states for q, s in enumerate(first) if isinstance(s, Fixed)}
-    return Candidate(traces, rob, sat, objective_value(problem.objective, by_position, rob, known))
+    return Judged(traces, rob, sat, objective_value(problem.objective, by_position, rob, known))
 
 
 def _stopped(res: MILPResult, what: str) -> str:
@@ -424,14 +424,14 @@ class Planner:
             raise SolverError(f"the {self.backend.name} solver failed: {type(exc).__name__}: {exc}") from exc
         return checked(enc.milp, res, self.backend.name)
 
-    def _evaluate(self, pending: _Pending) -> tuple[Candidate, float]:
+    def _evaluate(self, pending: _Pending) -> tuple[Judged, float]:
         """The candidate of a solution, and the seconds its decoding, re-simulation and check took."""
         t0 = time.perf_counter()
         assert pending.res.x is not None  # only solves with a solution are evaluated
         cand = evaluate_plan(self.problem, *pending.enc.decode(pending.res.x))
         return cand, time.perf_counter() - t0
 
-    def _record(self, pending: _Pending, cand: Candidate | None = None, validate_seconds: float = 0.0, *,
+    def _record(self, pending: _Pending, cand: Judged | None = None, validate_seconds: float = 0.0, *,
                 accepted: bool | None = None, note: str | None = None) -> None:
         enc, res = pending.enc, pending.res
         if pending.by_bounds:
@@ -449,7 +449,7 @@ class Planner:
         if cand is not None:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
-    def _out(self, status: SynthStatus, exact: bool, message: str, cand: Candidate | None = None,
+    def _out(self, status: SynthStatus, exact: bool, message: str, cand: Judged | None = None,
              linearised: bool = False, optimal: bool = False, boundary: bool = False,
              refinements: int | None = None, solution: _Pending | None = None) -> PlanOutcome:
         """The outcome; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
@@ -457,7 +457,7 @@ class Planner:
         return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal,
                            boundary, refinements, solution=sol)
 
-    def _good(self, cand: Candidate) -> bool:
+    def _good(self, cand: Judged) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
         return cand.satisfied and cand.robustness > 0 and cand.robustness >= self.problem.min_robustness
 
@@ -543,14 +543,14 @@ class Planner:
                              f" (true robustness {best.robustness:.3g})")
         return self._out(S.PLAN, True, "plan found", best, optimal=optimum, solution=best_solve)
 
-    def _boundary_plan(self, cand: Candidate, solution: _Pending) -> PlanOutcome:
+    def _boundary_plan(self, cand: Judged, solution: _Pending) -> PlanOutcome:
         return self._out(SynthStatus.PLAN, True,
                          "plan found, but with robustness 0: it satisfies the formula only on a boundary"
                          " (an arbitrarily small perturbation can break it)", cand,
                          optimal=self.problem.objective is not None and not self._needs_second_phase(),
                          solution=solution)
 
-    def boundary(self, cand: Candidate, rho: float, first: _Pending) -> PlanOutcome:
+    def boundary(self, cand: Judged, rho: float, first: _Pending) -> PlanOutcome:
         """Decide a body whose best robustness is 0 with its Boolean semantics.
 
         Non-strict rows must be ``>= 0`` and strict ones ``> 0``: the MILP holds the non-strict
@@ -811,13 +811,13 @@ class Planner:
             attempts += [(w, t, (), 0) for w, t in restricted_ways]
         else:
             attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
-        best: Candidate | None = None
+        best: Judged | None = None
         following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
-        replanned: dict[frozenset, Candidate | None] = {}  # the leader re-planned, by its conjuncts
+        replanned: dict[frozenset, Judged | None] = {}  # the leader re-planned, by its conjuncts
         for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
             if self.limits.stop_reason() is not None:
                 break
-            lead: Candidate | None  # first (not None), or None when the leader finds no plan again
+            lead: Judged | None  # first (not None), or None when the leader finds no plan again
             lead = first
             if fixed is not None:
                 body = restrict(problem.body, fixed)
@@ -908,7 +908,7 @@ class Planner:
         q = next(k for k, s in enumerate(src) if s == Decision(tie.trace))
         return q, [g for g in conjuncts(body) if q in C.traces_used(g) and C.traces_used(g) <= {q, leader}]
 
-    def _branch_starts(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate,
+    def _branch_starts(self, q: int, mine: list[C.Formula], tie: Tie, lead: Judged,
                        leader: int) -> np.ndarray:
         """First inputs of a tied companion, best first: the leader's up to the branch, then a constant input.
 
@@ -937,7 +937,7 @@ class Planner:
         rob = monitor_robustness(f, sig)[:, 0]
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
-    def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Candidate, leader: int,
+    def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Judged, leader: int,
                       starts: np.ndarray, first: int, iterations: int, n: int) -> tuple[np.ndarray, int]:
         """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
 
@@ -964,7 +964,7 @@ class Planner:
             kept = got if kept is None else kept
         return (starts[first] if kept is None else kept), len(starts)
 
-    def _inside_start(self, x0: np.ndarray) -> Candidate | None:
+    def _inside_start(self, x0: np.ndarray) -> Judged | None:
         """The best constant inputs (each at a bound or in the middle) whose rollouts stay inside the state bounds.
 
         Judged by the true robustness of the body, the same inputs for every decision trace; None
@@ -974,7 +974,7 @@ class Planner:
         sysm = problem.spec.system
         n_dec, N = problem.n_decision, problem.spec.horizon
         levels = [sorted({u.lo, (u.lo + u.hi) / 2, u.hi}) for u in sysm.inputs]
-        best: Candidate | None = None
+        best: Judged | None = None
         for level in itertools.product(*levels):
             u = snap_inputs(sysm, np.broadcast_to(np.array(level, dtype=float), (n_dec, N, len(level))).copy())
             cand = evaluate_plan(problem, u, x0)
@@ -1019,7 +1019,7 @@ class Planner:
         return out
 
     def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
-                    start: np.ndarray | None = None) -> Candidate | None:
+                    start: np.ndarray | None = None) -> Judged | None:
         """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
         out = self._alone(position, gs, iterations, label, start=start)
         return out.candidate if out.status is SynthStatus.PLAN else None

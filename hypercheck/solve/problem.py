@@ -87,7 +87,7 @@ class Problem:
 
 
 @dataclass(frozen=True, eq=False)
-class Candidate:
+class Judged:
     """Decision traces with the monitor's judgement of them on the true dynamics.
 
     ``satisfied`` is the Boolean semantics over every instance and only holds for
