@@ -241,8 +241,7 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
 
 def falsify(spec: C.Spec, *, budget: int = O.FALSIFY_BUDGET, time_limit: float | None = None, seed: int | None = None,
             optimizer: str = O.FALSIFY_OPTIMIZER, control_points: int = O.FALSIFY_CONTROL_POINTS,
-            interpolation: str = O.FALSIFY_INTERPOLATION,
-            jobs: int = 1) -> FalsifyOutcome:
+            interpolation: str = O.FALSIFY_INTERPOLATION, jobs: int = 1) -> FalsifyOutcome:
     """Search for traces that violate a forall-prefixed formula, within ``budget`` simulations (docs/falsify.md).
 
     A simulation is one trace rolled out over the horizon (a candidate of a prefix of m

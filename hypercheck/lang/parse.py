@@ -174,7 +174,7 @@ class _ToAst(Transformer):
         return A.ToleranceDecl(ch[0], span=_sp(meta))
 
     def option_decl(self, meta, ch):
-        value = _name(ch[1]) if isinstance(ch[1], Token) else ch[1]  # the keyword `any`, as the word it is here
+        value = _name(ch[1]) if isinstance(ch[1], Token) else ch[1]  # the keywords `any`, `all`: words here
         return A.OptionDecl(_name(ch[0]), value, span=_sp(meta))
 
     def expect_decl(self, meta, ch):

@@ -335,7 +335,7 @@ class Cegis:
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
         found = first_counterexample(self.spec, body, fixed_states, b0, seed=self.limits.seed,
-                        stop=self.limits.stop_reason).counterexample
+                                     stop=self.limits.stop_reason).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))

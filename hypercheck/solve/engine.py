@@ -145,8 +145,6 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
                          wall_clock_limited=wall)
 
 
-
-
 @_quiet_overflow
 def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGET,
                   optimizer: str = O.FALSIFY_OPTIMIZER, control_points: int = O.FALSIFY_CONTROL_POINTS,

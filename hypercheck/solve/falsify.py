@@ -22,7 +22,8 @@ from typing import Callable
 import numpy as np
 
 from .. import core as C
-from ..options import FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, INTERPOLATIONS  # noqa: F401  (the command's words: the engine checks them from here)
+# INTERPOLATIONS: the command's words, which the engine checks from here.
+from ..options import FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, INTERPOLATIONS  # noqa: F401
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate, simulate_each

@@ -52,7 +52,7 @@ from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
 from .limits import Limits, stop_requested
-from .problem import Judged, Decision, Fixed, Instance, Problem, Tie
+from .problem import Decision, Fixed, Instance, Judged, Problem, Tie
 from .restrict import conjuncts, equal_to, guards, premise_times, restrict
 from .symmetry import symmetric
 from .progress import Event, emit
