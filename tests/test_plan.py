@@ -434,7 +434,6 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     # Leader first's restriction to the last premise time re-plans the leader to keep its premise
     # false at the other times: from its first plan (which does its task), and from constant inputs
     # only when that gives nothing; the symmetric and the plain attempt of one restriction share it.
-    from hypercheck import core as C
     from hypercheck.solve import backends
     from hypercheck.solve import plan as P
     from hypercheck.solve.outcome import SynthStatus
@@ -449,9 +448,11 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     real_alone, real_nonlinear = P.Planner._plan_alone, P.Planner.nonlinear
     calls, first = [], {}
 
-    def plan_alone(self, position, gs, iterations, label, *, start=None):
-        if label == "leader":
-            first["plan"] = real_alone(self, position, gs, iterations, label)
+    def plan_alone(self, position, gs, iterations, label, *, start=None, robust=False):
+        if label in ("leader", "robust leader"):  # the leader's own plans: real, the second one more robust
+            assert robust == (label == "robust leader")
+            first["plan"] = first[label] = real_alone(self, position, gs, iterations, label, robust=robust)
+            calls.append((label, None))
             return first["plan"]
         calls.append((label, None if start is None else np.array_equal(start, first["plan"].inputs[0])))
         return None  # neither re-plan finds anything: the restriction is skipped
@@ -466,9 +467,12 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     out = planner.by_leader(spec.options.lin_iterations)
     assert out is not None and out.status is SynthStatus.UNKNOWN
     (g,) = guards(spec.body, 0)
-    assert len(premise_times(g, 0, first["plan"].states[0])) > 1  # so the last-step restriction re-plans
-    # Once from the first plan, once from constant inputs, and not again for its plain attempt.
-    assert calls == [("leader 1", True), ("leader 1 again", None)], calls
+    assert len(premise_times(g, 0, first["leader"].states[0])) > 1  # so the last-step restriction re-plans
+    # Once from the first plan, once from constant inputs, and not again for its plain attempt. Then,
+    # nothing planned, the same again from a robust plan of the leader (re-plans, if its premise holds
+    # at several steps, from that plan).
+    assert calls[:4] == [("leader", None), ("leader 1", True), ("leader 1 again", None), ("robust leader", None)], calls
+    assert all(label.startswith("robust leader, leader") and start in (True, None) for label, start in calls[4:])
 
 
 # A start of 3-anonymity whose leader plan has its premise at several steps (seed 4278347895's start 2).

@@ -779,7 +779,9 @@ class Planner:
            re-plan took up to 5 of 3-anonymity's 8.5 CPU s), from constant inputs only when that
            gives no plan, and once for the symmetric and the plain attempt;
            *joint*: the original body, from the leader's plan;
-        4. validate the plan against the *original* body; on failure, try the next way.
+        4. validate the plan against the *original* body; on failure, try the next way;
+        5. when no way plans, steps 2-4 once more from a robust plan of the leader (its task
+           alone, ``maximize robustness``): another premise point and heading for the companions.
 
         Ties and the restriction are restrictions: every plan they give is a plan of the body.
         """
@@ -793,8 +795,33 @@ class Planner:
         if not gs or not own:
             return None
         first = self._plan_alone(leader, own, iterations, "leader")
-        if first is None:
+        if first is None or any(premise_times(g, leader, first.states[0]) is None for g in gs):
             return None
+        got = self._from_leader(first, gs, leader, iterations, "")
+        if isinstance(got, PlanOutcome):
+            return got
+        best = got
+        if self.limits.stop_reason() is None:
+            # Every way failed from the leader's first plan. A plan of the leader's task alone as
+            # robust as the linearisation makes it (deep inside its regions, not on their edges) is
+            # a different leader, and the ways are tried once more from it: where the first plan
+            # fixed a premise point or a heading that leaves a companion no way out (pre-opacity's
+            # companion unable to turn off to A5 in four steps), this one often does not.
+            robust = self._plan_alone(leader, own, iterations, "robust leader", robust=True)
+            if robust is not None:
+                got = self._from_leader(robust, gs, leader, iterations, "robust leader, ")
+                if isinstance(got, PlanOutcome):
+                    return got
+                best = got if best is None or (got is not None and got.robustness > best.robustness) else best
+        rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
+        return self._out(SynthStatus.UNKNOWN, False,
+                         f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
+                         linearised=True)
+
+    def _from_leader(self, first: Judged, gs, leader: int, iterations: int, label: str) -> PlanOutcome | Judged | None:
+        """Steps 2-4 of :meth:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
+        problem = self.problem
+        src = problem.instances[0].sources
         times = {g.conjunct: premise_times(g, leader, first.states[0]) for g in gs}
         if any(t is None for t in times.values()):
             return None
@@ -806,11 +833,12 @@ class Planner:
                            for w in ("symmetric", "restricted")]
         # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
         attempts: list[tuple[str, dict | None, tuple[Tie, ...], int]]
+        untied: tuple[Tie, ...] = ()
         if ties:
-            attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, (), 0)]
-            attempts += [(w, t, (), 0) for w, t in restricted_ways]
+            attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, untied, 0)]
+            attempts += [(w, t, untied, 0) for w, t in restricted_ways]
         else:
-            attempts = [(w, t, (), 0) for w, t in restricted_ways] + [("joint", None, (), 0)]
+            attempts = [(w, t, untied, 0) for w, t in restricted_ways] + [("joint", None, untied, 0)]
         best: Judged | None = None
         following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
         replanned: dict[frozenset, Judged | None] = {}  # the leader re-planned, by its conjuncts
@@ -836,9 +864,9 @@ class Planner:
                     if key not in replanned:
                         # From constant inputs when the first plan leads nowhere (its linearisation
                         # can stall where that one does not: a 3-anonymity start, seed 4278347895).
-                        again = self._plan_alone(leader, mine, iterations, f"leader {n}", start=first.inputs[0])
+                        again = self._plan_alone(leader, mine, iterations, f"{label}leader {n}", start=first.inputs[0])
                         if again is None:
-                            again = self._plan_alone(leader, mine, iterations, f"leader {n} again")
+                            again = self._plan_alone(leader, mine, iterations, f"{label}leader {n} again")
                         replanned[key] = again
                     lead = replanned[key]
                     if lead is None:
@@ -855,24 +883,21 @@ class Planner:
                 continue  # no other branch start to try
             for (q, mine), tie, b, k in zip(companions, ties, branches, at):
                 start[tie.trace], following[tie.trace] = self._branch_alone(q, mine, tie, lead, leader, b, k,
-                                                                            iterations, n)
+                                                                            iterations, n, label)
             sub = Planner(dataclasses.replace(problem, body=body, ties=ties), self.limits, self.backend,
                           seeding=False, start=start, position_trust=True, light_steps=fixed is not None)
             out = sub.nonlinear(iterations)
-            self.solves.extend(_relabel(rec, f"{name} {n}") for rec in sub.solves)
+            self.solves.extend(_relabel(rec, f"{label}{name} {n}") for rec in sub.solves)
             self.big_m = sub.big_m
             if out.candidate is None:
                 continue
             cand = evaluate_plan(problem, out.candidate.inputs, out.candidate.x0)
             if out.status is SynthStatus.PLAN and self._good(cand):
-                return self._out(SynthStatus.PLAN, True,
-                                 f"plan found by sequential linearisation (leader first, {name})", cand,
+                how = f"leader first, {name}" + (", from a robust leader plan" if label else "")
+                return self._out(SynthStatus.PLAN, True, f"plan found by sequential linearisation ({how})", cand,
                                  linearised=True)
             best = cand if best is None or cand.robustness > best.robustness else best
-        rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
-        return self._out(SynthStatus.UNKNOWN, False,
-                         f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
-                         linearised=True)
+        return best
 
     def _ties(self, gs, times: dict, leader: int) -> tuple[Tie, ...]:
         """Ties of the decision traces each guard's consequent makes equal to the leader, up to the branch.
@@ -938,7 +963,8 @@ class Planner:
         return cands[np.argsort(-np.where(np.isnan(rob), -np.inf, rob), kind="stable")]
 
     def _branch_alone(self, q: int, mine: list[C.Formula], tie: Tie, lead: Judged, leader: int,
-                      starts: np.ndarray, first: int, iterations: int, n: int) -> tuple[np.ndarray, int]:
+                      starts: np.ndarray, first: int, iterations: int, n: int,
+                      label: str = "") -> tuple[np.ndarray, int]:
         """The companion's branch planned alone against the leader's plan, its shared prefix held fixed.
 
         A small problem (the companion's columns only, the leader's rows constants) that moves the
@@ -956,7 +982,7 @@ class Planner:
         for k in range(first, len(starts)):
             if self.limits.stop_reason() is not None:
                 break
-            out = self._alone(q, mine, iterations, f"branch {n}.{k + 1}", known={leader: lead.states[0]},
+            out = self._alone(q, mine, iterations, f"{label}branch {n}.{k + 1}", known={leader: lead.states[0]},
                               start=starts[k], frozen=tie.until, position_trust=True)
             got = starts[k] if out.candidate is None else out.candidate.inputs[0]
             if out.status is SynthStatus.PLAN:
@@ -996,11 +1022,13 @@ class Planner:
 
     def _alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
                known: dict[int, np.ndarray] | None = None, start: np.ndarray | None = None,
-               frozen: int = 0, position_trust: bool | None = None) -> PlanOutcome:
+               frozen: int = 0, position_trust: bool | None = None, robust: bool = False) -> PlanOutcome:
         """The trace at prefix ``position`` linearised alone on the conjuncts ``gs``.
 
         The other positions are ``known`` states (held fixed) or zeros (``gs`` does not mention
         them); ``start`` gives its first inputs, of which the first ``frozen`` steps are kept.
+        ``robust``: once a plan is found, keep raising its robustness (``maximize robustness``)
+        instead of stopping at the first plan.
         """
         problem = self.problem
         spec = problem.spec
@@ -1010,7 +1038,9 @@ class Planner:
         inst = Instance(tuple(Decision(0) if q == position else (Fixed(known[q]) if q in known else dummy)
                               for q in range(len(src))))
         sub = C.And(tuple(gs)) if len(gs) > 1 else gs[0]
-        planner = Planner(Problem(spec, sub, 1, (inst,)), self.limits, self.backend, seeding=False,
+        objective = C.Objective((C.ObjectiveTerm(-1.0, C.ObjectiveTermKind.ROBUSTNESS),), sense_was_max=True) \
+            if robust else None
+        planner = Planner(Problem(spec, sub, 1, (inst,), objective), self.limits, self.backend, seeding=False,
                           start=None if start is None else start[None],
                           position_trust=self.position_trust if position_trust is None else position_trust,
                           frozen=frozen)
@@ -1019,9 +1049,9 @@ class Planner:
         return out
 
     def _plan_alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
-                    start: np.ndarray | None = None) -> Judged | None:
+                    start: np.ndarray | None = None, robust: bool = False) -> Judged | None:
         """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
-        out = self._alone(position, gs, iterations, label, start=start)
+        out = self._alone(position, gs, iterations, label, start=start, robust=robust)
         return out.candidate if out.status is SynthStatus.PLAN else None
 
     def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
