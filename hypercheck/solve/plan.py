@@ -806,7 +806,8 @@ class Planner:
             # robust as the linearisation makes it (deep inside its regions, not on their edges) is
             # a different leader, and the ways are tried once more from it: where the first plan
             # fixed a premise point or a heading that leaves a companion no way out (pre-opacity's
-            # companion unable to turn off to A5 in four steps), this one often does not.
+            # companion unable to turn off to A5 in four steps), this one may not (it did not on two
+            # pre-opacity starts of the acceptance runs).
             robust = self._plan_alone(leader, own, iterations, "robust leader", robust=True)
             if robust is not None:
                 got = self._from_leader(robust, gs, leader, iterations, "robust leader, ")
