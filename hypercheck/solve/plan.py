@@ -53,7 +53,7 @@ from .encode import Encoding, Margins, Reference, RelaxationError, encode, formu
 from .encode.relax import refine
 from .limits import Limits, stop_requested
 from .problem import Decision, Fixed, Instance, Judged, Problem, Tie
-from .restrict import conjuncts, equal_to, guards, premise_times, restrict
+from .restrict import Guard, conjuncts, equal_to, guards, premise_times, restrict
 from .symmetry import symmetric
 from .progress import Event, emit
 from .verdict import RecordStatus, SynthStatus
@@ -810,16 +810,18 @@ class Planner:
             # pre-opacity starts of the acceptance runs).
             robust = self._plan_alone(leader, own, iterations, "robust leader", robust=True)
             if robust is not None:
-                got = self._from_leader(robust, gs, leader, iterations, "robust leader, ")
-                if isinstance(got, PlanOutcome):
-                    return got
-                best = got if best is None or (got is not None and got.robustness > best.robustness) else best
+                again = self._from_leader(robust, gs, leader, iterations, "robust leader, ")
+                if isinstance(again, PlanOutcome):
+                    return again
+                if again is not None and (best is None or again.robustness > best.robustness):
+                    best = again
         rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
         return self._out(SynthStatus.UNKNOWN, False,
                          f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
                          linearised=True)
 
-    def _from_leader(self, first: Judged, gs, leader: int, iterations: int, label: str) -> PlanOutcome | Judged | None:
+    def _from_leader(self, first: Judged, gs: tuple[Guard, ...], leader: int, iterations: int,
+                     label: str) -> PlanOutcome | Judged | None:
         """Steps 2-4 of :meth:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
         problem = self.problem
         src = problem.instances[0].sources
