@@ -169,6 +169,7 @@ def _task_alone(spec, time_limit: float) -> tuple[str, str, float]:
     from hypercheck.solve.limits import Limits
     from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
+    from hypercheck.solve.verdict import plan_status
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]
     body = C.And(tuple(own)) if len(own) > 1 else own[0]
@@ -176,7 +177,7 @@ def _task_alone(spec, time_limit: float) -> tuple[str, str, float]:
     out = solve_plan(spec, body=body, fixed={q: np.zeros((spec.horizon + 1, len(spec.system.states)))
                                              for q in range(1, len(spec.prefix))},
                      limits=Limits.of(spec.options, time_limit=time_limit).started(), use_objective=False)
-    return str(out.status.value), out.message, time.process_time() - c0
+    return str(plan_status(out)), out.message, time.process_time() - c0
 
 
 def _checked(spec, out) -> tuple[bool, str]:
@@ -243,7 +244,7 @@ def _run_verify(key: str, time_limit: float) -> dict:
     c0, w0 = time.process_time(), time.perf_counter()
     out = api.verify(spec, time_limit=time_limit)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    rounds = len(out.iterations)
+    rounds = len(out.rounds)
     ok = out.verdict == "holds"
     return {"counted": True, "cpu": cpu, "wall": wall, "status": str(out.verdict.value),
             "how": str(out.certainty.value), "message": " ".join(out.message.split()), "ok": ok,

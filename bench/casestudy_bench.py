@@ -64,6 +64,6 @@ def run(quick: bool = False, runs: int = 5) -> str:
         lines.append(f"| {label} | {'/'.join(verdicts)} | {statistics.median(totals):.2f} ({min(totals):.2f}-"
                      f"{max(totals):.2f}) | {med:.2f} | "
                      + " | ".join(f"{statistics.median(phases[p]):.3f}" for p in PHASES)
-                     + f" | {100 * statistics.median(lin):.0f}% | {len(out.solves)} | {len(out.iterations)} | < {target:g}"
+                     + f" | {100 * statistics.median(lin):.0f}% | {len(out.solves)} | {len(out.rounds)} | < {target:g}"
                        f" | {met} |")
     return "\n".join(lines)

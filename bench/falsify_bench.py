@@ -14,6 +14,7 @@ from pathlib import Path
 from hypercheck import api
 from hypercheck.solve.falsify import first_counterexample
 from hypercheck.solve.portfolio import solve_plan
+from hypercheck.solve.verdict import plan_status
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -62,7 +63,7 @@ def run(quick: bool = False) -> str:
 
         out = solve_plan(spec, body=C.Not(spec.body), use_objective=False)
         t_milp = time.perf_counter() - t0
-        milp = f"{out.status}{' (linearised)' if out.linearised else ''}"
+        milp = f"{plan_status(out)}{' (linearised)' if out.linearised else ''}"
         rows.append(f"| {name} | {found}/{len(seeds)} | {statistics.median(times):.3f} |"
                     f" {statistics.median(evals) if evals else '-'} | {milp} | {t_milp:.3f} |")
     return "\n".join([

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from hypercheck import api
 from hypercheck.solve.portfolio import solve_plan
+from hypercheck.solve.verdict import Truth, plan_status
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -56,8 +57,8 @@ def run(quick: bool = False) -> str:
             solves.append(sum(r.seconds for r in out.solves))
             encodes.append(sum(r.encode_seconds for r in out.solves))
         size = out.solves[-1].size
-        rob = out.candidate.robustness if out.candidate is not None and out.status == "plan" else float("nan")
-        verdict = f"{out.status}" + (" (linearised)" if out.linearised else "")
+        rob = out.judged.robustness if out.judged is not None and out.truth is Truth.SAT else float("nan")
+        verdict = f"{plan_status(out)}" + (" (linearised)" if out.linearised else "")
         met = "" if target is None else ("met" if statistics.median(totals) < target else "**missed**")
         rows.append(
             f"| {name} | {verdict} | {rob:.4g} | {size['variables']} | {size['binaries']} | {size['rows']} |"

@@ -77,12 +77,13 @@ def _task_alone(spec) -> bool:
     from hypercheck import core as C
     from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
+    from hypercheck.solve.verdict import Truth
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]
     body = C.And(tuple(own)) if len(own) > 1 else own[0]
     return solve_plan(spec, body=body, fixed={q: np.zeros((spec.horizon + 1, len(spec.system.states)))
                                               for q in range(1, len(spec.prefix))},
-                      use_objective=False).status == "plan"
+                      use_objective=False).truth is Truth.SAT
 
 
 def _one(spec, kw, picture, solver, baseline=False):

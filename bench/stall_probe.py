@@ -42,12 +42,13 @@ def task_alone(spec) -> str:
     from hypercheck import core as C
     from hypercheck.solve.portfolio import solve_plan
     from hypercheck.solve.restrict import conjuncts
+    from hypercheck.solve.verdict import plan_status
 
     own = [g for g in conjuncts(spec.body) if C.traces_used(g) == {0}]
     body = C.And(tuple(own)) if len(own) > 1 else own[0]
     zeros = np.zeros((spec.horizon + 1, len(spec.system.states)))
     out = solve_plan(spec, body=body, fixed={q: zeros for q in range(1, len(spec.prefix))}, use_objective=False)
-    return str(out.status.value if hasattr(out.status, "value") else out.status)
+    return str(plan_status(out))
 
 
 def main(argv=None) -> int:

@@ -194,6 +194,7 @@ def solve_mps_on_highs(path: Path, time_limit: float, seed: int = 0) -> dict:
 def compare(name, file, make, x0, bounds, T, time_limit, runs, check_plan=True):
     from hypercheck.solve.limits import Limits
     from hypercheck.solve.portfolio import solve_plan
+    from hypercheck.solve.verdict import plan_status
 
     spec = hypercheck_spec(file, T)
     hc, st, enc_times, build_times, e2e = [], [], [], [], []
@@ -219,15 +220,15 @@ def compare(name, file, make, x0, bounds, T, time_limit, runs, check_plan=True):
         out = solve_plan(spec, limits=Limits.of(spec.options, time_limit=time_limit))
         e2e.append(time.perf_counter() - t0)
         in_stlpy = None
-        if check_plan and out.candidate is not None:
+        if check_plan and out.judged is not None:
             # The same problem on both sides: hypercheck's plan, fixed in stlpy's model, must be a
             # solution there of the robustness hypercheck's monitor gives it.
-            tr = out.candidate.traces[0]
+            tr = out.judged.traces[0]
             stlpy_mps(name, make, x0, bounds, T, mps, plan=(tr.states, tr.inputs))
             in_stlpy = solve_mps_on_highs(mps, 60.0)
     return {"name": name, "T": T, "hsize": milp.size(), "ssize": ssize, "hc": hc, "st": st, "enc": enc_times,
-            "build": build_times, "e2e": e2e[0], "e2e_status": out.status,
-            "e2e_rho": out.candidate.robustness if out.candidate is not None else None, "limit": time_limit,
+            "build": build_times, "e2e": e2e[0], "e2e_status": plan_status(out),
+            "e2e_rho": out.judged.robustness if out.judged is not None else None, "limit": time_limit,
             "in_stlpy": in_stlpy}
 
 

@@ -130,9 +130,9 @@ def _decide(spec, be):
 
     if spec.prefix[0].kind is QuantifierKind.EXISTS:
         out = engine.synthesise(spec, Limits.of(spec.options), be)
-        return out.status.value, len(out.iterations)
+        return out.status.value, len(out.rounds)
     out = engine.model_check(spec, Limits.of(spec.options), be)
-    return out.verdict.value, len(out.iterations)
+    return out.verdict.value, len(out.rounds)
 
 
 def run_cegis(runs: int = 3) -> str:

@@ -10,6 +10,7 @@ import pytest
 from hypercheck import api
 from hypercheck.core import QuantifierKind
 from hypercheck.solve.falsify import first_counterexample
+from hypercheck.solve.verdict import Truth
 from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 
 from systems import REAL_STATE_SYSTEMS, SYSTEMS, FormulaGen, all_traces, system_of
@@ -123,7 +124,21 @@ def test_alternation_depth_two_and_three(formula, holds):
     assert truth.satisfied == holds  # the expected value is itself checked by brute force
     out = api.verify(spec)
     assert out.verdict == ("holds" if holds else "violated") and out.certainty == "proved"
-    assert out.iterations  # decided by the CEGIS loop, not by a single solve
+    assert out.rounds  # decided by the CEGIS loop, not by a single solve
+
+
+def test_the_rounds_keep_their_old_name_with_a_warning_and_their_json_key():
+    out = api.verify(api.loads(WALK + "formula forall a. exists b. F[3, 3] (b.x - a.x >= 0.5)\n"))
+    assert out.rounds and all(r.level >= 0 and r.round >= 0 for r in out.rounds)
+    with pytest.warns(DeprecationWarning, match="'rounds'"):
+        assert out.iterations == out.rounds
+    assert len(api.to_dict(out)["iterations"]) == len(out.rounds)
+
+
+@pytest.mark.parametrize("truth, negated", [(Truth.SAT, Truth.UNSAT), (Truth.UNSAT, Truth.SAT),
+                                            (Truth.UNKNOWN, Truth.UNKNOWN)])
+def test_duality_negates_a_truth_and_leaves_undecided_undecided(truth, negated):
+    assert truth.negated is negated and negated.negated is truth
 
 
 WALK4 = SYSTEMS["walk"][0] + "horizon 4\ntolerance 0.5\n"
@@ -137,7 +152,7 @@ def test_a_copy_of_the_universal_trace_answers_forall_exists_without_enumerating
     assert evaluate_trace_set(spec.prefix, spec.body, all_traces(spec)).satisfied  # brute force
     out = api.verify(spec)
     assert out.verdict == "holds" and out.certainty == "proved"
-    assert len(out.iterations) <= 2, [it.source for it in out.iterations]
+    assert len(out.rounds) <= 2, [it.source for it in out.rounds]
 
 
 def _tie_prone_cases(n_cases: int, seed: int):
@@ -172,7 +187,7 @@ def test_inner_alternation_runs_its_own_loop():
     # CEGIS loop (on the dual 'exists b. forall c. not ...'), one level down.
     spec = api.loads(WALK + "formula exists a. forall b. exists c. F[3, 3] (c.x - a.x >= -0.5 & c.x - b.x <= 0.5)\n")
     out = api.verify(spec)
-    assert out.verdict == "holds" and any(it.level >= 1 for it in out.iterations)
+    assert out.verdict == "holds" and any(it.level >= 1 for it in out.rounds)
 
 
 DI = """
@@ -195,7 +210,7 @@ def test_falsification_finds_a_known_counterexample_on_a_linear_system():
     assert found.states[0][:, 0].max() > 4
     out = api.verify(spec)
     assert out.verdict == "violated" and out.certainty == "witness"
-    assert out.iterations == () and out.traces[0][:, 0].max() > 4
+    assert out.rounds == () and out.traces[0][:, 0].max() > 4
 
 
 def test_falsification_finds_a_counterexample_on_the_unicycle():
@@ -272,8 +287,8 @@ def test_a_distinguishability_plan_that_enters_a3_a_step_early_has_a_real_counte
     a = Trace(early.inputs[0], early.traces[0][0], early.traces[0])
     eng = Cegis(spec, Limits.of(spec.options))
     check = eng.forall([Block(QuantifierKind.FORALL, (1,))], {0: a}, spec.body, 1)
-    assert check.value is False and check.exact and check.witness
-    b = check.witness[1].states
+    assert check.truth is Truth.UNSAT and check.exact and check.traces
+    b = check.traces[1].states
     # The counterexample is real: it does the task, is where a is at a premise time, and does
     # not reach A3 within the two steps after it.
     from hypercheck.semantics.monitor import satisfaction

@@ -26,6 +26,7 @@ from hypercheck.semantics.traces import Trace
 from hypercheck.semantics.plans import objective_value
 from hypercheck.solve.plan import margin_floor
 from hypercheck.solve.portfolio import solve_plan
+from hypercheck.solve.verdict import Truth
 import lanes
 
 DRIFT = """
@@ -78,14 +79,14 @@ def test_maximize_robustness_is_at_least_the_best_grid_plan(text, solver):
     grid_best = float(monitor_robustness(spec.body, [states[p] for p in picks])[:, 0].max())
     out = solve_plan(spec, limits=Limits.of(spec.options, solver=solver))
     if grid_best > 1e-9:
-        assert out.status == "plan", (out.message, grid_best)
-    if out.status == "plan":
-        c = out.candidate
+        assert out.truth is Truth.SAT, (out.message, grid_best)
+    if out.truth is Truth.SAT:
+        c = out.judged
         # The claimed optimum is the plan's true robustness, and no grid plan beats it.
         assert c.satisfied and c.robustness >= grid_best - 1e-7, (c.robustness, grid_best)
         assert -out.solves[-1].value == pytest.approx(c.robustness, abs=1e-6)
         assert out.optimal
-    elif out.status == "infeasible":
+    elif out.truth is Truth.UNSAT:
         assert grid_best < 0
 
 
@@ -102,9 +103,9 @@ def test_a_cost_optimum_is_at_most_every_grid_plan_of_the_same_robustness(text, 
     out = solve_plan(spec, limits=Limits.of(spec.options, solver=solver))
     if not eligible.any():
         return
-    assert out.status == "plan", out.message
-    assert out.optimal and out.candidate.satisfied and out.candidate.robustness > 0
-    assert out.candidate.cost <= costs[eligible].min() + 1e-6, (out.candidate.cost, costs[eligible].min())
+    assert out.truth is Truth.SAT, out.message
+    assert out.optimal and out.judged.satisfied and out.judged.robustness > 0
+    assert out.judged.cost <= costs[eligible].min() + 1e-6, (out.judged.cost, costs[eligible].min())
 
 
 @pytest.mark.parametrize("extra", ["maximize robustness", ""])

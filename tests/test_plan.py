@@ -15,6 +15,7 @@ from hypercheck.core import depth
 from hypercheck.solve.encode import encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.problem import Decision, Instance, Problem
+from hypercheck.solve.verdict import Truth
 from systems import SYSTEMS, FormulaGen, all_traces, double_integrator, system_of
 from hypercheck.semantics.monitor import evaluate_trace_set
 from hypercheck.solve.portfolio import solve_plan
@@ -53,21 +54,21 @@ def test_exists_only_agrees_with_brute_force(text, solver):
     out = solve_plan(spec, limits=Limits.of(spec.options, solver=solver))
     best = truth.robustness
     if best > 1e-9:
-        assert out.status == "plan", (out.message, best)
+        assert out.truth is Truth.SAT, (out.message, best)
         # maximize robustness: the MILP optimum is the true optimum over all traces.
-        assert out.candidate.robustness == pytest.approx(best, abs=1e-6)
-        assert out.candidate.satisfied
+        assert out.judged.robustness == pytest.approx(best, abs=1e-6)
+        assert out.judged.satisfied
     elif best < -1e-9:
-        assert out.status == "infeasible" and out.exact, (out.message, best)
+        assert out.truth is Truth.UNSAT and out.exact, (out.message, best)
     else:
         # Robustness 0 at best: integer states and dyadic constants, so the Boolean semantics
         # decides it exactly (the plan satisfies it, or none does).
-        assert out.status == ("plan" if truth.satisfied else "infeasible"), (out.message, truth.satisfied)
+        assert out.truth is (Truth.SAT if truth.satisfied else Truth.UNSAT), (out.message, truth.satisfied)
         assert out.exact
-        if out.status == "plan":
-            assert out.candidate.satisfied
-    if out.status == "plan":
-        cand = out.candidate
+        if out.truth is Truth.SAT:
+            assert out.judged.satisfied
+    if out.truth is Truth.SAT:
+        cand = out.judged
         # The plan's inputs are in the input domain, and its traces are real rollouts.
         sysm = spec.system
         for k, u in enumerate(sysm.inputs):
@@ -97,9 +98,9 @@ def _on(solver: str) -> Limits:
 def test_reach_avoid_matches_the_known_optimum(solver):
     # stlpy's ReachAvoid (T=10) has optimal robustness 0.5 (see shared/peers/stlpy-benchmarks.md).
     out = solve_plan(di("G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"), limits=_on(solver))
-    assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
+    assert out.truth is Truth.SAT and out.judged.robustness == pytest.approx(0.5, abs=1e-6)
     # The solver's margin is the true robustness of its plan (linear dynamics: exact).
-    assert -out.solves[0].value == pytest.approx(out.candidate.robustness, abs=1e-6)
+    assert -out.solves[0].value == pytest.approx(out.judged.robustness, abs=1e-6)
 
 
 def test_either_or_task(solver):
@@ -107,15 +108,15 @@ def test_either_or_task(solver):
          "F[0, 20] (a.pos in G)")
     out = solve_plan(di(f, T=20, x0=(2, 2)), limits=_on(solver))
     # stlpy's EitherOr (T=20) optimum is 0.5 too.
-    assert out.status == "plan" and out.candidate.robustness == pytest.approx(0.5, abs=1e-6)
+    assert out.truth is Truth.SAT and out.judged.robustness == pytest.approx(0.5, abs=1e-6)
 
 
 @pytest.mark.slow
 def test_multi_target_task(solver):
     f = "(F[0, 25] (a.pos in T1)) & (F[0, 25] (a.pos in T2)) & (F[0, 25] (a.pos in G)) & G[0, 25] (a.pos not in O)"
     out = solve_plan(di(f, T=25, x0=(5, 2)), limits=_on(solver))
-    assert out.status == "plan" and out.candidate.robustness > 0 and out.candidate.satisfied
-    tr = out.candidate.states[0]
+    assert out.truth is Truth.SAT and out.judged.robustness > 0 and out.judged.satisfied
+    tr = out.judged.states[0]
     for lo, hi in (((1, 6), (2, 7)), ((7, 4.5), (8, 5.5)), ((7, 8), (8, 9))):
         assert (((tr[:, :2] >= lo) & (tr[:, :2] <= hi)).all(axis=1)).any()
 
@@ -123,7 +124,7 @@ def test_multi_target_task(solver):
 def test_unreachable_goal_is_proved_infeasible(solver):
     # From (1, 2) at rest with |a| <= 0.5, four steps cover at most 0.5+1+1+1 = 3 (velocity capped at 1).
     out = solve_plan(di("F[0, 4] (a.pos in G)", T=4), limits=_on(solver))
-    assert out.status == "infeasible" and out.exact
+    assert out.truth is Truth.UNSAT and out.exact
     # The claim is about all plans: check it against a coarse sweep of bang-bang plans.
     spec = di("F[0, 4] (a.pos in G)", T=4)
     corners = np.array(list(itertools.product([-0.5, 0.5], repeat=8))).reshape(-1, 4, 2)
@@ -135,10 +136,10 @@ def test_cost_objective_keeps_the_plan_valid_and_shortens_it(solver):
     f = "G[0, 10] (a.pos not in O) & F[0, 10] (a.pos in G)"
     robust = solve_plan(di(f), limits=_on(solver))
     short = solve_plan(di(f, extra="minimize pathlength(a.pos) - 0.01 * robustness"), limits=_on(solver))
-    assert short.status == "plan" and short.candidate.satisfied and short.candidate.robustness > 0
+    assert short.truth is Truth.SAT and short.judged.satisfied and short.judged.robustness > 0
     length = lambda c: np.abs(np.diff(c.states[0][:, :2], axis=0)).sum()  # noqa: E731
-    assert length(short.candidate) <= length(robust.candidate) + 1e-6
-    assert short.candidate.cost == pytest.approx(length(short.candidate) - 0.01 * short.candidate.robustness)
+    assert length(short.judged) <= length(robust.judged) + 1e-6
+    assert short.judged.cost == pytest.approx(length(short.judged) - 0.01 * short.judged.robustness)
 
 
 def test_initial_set_gives_each_trace_its_own_start():
@@ -155,8 +156,8 @@ formula exists x. exists y. G[0, 3] (x.p - y.p >= 3)
 maximize robustness
 """
     out = solve_plan(api.loads(text))
-    assert out.status == "plan"
-    x0 = out.candidate.x0
+    assert out.truth is Truth.SAT
+    x0 = out.judged.x0
     assert 0 <= x0[1, 0] and x0[0, 0] <= 4 and x0[0, 0] - x0[1, 0] >= 3
 
 
@@ -195,8 +196,8 @@ def test_unicycle_single_trace_task_of_the_seed():
     spec = api.loads(system + "horizon 41\n" + regions + "\nformula exists a. F[9, 11] (a.pos in A1) & "
                      "G[22, 23] (a.pos in A2) & F[40, 41] (a.pos in DEST)\nmaximize robustness\n")
     out = solve_plan(spec)
-    assert out.status == "plan" and out.linearised
-    c = out.candidate
+    assert out.truth is Truth.SAT and out.linearised
+    c = out.judged
     assert c.satisfied and c.robustness > 0
     # Re-simulate independently with plain loops over the unicycle equations.
     x = list(spec.system.init.lo)
@@ -209,8 +210,8 @@ def test_unicycle_single_trace_task_of_the_seed():
 def test_pre_opacity_two_traces_of_the_seed():
     spec = api.load(ROOT / "specs/paper/pre_opacity.hstl")
     out = solve_plan(spec)
-    assert out.status == "plan" and out.linearised
-    c = out.candidate
+    assert out.truth is Truth.SAT and out.linearised
+    c = out.judged
     assert c.satisfied and c.robustness > 0
     # Independent check of the hyperproperty on the two true traces: whenever a is in A4
     # four steps later (t <= 37), b is within the tolerance of a now and out of A4 for 4 steps.
@@ -265,8 +266,8 @@ horizon 3
 formula exists a. G[0, 3] (a.x >= -1)
 """)
     out = solve_plan(spec)
-    assert out.status == "plan" and out.linearised
-    u = out.candidate.inputs
+    assert out.truth is Truth.SAT and out.linearised
+    u = out.judged.inputs
     assert np.array_equal(u, np.round(u)) and ((u >= 0) & (u <= 3)).all()
 
 
@@ -352,9 +353,9 @@ def test_a_frozen_prefix_keeps_the_start_and_the_rest_is_planned():
     start = np.tile([0.2, 0.1], (1, 12, 1))
     p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
     out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False, start=start, frozen=5).nonlinear(20)
-    assert out.status == "plan" and out.candidate.satisfied
-    assert np.array_equal(out.candidate.inputs[0, :5], start[0, :5])
-    assert not np.array_equal(out.candidate.inputs[0, 5:], start[0, 5:])
+    assert out.truth is Truth.SAT and out.judged.satisfied
+    assert np.array_equal(out.judged.inputs[0, :5], start[0, :5])
+    assert not np.array_equal(out.judged.inputs[0, 5:], start[0, 5:])
 
 
 def test_a_linearisation_that_cannot_reach_a_plan_stops_when_it_stalls():
@@ -364,12 +365,11 @@ def test_a_linearisation_that_cannot_reach_a_plan_stops_when_it_stalls():
     # spending the rest of its 20 iterations, and says why.
     from hypercheck.solve import backends
     from hypercheck.solve.plan import STALL_FRACTION, STALL_STEPS, Planner
-    from hypercheck.solve.verdict import SynthStatus
 
     spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + "horizon 12\nformula exists a. F[12, 12] (a.px >= 6.2)\n")
     p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
     out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False).nonlinear(20)
-    assert out.status is SynthStatus.UNKNOWN and "stalled at true robustness" in out.message
+    assert out.truth is Truth.UNKNOWN and "stalled at true robustness" in out.message
     assert STALL_STEPS <= len(out.solves) < 20
     # The last STALL_STEPS solves each had an optimum (objective = -margin) within the fraction of
     # the way from the robustness of the rollout they started from.
@@ -436,7 +436,6 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     # only when that gives nothing; the symmetric and the plain attempt of one restriction share it.
     from hypercheck.solve import backends
     from hypercheck.solve import plan as P
-    from hypercheck.solve.outcome import SynthStatus
     from hypercheck.solve.plan import instances_of
     from hypercheck.solve.restrict import guards, premise_times
 
@@ -460,12 +459,12 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     def nonlinear(self, iterations):  # the leader's first plan; then, for the attempts, nothing at once
         if "plan" not in first:
             return real_nonlinear(self, iterations)
-        return self._out(SynthStatus.UNKNOWN, False, "stub: no plan")
+        return self._out(Truth.UNKNOWN, False, "stub: no plan")
 
     monkeypatch.setattr(P.Planner, "_plan_alone", plan_alone)
     monkeypatch.setattr(P.Planner, "nonlinear", nonlinear)
     out = planner.by_leader(spec.options.lin_iterations)
-    assert out is not None and out.status is SynthStatus.UNKNOWN
+    assert out is not None and out.truth is Truth.UNKNOWN
     (g,) = guards(spec.body, 0)
     assert len(premise_times(g, 0, first["leader"].states[0])) > 1  # so the last-step restriction re-plans
     # Once from the first plan, once from constant inputs, and not again for its plain attempt. Then,

@@ -13,12 +13,13 @@ import pytest
 from hypercheck import api
 from hypercheck.solve import backends, portfolio
 from hypercheck.solve.limits import Limits
-from hypercheck.solve.plan import Planner, PlanOutcome, instances_of
+from hypercheck.solve.answer import Answer
+from hypercheck.solve.plan import Planner, instances_of
 from hypercheck.solve.portfolio import EXACT, LEADER, LINEARISATION, RELAXATION, decide, order
 from hypercheck.solve.problem import Problem
 
 from systems import SYSTEMS
-from hypercheck.solve.verdict import SynthStatus as S
+from hypercheck.solve.verdict import Truth as S
 
 UNICYCLE = """
 system unicycle
@@ -42,8 +43,8 @@ def _planner(text: str, *, prove_first: bool = False, seeding: bool = True, rest
     return Planner(problem, Limits.of(spec.options), backends.get(), seeding=seeding)
 
 
-def _outcome(status: S) -> PlanOutcome:
-    return PlanOutcome(status, status is not S.UNKNOWN, f"canned {status.value}")
+def _outcome(truth: S) -> Answer:
+    return Answer(truth=truth, exact=truth is not S.UNKNOWN, reasons=(f"canned {truth.value}",))
 
 
 def _script(planner: Planner, answers: dict[str, object]) -> list[str]:
@@ -82,29 +83,29 @@ def test_the_order_is_exact_or_search_then_proof_or_proof_first():
 def test_a_restriction_without_a_plan_seeks_no_proof():
     # Its caller falls back to the whole body: a proof that the restriction has no plan is thrown away.
     p = _planner(UNICYCLE, restriction=True)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.INFEASIBLE)})
-    assert decide(p).status is S.UNKNOWN and calls == ["by_leader", "nonlinear"]
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
+    assert decide(p).truth is S.UNKNOWN and calls == ["by_leader", "nonlinear"]
 
 
 def test_linear_dynamics_take_the_exact_milp_alone():
     p = _planner(WALK)
-    calls = _script(p, {"linear": _outcome(S.INFEASIBLE)})
-    assert decide(p).status is S.INFEASIBLE and calls == ["linear"]
+    calls = _script(p, {"linear": _outcome(S.UNSAT)})
+    assert decide(p).truth is S.UNSAT and calls == ["linear"]
 
 
 def test_a_plan_from_the_search_ends_it_without_the_relaxation():
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.PLAN)})
-    assert decide(p).status is S.PLAN and calls == ["by_leader", "nonlinear"]
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.SAT)})
+    assert decide(p).truth is S.SAT and calls == ["by_leader", "nonlinear"]
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": _outcome(S.PLAN)})
-    assert decide(p).status is S.PLAN and calls == ["by_leader"]
+    calls = _script(p, {"by_leader": _outcome(S.SAT)})
+    assert decide(p).truth is S.SAT and calls == ["by_leader"]
 
 
 def test_a_search_without_a_plan_falls_back_to_the_relaxations_proof():
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.INFEASIBLE)})
-    assert decide(p).status is S.INFEASIBLE and calls == ["by_leader", "nonlinear", "relaxed"]
+    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
+    assert decide(p).truth is S.UNSAT and calls == ["by_leader", "nonlinear", "relaxed"]
 
 
 def test_when_nothing_proves_the_search_answers_and_says_why_the_relaxation_did_not():
@@ -112,13 +113,13 @@ def test_when_nothing_proves_the_search_answers_and_says_why_the_relaxation_did_
     calls = _script(p, {"by_leader": _outcome(S.UNKNOWN), "relaxed": None})
     out = decide(p)
     assert calls == ["by_leader", "relaxed"]  # leader first answered: no joint linearisation after it
-    assert out.status is S.UNKNOWN and out.relaxation == "canned: the relaxation decided nothing"
+    assert out.truth is S.UNKNOWN and out.relaxation == "canned: the relaxation decided nothing"
 
 
 def test_a_counterexample_search_tries_the_proof_first_and_starts_from_its_inputs():
     p = _planner(UNICYCLE, prove_first=True)
-    calls = _script(p, {"relaxed": _outcome(S.INFEASIBLE)})
-    assert decide(p).status is S.INFEASIBLE and calls == ["relaxed"]
+    calls = _script(p, {"relaxed": _outcome(S.UNSAT)})
+    assert decide(p).truth is S.UNSAT and calls == ["relaxed"]
     p = _planner(UNICYCLE, prove_first=True)
     calls = _script(p, {"relaxed": None, "by_leader": None, "nonlinear": _outcome(S.UNKNOWN)})
     out = decide(p)
@@ -129,15 +130,15 @@ def test_a_counterexample_search_tries_the_proof_first_and_starts_from_its_input
 
 def test_an_unseeded_planner_skips_leader_first():
     p = _planner(UNICYCLE, seeding=False)
-    calls = _script(p, {"nonlinear": _outcome(S.PLAN), "by_leader": _outcome(S.INFEASIBLE)})
-    assert decide(p).status is S.PLAN and calls == ["nonlinear"]
+    calls = _script(p, {"nonlinear": _outcome(S.SAT), "by_leader": _outcome(S.UNSAT)})
+    assert decide(p).truth is S.SAT and calls == ["nonlinear"]
 
 
-@pytest.mark.parametrize("text, status", [(WALK, "plan"), (UNICYCLE, "plan"),
-                                          (WALK.replace(">= 1.5", ">= 3.5"), "infeasible")])
-def test_the_portfolio_decides_real_problems(text, status):
+@pytest.mark.parametrize("text, truth", [(WALK, S.SAT), (UNICYCLE, S.SAT),
+                                         (WALK.replace(">= 1.5", ">= 3.5"), S.UNSAT)])
+def test_the_portfolio_decides_real_problems(text, truth):
     spec = api.loads(text)
     out = portfolio.solve_plan(spec)
-    assert out.status.value == status
-    if status == "plan":
-        assert out.candidate.satisfied  # re-simulated and re-checked by the monitor
+    assert out.truth is truth
+    if truth is S.SAT:
+        assert out.judged.satisfied  # re-simulated and re-checked by the monitor

@@ -23,9 +23,9 @@ from hypercheck.cli import main
 from hypercheck.core import QuantifierKind
 from hypercheck.present.report import make_console
 from hypercheck.semantics.monitor import Choice, ChoiceRole
-from hypercheck.solve.cegis import Iteration
+from hypercheck.solve.cegis import Round
 from hypercheck.solve.outcome import MonitorOutcome, SynthOutcome, VerifyOutcome
-from hypercheck.solve.plan import SolveRecord
+from hypercheck.solve.answer import SolveRecord
 from hypercheck.solve.verdict import Certainty, CheckSource, How, RecordStatus, SynthStatus, TraceRole, Verdict
 from hypercheck.traceio import SignalSet
 
@@ -160,8 +160,10 @@ def undecided_outcome() -> SynthOutcome:
                             size={**WALKER_MILP, "binaries": 3}, value=2.0, true_robustness=-1.0,
                             note="plan failed validation; kept the phase-1 plan")),
         linearised=False, big_m=(12.0, 6.5), seconds=SECONDS,
-        iterations=(Iteration(0, 1, 1.0, -2.0, CheckSource.DE, 0.003),
-                    Iteration(0, 2, 0.5, -1.0, CheckSource.MILP, 0.003, "a note")),
+        rounds=(Round(level=0, round=1, candidate_robustness=1.0, counterexample_robustness=-2.0,
+                      source=CheckSource.DE, seconds=0.003),
+                Round(level=0, round=2, candidate_robustness=0.5, counterexample_robustness=-1.0,
+                      source=CheckSource.MILP, seconds=0.003, note="a note")),
         reasons=("the CEGIS loop reached its budget of 2 iterations (option max_iterations)",),
         warnings=("the implication with premise 'a.x >= b.x - 1' holds vacuously: the premise is false at every"
                   " step where it is evaluated",))

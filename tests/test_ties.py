@@ -24,6 +24,7 @@ from hypercheck.solve.encode import Formulation, Margins, encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner, instances_of
 from hypercheck.solve.problem import Problem, Tie
+from hypercheck.solve.verdict import Truth
 from systems import SYSTEMS, FormulaGen, all_traces, double_integrator
 import lanes
 
@@ -126,16 +127,16 @@ def test_the_tied_optimum_is_never_better_than_the_untied_one(text, until, solve
     tied = Planner(_problem(spec, [Tie(1, 0, until)]), limits, backend).linear()
     traces = all_traces(spec)
     best = evaluate_trace_set(spec.prefix, spec.body, traces).robustness  # brute force, untied
-    if tied.status == "plan":
-        c = tied.candidate
+    if tied.truth is Truth.SAT:
+        c = tied.judged
         assert c.satisfied
         # It is a plan of the untied problem: a true pair of traces, b a copy of a up to the tie.
         assert np.array_equal(c.states[1][:until + 1], c.states[0][:until + 1])
         assert np.array_equal(c.inputs[1][:until], c.inputs[0][:until])
         assert c.robustness <= best + 1e-6
-        assert free.status == "plan" and c.robustness <= free.candidate.robustness + 1e-6
-    if free.status == "infeasible":
-        assert tied.status == "infeasible"
+        assert free.truth is Truth.SAT and c.robustness <= free.judged.robustness + 1e-6
+    if free.truth is Truth.UNSAT:
+        assert tied.truth is Truth.UNSAT
     # Brute force over the tied pairs (b a copy of a up to the tie): the tied MILP's answer is their optimum.
     # (Every pair evaluated by broadcasting, the untied ones masked out: no copies of the pairs.)
     prefix = traces[:, :until + 1].reshape(len(traces), -1)
@@ -143,9 +144,9 @@ def test_the_tied_optimum_is_never_better_than_the_untied_one(text, until, solve
     every = robustness(spec.body, [traces[:, None], traces[None, :]])[..., 0]
     tied_best = float(np.where(same, every, -np.inf).max())
     if tied_best > 1e-9:
-        assert tied.status == "plan" and tied.candidate.robustness == pytest.approx(tied_best, abs=1e-6)
+        assert tied.truth is Truth.SAT and tied.judged.robustness == pytest.approx(tied_best, abs=1e-6)
     elif tied_best < -1e-9:
-        assert tied.status == "infeasible"
+        assert tied.truth is Truth.UNSAT
 
 
 def test_a_tie_must_point_to_an_earlier_untied_trace():

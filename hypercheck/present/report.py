@@ -205,8 +205,8 @@ def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -
         console.print(f"[yellow]note:[/] {r}")
     for w in outcome.warnings:
         console.print(f"[yellow]warning:[/] {w}")
-    if outcome.iterations:
-        console.print(_iterations_table(outcome.iterations))
+    if outcome.rounds:
+        console.print(_rounds_table(outcome.rounds))
 
 
 def _robustness_row(outcome: SynthOutcome) -> str:
@@ -251,7 +251,7 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
                              + (f", big-M max {_fmt(outcome.big_m[0])}" if outcome.big_m[0] else "")))
     rows.append(("solves", f"{len(outcome.solves)} MILP solve(s)" + ("" if verbose or len(outcome.solves) < 2
                                                                   else " (-v lists them)")
-                           + (f", {len(outcome.iterations)} CEGIS round(s)" if outcome.iterations else "")))
+                           + (f", {len(outcome.rounds)} CEGIS round(s)" if outcome.rounds else "")))
     rows.append(("time", f"{outcome.seconds['total']:.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
     _notes_and_rounds(outcome, console)
@@ -296,7 +296,7 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     return t
 
 
-def _iterations_table(iterations) -> Table:
+def _rounds_table(iterations) -> Table:
     t = Table(title="CEGIS iterations")
     for col in ("level", "round", "candidate robustness", "counterexample robustness", "source", "time (s)", "note"):
         t.add_column(col)
@@ -324,7 +324,7 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
     rows = _run_rows(outcome) + [
         ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
-        ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.iterations)} CEGIS round(s)"),
+        ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.rounds)} CEGIS round(s)"),
         ("time", f"{outcome.seconds['total']:.3f} s"),
     ]
     size = outcome.milp_size

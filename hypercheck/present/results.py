@@ -21,7 +21,7 @@ def _num(v):
     return v if math.isfinite(v) else None
 
 
-def _iteration(it) -> dict:
+def _round(it) -> dict:
     return {"level": it.level, "round": it.round, "candidate_robustness": _num(it.candidate_robustness),
             "counterexample_robustness": _num(it.counterexample_robustness), "source": it.source.value,
             "seconds": it.seconds, "note": it.note}
@@ -69,7 +69,7 @@ def _solver_fields(out) -> dict:
         "linearised": out.linearised,
         "milp": _milp(out),
         "solves": [_solve(r) for r in out.solves],
-        "iterations": [_iteration(it) for it in out.iterations],
+        "iterations": [_round(it) for it in out.rounds],
         "timings": dict(out.seconds),
         "reasons": list(out.reasons),
         "warnings": list(out.warnings),

@@ -26,7 +26,7 @@ Every answer records whether it is exact, and why not when it is not.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,11 +37,12 @@ from . import backends
 from .backends import SolverBackend
 from .falsify import first_counterexample
 from .limits import Limits
-from .plan import Carry, PlanOutcome, SolveRecord, is_nonlinear
+from .answer import Answer, SolveRecord
+from .plan import Carry, is_nonlinear
 from .portfolio import solve_instances
 from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
-from .verdict import CheckSource, SynthStatus
+from .verdict import CheckSource, Truth
 
 MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
@@ -92,17 +93,17 @@ def blocks_of(prefix: tuple[C.Quantifier, ...]) -> list[Block]:
     return out
 
 
-def _goes_on(out: PlanOutcome) -> bool:
+def _goes_on(out: Answer) -> bool:
     """An undecided candidate solve whose candidate the CEGIS loop can still use (a boundary case)."""
-    return out.status is SynthStatus.UNKNOWN and out.boundary and out.candidate is not None
+    return out.truth is Truth.UNKNOWN and out.boundary and out.judged is not None
 
 
 def _dual(blocks: list[Block]) -> list[Block]:
     return [Block(b.kind.dual, b.positions) for b in blocks]
 
 
-@dataclass(frozen=True)
-class Iteration:
+@dataclass(frozen=True, kw_only=True)
+class Round:
     """One round of a CEGIS loop, for reports."""
 
     level: int
@@ -112,19 +113,6 @@ class Iteration:
     source: CheckSource
     seconds: float
     note: str = ""
-
-
-@dataclass(frozen=True)
-class Answer:
-    """The decision of one (sub)formula, and what it rests on."""
-
-    value: bool | None  # None: undecided
-    exact: bool
-    witness: dict[int, Trace] = field(default_factory=dict)  # traces of the first block (and companions)
-    reasons: tuple[str, ...] = ()  # why the answer is not exact (or not given)
-    source: CheckSource | None = None  # how a counterexample check decided (None: not a decided check)
-    robustness: float | None = None  # a counterexample's robustness of the body
-    optimal: bool = False  # the witness minimises the objective (exact decisions throughout)
 
 
 class Cegis:
@@ -143,7 +131,7 @@ class Cegis:
         # with an exact answer; the cap only guards against the unexpected.
         self.finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point
         self.max_iterations = 100_000 if self.finite else limits.max_iterations
-        self.iterations: list[Iteration] = []
+        self.rounds: list[Round] = []
         self.solves: list[SolveRecord] = []
         self.falsify_seconds = 0.0  # time in differential evolution
         self.relaxation_proofs: list[int] = []  # refinements of each decision made on a sound relaxation
@@ -151,7 +139,7 @@ class Cegis:
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
-               carry: Carry | None = None, restriction: bool = False) -> tuple[PlanOutcome, tuple[Instance, ...]]:
+               carry: Carry | None = None, restriction: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -183,12 +171,12 @@ class Cegis:
                           prove_first=prove_first)
         out = solve_instances(problem, self.limits, self.backend, start=start, carry=carry)
         self.solves.extend(out.solves)
-        if out.refinements is not None and out.status is SynthStatus.INFEASIBLE:
+        if out.refinements is not None and out.truth is Truth.UNSAT:
             self.relaxation_proofs.append(out.refinements)
         return out, tuple(insts)
 
     @staticmethod
-    def _carry(solved: tuple[PlanOutcome, tuple[Instance, ...]]) -> Carry | None:
+    def _carry(solved: tuple[Answer, tuple[Instance, ...]]) -> Carry | None:
         """A start for the next CEGIS re-solve from this one: what its instances had, the candidate left out.
 
         The next re-solve has these instances and one more (the new counterexample), so their
@@ -208,18 +196,18 @@ class Cegis:
         return Carry(enc, x, keys)
 
     @staticmethod
-    def _traces(solved: tuple[PlanOutcome, tuple[Instance, ...]], positions: list[int],
+    def _traces(solved: tuple[Answer, tuple[Instance, ...]], positions: list[int],
                 instance: int = 0) -> dict[int, Trace]:
         """Traces of the given positions in a solved plan (from its instance ``instance``)."""
         out, insts = solved
-        c = out.candidate
+        c = out.judged
         assert c is not None  # called on plans and on undecided solves that kept their candidate
         inst = insts[instance]
         return {q: c.traces[src.index] for q in positions if isinstance(src := inst.sources[q], Decision)}
 
-    def _record(self, it: Iteration) -> None:
+    def _record(self, it: Round) -> None:
         """Keep a CEGIS round for the report and tell a progress listener about it."""
-        self.iterations.append(it)
+        self.rounds.append(it)
         emit(Event("round", f"CEGIS level {it.level} round {it.round} ({it.source.value})", it.candidate_robustness,
                    it.seconds))
 
@@ -235,15 +223,15 @@ class Cegis:
             solved = self._solve(body, b0, [dict(fixed)], objective, min_robustness=min_robustness,
                                  restriction=restriction)
             out = solved[0]
-            if out.status is SynthStatus.PLAN:
-                return Answer(True, True, self._traces(solved, b0), optimal=out.optimal)
-            if out.status is SynthStatus.INFEASIBLE:
-                return Answer(False, out.exact, reasons=() if out.exact else (out.message,))
+            if out.truth is Truth.SAT:
+                return Answer(truth=Truth.SAT, exact=True, traces=self._traces(solved, b0), optimal=out.optimal)
+            if out.truth is Truth.UNSAT:
+                return Answer(truth=Truth.UNSAT, exact=out.exact, reasons=() if out.exact else out.reasons)
             # No verdict; the best traces tried are kept so that reports can show what was reached
             # (they are labelled candidates: they do not satisfy the formula).
-            if out.candidate is None:
-                return Answer(None, False, reasons=(out.message,))
-            return Answer(None, False, self._traces(solved, b0), (out.message,))
+            if out.judged is None:
+                return Answer(truth=Truth.UNKNOWN, exact=False, reasons=out.reasons)
+            return Answer(truth=Truth.UNKNOWN, exact=False, traces=self._traces(solved, b0), reasons=out.reasons)
         b1 = list(blocks[1].positions)
         later = [q for b in blocks[2:] for q in b.positions]
         t0 = time.perf_counter()
@@ -254,19 +242,20 @@ class Cegis:
         # A boundary candidate (best robustness 0, not decided) still asks the right question
         # of the universal traces: if none refutes it, it is a witness; if they do, their
         # counterexamples can still make the re-solve infeasible. So the loop goes on from it.
-        if first.status is not SynthStatus.PLAN and not _goes_on(first):
-            self._record(Iteration(level, 0, None, None, CheckSource.NONE, time.perf_counter() - t0,
-                                   f"relaxed problem: {first.status}"))
-            if first.status is SynthStatus.INFEASIBLE:
-                return Answer(False, first.exact, reasons=() if first.exact else (first.message,))
-            return Answer(None, False, reasons=(first.message,))
+        if first.truth is not Truth.SAT and not _goes_on(first):
+            self._record(Round(level=level, round=0, candidate_robustness=None, counterexample_robustness=None,
+                               source=CheckSource.NONE, seconds=time.perf_counter() - t0,
+                               note="relaxed problem: " + ("infeasible" if first.truth is Truth.UNSAT else "unknown")))
+            if first.truth is Truth.UNSAT:
+                return Answer(truth=Truth.UNSAT, exact=first.exact, reasons=() if first.exact else first.reasons)
+            return Answer(truth=Truth.UNKNOWN, exact=False, reasons=first.reasons)
         candidate = self._traces(solved, b0)
         companions = self._traces(solved, b1 + later)
         domain: list[dict[int, Trace | Tied]] = [{q: companions[q] for q in b1}]
         exact = True
         reasons: tuple[str, ...] = ()
-        assert first.candidate is not None  # a plan, or a boundary that goes on, carries its candidate
-        cand_rob = first.candidate.robustness
+        assert first.judged is not None  # a plan, or a boundary that goes on, carries its candidate
+        cand_rob = first.judged.robustness
         # The candidate minimises the objective over a relaxation of the sentence (fewer universal
         # traces); once no counterexample exists, it is a plan, so it minimises it over the plans.
         # Not with a robustness term: that is measured against the counterexamples so far, and
@@ -277,28 +266,34 @@ class Cegis:
         for rnd in range(1, self.max_iterations + 1):
             stop = self.limits.stop_reason()
             if stop is not None:
-                return Answer(None, False, candidate, reasons + (stop,))
+                return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate, reasons=reasons + (stop,))
             t0 = time.perf_counter()
             check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
-            if check.value is None:
-                self._record(Iteration(level, rnd, cand_rob, None, CheckSource.NONE, time.perf_counter() - t0,
-                                       "the counterexample check could not decide"))
-                return Answer(None, False, candidate, check.reasons)
+            if check.truth is Truth.UNKNOWN:
+                self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
+                                   counterexample_robustness=None, source=CheckSource.NONE,
+                                   seconds=time.perf_counter() - t0, note="the counterexample check could not decide"))
+                return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate, reasons=check.reasons)
             assert check.source is not None  # a decided check says what decided it
-            if check.value:
+            if check.truth is Truth.SAT:
                 exact = exact and check.exact
                 reasons += check.reasons
-                self._record(Iteration(level, rnd, cand_rob, None, check.source, time.perf_counter() - t0,
-                                       "no counterexample" + ("" if check.exact else " found (not proved)")))
-                return Answer(True, exact, {**candidate, **companions}, reasons, optimal=exact and optimal)
-            cex = {q: check.witness[q] for q in b1}
-            self._record(Iteration(level, rnd, cand_rob, check.robustness, check.source, time.perf_counter() - t0))
+                self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
+                                   counterexample_robustness=None, source=check.source,
+                                   seconds=time.perf_counter() - t0,
+                                   note="no counterexample" + ("" if check.exact else " found (not proved)")))
+                return Answer(truth=Truth.SAT, exact=exact, traces={**candidate, **companions}, reasons=reasons,
+                              optimal=exact and optimal)
+            cex = {q: check.traces[q] for q in b1}
+            self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
+                               counterexample_robustness=check.robustness, source=check.source,
+                               seconds=time.perf_counter() - t0))
             if any(all(cex[q].same_as(c[q]) for q in b1) for c in (_resolve(u, candidate) for u in domain)):
                 # With more than one alternation after this block the relaxed re-solve cannot
                 # exclude a counterexample it has seen: stop rather than loop.
-                return Answer(None, False, candidate,
-                              ("a counterexample repeated: the candidate solve relaxes the quantifiers"
-                               " after the next block, so it cannot exclude it",))
+                return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate,
+                              reasons=("a counterexample repeated: the candidate solve relaxes the quantifiers"
+                                       " after the next block, so it cannot exclude it",))
             # A counterexample that copies the candidate stands for every candidate (Tied).
             domain.append(_generalise(cex, candidate))
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
@@ -309,28 +304,30 @@ class Cegis:
                                  restriction=restriction,
                                  carry=carry)
             nxt = solved[0]
-            if nxt.status is SynthStatus.INFEASIBLE:
-                return Answer(False, exact and nxt.exact, reasons=reasons + (() if nxt.exact else (nxt.message,)))
-            if nxt.status is not SynthStatus.PLAN and not _goes_on(nxt):
-                return Answer(None, False, candidate, reasons + (nxt.message,))
+            if nxt.truth is Truth.UNSAT:
+                return Answer(truth=Truth.UNSAT, exact=exact and nxt.exact,
+                              reasons=reasons + (() if nxt.exact else nxt.reasons))
+            if nxt.truth is not Truth.SAT and not _goes_on(nxt):
+                return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate, reasons=reasons + nxt.reasons)
             candidate = self._traces(solved, b0)
             companions = {**_resolve(domain[-1], candidate), **self._traces(solved, later, instance=len(domain) - 1)}
-            assert nxt.candidate is not None  # a plan, or a boundary that goes on, carries its candidate
-            cand_rob = nxt.candidate.robustness
+            assert nxt.judged is not None  # a plan, or a boundary that goes on, carries its candidate
+            cand_rob = nxt.judged.robustness
             optimal = nxt.optimal and by_cost
-        return Answer(None, False, candidate,
-                      (f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
-                       " (option max_iterations)",))
+        return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate,
+                      reasons=(f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
+                               " (option max_iterations)",))
 
     # ------------------------------------------------------------ forall
     def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0) -> Answer:
-        """Decide ``A blocks[0] . blocks[1:] . body``; when false, ``witness`` is a counterexample."""
+        """Decide ``A blocks[0] . blocks[1:] . body``; when false, ``traces`` is a counterexample."""
         b0 = list(blocks[0].positions)
         if len(blocks) > 1:
             d = self.exists(_dual(blocks), fixed, C.Not(body), level)
-            if d.value is None:
-                return Answer(None, False, reasons=d.reasons)
-            return Answer(not d.value, d.exact, d.witness if d.value else {}, d.reasons, source=CheckSource.RECURSION)
+            if d.truth is Truth.UNKNOWN:
+                return Answer(truth=Truth.UNKNOWN, exact=False, reasons=d.reasons)
+            return Answer(truth=d.truth.negated, exact=d.exact, traces=d.traces if d.truth is Truth.SAT else {},
+                          reasons=d.reasons, source=CheckSource.RECURSION)
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
@@ -339,7 +336,8 @@ class Cegis:
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))
-            return Answer(False, True, witness, source=CheckSource.DE, robustness=found.robustness)
+            return Answer(truth=Truth.UNSAT, exact=True, traces=witness, source=CheckSource.DE,
+                          robustness=found.robustness)
         # A counterexample is often a near copy of a trace it is checked against (a companion that
         # waits a step): over nonlinear dynamics its search starts from that trace's inputs.
         start = None
@@ -350,17 +348,19 @@ class Cegis:
         out = solved[0]
         source = (CheckSource.RELAXED_MILP if out.refinements is not None
                   else CheckSource.LINEARISED_MILP if out.linearised else CheckSource.MILP)
-        if out.status is SynthStatus.PLAN:
-            assert out.candidate is not None  # a plan carries its candidate
-            return Answer(False, True, self._traces(solved, b0), source=source,
-                          robustness=-out.candidate.robustness)
-        if out.status is SynthStatus.INFEASIBLE and out.exact:
-            return Answer(True, True, source=source)
+        # The search is a plan for the negated body: its SAT is a counterexample, so the sentence is UNSAT.
+        if out.truth is Truth.SAT:
+            assert out.judged is not None  # a plan carries its traces
+            return Answer(truth=Truth.UNSAT, exact=True, traces=self._traces(solved, b0), source=source,
+                          robustness=-out.judged.robustness)
+        if out.truth is Truth.UNSAT and out.exact:
+            return Answer(truth=Truth.SAT, exact=True, source=source)
         stop = self.limits.stop_reason()
         if stop is not None:
-            return Answer(None, False, reasons=(f"no counterexample found before the search stopped: {stop}",))
+            return Answer(truth=Truth.UNKNOWN, exact=False,
+                          reasons=(f"no counterexample found before the search stopped: {stop}",))
         why = ("no counterexample found by differential evolution or sequential linearisation"
                if out.linearised else f"no counterexample found by differential evolution; the MILP: {out.message}")
         if out.relaxation:
             why += f"; no proof: {out.relaxation}"
-        return Answer(True, False, reasons=(why,), source=CheckSource.NONE)
+        return Answer(truth=Truth.SAT, exact=False, reasons=(why,), source=CheckSource.NONE)

@@ -20,6 +20,7 @@ from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.traces import Trace, stack
 from ..semantics.vacuity import vacuous_implications
 from .backends import Confirmed, SolverBackend
+from .answer import Answer
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
 from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
@@ -27,8 +28,8 @@ from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit
-from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, check_answer, falsify_answer,
-                      synth_answer, trace_roles)
+from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, Truth, check_words,
+                      falsify_words, synth_words, trace_roles)
 
 
 def _quiet_overflow(run):
@@ -67,7 +68,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     if limits.witness == "nonvacuous":
         body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
         notes = (_NONVACUOUS_NONE,) if not added else ()
-    d = None
+    d: Answer | None = None
     if body is not spec.body and eng.linearised:
         # A linearised solve settles in the first local solution it meets; asking for the
         # premise at its last time first gives it one that leaves the companions room (the
@@ -76,26 +77,26 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
         d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness,
                        restriction=True)
-    if d is None or (d.value is not True and limits.stop_reason() is None):
+    if d is None or (d.truth is not Truth.SAT and limits.stop_reason() is None):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
     cut = _cut(d, limits)
     wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
     d = cut
     total = time.perf_counter() - t0
-    names, inputs, traces = _arrays(spec, d.witness)
-    rob = _body_robustness(spec, d.witness) if d.witness else None
+    names, inputs, traces = _arrays(spec, d.traces)
+    rob = _body_robustness(spec, d.traces) if d.traces else None
     alternating = len(blocks) > 1
-    words = synth_answer(d.value, d.exact, d.reasons, alternating=alternating, linearised=eng.linearised,
-                         robustness=rob, nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
+    words = synth_words(d, alternating=alternating, linearised=eng.linearised, robustness=rob,
+                        nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
-    warnings = notes + (_vacuity(spec, blocks, d.witness) if d.value is True else ()) + _wall_warning(wall)
+    warnings = notes + (_vacuity(spec, blocks, d.traces) if d.truth is Truth.SAT else ()) + _wall_warning(wall)
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
     # instance copies of the later traces, which are not the ones reported).
     cost = None
     if inputs is not None and spec.objective is not None:
-        cost = objective_value(spec.objective, d.witness, rob if rob is not None else 0.0)
+        cost = objective_value(spec.objective, d.traces, rob if rob is not None else 0.0)
     big_m = eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
     plan = words.status is SynthStatus.PLAN
     optimal = (plan and d.optimal) if spec.objective is not None else None
@@ -105,7 +106,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     return SynthOutcome(spec=spec, status=words.status, how=words.how, certainty=words.certainty,
                         message=words.message, names=names, roles=roles, inputs=inputs, traces=traces,
                         robustness=rob, cost=cost, solves=tuple(eng.solves), linearised=eng.linearised,
-                        big_m=big_m, seconds=_timings(spec, eng, total), iterations=tuple(eng.iterations),
+                        big_m=big_m, seconds=_timings(spec, eng, total), rounds=tuple(eng.rounds),
                         reasons=tuple(d.reasons), warnings=warnings, optimal=optimal,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall)
@@ -128,20 +129,20 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
     d = cut
     total = time.perf_counter() - t0
-    names, inputs, traces = _arrays(spec, d.witness)
-    words = check_answer(d.value, d.exact, d.reasons, starts_exists=starts_exists, alternating=len(blocks) > 1)
+    names, inputs, traces = _arrays(spec, d.traces)
+    words = check_words(d, starts_exists=starts_exists, alternating=len(blocks) > 1)
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings: tuple[str, ...] = ()
-    if d.value is not None and d.witness and d.value == starts_exists:
-        warnings = _vacuity(spec, blocks, d.witness)
+    if d.truth is not Truth.UNKNOWN and d.traces and (d.truth is Truth.SAT) == starts_exists:
+        warnings = _vacuity(spec, blocks, d.traces)
     warnings += _wall_warning(wall)
     roles = trace_roles(_kinds(spec, names), synth=False, undecided=words.undecided,
                         violated=words.verdict is Verdict.VIOLATED)
     return VerifyOutcome(spec=spec, verdict=words.verdict, certainty=words.certainty, message=words.message,
                          names=names, roles=roles, inputs=inputs, traces=traces, solves=tuple(eng.solves),
                          linearised=eng.linearised, seconds=_timings(spec, eng, total),
-                         iterations=tuple(eng.iterations), reasons=tuple(d.reasons), warnings=warnings,
+                         rounds=tuple(eng.rounds), reasons=tuple(d.reasons), warnings=warnings,
                          wall_clock_limited=wall)
 
 
@@ -180,7 +181,7 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGE
                    interpolation=interpolation, seed=limits.seed, stop=limits.stop_reason, jobs=jobs,
                    on_progress=progress)
     seconds_search = time.perf_counter() - t0
-    words = falsify_answer(found.counterexample is not None, budget=budget, simulations=found.simulations,
+    words = falsify_words(found.counterexample is not None, budget=budget, simulations=found.simulations,
                            reasons=found.reasons)
     shown = found.counterexample.traces if found.counterexample is not None else found.closest
     names = tuple(q.name for q in spec.prefix) if shown else ()
@@ -232,7 +233,7 @@ def _with_equations(spec: C.Spec, command: str) -> C.Spec:
     return dataclasses.replace(spec, system=plain)
 
 
-def _cut(d, limits: Limits):
+def _cut(d: Answer, limits: Limits) -> Answer:
     """The answer of a run whose budget ran out or that was stopped: what was not decided exactly is unknown.
 
     An exact answer (a validated plan or counterexample, a proof) stands whenever it came;
@@ -240,10 +241,10 @@ def _cut(d, limits: Limits):
     the reason, and its traces are kept as the best candidate reached.
     """
     stop = limits.stop_reason()
-    if d is None or stop is None or d.exact:
+    if stop is None or d.exact:
         return d
     reasons = d.reasons if any(stop in r for r in d.reasons) else d.reasons + (stop,)
-    return dataclasses.replace(d, value=None, reasons=reasons)
+    return dataclasses.replace(d, truth=Truth.UNKNOWN, reasons=reasons)
 
 
 def _wall_clock_limited(eng: Cegis, cut: bool) -> bool:

@@ -7,6 +7,7 @@ the rules of ``solve.verdict``; presentation only renders them.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 from html import escape
@@ -21,8 +22,14 @@ from .verdict import Certainty, How, SynthStatus, TraceRole, Verdict
 
 if TYPE_CHECKING:  # annotations only: reading an outcome needs no solver
     from ..semantics.monitor import Choice
-    from .cegis import Iteration
-    from .plan import SolveRecord
+    from .cegis import Round
+    from .answer import SolveRecord
+
+
+def _deprecated_iterations(rounds):
+    warnings.warn("the outcome's 'iterations' is now 'rounds' (CEGIS rounds; 'iterations' are the linearisation's"
+                  " steps); the JSON document's key is unchanged", DeprecationWarning, stacklevel=3)
+    return rounds
 
 
 def _where(spec: C.Spec) -> str:
@@ -104,7 +111,7 @@ class SynthOutcome:
     linearised: bool
     big_m: tuple[float, float]
     seconds: dict
-    iterations: tuple[Iteration, ...] = ()
+    rounds: tuple[Round, ...] = ()  # CEGIS rounds (the JSON's "iterations")
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     optimal: bool | None = None
@@ -112,6 +119,11 @@ class SynthOutcome:
     robustness_floor: float | None = None  # with "samples": proved over every universal trace
     min_robustness: float = 0.0
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
+
+    @property
+    def iterations(self) -> tuple[Round, ...]:
+        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps). The JSON key stays ``iterations``."""
+        return _deprecated_iterations(self.rounds)
 
     @property
     def milp_size(self) -> dict:
@@ -167,7 +179,7 @@ class VerifyOutcome:
     solves: tuple[SolveRecord, ...]
     linearised: bool
     seconds: dict
-    iterations: tuple[Iteration, ...] = ()
+    rounds: tuple[Round, ...] = ()  # CEGIS rounds (the JSON's "iterations")
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
@@ -180,6 +192,11 @@ class VerifyOutcome:
     @property
     def milp_size(self) -> dict:
         return self.solves[-1].size if self.solves else {}
+
+    @property
+    def iterations(self) -> tuple[Round, ...]:
+        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps). The JSON key stays ``iterations``."""
+        return _deprecated_iterations(self.rounds)
 
     def table(self, name: str | None = None) -> dict[str, np.ndarray]:
         """One trace (the first shown by default, else ``name``) as columns: ``t``, the states, the inputs."""

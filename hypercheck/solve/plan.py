@@ -56,7 +56,8 @@ from .problem import Decision, Fixed, Instance, Judged, Problem, Tie
 from .restrict import Guard, conjuncts, equal_to, guards, premise_times, restrict
 from .symmetry import symmetric
 from .progress import Event, emit
-from .verdict import RecordStatus, SynthStatus
+from .answer import Answer, SolveRecord
+from .verdict import RecordStatus, Truth
 
 EPS = tolerances.MARGIN  # margins closer to zero than this are boundary cases, not verdicts
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
@@ -91,49 +92,6 @@ STALL_FRACTION = 0.01
 STALL_STEPS = 3
 RELAX_REFINEMENTS = 10  # splits of a relaxation before it gives up
 RELAX_CAP = tolerances.ANY_SOLUTION_CAP  # a relaxation asks for any solution (feasibility), not the most robust one
-
-
-@dataclass(frozen=True, kw_only=True)
-class SolveRecord:
-    """One MILP solve, for reports."""
-
-    phase: str
-    status: RecordStatus
-    seconds: float
-    encode_seconds: float
-    size: dict
-    value: float | None = None
-    true_robustness: float | None = None
-    accepted: bool | None = None
-    note: str = ""
-    big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M of this MILP
-    validate_seconds: float = 0.0  # decoding, re-simulation and the monitor's check of its plan
-    nodes: int | None = None  # branch-and-bound nodes the solver explored (None: not a MIP, or not solved)
-
-
-@dataclass(frozen=True)
-class PlanOutcome:
-    """SolvePlan's answer.  ``exact``: the status is certain (a validated plan, or infeasibility proved).
-
-    ``optimal``: no plan of the problem whose robustness is at least the floor
-    (:func:`margin_floor`) costs less, within the MIP gap; plans below the floor (on a boundary,
-    robustness 0) are outside the claim.
-    """
-
-    status: SynthStatus
-    exact: bool
-    message: str
-    candidate: Judged | None = None
-    solves: tuple[SolveRecord, ...] = ()
-    linearised: bool = False
-    big_m: tuple[float, float] = (0.0, 0.0)
-    optimal: bool = False
-    boundary: bool = False  # undecided only because the best robustness is 0 (``candidate`` reaches it)
-    refinements: int | None = None  # decided on the sound relaxation of the dynamics, after this many splits
-    relaxation: str = ""  # why the sound relaxation decided nothing (when it was tried)
-    # The exact MILP's encoding and solution the candidate was read from (linear dynamics), so a
-    # related problem can start from it (:class:`Carry`); None otherwise.
-    solution: tuple[Encoding, np.ndarray] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -316,7 +274,7 @@ class Planner:
         self.relaxed_inputs: np.ndarray | None = None  # the inputs of its last solution
 
     # ------------------------------------------------------------ sound relaxation
-    def relaxed(self) -> PlanOutcome | None:
+    def relaxed(self) -> Answer | None:
         """Decide a nonlinear problem on a sound relaxation of its dynamics; None when that decides nothing.
 
         Infeasible there means that no plan exists (a proof, confirmed like any exact
@@ -345,7 +303,7 @@ class Planner:
             if res.status is SolveStatus.INFEASIBLE:
                 self._record(step)
                 why = "after 1 refinement" if r == 1 else f"after {r} refinements"
-                return self._out(SynthStatus.INFEASIBLE, True,
+                return self._out(Truth.UNSAT, True,
                                  f"infeasible: proved on a sound relaxation of the nonlinear dynamics ({why})",
                                  refinements=r)
             if not res.has_solution:
@@ -356,7 +314,7 @@ class Planner:
             self._record(step, cand, t_val)
             self.relaxed_inputs = cand.inputs
             if self._good(cand):
-                return self._out(SynthStatus.PLAN, True, "plan found (the relaxation's solution, validated on the"
+                return self._out(Truth.SAT, True, "plan found (the relaxation's solution, validated on the"
                                                          " true dynamics)", cand, refinements=r)
             assert res.x is not None  # has_solution, checked above
             nxt = refine(step.enc.nodes, res.x, splits)
@@ -449,21 +407,22 @@ class Planner:
         if cand is not None:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
-    def _out(self, status: SynthStatus, exact: bool, message: str, cand: Judged | None = None,
+    def _out(self, truth: Truth, exact: bool, message: str, cand: Judged | None = None,
              linearised: bool = False, optimal: bool = False, boundary: bool = False,
-             refinements: int | None = None, solution: _Pending | None = None) -> PlanOutcome:
-        """The outcome; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
+             refinements: int | None = None, solution: _Pending | None = None) -> Answer:
+        """The answer; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
         sol = None if solution is None or solution.res.x is None else (solution.enc, solution.res.x)
-        return PlanOutcome(status, exact, message, cand, tuple(self.solves), linearised, self.big_m, optimal,
-                           boundary, refinements, solution=sol)
+        return Answer(truth=truth, exact=exact, reasons=(message,), judged=cand, solves=tuple(self.solves),
+                      linearised=linearised, big_m=self.big_m, optimal=optimal, boundary=boundary,
+                      refinements=refinements, solution=sol)
 
     def _good(self, cand: Judged) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""
         return cand.satisfied and cand.robustness > 0 and cand.robustness >= self.problem.min_robustness
 
     # ------------------------------------------------------------ linear
-    def linear(self) -> PlanOutcome:
-        S = SynthStatus
+    def linear(self) -> Answer:
+        T = Truth
         want = self.problem.min_robustness
         cap = self.problem.margin_cap
         if cap is not None:
@@ -476,32 +435,32 @@ class Planner:
         if res.status is SolveStatus.INFEASIBLE:
             self._record(first)
             why = first.enc.infeasible or "no plan reaches robustness 0 (the MILP is infeasible)"
-            return self._out(S.INFEASIBLE, True, f"infeasible: {why}")
+            return self._out(T.UNSAT, True, f"infeasible: {why}")
         if not res.has_solution:
             self._record(first)
             why = _stopped(res, "the solver stopped")
-            return self._out(S.UNKNOWN, False, why)
+            return self._out(T.UNKNOWN, False, why)
         assert res.objective is not None  # a solution comes with its objective
         rho = -res.objective
         bound = -res.bound if res.bound is not None else None
         optimal = res.status is SolveStatus.OPTIMAL
         if optimal and rho < -EPS and (bound is None or bound < -EPS):
             self._record(first)
-            return self._out(S.INFEASIBLE, True, f"infeasible: the best achievable robustness is {rho:.6g} < 0")
+            return self._out(T.UNSAT, True, f"infeasible: the best achievable robustness is {rho:.6g} < 0")
         if want > 0 and rho < want:
             # The solver's optimum is below the floor; a proof needs it below by more than its
             # tolerance (a floor at the optimum may come back a rounding below it).
             cand, t_val = self._evaluate(first)
             self._record(first, cand, t_val)
             if self._good(cand):
-                return self._out(S.PLAN, True, "plan found", cand,
+                return self._out(T.SAT, True, "plan found", cand,
                                  optimal=optimal and self.problem.objective is not None
                                  and not self._needs_second_phase(), solution=first)
             if optimal and (bound is None or bound < want - EPS * max(1.0, want)):
-                return self._out(S.INFEASIBLE, True,
+                return self._out(T.UNSAT, True,
                                  f"infeasible: no plan has robustness {_num(want)} (option min_robustness);"
                                  f" the best achievable is {_num(rho)}")
-            return self._out(S.UNKNOWN, False,
+            return self._out(T.UNKNOWN, False,
                              f"no plan with robustness {_num(want)} (option min_robustness) found: the best"
                              f" the solver reached is {_num(rho)} ({res.status.value})")
         if rho <= EPS:
@@ -515,7 +474,7 @@ class Planner:
                     return self._boundary_plan(cand, first)
                 return self.boundary(cand, rho, first)
             self._record(first)
-            return self._out(S.UNKNOWN, False,
+            return self._out(T.UNKNOWN, False,
                              f"no plan with positive robustness found before the solver stopped ({res.status.value})")
         best, t_val = self._evaluate(first)
         self._record(first, best, t_val)
@@ -538,19 +497,19 @@ class Planner:
             else:
                 self._record(second)
         if not self._good(best):
-            return self._out(S.UNKNOWN, False,
+            return self._out(T.UNKNOWN, False,
                              f"the solver's plan does not satisfy the formula on the true dynamics"
                              f" (true robustness {best.robustness:.3g})")
-        return self._out(S.PLAN, True, "plan found", best, optimal=optimum, solution=best_solve)
+        return self._out(T.SAT, True, "plan found", best, optimal=optimum, solution=best_solve)
 
-    def _boundary_plan(self, cand: Judged, solution: _Pending) -> PlanOutcome:
-        return self._out(SynthStatus.PLAN, True,
+    def _boundary_plan(self, cand: Judged, solution: _Pending) -> Answer:
+        return self._out(Truth.SAT, True,
                          "plan found, but with robustness 0: it satisfies the formula only on a boundary"
                          " (an arbitrarily small perturbation can break it)", cand,
                          optimal=self.problem.objective is not None and not self._needs_second_phase(),
                          solution=solution)
 
-    def boundary(self, cand: Judged, rho: float, first: _Pending) -> PlanOutcome:
+    def boundary(self, cand: Judged, rho: float, first: _Pending) -> Answer:
         """Decide a body whose best robustness is 0 with its Boolean semantics.
 
         Non-strict rows must be ``>= 0`` and strict ones ``> 0``: the MILP holds the non-strict
@@ -560,7 +519,7 @@ class Planner:
         tolerance (:func:`on_lattice`); elsewhere the answer is unknown (boundary).
         ``cand`` is the phase-1 plan (of the solve ``first``), kept as the best candidate.
         """
-        S = SynthStatus
+        T = Truth
         lattice = on_lattice(self.problem)
         step = self._solve("boolean semantics (strict predicates > 0)", margins=Margins("boolean", 0.0),
                            phase_one=True)
@@ -570,28 +529,28 @@ class Planner:
             self._record(step, plan, t_val)
             if plan.satisfied and self.problem.min_robustness == 0:
                 return self._boundary_plan(plan, step)
-            return self._out(S.UNKNOWN, False, "the best achievable robustness is 0, and the plan of the Boolean"
+            return self._out(T.UNKNOWN, False, "the best achievable robustness is 0, and the plan of the Boolean"
                                                " semantics failed validation on the true dynamics", cand,
                              boundary=True, solution=first)
         self._record(step)
         if res.status is SolveStatus.INFEASIBLE:
             # Not even a margin of 0 on the strict rows (those over known traces only taken at
             # their value): no plan makes every predicate hold as written.
-            return self._out(S.INFEASIBLE, True, "infeasible: the best achievable robustness is 0, and no plan"
+            return self._out(T.UNSAT, True, "infeasible: the best achievable robustness is 0, and no plan"
                                                  " makes every strict predicate hold")
         if lattice and res.status is SolveStatus.OPTIMAL:
-            return self._out(S.INFEASIBLE, True, "infeasible: the best achievable robustness is 0, and no plan"
+            return self._out(T.UNSAT, True, "infeasible: the best achievable robustness is 0, and no plan"
                                                  " makes every strict predicate hold (decided exactly on the"
                                                  " lattice of this integer system)")
-        return self._out(S.UNKNOWN, False,
+        return self._out(T.UNKNOWN, False,
                          f"the best achievable robustness is {_num(rho)}: a boundary case, and the Boolean semantics"
                          " cannot be decided exactly here (real-valued states or data)", cand, boundary=True,
                          solution=first)
 
     # ------------------------------------------------------------ nonlinear
-    def nonlinear(self, iterations: int) -> PlanOutcome:
+    def nonlinear(self, iterations: int) -> Answer:
         """Sequential linearisation with a trust region on the inputs (ratio test on true values)."""
-        S = SynthStatus
+        T = Truth
         problem = self.problem
         spec, n_dec = problem.spec, problem.n_decision
         sysm = spec.system
@@ -749,18 +708,18 @@ class Planner:
             if np.all(radius < SMALLEST_TRUST * width):
                 break
         if best is not None:
-            return self._out(S.PLAN, True, "plan found by sequential linearisation", best, linearised=True)
+            return self._out(T.SAT, True, "plan found by sequential linearisation", best, linearised=True)
         if stalled >= STALL_STEPS:
-            return self._out(S.UNKNOWN, False,
+            return self._out(T.UNKNOWN, False,
                              f"no plan found: for {STALL_STEPS} linearisation steps running the model could not go"
                              f" {STALL_FRACTION:.0%} of the way to a plan (stalled at true robustness"
                              f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
-        return self._out(S.UNKNOWN, False,
+        return self._out(T.UNKNOWN, False,
                          f"no plan found in {iterations} linearisation iterations (best true robustness"
                          f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
 
     # ------------------------------------------------------------ leader first
-    def by_leader(self, iterations: int) -> PlanOutcome | None:
+    def by_leader(self, iterations: int) -> Answer | None:
         """Leader first, then the others; None when the body has no guard on the leader.
 
         1. plan the first decision trace (the leader) on its own conjuncts;
@@ -798,7 +757,7 @@ class Planner:
         if first is None or any(premise_times(g, leader, first.states[0]) is None for g in gs):
             return None
         got = self._from_leader(first, gs, leader, iterations, "")
-        if isinstance(got, PlanOutcome):
+        if isinstance(got, Answer):
             return got
         best = got
         if self.limits.stop_reason() is None:
@@ -811,17 +770,17 @@ class Planner:
             robust = self._plan_alone(leader, own, iterations, "robust leader", robust=True)
             if robust is not None:
                 again = self._from_leader(robust, gs, leader, iterations, "robust leader, ")
-                if isinstance(again, PlanOutcome):
+                if isinstance(again, Answer):
                     return again
                 if again is not None and (best is None or again.robustness > best.robustness):
                     best = again
         rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
-        return self._out(SynthStatus.UNKNOWN, False,
+        return self._out(Truth.UNKNOWN, False,
                          f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
                          linearised=True)
 
     def _from_leader(self, first: Judged, gs: tuple[Guard, ...], leader: int, iterations: int,
-                     label: str) -> PlanOutcome | Judged | None:
+                     label: str) -> Answer | Judged | None:
         """Steps 2-4 of :meth:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
         problem = self.problem
         src = problem.instances[0].sources
@@ -892,12 +851,12 @@ class Planner:
             out = sub.nonlinear(iterations)
             self.solves.extend(_relabel(rec, f"{label}{name} {n}") for rec in sub.solves)
             self.big_m = sub.big_m
-            if out.candidate is None:
+            if out.judged is None:
                 continue
-            cand = evaluate_plan(problem, out.candidate.inputs, out.candidate.x0)
-            if out.status is SynthStatus.PLAN and self._good(cand):
+            cand = evaluate_plan(problem, out.judged.inputs, out.judged.x0)
+            if out.truth is Truth.SAT and self._good(cand):
                 how = f"leader first, {name}" + (", from a robust leader plan" if label else "")
-                return self._out(SynthStatus.PLAN, True, f"plan found by sequential linearisation ({how})", cand,
+                return self._out(Truth.SAT, True, f"plan found by sequential linearisation ({how})", cand,
                                  linearised=True)
             best = cand if best is None or cand.robustness > best.robustness else best
         return best
@@ -987,8 +946,8 @@ class Planner:
                 break
             out = self._alone(q, mine, iterations, f"{label}branch {n}.{k + 1}", known={leader: lead.states[0]},
                               start=starts[k], frozen=tie.until, position_trust=True)
-            got = starts[k] if out.candidate is None else out.candidate.inputs[0]
-            if out.status is SynthStatus.PLAN:
+            got = starts[k] if out.judged is None else out.judged.inputs[0]
+            if out.truth is Truth.SAT:
                 return got, k + 1
             kept = got if kept is None else kept
         return (starts[first] if kept is None else kept), len(starts)
@@ -1025,7 +984,7 @@ class Planner:
 
     def _alone(self, position: int, gs: list[C.Formula], iterations: int, label: str, *,
                known: dict[int, np.ndarray] | None = None, start: np.ndarray | None = None,
-               frozen: int = 0, position_trust: bool | None = None, robust: bool = False) -> PlanOutcome:
+               frozen: int = 0, position_trust: bool | None = None, robust: bool = False) -> Answer:
         """The trace at prefix ``position`` linearised alone on the conjuncts ``gs``.
 
         The other positions are ``known`` states (held fixed) or zeros (``gs`` does not mention
@@ -1055,7 +1014,7 @@ class Planner:
                     start: np.ndarray | None = None, robust: bool = False) -> Judged | None:
         """The trace at prefix ``position`` planned alone on the conjuncts ``gs`` (None: no validated plan)."""
         out = self._alone(position, gs, iterations, label, start=start, robust=robust)
-        return out.candidate if out.status is SynthStatus.PLAN else None
+        return out.judged if out.truth is Truth.SAT else None
 
     def _seed(self, iterations: int, x0: np.ndarray) -> np.ndarray | None:
         """A first reference for several decision traces: each trace's own conjuncts planned alone.
@@ -1094,9 +1053,9 @@ class Planner:
                 plans[d] = earlier
                 continue
             out = self._alone(position, gs, iterations, f"seed {d + 1}")
-            if out.candidate is None:
+            if out.judged is None:
                 continue
-            plans[d] = out.candidate.inputs[0]
+            plans[d] = out.judged.inputs[0]
             solved.append((key, plans[d]))
         if not plans:
             return None
@@ -1113,8 +1072,8 @@ class Planner:
                        seeding=False, start=seed[1:])
         out = rest.nonlinear(iterations)
         self.solves.extend(_relabel(r, "seed others") for r in rest.solves)
-        if out.candidate is not None:
-            seed[1:] = out.candidate.inputs
+        if out.judged is not None:
+            seed[1:] = out.judged.inputs
         return seed
 
     def _needs_second_phase(self) -> bool:

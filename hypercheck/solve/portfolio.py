@@ -1,7 +1,7 @@
 """The planning portfolio: which strategy decides a SolvePlan problem, in what order, with what fallback.
 
 Each strategy is a unit with one contract: ``accepts(planner)`` says whether it applies to
-the planner's problem, and ``run(planner)`` gives a :class:`PlanOutcome`, or None when it
+the planner's problem, and ``run(planner)`` gives an :class:`~.answer.Answer`, or None when it
 decided nothing (the next strategy is tried).  They share one :class:`Planner`: its budget,
 backend, solve records and the notes one strategy leaves for another (the sound
 relaxation's last inputs, which the linearisation may start from; why it proved nothing).
@@ -31,9 +31,10 @@ import numpy as np
 from . import backends
 from .backends import SolverBackend
 from .limits import Limits
-from .plan import Carry, PlanOutcome, Planner, instances_of, is_nonlinear
+from .answer import Answer
+from .verdict import Truth
+from .plan import Carry, Planner, instances_of, is_nonlinear
 from .problem import Problem
-from .verdict import SynthStatus
 from .. import core as C
 
 
@@ -50,7 +51,7 @@ class Strategy(Protocol):
     def accepts(self, planner: Planner) -> bool:
         """Whether this strategy applies to the planner's problem."""
 
-    def run(self, planner: Planner) -> PlanOutcome | None:
+    def run(self, planner: Planner) -> Answer | None:
         """Its decision, or None when it decided nothing."""
 
 
@@ -62,7 +63,7 @@ class ExactMILP:
     def accepts(self, planner: Planner) -> bool:
         return not _nonlinear(planner)
 
-    def run(self, planner: Planner) -> PlanOutcome:
+    def run(self, planner: Planner) -> Answer:
         return planner.linear()
 
 
@@ -75,7 +76,7 @@ class SoundRelaxation:
         # It notes why itself when the body does not suit it (ties, non-affine predicates).
         return _nonlinear(planner)
 
-    def run(self, planner: Planner) -> PlanOutcome | None:
+    def run(self, planner: Planner) -> Answer | None:
         out = planner.relaxed()
         if out is None and planner.start is None and planner.relaxed_inputs is not None:
             # The relaxation's last solution is close to the true dynamics where its nodes are
@@ -92,7 +93,7 @@ class LeaderFirst:
     def accepts(self, planner: Planner) -> bool:
         return _nonlinear(planner) and planner.seeding
 
-    def run(self, planner: Planner) -> PlanOutcome | None:
+    def run(self, planner: Planner) -> Answer | None:
         return planner.by_leader(planner.limits.lin_iterations)
 
 
@@ -104,7 +105,7 @@ class Linearisation:
     def accepts(self, planner: Planner) -> bool:
         return _nonlinear(planner)
 
-    def run(self, planner: Planner) -> PlanOutcome:
+    def run(self, planner: Planner) -> Answer:
         return planner.nonlinear(planner.limits.lin_iterations)
 
 
@@ -126,7 +127,7 @@ def order(planner: Planner) -> tuple[tuple[Strategy, ...], tuple[Strategy, ...]]
     return (LEADER, LINEARISATION), (RELAXATION,)
 
 
-def decide(planner: Planner) -> PlanOutcome:
+def decide(planner: Planner) -> Answer:
     """The portfolio: the planner's problem decided by the strategies of :func:`order`, with their fallbacks.
 
     The first search that decides something gives the answer; if that is no plan, the proofs
@@ -136,7 +137,7 @@ def decide(planner: Planner) -> PlanOutcome:
     out = next((got for s in searches if s.accepts(planner) and (got := s.run(planner)) is not None), None)
     if out is None:  # the linearisation always answers, and the exact MILP too: a bug if reached
         raise AssertionError("no planning strategy accepted the problem")
-    if out.status is SynthStatus.PLAN:
+    if out.truth is Truth.SAT:
         return out
     for strategy in proofs:
         if strategy.accepts(planner) and (proof := strategy.run(planner)) is not None:
@@ -147,7 +148,7 @@ def decide(planner: Planner) -> PlanOutcome:
 
 
 def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | None = None,
-                    start: np.ndarray | None = None, carry: Carry | None = None) -> PlanOutcome:
+                    start: np.ndarray | None = None, carry: Carry | None = None) -> Answer:
     """Inputs for the problem's decision traces that satisfy its body in every instance.
 
     ``start``: first inputs ``(n_decision, N, nu)`` of a linearisation (nonlinear dynamics);
@@ -158,7 +159,7 @@ def solve_instances(problem: Problem, limits: Limits, backend: SolverBackend | N
 
 def solve_plan(spec: C.Spec, *, body: C.Formula | None = None, fixed: dict[int, np.ndarray] | None = None,
                limits: Limits | None = None, use_objective: bool = True,
-               backend: SolverBackend | None = None) -> PlanOutcome:
+               backend: SolverBackend | None = None) -> Answer:
     """Inputs for the prefix's free traces that satisfy ``body`` (default: the spec's) with the fixed ones."""
     body = body if body is not None else spec.body
     if body is None:

@@ -1,5 +1,9 @@
 """The words of an answer and the rules that pick them: the one place these rules live.
 
+Strategies, the portfolio and CEGIS return one internal :class:`~.answer.Answer`, whose
+:class:`Truth` (sat, unsat, unknown) is about whatever sentence was asked (a counterexample
+search's "sat" is a counterexample). The command words are made from it here and only here:
+:func:`synth_words`, :func:`check_words` (and :func:`falsify_words` for the falsify search).
 A synthesis ends in a :class:`SynthStatus` known with a :class:`How`; a model
 check ends in a :class:`Verdict` known with a :class:`Certainty`; each trace an
 outcome shows has a :class:`TraceRole`; a spec's ``expect`` clause is an
@@ -26,11 +30,25 @@ from typing import TYPE_CHECKING
 from ..core.spec import Expect, QuantifierKind, Word
 
 if TYPE_CHECKING:
+    from .answer import Answer
     from .backends.base import SolveStatus
 
-__all__ = ["Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
-           "Verdict", "SynthAnswer", "CheckAnswer", "synth_answer", "check_answer", "falsify_answer", "command_for",
-           "expect_word", "synth_certainty", "trace_roles"]
+__all__ = ["Truth", "Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
+           "Verdict", "SynthWords", "CheckWords", "synth_words", "check_words", "falsify_words", "command_for",
+           "expect_word", "plan_status", "synth_certainty", "trace_roles"]
+
+
+class Truth(Word):
+    """Whether an answer's sentence holds."""
+
+    SAT = "sat"
+    UNSAT = "unsat"
+    UNKNOWN = "unknown"
+
+    @property
+    def negated(self) -> Truth:
+        """The truth of the negated sentence (the duality of CEGIS): undecided stays undecided."""
+        return {Truth.SAT: Truth.UNSAT, Truth.UNSAT: Truth.SAT}.get(self, Truth.UNKNOWN)
 
 
 class SynthStatus(Word):
@@ -129,7 +147,7 @@ class RecordStatus(Enum):
 
 
 @dataclass(frozen=True)
-class SynthAnswer:
+class SynthWords:
     """What a synthesis says, in words: status, how it is known, certainty, the message, and whether undecided."""
 
     status: SynthStatus
@@ -140,7 +158,7 @@ class SynthAnswer:
 
 
 @dataclass(frozen=True)
-class CheckAnswer:
+class CheckWords:
     """What a model check says, in words."""
 
     verdict: Verdict
@@ -149,24 +167,24 @@ class CheckAnswer:
     undecided: bool
 
 
-def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool, linearised: bool,
-                 robustness: float | None, nonvacuous: bool = False, min_robustness: float = 0.0) -> SynthAnswer:
-    """The words of ``E ... body`` decided ``value`` (None: undecided), ``exact`` or not, for a plan.
+def synth_words(answer: Answer, *, alternating: bool, linearised: bool, robustness: float | None,
+                nonvacuous: bool = False, min_robustness: float = 0.0) -> SynthWords:
+    """The words of ``E ... body`` answered ``answer`` (its truth, exact or not, and its reasons), for a plan.
 
     ``robustness`` is the body's on the plan and its companions (None when not every trace
     is known); a plan at robustness 0 holds only on a boundary.  ``nonvacuous``: the body
     was strengthened to ask every top-level premise to hold once, so "infeasible" is about
     non-vacuous plans only; with ``min_robustness`` > 0, it is about plans of at least that robustness.
     """
-    why = "; ".join(reasons)
-    if value is True:
+    why, exact = answer.message, answer.exact
+    if answer.truth is Truth.SAT:
         if exact:
             status, how = SynthStatus.PLAN, (How.PROVED if alternating else How.WITNESS)
             message = "plan found" + (": no counterexample exists" if alternating else "")
         else:
             status, how = SynthStatus.UNKNOWN, How.NOT_PROVED
             message = "candidate plan: no counterexample found, but that is not a proof"
-    elif value is False:
+    elif answer.truth is Truth.UNSAT:
         if exact:
             status, how = SynthStatus.INFEASIBLE, How.PROVED
             message = ("infeasible: no plan satisfies the formula with every top-level premise holding at least"
@@ -180,24 +198,24 @@ def synth_answer(value: bool | None, exact: bool, reasons, *, alternating: bool,
     else:
         status, how = SynthStatus.UNKNOWN, How.LINEARISATION if linearised else How.UNKNOWN
         message = "no verdict: " + why
-    if value is True and nonvacuous:
+    if answer.truth is Truth.SAT and nonvacuous:
         message += " (non-vacuous: every top-level premise holds at least once)"
     if status is SynthStatus.PLAN and robustness is not None and robustness <= 0:
         how = How.BOUNDARY
         message += " (robustness 0: it holds only on a boundary, not robustly)"
     undecided = status is SynthStatus.UNKNOWN and how is not How.NOT_PROVED
-    return SynthAnswer(status, how, synth_certainty(status, how), message, undecided)
+    return SynthWords(status, how, synth_certainty(status, how), message, undecided)
 
 
-def check_answer(value: bool | None, exact: bool, reasons, *, starts_exists: bool,
-                 alternating: bool) -> CheckAnswer:
-    """The words of a model check whose first block decided ``value``, ``exact`` or not."""
-    why = "; ".join(reasons)
-    if value is None:
-        return CheckAnswer(Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + why, True)
+def check_words(answer: Answer, *, starts_exists: bool, alternating: bool) -> CheckWords:
+    """The words of a model check whose first block answered ``answer`` (its truth, exact or not)."""
+    why, exact = answer.message, answer.exact
+    if answer.truth is Truth.UNKNOWN:
+        return CheckWords(Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + why, True)
+    value = answer.truth is Truth.SAT
     if not exact:
         message = ("no counterexample found (not proved): " if value else "no witness found: ") + why
-        return CheckAnswer(Verdict.UNKNOWN, Certainty.NOT_PROVED, message, False)
+        return CheckWords(Verdict.UNKNOWN, Certainty.NOT_PROVED, message, False)
     verdict = Verdict.HOLDS if value else Verdict.VIOLATED
     # A verdict shown by concrete traces alone (a witness of an exists-only formula, a
     # counterexample of a forall-only one) is a 'witness'; one that needed a proof that no
@@ -206,22 +224,35 @@ def check_answer(value: bool | None, exact: bool, reasons, *, starts_exists: boo
     message = f"the system {'satisfies' if value else 'violates'} the formula"
     if by_traces:
         message += ": a witness" if value else ": a counterexample"
-    return CheckAnswer(verdict, Certainty.WITNESS if by_traces else Certainty.PROVED, message, False)
+    return CheckWords(verdict, Certainty.WITNESS if by_traces else Certainty.PROVED, message, False)
 
 
-def falsify_answer(falsified: bool, *, budget: int, simulations: int, reasons) -> CheckAnswer:
+def falsify_words(falsified: bool, *, budget: int, simulations: int, reasons) -> CheckWords:
     """The words of a falsification: violated (shown by a counterexample) or unknown, never holds.
 
     A search that found no counterexample proves nothing: its verdict is ``unknown`` with the
     certainty ``no counterexample found``, and the message says within what it looked.
     """
     if falsified:
-        return CheckAnswer(Verdict.VIOLATED, Certainty.WITNESS,
+        return CheckWords(Verdict.VIOLATED, Certainty.WITNESS,
                            "falsified: a counterexample, re-simulated and checked by the monitor", False)
     why = "; ".join(reasons)
-    return CheckAnswer(Verdict.UNKNOWN, Certainty.NOT_PROVED,
+    return CheckWords(Verdict.UNKNOWN, Certainty.NOT_PROVED,
                        f"not falsified within the budget ({simulations} of {budget} simulations used"
                        + (f"; {why}" if why else "") + "): not a proof that the formula holds", False)
+
+
+def plan_status(answer: Answer) -> SynthStatus:
+    """A SolvePlan answer (no alternation) in synth's words: a validated plan, infeasible (proved), or unknown.
+
+    The status :func:`synth_words` gives a single-block synthesis; benchmarks and tools that call
+    the portfolio directly print it.
+    """
+    if answer.exact and answer.truth is Truth.SAT:
+        return SynthStatus.PLAN
+    if answer.exact and answer.truth is Truth.UNSAT:
+        return SynthStatus.INFEASIBLE
+    return SynthStatus.UNKNOWN
 
 
 def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:
