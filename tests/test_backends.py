@@ -10,7 +10,7 @@ from hypercheck import api
 from hypercheck.solve import backends
 from hypercheck.solve.backends import Hint, SolveStatus
 from hypercheck.solve.backends.highs import Highs, _status_map
-from hypercheck.solve.encode import Margins, encode
+from hypercheck.solve.encode import Linearised, Margins, encode
 from hypercheck.errors import SolverError
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import instances_of
@@ -124,7 +124,7 @@ def test_a_time_limit_is_never_infeasibility():
     x0 = np.tile(np.array(spec.system.init.lo), (n, 1))
     traces = rollout(spec.system, x0, u)
     ref = Reference(np.stack([t.states for t in traces]), u)
-    milp = encode(Problem(spec, spec.body, n, inst), reference=ref, margins=Margins("shared")).milp
+    milp = encode(Problem(spec, spec.body, n, inst), mode=Linearised(ref), margins=Margins("shared")).milp
     res = Highs().solve(milp, Limits.of(spec.options, time_limit=0.05))
     assert res.status is SolveStatus.TIME_LIMIT
 

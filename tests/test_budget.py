@@ -24,7 +24,7 @@ from hypercheck.errors import UsageError
 from hypercheck.solve import backends, engine
 from hypercheck.solve.backends import SolveStatus, SolverBackend
 from hypercheck.solve.backends.highs import Highs, _Watch
-from hypercheck.solve.encode import Margins, Reference, encode
+from hypercheck.solve.encode import Linearised, Margins, Reference, encode
 from hypercheck.solve.limits import Limits, clear_stop, request_stop, stop_requested
 from hypercheck.solve.problem import Problem
 from hypercheck.solve.progress import listening
@@ -159,7 +159,7 @@ def _anonymity_milp():
     u = np.full((n, spec.horizon, 2), 0.5)
     x0 = np.tile(np.array(spec.system.init.lo), (n, 1))
     ref = Reference(np.stack([t.states for t in rollout(spec.system, x0, u)]), u)
-    return spec, encode(Problem(spec, spec.body, n, inst), reference=ref, margins=Margins("shared")).milp
+    return spec, encode(Problem(spec, spec.body, n, inst), mode=Linearised(ref), margins=Margins("shared")).milp
 
 
 def test_highs_stops_a_running_solve_when_a_stop_is_requested():

@@ -20,7 +20,7 @@ from hypercheck import core as C
 from hypercheck.semantics.simulate import rollout
 from hypercheck.solve import backends
 from hypercheck.solve.backends import Hint
-from hypercheck.solve.encode import Formulation, Margins, Reference, encode
+from hypercheck.solve.encode import Formulation, Linearised, Margins, Reference, encode
 from hypercheck.solve.encode import formula as F
 from hypercheck.solve.encode.context import ONE
 from hypercheck.solve.limits import Limits
@@ -119,7 +119,7 @@ def test_every_linearisation_step_encodes_the_milp_a_fresh_encoding_gives(path, 
     for step in range(3):  # the loop's steps: the same body, a new reference each time
         ref = _reference(spec, n, step, ties)
         for kw in kinds:
-            warm = encode(problem, reference=ref, **kw).milp
+            warm = encode(problem, mode=Linearised(ref), **kw).milp
             F._PREPARED.clear()
             F._SHAPES.clear()
             F._LAYOUTS.clear()
@@ -127,7 +127,7 @@ def test_every_linearisation_step_encodes_the_milp_a_fresh_encoding_gives(path, 
             fresh_spec = _spec(path)  # new objects: nothing hashed, nothing normalised yet
             fresh = Problem(fresh_spec, fresh_spec.body, n, instances_of(fresh_spec, {})[1], fresh_spec.objective,
                             ties=ties)
-            _assert_same_milp(warm, encode(fresh, reference=ref, **kw).milp)
+            _assert_same_milp(warm, encode(fresh, mode=Linearised(ref), **kw).milp)
 
 
 def test_the_normal_form_of_a_body_is_computed_once_per_body_object():
@@ -295,11 +295,11 @@ def test_the_pairs_are_deduplicated_as_the_reference_implementation_does(monkeyp
     problems.append((Problem(spec, spec.body, n, inst, spec.objective), _reference(spec, n, 4)))
     for p, ref in problems:
         F._DEDUPED.clear()
-        cold = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp
-        warm = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp  # from the cache
+        cold = encode(p, mode=Linearised(ref), margins=Margins("shared", 0.0), cuts=True).milp
+        warm = encode(p, mode=Linearised(ref), margins=Margins("shared", 0.0), cuts=True).milp  # from the cache
         with monkeypatch.context() as m:
             m.setattr(F._FormulaEncoder, "_dedupe", _dedupe_reference)
-            want = encode(p, reference=ref, margins=Margins("shared", 0.0), cuts=True).milp
+            want = encode(p, mode=Linearised(ref), margins=Margins("shared", 0.0), cuts=True).milp
         _assert_same_milp(cold, want)
         _assert_same_milp(warm, want)
 

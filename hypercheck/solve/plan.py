@@ -49,7 +49,7 @@ from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import are_traces, outside_state_bounds, snap_inputs, stack
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
-from .encode import Encoding, Margins, Reference, RelaxationError, encode, formula_is_affine
+from .encode import EXACT, Encoding, Linearised, Margins, Mode, Reference, Relaxed, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
 from .limits import Limits, stop_requested
 from .problem import Decision, Fixed, Instance, Judged, Problem, Tie
@@ -292,7 +292,7 @@ class Planner:
                 self.relax_note = self.limits.stop_reason()
                 return None
             try:
-                step = self._solve(f"relaxation {r}", relax=splits, cuts=True,
+                step = self._solve(f"relaxation {r}", mode=Relaxed(splits), cuts=True,
                                    margins=Margins("shared", 0.0, cap=RELAX_CAP), phase_one=True)
             except RelaxationError as exc:
                 self.solves.append(SolveRecord(phase="relaxation", status=RecordStatus.NOT_BUILT, seconds=0.0,
@@ -330,10 +330,10 @@ class Planner:
         return None
 
     # ------------------------------------------------------------ solving and recording
-    def _solve(self, phase: str, hint: Hint | None = None, carry: Carry | None = None, *,
+    def _solve(self, phase: str, hint: Hint | None = None, carry: Carry | None = None, *, mode: Mode = EXACT,
                nodes: int | None = None, **kw) -> _Pending:
         t0 = time.perf_counter()
-        enc = encode(self.problem, **kw)
+        enc = encode(self.problem, mode=mode, **kw)
         if carry is not None:
             start = enc.start_from(carry.encoding, carry.x, carry.keys)
             if np.isfinite(start).any():
@@ -359,11 +359,10 @@ class Planner:
         # it goes to the solver as it is, which drops its tiny coefficients itself. An exact MILP's
         # infeasibility is a proof, so it gets the solver form that drops them soundly. (Widening
         # the linearised steps' rows by ~1e-15 sent pre_opacity_visit down another path: 74 MILPs, not 12.)
-        exact = kw.get("reference") is None
         limits = self.limits
         if nodes is not None and (limits.node_limit is None or nodes < limits.node_limit):
             limits = dataclasses.replace(limits, node_limit=nodes)
-        return _Pending(phase, enc, self._backend_solve(enc, hint, exact=exact, limits=limits), t_enc,
+        return _Pending(phase, enc, self._backend_solve(enc, hint, exact=mode.proves, limits=limits), t_enc,
                         by_bounds=False)
 
     def _backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True,
@@ -608,7 +607,7 @@ class Planner:
                 floor = max(cur.robustness / 2, margin_floor(problem.min_robustness))
                 scale = max(abs(cur.cost), EPS)
                 hint = Hint(last_x, cur.cost - STEP_COST_CUT * scale, STEP_COST_GAP * scale, light=self.light_steps)
-                step = self._solve(f"linearised {it + 1} (objective)", hint, reference=ref,
+                step = self._solve(f"linearised {it + 1} (objective)", hint, mode=Linearised(ref),
                                    margins=Margins("split", floor, floor), phase_one=False)
             else:
                 # While no plan is known, the step may stop at the first solution predicted to reach
@@ -617,7 +616,7 @@ class Planner:
                 # the CPU, and no failing pre-opacity start was rescued.
                 target = None if feasible else -margin_floor(problem.min_robustness)
                 hint = Hint(last_x, target, max(STEP_ROBUSTNESS_GAP * abs(cur.robustness), EPS), light=self.light_steps)
-                step = self._solve(f"linearised {it + 1}", hint, reference=ref, margins=sqp_margins, phase_one=True,
+                step = self._solve(f"linearised {it + 1}", hint, mode=Linearised(ref), margins=sqp_margins, phase_one=True,
                                    nodes=None if feasible else STEP_NODES)
             res = step.res
             if not res.has_solution:

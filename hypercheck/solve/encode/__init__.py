@@ -51,7 +51,36 @@ from .margins import add_margins
 from .objective import add_objective
 from .relax import RelaxationError, add_relaxed_dynamics
 
-__all__ = ["Encoding", "Formulation", "Margins", "NeedsLinearisation", "Reference", "RelaxationError", "encode", "formula_is_affine"]
+__all__ = ["EXACT", "Encoding", "Exact", "Formulation", "Linearised", "Margins", "Mode", "NeedsLinearisation",
+           "Reference", "Relaxed", "RelaxationError", "encode", "formula_is_affine"]
+
+
+@dataclass(frozen=True)
+class Exact:
+    """The dynamics and predicates as they are (they must be linear and affine): the MILP is the problem."""
+
+    proves = True  # its infeasibility proves that the problem has no plan
+
+
+@dataclass(frozen=True)
+class Linearised:
+    """Nonlinear dynamics and predicates linearised around ``reference`` (one step of sequential linearisation)."""
+
+    reference: Reference
+    proves = False  # its infeasibility only says that no plan is near the reference
+
+
+@dataclass(frozen=True)
+class Relaxed:
+    """Nonlinear dynamics by their sound relaxation (:mod:`.relax`) after the refinement's ``splits`` (none at
+    first); the predicates must be affine. Every true trajectory is in it."""
+
+    splits: dict = field(default_factory=dict)
+    proves = True  # every true trajectory is a solution, so its infeasibility is a proof
+
+
+Mode = Exact | Linearised | Relaxed
+EXACT = Exact()
 
 
 @dataclass(frozen=True)
@@ -106,26 +135,26 @@ class Encoding:
         return np.array(us), np.array(x0s)
 
 
-def encode(problem: Problem, *, reference: Reference | None = None, margins: Margins = Margins(),
-           phase_one: bool = True, relax: dict | None = None, cuts: bool = False,
-           formulation: Formulation = Formulation()) -> Encoding:
+def encode(problem: Problem, *, mode: Mode = EXACT, margins: Margins = Margins(), phase_one: bool = True,
+           cuts: bool = False, formulation: Formulation = Formulation()) -> Encoding:
     """The MILP asking the decision traces to satisfy every instance of the body.
 
     ``phase_one`` maximises the margin; otherwise the problem's objective is minimised
-    (the margin held by ``margins``).  Raises :class:`NeedsLinearisation` when the
-    dynamics or a predicate is nonlinear and no ``reference`` is given.  ``relax`` (the
-    refinement's splits, ``{}`` at first) encodes nonlinear dynamics by their sound
-    relaxation instead (:mod:`.relax`; the predicates must be affine), and ``cuts`` adds
+    (the margin held by ``margins``).  ``mode`` says how the dynamics and predicates are
+    encoded: :class:`Exact` (raises :class:`NeedsLinearisation` when one is nonlinear),
+    :class:`Linearised` around a reference, or :class:`Relaxed` (the sound relaxation of
+    nonlinear dynamics; the predicates must be affine).  ``cuts`` adds
     the contradiction cuts between an atom and its complement.  ``formulation`` picks the
     form of unions and ``F`` windows (all exact; the default is the one the benchmarks chose).
     """
     spec = problem.spec
     ctx = Context(formulation)
     nodes: tuple = ()
-    if relax is not None:
+    reference = mode.reference if isinstance(mode, Linearised) else None
+    if isinstance(mode, Relaxed):
         if problem.ties:
             raise ValueError("a relaxation has no ties")
-        states, nodes = add_relaxed_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, relax)
+        states, nodes = add_relaxed_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, mode.splits)
     else:
         states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
     blocks = add_formula(ctx, problem.body, problem.instances, states, reference, cuts=cuts)
