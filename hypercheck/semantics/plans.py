@@ -1,17 +1,53 @@
-"""What a plan is worth on true traces: the objective and its robustness terms, as the monitor sees them.
+"""What a plan is worth on true traces: the monitor's verdict over every copy of the body, the objective
+and its robustness terms.
 
-The planner, the engine and the tests all judge plans with these; the encoder's cost rows
-(``solve/encode/objective.py``) are the MILP's image of the same terms.
+The planner, the engine and the tests all judge plans with these (the planner through
+``solve.plan.evaluate_plan``, which rolls its inputs out and hands the copies over); the
+encoder's cost rows (``solve/encode/objective.py``) are the MILP's image of the same terms.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from collections.abc import Iterable
+from dataclasses import dataclass
+
 from .. import core as C
 from ..core.expr import evaluate
 from .monitor import robustness as monitor_robustness
-from .traces import Trace
+from .monitor import satisfaction as monitor_satisfaction
+from .traces import Trace, are_traces
+
+
+@dataclass(frozen=True)
+class Judgement:
+    """The monitor's judgement of a plan: the least robustness over the body's copies, whether it satisfies
+    every copy (and is made of traces of the system), and the objective on the true traces."""
+
+    robustness: float
+    satisfied: bool
+    cost: float | None
+
+
+def judge(system: C.System, body: C.Formula, objective: C.Objective | None, traces: Iterable[Trace],
+          copies: Iterable[list[np.ndarray]], by_position: dict[int, Trace],
+          known: dict[int, np.ndarray]) -> Judgement:
+    """A plan's true ``traces`` judged on ``body``, once per copy (the states of each prefix position in it).
+
+    The robustness is the least over the copies; the plan satisfies the body only if every
+    copy holds and its traces are traces of the system. The objective is read on the
+    first copy's positions: ``by_position`` (the plan's traces) and ``known`` (fixed states).
+    """
+    rob, sat = np.inf, True
+    for sigs in copies:
+        if not sigs:
+            continue
+        r = float(monitor_robustness(body, [s[None] for s in sigs])[0, 0])
+        b = bool(monitor_satisfaction(body, [s[None] for s in sigs])[0, 0])
+        rob, sat = min(rob, r), sat and b
+    sat = sat and are_traces(system, list(traces)) and not np.isnan(rob)
+    return Judgement(rob, sat, objective_value(objective, by_position, rob, known))
 
 
 def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustness: float,

@@ -44,10 +44,9 @@ from ..core.expr import derivative, linear_form, variables
 from ..core.walk import atoms, rename_trace
 from ..errors import SolverError
 from ..semantics.monitor import robustness as monitor_robustness
-from ..semantics.plans import objective_value
-from ..semantics.monitor import satisfaction as monitor_satisfaction
+from ..semantics.plans import judge
 from ..semantics.simulate import discrete_affine_model, rollout
-from ..semantics.traces import are_traces, outside_state_bounds, snap_inputs, stack
+from ..semantics.traces import outside_state_bounds, snap_inputs, stack
 from .backends import Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import EXACT, Encoding, Linearised, Margins, Mode, Reference, Relaxed, RelaxationError, encode, formula_is_affine
 from .encode.relax import refine
@@ -203,24 +202,16 @@ def instances_of(spec: C.Spec, fixed: dict[int, np.ndarray] | None) -> tuple[int
 
 
 def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Judged:
-    """True rollouts of the decision inputs and the monitor's verdict over every instance."""
+    """True rollouts of the decision inputs and the monitor's verdict over every instance (``semantics.plans``)."""
     spec = problem.spec
     traces = rollout(spec.system, x0, inputs)
     states = stack(traces)[2]
-    rob, sat = np.inf, True
-    for inst in problem.instances:
-        sigs = inst.signals(states)
-        if not sigs:
-            continue
-        r = float(monitor_robustness(problem.body, [s[None] for s in sigs])[0, 0])
-        b = bool(monitor_satisfaction(problem.body, [s[None] for s in sigs])[0, 0])
-        rob, sat = min(rob, r), sat and b
-    # A plan satisfies the formula only if its traces are traces of the system.
-    sat = sat and are_traces(spec.system, traces) and not np.isnan(rob)
     first = problem.instances[0].sources
     by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
     known = {q: s.states for q, s in enumerate(first) if isinstance(s, Fixed)}
-    return Judged(traces, rob, sat, objective_value(problem.objective, by_position, rob, known))
+    j = judge(spec.system, problem.body, problem.objective, traces,
+              (inst.signals(states) for inst in problem.instances), by_position, known)
+    return Judged(traces, j.robustness, j.satisfied, j.cost)
 
 
 def _stopped(res: MILPResult, what: str) -> str:
