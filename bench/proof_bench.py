@@ -1,7 +1,7 @@
 """Proofs over nonlinear dynamics: `verify` on the unicycle's properties and the distinguishability plans.
 
 Each spec is verified five times in this process with the sound relaxation (the
-default) and five times without it (``Planner.relaxed`` switched off: what
+default) and five times without it (``strategies.relaxation.relaxed`` switched off: what
 `verify` answered before the relaxation existed), the baseline measured in the
 same run.  Reported: the verdict and its certainty, CPU and wall seconds
 (medians), the relaxed MILPs solved in the last run and the most refinements one
@@ -24,11 +24,11 @@ SPECS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "specs/unicycle").glob(
 
 def _runs(path: str, runs: int, relax: bool):
     from hypercheck import api
-    from hypercheck.solve import plan
+    from hypercheck.solve.strategies import relaxation
 
-    original = plan.Planner.relaxed
+    original = relaxation.relaxed
     if not relax:
-        plan.Planner.relaxed = lambda self: None
+        relaxation.relaxed = lambda planner: None
     try:
         cpus, walls, out = [], [], None
         for _ in range(runs):
@@ -38,7 +38,7 @@ def _runs(path: str, runs: int, relax: bool):
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
     finally:
-        plan.Planner.relaxed = original
+        relaxation.relaxed = original
     relaxed = [r for r in out.solves if r.phase.startswith("relaxation ")]
     refinements = max((int(r.phase.split()[1]) for r in relaxed), default=0)  # the most any one decision needed
     return out, statistics.median(cpus), statistics.median(walls), len(relaxed), refinements

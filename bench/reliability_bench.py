@@ -88,18 +88,18 @@ def _task_alone(spec) -> bool:
 
 def _one(spec, kw, picture, solver, baseline=False):
     from hypercheck import api
-    from hypercheck.solve.plan import Planner
+    from hypercheck.solve.strategies import leader
     from hypercheck.solve.verdict import SynthStatus
 
-    saved = Planner.by_leader
+    saved = leader.by_leader
     if baseline:
-        Planner.by_leader = lambda self, iterations: None  # the joint linearisation alone
+        leader.by_leader = lambda planner, iterations: None  # the joint linearisation alone
     try:
         c0, w0 = time.process_time(), time.perf_counter()
         out = api.synth(spec, solver=solver, **kw)
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     finally:
-        Planner.by_leader = saved
+        leader.by_leader = saved
     if picture is None:
         ok = out.status is SynthStatus.UNKNOWN and out.how.value == "no counterexample found"
         ok = ok or out.status is SynthStatus.PLAN

@@ -2,7 +2,8 @@
 
 * Layering: a lower room never imports a higher one (lazy imports inside functions and
   imports for type checking count too).
-* Inside solve/, the backends import nothing of solve but the MILP form and the limits.
+* Inside solve/, the backends import nothing of solve but the MILP form and the limits, and the
+  planning strategies (solve/strategies/) never import the portfolio or what calls it.
 * Only cli/ and present/ write to the terminal; only present/report.py imports rich, only
   present/plot.py matplotlib, only solve/backends/ scipy.optimize, only solve/backends/highs.py
   highspy, only solve/backends/scip.py pyscipopt, only cli/distributed.py Dask; nothing calls
@@ -92,7 +93,15 @@ def layering_violations(source: str, module: str, is_package: bool = False) -> l
                                            "hypercheck.solve.limits", "hypercheck.solve.progress")) \
                 and target != "hypercheck.solve":
             bad.append(f"{module}:{line}: a backend imports {target} (backends see only milp, limits and progress)")
+        if module.startswith("hypercheck.solve.strategies") and target.startswith(_ABOVE_STRATEGIES):
+            bad.append(f"{module}:{line}: a strategy imports {target} (the portfolio chooses strategies; they never"
+                       " choose, nor reach CEGIS or the engine)")
     return bad
+
+
+# What stands above the strategies inside solve/: the portfolio and everything that calls it.
+_ABOVE_STRATEGIES = ("hypercheck.solve.portfolio", "hypercheck.solve.cegis", "hypercheck.solve.engine",
+                     "hypercheck.solve.falsify", "hypercheck.solve.outcome")
 
 
 @functools.cache
@@ -123,6 +132,8 @@ def test_the_layering_check_catches_an_upward_import():
     assert layering_violations("from ..plan import Planner\n", "hypercheck.solve.backends.base")
     assert not layering_violations("from ..milp import MILP\n", "hypercheck.solve.backends.base")
     assert not layering_violations("from ..core import Spec\n", "hypercheck.solve.plan")
+    assert layering_violations("from ..portfolio import decide\n", "hypercheck.solve.strategies.leader")
+    assert not layering_violations("from . import linearisation\n", "hypercheck.solve.strategies.leader")
 
 
 @functools.cache

@@ -10,7 +10,9 @@ from __future__ import annotations
 import pytest
 
 from hypercheck import api
-from hypercheck.solve.plan import Problem, instances_of, on_lattice
+from hypercheck.solve.plan import instances_of
+from hypercheck.solve.problem import Problem
+from hypercheck.solve.strategies.exact import on_lattice
 
 WALKER = "system w\n  state x in [-5, 5]\n  input u in {-1, 0, 1}\n  next x = x + u\n  init x = 0\nend\nhorizon 6\n"
 DRIFT = "system d\n  state x in [-5, 5]\n  input u in [-1, 1]\n  next x = x + u\n  init x in [-1, 0]\nend\nhorizon 4\n"

@@ -503,7 +503,7 @@ def _brute_min_effort_robust(spec) -> float | None:
     ``min_robustness``) costs less; a plan that satisfies the formula only on a boundary
     (robustness in [0, floor)) may cost less, and the claim says nothing about it.
     """
-    from hypercheck.solve.plan import margin_floor
+    from hypercheck.tolerances import margin_floor
 
     floor = margin_floor(spec.options.min_robustness)
     traces = all_traces(spec)

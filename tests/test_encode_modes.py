@@ -16,6 +16,8 @@ from hypercheck.solve import backends
 from hypercheck.solve.encode import EXACT, Linearised, Margins, NeedsLinearisation, Reference, Relaxed, encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner
+from hypercheck.solve.strategies.linearisation import nonlinear
+from hypercheck.solve.strategies.relaxation import relaxed
 from hypercheck.solve.problem import Decision, Instance, Problem, Tie
 from systems import system_of
 
@@ -59,15 +61,15 @@ def test_the_planner_hands_over_a_proving_milp_in_its_solver_form_and_a_linearis
     p = _problem()
     planner = Planner(p, Limits.of(p.spec.options), backends.get(), seeding=False)
     seen = []
-    real = Planner._backend_solve
+    real = Planner.backend_solve
 
     def spy(self, enc, hint, *, exact=True, limits=None):
         seen.append(exact)
         return real(self, enc, hint, exact=exact, limits=limits)
 
-    monkeypatch.setattr(Planner, "_backend_solve", spy)
-    planner.nonlinear(5)
+    monkeypatch.setattr(Planner, "backend_solve", spy)
+    nonlinear(planner, 5)
     assert seen and not any(seen)  # every step of the linearisation: raw
     seen.clear()
-    planner.relaxed()
+    relaxed(planner)
     assert seen and all(seen)  # every relaxation solve: the sound solver form

@@ -24,7 +24,7 @@ from hypercheck.semantics.simulate import simulate
 from hypercheck.solve.limits import Limits
 from hypercheck.semantics.traces import Trace
 from hypercheck.semantics.plans import objective_value
-from hypercheck.solve.plan import margin_floor
+from hypercheck.tolerances import margin_floor
 from hypercheck.solve.portfolio import solve_plan
 from hypercheck.solve.verdict import Truth
 import lanes

@@ -348,11 +348,12 @@ def test_a_frozen_prefix_keeps_the_start_and_the_rest_is_planned():
     # the start are kept exactly, and the plan still satisfies its formula.
     from hypercheck.solve import backends
     from hypercheck.solve.plan import Planner
+    from hypercheck.solve.strategies.linearisation import nonlinear
 
     spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + "horizon 12\nformula exists a. F[10, 12] (a.px >= 3)\n")
     start = np.tile([0.2, 0.1], (1, 12, 1))
     p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
-    out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False, start=start, frozen=5).nonlinear(20)
+    out = nonlinear(Planner(p, Limits.of(spec.options), backends.get(), seeding=False, start=start, frozen=5), 20)
     assert out.truth is Truth.SAT and out.judged.satisfied
     assert np.array_equal(out.judged.inputs[0, :5], start[0, :5])
     assert not np.array_equal(out.judged.inputs[0, 5:], start[0, 5:])
@@ -364,11 +365,12 @@ def test_a_linearisation_that_cannot_reach_a_plan_stops_when_it_stalls():
     # and then each MILP's own optimum lies within 1% of the way to a plan: it stops there instead of
     # spending the rest of its 20 iterations, and says why.
     from hypercheck.solve import backends
-    from hypercheck.solve.plan import STALL_FRACTION, STALL_STEPS, Planner
+    from hypercheck.solve.plan import Planner
+    from hypercheck.solve.strategies.linearisation import STALL_FRACTION, STALL_STEPS, nonlinear
 
     spec = api.loads(system_of("specs/paper/pre_opacity.hstl") + "horizon 12\nformula exists a. F[12, 12] (a.px >= 6.2)\n")
     p = Problem(spec, spec.body, 1, (Instance((Decision(0),)),))
-    out = Planner(p, Limits.of(spec.options), backends.get(), seeding=False).nonlinear(20)
+    out = nonlinear(Planner(p, Limits.of(spec.options), backends.get(), seeding=False), 20)
     assert out.truth is Truth.UNKNOWN and "stalled at true robustness" in out.message
     assert STALL_STEPS <= len(out.solves) < 20
     # The last STALL_STEPS solves each had an optimum (objective = -margin) within the fraction of
@@ -438,32 +440,34 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
     from hypercheck.solve import plan as P
     from hypercheck.solve.plan import instances_of
     from hypercheck.solve.restrict import guards, premise_times
+    from hypercheck.solve.strategies import leader as F
+    from hypercheck.solve.strategies import linearisation as L
 
     spec = api.load(ROOT / "specs/paper/anonymity3.hstl")
     spec = dataclasses.replace(spec, system=dataclasses.replace(spec.system, init=dataclasses.replace(
         spec.system.init, lo=REPLAN_START, hi=REPLAN_START)))
     n_dec, instances = instances_of(spec, None)
     planner = P.Planner(Problem(spec, spec.body, n_dec, instances), Limits.of(spec.options), backends.get("highs"))
-    real_alone, real_nonlinear = P.Planner._plan_alone, P.Planner.nonlinear
+    real_alone, real_nonlinear = L.plan_alone, L.nonlinear
     calls, first = [], {}
 
-    def plan_alone(self, position, gs, iterations, label, *, start=None, robust=False):
+    def plan_alone(pl, position, gs, iterations, label, *, start=None, robust=False):
         if label in ("leader", "robust leader"):  # the leader's own plans: real, the second one more robust
             assert robust == (label == "robust leader")
-            first["plan"] = first[label] = real_alone(self, position, gs, iterations, label, robust=robust)
+            first["plan"] = first[label] = real_alone(pl, position, gs, iterations, label, robust=robust)
             calls.append((label, None))
             return first["plan"]
         calls.append((label, None if start is None else np.array_equal(start, first["plan"].inputs[0])))
         return None  # neither re-plan finds anything: the restriction is skipped
 
-    def nonlinear(self, iterations):  # the leader's first plan; then, for the attempts, nothing at once
+    def nonlinear(pl, iterations):  # the leader's first plan; then, for the attempts, nothing at once
         if "plan" not in first:
-            return real_nonlinear(self, iterations)
-        return self._out(Truth.UNKNOWN, False, "stub: no plan")
+            return real_nonlinear(pl, iterations)
+        return pl.answer(Truth.UNKNOWN, False, "stub: no plan")
 
-    monkeypatch.setattr(P.Planner, "_plan_alone", plan_alone)
-    monkeypatch.setattr(P.Planner, "nonlinear", nonlinear)
-    out = planner.by_leader(spec.options.lin_iterations)
+    monkeypatch.setattr(L, "plan_alone", plan_alone)
+    monkeypatch.setattr(L, "nonlinear", nonlinear)
+    out = F.by_leader(planner, spec.options.lin_iterations)
     assert out is not None and out.truth is Truth.UNKNOWN
     (g,) = guards(spec.body, 0)
     assert len(premise_times(g, 0, first["leader"].states[0])) > 1  # so the last-step restriction re-plans

@@ -17,6 +17,7 @@ from hypercheck.solve.answer import Answer
 from hypercheck.solve.plan import Planner, instances_of
 from hypercheck.solve.portfolio import EXACT, LEADER, LINEARISATION, RELAXATION, decide, order
 from hypercheck.solve.problem import Problem
+from hypercheck.solve.strategies import exact, leader, linearisation, relaxation
 
 from systems import SYSTEMS
 from hypercheck.solve.verdict import Truth as S
@@ -47,22 +48,30 @@ def _outcome(truth: S) -> Answer:
     return Answer(truth=truth, exact=truth is not S.UNKNOWN, reasons=(f"canned {truth.value}",))
 
 
-def _script(planner: Planner, answers: dict[str, object]) -> list[str]:
-    """Replace the strategies' methods by recorders returning ``answers[name]``; the calls, in order."""
-    calls: list[str] = []
+_STRATEGY_FUNCTIONS = {"linear": (exact, "linear"), "relaxed": (relaxation, "relaxed"),
+                       "by_leader": (leader, "by_leader"), "nonlinear": (linearisation, "nonlinear")}
 
-    def method(name):
-        def run(*_args, **_kw):
-            calls.append(name)
-            if name == "relaxed" and answers.get("relaxed") is None:
-                planner.relaxed_inputs = np.zeros((1, 6, 2))
-                planner.relax_note = "canned: the relaxation decided nothing"
-            return answers.get(name)
-        return run
 
-    for name in ("linear", "relaxed", "by_leader", "nonlinear"):
-        setattr(planner, name, method(name))
-    return calls
+@pytest.fixture
+def script(monkeypatch):
+    """Replace the strategies' functions by recorders returning ``answers[name]``; the calls, in order."""
+    def install(planner: Planner, answers: dict[str, object]) -> list[str]:
+        calls: list[str] = []
+
+        def recorder(name):
+            def run(pl, *_args, **_kw):
+                assert pl is planner  # every strategy decides the planner's own problem
+                calls.append(name)
+                if name == "relaxed" and answers.get("relaxed") is None:
+                    planner.relaxed_inputs = np.zeros((1, 6, 2))
+                    planner.relax_note = "canned: the relaxation decided nothing"
+                return answers.get(name)
+            return run
+
+        for name, (module, attr) in _STRATEGY_FUNCTIONS.items():
+            monkeypatch.setattr(module, attr, recorder(name))
+        return calls
+    return install
 
 
 def test_each_strategy_accepts_only_its_dynamics():
@@ -80,57 +89,57 @@ def test_the_order_is_exact_or_search_then_proof_or_proof_first():
     assert order(_planner(UNICYCLE, restriction=True)) == ((LEADER, LINEARISATION), ())
 
 
-def test_a_restriction_without_a_plan_seeks_no_proof():
+def test_a_restriction_without_a_plan_seeks_no_proof(script):
     # Its caller falls back to the whole body: a proof that the restriction has no plan is thrown away.
     p = _planner(UNICYCLE, restriction=True)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
+    calls = script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
     assert decide(p).truth is S.UNKNOWN and calls == ["by_leader", "nonlinear"]
 
 
-def test_linear_dynamics_take_the_exact_milp_alone():
+def test_linear_dynamics_take_the_exact_milp_alone(script):
     p = _planner(WALK)
-    calls = _script(p, {"linear": _outcome(S.UNSAT)})
+    calls = script(p, {"linear": _outcome(S.UNSAT)})
     assert decide(p).truth is S.UNSAT and calls == ["linear"]
 
 
-def test_a_plan_from_the_search_ends_it_without_the_relaxation():
+def test_a_plan_from_the_search_ends_it_without_the_relaxation(script):
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.SAT)})
+    calls = script(p, {"by_leader": None, "nonlinear": _outcome(S.SAT)})
     assert decide(p).truth is S.SAT and calls == ["by_leader", "nonlinear"]
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": _outcome(S.SAT)})
+    calls = script(p, {"by_leader": _outcome(S.SAT)})
     assert decide(p).truth is S.SAT and calls == ["by_leader"]
 
 
-def test_a_search_without_a_plan_falls_back_to_the_relaxations_proof():
+def test_a_search_without_a_plan_falls_back_to_the_relaxations_proof(script):
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
+    calls = script(p, {"by_leader": None, "nonlinear": _outcome(S.UNKNOWN), "relaxed": _outcome(S.UNSAT)})
     assert decide(p).truth is S.UNSAT and calls == ["by_leader", "nonlinear", "relaxed"]
 
 
-def test_when_nothing_proves_the_search_answers_and_says_why_the_relaxation_did_not():
+def test_when_nothing_proves_the_search_answers_and_says_why_the_relaxation_did_not(script):
     p = _planner(UNICYCLE)
-    calls = _script(p, {"by_leader": _outcome(S.UNKNOWN), "relaxed": None})
+    calls = script(p, {"by_leader": _outcome(S.UNKNOWN), "relaxed": None})
     out = decide(p)
     assert calls == ["by_leader", "relaxed"]  # leader first answered: no joint linearisation after it
     assert out.truth is S.UNKNOWN and out.relaxation == "canned: the relaxation decided nothing"
 
 
-def test_a_counterexample_search_tries_the_proof_first_and_starts_from_its_inputs():
+def test_a_counterexample_search_tries_the_proof_first_and_starts_from_its_inputs(script):
     p = _planner(UNICYCLE, prove_first=True)
-    calls = _script(p, {"relaxed": _outcome(S.UNSAT)})
+    calls = script(p, {"relaxed": _outcome(S.UNSAT)})
     assert decide(p).truth is S.UNSAT and calls == ["relaxed"]
     p = _planner(UNICYCLE, prove_first=True)
-    calls = _script(p, {"relaxed": None, "by_leader": None, "nonlinear": _outcome(S.UNKNOWN)})
+    calls = script(p, {"relaxed": None, "by_leader": None, "nonlinear": _outcome(S.UNKNOWN)})
     out = decide(p)
     assert calls == ["relaxed", "by_leader", "nonlinear"]  # no second relaxation after the search
     assert p.start is not None and p.start.shape == (1, 6, 2)  # the relaxation's inputs
     assert out.relaxation == "canned: the relaxation decided nothing"
 
 
-def test_an_unseeded_planner_skips_leader_first():
+def test_an_unseeded_planner_skips_leader_first(script):
     p = _planner(UNICYCLE, seeding=False)
-    calls = _script(p, {"nonlinear": _outcome(S.SAT), "by_leader": _outcome(S.UNSAT)})
+    calls = script(p, {"nonlinear": _outcome(S.SAT), "by_leader": _outcome(S.UNSAT)})
     assert decide(p).truth is S.SAT and calls == ["nonlinear"]
 
 

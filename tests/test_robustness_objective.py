@@ -20,7 +20,7 @@ from hypercheck.cli import main
 from hypercheck.errors import HypercheckError
 from hypercheck.semantics.monitor import robustness as monitor_robustness
 from hypercheck.semantics.monitor import satisfaction as monitor_satisfaction
-from hypercheck.solve.plan import margin_floor
+from hypercheck.tolerances import margin_floor
 import lanes
 
 SHAPES = ("&", "|", "F", "G", "U")

@@ -23,6 +23,7 @@ from hypercheck.solve import backends
 from hypercheck.solve.encode import Formulation, Margins, encode
 from hypercheck.solve.limits import Limits
 from hypercheck.solve.plan import Planner, instances_of
+from hypercheck.solve.strategies.exact import linear
 from hypercheck.solve.problem import Problem, Tie
 from hypercheck.solve.verdict import Truth
 from systems import SYSTEMS, FormulaGen, all_traces, double_integrator
@@ -123,8 +124,8 @@ def test_the_tied_optimum_is_never_better_than_the_untied_one(text, until, solve
     spec = api.loads(text)
     limits = Limits.of(spec.options, solver=solver)
     backend = backends.get(solver)
-    free = Planner(_problem(spec), limits, backend).linear()
-    tied = Planner(_problem(spec, [Tie(1, 0, until)]), limits, backend).linear()
+    free = linear(Planner(_problem(spec), limits, backend))
+    tied = linear(Planner(_problem(spec, [Tie(1, 0, until)]), limits, backend))
     traces = all_traces(spec)
     best = evaluate_trace_set(spec.prefix, spec.body, traces).robustness  # brute force, untied
     if tied.truth is Truth.SAT:

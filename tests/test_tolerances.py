@@ -5,6 +5,7 @@ from __future__ import annotations
 from hypercheck import tolerances as T
 from hypercheck.semantics import traces
 from hypercheck.solve import cegis, milp, plan
+from hypercheck.solve.strategies import relaxation as relaxation_strategy
 from hypercheck.solve.encode import context, relax
 
 
@@ -20,14 +21,14 @@ def test_the_tolerances_keep_their_order():
 
 def test_the_margin_floor_lifts_a_plan_above_the_solvers_tolerance():
     for want in (0.0, 0.5, -2.0, 1e3):
-        lift = plan.margin_floor(want) - want
+        lift = T.margin_floor(want) - want
         assert lift >= T.MARGIN * max(1.0, abs(want)) * (1 - 1e-6)  # up to the subtraction's rounding
         assert lift > T.SOLVER_FEASIBILITY * max(1.0, abs(want))
 
 
 def test_every_room_names_the_one_value():
     assert traces.TOLERANCE == T.TRACE
-    assert plan.EPS == T.MARGIN and plan.RELAX_CAP == T.ANY_SOLUTION_CAP
+    assert plan.EPS == T.MARGIN and relaxation_strategy.RELAX_CAP == T.ANY_SOLUTION_CAP
     assert cegis.MARGIN_CAP == T.ANY_SOLUTION_CAP
     assert milp.SMALLEST_COEFFICIENT == T.SMALLEST_COEFFICIENT
     assert context.SLACK == T.BOUND_SLACK and relax.ROW_SLACK == T.RELAXATION_ROW_SLACK

@@ -182,7 +182,7 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGE
                    on_progress=progress)
     seconds_search = time.perf_counter() - t0
     words = falsify_words(found.counterexample is not None, budget=budget, simulations=found.simulations,
-                           reasons=found.reasons)
+                          reasons=found.reasons)
     shown = found.counterexample.traces if found.counterexample is not None else found.closest
     names = tuple(q.name for q in spec.prefix) if shown else ()
     role = TraceRole.COUNTEREXAMPLE if found.counterexample is not None else TraceRole.CLOSEST

@@ -35,6 +35,7 @@ from .answer import Answer
 from .verdict import Truth
 from .plan import Carry, Planner, instances_of, is_nonlinear
 from .problem import Problem
+from .strategies import exact, leader, linearisation, relaxation
 from .. import core as C
 
 
@@ -56,7 +57,7 @@ class Strategy(Protocol):
 
 
 class ExactMILP:
-    """Linear dynamics and affine predicates: the exact two-phase MILP (:meth:`Planner.linear`)."""
+    """Linear dynamics and affine predicates: the exact two-phase MILP and the boundary rules (:mod:`.strategies.exact`)."""
 
     name = "exact MILP"
 
@@ -64,11 +65,11 @@ class ExactMILP:
         return not _nonlinear(planner)
 
     def run(self, planner: Planner) -> Answer:
-        return planner.linear()
+        return exact.linear(planner)
 
 
 class SoundRelaxation:
-    """Nonlinear dynamics over a sound relaxation (:meth:`Planner.relaxed`): a proof, a validated plan, or nothing."""
+    """Nonlinear dynamics over a sound relaxation (:mod:`.strategies.relaxation`): a proof, a validated plan, or nothing."""
 
     name = "sound relaxation"
 
@@ -77,7 +78,7 @@ class SoundRelaxation:
         return _nonlinear(planner)
 
     def run(self, planner: Planner) -> Answer | None:
-        out = planner.relaxed()
+        out = relaxation.relaxed(planner)
         if out is None and planner.start is None and planner.relaxed_inputs is not None:
             # The relaxation's last solution is close to the true dynamics where its nodes are
             # tight: a better first reference for a search after it than constant inputs.
@@ -86,7 +87,7 @@ class SoundRelaxation:
 
 
 class LeaderFirst:
-    """Several decision traces with a guard on the first: the leader alone, then the others (:meth:`Planner.by_leader`)."""
+    """Several decision traces with a guard on the first: the leader alone, then the others (:mod:`.strategies.leader`)."""
 
     name = "leader first"
 
@@ -94,11 +95,11 @@ class LeaderFirst:
         return _nonlinear(planner) and planner.seeding
 
     def run(self, planner: Planner) -> Answer | None:
-        return planner.by_leader(planner.limits.lin_iterations)
+        return leader.by_leader(planner, planner.limits.lin_iterations)
 
 
 class Linearisation:
-    """Sequential linearisation with a trust region (:meth:`Planner.nonlinear`): finds plans, proves nothing."""
+    """Sequential linearisation with a trust region (:mod:`.strategies.linearisation`): finds plans, proves nothing."""
 
     name = "sequential linearisation"
 
@@ -106,7 +107,7 @@ class Linearisation:
         return _nonlinear(planner)
 
     def run(self, planner: Planner) -> Answer:
-        return planner.nonlinear(planner.limits.lin_iterations)
+        return linearisation.nonlinear(planner, planner.limits.lin_iterations)
 
 
 EXACT, RELAXATION, LEADER, LINEARISATION = ExactMILP(), SoundRelaxation(), LeaderFirst(), Linearisation()

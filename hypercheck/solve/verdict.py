@@ -25,12 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from ..core.spec import Expect, QuantifierKind, Word
 
 if TYPE_CHECKING:
-    from .answer import Answer
     from .backends.base import SolveStatus
 
 __all__ = ["Truth", "Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
@@ -49,6 +48,20 @@ class Truth(Word):
     def negated(self) -> Truth:
         """The truth of the negated sentence (the duality of CEGIS): undecided stays undecided."""
         return {Truth.SAT: Truth.UNSAT, Truth.UNSAT: Truth.SAT}.get(self, Truth.UNKNOWN)
+
+
+class Decided(Protocol):
+    """What the words are made from: an :class:`~.answer.Answer` (read only; named here so that the words need
+    nothing of the answer's evidence, and ``answer.py`` alone imports this module)."""
+
+    @property
+    def truth(self) -> Truth: ...
+
+    @property
+    def exact(self) -> bool: ...
+
+    @property
+    def message(self) -> str: ...
 
 
 class SynthStatus(Word):
@@ -167,7 +180,7 @@ class CheckWords:
     undecided: bool
 
 
-def synth_words(answer: Answer, *, alternating: bool, linearised: bool, robustness: float | None,
+def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustness: float | None,
                 nonvacuous: bool = False, min_robustness: float = 0.0) -> SynthWords:
     """The words of ``E ... body`` answered ``answer`` (its truth, exact or not, and its reasons), for a plan.
 
@@ -207,7 +220,7 @@ def synth_words(answer: Answer, *, alternating: bool, linearised: bool, robustne
     return SynthWords(status, how, synth_certainty(status, how), message, undecided)
 
 
-def check_words(answer: Answer, *, starts_exists: bool, alternating: bool) -> CheckWords:
+def check_words(answer: Decided, *, starts_exists: bool, alternating: bool) -> CheckWords:
     """The words of a model check whose first block answered ``answer`` (its truth, exact or not)."""
     why, exact = answer.message, answer.exact
     if answer.truth is Truth.UNKNOWN:
@@ -235,14 +248,14 @@ def falsify_words(falsified: bool, *, budget: int, simulations: int, reasons) ->
     """
     if falsified:
         return CheckWords(Verdict.VIOLATED, Certainty.WITNESS,
-                           "falsified: a counterexample, re-simulated and checked by the monitor", False)
+                          "falsified: a counterexample, re-simulated and checked by the monitor", False)
     why = "; ".join(reasons)
     return CheckWords(Verdict.UNKNOWN, Certainty.NOT_PROVED,
-                       f"not falsified within the budget ({simulations} of {budget} simulations used"
-                       + (f"; {why}" if why else "") + "): not a proof that the formula holds", False)
+                      f"not falsified within the budget ({simulations} of {budget} simulations used"
+                      + (f"; {why}" if why else "") + "): not a proof that the formula holds", False)
 
 
-def plan_status(answer: Answer) -> SynthStatus:
+def plan_status(answer: Decided) -> SynthStatus:
     """A SolvePlan answer (no alternation) in synth's words: a validated plan, infeasible (proved), or unknown.
 
     The status :func:`synth_words` gives a single-block synthesis; benchmarks and tools that call
