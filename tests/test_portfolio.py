@@ -19,7 +19,7 @@ from hypercheck.solve.portfolio import EXACT, LEADER, LINEARISATION, RELAXATION,
 from hypercheck.solve.problem import Problem
 from hypercheck.solve.strategies import exact, leader, linearisation, relaxation
 
-from systems import SYSTEMS
+from systems import SYSTEMS, all_traces
 from hypercheck.solve.verdict import Truth as S
 
 UNICYCLE = """
@@ -151,3 +151,34 @@ def test_the_portfolio_decides_real_problems(text, truth):
     assert out.truth is truth
     if truth is S.SAT:
         assert out.judged.satisfied  # re-simulated and re-checked by the monitor
+
+
+# Two unicycles with a guard on the first (leader first accepts it): whenever a is right of 1, b is too
+# (within the next two steps), and both must end right of 1.2. Leader first plans a alone, then b.
+GUARDED = UNICYCLE.replace("formula exists a. F[0, 6] (a.px >= 1)",
+                           "formula exists a. exists b. G[0, 4] ((a.px >= 1) -> F[0, 2] (b.px >= 1))"
+                           " & F[0, 6] (a.px >= 1.2) & F[0, 6] (b.px >= 1.2)")
+
+
+def _independently_satisfied(spec, out) -> bool:
+    """The plan's inputs rolled out again and judged by the monitor, apart from the planner's own judgement."""
+    sim = api.simulate(spec, out.judged.inputs)
+    return api.monitor(spec, np.asarray(sim.traces.values)).satisfied
+
+
+@pytest.mark.parametrize("strategy, text", [(EXACT, WALK), (RELAXATION, UNICYCLE), (LINEARISATION, UNICYCLE),
+                                            (LEADER, GUARDED)])
+def test_each_strategy_alone_plans_a_problem_it_accepts(strategy, text):
+    p = _planner(text)
+    assert strategy.accepts(p)
+    out = strategy.run(p)
+    assert out is not None and out.truth is S.SAT and out.exact and out.judged.satisfied, out
+    assert _independently_satisfied(p.problem.spec, out)
+
+
+def test_the_exact_milp_alone_proves_what_brute_force_confirms():
+    text = WALK.replace(">= 1.5", ">= 3.5")  # three steps of at most 1 from 0: never 3.5
+    p = _planner(text)
+    out = EXACT.run(p)
+    assert out.truth is S.UNSAT and out.exact
+    assert (all_traces(p.problem.spec)[:, :, 0] < 3.5).all()
