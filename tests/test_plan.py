@@ -480,3 +480,45 @@ def test_the_leader_is_replanned_from_its_first_plan_then_from_constant_inputs_a
 
 # A start of 3-anonymity whose leader plan has its premise at several steps (seed 4278347895's start 2).
 REPLAN_START = (0.6931, 6.4857, 0.7733)
+
+
+@pytest.mark.parametrize("tied, robust_plans, want", [
+    (True, True, ["leader", ("", "tied"), "robust leader", ("robust leader, ", "tied"), ("", "untied"),
+                  ("robust leader, ", "untied")]),
+    (False, True, ["leader", ("", "tied"), ("", "untied"), "robust leader", ("robust leader, ", "all")]),
+    (True, False, ["leader", ("", "tied"), "robust leader", ("", "untied")]),
+])
+def test_leader_first_tries_the_tied_ways_from_both_leader_plans_before_the_other_ways(monkeypatch, tied,
+                                                                                      robust_plans, want):
+    # The order of by_leader alone, every way planning nothing: the leader's plan; its tied ways; the
+    # robust plan of the leader, made once; its tied ways; the first plan's other ways; the robust
+    # plan's other ways. Without tied ways from the first plan, the robust plan waits for all of its
+    # ways; when the leader has no robust plan, the first plan's ways still all run.
+    from hypercheck.semantics.simulate import rollout
+    from hypercheck.solve import backends
+    from hypercheck.solve.plan import Planner, instances_of
+    from hypercheck.solve.problem import Judged
+    from hypercheck.solve.strategies import leader as F
+    from hypercheck.solve.strategies import linearisation as L
+
+    spec = api.load(ROOT / "specs/paper/pre_opacity.hstl")
+    n_dec, instances = instances_of(spec, None)
+    planner = Planner(Problem(spec, spec.body, n_dec, instances), Limits.of(spec.options), backends.get("highs"))
+    u = np.full((1, spec.horizon, 2), 0.3)
+    canned = Judged(tuple(rollout(spec.system, np.array([spec.system.init.lo]), u)), 0.1, True)
+    events = []
+
+    def plan_alone(pl, position, gs, iterations, label, *, start=None, robust=False):
+        events.append(label)
+        return canned if label == "leader" or robust_plans else None
+
+    def from_leader(pl, first, gs, leader, iterations, label, phase="all"):
+        events.append((label, phase))
+        return None
+
+    monkeypatch.setattr(L, "plan_alone", plan_alone)
+    monkeypatch.setattr(F, "_from_leader", from_leader)
+    monkeypatch.setattr(F, "_has_ties", lambda *args: tied)
+    out = F.by_leader(planner, spec.options.lin_iterations)
+    assert out is not None and out.truth is Truth.UNKNOWN
+    assert events == want

@@ -48,8 +48,11 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
        gives no plan, and once for the symmetric and the plain attempt;
        *joint*: the original body, from the leader's plan;
     4. validate the plan against the *original* body; on failure, try the next way;
-    5. when no way plans, steps 2-4 once more from a robust plan of the leader (its task
-       alone, ``maximize robustness``): another premise point and heading for the companions.
+    5. the tied ways first, from the leader's plan and then from a robust plan of the leader
+       (its task alone, ``maximize robustness``: another premise point and heading for the
+       companions); then the other ways from both, in the same order. The robust plan is
+       made only once the first plan's ways fail (when the first plan has no tied ways,
+       only after all of its ways).
 
     Ties and the restriction are restrictions: every plan they give is a plan of the body.
     """
@@ -65,32 +68,58 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
     first = L.plan_alone(pl, leader, own, iterations, "leader")
     if first is None or any(premise_times(g, leader, first.states[0]) is None for g in gs):
         return None
-    got = _from_leader(pl, first, gs, leader, iterations, "")
-    if isinstance(got, Answer):
-        return got
-    best = got
-    if pl.limits.stop_reason() is None:
-        # Every way failed from the leader's first plan. A plan of the leader's task alone as
-        # robust as the linearisation makes it (deep inside its regions, not on their edges) is
-        # a different leader, and the ways are tried once more from it: where the first plan
-        # fixed a premise point or a heading that leaves a companion no way out (pre-opacity's
-        # companion unable to turn off to A5 in four steps), this one may not (it did not on two
-        # pre-opacity starts of the acceptance runs).
-        robust = L.plan_alone(pl, leader, own, iterations, "robust leader", robust=True)
-        if robust is not None:
-            again = _from_leader(pl, robust, gs, leader, iterations, "robust leader, ")
-            if isinstance(again, Answer):
-                return again
-            if again is not None and (best is None or again.robustness > best.robustness):
-                best = again
+    # The ways from the leader's plan, and from a robust plan of the leader's task alone (deep
+    # inside its regions, not on their edges): where the first plan fixed a premise point or a
+    # heading that leaves a companion no way out (pre-opacity's companion unable to turn off to
+    # A5 in four steps), the robust one may not. The tied ways of both come before the others:
+    # a tied way that ends a hair below 0 from the first plan is that case, and the joint and
+    # restricted ways from the same plan ended there too: two literal pre-opacity starts of 30
+    # (seed 944306599) took 14.9 and 30.3 CPU s with every way of the first plan before the
+    # robust one, 9.6 and 9.0 with the tied ways of both first (3-, 4- and 5-anonymity: no
+    # change). Asked before everything, the robust plan slowed 3-anonymity and moved every
+    # shipped plan.
+    best: Judged | None = None
+    robust: Judged | None = None
+    asked = False  # whether the robust plan was asked for (it is made once, when first needed)
+    robust_done: set[str] = set()  # the phases already tried from the robust plan
+    for phase in ("tied", "untied"):
+        got = _from_leader(pl, first, gs, leader, iterations, "", phase=phase)
+        if isinstance(got, Answer):
+            return got
+        best = _better(best, got)
+        if pl.limits.stop_reason() is not None:
+            break
+        if phase == "tied" and not _has_ties(pl, first, gs, leader):
+            continue  # nothing tied was tried: the robust plan waits for the other ways
+        if not asked:
+            asked = True
+            robust = L.plan_alone(pl, leader, own, iterations, "robust leader", robust=True)
+        if robust is None:
+            continue
+        todo = phase if phase == "tied" or "tied" in robust_done else "all"
+        again = _from_leader(pl, robust, gs, leader, iterations, "robust leader, ", phase=todo)
+        robust_done.update(("tied", "untied") if todo == "all" else (todo,))
+        if isinstance(again, Answer):
+            return again
+        best = _better(best, again)
     rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
     return pl.answer(Truth.UNKNOWN, False,
                      f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
                      linearised=True)
 
 
+def _better(best: Judged | None, got: Judged | None) -> Judged | None:
+    return got if got is not None and (best is None or got.robustness > best.robustness) else best
+
+
+def _has_ties(pl: Planner, lead: Judged, gs: tuple[Guard, ...], leader: int) -> bool:
+    """Whether the tied ways apply from the leader's plan ``lead`` (a companion tied to it up to its premise)."""
+    times = {g.conjunct: premise_times(g, leader, lead.states[0]) for g in gs}
+    return not any(t is None for t in times.values()) and bool(_ties(pl, gs, times, leader))
+
+
 def _from_leader(pl: Planner, first: Judged, gs: tuple[Guard, ...], leader: int, iterations: int,
-                 label: str) -> Answer | Judged | None:
+                 label: str, phase: str = "all") -> Answer | Judged | None:
     """Steps 2-4 of :meth:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
     problem = pl.problem
     src = problem.instances[0].sources
@@ -115,6 +144,8 @@ def _from_leader(pl: Planner, first: Judged, gs: tuple[Guard, ...], leader: int,
     following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
     replanned: dict[frozenset, Judged | None] = {}  # the leader re-planned, by its conjuncts
     for n, (name, fixed, ties, rank) in enumerate(attempts, 1):
+        if phase != "all" and (name == "tied") != (phase == "tied"):
+            continue  # numbered in the whole list all the same, so that a way keeps its label
         if pl.limits.stop_reason() is not None:
             break
         lead: Judged | None  # first (not None), or None when the leader finds no plan again
