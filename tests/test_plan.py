@@ -487,13 +487,15 @@ REPLAN_START = (0.6931, 6.4857, 0.7733)
                   ("robust leader, ", "untied")]),
     (False, True, ["leader", ("", "tied"), ("", "untied"), "robust leader", ("robust leader, ", "all")]),
     (True, False, ["leader", ("", "tied"), "robust leader", ("", "untied")]),
+    (True, "same", ["leader", ("", "tied"), "robust leader", ("", "untied")]),
 ])
 def test_leader_first_tries_the_tied_ways_from_both_leader_plans_before_the_other_ways(monkeypatch, tied,
                                                                                       robust_plans, want):
     # The order of by_leader alone, every way planning nothing: the leader's plan; its tied ways; the
     # robust plan of the leader, made once; its tied ways; the first plan's other ways; the robust
     # plan's other ways. Without tied ways from the first plan, the robust plan waits for all of its
-    # ways; when the leader has no robust plan, the first plan's ways still all run.
+    # ways; when the leader has no robust plan, or only the first plan again, the first plan's ways
+    # still all run, and no way runs twice from one plan.
     from hypercheck.semantics.simulate import rollout
     from hypercheck.solve import backends
     from hypercheck.solve.plan import Planner, instances_of
@@ -504,13 +506,18 @@ def test_leader_first_tries_the_tied_ways_from_both_leader_plans_before_the_othe
     spec = api.load(ROOT / "specs/paper/pre_opacity.hstl")
     n_dec, instances = instances_of(spec, None)
     planner = Planner(Problem(spec, spec.body, n_dec, instances), Limits.of(spec.options), backends.get("highs"))
-    u = np.full((1, spec.horizon, 2), 0.3)
-    canned = Judged(tuple(rollout(spec.system, np.array([spec.system.init.lo]), u)), 0.1, True)
+    def canned(v):
+        u = np.full((1, spec.horizon, 2), v)
+        return Judged(tuple(rollout(spec.system, np.array([spec.system.init.lo]), u)), 0.1, True)
+
+    first, other = canned(0.3), canned(0.35)
     events = []
 
     def plan_alone(pl, position, gs, iterations, label, *, start=None, robust=False):
         events.append(label)
-        return canned if label == "leader" or robust_plans else None
+        if label == "leader" or robust_plans == "same":
+            return first
+        return other if robust_plans else None
 
     def from_leader(pl, first, gs, leader, iterations, label, phase="all"):
         events.append((label, phase))

@@ -47,6 +47,7 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
        re-plan took up to 5 of 3-anonymity's 8.5 CPU s), from constant inputs only when that
        gives no plan, and once for the symmetric and the plain attempt;
        *joint*: the original body, from the leader's plan;
+       in this order: tied (when a companion can be tied), restricted, joint;
     4. validate the plan against the *original* body; on failure, try the next way;
     5. the tied ways first, from the leader's plan and then from a robust plan of the leader
        (its task alone, ``maximize robustness``: another premise point and heading for the
@@ -94,6 +95,8 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
         if not asked:
             asked = True
             robust = L.plan_alone(pl, leader, own, iterations, "robust leader", robust=True)
+            if robust is not None and np.allclose(robust.inputs, first.inputs, rtol=0.0, atol=1e-9):
+                robust = None  # the same plan again: its ways were just tried
         if robust is None:
             continue
         todo = phase if phase == "tied" or "tied" in robust_done else "all"
@@ -132,14 +135,17 @@ def _from_leader(pl: Planner, first: Judged, gs: tuple[Guard, ...], leader: int,
     # (:mod:`.symmetry`), when that removes anything; then as it is.
     restricted_ways = [(w, t) for t in [last_only] + ([times] if last_only != times else [])
                        for w in ("symmetric", "restricted")]
-    # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
-    attempts: list[tuple[str, dict | None, tuple[Tie, ...], int]]
     untied: tuple[Tie, ...] = ()
+    # The tied ways (when a companion can be tied), then the restrictions, then the joint
+    # problem: from a leader plan whose tied ways end a hair below 0, the joint problem ended
+    # there too, after 7 CPU s on a literal pre-opacity start (seed 2504663642, start 19), where
+    # the restriction to the last premise time then planned at once.
+    # (name, premise times of the restriction or None, ties, which branch start of the tied traces)
+    attempts: list[tuple[str, dict | None, tuple[Tie, ...], int]] = []
     if ties:
-        attempts = [("tied", None, ties, 0), ("tied", None, ties, 1), ("joint", None, untied, 0)]
-        attempts += [(w, t, untied, 0) for w, t in restricted_ways]
-    else:
-        attempts = [(w, t, untied, 0) for w, t in restricted_ways] + [("joint", None, untied, 0)]
+        attempts += [("tied", None, ties, 0), ("tied", None, ties, 1)]
+    attempts += [(w, t, untied, 0) for w, t in restricted_ways]
+    attempts.append(("joint", None, untied, 0))
     best: Judged | None = None
     following: dict[int, int] = {}  # per tied trace, the branch start after the one last used
     replanned: dict[frozenset, Judged | None] = {}  # the leader re-planned, by its conjuncts
