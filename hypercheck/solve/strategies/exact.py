@@ -119,7 +119,7 @@ def linear(pl: Planner) -> Answer:
         if optimal:
             # Robustness 0 at best: a plan may still satisfy the Boolean semantics (non-strict
             # predicates holding with equality); the monitor decides for this candidate, and
-            # otherwise the Boolean semantics is solved for (:meth:`boundary`).
+            # otherwise the Boolean semantics is solved for (:func:`boundary`).
             cand, t_val = pl.evaluate(first)
             pl.record(first, cand, t_val)
             if cand.satisfied:

@@ -123,7 +123,7 @@ def _has_ties(pl: Planner, lead: Judged, gs: tuple[Guard, ...], leader: int) -> 
 
 def _from_leader(pl: Planner, first: Judged, gs: tuple[Guard, ...], leader: int, iterations: int,
                  label: str, phase: str = "all") -> Answer | Judged | None:
-    """Steps 2-4 of :meth:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
+    """Steps 2-4 of :func:`by_leader` from the leader's plan ``first``: a plan, or the most robust candidate reached."""
     problem = pl.problem
     src = problem.instances[0].sources
     times = {g.conjunct: premise_times(g, leader, first.states[0]) for g in gs}
