@@ -56,7 +56,9 @@ class SolveRecord:
 
 @dataclass(frozen=True, kw_only=True)
 class Answer:
-    """A decided (or undecided) sentence (:class:`~.verdict.Truth`) and its evidence; see the module docstring for who fills what.
+    """A decided (or undecided) sentence (:class:`~.verdict.Truth`) and its evidence.
+
+    The module docstring says who fills which field.
 
     ``optimal``: no plan whose robustness is at least the margin floor
     (:func:`tolerances.margin_floor`) costs less, within the MIP gap (exact decisions

@@ -122,7 +122,10 @@ class SynthOutcome:
 
     @property
     def iterations(self) -> tuple[Round, ...]:
-        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps). The JSON key stays ``iterations``."""
+        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps).
+
+        The JSON document's key stays ``iterations``.
+        """
         return _deprecated_iterations(self.rounds)
 
     @property
@@ -195,7 +198,10 @@ class VerifyOutcome:
 
     @property
     def iterations(self) -> tuple[Round, ...]:
-        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps). The JSON key stays ``iterations``."""
+        """Deprecated: :attr:`rounds` (``iterations`` are the linearisation's steps).
+
+        The JSON document's key stays ``iterations``.
+        """
         return _deprecated_iterations(self.rounds)
 
     def table(self, name: str | None = None) -> dict[str, np.ndarray]:
