@@ -296,11 +296,11 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     return t
 
 
-def _rounds_table(iterations) -> Table:
+def _rounds_table(rounds) -> Table:
     t = Table(title="CEGIS iterations")
     for col in ("level", "round", "candidate robustness", "counterexample robustness", "source", "time (s)", "note"):
         t.add_column(col)
-    for it in iterations:
+    for it in rounds:
         t.add_row(str(it.level), str(it.round),
                   "" if it.candidate_robustness is None else _fmt(it.candidate_robustness),
                   "" if it.counterexample_robustness is None else _fmt(it.counterexample_robustness),

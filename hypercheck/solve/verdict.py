@@ -190,16 +190,17 @@ def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustn
     non-vacuous plans only; with ``min_robustness`` > 0, it is about plans of at least that robustness.
     """
     why, exact = answer.message, answer.exact
+    status = plan_status(answer)  # exact sat: a plan; exact unsat: infeasible; anything else: unknown
     if answer.truth is Truth.SAT:
         if exact:
-            status, how = SynthStatus.PLAN, (How.PROVED if alternating else How.WITNESS)
+            how = How.PROVED if alternating else How.WITNESS
             message = "plan found" + (": no counterexample exists" if alternating else "")
         else:
-            status, how = SynthStatus.UNKNOWN, How.NOT_PROVED
+            how = How.NOT_PROVED
             message = "candidate plan: no counterexample found, but that is not a proof"
     elif answer.truth is Truth.UNSAT:
         if exact:
-            status, how = SynthStatus.INFEASIBLE, How.PROVED
+            how = How.PROVED
             message = ("infeasible: no plan satisfies the formula with every top-level premise holding at least"
                        " once (a plan that satisfies it vacuously may exist)" if nonvacuous
                        else "infeasible: no plan satisfies the formula")
@@ -207,9 +208,9 @@ def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustn
                 message += (f" with robustness at least {min_robustness:g} (option min_robustness; a less"
                             " robust plan may exist)")
         else:
-            status, how, message = SynthStatus.UNKNOWN, How.LINEARISATION, "no plan found; " + why
+            how, message = How.LINEARISATION, "no plan found; " + why
     else:
-        status, how = SynthStatus.UNKNOWN, How.LINEARISATION if linearised else How.UNKNOWN
+        how = How.LINEARISATION if linearised else How.UNKNOWN
         message = "no verdict: " + why
     if answer.truth is Truth.SAT and nonvacuous:
         message += " (non-vacuous: every top-level premise holds at least once)"
@@ -256,10 +257,10 @@ def falsify_words(falsified: bool, *, budget: int, simulations: int, reasons) ->
 
 
 def plan_status(answer: Decided) -> SynthStatus:
-    """A SolvePlan answer (no alternation) in synth's words: a validated plan, infeasible (proved), or unknown.
+    """An answer's status in synth's words: a plan (exact sat), infeasible (exact unsat), or unknown.
 
-    The status :func:`synth_words` gives a single-block synthesis; benchmarks and tools that call
-    the portfolio directly print it.
+    :func:`synth_words` takes its status from here; benchmarks and tools that call the
+    portfolio directly print it.
     """
     if answer.exact and answer.truth is Truth.SAT:
         return SynthStatus.PLAN

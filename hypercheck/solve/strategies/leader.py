@@ -80,31 +80,35 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
     # change). Asked before everything, the robust plan slowed 3-anonymity and moved every
     # shipped plan.
     best: Judged | None = None
-    robust: Judged | None = None
-    asked = False  # whether the robust plan was asked for (it is made once, when first needed)
-    robust_done: set[str] = set()  # the phases already tried from the robust plan
-    for phase in ("tied", "untied"):
-        got = _from_leader(pl, first, gs, leader, iterations, "", phase=phase)
+
+    def ways(lead: Judged, label: str, phase: str) -> Answer | None:
+        nonlocal best
+        got = _from_leader(pl, lead, gs, leader, iterations, label, phase=phase)
         if isinstance(got, Answer):
             return got
         best = _better(best, got)
-        if pl.limits.stop_reason() is not None:
-            break
-        if phase == "tied" and not _has_ties(pl, first, gs, leader):
-            continue  # nothing tied was tried: the robust plan waits for the other ways
-        if not asked:
-            asked = True
-            robust = L.plan_alone(pl, leader, own, iterations, "robust leader", robust=True)
-            if robust is not None and np.allclose(robust.inputs, first.inputs, rtol=0.0, atol=1e-9):
-                robust = None  # the same plan again: its ways were just tried
-        if robust is None:
-            continue
-        todo = phase if phase == "tied" or "tied" in robust_done else "all"
-        again = _from_leader(pl, robust, gs, leader, iterations, "robust leader, ", phase=todo)
-        robust_done.update(("tied", "untied") if todo == "all" else (todo,))
-        if isinstance(again, Answer):
-            return again
-        best = _better(best, again)
+        return None
+
+    def robust_plan() -> Judged | None:
+        robust = L.plan_alone(pl, leader, own, iterations, "robust leader", robust=True)
+        if robust is not None and np.allclose(robust.inputs, first.inputs, rtol=0.0, atol=1e-9):
+            return None  # the same plan again: its ways were just tried
+        return robust
+
+    stopped = pl.limits.stop_reason
+    tied = _has_ties(pl, first, gs, leader)
+    if (got := ways(first, "", "tied")) is not None:
+        return got
+    robust = robust_plan() if tied and stopped() is None else None
+    if robust is not None and (got := ways(robust, "robust leader, ", "tied")) is not None:
+        return got
+    if stopped() is None and (got := ways(first, "", "untied")) is not None:
+        return got
+    if not tied and stopped() is None:
+        robust = robust_plan()  # without tied ways it waits for all of the first plan's ways
+    if robust is not None and stopped() is None:
+        if (got := ways(robust, "robust leader, ", "untied" if tied else "all")) is not None:
+            return got
     rob = f" (best true robustness {best.robustness:.3g})" if best is not None else ""
     return pl.answer(Truth.UNKNOWN, False,
                      f"no plan found with the leader first{rob}; this is not a proof of infeasibility", best,
