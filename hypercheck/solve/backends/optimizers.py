@@ -12,7 +12,7 @@ point itself, so an optimiser returns nothing. An optimiser may also end on its 
 * ``cma``: CMA-ES from the ``cma`` package (an optional extra), in the unit cube.
 
 Coordinates whose bounds are equal are held fixed (scipy's annealing refuses them).
-This module and ``scipy_de.py`` are the only importers of ``scipy.optimize``.
+This module, ``scipy_de.py`` and ``nlp.py`` (the polish's SLSQP) are the only importers of ``scipy.optimize``.
 """
 
 from __future__ import annotations

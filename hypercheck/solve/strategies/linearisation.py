@@ -27,6 +27,7 @@ from ..encode import Linearised, Margins, Reference
 from ..plan import EPS, Planner, evaluate_plan, relabelled
 from ..problem import Decision, Fixed, Instance, Judged, Problem
 from ..verdict import Truth
+from . import polish
 
 INITIAL_TRUST = 0.25  # initial trust-region half-width, as a fraction of each input's (and state's) range
 # The trust region's ratio test (actual over predicted improvement, on the true dynamics): below
@@ -58,6 +59,9 @@ CONVERGED = 1e-3
 # rate the iteration budget is not going to reach one (a local optimum below a plan's robustness).
 STALL_FRACTION = 0.01
 STALL_STEPS = 3
+# A linearisation that ends without a plan hands its best rollout to the polish on the true
+# dynamics (:mod:`.polish`); a test or a benchmark may turn it off.
+POLISH = True
 
 
 def _nonlinear_states(system: C.System) -> np.ndarray:
@@ -240,16 +244,29 @@ def nonlinear(pl: Planner, iterations: int) -> Answer:
             break
         if np.all(radius < SMALLEST_TRUST * width):
             break
+    how, after = "sequential linearisation", ""
+    reached = cur.robustness
+    if best is None and POLISH and polish.accepts(pl) and pl.limits.stop_reason() is None:
+        # The first-order model could go no further: a smooth ascent on the true dynamics may.
+        polished = polish.polish(pl, cur)
+        if polished is not None:
+            cur = polished[0]
+            how += f", polished on the true dynamics ({polished[1]} SLSQP iterations)"
+            after = f"; polished on the true dynamics to {cur.robustness:.3g}"
+            if pl.good(cur):
+                best = cur
+        else:
+            after = "; the polish on the true dynamics could not raise it"
     if best is not None:
-        return pl.answer(T.SAT, True, "plan found by sequential linearisation", best, linearised=True)
+        return pl.answer(T.SAT, True, f"plan found by {how}", best, linearised=True)
     if stalled >= STALL_STEPS:
         return pl.answer(T.UNKNOWN, False,
                          f"no plan found: for {STALL_STEPS} linearisation steps running the model could not go"
                          f" {STALL_FRACTION:.0%} of the way to a plan (stalled at true robustness"
-                         f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
+                         f" {reached:.3g}{after}); this is not a proof of infeasibility", cur, linearised=True)
     return pl.answer(T.UNKNOWN, False,
                      f"no plan found in {iterations} linearisation iterations (best true robustness"
-                     f" {cur.robustness:.3g}); this is not a proof of infeasibility", cur, linearised=True)
+                     f" {reached:.3g}{after}); this is not a proof of infeasibility", cur, linearised=True)
 
 
 def _inside_start(pl: Planner, x0: np.ndarray) -> Judged | None:
