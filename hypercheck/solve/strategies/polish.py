@@ -55,10 +55,14 @@ def critical(f: C.Formula, sigs: list[np.ndarray], T: int) -> tuple[float, list[
     rows: dict[Expr, np.ndarray] = {}
     memo: dict[tuple[int, int], tuple[float, list]] = {}
 
+    def lookup(x: C.Var) -> np.ndarray:
+        assert x.trace is not None  # a formula's variables name their trace
+        return sigs[x.trace][:, x.index]
+
     def signal(row: Expr) -> np.ndarray:
         if row not in rows:
             with np.errstate(all="ignore"):
-                v = np.asarray(evaluate(row, lambda x: sigs[x.trace][:, x.index]), dtype=float)
+                v = np.asarray(evaluate(row, lookup), dtype=np.float64)
             rows[row] = np.broadcast_to(v, (T,)) if v.ndim == 0 else v
         return rows[row]
 
@@ -68,10 +72,11 @@ def critical(f: C.Formula, sigs: list[np.ndarray], T: int) -> tuple[float, list[
     def greatest(kids):
         return max(kids, key=lambda k: k[0]) if kids else (-np.inf, [])
 
-    def go(g: C.Formula, t: int):
+    def go(g: C.Formula, t: int) -> tuple[float, list]:
         key = (id(g), t)
         if key in memo:
             return memo[key]
+        out: tuple[float, list]
         match g:
             case C.BoolConst(value):
                 out = (np.inf if value else -np.inf, [])
@@ -161,12 +166,12 @@ def polish(pl: Planner, cand: Judged) -> tuple[Judged, int] | None:
         if pl.limits.stop_reason() is not None:
             break
         xs, _S = rollout(z)
-        groups: dict[tuple[int, Expr], list[int]] = defaultdict(list)
+        times: dict[tuple[int, Expr], list[int]] = defaultdict(list)
         for k, inst in enumerate(problem.instances):
             _value, leaves = critical(body, inst.signals(xs), N + 1)
             for row, t in leaves:
-                groups[(k, row)].append(t)
-        groups = {key: np.unique(ts) for key, ts in groups.items()}
+                times[(k, row)].append(t)
+        groups: dict[tuple[int, Expr], np.ndarray] = {key: np.unique(ts) for key, ts in times.items()}
         memo: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
         def constraints(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,17 +187,19 @@ def polish(pl: Planner, cand: Judged) -> tuple[Judged, int] | None:
                 sigs = problem.instances[k].signals(xs)
                 sources = problem.instances[k].sources
 
-                def at(v: C.Var, sigs=sigs, ts=ts):
+                def at(v: C.Var, sigs=sigs, ts=ts) -> np.ndarray:
+                    assert v.trace is not None  # a formula's variables name their trace
                     return sigs[v.trace][ts, v.index]
 
                 with np.errstate(all="ignore"):
-                    v = np.broadcast_to(np.asarray(evaluate(row, at), dtype=float), ts.shape)
+                    v = np.broadcast_to(np.asarray(evaluate(row, at), dtype=np.float64), ts.shape)
                 g = np.zeros((len(ts), n_free))
                 for var, dv in rows_of(row):
+                    assert var.trace is not None  # a formula's variables name their trace
                     src = sources[var.trace]
                     if isinstance(src, Decision):
                         with np.errstate(all="ignore"):
-                            c = np.broadcast_to(np.asarray(evaluate(dv, at), dtype=float), ts.shape)
+                            c = np.broadcast_to(np.asarray(evaluate(dv, at), dtype=np.float64), ts.shape)
                         g += c[:, None] * S[src.index, ts, var.index]
                 vals.append(v)
                 jac.append(g)
