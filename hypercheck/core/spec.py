@@ -113,8 +113,8 @@ class Quantifier:
 
 class ObjectiveTermKind(Enum):
     ROBUSTNESS = "robustness"  # robustness of ``formula`` (the body when None)
-    PATHLENGTH = "pathlength"  # sum over t of ||y[t+1]-y[t]|| for the rows in ``exprs``
-    EFFORT = "effort"  # sum over t of ||u[t]|| for the inputs in ``inputs``
+    PATHLENGTH = "pathlength"  # sum over t of ||y[t+1]-y[t]|| (or its square) for the rows in ``exprs``
+    EFFORT = "effort"  # sum over t of ||u[t]|| (or its square) for the inputs in ``inputs``
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +122,7 @@ class ObjectiveTerm:
     coef: float
     kind: ObjectiveTermKind
     trace: int | None = None
-    norm: Literal["1", "inf"] = "1"
+    norm: Literal["1", "2", "inf", "squared"] = "1"  # per step: L1, Euclidean, max, squared Euclidean
     exprs: tuple[Expr, ...] = ()  # PATHLENGTH: the output rows (Var with trace set)
     inputs: tuple[int, ...] = ()  # EFFORT: input indices
     formula: Formula | None = None  # ROBUSTNESS of a subformula

@@ -110,6 +110,9 @@ def _init_text(spec: C.Spec) -> str:
     return ", ".join(parts)
 
 
+_NORM_NAMES = {"1": "L1", "2": "L2", "inf": "Linf", "squared": "L2 squared"}
+
+
 def _objective_text(spec: C.Spec) -> str:
     obj = spec.objective
     parts = []
@@ -117,7 +120,7 @@ def _objective_text(spec: C.Spec) -> str:
     for t in obj.terms:
         what = t.kind.value
         if t.trace is not None:
-            what += f"({spec.trace_names[t.trace]}, {'L1' if t.norm == '1' else 'Linf'})"
+            what += f"({spec.trace_names[t.trace]}, {_NORM_NAMES[t.norm]})"
         elif t.formula is not None:
             what += "(subformula)"
         c = sign * t.coef
@@ -223,11 +226,17 @@ def _optimality(outcome: SynthOutcome) -> str:
     """How optimal a plan's objective is known to be."""
     if outcome.status is not SynthStatus.PLAN or outcome.optimal is None:
         return ""
+    oa = ""
+    if outcome.cuts or outcome.gap is not None:
+        rel = outcome.relative_gap
+        proved = "" if outcome.gap is None else (
+            f"proved gap {outcome.gap:.2g}" + ("" if rel is None else f", {rel:.2g} relative") + "; ")
+        oa = f" ({proved}outer approximation of the convex cost: {outcome.cuts} tangent cut(s))"
     if not outcome.optimal:
-        return ", not proved optimal"
+        return ", not proved optimal" + oa
     # The claim's exact set: plans at or above the floor the MILP held them to (a plan that holds
     # only on a boundary, robustness 0, is not in it and may cost less).
-    return f", optimal within the MIP gap among plans of robustness >= {outcome.optimal_floor:.3g}"
+    return f", optimal within the MIP gap among plans of robustness >= {outcome.optimal_floor:.3g}" + oa
 
 
 def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False) -> None:

@@ -31,7 +31,8 @@ def _solve(r) -> dict:
     return {"phase": r.phase, "status": r.status.value, "seconds": r.seconds, "encode_seconds": r.encode_seconds,
             "validate_seconds": r.validate_seconds, "variables": r.size.get("variables"),
             "binaries": r.size.get("binaries"), "rows": r.size.get("rows"), "value": _num(r.value),
-            "true_robustness": _num(r.true_robustness), "accepted": r.accepted, "nodes": r.nodes}
+            "true_robustness": _num(r.true_robustness), "accepted": r.accepted, "nodes": r.nodes,
+            "cuts": r.cuts, "gap": _num(r.gap)}
 
 
 def _traces(out) -> dict:
@@ -94,6 +95,9 @@ def synth_document(out) -> dict:
         "robust": out.robust,
         "objective": _num(out.objective),
         "optimal": out.optimal,
+        "gap": _num(out.gap),
+        "relative_gap": _num(out.relative_gap),
+        "cuts": out.cuts,
         "min_robustness": out.min_robustness,
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
         **_solver_fields(out),

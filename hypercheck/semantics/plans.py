@@ -81,7 +81,13 @@ def objective_value(obj: C.Objective | None, traces: dict[int, Trace], robustnes
             steps = np.abs(np.diff(ys, axis=0))
         else:
             steps = np.abs(tr.inputs[:, list(term.inputs)])
-        per = steps.sum(axis=1) if term.norm == "1" else steps.max(axis=1, initial=0.0)
+        if term.norm == "1":
+            per = steps.sum(axis=1)
+        elif term.norm == "inf":
+            per = steps.max(axis=1, initial=0.0)
+        else:
+            per = np.einsum("tk,tk->t", steps, steps)
+            per = per if term.norm == "squared" else np.sqrt(per)
         total += term.coef * float(per.sum())
     return total
 

@@ -52,6 +52,10 @@ class SolveRecord:
     big_m: tuple[float, float] = (0.0, 0.0)  # (largest, median) big-M of this MILP
     validate_seconds: float = 0.0  # decoding, re-simulation and the monitor's check of its plan
     nodes: int | None = None  # branch-and-bound nodes the solver explored (None: not a MIP, or not solved)
+    # Convex cost terms by outer approximation: the tangent cuts its re-solves added, and the
+    # proved gap (absolute) between the solution's true cost and the lower bound (None: no bound).
+    cuts: int = 0
+    gap: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,6 +73,7 @@ class Answer:
     exact: bool
     reasons: tuple[str, ...] = ()  # the account of the answer: why it is not exact, or not given
     optimal: bool = False
+    not_optimal: str = ""  # why a plan whose solver said optimal is not claimed so (--confirm disagreed)
     # Evidence of CEGIS: traces by prefix position (a plan and its companions, a counterexample,
     # or the best candidate reached); how a counterexample check decided; a counterexample's
     # robustness of the body.

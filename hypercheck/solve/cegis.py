@@ -224,7 +224,8 @@ class Cegis:
                                  restriction=restriction)
             out = solved[0]
             if out.truth is Truth.SAT:
-                return Answer(truth=Truth.SAT, exact=True, traces=self._traces(solved, b0), optimal=out.optimal)
+                return Answer(truth=Truth.SAT, exact=True, traces=self._traces(solved, b0), optimal=out.optimal,
+                              not_optimal=out.not_optimal)
             if out.truth is Truth.UNSAT:
                 return Answer(truth=Truth.UNSAT, exact=out.exact, reasons=() if out.exact else out.reasons)
             # No verdict; the best traces tried are kept so that reports can show what was reached

@@ -107,7 +107,8 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         message=words.message, names=names, roles=roles, inputs=inputs, traces=traces,
                         robustness=rob, cost=cost, solves=tuple(eng.solves), linearised=eng.linearised,
                         big_m=big_m, seconds=_timings(spec, eng, total), rounds=tuple(eng.rounds),
-                        reasons=tuple(d.reasons), warnings=warnings, optimal=optimal,
+                        reasons=tuple(d.reasons) + ((d.not_optimal,) if plan and d.not_optimal else ()),
+                        warnings=warnings, optimal=optimal,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall)
 

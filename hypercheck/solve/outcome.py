@@ -138,6 +138,23 @@ class SynthOutcome:
         return self.robustness is not None and self.robustness > 0
 
     @property
+    def cuts(self) -> int:
+        """Tangent cuts the outer approximation of the objective's convex terms added, over every solve."""
+        return sum(r.cuts for r in self.solves)
+
+    @property
+    def gap(self) -> float | None:
+        """The proved gap (absolute) of the last solve with convex cost terms (None: none had a bound)."""
+        return next((r.gap for r in reversed(self.solves) if r.gap is not None), None)
+
+    @property
+    def relative_gap(self) -> float | None:
+        """:attr:`gap` relative to the cost (None without a gap, or at cost 0)."""
+        if self.gap is None or not self.cost:
+            return None
+        return self.gap / abs(self.cost)
+
+    @property
     def optimal_floor(self) -> float:
         """The least robustness of the plans an ``optimal`` claim is about (``min_robustness`` lifted by 1e-6)."""
         return margin_floor(self.min_robustness)

@@ -26,14 +26,24 @@ from ..semantics.plans import judge
 from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import stack
 from .answer import Answer, SolveRecord
-from .backends import Hint, MILPResult, SolverBackend, SolveStatus
-from .encode import EXACT, Encoding, Mode, encode, formula_is_affine
+from .backends import Confirmed, Hint, MILPResult, SolverBackend, SolveStatus
+from .encode import EXACT, Encoding, Mode, convex, encode, formula_is_affine
 from .limits import Limits, stop_requested
 from .problem import Decision, Fixed, Instance, Judged, Problem
 from .progress import Event, emit
 from .verdict import RecordStatus, Truth
 
 EPS = tolerances.MARGIN  # margins closer to zero than this are boundary cases, not verdicts
+# Outer approximation of convex cost terms (Planner._outer_approximation): the loop proves half the
+# spec's relative MIP gap (at least OA_MIN_GAP), or an absolute gap of OA_ABS_GAP for a cost near 0
+# (HiGHS's own absolute MIP gap is 1e-6), adds a tangent where a solution's epigraph lies more than
+# OA_CUT_TOL (relative) below the true value, and stops after OA_MAX_ROUNDS solves
+# (OA_STEP_ROUNDS for a linearised step).
+OA_MIN_GAP = 1e-9
+OA_ABS_GAP = 1e-7
+OA_CUT_TOL = 1e-10
+OA_MAX_ROUNDS = 200
+OA_STEP_ROUNDS = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +69,11 @@ class Pending:
     res: MILPResult
     encode_seconds: float
     by_bounds: bool  # the encoder found the body false from the bounds alone: nothing was solved
+    # Outer approximation of the convex cost terms (encode/convex.py): the tangent cuts added by
+    # the re-solves, and the gap proved between the plan's true cost and the MILP's lower bound.
+    cuts: int = 0
+    gap: float | None = None
+    disagreement: str | None = None  # --confirm: why the second solver does not confirm the optimum
 
 
 
@@ -177,8 +192,99 @@ class Planner:
         limits = self.limits
         if nodes is not None and (limits.node_limit is None or nodes < limits.node_limit):
             limits = dataclasses.replace(limits, node_limit=nodes)
+        if enc.convex:
+            return self._outer_approximation(phase, enc, hint, limits, t_enc, exact=mode.proves)
         return Pending(phase, enc, self.backend_solve(enc, hint, exact=mode.proves, limits=limits), t_enc,
                        by_bounds=False)
+
+    def _outer_approximation(self, phase: str, enc: Encoding, hint: Hint | None, limits: Limits, t_enc: float, *,
+                             exact: bool) -> Pending:
+        """Solve a MILP with convex cost terms: re-solve with the tangents at each solution until the gap is proved.
+
+        Every MILP of the loop relaxes the true problem (its cuts are tangents of convex
+        functions), so each bound is a lower bound of the true optimum; each solution, its
+        epigraph columns raised to the true values (``convex.lift``), is a true solution at its
+        true cost. The loop ends when the best true cost is within half the MIP gap of the best
+        bound (each MILP solved to a quarter of it): only then is the result ``optimal``. A linearised step (``exact`` False) needs a good step, not an
+        optimum: it stops after ``OA_STEP_ROUNDS`` rounds.
+        """
+        terms = enc.convex
+        rel = max(limits.mip_gap, OA_MIN_GAP)
+        inner = dataclasses.replace(limits, mip_gap=rel / 4)
+        milp = enc.milp
+        best_x, best, bound = None, np.inf, -np.inf
+        cuts, rounds, seconds, nodes = 0, 0, 0.0, 0
+        last: MILPResult | None = None
+        proved = False
+        while True:
+            current = dataclasses.replace(enc, milp=milp)
+            res = self.backend_solve(current, hint, exact=exact, limits=inner)
+            rounds += 1
+            seconds += res.seconds
+            nodes += res.nodes or 0
+            last = res
+            if not res.has_solution:
+                break
+            assert res.x is not None
+            x = convex.lift(terms, res.x)
+            cost = float(milp.c @ x + milp.c0)
+            if cost < best:
+                best, best_x = cost, x
+            if res.bound is not None and res.status is SolveStatus.OPTIMAL:
+                bound = max(bound, float(res.bound))
+            elif res.status is SolveStatus.OPTIMAL and res.objective is not None:
+                bound = max(bound, float(res.objective))
+            if res.status is SolveStatus.OPTIMAL and best - bound <= max(rel / 2 * abs(best), OA_ABS_GAP):
+                proved = True
+                break
+            new = convex.cuts(terms, res.x, milp.n_vars, OA_CUT_TOL * max(abs(best), 1.0))
+            if new is None or (not exact and rounds >= OA_STEP_ROUNDS) or rounds >= OA_MAX_ROUNDS:
+                break
+            if self.limits.stop_reason() is not None:
+                break
+            milp = convex.with_rows(milp, *new)
+            cuts += new[1].shape[0]
+            hint = Hint(start=x) if hint is None or hint.start_only else dataclasses.replace(hint, start=x)
+        final = dataclasses.replace(enc, milp=milp)
+        assert last is not None
+        if best_x is None:  # no solution in any round: the first round's answer is the answer
+            return Pending(phase, final, last, t_enc, by_bounds=False, cuts=cuts)
+        if proved:
+            status = SolveStatus.OPTIMAL
+        elif last.status in (SolveStatus.TIME_LIMIT, SolveStatus.INTERRUPTED, SolveStatus.TARGET):
+            status = last.status
+        else:
+            status = SolveStatus.FEASIBLE
+        gap = best - bound if np.isfinite(bound) else None
+        res = MILPResult(status, best_x, best, bound if np.isfinite(bound) else None,
+                         None if gap is None or best == 0 else gap / abs(best), seconds,
+                         f"outer approximation: {rounds} solve(s), {cuts} tangent cut(s)", nodes)
+        return Pending(phase, final, checked(milp, res, self.backend.name), t_enc, by_bounds=False, cuts=cuts,
+                       gap=gap)
+
+    def confirmed_optimum(self, pending: Pending) -> Pending:
+        """``pending``, or under ``--confirm`` its optimum as the second solver sees it.
+
+        An optimal solve of an objective is solved again by the second solver (SCIP), with the
+        convex cost terms stated exactly. If it disagrees, the plan stands (it is validated on
+        the true dynamics either way) but not its optimality: the status becomes ``feasible``
+        and ``disagreement`` says why.
+        """
+        res = pending.res
+        if not isinstance(self.backend, Confirmed) or res.status is not SolveStatus.OPTIMAL or res.objective is None:
+            return pending
+        bound = res.bound if res.bound is not None else res.objective
+        try:
+            why = self.backend.confirm_optimum(pending.enc.milp, pending.enc.convex, res.objective, bound,
+                                               self.limits.mip_gap, self.limits)
+        except SolverError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the second solver's own failure is reported, never a verdict
+            raise SolverError(f"the {self.backend.second.name} solver failed: {type(exc).__name__}: {exc}") from exc
+        if why is None:
+            return pending
+        return dataclasses.replace(pending, res=dataclasses.replace(res, status=SolveStatus.FEASIBLE),
+                                   disagreement=why)
 
     def backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True,
                       limits: Limits | None = None) -> MILPResult:
@@ -216,19 +322,19 @@ class Planner:
                               encode_seconds=pending.encode_seconds, size=enc.milp.size(), value=res.objective,
                               true_robustness=None if cand is None else cand.robustness, accepted=accepted,
                               note=note or "", big_m=enc.milp.big_m, validate_seconds=validate_seconds,
-                              nodes=res.nodes)
+                              nodes=res.nodes, cuts=pending.cuts, gap=pending.gap if res.has_solution else None)
         self.solves.append(rec)
         if cand is not None:
             emit(Event("solve", rec.phase, cand.robustness, rec.seconds))
 
     def answer(self, truth: Truth, exact: bool, message: str, cand: Judged | None = None,
                linearised: bool = False, optimal: bool = False, boundary: bool = False,
-               refinements: int | None = None, solution: Pending | None = None) -> Answer:
+               refinements: int | None = None, solution: Pending | None = None, not_optimal: str = "") -> Answer:
         """The answer; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
         sol = None if solution is None or solution.res.x is None else (solution.enc, solution.res.x)
         return Answer(truth=truth, exact=exact, reasons=(message,), judged=cand, solves=tuple(self.solves),
                       linearised=linearised, big_m=self.big_m, optimal=optimal, boundary=boundary,
-                      refinements=refinements, solution=sol)
+                      refinements=refinements, solution=sol, not_optimal=not_optimal)
 
     def good(self, cand: Judged) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""

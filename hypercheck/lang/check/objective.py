@@ -51,8 +51,7 @@ def objective(scope: Scope, od: A.ObjectiveDecl, env, body: C.Formula | None) ->
                 scope.fail("the objective must be linear: it can only be divided by a constant", n.span)
             case A.Arith("^", _, _):
                 scope.fail("the objective must be linear: powers are not", n.span,
-                           "the seed's squared step length is replaced by pathlength (L1 or inf norm);"
-                           " see docs/language.md")
+                           "the seed's squared step length is pathlength(a.pos, squared); see docs/language.md")
         if is_const_node(scope, n):
             constant += scale * const(scope, n)
             return
@@ -115,19 +114,21 @@ def objective_term(scope: Scope, n, coef, env, body) -> C.ObjectiveTerm:
             return C.ObjectiveTerm(coef, K.ROBUSTNESS, formula=sub)
         case A.Call(A.Name("pathlength" | "effort") as f, args):
             if not 1 <= len(args) <= 2:
-                scope.fail(f"{f.id}(signal) or {f.id}(signal, norm) with norm 1 or inf", n.span)
+                scope.fail(f"{f.id}(signal) or {f.id}(signal, norm) with norm 1, 2, inf or squared", n.span)
             norm = "1"
             if len(args) == 2:
                 a = args[1]
-                if isinstance(a, A.Name) and a.id == "inf":
-                    norm = "inf"
-                elif isinstance(a, A.Number) and a.value == 1:
-                    norm = "1"
+                if isinstance(a, A.Name) and a.id in ("inf", "squared"):
+                    norm = a.id
+                elif isinstance(a, A.Number) and a.value in (1, 2):
+                    norm = "1" if a.value == 1 else "2"
                 else:
-                    scope.fail("the norm must be 1 or inf", a.span)
+                    scope.fail("the norm must be 1, 2, inf or squared", a.span,
+                               "squared is the sum of squared Euclidean norms, the seed paper's step cost")
             return signal_term(scope, f.id, args[0], coef, norm, env)
     scope.fail(f"unknown objective term '{expr_text(n)}'", n.span,
-               "terms are robustness, robustness(formula), pathlength(a.out[, inf]) and effort(a[.input][, inf])")
+               "terms are robustness, robustness(formula), pathlength(a.out[, norm]) and effort(a[.input][, norm]),"
+               " with norm 1, 2, inf or squared")
 
 
 def signal_term(scope: Scope, kind, arg, coef, norm, env) -> C.ObjectiveTerm:

@@ -38,5 +38,34 @@ class Confirmed(SolverBackend):
                           f"the solvers disagree: {self.primary.name} says infeasible, {self.second.name} says"
                           f" {other.status.value} ({other.message})", None)
 
+    def confirm_optimum(self, problem: MILP, terms, cost: float, bound: float, gap: float,
+                        limits: Limits) -> str | None:
+        """Whether ``second`` agrees that ``cost`` is optimal within ``gap`` (relative) above ``bound``.
+
+        ``problem`` is the MILP before any cut of the outer approximation, and ``terms`` its
+        convex cost terms, which the second solver states exactly (``solve_convex``). It agrees
+        when its optimum lies within the gap of the claimed cost and its own solutions and bound
+        do not contradict ``bound``: a solution below ``bound`` shows the bound false, a bound
+        above ``cost`` shows the cost no solution's. None: it agrees (or it could not decide, and
+        then the claim stands on the first solver alone, said by the caller); else why not.
+        """
+        other = self.second.solve_convex(problem, terms, limits)  # type: ignore[attr-defined]
+        if not other.has_solution or other.objective is None:
+            return None if other.status is not SolveStatus.INFEASIBLE else (
+                f"the solvers disagree: {self.primary.name} found a plan of cost {cost:.9g}, {self.second.name}"
+                f" says the problem is infeasible ({other.message})")
+        scale = max(abs(cost), 1e-6)
+        slack = gap * scale + 1e-6 * scale
+        if other.objective < bound - slack:
+            self.disagreements += 1
+            return (f"the solvers disagree: {self.primary.name} proved a lower bound of {bound:.9g},"
+                    f" {self.second.name} found a solution of cost {other.objective:.9g} ({other.message})")
+        if other.bound is not None and other.bound > cost + slack:
+            self.disagreements += 1
+            return (f"the solvers disagree: {self.primary.name} claims cost {cost:.9g}, {self.second.name}"
+                    f" proved a lower bound of {other.bound:.9g} ({other.message})")
+        self.confirmed += 1
+        return None
+
     def feasible_point(self, A, b, lo, hi):
         return self.primary.feasible_point(A, b, lo, hi)

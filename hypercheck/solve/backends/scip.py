@@ -99,9 +99,53 @@ class Scip(SolverBackend):
         return m, xs
 
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
+        return self._solve(problem, limits, (), self.exact)
+
+    def solve_convex(self, problem: MILP, terms, limits: Limits) -> MILPResult:
+        """The MILP with its convex cost terms stated exactly (a MIQP or MISOCP): ``s_t >= f(d_t)``.
+
+        ``terms`` are :class:`~hypercheck.solve.encode.convex.ConvexTerm`; each epigraph column
+        gets the constraint ``s_t >= ||d_t||^2`` (``squared``) or ``s_t^2 >= ||d_t||^2`` with
+        ``s_t >= 0`` (``2``, a second-order cone), which SCIP solves as nonlinear constraints.
+        Floating point: SCIP's exact mode does not take nonlinear constraints.
+        """
+        return self._solve(problem, limits, tuple(terms), False)
+
+    def _solve(self, problem: MILP, limits: Limits, terms: tuple, exact: bool) -> MILPResult:
+        """Solve, and check SCIP's solution against ``problem``: one that does not check is solved again
+        without presolving, and if that one does not check either, the answer is numerical trouble.
+
+        SCIP 10.0's presolving returned, on a well-scaled 419-variable MILP of hypercheck's
+        (EitherOr's objective phase), an "optimal" solution with fractional binaries that its own
+        check accepted, at a cost below the true optimum; without presolving it solved the MILP
+        right. A solution that is not one of the MILP's is never handed on.
+        """
         t0 = time.perf_counter()
-        exact = self.exact
+        res = self._once(problem, limits, terms, exact, presolve=True)
+        note = ""
+        if res.x is not None and problem.check_solution(res.x, res.objective) is not None:
+            why = problem.check_solution(res.x, res.objective)
+            res = self._once(problem, limits, terms, exact, presolve=False)
+            note = f"; its presolved solution did not check ({why}): solved again without presolving"
+            if res.x is not None and problem.check_solution(res.x, res.objective) is not None:
+                why = problem.check_solution(res.x, res.objective)
+                return MILPResult(SolveStatus.NUMERICAL, None, None, None, None, time.perf_counter() - t0,
+                                  f"{res.message}{note}, and that solution did not check either ({why})", res.nodes)
+        return MILPResult(res.status, res.x, res.objective, res.bound, None, time.perf_counter() - t0,
+                          res.message + note, res.nodes)
+
+    def _once(self, problem: MILP, limits: Limits, terms: tuple, exact: bool, *, presolve: bool) -> MILPResult:
         m, xs = self._model(problem, limits, exact)
+        if not presolve:
+            m.setPresolve(self._scip.SCIP_PARAMSETTING.OFF)
+        q = self._scip.quicksum
+        for term in terms:
+            for t in range(len(term.epigraph)):
+                comps = [q(float(v) * xs[int(c)] for c, v in zip(term.cols[t, k], term.vals[t, k]) if v != 0.0)
+                         for k in range(term.cols.shape[1])]
+                sq = q(e * e for e in comps)
+                s = xs[int(term.epigraph[t])]
+                m.addCons(s >= sq if term.norm == "squared" else s * s >= sq)
         m.optimize()
         word = m.getStatus()
         status = _STATUS.get(word)
@@ -110,10 +154,14 @@ class Scip(SolverBackend):
         has = m.getNSols() > 0 and status is not SolveStatus.INFEASIBLE
         x = np.array([m.getVal(v) for v in xs]) if has else None
         obj = float(m.getObjVal()) + problem.c0 if has else None
-        bound = float(m.getDualbound()) + problem.c0 if problem.n_integer and status is SolveStatus.OPTIMAL else None
-        mode = "exact rational" if exact else "; ".join(x for x in ("floating point", self.exact_note) if x)
-        return MILPResult(status, x, obj, bound, None, time.perf_counter() - t0, f"SCIP ({mode}): {word}",
-                          int(m.getNNodes()))
+        bound = None
+        if status is SolveStatus.OPTIMAL and (problem.n_integer or terms):
+            bound = float(m.getDualbound()) + problem.c0
+        if terms:
+            mode = "floating point, nonlinear constraints"
+        else:
+            mode = "exact rational" if exact else "; ".join(x for x in ("floating point", self.exact_note) if x)
+        return MILPResult(status, x, obj, bound, None, 0.0, f"SCIP ({mode}): {word}", int(m.getNNodes()))
 
     def feasible_point(self, A, b, lo, hi):
         raise SolverError("the SCIP backend only confirms MILP infeasibility")

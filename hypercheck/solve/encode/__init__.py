@@ -96,6 +96,9 @@ class Encoding:
     # The variables of each part of the model that a related model may share: ("trace", d), a
     # decision trace's own dynamics variables; ("instance", i), the formula variables of instance i.
     layout: dict = field(default_factory=dict)
+    # The objective's convex terms (``2`` and ``squared`` norms): their epigraph columns hold only
+    # tangent cuts, and the planner's loop of re-solves adds more (:mod:`.convex`).
+    convex: tuple = ()
 
     def start_from(self, previous: "Encoding", x: np.ndarray, keys) -> np.ndarray:
         """A partial start for this MILP: ``x`` (a solution of ``previous``) on the sections ``keys``, NaN elsewhere.
@@ -161,7 +164,7 @@ def encode(problem: Problem, *, mode: Mode = EXACT, margins: Margins = Margins()
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon, reference)
     return Encoding(ctx.builder.build(), problem.n_decision, spec.horizon, spec.system, ctx.infeasible, nodes,
-                    dict(ctx.builder.sections))
+                    dict(ctx.builder.sections), tuple(ctx.convex))
 
 
 def formula_is_affine(f: C.Formula) -> bool:

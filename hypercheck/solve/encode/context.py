@@ -80,6 +80,7 @@ class Context:
         self.builder = Builder()
         self.infeasible: str | None = None
         self.formulation = formulation
+        self.convex: list = []  # the objective's convex terms (encode/convex.py), for outer approximation
 
     def infeasible_because(self, why: str) -> None:
         """Record ``why`` the formula cannot hold, unless an earlier stage already found a reason."""

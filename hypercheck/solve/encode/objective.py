@@ -9,6 +9,7 @@ from ...core.expr import linear_form
 from ...errors import EncodingError
 from ..problem import Decision, Instance
 from .context import Context, Reference
+from .convex import ConvexTerm, tangent
 from .dynamics import StateVars
 from .formula import add_subformula
 from .margins import add_free_margin
@@ -89,6 +90,9 @@ def _norm_term(ctx: Context, term: C.ObjectiveTerm, states: StateVars, d: int, r
             cols = np.concatenate([xc[1:, [i for i, _ in cs]], xc[:-1, [i for i, _ in cs]]], axis=1)
             vals = np.concatenate([np.array([c for _, c in cs]), -np.array([c for _, c in cs])])
             diffs.append((cols, np.broadcast_to(vals, cols.shape)))
+    if term.norm in ("2", "squared"):
+        _convex_term(ctx, term, diffs, N)
+        return
     if term.norm == "1":
         for cols, vals in diffs:
             s = b.add_vars(N, 0.0, np.inf)
@@ -99,6 +103,64 @@ def _norm_term(ctx: Context, term: C.ObjectiveTerm, states: StateVars, d: int, r
         for cols, vals in diffs:
             _abs_rows(ctx, s, cols, vals)
         b.add_objective(s, term.coef)
+
+
+def _convex_term(ctx: Context, term: C.ObjectiveTerm, diffs, N: int) -> None:
+    """``coef * sum_t f(d_t)`` by epigraph columns above tangents of ``f`` (:mod:`.convex`).
+
+    ``squared`` is separable, ``sum_k d_t[k]^2``: each component gets its own epigraph of
+    ``d^2`` (one-dimensional tangents close the gap much faster than tangents of the whole
+    vector), with first tangents at a grid over the component's range (``SQUARED_GRID``). The
+    Euclidean norm ``2`` is one epigraph per step, with first tangents at the unit vectors
+    ``+-e_k`` (``s_t >= |d_t[k]|``: exact for one component) and, for two, at the diagonals.
+    The loop of re-solves adds the other tangents where a solution needs them.
+    """
+    b = ctx.builder
+    m = len(diffs)
+    J = max(cols.shape[1] for cols, _ in diffs)
+    cols = np.zeros((N, m, J), dtype=np.int64)
+    vals = np.zeros((N, m, J))
+    for k, (c, v) in enumerate(diffs):
+        cols[:, k, :c.shape[1]] = c
+        vals[:, k, :c.shape[1]] = v
+    if term.norm == "squared":
+        parts = [(cols[:, k:k + 1], vals[:, k:k + 1]) for k in range(m)]
+    else:
+        parts = [(cols, vals)]
+    for pc, pv in parts:
+        s = np.asarray(b.add_vars(N, 0.0, np.inf))
+        cterm = ConvexTerm(term.norm, term.coef, s, pc, pv, term.kind.value)
+        width = pc.shape[1]
+        if term.norm == "squared":
+            lo, hi = _component_range(b, pc[:, 0], pv[:, 0])
+            points = [np.array([a]) for a in np.unique(np.concatenate([np.linspace(lo, hi, SQUARED_GRID), [0.0]]))]
+        else:
+            points = [sign * np.eye(width)[k] for k in range(width) for sign in (1.0, -1.0)]
+            if width == 2:
+                points += [np.array([a, c]) / np.sqrt(2.0) for a in (1.0, -1.0) for c in (1.0, -1.0)]
+        for p in points:
+            g, rhs = tangent(term.norm, p)
+            rc = np.concatenate([s[:, None], pc.reshape(N, -1)], axis=1)
+            rv = np.concatenate([np.ones((N, 1)), -(g[None, :, None] * pv).reshape(N, -1)], axis=1)
+            b.add_rows(rc, rv, rhs, np.inf)
+        ctx.convex.append(cterm)
+        b.add_objective(s, term.coef)
+
+
+SQUARED_GRID = 9  # first tangents of a squared component: this many points over its range (and 0)
+SQUARED_SPAN = 4.0  # a component whose range is unbounded, or wider, gets its grid over [-SPAN, SPAN]
+
+
+def _component_range(b, cols: np.ndarray, vals: np.ndarray) -> tuple[float, float]:
+    """Where ``sum_j vals[t, j] x[cols[t, j]]`` can lie for every step, from the columns' bounds (clipped)."""
+    lb, ub = b.bounds_of(cols)
+    lo = np.where(vals >= 0, vals * lb, vals * ub).sum(axis=1)
+    hi = np.where(vals >= 0, vals * ub, vals * lb).sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        lo_all, hi_all = float(np.nanmin(lo)), float(np.nanmax(hi))
+    lo_all = max(lo_all, -SQUARED_SPAN) if np.isfinite(lo_all) else -SQUARED_SPAN
+    hi_all = min(hi_all, SQUARED_SPAN) if np.isfinite(hi_all) else SQUARED_SPAN
+    return (lo_all, hi_all) if lo_all < hi_all else (-SQUARED_SPAN, SQUARED_SPAN)
 
 
 def _abs_rows(ctx: Context, s: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:

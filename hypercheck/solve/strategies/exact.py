@@ -133,26 +133,29 @@ def linear(pl: Planner) -> Answer:
     best_solve = first
     # Phase 1 is the whole answer for 'maximize robustness': its margin is the body's robustness.
     optimum = optimal and pl.problem.objective is not None
+    not_optimal = ""
     if pl.needs_second_phase():
         # Phase 2: the objective, over the plans whose robustness (one margin shared by every
         # row, equalities included: the body's robustness) is at least the floor.
         floor = min(margin_floor(want), rho)
-        second = pl.solve("objective", margins=Margins("shared", floor), phase_one=False)
+        second = pl.confirmed_optimum(pl.solve("objective", margins=Margins("shared", floor), phase_one=False))
         optimum = False
         if second.res.has_solution:
             cand2, t_val = pl.evaluate(second)
             kept = pl.good(cand2)
-            pl.record(second, cand2, t_val, note="" if kept else "plan failed validation; kept the phase-1 plan")
+            pl.record(second, cand2, t_val, note=second.disagreement or (
+                "" if kept else "plan failed validation; kept the phase-1 plan"))
             if kept:
                 best, best_solve = cand2, second
                 optimum = second.res.status is SolveStatus.OPTIMAL
+                not_optimal = f"not proved optimal: {second.disagreement}" if second.disagreement else ""
         else:
             pl.record(second)
     if not pl.good(best):
         return pl.answer(T.UNKNOWN, False,
                          f"the solver's plan does not satisfy the formula on the true dynamics"
                          f" (true robustness {best.robustness:.3g})")
-    return pl.answer(T.SAT, True, "plan found", best, optimal=optimum, solution=best_solve)
+    return pl.answer(T.SAT, True, "plan found", best, optimal=optimum, solution=best_solve, not_optimal=not_optimal)
 
 
 def _boundary_plan(pl: Planner, cand: Judged, solution: Pending) -> Answer:
