@@ -70,8 +70,8 @@ def run_hypercheck(spec, limit):
     from hypercheck import api
 
     out, cpu, wall = timed(lambda: api.synth(spec, time_limit=limit, mip_gap=GAP))
-    return {"objective": out.objective, "gap": out.relative_gap, "optimal": out.optimal, "cpu": cpu, "wall": wall,
-            "note": f"{out.cuts} cuts, {len(out.solves)} solves"}
+    return {"objective": out.objective, "true": out.objective, "gap": out.relative_gap, "optimal": out.optimal,
+            "cpu": cpu, "wall": wall, "note": f"{out.cuts} cuts; the objective is the cost on the plan's traces"}
 
 
 def run_scip(spec, milp, terms, limit):
@@ -81,11 +81,15 @@ def run_scip(spec, milp, terms, limit):
     scip = Scip()
     lim = Limits.of(spec.options, solve_time_limit=limit, mip_gap=GAP)
     res, cpu, wall = timed(lambda: scip.solve_convex(milp, terms, lim))
-    gap = None
+    gap = true = None
+    if res.x is not None:
+        from hypercheck.solve.encode.convex import true_objective
+
+        true = true_objective(milp, terms, res.x)
     if res.objective is not None and res.bound is not None and res.objective:
         gap = (res.objective - res.bound) / abs(res.objective)
-    return {"objective": res.objective, "gap": gap, "optimal": res.status.value == "optimal", "cpu": cpu,
-            "wall": wall, "note": res.message}
+    return {"objective": res.objective, "true": true, "gap": gap, "optimal": res.status.value == "optimal",
+            "cpu": cpu, "wall": wall, "note": res.message}
 
 
 def run_gurobi(milp, terms, limit):
@@ -121,9 +125,15 @@ def run_gurobi(milp, terms, limit):
     try:
         _, cpu, wall = timed(m.optimize)
     except gp.GurobiError as exc:  # the size-limited licence
-        return {"objective": None, "gap": None, "optimal": False, "cpu": None, "wall": None, "note": str(exc)}
+        return {"objective": None, "true": None, "gap": None, "optimal": False, "cpu": None, "wall": None,
+                "note": str(exc)}
     has = m.SolCount > 0
-    return {"objective": m.ObjVal if has else None, "gap": m.MIPGap if has else None,
+    true = None
+    if has:
+        from hypercheck.solve.encode.convex import true_objective
+
+        true = true_objective(milp, terms, np.asarray(x.X))
+    return {"objective": m.ObjVal if has else None, "true": true, "gap": m.MIPGap if has else None,
             "optimal": m.Status == gp.GRB.OPTIMAL, "cpu": cpu, "wall": wall,
             "note": f"status {m.Status}, {int(m.NodeCount)} nodes"}
 
@@ -154,12 +164,13 @@ def run_stlpy(name, T, limit):
             solver.model.Params.TimeLimit = limit
             (_, u, _, _), cpu, wall = timed(solver.Solve)
     except gp.GurobiError as exc:
-        return {"objective": None, "gap": None, "optimal": False, "cpu": None, "wall": None, "note": str(exc)}
+        return {"objective": None, "true": None, "gap": None, "optimal": False, "cpu": None, "wall": None,
+                "note": str(exc)}
     m = solver.model
     has = m.SolCount > 0
     # stlpy's cost sums u_t' R u_t over t = 0..T (its last input reaches no state; it is 0 at the optimum).
-    return {"objective": m.ObjVal if has else None, "gap": m.MIPGap if has else None,
-            "optimal": m.Status == gp.GRB.OPTIMAL, "cpu": cpu, "wall": wall,
+    return {"objective": m.ObjVal if has else None, "true": m.ObjVal if has else None,
+            "gap": m.MIPGap if has else None, "optimal": m.Status == gp.GRB.OPTIMAL, "cpu": cpu, "wall": wall,
             "note": f"status {m.Status}, {m.NumVars} vars, {m.NumConstrs} rows"}
 
 
@@ -168,8 +179,9 @@ def _f(v, fmt="{:.6g}"):
 
 
 def run(limit: float = 120.0) -> str:
-    lines = ["| scenario | T | solver | CPU s | wall s | optimum | proved gap (rel.) | optimal | vs Gurobi, same problem | note |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| scenario | T | solver | CPU s | wall s | objective (solver's) | true cost of its solution |"
+             " proved gap (rel.) | optimal | true cost vs hypercheck's (rel.) | note |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, file, T in CASES:
         spec = spec_of(file, T)
         milp, terms = phase_two(spec)
@@ -177,14 +189,28 @@ def run(limit: float = 120.0) -> str:
                 ("SCIP MIQP, same problem", run_scip(spec, milp, terms, limit)),
                 ("Gurobi MIQP, same problem", run_gurobi(milp, terms, limit)),
                 ("stlpy + Gurobi (its encoding, rho >= 0)", run_stlpy(name, T, limit))]
-        ref = rows[2][1]["objective"]
+        ref = rows[0][1]["true"]
         for label, r in rows:
-            rel = None if ref is None or r["objective"] is None else abs(r["objective"] - ref) / abs(ref)
+            rel = None if ref is None or r["true"] is None else (r["true"] - ref) / abs(ref)
             lines.append(f"| {name} | {T} | {label} | {_f(r['cpu'], '{:.2f}')} | {_f(r['wall'], '{:.2f}')} |"
-                         f" {_f(r['objective'])} | {_f(r['gap'], '{:.1e}')} | {r['optimal']} |"
-                         f" {_f(rel, '{:.1e}')} | {r['note'][:70]} |")
+                         f" {_f(r['objective'], '{:.8g}')} | {_f(r['true'], '{:.8g}')} | {_f(r['gap'], '{:.1e}')} |"
+                         f" {r['optimal']} | {_f(rel, '{:+.1e}')} | {r['note'][:90]} |")
         print("\n".join(lines[-4:]), flush=True)
     return "\n".join(lines)
+
+
+def section(quick: bool = False) -> str:
+    """The section of docs/performance.md (``quick``: a 20 s limit per solve)."""
+    intro = ("## Quadratic costs: outer approximation against SCIP's and Gurobi's MIQP\n\n"
+             "stlpy's scenarios with `minimize effort(a, squared)` in place of their objective (`bench/quadratic_bench.py`)."
+             " hypercheck runs `api.synth` end to end (its outer approximation on HiGHS, MIP gap 1e-4, half of it"
+             " proved); SCIP and Gurobi solve *the same problem*: hypercheck's objective MILP (robustness held at the"
+             " 1e-6 floor) with the squared norms stated exactly as quadratic constraints, one thread, MIP gap 1e-4."
+             " stlpy's own encoding through Gurobi (`AddQuadraticCost`) is tried where the size-limited licence of"
+             " PyPI's gurobipy takes the model. CPU seconds of the process. A solver's objective holds each quadratic"
+             " constraint to its feasibility tolerance, so the true cost of its solution (every epigraph at its"
+             " input's true square) is given beside it, and compared with hypercheck's.\n\n")
+    return intro + run(20.0 if quick else 120.0)
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ import falsify_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
 import proof_bench  # noqa: E402
+import quadratic_bench  # noqa: E402
 import reliability_bench  # noqa: E402
 import scaling_bench  # noqa: E402
 import startup_bench  # noqa: E402
@@ -60,6 +61,7 @@ def _warm_section(runs: int) -> str:
 
 SECTIONS = [
     ("stlpy", _stlpy_section),
+    ("quadratic costs", quadratic_bench.section),
     ("case studies", casestudy_bench.run),
     ("reliability", reliability_bench.run),
     ("acceptance", acceptance_bench.run),

@@ -128,8 +128,13 @@ def test_a_convex_qp_against_scipy(N, data, weight):
                                                  [np.inf, vmax - FLOOR])],
                    options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000})
     assert ref.constr_violation < 1e-9
-    assert out.objective == pytest.approx(ref.fun, rel=2e-4, abs=1e-7)
-    assert out.objective - out.gap <= ref.fun + 1e-7
+    # scipy's point is feasible: the outer approximation's bound lies below its cost, and the plan
+    # costs no more than it (within the gap: half the MIP gap, or 1e-7 absolute near 0).
+    # trust-constr stops short of the optimum by up to about 1e-6 on tiny optima, so the plan may
+    # cost a little less.
+    assert out.objective - out.gap <= ref.fun + 1e-9
+    assert out.objective <= ref.fun * (1 + 1e-4) + 2e-7
+    assert out.objective >= ref.fun * (1 - 2e-4) - 1e-6
 
 
 @pytest.mark.parametrize("N", [5, 6, 8])
@@ -216,3 +221,26 @@ def test_confirm_catches_a_lying_backends_optimum():
     why = " ".join(out.reasons)
     assert "not proved optimal: the solvers disagree" in why and "scip found a solution of cost" in why, why
     assert "not proved optimal" in api.report(out, width=200)
+
+
+def test_an_alternating_plan_is_optimal_against_every_counterexample():
+    """exists a. forall b: a must keep within 2 of the farthest b (b.x_t <= t), and reach 2 at step 4.
+
+    Every b is at most t at step t, so a needs x_3 >= 1 and x_4 >= 2: the least sum of squares is
+    four steps of 0.5, cost 1 (the floor of 1e-6 on the margins moves it by about 1e-6).
+    """
+    spec = api.loads("""
+system walk
+  state x in [-10, 10]
+  input u in [-1, 1]
+  next x = x + u
+  init x = 0
+end
+horizon 4
+formula exists a. forall b. F[4, 4] (a.x >= 2) & G[0, 4] (b.x <= a.x + 2)
+minimize effort(a, squared)
+""")
+    out = api.synth(spec)
+    assert out.status == "plan" and out.how == "proved" and out.optimal
+    assert out.objective == pytest.approx(1.0, rel=1e-4)
+    assert out.objective - out.gap <= 1.0 + 1e-5

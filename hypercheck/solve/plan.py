@@ -205,8 +205,9 @@ class Planner:
         functions), so each bound is a lower bound of the true optimum; each solution, its
         epigraph columns raised to the true values (``convex.lift``), is a true solution at its
         true cost. The loop ends when the best true cost is within half the MIP gap of the best
-        bound (each MILP solved to a quarter of it): only then is the result ``optimal``. A linearised step (``exact`` False) needs a good step, not an
-        optimum: it stops after ``OA_STEP_ROUNDS`` rounds.
+        bound (each MILP solved to a quarter of it): only then is the result ``optimal``. A
+        linearised step (``exact`` False) needs a good step, not an optimum: it stops after
+        ``OA_STEP_ROUNDS`` rounds.
         """
         terms = enc.convex
         rel = max(limits.mip_gap, OA_MIN_GAP)
@@ -231,9 +232,9 @@ class Planner:
             if cost < best:
                 best, best_x = cost, x
             if res.bound is not None and res.status is SolveStatus.OPTIMAL:
-                bound = max(bound, float(res.bound))
+                bound = max(bound, float(res.bound))  # optimal within its gap: the bound is the solver's dual bound
             elif res.status is SolveStatus.OPTIMAL and res.objective is not None:
-                bound = max(bound, float(res.objective))
+                bound = max(bound, float(res.objective))  # an LP (no bound given): its optimum
             if res.status is SolveStatus.OPTIMAL and best - bound <= max(rel / 2 * abs(best), OA_ABS_GAP):
                 proved = True
                 break

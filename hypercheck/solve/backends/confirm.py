@@ -7,6 +7,9 @@ from ..milp import MILP
 from .base import Hint, MILPResult, SolverBackend, SolveStatus
 
 
+SECOND_FEASTOL = 1e-6  # SCIP's default feasibility tolerance (numerics/feastol), per nonlinear constraint
+
+
 class Confirmed(SolverBackend):
     """``primary``, with every 'infeasible' it gives on an exact solve confirmed by ``second``.
 
@@ -54,12 +57,17 @@ class Confirmed(SolverBackend):
             return None if other.status is not SolveStatus.INFEASIBLE else (
                 f"the solvers disagree: {self.primary.name} found a plan of cost {cost:.9g}, {self.second.name}"
                 f" says the problem is infeasible ({other.message})")
+        # The second solver holds each nonlinear constraint to its feasibility tolerance, so its
+        # objective may undercut its solution's true cost by about that much per constraint: its
+        # solution is judged at its true cost, and its bound with that much slack.
+        assert other.x is not None  # has_solution
+        true = _true_cost(problem, terms, other.x) if terms else other.objective
         scale = max(abs(cost), 1e-6)
-        slack = gap * scale + 1e-6 * scale
-        if other.objective < bound - slack:
+        slack = gap * scale + 1e-6 * scale + SECOND_FEASTOL * sum(len(t.epigraph) for t in terms)
+        if true < bound - slack:
             self.disagreements += 1
             return (f"the solvers disagree: {self.primary.name} proved a lower bound of {bound:.9g},"
-                    f" {self.second.name} found a solution of cost {other.objective:.9g} ({other.message})")
+                    f" {self.second.name} found a solution of cost {true:.9g} ({other.message})")
         if other.bound is not None and other.bound > cost + slack:
             self.disagreements += 1
             return (f"the solvers disagree: {self.primary.name} claims cost {cost:.9g}, {self.second.name}"
@@ -69,3 +77,11 @@ class Confirmed(SolverBackend):
 
     def feasible_point(self, A, b, lo, hi):
         return self.primary.feasible_point(A, b, lo, hi)
+
+
+def _true_cost(problem: MILP, terms, x) -> float:
+    """The objective at ``x`` with each epigraph column at its term's true value (``terms``' own ``values``)."""
+    y = x.copy()
+    for term in terms:
+        y[term.epigraph] = term.values(y)
+    return float(problem.c @ y + problem.c0)
