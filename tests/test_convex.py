@@ -220,7 +220,8 @@ def test_confirm_catches_a_lying_backends_optimum():
     assert out.status == "plan" and not out.optimal
     why = " ".join(out.reasons)
     assert "not proved optimal: the solvers disagree" in why and "scip found a solution of cost" in why, why
-    assert "not proved optimal" in api.report(out, width=200)
+    assert out.gap is None  # the gap the liar "proved" is not reported
+    assert "not proved optimal" in api.report(out, width=200) and "proved gap" not in api.report(out, width=200)
 
 
 def test_an_alternating_plan_is_optimal_against_every_counterexample():
@@ -244,3 +245,50 @@ minimize effort(a, squared)
     assert out.status == "plan" and out.how == "proved" and out.optimal
     assert out.objective == pytest.approx(1.0, rel=1e-4)
     assert out.objective - out.gap <= 1.0 + 1e-5
+
+
+def _objective_milp(text: str):
+    from hypercheck.solve.encode import Margins, encode
+    from hypercheck.solve.plan import instances_of
+    from hypercheck.solve.problem import Problem
+
+    spec = api.loads(text)
+    n, insts = instances_of(spec, None)
+    enc = encode(Problem(spec, spec.body, n, insts, spec.objective), margins=Margins("shared", FLOOR),
+                 phase_one=False)
+    return spec, enc.milp, enc.convex
+
+
+@pytest.mark.parametrize("above, agrees", [(0.0, True), (3e-4, False), (1e-2, False)])
+def test_confirm_sees_an_optimum_claimed_a_little_too_high(above, agrees):
+    """A claimed optimum 3e-4 above the true one, with a bound the claimed gap below it, is refuted."""
+    pytest.importorskip("pyscipopt")
+    from hypercheck.solve.backends import Confirmed
+
+    spec, milp, terms = _objective_milp(DI.format(N=6, body="F[6, 6] (x.p >= 2)", cost="effort(x, squared)"))
+    opt = _least_norm(6, 2.0 + FLOOR)
+    cost = opt * (1 + above)
+    both = Confirmed(backends.get("highs"), backends.get("scip"))
+    why = both.confirm_optimum(milp, terms, cost, cost * (1 - 5e-5), Limits.of(spec.options, confirm="scip"))
+    assert (why is None) is agrees, why
+
+
+def test_a_linearised_plan_claims_no_gap():
+    """The unicycle's steps are first-order models: their bounds prove nothing about the true dynamics."""
+    spec = api.loads("""
+system unicycle
+  state px in [0, 10], py in [0, 10], th in [-pi, pi]
+  input v in [0, 1], om in [-pi/15, pi/15]
+  next px = px + 0.5 * v * cos(th)
+  next py = py + 0.5 * v * sin(th)
+  next th = th + 0.5 * om
+  init px = 0.5, py = 6.5, th = pi/4
+end
+horizon 6
+formula exists a. F[4, 6] (a.px >= 1.5)
+minimize effort(a, squared)
+""")
+    out = api.synth(spec)
+    assert out.status == "plan" and out.linearised and not out.optimal
+    assert out.gap is None and out.relative_gap is None
+    assert "proved gap" not in api.report(out, width=200)

@@ -93,16 +93,28 @@ def test_the_polish_leaves_the_saddle_where_the_linearisation_is_flat():
     assert np.all(np.abs(plan.inputs - cand.inputs) <= polish.ROUNDS * polish.BOX * np.array([1.0, 2 * np.pi / 15]) + 1e-12)
 
 
-def test_the_polish_keeps_ties_and_frozen_steps():
-    tie = Tie(trace=1, leader=0, until=1)
-    pl = _planner(APART, ties=(tie,), frozen=1)
+@pytest.mark.parametrize("tied", [True, False])
+def test_the_polish_keeps_ties(tied):
+    # a must rise and b fall: untied, the polish turns them apart from the first step on (the
+    # check that the tie is what holds them together); tied for one step, their first inputs agree.
+    ties = (Tie(trace=1, leader=0, until=1),) if tied else ()
+    pl = _planner(APART, ties=ties)
     cand = evaluate_plan(pl.problem, np.tile([[0.2, 0.0]], (2, 3, 1)), np.tile([0.5, 0.5, 0.0], (2, 1)))
     got = polish.polish(pl, cand)
     assert got is not None and pl.good(got[0])
     u = got[0].inputs
-    np.testing.assert_array_equal(u[0, 0], cand.inputs[0, 0])  # frozen
-    np.testing.assert_array_equal(u[1, :1], u[0, :1])  # tied
+    assert np.array_equal(u[1, 0], u[0, 0]) is tied
     assert _independently_satisfied(pl.problem.spec, u)
+
+
+def test_the_polish_keeps_frozen_steps():
+    pl = _planner(APART, frozen=1)
+    cand = evaluate_plan(pl.problem, np.tile([[0.2, 0.0]], (2, 3, 1)), np.tile([0.5, 0.5, 0.0], (2, 1)))
+    got = polish.polish(pl, cand)
+    assert got is not None and pl.good(got[0])
+    np.testing.assert_array_equal(got[0].inputs[:, 0], cand.inputs[:, 0])
+    assert not np.array_equal(got[0].inputs[:, 1:], cand.inputs[:, 1:])
+    assert _independently_satisfied(pl.problem.spec, got[0].inputs)
 
 
 def test_the_polish_refuses_integer_inputs():

@@ -74,6 +74,9 @@ class Answer:
     reasons: tuple[str, ...] = ()  # the account of the answer: why it is not exact, or not given
     optimal: bool = False
     not_optimal: str = ""  # why a plan whose solver said optimal is not claimed so (--confirm disagreed)
+    # The plan's own solve's proved gap (absolute) when its objective has convex terms solved by
+    # outer approximation (an exact solve only; None otherwise).
+    gap: float | None = None
     # Evidence of CEGIS: traces by prefix position (a plan and its companions, a counterexample,
     # or the best candidate reached); how a counterexample check decided; a counterexample's
     # robustness of the body.

@@ -225,7 +225,7 @@ class Cegis:
             out = solved[0]
             if out.truth is Truth.SAT:
                 return Answer(truth=Truth.SAT, exact=True, traces=self._traces(solved, b0), optimal=out.optimal,
-                              not_optimal=out.not_optimal)
+                              not_optimal=out.not_optimal, gap=out.gap)
             if out.truth is Truth.UNSAT:
                 return Answer(truth=Truth.UNSAT, exact=out.exact, reasons=() if out.exact else out.reasons)
             # No verdict; the best traces tried are kept so that reports can show what was reached
@@ -264,6 +264,8 @@ class Cegis:
         by_cost = objective is not None and not any(t.kind is C.ObjectiveTermKind.ROBUSTNESS
                                                     for t in objective.terms)
         optimal = first.optimal and by_cost
+        # The candidate's own proved gap: its bound is over the relaxation, so below every plan's cost too.
+        gap, not_optimal = (first.gap, first.not_optimal) if by_cost else (None, "")
         for rnd in range(1, self.max_iterations + 1):
             stop = self.limits.stop_reason()
             if stop is not None:
@@ -284,7 +286,7 @@ class Cegis:
                                    seconds=time.perf_counter() - t0,
                                    note="no counterexample" + ("" if check.exact else " found (not proved)")))
                 return Answer(truth=Truth.SAT, exact=exact, traces={**candidate, **companions}, reasons=reasons,
-                              optimal=exact and optimal)
+                              optimal=exact and optimal, gap=gap if exact else None, not_optimal=not_optimal)
             cex = {q: check.traces[q] for q in b1}
             self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
                                counterexample_robustness=check.robustness, source=check.source,
@@ -315,6 +317,7 @@ class Cegis:
             assert nxt.judged is not None  # a plan, or a boundary that goes on, carries its candidate
             cand_rob = nxt.judged.robustness
             optimal = nxt.optimal and by_cost
+            gap, not_optimal = (nxt.gap, nxt.not_optimal) if by_cost else (None, "")
         return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate,
                       reasons=(f"the CEGIS loop reached its budget of {self.max_iterations} iterations"
                                " (option max_iterations)",))

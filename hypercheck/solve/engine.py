@@ -108,7 +108,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         robustness=rob, cost=cost, solves=tuple(eng.solves), linearised=eng.linearised,
                         big_m=big_m, seconds=_timings(spec, eng, total), rounds=tuple(eng.rounds),
                         reasons=tuple(d.reasons) + ((d.not_optimal,) if plan and d.not_optimal else ()),
-                        warnings=warnings, optimal=optimal,
+                        warnings=warnings, optimal=optimal, gap=d.gap if plan else None,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall)
 

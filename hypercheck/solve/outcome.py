@@ -119,6 +119,9 @@ class SynthOutcome:
     robustness_floor: float | None = None  # with "samples": proved over every universal trace
     min_robustness: float = 0.0
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
+    # The plan's proved gap (absolute) between its cost and a lower bound on every plan's, when its
+    # objective has convex norm terms and the plan is an exact solve's (None otherwise).
+    gap: float | None = None
 
     @property
     def iterations(self) -> tuple[Round, ...]:
@@ -141,11 +144,6 @@ class SynthOutcome:
     def cuts(self) -> int:
         """Tangent cuts the outer approximation of the objective's convex terms added, over every solve."""
         return sum(r.cuts for r in self.solves)
-
-    @property
-    def gap(self) -> float | None:
-        """The proved gap (absolute) of the last solve with convex cost terms (None: none had a bound)."""
-        return next((r.gap for r in reversed(self.solves) if r.gap is not None), None)
 
     @property
     def relative_gap(self) -> float | None:

@@ -256,7 +256,8 @@ class Planner:
             status = last.status
         else:
             status = SolveStatus.FEASIBLE
-        gap = best - bound if np.isfinite(bound) else None
+        # A linearised step's bound is its first-order model's, in its trust region: it proves nothing.
+        gap = best - bound if np.isfinite(bound) and exact else None
         res = MILPResult(status, best_x, best, bound if np.isfinite(bound) else None,
                          None if gap is None or best == 0 else gap / abs(best), seconds,
                          f"outer approximation: {rounds} solve(s), {cuts} tangent cut(s)", nodes)
@@ -268,8 +269,8 @@ class Planner:
 
         An optimal solve of an objective is solved again by the second solver (SCIP), with the
         convex cost terms stated exactly. If it disagrees, the plan stands (it is validated on
-        the true dynamics either way) but not its optimality: the status becomes ``feasible``
-        and ``disagreement`` says why.
+        the true dynamics either way) but not its optimality, nor its gap: the status becomes
+        ``feasible`` and ``disagreement`` says why.
         """
         res = pending.res
         if not isinstance(self.backend, Confirmed) or res.status is not SolveStatus.OPTIMAL or res.objective is None:
@@ -277,7 +278,7 @@ class Planner:
         bound = res.bound if res.bound is not None else res.objective
         try:
             why = self.backend.confirm_optimum(pending.enc.milp, pending.enc.convex, res.objective, bound,
-                                               self.limits.mip_gap, self.limits)
+                                               self.limits)
         except SolverError:
             raise
         except Exception as exc:  # noqa: BLE001 - the second solver's own failure is reported, never a verdict
@@ -285,7 +286,7 @@ class Planner:
         if why is None:
             return pending
         return dataclasses.replace(pending, res=dataclasses.replace(res, status=SolveStatus.FEASIBLE),
-                                   disagreement=why)
+                                   disagreement=why, gap=None)
 
     def backend_solve(self, enc: Encoding, hint: Hint | None, *, exact: bool = True,
                       limits: Limits | None = None) -> MILPResult:
@@ -330,12 +331,13 @@ class Planner:
 
     def answer(self, truth: Truth, exact: bool, message: str, cand: Judged | None = None,
                linearised: bool = False, optimal: bool = False, boundary: bool = False,
-               refinements: int | None = None, solution: Pending | None = None, not_optimal: str = "") -> Answer:
+               refinements: int | None = None, solution: Pending | None = None, not_optimal: str = "",
+               gap: float | None = None) -> Answer:
         """The answer; ``solution``: the exact solve ``cand`` was read from (for a related problem's start)."""
         sol = None if solution is None or solution.res.x is None else (solution.enc, solution.res.x)
         return Answer(truth=truth, exact=exact, reasons=(message,), judged=cand, solves=tuple(self.solves),
                       linearised=linearised, big_m=self.big_m, optimal=optimal, boundary=boundary,
-                      refinements=refinements, solution=sol, not_optimal=not_optimal)
+                      refinements=refinements, solution=sol, not_optimal=not_optimal, gap=gap)
 
     def good(self, cand: Judged) -> bool:
         """A plan: it satisfies the body with positive robustness, at least ``min_robustness``."""

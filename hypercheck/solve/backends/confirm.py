@@ -7,7 +7,7 @@ from ..milp import MILP
 from .base import Hint, MILPResult, SolverBackend, SolveStatus
 
 
-SECOND_FEASTOL = 1e-6  # SCIP's default feasibility tolerance (numerics/feastol), per nonlinear constraint
+CONFIRM_TOL = 1e-6  # SCIP's default feasibility tolerance (numerics/feastol): the rows' slack in a confirmation
 
 
 class Confirmed(SolverBackend):
@@ -41,39 +41,41 @@ class Confirmed(SolverBackend):
                           f"the solvers disagree: {self.primary.name} says infeasible, {self.second.name} says"
                           f" {other.status.value} ({other.message})", None)
 
-    def confirm_optimum(self, problem: MILP, terms, cost: float, bound: float, gap: float,
-                        limits: Limits) -> str | None:
-        """Whether ``second`` agrees that ``cost`` is optimal within ``gap`` (relative) above ``bound``.
+    def confirm_optimum(self, problem: MILP, terms, cost: float, bound: float, limits: Limits) -> str | None:
+        """Whether ``second`` agrees that no plan costs less than ``bound``, and that ``cost`` is a plan's.
 
-        ``problem`` is the MILP before any cut of the outer approximation, and ``terms`` its
-        convex cost terms, which the second solver states exactly (``solve_convex``). It agrees
-        when its optimum lies within the gap of the claimed cost and its own solutions and bound
-        do not contradict ``bound``: a solution below ``bound`` shows the bound false, a bound
-        above ``cost`` shows the cost no solution's. None: it agrees (or it could not decide, and
-        then the claim stands on the first solver alone, said by the caller); else why not.
+        ``problem`` is the MILP the first solver's claim is about (its tangent cuts included:
+        they hold for every true solution), and ``terms`` its convex cost terms, which the
+        second solver states exactly (``solve_convex``). Its solution is judged at its true cost
+        (each epigraph at its term's true value: the second solver holds each nonlinear
+        constraint only to its feasibility tolerance, so its objective may undercut that), with
+        ``CONFIRM_TOL`` (relative to the cost, at least absolute) for the linear rows' tolerance.
+        It disagrees when its solution costs less than ``bound``, when its own bound is above
+        ``cost``, when it says the problem is infeasible, and when it decides nothing (a time
+        limit, numerical trouble): an optimum, like an infeasibility, stands under ``--confirm``
+        only if the second solver confirms it. None: it agrees; else why not.
         """
         other = self.second.solve_convex(problem, terms, limits)  # type: ignore[attr-defined]
+        tol = CONFIRM_TOL * max(1.0, abs(cost))
+        why = None
         if not other.has_solution or other.objective is None:
-            return None if other.status is not SolveStatus.INFEASIBLE else (
-                f"the solvers disagree: {self.primary.name} found a plan of cost {cost:.9g}, {self.second.name}"
-                f" says the problem is infeasible ({other.message})")
-        # The second solver holds each nonlinear constraint to its feasibility tolerance, so its
-        # objective may undercut its solution's true cost by about that much per constraint: its
-        # solution is judged at its true cost, and its bound with that much slack.
-        assert other.x is not None  # has_solution
-        true = _true_cost(problem, terms, other.x) if terms else other.objective
-        scale = max(abs(cost), 1e-6)
-        slack = gap * scale + 1e-6 * scale + SECOND_FEASTOL * sum(len(t.epigraph) for t in terms)
-        if true < bound - slack:
-            self.disagreements += 1
-            return (f"the solvers disagree: {self.primary.name} proved a lower bound of {bound:.9g},"
-                    f" {self.second.name} found a solution of cost {true:.9g} ({other.message})")
-        if other.bound is not None and other.bound > cost + slack:
-            self.disagreements += 1
-            return (f"the solvers disagree: {self.primary.name} claims cost {cost:.9g}, {self.second.name}"
-                    f" proved a lower bound of {other.bound:.9g} ({other.message})")
-        self.confirmed += 1
-        return None
+            verb = "says the problem is infeasible" if other.status is SolveStatus.INFEASIBLE else (
+                f"could not confirm it ({other.status.value})")
+            why = f"{self.primary.name} found a plan of cost {cost:.9g}, {self.second.name} {verb}"
+        else:
+            assert other.x is not None  # has_solution
+            true = _true_cost(problem, terms, other.x) if terms else other.objective
+            if true < bound - tol:
+                why = (f"{self.primary.name} proved a lower bound of {bound:.9g}, {self.second.name} found a"
+                       f" solution of cost {true:.9g}")
+            elif other.bound is not None and other.bound > cost + tol:
+                why = (f"{self.primary.name} claims cost {cost:.9g}, {self.second.name} proved a lower bound of"
+                       f" {other.bound:.9g}")
+        if why is None:
+            self.confirmed += 1
+            return None
+        self.disagreements += 1
+        return f"the solvers disagree: {why} ({other.message})"
 
     def feasible_point(self, A, b, lo, hi):
         return self.primary.feasible_point(A, b, lo, hi)

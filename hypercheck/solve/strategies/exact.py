@@ -134,6 +134,7 @@ def linear(pl: Planner) -> Answer:
     # Phase 1 is the whole answer for 'maximize robustness': its margin is the body's robustness.
     optimum = optimal and pl.problem.objective is not None
     not_optimal = ""
+    gap = None
     if pl.needs_second_phase():
         # Phase 2: the objective, over the plans whose robustness (one margin shared by every
         # row, equalities included: the body's robustness) is at least the floor.
@@ -148,6 +149,7 @@ def linear(pl: Planner) -> Answer:
             if kept:
                 best, best_solve = cand2, second
                 optimum = second.res.status is SolveStatus.OPTIMAL
+                gap = second.gap
                 not_optimal = f"not proved optimal: {second.disagreement}" if second.disagreement else ""
         else:
             pl.record(second)
@@ -155,7 +157,8 @@ def linear(pl: Planner) -> Answer:
         return pl.answer(T.UNKNOWN, False,
                          f"the solver's plan does not satisfy the formula on the true dynamics"
                          f" (true robustness {best.robustness:.3g})")
-    return pl.answer(T.SAT, True, "plan found", best, optimal=optimum, solution=best_solve, not_optimal=not_optimal)
+    return pl.answer(T.SAT, True, "plan found", best, optimal=optimum, solution=best_solve, not_optimal=not_optimal,
+                     gap=gap)
 
 
 def _boundary_plan(pl: Planner, cand: Judged, solution: Pending) -> Answer:

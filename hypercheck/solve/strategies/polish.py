@@ -28,6 +28,7 @@ from ... import core as C
 from ...core.expr import Expr, derivative, evaluate, variables
 from ...core.normal import nnf
 from ...semantics.linearise import step_jacobians
+from ...semantics.traces import outside_state_bounds
 from ..backends.nlp import raise_least
 from ..plan import Planner, evaluate_plan
 from ..problem import Decision, Judged
@@ -229,7 +230,9 @@ def polish(pl: Planner, cand: Judged) -> tuple[Judged, int] | None:
                 break
             iterations += nit
             tried = evaluate_plan(problem, expand(z_try), x0)
-            if tried.robustness > best.robustness:
+            # SLSQP may end a hair outside a state bound it was held to: such a rollout is no trace
+            # of the system, and no better than the one in hand.
+            if tried.robustness > best.robustness and not outside_state_bounds(sysm, tried.states).any():
                 new = tried
                 break
         if new is None:
