@@ -23,6 +23,7 @@ from hypercheck.solve.engine import synthesise
 from hypercheck.solve.limits import Limits
 
 import lanes
+from test_portfolio import UNICYCLE
 
 FLOOR = 1e-6  # a plan's least robustness (tolerances.margin_floor(0)): the optimum is over p >= c + FLOOR
 
@@ -275,19 +276,8 @@ def test_confirm_sees_an_optimum_claimed_a_little_too_high(above, agrees):
 
 def test_a_linearised_plan_claims_no_gap():
     """The unicycle's steps are first-order models: their bounds prove nothing about the true dynamics."""
-    spec = api.loads("""
-system unicycle
-  state px in [0, 10], py in [0, 10], th in [-pi, pi]
-  input v in [0, 1], om in [-pi/15, pi/15]
-  next px = px + 0.5 * v * cos(th)
-  next py = py + 0.5 * v * sin(th)
-  next th = th + 0.5 * om
-  init px = 0.5, py = 6.5, th = pi/4
-end
-horizon 6
-formula exists a. F[4, 6] (a.px >= 1.5)
-minimize effort(a, squared)
-""")
+    spec = api.loads(UNICYCLE.replace("formula exists a. F[0, 6] (a.px >= 1)",
+                                      "formula exists a. F[4, 6] (a.px >= 1.5)\nminimize effort(a, squared)"))
     out = api.synth(spec)
     assert out.status == "plan" and out.linearised and not out.optimal
     assert out.gap is None and out.relative_gap is None

@@ -25,21 +25,13 @@ from hypercheck.solve.strategies import linearisation, polish
 import lanes
 from systems import SYSTEMS
 from test_monitor import formulas, trace_arrays
+from test_portfolio import UNICYCLE
 
 # A unicycle standing still, heading along the line py = 0.5, that must end above it: at
 # speed 0 no input moves py to first order (turning does nothing standing still, moving
 # goes along the line), so the linearisation's model is flat there.
-SADDLE = """
-system unicycle
-  state px in [0, 10], py in [0, 10], th in [-pi, pi]
-  input v in [0, 1], om in [-pi/15, pi/15]
-  next px = px + 0.5 * v * cos(th)
-  next py = py + 0.5 * v * sin(th)
-  next th = th + 0.5 * om
-  init px = 0.5, py = 0.5, th = 0
-end
-horizon 3
-"""
+SADDLE = UNICYCLE.replace("init px = 0.5, py = 6.5, th = pi/4", "init px = 0.5, py = 0.5, th = 0").replace(
+    "horizon 6\nformula exists a. F[0, 6] (a.px >= 1)\n", "horizon 3\n")
 ABOVE = SADDLE + "formula exists a. F[3, 3] (a.py >= 0.51)\n"
 APART = SADDLE + "formula exists a. exists b. F[3, 3] (a.py >= 0.51) & F[3, 3] (b.py <= 0.49)\n"
 
