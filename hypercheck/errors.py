@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import unicodedata
 from dataclasses import dataclass
 
 
@@ -37,9 +38,14 @@ _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
 def printable(line: str) -> str:
     """A quoted source line with its control characters (an escape sequence, a form feed) as U+FFFD.
 
-    One column each, so a caret keeps its place, and the line cannot drive the terminal.
+    One column each, so a caret keeps its place, and the line cannot drive the terminal. So are
+    its format characters (Unicode category Cf: a right-to-left override, a zero-width space),
+    which would reorder or hide the text around them.
     """
-    return _CONTROL.sub("\ufffd", line)
+    out = _CONTROL.sub("\ufffd", line)
+    if out.isascii():
+        return out
+    return "".join("\ufffd" if unicodedata.category(c) == "Cf" else c for c in out)
 
 
 def _window(text: str, caret: int, width: int) -> tuple[str, int, int]:

@@ -31,6 +31,7 @@ import os
 import stat
 import struct
 import tempfile
+import unicodedata
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -187,6 +188,11 @@ def _label_fault(label: str) -> str | None:
         label.encode("utf-8")
     except UnicodeEncodeError:
         return f"trace label {label!r} is not valid Unicode text (it holds a lone surrogate)"
+    fmt = next((c for c in label if unicodedata.category(c) == "Cf"), None)
+    if fmt is not None:  # a right-to-left override, a zero-width space: they reorder or hide the report's text
+        return (f"trace label {label.encode('unicode_escape').decode('ascii')!r} holds the format character"
+                f" U+{ord(fmt):04X} ({unicodedata.name(fmt, 'unnamed')}), which would reorder or hide the"
+                " text around it in reports")
     if printable(label) != label:  # the characters a quoted line shows as U+FFFD
         return f"trace label {label!r} holds a control character (a line break, an escape, ...)"
     return None
@@ -283,7 +289,12 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
             if unpacked > MAX_DATA_BYTES:
                 raise bad(f"cannot read {kind} file: its arrays have {unpacked:,} bytes, more than the limit"
                           f" of {_mib(MAX_DATA_BYTES)}")
-            arrays = {n.removesuffix(".npy"): n for n in zf.namelist() if n.endswith(".npy")}
+            names = [n for n in zf.namelist() if n.endswith(".npy")]
+            twice = sorted({n for n in names if names.count(n) > 1})
+            if twice:  # the zip's directory names a member twice: which one is meant is not said
+                raise bad(f"the .npz file has two members named '{twice[0]}': which one holds the data is"
+                          " ambiguous", _NPZ_HINT)
+            arrays = {n.removesuffix(".npy"): n for n in names}
             if key not in arrays:
                 raise bad(f"the .npz file has no array '{key}' (it has: {', '.join(arrays) or 'none'})")
             values = _stored_member(data, zf, arrays[key])
@@ -300,6 +311,12 @@ def _read_npz(path: Path, data: bytes, columns, kind) -> SignalSet:
                   f" for columns {', '.join(columns)}")
     if len(values) == 0:
         raise bad(f"array '{key}' has shape {values.shape}: the file holds no traces")
+    if raw_ids is not None and raw_ids.dtype.kind == "S":  # byte strings: labels only if they are UTF-8 text
+        try:
+            raw_ids = np.array([b.decode("utf-8") for b in raw_ids.reshape(-1)])
+        except UnicodeDecodeError as e:
+            raise bad(f"'ids' holds the byte string {e.object!r}, which is not UTF-8 text: a trace label"
+                      " must be text", "write the labels as str (numpy's 'U' arrays), not bytes") from None
     ids = tuple(str(i) for i in raw_ids.reshape(-1)) if raw_ids is not None else tuple(str(i) for i in range(len(values)))
     if len(ids) != len(values):
         raise bad(f"'ids' has {len(ids)} entries but '{key}' has {len(values)} traces")

@@ -23,13 +23,18 @@ real entry point behaves the same.  Data-file errors (``monitor --traces``,
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import subprocess
 import sys
+import unicodedata
+import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hypercheck import cli
@@ -655,3 +660,51 @@ def test_numbers_python_reads_but_the_language_does_not_write_are_refused(writte
         assert rc == 2 and what in err.split("\n")[0], err
     rc, out, err = run_inprocess(capsys, ["verify", str(GOOD_WALKER), "--time-limit", written])
     assert rc == 2 and "needs a positive number of seconds" in err, err
+
+
+@pytest.mark.parametrize("name,content", [
+    ("rtl.json", _document("a\u202eb", "0")),
+    ("rtl.csv", 'trace,t,x\n"a\u202eb",0,0\n'),
+    ("zwsp.csv", 'trace,t,x\n"a\u200bb",0,0\n'),
+])
+def test_a_label_with_a_format_character_is_refused(name, content, capsys, tmp_path):
+    """A right-to-left override (U+202E) in a trace label was printed raw and reordered the report's text."""
+    path = tmp_path / name
+    path.write_text(content, encoding="utf-8")
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and out == "", err
+    assert "holds the format character U+20" in err.split("\n")[0], err
+    assert not any(unicodedata.category(ch) == "Cf" for ch in err), repr(err)  # nothing of it reaches the terminal
+
+
+def _npz_bytes(members: list[tuple[str, np.ndarray]]) -> bytes:
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns of a duplicate name: that is the point here
+        with zipfile.ZipFile(buf, "w") as zf:
+            for name, arr in members:
+                b = io.BytesIO()
+                np.save(b, arr)
+                zf.writestr(name, b.getvalue())
+    return buf.getvalue()
+
+
+def test_an_npz_with_two_members_of_one_name_is_refused(capsys, tmp_path):
+    """The second 'traces.npy' won silently, and it changed the verdict."""
+    path = tmp_path / "twice.npz"
+    path.write_bytes(_npz_bytes([("traces.npy", np.zeros((1, 7, 1))), ("traces.npy", np.ones((1, 7, 1)))]))
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path)])
+    assert rc == 2 and "two members named 'traces.npy'" in err.split("\n")[0], err
+
+
+@pytest.mark.parametrize("ids, ok", [(np.array([b"up"]), True), (np.array([b"\xff\xfe"]), False)])
+def test_byte_string_ids_are_decoded_as_utf8_or_refused(ids, ok, capsys, tmp_path):
+    """b'\\xff\\xfe' became the label "b'\\xff\\xfe'"; b'up' became "b'up'"."""
+    path = tmp_path / "ids.npz"
+    path.write_bytes(_npz_bytes([("traces.npy", np.arange(7.0).reshape(1, 7, 1)), ("ids.npy", ids)]))
+    rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(path), "--json"])
+    if ok:
+        assert rc in (0, 1), err
+        assert '"up"' in out and "b'up'" not in out, out
+    else:
+        assert rc == 2 and "is not UTF-8 text" in err.split("\n")[0], err
