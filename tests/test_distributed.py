@@ -174,6 +174,23 @@ def test_jobs_with_a_remote_scheduler_is_refused(capsys, tmp_path):
     (tmp_path / "a.hstl").write_text(SYNTH_SPEC)
     assert main(["test", str(tmp_path), "--scheduler", "tcp://127.0.0.1:8786", "-j", "2"]) == 2
     assert "-j sets the number of local worker processes" in capsys.readouterr().err
+    args = ["monitor", "specs/examples/grid_walker.hstl", "--traces", "specs/examples/walker_traces.csv"]
+    assert main(args + ["--scheduler", "tcp://127.0.0.1:8786", "-j", "2"]) == 2
+    assert "a Dask cluster at an address has the workers it has" in capsys.readouterr().err
+    assert main(args + ["-j", "2"]) == 2  # without a scheduler there is nothing for N processes to do
+    assert "without --scheduler the traces are monitored in this process" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_monitor_takes_jobs_as_the_readme_writes_it(capsys):
+    """'hypercheck monitor ... --scheduler local -j 1' failed with "unrecognized arguments: -j 1"."""
+    pytest.importorskip("distributed")
+    args = ["monitor", "specs/examples/grid_walker.hstl", "--traces", "specs/examples/walker_traces.csv", "--json"]
+    assert main(args) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert main(args + ["--scheduler", "local", "-j", "1"]) == 0
+    on_cluster = json.loads(capsys.readouterr().out)
+    assert on_cluster["verdict"] == alone["verdict"] and on_cluster["robustness"] == alone["robustness"]
 
 
 # ---------------------------------------------------------------------------

@@ -161,6 +161,8 @@ def _monitor_args(m) -> None:
                    help="CSV, .npz or .json trace files (a .json: a document of synth, verify or simulate)")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
+    m.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
+                   help="with --scheduler local: N worker processes (default: one per CPU)")
     scheduler_option(m)
     python_option(m)
 
@@ -370,11 +372,16 @@ def _cmd_monitor(args) -> int:
         check_path(args.plot)
         _check_outputs({"--plot": args.plot}, [args.spec, *args.traces])
     spec, _ = _load(args)
+    if args.jobs > 1 and args.scheduler != "local":
+        raise UsageError("-j sets the number of local worker processes of --scheduler local"
+                         + (": a Dask cluster at an address has the workers it has (drop -j, or use"
+                            " --scheduler local -j N)" if args.scheduler else
+                            "; without --scheduler the traces are monitored in this process (drop -j)"))
     traces = _read_set(args.traces, spec.system.state_names, "traces")
     if args.scheduler:
         from . import distributed  # the cluster runner; it imports Dask when it connects
 
-        with distributed.connect(args.scheduler) as client:
+        with distributed.connect(args.scheduler, args.jobs if args.jobs > 1 else None) as client:
             out = api.monitor(spec, traces, evaluate=distributed.trace_set_evaluator(client))
     else:
         out = api.monitor(spec, traces)
