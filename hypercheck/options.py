@@ -30,7 +30,7 @@ from typing import Any, Generic, Literal, Mapping, TypeVar
 # The words of the options whose value is a name.
 SOLVERS = ("highs", "scipy")  # the MILP backends (solve/backends)
 WITNESSES = ("any", "nonvacuous")  # "nonvacuous": synth asks every top-level premise to hold once
-CONFIRMERS = ("off", "scip")  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
+CONFIRMERS = ("off", "scip")  # "scip": every solver-decided infeasibility and claimed optimum is confirmed by SCIP
 # The words of the falsify command's --optimizer and --interpolation (solve/backends/optimizers.py, solve/falsify.py).
 OPTIMIZERS = ("de", "dual_annealing", "random", "cma")
 INTERPOLATIONS = ("constant", "linear")
@@ -209,7 +209,7 @@ MIN_ROBUSTNESS: Option[float] = Option(
     help="synth: a plan's robustness must be at least this (0: any plan that holds)")
 CONFIRM: Option[str] = Option(
     "confirm", "word", "off", None, words=CONFIRMERS,  # the flag is --confirm, which takes no value
-    help="a second solver confirms every infeasibility that becomes a proof")
+    help="a second solver confirms every infeasibility a solver decided and every optimum claimed")
 MAX_SIZE: Option[int] = Option(
     "max_size", "int", 20_000_000, "--max-size", lo=1,
     help="variables plus rows the MILP of synth/verify may have, estimated from below before it is built"

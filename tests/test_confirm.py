@@ -101,3 +101,19 @@ def test_an_exact_solve_with_a_start_is_still_confirmed():
     assert both.solve(milp, Limits.of(spec.options), hint=start).status is SolveStatus.DISAGREED
     linearised = Hint(start=None, target=0.0, abs_gap=1e-3)
     assert both.solve(milp, Limits.of(spec.options), hint=linearised).status is SolveStatus.INFEASIBLE
+
+
+def test_confirm_says_which_infeasibilities_no_solver_saw():
+    """Of the proofs checked under --confirm, many were the encoder's "infeasible by bounds", which SCIP never
+    saw, while the docs said every infeasibility was solved again by SCIP. The message now says so."""
+    walk = ("system walk\n  state x in [0, 10]\n  input u in [-1, 1]\n  next x = x + u\n  init x = 0\nend\n"
+            "horizon 3\n")
+    by_bounds = api.loads(walk + "formula exists a. G[0, 3] (a.x >= 5)\n")  # x >= 5 at t = 0: the bounds say no
+    out = synthesise(by_bounds, Limits.of(by_bounds.options, confirm="scip"), backends.get("highs"))
+    assert out.status == "infeasible" and out.solves[0].status.value == "infeasible by bounds"
+    assert "found from the variables' bounds by the encoder, with no solver to confirm it" in out.message
+    assert "confirmed by scip" not in out.message
+    solved = api.loads(walk + "formula exists a. F[0, 3] (a.x >= 5)\n")  # a MILP decides it, and SCIP again
+    out = synthesise(solved, Limits.of(solved.options, confirm="scip"), backends.get("highs"))
+    assert out.status == "infeasible" and "each infeasibility confirmed by scip: 1 MILP" in out.message
+    assert "no solver to confirm" not in out.message

@@ -275,6 +275,12 @@ def _relaxed(eng: Cegis) -> str:
     if isinstance(eng.backend, Confirmed) and eng.backend.confirmed:
         k = eng.backend.confirmed
         out += f" (each infeasibility confirmed by {eng.backend.second.name}: {k} MILP{'s' if k > 1 else ''})"
+    if isinstance(eng.backend, Confirmed):
+        m = sum(r.status is RecordStatus.INFEASIBLE_BY_BOUNDS for r in eng.solves)
+        if m:
+            # No solver ran on these: the encoder's interval bounds alone made the body false.
+            out += (f" ({m} infeasibilit{'ies' if m > 1 else 'y'} found from the variables' bounds by the"
+                    f" encoder, with no solver to confirm {'them' if m > 1 else 'it'})")
     return out
 
 

@@ -40,7 +40,7 @@ class Limits:
     solver: str = O.SOLVER.default  # the backend's name (``solve.backends``)
     witness: str = O.WITNESS.default  # "nonvacuous": synth asks every top-level premise (exists traces) to hold once
     min_robustness: float = O.MIN_ROBUSTNESS.default  # synth: the least robustness of a plan (0: any plan that holds)
-    confirm: str = O.CONFIRM.default  # "scip": every infeasibility that becomes a proof is confirmed by SCIP
+    confirm: str = O.CONFIRM.default  # "scip": solver-decided infeasibilities and claimed optima confirmed by SCIP
     solve_time_limit: float | None = O.SOLVE_TIME_LIMIT.default  # seconds per MILP solve; None: only the run's
     node_limit: int | None = O.NODE_LIMIT.default  # branch-and-bound nodes per MILP solve (deterministic)
     max_size: int = O.MAX_SIZE.default  # variables plus rows a MILP may have, estimated before it is built (size.py)

@@ -24,6 +24,7 @@ class Confirmed(SolverBackend):
         self.second = second
         self.name = f"{primary.name}+{second.name}"
         self.confirmed = 0  # infeasibilities confirmed
+        self.optima_confirmed = 0  # optima of an objective confirmed (confirm_optimum)
         self.disagreements = 0
 
     def solve(self, problem: MILP, limits: Limits, *, hint: Hint | None = None) -> MILPResult:
@@ -72,7 +73,7 @@ class Confirmed(SolverBackend):
                 why = (f"{self.primary.name} claims cost {cost:.9g}, {self.second.name} proved a lower bound of"
                        f" {other.bound:.9g}")
         if why is None:
-            self.confirmed += 1
+            self.optima_confirmed += 1
             return None
         self.disagreements += 1
         return f"the solvers disagree: {why} ({other.message})"
