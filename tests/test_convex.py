@@ -270,7 +270,10 @@ def test_confirm_sees_an_optimum_claimed_a_little_too_high(above, agrees):
     opt = _least_norm(6, 2.0 + FLOOR)
     cost = opt * (1 + above)
     both = Confirmed(backends.get("highs"), backends.get("scip"))
-    why = both.confirm_optimum(milp, terms, cost, cost * (1 - 5e-5), Limits.of(spec.options, confirm="scip"))
+    from hypercheck.solve.encode.convex import true_objective
+
+    why = both.confirm_optimum(milp, terms, cost, cost * (1 - 5e-5), Limits.of(spec.options, confirm="scip"),
+                               lambda x: true_objective(milp, terms, x))
     assert (why is None) is agrees, why
 
 

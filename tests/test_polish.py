@@ -129,6 +129,7 @@ def test_the_linearisation_ends_with_the_polish_only_without_a_plan(monkeypatch)
     pl = _planner(ABOVE, start=np.zeros((1, 3, 2)), seeding=False)
     out = linearisation.nonlinear(pl, 0)
     assert out.judged is not None and out.judged.satisfied and "polished on the true dynamics" in out.message
+    assert _independently_satisfied(pl.problem.spec, out.judged.inputs)
     assert calls == [pytest.approx(-0.01)]
     # A linearisation that plans does not polish.
     calls.clear()

@@ -245,7 +245,7 @@ class Planner:
                 break
             milp = convex.with_rows(milp, *new)
             cuts += new[1].shape[0]
-            hint = Hint(start=x) if hint is None or hint.start_only else dataclasses.replace(hint, start=x)
+            hint = Hint(start=x) if hint is None else dataclasses.replace(hint, start=x)
         final = dataclasses.replace(enc, milp=milp)
         assert last is not None
         if best_x is None:  # no solution in any round: the first round's answer is the answer
@@ -277,8 +277,9 @@ class Planner:
             return pending
         bound = res.bound if res.bound is not None else res.objective
         try:
-            why = self.backend.confirm_optimum(pending.enc.milp, pending.enc.convex, res.objective, bound,
-                                               self.limits)
+            milp, terms = pending.enc.milp, pending.enc.convex
+            why = self.backend.confirm_optimum(milp, terms, res.objective, bound, self.limits,
+                                               lambda x: convex.true_objective(milp, terms, x))
         except SolverError:
             raise
         except Exception as exc:  # noqa: BLE001 - the second solver's own failure is reported, never a verdict

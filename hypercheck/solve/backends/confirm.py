@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import numpy as np
+
 from ..limits import Limits
 from ..milp import MILP
 from .base import Hint, MILPResult, SolverBackend, SolveStatus
@@ -42,12 +46,13 @@ class Confirmed(SolverBackend):
                           f"the solvers disagree: {self.primary.name} says infeasible, {self.second.name} says"
                           f" {other.status.value} ({other.message})", None)
 
-    def confirm_optimum(self, problem: MILP, terms, cost: float, bound: float, limits: Limits) -> str | None:
+    def confirm_optimum(self, problem: MILP, terms, cost: float, bound: float, limits: Limits,
+                        true_cost: Callable[[np.ndarray], float]) -> str | None:
         """Whether ``second`` agrees that no plan costs less than ``bound``, and that ``cost`` is a plan's.
 
         ``problem`` is the MILP the first solver's claim is about (its tangent cuts included:
         they hold for every true solution), and ``terms`` its convex cost terms, which the
-        second solver states exactly (``solve_convex``). Its solution is judged at its true cost
+        second solver states exactly (``solve_convex``). Its solution is judged at ``true_cost``
         (each epigraph at its term's true value: the second solver holds each nonlinear
         constraint only to its feasibility tolerance, so its objective may undercut that), with
         ``CONFIRM_TOL`` (relative to the cost, at least absolute) for the linear rows' tolerance.
@@ -65,7 +70,7 @@ class Confirmed(SolverBackend):
             why = f"{self.primary.name} found a plan of cost {cost:.9g}, {self.second.name} {verb}"
         else:
             assert other.x is not None  # has_solution
-            true = _true_cost(problem, terms, other.x) if terms else other.objective
+            true = true_cost(other.x)
             if true < bound - tol:
                 why = (f"{self.primary.name} proved a lower bound of {bound:.9g}, {self.second.name} found a"
                        f" solution of cost {true:.9g}")
@@ -80,11 +85,3 @@ class Confirmed(SolverBackend):
 
     def feasible_point(self, A, b, lo, hi):
         return self.primary.feasible_point(A, b, lo, hi)
-
-
-def _true_cost(problem: MILP, terms, x) -> float:
-    """The objective at ``x`` with each epigraph column at its term's true value (``terms``' own ``values``)."""
-    y = x.copy()
-    for term in terms:
-        y[term.epigraph] = term.values(y)
-    return float(problem.c @ y + problem.c0)

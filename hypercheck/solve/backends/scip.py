@@ -121,14 +121,15 @@ class Scip(SolverBackend):
         right. A solution that is not one of the MILP's is never handed on.
         """
         t0 = time.perf_counter()
+        def fault(r: MILPResult) -> str | None:
+            return None if r.x is None else problem.check_solution(r.x, r.objective)
+
         res = self._once(problem, limits, terms, exact, presolve=True)
         note = ""
-        if res.x is not None and problem.check_solution(res.x, res.objective) is not None:
-            why = problem.check_solution(res.x, res.objective)
+        if (why := fault(res)) is not None:
             res = self._once(problem, limits, terms, exact, presolve=False)
             note = f"; its presolved solution did not check ({why}): solved again without presolving"
-            if res.x is not None and problem.check_solution(res.x, res.objective) is not None:
-                why = problem.check_solution(res.x, res.objective)
+            if (why := fault(res)) is not None:
                 return MILPResult(SolveStatus.NUMERICAL, None, None, None, None, time.perf_counter() - t0,
                                   f"{res.message}{note}, and that solution did not check either ({why})", res.nodes)
         return MILPResult(res.status, res.x, res.objective, res.bound, None, time.perf_counter() - t0,

@@ -50,56 +50,40 @@ class ConvexTerm:
         return sq if self.norm == "squared" else np.sqrt(sq)
 
 
-def tangent(norm: str, p: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(g, r)`` with ``f(d) >= g . d + r`` for every ``d``, equal at ``d = p`` (``f`` convex: its tangent at ``p``)."""
-    p = np.asarray(p, dtype=float)
-    if norm == "squared":
-        return 2.0 * p, -float(p @ p)
-    n = float(np.sqrt(p @ p))
-    return (p / n if n > 0 else np.zeros_like(p)), 0.0
+def tangent_rows(term: ConvexTerm, steps: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows ``s_t - g . d_t >= r`` of the tangents ``g . d + r`` of ``f`` at ``points (len(steps), m)``.
 
-
-def tangent_rows(term: ConvexTerm, steps: np.ndarray, points: np.ndarray, n_vars: int):
-    """Rows ``s_t - grad_f(p) . d_t >= f(p) - grad_f(p) . p`` at ``points (len(steps), m)``: ``(A, lo)``.
-
-    For ``squared``, ``grad = 2p`` and the right side is ``-||p||^2``; for ``2``, ``grad = p / ||p||``
-    and the right side is 0 (a point at 0 gives the row ``s_t >= 0``).
+    For ``squared``, ``g = 2p`` and ``r = -||p||^2``; for ``2``, ``g = p / ||p||`` and ``r = 0`` (a
+    point at 0 gives ``s_t >= 0``). Each tangent lies below ``f`` and touches it at its point.
+    ``(cols, vals, lo)``: each row's columns (its epigraph column first) and coefficients, in the
+    shape ``Builder.add_rows`` takes, and its lower side.
     """
     p = np.asarray(points, dtype=float)
+    steps = np.asarray(steps)
     if term.norm == "squared":
         g = 2.0 * p
-        rhs = -np.einsum("tk,tk->t", p, p)
+        lo = -np.einsum("tk,tk->t", p, p)
     else:
         n = np.sqrt(np.einsum("tk,tk->t", p, p))
         g = np.divide(p, n[:, None], out=np.zeros_like(p), where=n[:, None] > 0)
-        rhs = np.zeros(len(p))
-    rows, cols, data = [], [], []
-    for i, t in enumerate(steps):
-        rows.append(i)
-        cols.append(int(term.epigraph[t]))
-        data.append(1.0)
-        for k in range(term.cols.shape[1]):
-            if g[i, k] == 0.0:
-                continue
-            for j in range(term.cols.shape[2]):
-                v = term.vals[t, k, j]
-                if v != 0.0:
-                    rows.append(i)
-                    cols.append(int(term.cols[t, k, j]))
-                    data.append(-g[i, k] * v)
-    A = sp.csr_matrix((data, (rows, cols)), shape=(len(steps), n_vars))
-    A.sum_duplicates()
-    return A, rhs
+        lo = np.zeros(len(p))
+    k = len(steps)
+    cols = np.concatenate([term.epigraph[steps][:, None], term.cols[steps].reshape(k, -1)], axis=1)
+    vals = np.concatenate([np.ones((k, 1)), -(g[:, :, None] * term.vals[steps]).reshape(k, -1)], axis=1)
+    return cols, vals, lo
 
 
 def cuts(terms: tuple[ConvexTerm, ...], x: np.ndarray, n_vars: int, tol: float):
     """The tangents at ``x`` of every step whose ``s_t`` lies more than ``tol`` below ``f(d_t)``: ``(A, lo)`` or None."""
     blocks, los = [], []
     for term in terms:
-        f = term.values(x)
-        below = np.flatnonzero(f - x[term.epigraph] > tol)
+        below = np.flatnonzero(term.values(x) - x[term.epigraph] > tol)
         if len(below):
-            A, lo = tangent_rows(term, below, term.vectors(x)[below], n_vars)
+            cols, vals, lo = tangent_rows(term, below, term.vectors(x)[below])
+            rows = np.repeat(np.arange(len(below)), cols.shape[1])
+            A = sp.csr_matrix((vals.ravel(), (rows, cols.ravel())), shape=(len(below), n_vars))
+            A.sum_duplicates()  # padding columns carry coefficient 0; a repeated column's coefficients add
+            A.eliminate_zeros()
             blocks.append(A)
             los.append(lo)
     if not blocks:

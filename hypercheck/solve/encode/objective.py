@@ -9,7 +9,7 @@ from ...core.expr import linear_form
 from ...errors import EncodingError
 from ..problem import Decision, Instance
 from .context import Context, Reference
-from .convex import ConvexTerm, tangent
+from .convex import ConvexTerm, tangent_rows
 from .dynamics import StateVars
 from .formula import add_subformula
 from .margins import add_free_margin
@@ -139,9 +139,7 @@ def _convex_term(ctx: Context, term: C.ObjectiveTerm, diffs, N: int) -> None:
             if width == 2:
                 points += [np.array([a, c]) / np.sqrt(2.0) for a in (1.0, -1.0) for c in (1.0, -1.0)]
         for p in points:
-            g, rhs = tangent(term.norm, p)
-            rc = np.concatenate([s[:, None], pc.reshape(N, -1)], axis=1)
-            rv = np.concatenate([np.ones((N, 1)), -(g[None, :, None] * pv).reshape(N, -1)], axis=1)
+            rc, rv, rhs = tangent_rows(cterm, np.arange(N), np.tile(p, (N, 1)))
             b.add_rows(rc, rv, rhs, np.inf)
         ctx.convex.append(cterm)
         b.add_objective(s, term.coef)

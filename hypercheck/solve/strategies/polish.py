@@ -161,15 +161,14 @@ def polish(pl: Planner, cand: Judged) -> tuple[Judged, int] | None:
     fixed = np.zeros((len(free), nu), dtype=bool)
     fixed[np.isin(free % N, np.arange(min(pl.frozen, N)))] = True  # a branch's shared prefix stays as it is
     width = np.where(hi > lo, hi - lo, 0.0)
-    z = expand_inverse(cand.inputs, free, N)
+    z = cand.inputs[free // N, free % N].ravel()  # free step f is trace f // N's step f % N
     best, iterations = cand, 0
     for _ in range(ROUNDS):
         if pl.limits.stop_reason() is not None:
             break
-        xs, _S = rollout(z)
         times: dict[tuple[int, Expr], list[int]] = defaultdict(list)
         for k, inst in enumerate(problem.instances):
-            _value, leaves = critical(body, inst.signals(xs), N + 1)
+            _value, leaves = critical(body, inst.signals(best.states), N + 1)
             for row, t in leaves:
                 times[(k, row)].append(t)
         groups: dict[tuple[int, Expr], np.ndarray] = {key: np.unique(ts) for key, ts in times.items()}
@@ -237,7 +236,7 @@ def polish(pl: Planner, cand: Judged) -> tuple[Judged, int] | None:
                 break
         if new is None:
             break
-        best, z = new, expand_inverse(new.inputs, free, N)
+        best, z = new, z_try
         if pl.good(best) or abs(least) <= HELD_AT_ZERO:
             break  # a plan; or these choices rose to 0 and no further (held there by the formula)
     return (best, iterations) if best is not cand else None
@@ -255,8 +254,3 @@ def _starts(z: np.ndarray, zl: np.ndarray, zh: np.ndarray, step: np.ndarray) -> 
     inward = np.where(z <= zl, z + nudge, np.where(z >= zh, z - nudge, z))
     wiggle = np.random.default_rng(0).uniform(-1.0, 1.0, z.shape) * nudge
     return [z, np.clip(inward, zl, zh), np.clip(inward + wiggle, zl, zh)]
-
-
-def expand_inverse(inputs: np.ndarray, free: np.ndarray, N: int) -> np.ndarray:
-    """The free inputs' vector of ``inputs (n_dec, N, nu)``: free step ``f`` is trace ``f // N``'s step ``f % N``."""
-    return inputs[free // N, free % N].ravel()
