@@ -179,7 +179,7 @@ def _cli_cpu(args: list[str], runs: int) -> float:
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ, "PYTHONPATH": str(root)}
     times = []
-    for _ in range(runs + 1):  # the first run fills the grammar cache and warms the file system
+    for _ in range(runs + 1):  # the first run warms the file system
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run([sys.executable, "-m", "hypercheck", *args], cwd=root, env=env, check=False,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -209,7 +209,7 @@ import sys, json
 sys.path.insert(0, sys.argv[1])
 from monitor_bench import _cli_call
 full, short = json.loads(sys.argv[2]), json.loads(sys.argv[3])
-_cli_call(short)  # imports, the grammar cache, the file system: what every invocation's start-up pays
+_cli_call(short)  # imports, the parser tables, the file system: what every invocation's start-up pays
 a = _cli_call(full)
 b = _cli_call(short)
 print(json.dumps([a, b]))

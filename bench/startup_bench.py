@@ -1,10 +1,11 @@
-"""Start-up: a whole `hypercheck` process on a small spec, with the grammar cached and without.
+"""Start-up: a whole `hypercheck` process on a small spec, its parser from the shipped tables and
+analysed from the grammar.
 
 Each command runs as a fresh process, the two variants alternating (A B A B ...) so that a
 drift of the machine's speed hits both alike; the table gives medians of wall and CPU seconds
 (CPU: user + system of the child, from the operating system's accounting) and the median of the
-pairwise ratios.  "No cache" points the cache at a directory that cannot be created, which is
-what every process paid before the grammar was cached.
+pairwise ratios.  "Analysed" is what a process pays when the tables do not fit (another lark, or
+a grammar edited without regenerating them): the same command with ``tables.load`` answering None.
 """
 
 from __future__ import annotations
@@ -33,12 +34,18 @@ TARGETS = [
 ]
 
 
-def _run(args: list[str], cache: str, extra_env: dict | None = None) -> tuple[float, float]:
+# The command, with the shipped tables refused: the parser is analysed from the grammar.
+_ANALYSED = ("import sys; import hypercheck.lang.tables as t; t.load = lambda *a, **k: None;"
+             " sys.argv[0] = 'hypercheck'; from hypercheck.cli import run; run()")
+
+
+def _run(args: list[str], tables: bool, extra_env: dict | None = None) -> tuple[float, float]:
     """(wall, cpu) seconds of one process."""
-    env = {**os.environ, "HYPERCHECK_CACHE_DIR": cache, **(extra_env or {})}
+    env = {**os.environ, **(extra_env or {})}
+    how = ["-m", "hypercheck"] if tables else ["-c", _ANALYSED]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "hypercheck", *args], cwd=ROOT, env=env, check=False,
+    subprocess.run([sys.executable, *how, *args], cwd=ROOT, env=env, check=False,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -50,16 +57,12 @@ def run(quick: bool = False) -> str:
     runs = 3 if quick else 15
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        warm = str(Path(tmp) / "cache")
-        blocker = Path(tmp) / "file"
-        blocker.write_text("")
-        none = str(blocker / "cache")  # under a regular file: cannot be created, so no cache
         for label, args in COMMANDS:
-            _run(args, warm)  # fills the cache (and warms the file system)
+            _run(args, True)  # warms the file system
             a, b = [], []
             for _ in range(runs):
-                a.append(_run(args, warm))
-                b.append(_run(args, none))
+                a.append(_run(args, True))
+                b.append(_run(args, False))
             wall_a, cpu_a = (statistics.median(x[i] for x in a) for i in (0, 1))
             wall_b, cpu_b = (statistics.median(x[i] for x in b) for i in (0, 1))
             ratio_wall = statistics.median(x[0] / y[0] for x, y in zip(a, b))
@@ -71,11 +74,11 @@ def run(quick: bool = False) -> str:
         pyc = {"PYTHONPYCACHEPREFIX": str(Path(tmp) / "pyc"), "PYTHONDONTWRITEBYTECODE": ""}
         targets = []
         for label, args, target in TARGETS:
-            _run(args, warm, pyc)  # compiles everything into the private bytecode cache
+            _run(args, True, pyc)  # compiles everything into the private bytecode cache
             a, b = [], []
             for _ in range(runs):
-                a.append(_run(args, warm, pyc))
-                b.append(_run(args, warm))
+                a.append(_run(args, True, pyc))
+                b.append(_run(args, True))
             cpu_a = statistics.median(x[1] for x in a)
             cpu_b = statistics.median(x[1] for x in b)
             met = "" if target is None else (" met" if cpu_a < target else " missed")
@@ -84,16 +87,16 @@ def run(quick: bool = False) -> str:
                            f" {'' if target is None else f'< {target}'}{met} |")
     dont = os.environ.get("PYTHONDONTWRITEBYTECODE") or "unset"
     return "\n".join([
-        "## Start-up: the grammar cache",
+        "## Start-up: the shipped grammar tables",
         "",
         f"Whole processes, {runs} alternating pairs each; medians of wall / CPU seconds; the ratio is the median"
-        " of the pairwise ratios (cached / not cached).",
+        " of the pairwise ratios (tables / analysed).",
         "",
-        "| command | cached: wall / CPU s | no cache: wall / CPU s | ratio wall / CPU |",
+        "| command | shipped tables: wall / CPU s | analysed: wall / CPU s | ratio wall / CPU |",
         "|---|---|---|---|",
         *rows,
         "",
-        f"Against the start-up target (grammar cached; {runs} alternating pairs, medians of wall / CPU seconds):"
+        f"Against the start-up target (shipped tables; {runs} alternating pairs, medians of wall / CPU seconds):"
         " with every module's bytecode compiled (as an installed package has it), and with bytecode as this"
         f" environment leaves it (PYTHONDONTWRITEBYTECODE is {dont}, so a checkout's sources are compiled in"
         " every process).",

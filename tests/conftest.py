@@ -1,7 +1,6 @@
-"""Test-session settings: the two lanes (``lanes.py``), and the grammar cache in a temporary directory.
+"""Test-session settings: the two lanes (``lanes.py``).
 
-The grammar cache goes to a temporary directory, never the user's own. Shared systems and
-brute-force machinery are in ``systems.py`` (imported by the tests that need them).
+Shared systems and brute-force machinery are in ``systems.py`` (imported by the tests that need them).
 """
 
 from __future__ import annotations
@@ -9,15 +8,12 @@ from __future__ import annotations
 import os
 import random
 import resource
-import shutil
-import tempfile
 import time
 
 import lanes
 
 pytest_plugins = ["pytester"]  # test_lanes.py runs a small suite under this conftest
 
-_OWN_CACHE: list[str] = []
 
 
 def pytest_addoption(parser):
@@ -34,19 +30,6 @@ def pytest_configure(config):
     else:
         os.environ.setdefault("HYPERCHECK_TEST_LANE", "default")
     os.environ.setdefault("HYPERCHECK_TEST_SEED", str(random.SystemRandom().randrange(2**32)))
-    # Subprocesses the tests start inherit it, so every run in the session shares one cache.
-    if "HYPERCHECK_CACHE_DIR" not in os.environ:
-        path = tempfile.mkdtemp(prefix="hypercheck-test-cache-")
-        os.chmod(path, 0o700)
-        os.environ["HYPERCHECK_CACHE_DIR"] = path
-        _OWN_CACHE.append(path)
-
-
-def pytest_unconfigure(config):
-    for path in _OWN_CACHE:
-        shutil.rmtree(path, ignore_errors=True)
-        if os.environ.get("HYPERCHECK_CACHE_DIR") == path:
-            del os.environ["HYPERCHECK_CACHE_DIR"]
 
 
 import pytest  # noqa: E402

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import inspect
 import math
-import os
-import pickle
 import random
-import subprocess
 import sys
 from fractions import Fraction
 from pathlib import Path
 
-import lark
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -370,126 +366,6 @@ def test_round_trip_of_whole_specs(spec):
 def test_round_trip_of_shipped_specs(path):
     spec = parse(path.read_text())
     assert parse(to_text(spec)) == spec
-
-
-# ---------------------------------------------------------------- grammar cache
-
-# Parses a shipped spec and a mistake in a fresh process; prints where the parser came from
-# (lark's source_path: "<string>" when analysed here, "<deserialized>" when loaded from a cache),
-# then everything the parse gave, spans included (the AST's repr leaves them out).
-_PROBE = r"""
-import dataclasses, sys
-from hypercheck.errors import SpecSyntaxError
-from hypercheck.lang import parse as p
-
-def spans(node, out):
-    if dataclasses.is_dataclass(node):
-        out.append(node.span)
-        for f in dataclasses.fields(node):
-            if f.name != "span":
-                spans(getattr(node, f.name), out)
-    elif isinstance(node, tuple):
-        for x in node:
-            spans(x, out)
-    return out
-
-tree = p.parse(open(sys.argv[1], encoding="utf-8").read())
-try:
-    p.parse("formula exists a. F[0] true")
-except SpecSyntaxError as e:
-    err = (e.message, e.span, e.hint)
-print(p._parser().source_path)
-print(repr(tree))
-print(spans(tree, []))
-print(err)
-"""
-
-CACHE_NAME = f"grammar-lark{lark.__version__}-py{sys.version_info[0]}.{sys.version_info[1]}.pickle"
-PROBE_SPEC = ROOT / "specs/paper/pre_opacity.hstl"
-
-
-def _probe(**env_vars: Path | str) -> tuple[str, str]:
-    """(where the parser came from, what the parse gave) in a new process; it must print nothing on stderr."""
-    env = {k: v for k, v in os.environ.items() if k not in ("HYPERCHECK_CACHE_DIR", "XDG_CACHE_HOME")}
-    env.update({k: str(v) for k, v in env_vars.items()})
-    out = subprocess.run([sys.executable, "-c", _PROBE, str(PROBE_SPEC)], cwd=ROOT, env=env,
-                         capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert out.stderr == ""
-    source, result = out.stdout.split("\n", 1)
-    return source, result
-
-
-@pytest.fixture
-def uncached(tmp_path) -> str:
-    """What the parse gives with no cache at all (the cache directory would be under a regular file)."""
-    blocker = tmp_path / "a-file"
-    blocker.write_text("")
-    source, result = _probe(HYPERCHECK_CACHE_DIR=blocker / "cache")
-    assert source == "<string>"
-    assert result.startswith("SpecFile(") and "Span(line=8, column=1," in result
-    assert "an interval needs a lower and an upper bound" in result
-    return result
-
-
-def test_grammar_cache_is_written_once_then_loaded(tmp_path, uncached):
-    cache = tmp_path / "cache"
-    source, first = _probe(HYPERCHECK_CACHE_DIR=cache)
-    assert source == "<string>"
-    assert [f.name for f in cache.iterdir()] == [CACHE_NAME]
-    assert cache.stat().st_mode & 0o777 == 0o700
-    f = cache / CACHE_NAME
-    old = 1_500_000_000 * 10**9
-    os.utime(f, ns=(old, old))
-    saved = f.read_bytes()
-    source, second = _probe(HYPERCHECK_CACHE_DIR=cache)
-    assert source == "<deserialized>"
-    assert f.stat().st_mtime_ns == old and f.read_bytes() == saved  # loaded, not rebuilt and rewritten
-    assert first == second == uncached
-
-
-@pytest.mark.parametrize("var, where", [("XDG_CACHE_HOME", "xdg/hypercheck"), ("HOME", "xdg/.cache/hypercheck")])
-def test_grammar_cache_default_places(tmp_path, var, where):
-    _probe(**{var: tmp_path / "xdg"})
-    assert (tmp_path / where / CACHE_NAME).is_file()
-
-
-@pytest.mark.slow  # each builds the grammar afresh: about 0.8 CPU s
-@pytest.mark.parametrize("var", ["HYPERCHECK_CACHE_DIR", "XDG_CACHE_HOME", "HOME"])
-def test_unwritable_cache_dir_parses_the_same_and_says_nothing(tmp_path, uncached, var):
-    blocker = tmp_path / "a-file"  # already a regular file: nothing can be made under it
-    source, result = _probe(**{var: blocker / "cache"})
-    assert source == "<string>"
-    assert result == uncached
-
-
-@pytest.mark.slow  # builds the grammar afresh: about 0.8 CPU s
-def test_cache_dir_others_can_write_is_not_used(tmp_path, uncached):
-    shared = tmp_path / "shared"
-    shared.mkdir()
-    shared.chmod(0o777)
-    source, result = _probe(HYPERCHECK_CACHE_DIR=shared)
-    assert source == "<string>"
-    assert result == uncached
-    assert list(shared.iterdir()) == []
-
-
-@pytest.mark.slow  # each builds the grammar afresh: about 1 CPU s
-@pytest.mark.parametrize("content", [
-    b"not a lark cache\n" + b"\xff" * 64,                       # garbage: does not unpickle
-    b"0" * 64 + b"\n" + pickle.dumps({}) + pickle.dumps({}),   # well formed, for another grammar
-], ids=["garbage", "stale"])
-def test_bad_cache_file_is_rebuilt_not_trusted(tmp_path, uncached, content):
-    cache = tmp_path / "cache"
-    cache.mkdir(mode=0o700)
-    (cache / CACHE_NAME).write_bytes(content)
-    source, result = _probe(HYPERCHECK_CACHE_DIR=cache)
-    assert source == "<string>"
-    assert result == uncached
-    assert (cache / CACHE_NAME).read_bytes() != content
-    source, result = _probe(HYPERCHECK_CACHE_DIR=cache)  # and the rewritten one is good
-    assert source == "<deserialized>"
-    assert result == uncached
 
 
 # ---------------------------------------------------------------- long sums and products (issue 15, item 5)

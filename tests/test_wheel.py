@@ -1,4 +1,4 @@
-"""The wheel carries the grammar: build it, install it into a fresh venv, parse a spec from there."""
+"""The wheel carries the grammar and its tables: build it, install it into a fresh venv, parse a spec from there."""
 
 from __future__ import annotations
 
@@ -59,17 +59,19 @@ def test_wheel_installs_and_parses_outside_the_checkout(tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
     probe = (
-        "import hypercheck, hypercheck.lang.parse as p, hypercheck.api as api;"
-        "print(hypercheck.__file__); print(p.grammar_path());"
-        f"print(api.load({str(spec)!r}).system.name)"
+        "import hypercheck, hypercheck.lang.parse as p, hypercheck.lang.tables as t, hypercheck.api as api;"
+        "print(hypercheck.__file__); print(p.grammar_path()); print(t.tables_path());"
+        f"print(api.load({str(spec)!r}).system.name); print(p._parser().source_path)"
     )
     out = subprocess.run([str(py), "-c", probe], cwd=work, capture_output=True, text=True,
                          env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
     assert out.returncode == 0, out.stderr
-    module_file, grammar, system_name = out.stdout.split()
+    module_file, grammar, tables, system_name, source = out.stdout.split()
     assert Path(module_file).resolve().is_relative_to(env_dir.resolve())
     assert Path(grammar).resolve().is_relative_to(env_dir.resolve())
+    assert Path(tables).resolve().is_relative_to(env_dir.resolve()) and Path(tables).is_file()
     assert system_name == "walker"
+    assert source == "<deserialized>"  # the shipped tables, not an analysis in the process
     cli = subprocess.run([str(bindir / "hypercheck"), "check", str(spec), "--json"], cwd=work,
                          capture_output=True, text=True)
     assert cli.returncode == 0, cli.stderr

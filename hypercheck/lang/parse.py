@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import functools
-import os
 import re
-import stat
 import sys
 from importlib import resources
 from pathlib import Path
@@ -37,63 +35,13 @@ def grammar_path() -> Path:
     )
 
 
-def cache_dir() -> Path | None:
-    """Where the analysed grammar is cached: ``$HYPERCHECK_CACHE_DIR``, else
-    ``$XDG_CACHE_HOME/hypercheck``, else ``~/.cache/hypercheck``; None if there is no home to put it in."""
-    explicit = os.environ.get("HYPERCHECK_CACHE_DIR")
-    if explicit:
-        return Path(explicit)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    if xdg and os.path.isabs(xdg):  # the XDG spec says to ignore a relative one
-        return Path(xdg) / "hypercheck"
-    home = os.path.expanduser("~")
-    if not os.path.isabs(home):  # no HOME and no password entry: "~" came back as it went in
-        return None
-    return Path(home) / ".cache" / "hypercheck"
-
-
-def _cache_file() -> str | None:
-    """The grammar cache's path, or None to build without one.
-
-    The cache is a pickle, and loading a pickle runs whatever it says, so it is
-    only used from a directory that nobody else can write to: created 0o700, and
-    an existing one must be ours and not group- or world-writable (never lark's
-    ``cache=True``, a predictable name in the shared temporary directory). A
-    directory that cannot be created or written means no cache, silently: the
-    cache only saves time, it never changes a result.
-    """
-    d = cache_dir()
-    if d is None:
-        return None
-    try:
-        d.mkdir(mode=0o700, parents=True, exist_ok=True)
-        st = d.stat()
-    except OSError:
-        return None
-    if not stat.S_ISDIR(st.st_mode) or st.st_mode & 0o022:
-        return None
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        return None
-    if not os.access(d, os.W_OK | os.X_OK):
-        return None
-    py = f"{sys.version_info[0]}.{sys.version_info[1]}"
-    return str(d / f"grammar-lark{lark.__version__}-py{py}.pickle")
-
-
 @functools.lru_cache(maxsize=1)
 def _parser() -> lark.Lark:
-    """The LALR parser, analysed once per user and grammar rather than in every process (about 0.1 s).
+    """The LALR parser, from the tables shipped with the package (``tables.py``): no process
+    analyses the grammar, and no file outside the package is read."""
+    from . import tables
 
-    With a file name, lark stores the sha256 of the grammar, the options and its
-    own version in the cache and rebuilds (and rewrites it) when they do not
-    match or the file does not load; a failed save goes to lark's logger, which
-    prints nothing below CRITICAL.
-    """
-    options: dict = dict(parser="lalr", lexer="contextual", propagate_positions=True, maybe_placeholders=True)
-    cache = _cache_file()
-    if cache is not None:
-        options["cache"] = cache
-    return lark.Lark(grammar_path().read_text(encoding="utf-8"), **options)
+    return tables.parser()
 
 
 def _sp(x) -> Span | None:
