@@ -29,6 +29,7 @@ import acceptance_bench  # noqa: E402
 import casestudy_bench  # noqa: E402
 import falsification_vs_psy  # noqa: E402
 import falsify_bench  # noqa: E402
+import isolation_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
 import proof_bench  # noqa: E402
@@ -71,6 +72,7 @@ SECTIONS = [
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
     ("falsification vs PSY-TaLiRo", falsification_vs_psy.run),
+    ("isolated simulators", isolation_bench.run),
     ("start-up", startup_bench.run),
     ("warm starts", lambda quick: _warm_section(1 if quick else 3)),
 ]

@@ -8,8 +8,11 @@ def _exit_at_once(signum, frame):  # noqa: ARG001
     os._exit(128 + signum)
 
 
-signal.signal(signal.SIGINT, _exit_at_once)
+# Only when run (`python -m hypercheck`): a worker process started by spawn imports this module
+# as __mp_main__, and must not start a second command.
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, _exit_at_once)
 
-from .cli.commands import run  # noqa: E402 - after the handler, which must come first
+    from .cli.commands import run  # after the handler, which must come first
 
-run()
+    run()

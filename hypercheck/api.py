@@ -28,7 +28,7 @@ import numpy as np
 
 from . import core as C
 from . import options as O
-from .errors import HypercheckError, InputDataError, Span, SpecError, UnsupportedSpec
+from .errors import HypercheckError, InputDataError, Span, SpecError, UnsupportedSpec, UsageError
 from .lang.check import check
 from .lang.parse import parse
 from .solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
@@ -88,16 +88,21 @@ def deep_stack(what: str):
         sys.setrecursionlimit(old)
 
 
-def loads(text: str, path: str = "<spec>", *, allow_python: bool = False, folder: str | Path | None = None
-          ) -> C.Spec:
+def loads(text: str, path: str = "<spec>", *, allow_python: bool = False, folder: str | Path | None = None,
+          isolate: bool = False) -> C.Spec:
     """The checked core spec of ``text``.
 
     ``allow_python=True`` imports the Python simulator that a black-box system names
     (``system car from "module:attribute"``), searching ``folder`` first (for :func:`load`,
     the spec's own folder), then ``sys.path``; importing a module runs its code. Without it
     nothing the spec names is imported, and simulating such a system raises a
-    :class:`~hypercheck.errors.SimulatorError` that says how to allow it.
+    :class:`~hypercheck.errors.SimulatorError` that says how to allow it. ``isolate=True``
+    (with ``allow_python``) imports and runs it in a worker process of its own instead: a
+    crash, an exit or a hang there is a failed simulation, not the end of this process.
     """
+    if isolate and not allow_python:
+        raise UsageError("isolate=True runs the spec's Python simulator in a worker process; running it at all"
+                         " needs allow_python=True too")
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the spec
     with deep_stack("processed"), _no_cycle_collection():
         t0 = time.perf_counter()
@@ -108,7 +113,7 @@ def loads(text: str, path: str = "<spec>", *, allow_python: bool = False, folder
     if allow_python and spec.system.simulator is not None:
         from .semantics import blackbox  # the one module that imports code a spec names
 
-        spec = dataclasses.replace(spec, system=blackbox.bind(spec.system, folder))
+        spec = dataclasses.replace(spec, system=blackbox.bind(spec.system, folder, isolate=isolate))
     return spec
 
 
@@ -158,13 +163,14 @@ def read_spec_text(path: str | Path) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
 
 
-def load(path: str | Path, *, allow_python: bool = False) -> C.Spec:
+def load(path: str | Path, *, allow_python: bool = False, isolate: bool = False) -> C.Spec:
     """The checked core spec in the file at ``path``.
 
     ``allow_python=True`` imports the Python simulator a black-box system names, the spec's
-    folder searched before ``sys.path`` (see :func:`loads`).
+    folder searched before ``sys.path``; ``isolate=True`` runs it in a worker process of its
+    own (see :func:`loads`).
     """
-    return loads(read_spec_text(path), str(path), allow_python=allow_python,
+    return loads(read_spec_text(path), str(path), allow_python=allow_python, isolate=isolate,
                  folder=Path(path).resolve().parent if allow_python else None)
 
 

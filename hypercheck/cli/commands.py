@@ -115,6 +115,14 @@ def python_option(sp) -> None:
     sp.add_argument("--allow-python", action="store_true",
                     help="import and run the Python simulator the spec names (system NAME from \"module:attribute\");"
                          " importing a module runs its code, so allow only code you trust")
+    where = sp.add_mutually_exclusive_group()
+    where.add_argument("--isolate", dest="isolate", action="store_const", const=True, default=None,
+                       help="with --allow-python (the default there): import and run the simulator in a worker"
+                            " process of its own, so that a crash, an exit or a hang in it is a failed simulation,"
+                            " not the end of hypercheck")
+    where.add_argument("--in-process", dest="isolate", action="store_const", const=False,
+                       help="with --allow-python: run the simulator in hypercheck's own process (about 5%% faster on"
+                            " the falsification benchmark; a simulator that ends its process then ends hypercheck)")
 
 
 def _common(sp) -> None:
@@ -285,8 +293,14 @@ def _load(args):
 
     source = api.read_spec_text(args.spec)
     allow = bool(getattr(args, "allow_python", False))
+    isolate = getattr(args, "isolate", None)
+    if isolate is not None and not allow:
+        flag = "--isolate" if isolate else "--in-process"
+        raise UsageError(f"{flag} says where the spec's Python simulator runs; running it at all needs"
+                         " --allow-python too")
+    isolate = allow and isolate is not False
     try:
-        spec = api.loads(source, args.spec, allow_python=allow,
+        spec = api.loads(source, args.spec, allow_python=allow, isolate=isolate,
                          folder=Path(args.spec).resolve().parent if allow else None)
     except SolverError:
         raise  # the checker's emptiness test failed: not the spec's fault, the answer is unknown (main)
@@ -528,6 +542,9 @@ def _stoppable():
         if not got:
             got.append(name)
             request_stop(f"interrupted by {name}")
+        blackbox = sys.modules.get("hypercheck.semantics.blackbox")
+        if blackbox is not None:  # inside a simulator call: end it (the search keeps its best)
+            blackbox.interrupt(f"interrupted by {name}")
 
     try:
         saved = {s: signal.signal(s, handler) for s in STOP_SIGNALS}

@@ -22,14 +22,36 @@ trace with nan or inf, or one that does not start at its ``x0``, is a problem
 named by the simulator and the trace (and the sample, where there is one).
 When a call for many traces fails as a whole, each trace is simulated alone to
 find the ones that fail.
+
+What a simulator does beside its result must not change what hypercheck reports
+(:func:`guarded`):
+
+* its standard output goes to standard error, at the file-descriptor level (so a
+  C extension's ``printf`` too), so ``--json`` prints one document and nothing a
+  simulator prints can pose as a verdict;
+* a stop signal (the command line's SIGINT, SIGTERM, SIGHUP handler calls
+  :func:`interrupt`) and the run's time limit (:func:`time_bound`, a SIGALRM
+  timer) end a running call by raising :class:`Interrupted` into it; the caller
+  keeps the best it had.  Inside a call of C code that never returns to Python,
+  only the isolated mode can do that;
+* isolated (``bind(..., isolate=True)``, ``--isolate``), the simulator is
+  imported and run in a worker process of its own: a crash, an ``os._exit``, a
+  segfault or a hang ends that process, never hypercheck's, and is a failed
+  call (of its traces) with a message, and the worker is started again for the
+  next call.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import importlib
+import os
+import signal
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,28 +60,173 @@ from ..core import System
 from ..errors import SimulatorError
 from .traces import TOLERANCE
 
-__all__ = ["Bound", "bind", "load", "simulator_of", "run"]
+__all__ = ["Bound", "Interrupted", "bind", "guarded", "interrupt", "load", "simulator_of", "run", "time_bound",
+           "worker_signals"]
 
 
 class Bound:
-    """A simulator imported from its reference; pickled as the reference, so a worker process re-imports it."""
+    """A simulator bound to a system: imported here, or (``isolate``) served by a worker process of its own.
 
-    __slots__ = ("reference", "folder", "function")
+    Pickled as its reference, so a worker process of hypercheck's re-imports it (or, isolated,
+    starts its own worker).
+    """
 
-    def __init__(self, reference: str, folder: str | None, function):
+    __slots__ = ("reference", "folder", "function", "isolate", "_worker")
+
+    def __init__(self, reference: str, folder: str | None, function, isolate: bool = False):
         self.reference = reference
         self.folder = folder  # searched before sys.path
-        self.function = function
+        self.function = function  # None when isolated: the simulator is never imported in this process
+        self.isolate = isolate
+        self._worker: _Worker | None = None
 
     def __reduce__(self):
-        return _reimport, (self.reference, self.folder)
+        return _reimport, (self.reference, self.folder, self.isolate)
 
     def __repr__(self) -> str:
-        return f"Bound({self.reference!r})"
+        return f"Bound({self.reference!r}{', isolated' if self.isolate else ''})"
+
+    def worker(self) -> "_Worker":
+        """The running worker process of an isolated simulator, started (again) when there is none."""
+        # A copy of this object in a forked process (falsify's parallel workers) holds its parent's
+        # worker, which is not its own to speak to: it starts one of its own.
+        if self._worker is None or self._worker.owner != os.getpid() or not self._worker.alive():
+            self._worker = _Worker(self.reference, self.folder)
+        return self._worker
+
+    def close(self) -> None:
+        """Ends the worker process, if any (it also ends with hypercheck's)."""
+        if self._worker is not None and self._worker.owner == os.getpid():
+            self._worker.kill()
+        self._worker = None
 
 
-def _reimport(reference: str, folder: str | None) -> Bound:
+def _reimport(reference: str, folder: str | None, isolate: bool = False) -> Bound:
+    if isolate:
+        return Bound(reference, folder, None, True)
     return Bound(reference, folder, load(reference, folder))
+
+
+# ---------------------------------------------------------------- guarding a call
+
+
+class Interrupted(BaseException):
+    """Raised into a running simulator call: a stop signal came, or the run's time ran out.
+
+    A BaseException, so that neither the simulator's own ``except Exception`` nor this module's
+    catching of the simulator's errors takes it for the simulator's failure.
+    """
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class _Guard:
+    """Module state: whether a guarded call runs in the main thread, and the deadline of calls."""
+
+    active = False
+    deadline: float | None = None  # time.monotonic() at which the run's time ends
+    reason = "the time limit ran out"
+
+
+_GUARD = _Guard()
+
+
+@contextlib.contextmanager
+def time_bound(deadline: float | None, reason: str = "the time limit ran out"):
+    """Guarded calls inside end at ``deadline`` (a ``time.monotonic()``) with :class:`Interrupted` (``reason``)."""
+    saved = _GUARD.deadline, _GUARD.reason
+    _GUARD.deadline, _GUARD.reason = deadline, reason
+    try:
+        yield
+    finally:
+        _GUARD.deadline, _GUARD.reason = saved
+
+
+def interrupt(reason: str) -> None:
+    """For a signal handler: ends a guarded call running in the main thread (raises :class:`Interrupted`)."""
+    if _GUARD.active:
+        raise Interrupted(reason)
+
+
+def _on_alarm(signum, frame) -> None:  # noqa: ARG001
+    if _GUARD.active:
+        raise Interrupted(_GUARD.reason)
+
+
+@functools.lru_cache(maxsize=1)
+def _libc():
+    """The C library of this process (None where it cannot be loaded so, as on Windows)."""
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True)
+    except (OSError, AttributeError, TypeError):  # pragma: no cover - no C library to load
+        return None
+
+
+def _flush_c_stdio() -> None:
+    """Flushes the C library's own stdout buffer (a C extension's printf), where there is one to reach."""
+    libc = _libc()
+    if libc is not None:
+        with contextlib.suppress(AttributeError, OSError):
+            libc.fflush(None)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Standard output goes to standard error inside: Python's ``print`` and file descriptor 1 alike."""
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no descriptor 1 or 2: nothing that could reach the answer
+        saved = None
+    python_stdout = sys.stdout
+    sys.stdout = sys.stderr
+    try:
+        yield
+    finally:
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        sys.stdout = python_stdout
+        if saved is not None:
+            _flush_c_stdio()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+@contextlib.contextmanager
+def guarded(redirect: bool = True):
+    """The body runs as a simulator call: its stdout goes to stderr (unless ``redirect`` is False), and a
+    stop signal or the deadline of :func:`time_bound` ends it with :class:`Interrupted`.
+
+    The deadline needs the main thread (SIGALRM); elsewhere a call is bounded only by the stop
+    flag its caller checks between calls.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    alarm = main and _GUARD.deadline is not None and hasattr(signal, "setitimer")
+    if alarm:
+        left = _GUARD.deadline - time.monotonic()  # type: ignore[operator]
+        if left <= 0:
+            raise Interrupted(_GUARD.reason)
+    with contextlib.ExitStack() as stack:
+        if redirect:
+            stack.enter_context(_stdout_to_stderr())
+        if alarm:
+            previous = signal.signal(signal.SIGALRM, _on_alarm)
+            stack.callback(signal.signal, signal.SIGALRM, previous)
+            stack.callback(signal.setitimer, signal.ITIMER_REAL, 0)
+            signal.setitimer(signal.ITIMER_REAL, left)
+        was = _GUARD.active
+        if main:
+            _GUARD.active = True
+        try:
+            yield
+        finally:
+            _GUARD.active = was  # first: a signal from here on only sets the stop flag
 
 
 @contextlib.contextmanager
@@ -84,7 +251,7 @@ def load(reference: str, folder: str | None = None, span=None):
     """
     module_name, _, attribute = reference.partition(":")
     try:
-        with _searched_first(folder):
+        with _searched_first(folder), guarded():
             importlib.invalidate_caches()  # a module written since the last import is found
             obj = importlib.import_module(module_name)
     except (Exception, SystemExit) as e:  # the module's own code ran: any failure of it is the module's
@@ -106,11 +273,22 @@ def _where_searched(folder: str | None) -> str:
     return f"the module is looked for in {first}Python's path (sys.path, PYTHONPATH)"
 
 
-def bind(system: System, folder: str | Path | None = None) -> System:
-    """``system`` with its simulator imported (``folder``, the spec's own, searched first); unchanged without one."""
+def bind(system: System, folder: str | Path | None = None, *, isolate: bool = False) -> System:
+    """``system`` with its simulator imported (``folder``, the spec's own, searched first); unchanged without one.
+
+    ``isolate``: the simulator is imported and run in a worker process of its own, never in this one;
+    the worker starts here, so that an import that fails is a :class:`SimulatorError` now, as in-process.
+    """
     if system.simulator is None:
         return system
     folder = None if folder is None else str(folder)
+    if isolate:
+        bound = Bound(system.simulator, folder, None, True)
+        try:
+            bound.worker()
+        except SimulatorError as e:
+            raise SimulatorError(e.message, system.simulator_span, e.hint) from None
+        return dataclasses.replace(system, bound_simulator=bound)
     function = load(system.simulator, folder, system.simulator_span)
     return dataclasses.replace(system, bound_simulator=Bound(system.simulator, folder, function))
 
@@ -132,11 +310,18 @@ class _Invalid(Exception):
 
 def _call(bound: Bound, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """The checked (n, N+1, nx) float64 result of one call, or :class:`_Invalid`."""
+    if bound.isolate:
+        return bound.worker().call(x0, u)
+    with guarded():
+        return _checked_call(bound.function, x0, u)
+
+
+def _checked_call(function, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     n, N, _ = u.shape
     want = (n, N + 1, x0.shape[1])
     try:
         with np.errstate(all="ignore"):
-            out = bound.function(x0.copy(), u.copy())
+            out = function(x0.copy(), u.copy())
     except (Exception, SystemExit) as e:  # the simulator's failure is a message, never a traceback
         raise _Invalid(f"raised {type(e).__name__}: {e}") from None
     if not isinstance(out, np.ndarray):
@@ -200,3 +385,204 @@ def run(system: System, x0: np.ndarray, inputs: np.ndarray, labels=None) -> tupl
         label = labels[i] if labels is not None and i < len(labels) else i
         messages[i] = f'simulator "{bound.reference}", trace {label}: {failed[i]}'
     return traces, messages
+
+
+# ---------------------------------------------------------------- the isolated mode
+
+
+def worker_signals() -> None:
+    """For a worker process of hypercheck's: its parent decides when it ends.
+
+    SIGTERM (how a parent ends its workers) and SIGHUP end it; SIGINT is ignored, since a
+    Ctrl-C reaches the whole process group and is the parent's to answer. The parent's own
+    handlers, which fork copies, would only set a stop flag here.
+    """
+    for name, how in (("SIGINT", signal.SIG_IGN), ("SIGTERM", signal.SIG_DFL), ("SIGHUP", signal.SIG_DFL)):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), how)
+    _GUARD.active, _GUARD.deadline = False, None
+
+
+def _serve(conn, reference: str, folder: str | None) -> None:
+    """The worker process: imports the simulator, then answers calls until the pipe closes."""
+    worker_signals()
+    _end_with_parent()
+    with contextlib.suppress(OSError):
+        os.dup2(2, 1)  # everything the simulator prints goes to standard error
+    sys.stdout = sys.stderr
+    try:
+        function = load(reference, folder)
+    except SimulatorError as e:
+        conn.send(("error", e.message, e.hint))
+        return
+    conn.send(("ready",))
+    while True:
+        try:
+            x0, u = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply = ("ok", _checked_call(function, x0, u))
+        except _Invalid as e:
+            reply = ("invalid", str(e))
+        try:
+            conn.send(reply)
+        except Exception as e:  # noqa: BLE001 - what cannot be sent is the result's fault
+            conn.send(("invalid", f"returned a result that cannot be sent back: {type(e).__name__}: {e}"))
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _end_with_parent() -> None:
+    """The worker ends when the process that started it does, even inside a call that never returns.
+
+    A parent killed outright (SIGKILL, or SIGTERM to one of falsify's parallel workers) runs no
+    clean-up; on Linux the kernel then kills this process (prctl), elsewhere a thread watches
+    for the parent to change (it cannot run while a call holds the GIL).
+    """
+    parent = os.getppid()
+    libc = _libc()
+    prctl = getattr(libc, "prctl", None) if libc is not None else None  # Linux only
+    if prctl is not None and hasattr(signal, "SIGKILL") and prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0:
+        if os.getppid() != parent:  # the parent ended before the request took effect
+            os._exit(1)
+        return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="hypercheck parent watch").start()
+
+
+def _ended(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "stopped answering"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"ended its worker process: killed by {name}"
+    return f"ended its worker process with exit code {exitcode}"
+
+
+_LIVE: set[int] = set()  # the pids of the workers this process started and has not reaped
+
+
+def _reap_all() -> None:
+    for pid in list(_LIVE):
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        _LIVE.discard(pid)
+
+
+class _Worker:
+    """An isolated simulator: a process of its own, spoken to over a pipe.
+
+    Started by ``os.fork``: in milliseconds, with hypercheck and numpy already imported, and
+    from any process (falsify's parallel workers are daemonic, and multiprocessing lets those
+    have no children). Where there is no fork, multiprocessing's spawn (about 0.3 s).
+    """
+
+    def __init__(self, reference: str, folder: str | None):
+        import multiprocessing
+
+        self.reference = reference
+        self.owner = os.getpid()
+        self._status: int | None = None  # the exit code once reaped (negative: killed by that signal)
+        self._proc = None
+        self._conn, child = multiprocessing.Pipe()
+        if hasattr(os, "fork"):
+            for stream in (sys.stdout, sys.stderr):  # nothing buffered is copied into the child
+                with contextlib.suppress(Exception):
+                    stream.flush()
+            _flush_c_stdio()
+            pid = os.fork()
+            if pid == 0:  # the worker: it never returns into the code that started it
+                code = 0
+                try:
+                    self._conn.close()
+                    _serve(child, reference, folder)
+                except BaseException:  # noqa: BLE001 - the parent reads the end of the pipe as the failure
+                    code = 1
+                finally:
+                    os._exit(code)
+            self._pid = pid
+        else:  # pragma: no cover - platforms without fork
+            self._proc = multiprocessing.get_context("spawn").Process(
+                target=_serve, args=(child, reference, folder), name=f"hypercheck simulator {reference}")
+            self._proc.start()
+            self._pid = self._proc.pid
+        if not _LIVE:
+            import atexit
+
+            atexit.register(_reap_all)
+        _LIVE.add(self._pid)
+        child.close()
+        try:
+            reply = self._receive()
+        except _Invalid as e:
+            raise SimulatorError(f'cannot import the simulator "{reference}": it {e}', None,
+                                 _where_searched(folder)) from None
+        if reply[0] == "error":
+            self.kill()
+            raise SimulatorError(reply[1], None, reply[2])
+
+    def _poll(self, wait: float) -> bool:
+        """Whether the worker has ended (reaped, its status kept), waiting up to ``wait`` seconds."""
+        end = time.monotonic() + wait
+        while self._status is None:
+            try:
+                pid, status = os.waitpid(self._pid, os.WNOHANG)
+            except ChildProcessError:  # reaped elsewhere
+                self._status = 0
+                break
+            if pid:
+                self._status = os.waitstatus_to_exitcode(status)
+                break
+            if time.monotonic() >= end:
+                return False
+            time.sleep(0.01)
+        _LIVE.discard(self._pid)
+        return True
+
+    def alive(self) -> bool:
+        return not self._poll(0.0)
+
+    def _gone(self) -> _Invalid:
+        """The worker closed the pipe: reap it (killing it if it lingers) and say how it ended."""
+        ended = self._poll(1.0)
+        self.kill()
+        return _Invalid(_ended(self._status if ended else None))
+
+    def _receive(self):
+        try:
+            with guarded(redirect=False):
+                return self._conn.recv()
+        except Interrupted:
+            self.kill()  # it may be running still, in a call that never returns
+            raise
+        except (EOFError, OSError):
+            raise self._gone() from None
+
+    def call(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        try:
+            self._conn.send((x0, u))
+        except (EOFError, OSError):
+            raise self._gone() from None
+        reply = self._receive()
+        if reply[0] == "ok":
+            return reply[1]
+        raise _Invalid(reply[1])
+
+    def kill(self) -> None:
+        with contextlib.suppress(Exception):
+            self._conn.close()
+        if self._status is None:
+            with contextlib.suppress(OSError):
+                os.kill(self._pid, signal.SIGKILL)
+            self._poll(5.0)

@@ -178,9 +178,13 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGE
     def progress(n, lowest):
         emit(Event("falsify", optimizer, best=lowest, simulations=n, budget=budget))
 
-    found = search(spec, budget=budget, optimizer=optimizer, control_points=control_points,
-                   interpolation=interpolation, seed=limits.seed, stop=limits.stop_reason, jobs=jobs,
-                   on_progress=progress)
+    from ..semantics.blackbox import time_bound
+
+    # A simulator call is bounded by the run's time too (a black box that hangs ends with the run).
+    with time_bound(limits.deadline, limits.timeout_reason() if limits.deadline is not None else ""):
+        found = search(spec, budget=budget, optimizer=optimizer, control_points=control_points,
+                       interpolation=interpolation, seed=limits.seed, stop=limits.stop_reason, jobs=jobs,
+                       on_progress=progress)
     seconds_search = time.perf_counter() - t0
     words = falsify_words(found.counterexample is not None, budget=budget, simulations=found.simulations,
                           reasons=found.reasons)

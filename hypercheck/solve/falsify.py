@@ -24,6 +24,7 @@ import numpy as np
 from .. import core as C
 # INTERPOLATIONS: the command's words, which the engine checks from here.
 from ..options import FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, INTERPOLATIONS  # noqa: F401
+from ..semantics.blackbox import Interrupted, guarded, worker_signals
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
 from ..semantics.simulate import rollout, simulate, simulate_each
@@ -224,6 +225,7 @@ _WORKER: dict[str, tuple[C.System, C.Formula]] = {}
 
 
 def _init_worker(system: C.System, body: C.Formula) -> None:
+    worker_signals()  # search() ends its workers with terminate (SIGTERM)
     _WORKER["ctx"] = (system, body)
 
 
@@ -262,7 +264,11 @@ class _Objective:
         S = len(X)
         take = min(S, room)
         u, x0 = self.par.decode(X[:take].T)
-        r, viol, violated, tr, problems = self._evaluate(u, x0)
+        try:
+            r, viol, violated, tr, problems = self._evaluate(u, x0)
+        except Interrupted as e:  # a signal or the time limit, inside a simulator call: its batch is lost
+            self.reason = self.stop() or e.reason
+            raise Halt from None
         self.simulations += take * self.m
         if problems:
             self.failed += len(problems)
@@ -298,7 +304,10 @@ class _Objective:
             assert self.spec.body is not None  # search() is only given a spec with a formula
             return _score(self.spec.system, self.spec.body, u, x0)
         chunks = [c for c in np.array_split(np.arange(len(u)), self.jobs) if len(c)]
-        parts = list(self.pool.map(_score_chunk, [u[c] for c in chunks], [x0[c] for c in chunks]))
+        # The wait for the workers is guarded as a simulator call is: a signal or the time limit
+        # ends it (and search() then ends the workers, which may be inside a call that hangs).
+        with guarded(redirect=False):
+            parts = self.pool.starmap(_score_chunk, [(u[c], x0[c]) for c in chunks])
         return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), tuple(q for p in parts for q in p[4]))
 
 
@@ -318,9 +327,9 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
     par = _Param(sysm, N, m, control_points, interpolation)
     pool = None
     if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        import multiprocessing
 
-        pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(sysm, spec.body))
+        pool = multiprocessing.get_context().Pool(jobs, initializer=_init_worker, initargs=(sysm, spec.body))
     obj = _Objective(spec, par, budget, stop, pool, jobs, on_progress)
     # Small populations: with budgets of hundreds of simulations, more generations beat a wider
     # spread (measured on the known-answer walkers of tests/test_falsify_cmd.py).
@@ -336,7 +345,14 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
             if obj.found is not None:
                 u, x0, at = obj.found
                 obj.simulations += m  # the confirmation's rollouts (kept free by _room)
-                traces = rollout(sysm, x0, u)
+                try:
+                    traces = rollout(sysm, x0, u)
+                except Interrupted as e:
+                    obj.reason = stop() or e.reason
+                    warnings.append(f"a candidate found after {at} simulations could not be confirmed: the run"
+                                    f" was stopped during its re-simulation ({obj.reason})")
+                    obj.found = None
+                    break
                 sig = [t.states[None] for t in traces]
                 r = float(monitor_robustness(spec.body, sig)[0, 0])
                 holds = bool(monitor_satisfaction(spec.body, sig)[0, 0])
@@ -353,7 +369,8 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
                 break  # halted, or an optimiser that ends without evaluating anything
     finally:
         if pool is not None:
-            pool.shutdown(cancel_futures=True)
+            pool.terminate()  # nothing is pending, and after a stop a worker may be in a call that never returns
+            pool.join()
     if obj.failed:
         warnings.append(f"{obj.failed} of {obj.simulations} rollout(s) could not be simulated (the simulator got them"
                         f" wrong, or the dynamics overflow); they are not traces and were skipped (the first:"

@@ -88,9 +88,13 @@ class Limits:
             return _stop_reason[0]
         left = self.remaining()
         if left is not None and left <= 0:
-            assert self.time_limit is not None  # a deadline is only set by started(), from time_limit
-            return f"the time limit of {_seconds(self.time_limit)} for the whole run ran out"
+            return self.timeout_reason()
         return None
+
+    def timeout_reason(self) -> str:
+        """Why the run stops when its time limit runs out, in the words the answer gives."""
+        assert self.time_limit is not None  # a deadline is only set by started(), from time_limit
+        return f"the time limit of {_seconds(self.time_limit)} for the whole run ran out"
 
 
 MIN_SOLVE_SECONDS = 1e-3  # a solve is never given less (HiGHS refuses a limit of 0)
