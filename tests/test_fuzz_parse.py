@@ -15,7 +15,7 @@ from hypothesis.extra.lark import from_lark
 
 from hypercheck import api
 from hypercheck.errors import HypercheckError
-from hypercheck.lang.parse import _parser
+from hypercheck.lang.tables import build
 import lanes
 
 # Terminals whose regexes hypothesis would fill with arbitrary text: short, plausible values instead.
@@ -30,7 +30,7 @@ _EXPLICIT = {
 @seed(13)
 @settings(max_examples=lanes.examples(300), deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
-@given(from_lark(_parser(), explicit=_EXPLICIT))
+@given(from_lark(build(), explicit=_EXPLICIT))  # lark's analysis: it has the grammar hypothesis walks
 def test_generated_sentences_load_or_raise_the_error_family(text):
     try:
         api.loads(text)
