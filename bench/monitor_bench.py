@@ -1,16 +1,12 @@
 """Monitoring: hypercheck's monitor vs RTAMT on single traces, and HyperSTL over trace sets.
 
-Single-trace part: RTAMT's discrete-time offline monitor (standard semantics)
-against what a hypercheck user calls, on the same formula and signal, in this
-process: ``api.monitor`` (the public API: its checks of the traces, the
-monitor, the state-bound scan) and ``hypercheck monitor`` (the command line,
-a whole process reading the traces from a file). RTAMT computes the whole
-robustness signal, which its API needs for the value at time 0; api.monitor
-computes the verdict at time 0 and reads only the samples the formula looks
-at (0 .. depth), but checks every sample against the state bounds. The
-tables give medians and check that the robustness values at time 0 are
-equal. The random part draws nested formulas (G, F, &, |, ! over atoms
-x >= c, no until) and gives the median speed-up over them.
+Single-trace part, equal work: RTAMT's discrete-time offline monitor (standard semantics) and
+hypercheck's ``api.monitor(..., signal=True)`` each compute the robustness at every time of the
+same signal; the tables give medians, the peak memory of each tool's process, and check that the
+two signals are equal (==) wherever both are defined. The value at time 0 alone (``api.monitor``
+without the signal, which reads only the samples 0 .. depth) is different work and shown as
+such. The command line is timed as a whole process, the trace file read and the signal written.
+Random nested formulas (G, F, until, &, |, !) are drawn afresh at each run.
 
 Until: RTAMT's is Maler-Nickovic's (phi on [t, t')), hypercheck's the seed
 paper's (phi on [t, t']).  They coincide when psi <= phi at every sample (then
@@ -61,21 +57,23 @@ def _signal(n: int, seed: int = 0) -> np.ndarray:
     return np.sin(t * 0.013) + 0.3 * np.sin(t * 0.17) + 0.05 * rng.standard_normal(n)
 
 
-def _time_hypercheck(spec, x: np.ndarray, runs: int):
-    """Seconds of ``api.monitor`` on the one trace ``x`` (the public API, as a user calls it), and its robustness."""
+def _time_hypercheck(spec, x: np.ndarray, runs: int, signal: bool = True):
+    """Seconds of ``api.monitor`` on the one trace ``x`` (the public API, as a user calls it), and what it gave:
+    the robustness signal (``signal``: equal work to RTAMT's), or the value at 0 alone (different work)."""
     from hypercheck import api
 
     X = x[None, :, None]
-    api.monitor(spec, X)  # the first call imports the monitor
+    api.monitor(spec, X, signal=signal)  # the first call imports the monitor
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        out = api.monitor(spec, X)
+        out = api.monitor(spec, X, signal=signal)
         times.append(time.perf_counter() - t0)
-    return times, out.robustness
+    return times, (out.signal.robustness if signal else out.robustness)
 
 
 def _time_rtamt(formula: str, x: np.ndarray, runs: int):
+    """Seconds of RTAMT's offline discrete-time monitor on ``x`` and its whole robustness signal."""
     import rtamt
 
     times = []
@@ -89,77 +87,129 @@ def _time_rtamt(formula: str, x: np.ndarray, runs: int):
         t0 = time.perf_counter()
         out = spec.evaluate(data)
         times.append(time.perf_counter() - t0)
-        value = float(out[0][1])
+        value = np.array([v for _, v in out], dtype=float)
     return times, value
 
 
+def _agree(ours: np.ndarray, theirs: np.ndarray) -> bool:
+    """The signals are equal (==) at every time where both are defined (hypercheck's 0 .. T-1-depth)."""
+    return len(theirs) >= len(ours) and bool(np.array_equal(ours, theirs[: len(ours)]))
+
+
+# A measurement in a process of its own, for its peak memory (ru_maxrss): prints JSON.
+_CHILD = """
+import json, resource, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import monitor_bench as B
+tool, text, n, runs, out = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+x = B._signal(n)
+if tool == "rtamt":
+    times, value = B._time_rtamt(text, x, runs)
+else:
+    times, value = B._time_hypercheck(B._spec(text, n - 1), x, runs, signal=tool == "signal")
+np.save(out, np.atleast_1d(value))
+print(json.dumps({"times": times, "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def _measured(tool: str, text: str, n: int, runs: int) -> tuple[list[float], np.ndarray, float]:
+    """(seconds per run, the result, peak MiB of the process) of ``tool`` ('signal', 'zero', 'rtamt') in a child."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": str(here.parent)}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / "value.npy")
+        proc = subprocess.run([sys.executable, "-c", _CHILD, str(here), tool, text, str(n), str(runs), out],
+                              env=env, check=True, capture_output=True, text=True)
+        got = json.loads(proc.stdout.strip().splitlines()[-1])
+        return got["times"], np.load(out), got["peak_mib"]
+
+
+def _baseline_mib() -> float:
+    """Peak MiB of a child that imports hypercheck and monitors 1,000 samples: what every row includes."""
+    return _measured("signal", FORMULAS[0][1], 1_000, 1)[2]
+
+
 def single_trace(quick: bool = False, rtamt_budget: float = 60.0) -> str:
-    sizes = SIZES[:2] if quick else SIZES
-    lines = ["## Monitoring one trace: hypercheck vs RTAMT", "",
-             f"RTAMT {_version('rtamt')} (`StlDiscreteTimeOfflineSpecification`, the whole robustness signal) vs"
-             " hypercheck's public `api.monitor` (the verdict at time 0, with its checks of every sample);"
-             " medians over the runs (3, or 1 where RTAMT takes more than 10 s); `agree` compares the"
-             " robustness at time 0 exactly (==).", "",
-             "| formula | samples | api.monitor s | RTAMT s | speed-up | robustness at 0 | agree |",
-             "|---|---|---|---|---|---|---|"]
+    sizes = SIZES[:2] if quick else SIZES + (10_000_000,)
+    base = _baseline_mib()
+    lines = ["## Monitoring one trace: the robustness signal, hypercheck vs RTAMT", "",
+             f"Equal work: RTAMT {_version('rtamt')} (`StlDiscreteTimeOfflineSpecification`, discrete time, offline)"
+             " and hypercheck's public `api.monitor(..., signal=True)` (with its checks of every sample) each give"
+             " the robustness at every time of the trace. Each tool and size runs in a process of its own; seconds"
+             " are medians over the runs (3, or 1 where a run takes more than 10 s), `peak MiB` the process's peak"
+             f" resident memory (a process that imports hypercheck and monitors 1,000 samples peaks at {base:.0f} MiB)."
+             " `agree`: the two signals are equal (==) at every time where both are defined (RTAMT also gives"
+             " values where the windows run past the end). `value at 0` is different work, kept for reference:"
+             " `api.monitor` without the signal reads only the samples 0 .. depth.", "",
+             "| formula | samples | signal s | peak MiB | RTAMT s | RTAMT peak MiB | speed-up | agree |"
+             " value at 0 s (different work) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for label, body, formula in FORMULAS:
         skip_rtamt = False
         for n in sizes:
-            x = _signal(n)
-            spec = _spec(body, n - 1)
-            runs = 1 if quick else 3
-            ht, hv = _time_hypercheck(spec, x, runs)
-            if skip_rtamt:
-                lines.append(f"| {label} | {n:,} | {statistics.median(ht):.4f} | not run (RTAMT over"
-                             f" {rtamt_budget:g} s at the previous size) | | {hv:.6g} | |")
+            runs = 1 if quick or n >= 10_000_000 else 3
+            ht, hv, hm = _measured("signal", body, n, runs)
+            zt, _, _ = _measured("zero", body, n, runs)
+            h = statistics.median(ht)
+            if skip_rtamt or n >= 10_000_000:
+                why = "RTAMT over {:g} s at the previous size".format(rtamt_budget) if skip_rtamt else "RTAMT not run at 1e7"
+                lines.append(f"| {label} | {n:,} | {h:.4f} | {hm:.0f} | not run ({why}) | | | |"
+                             f" {statistics.median(zt):.5f} |")
                 continue
-            rt, rv = _time_rtamt(formula, x, 1)
+            rt, rv, rm = _measured("rtamt", formula, n, 1)
             if rt[0] < 10 and not quick:
-                rt += _time_rtamt(formula, x, 2)[0]
+                rt += _measured("rtamt", formula, n, 2)[0]
             skip_rtamt = rt[0] * 10 > rtamt_budget
-            speed = statistics.median(rt) / statistics.median(ht)
-            lines.append(f"| {label} | {n:,} | {statistics.median(ht):.4f} | {statistics.median(rt):.3f} |"
-                         f" {speed:,.0f}x | {hv:.6g} | {'yes' if hv == rv else f'**NO** (RTAMT {rv:.6g})'} |")
+            r = statistics.median(rt)
+            lines.append(f"| {label} | {n:,} | {h:.4f} | {hm:.0f} | {r:.3f} | {rm:.0f} | {r / h:,.0f}x |"
+                         f" {'yes' if _agree(hv, rv) else '**NO**'} | {statistics.median(zt):.5f} |")
     # Window independence: the same formula with growing windows over 1e5 (1e4 quick) samples.
     n = 10_000 if quick else 100_000
     x = _signal(n)
-    lines += ["", f"Window length vs time, `G[0,w] F[0,w] x >= 0.5` over {n:,} samples (hypercheck's"
-              " internal `robustness`, the whole signal; van Herk/Gil-Werman sliding min/max):", "",
+    lines += ["", f"Window length vs time, `G[0,w] F[0,w] x >= 0.5` over {n:,} samples (`api.monitor(...,"
+              " signal=True)`; sliding min/max by doubling, O(L log w)):", "",
               "| w | hypercheck s (median of 5) |", "|---|---|"]
     for w in WINDOWS:
         if 2 * w >= n:
             continue
         spec = _spec(f"G[0, {w}] (F[0, {w}] (a.x >= 0.5))", n - 1)
-        ht, _ = _time_signal(spec, x, 1 if quick else 5)
+        ht, _ = _time_hypercheck(spec, x, 1 if quick else 5)
         lines.append(f"| {w:,} | {statistics.median(ht):.4f} |")
-    return "\n".join(lines) + "\n\n" + random_formulas(quick)
-
-
-def _time_signal(spec, x: np.ndarray, runs: int):
-    """Seconds of the internal monitor computing the whole robustness signal of ``x``."""
-    from hypercheck.semantics.monitor import robustness
-
-    sig = [x[None, :, None]]
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        r = robustness(spec.body, sig)
-        times.append(time.perf_counter() - t0)
-    return times, float(r[0, 0])
+    return "\n".join(lines) + "\n\n" + cli_rows(quick) + "\n\n" + random_formulas(quick)
 
 
 def _random_formula(rng, depth: int) -> tuple[str, str]:
-    """A random nested formula as (hypercheck body, RTAMT text): G, F, &, |, ! over atoms x >= c."""
+    """A random nested formula as (hypercheck body, RTAMT text): G, F, U, &, |, ! over atoms x >= c.
+
+    An until's sides are atoms ``x >= c1`` and ``x >= c2`` with ``c1 < c2``: there the right side
+    implies the left at every sample, where RTAMT's until (Maler-Nickovic: the left on [t, t')) and
+    the seed paper's (the left on [t, t']) coincide.
+    """
     if depth == 0 or rng.random() < 0.15:
         c = round(float(rng.uniform(-1.0, 1.0)), 2)
         return f"(a.x >= {c})", f"(x >= {c})"
-    kind = rng.choice(["G", "F", "and", "or", "not"], p=[0.3, 0.3, 0.15, 0.15, 0.1])
+    kind = rng.choice(["G", "F", "U", "and", "or", "not"], p=[0.27, 0.27, 0.1, 0.13, 0.13, 0.1])
     if kind in ("G", "F"):
         lo = int(rng.integers(0, 20))
         hi = lo + int(rng.integers(0, 60))
         h, r = _random_formula(rng, depth - 1)
         word = "always" if kind == "G" else "eventually"
         return f"{kind}[{lo}, {hi}] ({h})", f"{word}[{lo}:{hi}]({r})"
+    if kind == "U":
+        lo = int(rng.integers(0, 10))
+        hi = lo + int(rng.integers(0, 30))
+        c1 = round(float(rng.uniform(-1.0, 0.5)), 2)
+        c2 = round(c1 + float(rng.uniform(0.05, 1.0)), 2)
+        return (f"((a.x >= {c1}) U[{lo}, {hi}] (a.x >= {c2}))",
+                f"((x >= {c1}) until[{lo}:{hi}] (x >= {c2}))")
     if kind == "not":
         h, r = _random_formula(rng, depth - 1)
         return f"!({h})", f"not({r})"
@@ -168,160 +218,97 @@ def _random_formula(rng, depth: int) -> tuple[str, str]:
     return f"({h1} {op} {h2})", f"(({r1}) {kind} ({r2}))"
 
 
-def _cli_cpu(args: list[str], runs: int) -> float:
-    """Median CPU seconds (user + system) of a whole ``hypercheck`` process."""
+_PEAK = """
+import resource, subprocess, sys
+code = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+use = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(use.ru_utime + use.ru_stime, use.ru_maxrss / 1024, code)
+"""
+
+
+def _cli_cpu_peak(args: list[str], runs: int) -> tuple[float, float]:
+    """Median CPU seconds (user + system) and peak MiB of a whole ``hypercheck`` process."""
     import os
-    import resource
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ, "PYTHONPATH": str(root)}
-    times = []
+    cpu, peak = [], []
     for _ in range(runs + 1):  # the first run warms the file system
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        subprocess.run([sys.executable, "-m", "hypercheck", *args], cwd=root, env=env, check=False,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        times.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
-    return statistics.median(times[1:])
+        out = subprocess.run([sys.executable, "-c", _PEAK, sys.executable, "-m", "hypercheck", *args], cwd=root,
+                             env=env, check=True, capture_output=True, text=True).stdout.split()
+        assert out[2] in ("0", "1"), f"hypercheck {' '.join(args)} exited {out[2]}"
+        cpu.append(float(out[0]))
+        peak.append(float(out[1]))
+    return statistics.median(cpu[1:]), max(peak[1:])
 
 
-def _cli_call(args: list[str]) -> float:
-    """CPU seconds of one ``hypercheck.cli.main(args)`` call in this process (its output swallowed)."""
-    import contextlib
-    import io
-
-    from hypercheck.cli import main
-
-    out = io.StringIO()
-    c0 = time.process_time()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-        code = main(args)
-    seconds = time.process_time() - c0
-    assert code in (0, 1), f"hypercheck {' '.join(args)} exited {code}: {out.getvalue()[-500:]}"
-    return seconds
-
-
-_PAIR = """
-import sys, json
-sys.path.insert(0, sys.argv[1])
-from monitor_bench import _cli_call
-full, short = json.loads(sys.argv[2]), json.loads(sys.argv[3])
-_cli_call(short)  # imports, the parser tables, the file system: what every invocation's start-up pays
-a = _cli_call(full)
-b = _cli_call(short)
-print(json.dumps([a, b]))
-"""
-
-
-def _cli_after_startup(full: list[str], short: list[str], runs: int) -> tuple[float, float]:
-    """The CLI entry point after start-up: (median CPU s of a call on ``full``, median extra over ``short``).
-
-    A call is everything one invocation does (argument parsing, reading and checking the spec,
-    reading the traces, monitoring, the report) without the interpreter's start-up and the
-    imports. ``short`` is the same command on the shortest trace the formula accepts: the
-    extra CPU of ``full`` over it is what the command costs per trace beyond its fixed costs
-    (the arguments and the spec), which is what RTAMT's figure is (its ``parse()`` is not timed).
-
-    Each of the ``runs`` pairs is measured in a new process, after one call on ``short`` that
-    pays the start-up: the call on ``full`` is then the first to allocate arrays of the trace's
-    size, as in a real invocation. (In a long-lived process the allocator keeps such memory
-    mapped after the first large arrays, and the same call costs less: 0.5 against 2.3 ms
-    per trace when it was measured so.) The
-    extra is the median of the pairs' differences.
-    """
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    env = {**os.environ, "PYTHONPATH": str(here.parent)}
-    calls, extras = [], []
-    for _ in range(runs):
-        out = subprocess.run([sys.executable, "-c", _PAIR, str(here), json.dumps(full), json.dumps(short)],
-                             env=env, check=True, capture_output=True, text=True).stdout
-        a, b = json.loads(out.strip().splitlines()[-1])
-        calls.append(a)
-        extras.append(a - b)
-    return statistics.median(calls), statistics.median(extras)
-
-
-def _depth(spec) -> int:
-    from hypercheck import core
-
-    return core.depth(spec.body)
-
-
-def random_formulas(quick: bool = False, count: int = 12, n: int = 100_000) -> str:
-    """Median speed-up over RTAMT of api.monitor and of `hypercheck monitor` on random nested formulas."""
+def cli_rows(quick: bool = False) -> str:
+    """`hypercheck monitor --signal` as a whole process: the trace file read, the signal written."""
     import tempfile
     from pathlib import Path
 
     from hypercheck.traceio import SignalSet, write_signals
 
-    count = 3 if quick else count
-    n = 10_000 if quick else n
-    runs = 1 if quick else 3
-    rng = np.random.default_rng(1)
-    x = _signal(n)
-    api_up, warm_up, extra_up, rows, disagree = [], [], [], [], 0
+    label, body, _ = FORMULAS[2]
+    sizes = (10_000, 100_000) if quick else (100_000, 1_000_000, 10_000_000)
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        traces = {ext: str(Path(tmp) / f"x.{ext}") for ext in ("npz", "csv")}
-        for path in traces.values():
-            write_signals(path, SignalSet(("0",), ("x",), x[None, :, None]))
-        short = str(Path(tmp) / "short.npz")
-        for i in range(count):
-            body, formula = _random_formula(rng, int(rng.integers(2, 5)))
-            spec = _spec(body, n - 1)
-            ht, hv = _time_hypercheck(spec, x, 5 * runs)
-            rt, rv = _time_rtamt(formula, x, runs)
-            disagree += hv != rv
-            spec_path = Path(tmp) / "spec.hstl"
-            spec_path.write_text(SYSTEM + f"horizon {n - 1}\nformula exists a. {body}\n")
-            # Start-up: the same command on the shortest trace the formula accepts (depth + 1 samples).
-            write_signals(short, SignalSet(("0",), ("x",), x[None, : _depth(spec) + 1, None]))
-            cmd = ["monitor", str(spec_path), "--traces"]
-            start = _cli_cpu([*cmd, short, "-q"], runs)
-            whole = {ext: _cli_cpu([*cmd, p, "-q"], runs) for ext, p in traces.items()}
-            warm, extra = _cli_after_startup([*cmd, traces["npz"], "-q"], [*cmd, short, "-q"], 5 * runs)
-            r = statistics.median(rt)
-            h = statistics.median(ht)
-            api_up.append(r / h)
-            warm_up.append(r / warm)
-            # A trace this short can cost less than the noise of a pair: no figure then, and none in the median.
-            per_trace = f"{r / extra:,.0f}x" if extra > 0 else "not measurable (extra <= 0)"
-            if extra > 0:
-                extra_up.append(r / extra)
-            rows.append(f"| {i + 1} | `{body if len(body) <= 70 else body[:67] + '...'}` | {h:.5f} | {r:.3f} |"
-                        f" {r / h:,.0f}x | {warm:.4f} | {r / warm:,.0f}x | {extra:.4f} | {per_trace} |"
-                        f" {start:.3f} | {whole['npz']:.3f} | {whole['csv']:.3f} | {'yes' if hv == rv else '**NO**'} |")
+        for n in sizes:
+            x = _signal(n)
+            spec = Path(tmp) / "spec.hstl"
+            spec.write_text(SYSTEM + f"horizon {n - 1}\nformula exists a. {body}\n")
+            for ext in ("npz", "csv"):
+                if ext == "csv" and n > 1_000_000:
+                    continue
+                traces = Path(tmp) / f"x.{ext}"
+                write_signals(traces, SignalSet(("0",), ("x",), x[None, :, None]))
+                out = Path(tmp) / "signal.npz"
+                cpu, peak = _cli_cpu_peak(["monitor", str(spec), "--traces", str(traces), "--signal", str(out),
+                                           "-q"], 1 if quick or n >= 10_000_000 else 3)
+                rows.append(f"| {n:,} | .{ext} | {cpu:.3f} | {peak:.0f} |")
     return "\n".join([
-        f"### Random nested formulas over {n:,} samples: api.monitor and `hypercheck monitor` vs RTAMT", "",
-        f"{count} random formulas (seed 1). api.monitor: median of {5 * runs} calls; RTAMT: median of {runs}"
-        " `evaluate` calls (its `parse()` is not timed). `CLI call` is the command line's entry point,"
-        " `hypercheck.cli.main([\"monitor\", spec, \"--traces\", x.npz, \"-q\"])`, after the start-up: everything"
-        " an invocation does (its arguments, reading and checking the spec, reading the traces, the monitor,"
-        " the report) but the interpreter's start-up and the imports; `CLI per trace` is what such a call"
-        " costs beyond the same call on the shortest trace the formula accepts (depth + 1 samples): the"
-        " command's cost for the trace, without its fixed costs (the arguments and the spec), as RTAMT's"
-        f" figure is without its parse. Both are medians over {5 * runs} new processes, each of which pays"
-        " its start-up with a call on the short trace and then times one call on the whole trace and one on"
-        " the short one (the extra is the median of the differences): the call on the whole trace is the"
-        " process's first with arrays of its size, as in a real invocation. The last three columns are whole processes (median CPU"
-        f" seconds, user + system, of {runs} after a warm-up): on the shortest trace (`start-up`), and on the"
-        " whole trace in an .npz and in a CSV file.", "",
-        f"Median speed-up over RTAMT: **api.monitor {statistics.median(api_up):,.0f}x**, **the CLI per trace"
-        f" {statistics.median(extra_up) if extra_up else float('nan'):,.0f}x**, the CLI call with its fixed costs"
-        f" {statistics.median(warm_up):,.0f}x; robustness at 0 agrees on {count - disagree} of {count}.", "",
-        "| # | formula | api.monitor s | RTAMT s | speed-up | CLI call CPU s | speed-up | CLI per trace CPU s |"
-        " speed-up | start-up CPU s | CLI .npz CPU s | CLI .csv CPU s | agree |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-        *rows,
-    ])
+        f"### The command line: `hypercheck monitor --traces FILE --signal signal.npz` on `{label}`", "",
+        "Whole processes (start-up, reading the trace file, the monitor, writing the signal), median CPU seconds"
+        " (user + system) of 3 runs after a warm-up (1 at 1e7) and the peak resident memory.", "",
+        "| samples | trace file | CPU s | peak MiB |", "|---|---|---|---|", *rows])
+
+
+def random_formulas(quick: bool = False, count: int = 12, big: int = 6) -> str:
+    """Median speed-up over RTAMT of the robustness signal on random nested formulas, at 1e5 and 1e6 samples."""
+    import random
+
+    draw = random.SystemRandom().randrange(2**31)
+    rng = np.random.default_rng(draw)
+    count, big = (3, 1) if quick else (count, big)
+    sections = []
+    for n, how_many in ((10_000 if quick else 100_000, count), (100_000 if quick else 1_000_000, big)):
+        runs = 1 if quick or n >= 1_000_000 else 3
+        x = _signal(n)
+        ups, rows, agree = [], [], 0
+        for i in range(how_many):
+            body, formula = _random_formula(rng, int(rng.integers(2, 5)))
+            ht, hv = _time_hypercheck(_spec(body, n - 1), x, 3 * runs)
+            rt, rv = _time_rtamt(formula, x, runs)
+            h, r = statistics.median(ht), statistics.median(rt)
+            ok = _agree(hv, rv)
+            agree += ok
+            ups.append(r / h)
+            rows.append(f"| {i + 1} | `{body if len(body) <= 80 else body[:77] + '...'}` | {h:.4f} | {r:.3f} |"
+                        f" {r / h:,.0f}x | {'yes' if ok else '**NO**'} |")
+        sections.append("\n".join([
+            f"**{n:,} samples, {how_many} formulas:** median speed-up **{statistics.median(ups):,.0f}x**"
+            f" (range {min(ups):,.0f}x-{max(ups):,.0f}x); the signals agree on {agree} of {how_many}.", "",
+            "| # | formula | signal s | RTAMT s | speed-up | agree |", "|---|---|---|---|---|---|", *rows]))
+    return "\n".join([
+        "### Random nested formulas: the robustness signal vs RTAMT", "",
+        f"Formulas drawn afresh at each run (generator seeded with {draw}, to replay it): G, F, until, &, |, !"
+        " over atoms x >= c, windows up to 80 and nesting depth up to 4. Equal work: `api.monitor(...,"
+        f" signal=True)` (median of {3 * (1 if quick else 3)} calls; 3 at 1e6) against RTAMT's `evaluate`"
+        " (median of 3, one at 1e6; its `parse()` is not timed), in this process.", "",
+        *[x for sec in sections for x in (sec, "")]]).rstrip()
 
 
 TRACESET = [

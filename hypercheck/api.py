@@ -19,6 +19,7 @@ import contextlib
 import dataclasses
 import gc
 import io
+import math
 import sys
 import time
 from pathlib import Path
@@ -268,7 +269,8 @@ def falsify(spec: C.Spec, *, budget: int = O.FALSIFY_BUDGET, time_limit: float |
                                     interpolation=interpolation, jobs=jobs)
 
 
-def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> MonitorOutcome:
+def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None, signal: bool = False,
+            signal_of: bool = False) -> MonitorOutcome:
     """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them).
 
     ``traces`` is a :class:`SignalSet` (as read from CSV or .npz) or an array of states of shape
@@ -277,6 +279,11 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> M
     ``evaluate`` replaces :func:`~hypercheck.semantics.monitor.evaluate_trace_set` (same
     arguments, same result), e.g. by one that runs on a Dask cluster
     (``hypercheck.cli.distributed.trace_set_evaluator``).
+
+    ``signal=True`` also gives the robustness signal (``outcome.signal``): the quantified
+    formula's robustness and truth at every ``t = 0 .. T-1-depth`` (docs/language.md §9);
+    ``signal_of=True`` adds that of each top-level conjunct of the body, under the same
+    quantifiers. Its value at 0 is checked against the outcome's.
     """
     if not isinstance(traces, SignalSet):
         arr = np.asarray(traces, dtype=float)
@@ -315,10 +322,38 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None) -> M
         warnings = tuple(_sim.state_bound_violations(spec.system, traces.values, labels=traces.ids))
     seconds = {"parse": spec.front_seconds.get("parse", 0.0), "check": spec.front_seconds.get("check", 0.0),
                "monitor": t_mon}
-    seconds["other"] = time.perf_counter() - t0 - t_mon
+    robustness, satisfied = float(res.robustness), bool(res.satisfied)
+    sig = None
+    if signal or signal_of:
+        t1 = time.perf_counter()
+        with deep_stack("monitored"):
+            sig = _signal(spec, traces, robustness, satisfied, signal_of)
+        seconds["signal"] = time.perf_counter() - t1
+    seconds["other"] = time.perf_counter() - t0 - t_mon - seconds.get("signal", 0.0)
     seconds["total"] = seconds["parse"] + seconds["check"] + time.perf_counter() - t0
-    return MonitorOutcome(spec=spec, traces=traces, robustness=float(res.robustness), satisfied=bool(res.satisfied),
-                          choices=tuple(res.choices), warnings=warnings, seconds=seconds)
+    return MonitorOutcome(spec=spec, traces=traces, robustness=robustness, satisfied=satisfied,
+                          choices=tuple(res.choices), warnings=warnings, seconds=seconds, signal=sig)
+
+
+def _signal(spec: C.Spec, traces: SignalSet, robustness: float, satisfied: bool, parts: bool):
+    """The robustness signal of ``spec``'s formula over ``traces``, checked at 0 against the monitor's value."""
+    from .present.summary import formula_text
+    from .semantics.monitor import SignalTooLarge, trace_set_signal
+    from .solve.outcome import MonitorSignal, SignalPart
+
+    assert spec.body is not None
+    try:
+        R, B = trace_set_signal(spec.prefix, spec.body, traces.values)
+        conjuncts = spec.body.args if isinstance(spec.body, C.And) and parts else ((spec.body,) if parts else ())
+        pieces = tuple(SignalPart(formula_text(g), *trace_set_signal(spec.prefix, g, traces.values))
+                       for g in conjuncts)
+    except SignalTooLarge as e:
+        raise _data_error(traces, f"{e}: monitor without the signal, or over fewer traces") from None
+    same = (R[0] == robustness or (math.isnan(R[0]) and math.isnan(robustness))) and bool(B[0]) == satisfied
+    if not same:  # two evaluations of one value disagree: a bug, never an answer
+        raise AssertionError(f"the signal at t = 0 ({R[0]!r}, {bool(B[0])}) is not the monitor's value"
+                             f" ({robustness!r}, {satisfied})")
+    return MonitorSignal(R, B, pieces)
 
 
 def initial_states(spec: C.Spec, ids: tuple[str, ...], x0: SignalSet | None) -> np.ndarray:

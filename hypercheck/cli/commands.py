@@ -168,6 +168,11 @@ def _monitor_args(m) -> None:
     m.add_argument("--traces", nargs="+", required=True, metavar="FILE",
                    help="CSV, .npz or .json trace files (a .json: a document of synth, verify or simulate)")
     m.add_argument("--plot", metavar="FILE", help="draw the traces and regions (.png, .svg or .pdf)")
+    m.add_argument("--signal", metavar="FILE",
+                   help="write the robustness signal, the formula's robustness and truth at every t where it is"
+                        " defined (.csv: columns t, robustness, holds; .npz; or .json)")
+    m.add_argument("--signal-of", choices=["all"], metavar="all",
+                   help="with --signal: also the signal of each top-level conjunct of the formula")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     m.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
                    help="with --scheduler local: N worker processes (default: one per CPU)")
@@ -384,7 +389,15 @@ def _cmd_monitor(args) -> int:
 
     if args.plot:
         check_path(args.plot)
-        _check_outputs({"--plot": args.plot}, [args.spec, *args.traces])
+    if args.signal_of and not args.signal:
+        raise UsageError("--signal-of says which signals --signal FILE writes: give --signal too")
+    if args.signal:
+        from ..present.results import SIGNAL_SUFFIXES
+
+        if Path(args.signal).suffix not in SIGNAL_SUFFIXES:
+            raise UsageError(f"--signal writes a {', '.join(SIGNAL_SUFFIXES[:-1])} or {SIGNAL_SUFFIXES[-1]} file,"
+                             f" not {args.signal!r}")
+    _check_outputs({"--plot": args.plot, "--signal": args.signal}, [args.spec, *args.traces])
     spec, _ = _load(args)
     if args.jobs > 1 and args.scheduler != "local":
         raise UsageError("-j sets the number of local worker processes of --scheduler local"
@@ -396,9 +409,14 @@ def _cmd_monitor(args) -> int:
         from . import distributed  # the cluster runner; it imports Dask when it connects
 
         with distributed.connect(args.scheduler, args.jobs if args.jobs > 1 else None) as client:
-            out = api.monitor(spec, traces, evaluate=distributed.trace_set_evaluator(client))
+            out = api.monitor(spec, traces, evaluate=distributed.trace_set_evaluator(client),
+                              signal=bool(args.signal), signal_of=bool(args.signal_of))
     else:
-        out = api.monitor(spec, traces)
+        out = api.monitor(spec, traces, signal=bool(args.signal), signal_of=bool(args.signal_of))
+    if args.signal:
+        from ..present.results import write_signal
+
+        write_signal(args.signal, out.signal)
     if args.plot:
         plot_outcome(out, args.plot)
     if args.json:

@@ -212,11 +212,12 @@ def _legend_labels(names, roles, labels, same) -> list[str | None]:
 
 
 def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle: str = "",
-                  labels: dict | None = None, violation: int | None = None):
+                  labels: dict | None = None, violation: int | None = None, signal=None):
     """The matplotlib figure of the traces (``states[i]`` of shape (T, nx), role per trace) over the spec's regions.
 
     ``labels`` maps a trace index to its legend text (default: "name (role)").
     ``violation``: the step at which the traces violate the formula, marked when given.
+    ``signal``: a monitor's robustness signal (``MonitorSignal``), drawn under the traces.
     """
     labels = labels or {}
     plt = _pyplot()
@@ -226,7 +227,13 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
     if not big <= PLOT_SPAN:  # matplotlib's axis arithmetic overflows near the largest float
         raise PlotError(f"cannot plot: a plotted value reaches {big:.3g}, more than a picture's axes can span"
                         f" (values up to {PLOT_SPAN:g} in size)")
-    fig, ax = plt.subplots(figsize=(6.4, 5.6) if len(exprs) >= 2 else (7.5, 4.2), dpi=120)
+    size = (6.4, 5.6) if len(exprs) >= 2 else (7.5, 4.2)
+    if signal is None:
+        fig, ax = plt.subplots(figsize=size, dpi=120)
+    else:
+        fig, (ax, sx) = plt.subplots(2, 1, figsize=(size[0], size[1] + 2.4), dpi=120,
+                                     gridspec_kw={"height_ratios": [size[1], 2.0]})
+        _draw_signal(sx, signal)
     rank = {"trace": 0, "sample": 1, "counterexample": 2, "witness": 3}
     order = sorted(range(len(names)), key=lambda i: rank.get(roles[i], 4))
     colours = trace_colours(roles)
@@ -491,6 +498,28 @@ def _verify_words(verdict, certainty) -> str:
     return f"{verdict}" if certainty == verdict else f"{verdict} ({certainty})"
 
 
+def _draw_signal(ax, signal) -> None:
+    """The robustness signal as a step line over t, the zero line, and the times it is false shaded."""
+    from matplotlib.ticker import MaxNLocator
+
+    t = signal.times
+    r = np.asarray(signal.robustness, dtype=float)
+    finite = r[np.isfinite(r)]
+    span = float(np.max(np.abs(finite), initial=1.0)) if finite.size else 1.0
+    shown = np.clip(r, -2 * span, 2 * span)  # +-inf (true or false for sure) drawn at the edge
+    ax.step(t, shown, where="post", color="#0072B2", lw=1.2, label="robustness", gid="signal")
+    ax.axhline(0, color="#444444", lw=0.8)
+    false = ~np.asarray(signal.holds, dtype=bool)
+    if false.any():
+        ax.fill_between(t, 0, 1, where=false, step="post", transform=ax.get_xaxis_transform(), color="#D55E00",
+                        alpha=0.15, lw=0, label="false", gid="signal-false")
+    ax.set_xlabel("time step")
+    ax.set_ylabel("robustness")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(loc="best", fontsize=8, framealpha=0.85)
+
+
 def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome):
     """The matplotlib figure of a synth, verify, monitor or simulation outcome (what :func:`plot_outcome` saves)."""
     spec = out.spec
@@ -517,7 +546,7 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
         title = f"{Path(spec.path).name}: {out.verdict} over {len(sig.ids)} traces"
         violation = out.violation_step
         return figure_traces(spec, list(sig.ids), sig.values, roles, title,
-                             f"robustness {out.robustness:.4g}", labels, violation)
+                             f"robustness {out.robustness:.4g}", labels, violation, out.signal)
     if isinstance(out, FalsifyOutcome):
         if out.traces is None:
             raise PlotError(f"nothing to plot: the falsification reached no trace of the system ({out.message})")

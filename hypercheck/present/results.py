@@ -209,3 +209,69 @@ def error_document(command: str | None, exit_code: int, errors: list[dict]) -> d
 def error_entry(kind: str, message: str, path: str | None = None, span=None, hint: str | None = None) -> dict:
     return {"kind": kind, "message": message, "path": path, "line": span.line if span else None,
             "column": span.column if span else None, "hint": hint}
+
+
+# ---------------------------------------------------------------- the robustness signal
+
+SIGNAL_SUFFIXES = (".csv", ".npz", ".json")
+
+
+def _bool_word(b) -> str:
+    return "true" if b else "false"
+
+
+def signal_columns(sig) -> list[tuple[str, object, object]]:
+    """``(suffix, robustness, holds)`` per signal: the formula's ("") then each part's (" 1", " 2", ...)."""
+    return [("", sig.robustness, sig.holds)] + [(f" {i}", p.robustness, p.holds)
+                                                 for i, p in enumerate(sig.parts, 1)]
+
+
+def signal_csv(sig) -> str:
+    """One row per t (the longest signal's times), the columns ``t, robustness, holds`` and, for
+    each part, ``robustness N, holds N``; a cell is blank where its signal is not defined."""
+    import csv
+    import io
+
+    cols = signal_columns(sig)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t"] + [x for s, _, _ in cols for x in (f"robustness{s}", f"holds{s}")])
+    length = max(len(r) for _, r, _ in cols)
+    for t in range(length):
+        row: list[object] = [t]
+        for _, r, h in cols:
+            row += [repr(float(r[t])), _bool_word(h[t])] if t < len(r) else ["", ""]
+        w.writerow(row)
+    return buf.getvalue()
+
+
+def signal_document(sig) -> dict:
+    """The signal as JSON: non-finite robustness values are null (JSON has no inf), as in every document."""
+    def one(r, h) -> dict:
+        return {"t": list(range(len(r))), "robustness": [_num(float(v)) for v in r], "holds": [bool(b) for b in h]}
+
+    return {**one(sig.robustness, sig.holds),
+            "parts": [{"formula": p.formula, **one(p.robustness, p.holds)} for p in sig.parts]}
+
+
+def write_signal(path: str, sig) -> None:
+    """The signal to ``path``: CSV (:func:`signal_csv`), JSON (:func:`signal_document`) or .npz (arrays
+    ``t``, ``robustness``, ``holds``, and ``robustness_N``, ``holds_N``, ``formula_N`` per part), atomically."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..traceio import replacing, write_text
+
+    suffix = Path(path).suffix
+    if suffix == ".csv":
+        write_text(path, signal_csv(sig))
+    elif suffix == ".json":
+        write_text(path, json.dumps(signal_document(sig), indent=1))
+    else:
+        arrays: dict = {"t": np.arange(len(sig.robustness)), "robustness": sig.robustness, "holds": sig.holds}
+        for i, p in enumerate(sig.parts, 1):
+            arrays.update({f"robustness_{i}": p.robustness, f"holds_{i}": p.holds, f"formula_{i}": np.array(p.formula)})
+        with replacing(path) as tmp:
+            np.savez(tmp, **arrays)

@@ -15,6 +15,35 @@ def prefix_text(prefix: tuple[C.Quantifier, ...]) -> str:
     return " ".join(f"{q.kind.value} {q.name}." for q in prefix)
 
 
+def formula_text(f: C.Formula) -> str:
+    """A core formula as text: its atoms as written in the spec (definitions already applied),
+    every operand that is not a single atom in parentheses."""
+
+    def operand(g: C.Formula, atoms_bare: bool) -> str:
+        text = formula_text(g)
+        bare = isinstance(g, C.BoolConst) or (atoms_bare and isinstance(g, C.Atom))
+        return text if bare else f"({text})"
+
+    match f:
+        case C.BoolConst(value):
+            return "true" if value else "false"
+        case C.Atom(label=label):
+            return label or "<atom>"
+        case C.Not(arg):
+            return f"!{operand(arg, False)}"
+        case C.And(args):
+            return " & ".join(operand(g, True) for g in args) if args else "true"
+        case C.Or(args):
+            return " | ".join(operand(g, True) for g in args) if args else "false"
+        case C.Eventually(lo, hi, arg):
+            return f"F[{lo}, {hi}] {operand(arg, False)}"
+        case C.Always(lo, hi, arg):
+            return f"G[{lo}, {hi}] {operand(arg, False)}"
+        case C.Until(lo, hi, left, right):
+            return f"{operand(left, False)} U[{lo}, {hi}] {operand(right, False)}"
+    raise TypeError(f"not a core formula: {f!r}")
+
+
 def count_nodes(f: C.Formula) -> dict[str, int]:
     """How many atoms and operators the core formula has (a measure of its size)."""
 

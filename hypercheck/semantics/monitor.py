@@ -22,8 +22,8 @@ not the sign of the robustness, which cannot tell ``x >= 0`` from ``x > 0`` at
 ``x == 0``).
 
 Cost: atoms and n-ary nodes are elementwise; ``Eventually``/``Always`` are
-van Herk / Gil--Werman sliding windows, O(L) whatever the window; ``Until`` is an
-O(L log L) doubling scan.  No Python loop runs over time steps or traces.
+sliding windows by doubling, O(L log w) in a few whole-array operations; ``Until``
+is an O(L log L) doubling scan.  No Python loop runs over time steps or traces.
 """
 
 from __future__ import annotations
@@ -64,9 +64,11 @@ __all__ = [
     "TraceSetResult",
     "evaluate_trace_set",
     "robustness",
+    "SignalTooLarge",
     "satisfaction",
     "sliding_max",
     "sliding_min",
+    "trace_set_signal",
 ]
 
 
@@ -94,7 +96,16 @@ def _check_interval(lo: int, hi: int) -> None:
 
 
 def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.ndarray:
-    """``out[..., t] = op-reduction of x[..., t+lo .. t+hi]``, length ``L - hi``."""
+    """``out[..., t] = op-reduction of x[..., t+lo .. t+hi]``, length ``L - hi``.
+
+    By doubling: the windows of 2s samples are ``op`` of two overlapping windows of s, so
+    ``floor(log2 w)`` whole-array operations give the windows of the largest power of two
+    ``p <= w``, and a window of ``w`` is ``op`` of the two of ``p`` at its ends (min and max are
+    idempotent: the overlap counts once). ``O(L log w)`` elementwise work in a few large numpy
+    operations, in place after the first; faster at every window than van Herk / Gil-Werman's
+    ``O(L)`` with its two scans over short blocks (0.17 against 0.96 ms for ``w = 50`` at 1e5
+    samples, 0.42 against 0.87 for ``w = 10,001``). ``pad`` is unused (kept for the callers).
+    """
     _check_interval(lo, hi)
     if x.ndim == 0:
         raise ValueError("sliding window over a 0-d array")
@@ -108,26 +119,22 @@ def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.n
         return np.array(y[..., :m])
     if m == 1:  # one window (a monitor asking for t = 0): a plain reduction
         return op.reduce(y[..., :w], axis=-1, keepdims=True)
-    # van Herk / Gil-Werman: cut y into blocks of w.  A window [t, t+w-1]
-    # meets at most two blocks, and equals (t .. end of t's block) joined with
-    # (start of (t+w-1)'s block .. t+w-1), so it is
-    # op(suffix-scan[t], prefix-scan[t+w-1]).  Both pieces lie inside the
-    # window, so the pad (the op's identity) never reaches the output.
-    n = y.shape[-1]
-    nb = -(-n // w)
-    batch = x.shape[:-1]
-    buf = np.full(batch + (nb * w,), pad, dtype=x.dtype)
-    buf[..., :n] = y
-    blocks = buf.reshape(batch + (nb, w))
-    suffix = op.accumulate(blocks[..., ::-1], axis=-1)[..., ::-1].reshape(batch + (nb * w,))
-    prefix = op.accumulate(blocks, axis=-1).reshape(batch + (nb * w,))
-    return op(suffix[..., :m], prefix[..., w - 1 : w - 1 + m])
+    cur = op(y[..., :-1], y[..., 1:])  # windows of 2 (a new array: y may be the caller's)
+    size = 2
+    while 2 * size <= w:
+        # windows of 2 size; numpy buffers the overlapping operands, so in place is exact
+        op(cur[..., :-size], cur[..., size:], out=cur[..., :-size])
+        cur = cur[..., :-size]
+        size *= 2
+    if size == w:
+        return cur[..., :m]
+    return op(cur[..., :m], cur[..., w - size : w - size + m])
 
 
 def sliding_max(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
     """``out[..., t] = max(x[..., t+lo .. t+hi])`` along the last axis, length ``L - hi``.
 
-    O(L) whatever the window (van Herk / Gil--Werman).  Works for float,
+    ``O(L log w)`` by doubling (``_sliding``).  Works for float,
     integer and bool arrays (max of bools is "any").
     """
     x = np.asarray(x)
@@ -137,7 +144,7 @@ def sliding_max(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
 def sliding_min(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
     """``out[..., t] = min(x[..., t+lo .. t+hi])`` along the last axis, length ``L - hi``.
 
-    O(L) whatever the window (van Herk / Gil--Werman).  Works for float,
+    ``O(L log w)`` by doubling (``_sliding``).  Works for float,
     integer and bool arrays (min of bools is "all").
     """
     x = np.asarray(x)
@@ -997,3 +1004,93 @@ def _search_trace_set(ts: _TraceSet, budget: int, first: range | None = None) ->
              (A, True): ChoiceRole.WORST, (A, False): ChoiceRole.COUNTEREXAMPLE}
     choices = tuple(Choice(q, i, roles[q.kind, bool(B)]) for q, i in zip(ts.prefix, path))
     return TraceSetResult(float(R), bool(B), choices)
+
+
+# ---------------------------------------------------------------------------
+# The robustness signal of a quantified formula
+
+SIGNAL_MAX_VALUES = 2 * 10**9  # tuples x times a robustness signal may evaluate (each evaluated once)
+
+
+class SignalTooLarge(ValueError):
+    """A robustness signal over more tuples and times than :data:`SIGNAL_MAX_VALUES`."""
+
+
+def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.ndarray, *,
+                     memory_budget: int = 2**27) -> tuple[np.ndarray, np.ndarray]:
+    """``(robustness, truth)`` of ``prefix . body`` at every ``t = 0 .. T-1-depth(body)``.
+
+    At each ``t`` the quantifiers are taken over the traces' values at ``t``, innermost first
+    (exists: max / any, forall: min / all), as :func:`evaluate_trace_set` takes them at 0: the
+    body's signal over every tuple of traces, reduced. So the value at ``t = 0`` is that of
+    :func:`evaluate_trace_set`, and for one quantifier over one trace the signal is the body's
+    own (:func:`robustness`, :func:`satisfaction`). Unlike the value at 0, which prunes, every
+    tuple is evaluated at every time: the work is ``n^k (T - depth)`` for ``k`` quantifiers whose
+    positions the body uses, refused beyond :data:`SIGNAL_MAX_VALUES` (:class:`SignalTooLarge`).
+    The outermost position is evaluated in chunks of about ``memory_budget`` array elements;
+    min and max are exact, so the chunks give the unchunked result.
+    """
+    traces = np.asarray(traces, dtype=np.float64)
+    if traces.ndim != 3:
+        raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
+    n, T, _ = traces.shape
+    if n == 0:
+        raise ValueError("the trace set is empty: quantifiers need at least one trace")
+    d = depth(body)
+    if T - 1 < d:
+        raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
+    k = len(prefix)
+    used = traces_used(body)
+    if used and max(used) >= k:
+        raise ValueError(f"the body refers to trace position {max(used)}, but the prefix has only {k}"
+                         " quantifier(s)")
+    L = T - d
+    m = [n if q in used else 1 for q in range(k)]
+    values = math.prod(m) * L
+    if values > SIGNAL_MAX_VALUES:
+        raise SignalTooLarge(
+            f"the robustness signal needs the formula at {L:,} times over {math.prod(m):,} tuples of traces"
+            f" ({values:.3g} values, more than {SIGNAL_MAX_VALUES:.0e})")
+
+    def evaluate(sl: slice | None) -> tuple[np.ndarray, np.ndarray]:
+        sigs: list[np.ndarray | None] = []
+        shape: list[int] = []
+        for q in range(k):
+            if q not in used:
+                sigs.append(None)
+                shape.append(1)
+                continue
+            sub = traces[sl] if q == 0 and sl is not None else traces
+            sigs.append(sub.reshape((1,) * q + (len(sub),) + (1,) * (k - q - 1) + sub.shape[1:]))
+            shape.append(len(sub))
+        sig = _Signals(sigs, T)
+        R = np.broadcast_to(_eval(body, sig, False), tuple(shape) + (L,))
+        for q in range(k - 1, -1, -1):  # innermost first; position 0's axis is reduced too, per chunk
+            R = R.max(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else R.min(axis=q)
+        R = np.asarray(R, dtype=np.float64)
+        # Where the robustness is neither 0 nor nan its sign is the truth (min, max and negation keep
+        # 'r > 0 => true, r < 0 => false' from the atoms up, quantifiers included): the exact Boolean
+        # pass runs only for a signal with a boundary case or an undefined value.
+        if not (np.isnan(R).any() or (R == 0).any()):
+            return R, R > 0
+        B = np.broadcast_to(_eval(body, sig, True), tuple(shape) + (L,))
+        for q in range(k - 1, -1, -1):
+            B = B.any(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else B.all(axis=q)
+        return R, np.asarray(B, dtype=bool)
+
+    if k == 0 or 0 not in used:
+        R, B = evaluate(None)
+        return np.array(np.broadcast_to(R, (L,))), np.array(np.broadcast_to(B, (L,)))
+    per_trace = max(1, _footprint(body, [1] + m[1:], T)[0])
+    chunk = max(1, min(n, memory_budget // per_trace))
+    R = B = None
+    for start in range(0, n, chunk):
+        r, b = evaluate(slice(start, start + chunk))
+        if R is None:
+            R, B = r, b
+        elif prefix[0].kind is QuantifierKind.EXISTS:
+            R, B = np.maximum(R, r), B | b
+        else:
+            R, B = np.minimum(R, r), B & b
+    assert R is not None and B is not None
+    return R, B

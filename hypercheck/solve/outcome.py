@@ -293,6 +293,32 @@ class FalsifyOutcome:
         return _html("FalsifyOutcome", rows + [("warning", w) for w in self.warnings])
 
 
+@dataclass(frozen=True)
+class SignalPart:
+    """The robustness signal of one top-level conjunct of the body, under the same quantifiers."""
+
+    formula: str  # its text
+    robustness: np.ndarray  # (T - depth(conjunct),): at t = 0, 1, ...
+    holds: np.ndarray  # bool, the same length
+
+
+@dataclass(frozen=True)
+class MonitorSignal:
+    """The quantified formula's robustness and truth at every ``t`` where it is defined: ``t = 0 .. T-1-depth``.
+
+    At each ``t`` the quantifiers are taken over the traces' values at ``t`` (docs/language.md §9);
+    the value at 0 is the outcome's ``robustness`` and ``satisfied``.
+    """
+
+    robustness: np.ndarray  # (T - depth,)
+    holds: np.ndarray  # bool, the same length
+    parts: tuple[SignalPart, ...] = ()
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(len(self.robustness))
+
+
 @dataclass(frozen=True, repr=False, kw_only=True)
 class MonitorOutcome:
     """Verdict of a HyperSTL formula over a finite trace set (exact)."""
@@ -304,6 +330,7 @@ class MonitorOutcome:
     choices: tuple[Choice, ...]  # one per quantifier along the critical path
     warnings: tuple[str, ...] = ()
     seconds: dict = field(default_factory=dict)
+    signal: MonitorSignal | None = None  # with monitor(..., signal=True)
 
     @cached_property
     def violation_step(self) -> int | None:
