@@ -377,6 +377,66 @@ def trace_sets(quick: bool = False, budget: float = 120.0) -> str:
     return "\n".join(lines)
 
 
+SYSTEM_XY = """system s
+  state x in [-100, 100], y in [-100, 100]
+  input u in [-1, 1]
+  next x = x + u
+  next y = y + u
+  init x = 0, y = 0
+end
+"""
+
+
+def _three_formula(rng) -> str:
+    """A random three-quantifier formula with exists innermost (forall forall exists) or in the middle
+    (forall exists forall), over random windows and thresholds, in one of three shapes."""
+    kinds = ("forall", "forall", "exists") if rng.random() < 0.5 else ("forall", "exists", "forall")
+    w1, w2 = int(rng.integers(3, 12)), int(rng.integers(2, 7))
+    d1, d2 = round(float(rng.uniform(0.5, 3.0)), 2), round(float(rng.uniform(0.2, 1.5)), 2)
+    shape = int(rng.integers(3))
+    if shape == 0:
+        body = f"G[0, {w1}] (a.x - c.x <= {d1} | F[0, {w2}] (b.y - c.y >= {d2}))"
+    elif shape == 1:
+        body = f"F[0, {w1}] (c.x - a.x >= {-d1} & G[0, {w2}] (c.y - b.y <= {d2}))"
+    else:
+        body = f"G[0, {w1}] (a.x - b.x <= {d1}) | F[0, {w2}] (c.y - a.y >= {d2} & b.x - c.x <= {d1})"
+    return " ".join(f"{k} {v}." for k, v in zip(kinds, "abc")) + " " + body
+
+
+def three_quantifiers(quick: bool = False) -> str:
+    """Three quantifiers with exists innermost or in the middle, over 1,000 random walks: formulas and
+    traces drawn afresh at each run; the search against the grid of every tuple at 100 traces."""
+    import random
+
+    from hypercheck import api
+    from hypercheck.semantics.monitor import evaluate_trace_set
+
+    draw = random.SystemRandom().randrange(2**31)
+    rng = np.random.default_rng(draw)
+    count = 2 if quick else 8
+    big = 200 if quick else 1_000
+    rows, cpus = [], []
+    for i in range(count):
+        formula = _three_formula(rng)
+        spec = api.loads(SYSTEM_XY + f"horizon 19\nformula {formula}\n", "<bench>")
+        small = np.cumsum(rng.uniform(-1, 1, (100, 20, 2)), axis=1)
+        X = np.cumsum(rng.uniform(-1, 1, (big, 20, 2)), axis=1)
+        got = evaluate_trace_set(spec.prefix, spec.body, small)
+        grid = evaluate_trace_set(spec.prefix, spec.body, small, method="grid")
+        cpu, wall, res = _cpu_run(lambda: evaluate_trace_set(spec.prefix, spec.body, X))
+        cpus.append(cpu)
+        rows.append(f"| {i + 1} | `{formula}` | {'yes' if got == grid else '**NO**'} | {cpu:.2f} | {wall:.2f} |"
+                    f" {res.robustness:.4g} | {'holds' if res.satisfied else 'violated'} |")
+    return "\n".join([
+        f"### Three quantifiers, exists innermost or in the middle, over {big:,} traces ({big ** 3:.0e} tuples)", "",
+        f"Random formulas and random walks of 20 samples (x, y), drawn afresh at each run (generator seeded with"
+        f" {draw}). `agree`: the search gives the robustness, truth and choices of evaluating every tuple, on"
+        f" 100 traces of the same kind (10^6 tuples). CPU and wall seconds of one search over {big:,} traces.", "",
+        f"Median {statistics.median(cpus):.2f} CPU s, slowest {max(cpus):.2f}.", "",
+        "| # | formula | agree (100 traces) | CPU s | wall s | robustness | verdict |",
+        "|---|---|---|---|---|---|---|", *rows])
+
+
 def _version(pkg):
     from importlib.metadata import version
 
@@ -384,4 +444,4 @@ def _version(pkg):
 
 
 def run(quick: bool = False) -> str:
-    return single_trace(quick) + "\n\n" + trace_sets(quick)
+    return single_trace(quick) + "\n\n" + trace_sets(quick) + "\n\n" + three_quantifiers(quick)

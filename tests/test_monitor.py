@@ -851,7 +851,8 @@ def test_search_ties_go_to_the_lowest_index(inner):
 def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
     """Nine quantifiers over three traces: the search's subtrees below the root are grids, not up
     to 3^8 calls of its nodes (counts calls, not time), and the answer is still brute force's.
-    Where every tuple ties, bounds skip nothing, and node by node the search makes every call."""
+    Where every tuple ties, node by node the search skips the ties that cannot change a choice
+    (a higher index, a robustness other than 0): one path of calls, not all 3^8 + ... + 1."""
     from hypercheck.semantics.bounds import TupleBounds
     from hypercheck.semantics.monitor import _Search
 
@@ -868,7 +869,7 @@ def test_a_long_prefix_over_few_traces_is_searched_in_grids(kinds, tied):
         calls[inner] = search.nodes
     assert calls[monitor_module._Search.GRID_ELEMENTS] <= 1 + 3
     if tied:
-        assert calls[0] == (3**9 - 1) // 2  # every node of levels 0 to 8
+        assert calls[0] <= 9 * 3  # every node of levels 0 to 8 would be (3**9 - 1) // 2 = 9,841
     got = evaluate_trace_set(prefix, body, traces)
     assert (got.robustness, got.satisfied, got.choices) == want
 
@@ -925,3 +926,29 @@ def test_a_quantifier_kind_is_an_enum_not_a_word():
 def test_unknown_method():
     with pytest.raises(ValueError, match="method"):
         evaluate_trace_set((Quantifier(QuantifierKind.EXISTS, "a"),), atom(x(0)), np.zeros((1, 1, NX)), method="fast")
+
+
+@pytest.mark.parametrize("kinds", [("forall", "forall", "exists"), ("forall", "exists", "forall")])
+def test_an_inner_quantifier_decided_by_a_copy_of_an_outer_trace_is_not_searched_pair_by_pair(kinds):
+    """forall a. forall b. exists c. G[0, 4] (a.x - c.x <= 0.5 | F[0, 3] (b.y - c.y >= 0.2)): c = a gives
+    0.5 for every (a, b). Real tuples with c a copy of an outer trace bound every child of the
+    middle position at once, and the ties they leave cannot change a choice: the search makes
+    about one call per outer trace, not one per pair (issue 33), and its answer is brute force's."""
+    from hypercheck.semantics.bounds import TupleBounds
+    from hypercheck.semantics.monitor import _Search
+
+    n = 40
+    traces = _walk_sets(n, 10, 11)
+    body = Always(0, 4, Or((atom(sub(C(0.5), sub(x(0, 0), x(0, 2)))),
+                            Eventually(0, 3, atom(sub(sub(x(1, 1), x(1, 2)), C(0.2)))))))
+    prefix = tuple(Quantifier(QuantifierKind(kind), f"p{q}") for q, kind in enumerate(kinds))
+    want = reference_trace_set(prefix, body, traces[:12])
+    got = evaluate_trace_set(prefix, body, traces[:12])
+    assert (got.robustness, got.satisfied, got.choices) == want
+    search = _Search(prefix, body, traces, 2**27, TupleBounds(body, traces))
+    search.GRID_ELEMENTS = 0  # node by node, so the calls count what the search does
+    st_, R, B, path = search.node(0, (), -INF, INF)
+    grid = evaluate_trace_set(prefix, body, traces, method="grid")
+    assert (R, B, path) == (grid.robustness, grid.satisfied, tuple(c.trace for c in grid.choices))
+    if kinds[-1] == "exists":
+        assert search.nodes <= 3 * n  # pair by pair: 1 + n + n^2 = 1,641

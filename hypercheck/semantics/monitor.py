@@ -693,6 +693,7 @@ class _Search:
         self.budget = budget
         self.grids = _TraceSet(prefix, body, traces, budget)
         self.small: dict[tuple[int, int], bool] = {}  # (position, candidates) -> evaluated whole
+        self.last_leaf: int | None = None  # the trace the last leaf chose (tried first in the next)
         self.evaluated = 0  # tuples whose body was evaluated (the work pruning saves)
         self.nodes = 0  # calls of node (the search's own overhead)
 
@@ -772,36 +773,51 @@ class _Search:
 
     # -- the search
 
-    def node(self, l: int, fixed: tuple[int, ...], alpha: float, beta: float):
-        """``(status, R, B, path)``: the exact value and critical path if ``alpha <= R <= beta``."""
+    def node(self, l: int, fixed: tuple[int, ...], alpha: float, beta: float, open_lo: bool = False,
+             open_hi: bool = False):
+        """``(status, R, B, path)``: the exact value and critical path if ``alpha <= R <= beta``.
+
+        ``open_lo`` / ``open_hi``: the caller does not need a value equal to that end (it would
+        keep what it has: the value ties one it found at a lower index), so ``R == alpha`` may be
+        answered as below and ``R == beta`` as above. The ties a search still evaluates are those
+        that can change a choice: a lower index, or a robustness of 0, where the truth can differ.
+        """
         self.nodes += 1
         s = 1.0 if self.kinds[l] is QuantifierKind.EXISTS else -1.0
         # Work in the maximising orientation: v = s*R, truth flipped for forall.
         a, b = (alpha, beta) if s > 0 else (-beta, -alpha)
+        oa, ob = (open_lo, open_hi) if s > 0 else (open_hi, open_lo)
         cand = self.first if l == 0 and self.first is not None else np.arange(self.m[l])  # trace indices
         m = cand.size
         sel = list(fixed) + [cand] + [None] * (self.k - l - 1)
         lo, hi = self.bounds.bounds(sel)
         lo = np.broadcast_to(lo, (m,))
         hi = np.broadcast_to(hi, (m,))
+        if l == self.k - 2 and m > 1 and self.k - 1 in self.used:
+            lo, hi = self._witness_bounds(fixed, cand, lo, hi)
         up, dn = (hi, lo) if s > 0 else (-lo, -hi)
-        if (dn > b).any():
+        if (dn > b).any() or (ob and (dn >= b).any()):
             return self._status(_ABOVE, s)
         if l < self.k - 1 and self._small(l, m):
-            return self._whole(l, fixed, cand, alpha, beta)
+            return self._whole(l, fixed, cand, alpha, beta, open_lo, open_hi)
         best = None  # (key, R, B, path) with key = (truth, v, -index)
         if l == self.k - 1:
-            best = self._leaf(fixed, s, a, b, up, cand)
+            best = self._leaf(fixed, s, a, b, up, cand, oa, ob)
             if best is _ABOVE:
                 return self._status(_ABOVE, s)
         else:
             for j in np.argsort(-up, kind="stable"):
-                thr = a if best is None else max(a, best[0][1])
+                i = int(cand[j])
+                if best is None or best[0][1] < a:
+                    thr, strict = a, oa
+                else:  # a child tying the best only matters at a lower index, or at 0 (its truth)
+                    thr, strict = best[0][1], best[0][1] != 0 and i > -best[0][2]
                 if up[j] < thr:
                     break
-                i = int(cand[j])
-                ca, cb = (thr, b) if s > 0 else (-b, -thr)
-                st, R, B, path = self.node(l + 1, fixed + (i,), ca, cb)
+                if strict and up[j] == thr:
+                    continue
+                ca, cb, lo_open, hi_open = (thr, b, strict, ob) if s > 0 else (-b, -thr, ob, strict)
+                st, R, B, path = self.node(l + 1, fixed + (i,), ca, cb, lo_open, hi_open)
                 st = st if s > 0 else _FLIP[st]
                 if st == _ABOVE:
                     return self._status(_ABOVE, s)
@@ -810,9 +826,59 @@ class _Search:
                 key = (bool(B) if s > 0 else not B, s * R, -i)
                 if best is None or key > best[0]:
                     best = (key, R, B, (i,) + path)
-        if best is None or best[0][1] < a:
+        if best is None or best[0][1] < a or (oa and best[0][1] == a):
             return self._status(_BELOW, s)
         return _EXACT, best[1], best[2], best[3]
+
+    def _witness_bounds(self, fixed: tuple[int, ...], cand: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """``lo, hi`` of the children of a node one above the last position, tightened by real tuples.
+
+        A child ``i`` quantifies the last position: an exists is at least, a forall at most, the
+        body at any one choice of it. The choices tried, for every ``i`` at once: the child's own
+        trace (``exists c`` of ``c.x - a.x``-like bodies is often decided by ``c = a``), the fixed
+        traces, and the last leaf's choice. Exact values of tuples, so sound bounds.
+        """
+        k = self.k
+        options: list[np.ndarray] = [self.traces[cand]]  # the diagonal: the last position = the child's trace
+        options += [self.traces[t : t + 1] for t in dict.fromkeys(fixed)]
+        if self.last_leaf is not None:
+            options.append(self.traces[self.last_leaf : self.last_leaf + 1])
+        values = []
+        for last in options:
+            sigs: list[np.ndarray | None] = []
+            for q in range(k):
+                if q not in self.used:
+                    sigs.append(None)
+                elif q < k - 2:
+                    sigs.append(self.traces[fixed[q] : fixed[q] + 1])
+                elif q == k - 2:
+                    sigs.append(self.traces[cand])
+                else:
+                    sigs.append(last)
+            r = np.broadcast_to(_eval(self.body, _Signals(sigs, self.T), False, 1)[..., 0], (cand.size,))
+            self.evaluated += cand.size
+            values.append(r)
+        got = np.max(values, axis=0) if self.kinds[k - 1] is QuantifierKind.EXISTS else np.min(values, axis=0)
+        if np.isnan(got).any():
+            return lo, hi  # a nan orders nothing: the search falls back on its own
+        if self.kinds[k - 1] is QuantifierKind.EXISTS:
+            return np.maximum(lo, got), hi
+        return lo, np.minimum(hi, got)
+
+    def _hints(self, fixed: tuple[int, ...], cand: np.ndarray, rest: np.ndarray) -> np.ndarray:
+        """The positions in ``rest`` (of ``cand``) of the fixed traces and of the last leaf's choice."""
+        if cand.size <= 1 or not rest.size:
+            return rest[:0]
+        wanted = set(fixed)
+        if self.last_leaf is not None:
+            wanted.add(self.last_leaf)
+        start = int(cand[0])
+        if int(cand[-1]) - start + 1 != cand.size:  # not a contiguous range: look the traces up
+            return rest[np.isin(cand[rest], list(wanted))]
+        pos = np.array(sorted(t - start for t in wanted if 0 <= t - start < cand.size), dtype=rest.dtype)
+        live = np.zeros(cand.size, dtype=bool)
+        live[rest] = True
+        return pos[live[pos]]
 
     def _small(self, l: int, m: int) -> bool:
         """Whether a node of position ``l`` with ``m`` candidates is evaluated whole (by its grid's
@@ -823,7 +889,8 @@ class _Search:
             small = self.small[key] = self.grids._cost((0,) * l, m) <= min(self.GRID_ELEMENTS, self.budget)
         return small
 
-    def _whole(self, l: int, fixed: tuple[int, ...], cand: np.ndarray, alpha: float, beta: float):
+    def _whole(self, l: int, fixed: tuple[int, ...], cand: np.ndarray, alpha: float, beta: float,
+               open_lo: bool = False, open_hi: bool = False):
         """:meth:`node` from the grid of every tuple below it, the choices made by :func:`_choose`.
 
         Exact at every level, and the same value and path as the search's: both take the extreme
@@ -845,9 +912,9 @@ class _Search:
             R, B = R[i], B[i]
         assert top is not None  # node's level l is below k: the loop ran
         R0, B0 = float(top[0]), bool(top[1])
-        if R0 < alpha:
+        if R0 < alpha or (open_lo and R0 == alpha):
             return _BELOW, None, None, ()
-        if R0 > beta:
+        if R0 > beta or (open_hi and R0 == beta):
             return _ABOVE, None, None, ()
         return _EXACT, R0, B0, (path[0] + start,) + tuple(path[1:])
 
@@ -855,23 +922,40 @@ class _Search:
     def _status(st, s):
         return (st if s > 0 else _FLIP[st]), None, None, ()
 
-    def _leaf(self, fixed, s, a, b, up, cand):
+    def _leaf(self, fixed, s, a, b, up, cand, oa: bool = False, ob: bool = False):
         """The best child of a last-position node (maximising orientation), or ``_ABOVE``.
 
-        ``up`` is the bound of each candidate of ``cand`` (trace indices, increasing)."""
+        ``up`` is the bound of each candidate of ``cand`` (trace indices, increasing); ``oa`` / ``ob``:
+        a value equal to ``a`` / ``b`` is not needed (:meth:`node`)."""
         best = None
-        rest = np.flatnonzero(up >= a)
+        rest = np.flatnonzero(up > a if oa else up >= a)
         size = self.BLOCK_FIRST
-        while rest.size:
+        # The first block has the likeliest deciders beside the best bounds: the outer positions' own
+        # traces (a tuple that repeats a trace often reaches the bound: c = a in 'forall a. exists c.
+        # a.x - c.x <= d') and the last leaf's choice. Any order gives the same answer.
+        hints = self._hints(fixed, cand, rest)
+        if hints.size and rest.size > hints.size:
+            taken = np.zeros(cand.size, dtype=bool)
+            taken[hints] = True
+            others = rest[~taken[rest]]
+            c = min(max(self.BLOCK_FIRST - hints.size, 1), others.size)
+            part = np.argpartition(-up[others], c - 1)[:c] if others.size > c else np.arange(others.size)
+            first = np.concatenate([hints, others[part]])
+            rest = np.delete(others, part)
+        else:
+            first = None
+        while rest.size or first is not None:
             c = min(size, self.block_max)
-            if rest.size > c:
+            if first is not None:
+                block, first = first, None
+            elif rest.size > c:
                 part = np.argpartition(-up[rest], c - 1)[:c]
                 block, rest = rest[part], np.delete(rest, part)
             else:
                 block, rest = rest, rest[:0]
             R, B = self.exact(fixed, cand[block])
             v = s * R
-            if (v > b).any():
+            if (v > b).any() or (ob and (v >= b).any()):
                 return _ABOVE
             t = B if s > 0 else ~B
             pool = np.flatnonzero(t) if t.any() else np.arange(block.size)
@@ -881,8 +965,14 @@ class _Search:
             key = (bool(t[j]), float(v[j]), -int(cand[block[j]]))
             if best is None or key > best[0]:
                 best = (key, float(R[j]), bool(B[j]), (int(cand[block[j]]),))
-            thr = max(a, best[0][1])
-            rest = rest[up[rest] >= thr]
+            self.last_leaf = best[3][0]
+            top_v, top_i = best[0][1], -best[0][2]
+            if top_v < a:
+                rest = rest[up[rest] > a] if oa else rest[up[rest] >= a]
+            elif top_v == 0:  # a tie at 0 may differ in truth: keep it
+                rest = rest[up[rest] >= top_v]
+            else:  # a tie with the best only matters at a lower index
+                rest = rest[(up[rest] > top_v) | ((up[rest] == top_v) & (cand[rest] < top_i))]
             size *= 4
         return best
 
