@@ -189,9 +189,10 @@ def single_trace(quick: bool = False, rtamt_budget: float = 60.0) -> str:
 def _random_formula(rng, depth: int) -> tuple[str, str]:
     """A random nested formula as (hypercheck body, RTAMT text): G, F, U, &, |, ! over atoms x >= c.
 
-    An until's sides are atoms ``x >= c1`` and ``x >= c2`` with ``c1 < c2``: there the right side
-    implies the left at every sample, where RTAMT's until (Maler-Nickovic: the left on [t, t')) and
-    the seed paper's (the left on [t, t']) coincide.
+    An until is ``x >= c1 U[0, b] x >= c2`` with ``c1 < c2`` and its window from 0: there the right
+    side implies the left at every sample, and RTAMT's until (Maler-Nickovic: the left on [t, t'))
+    and the seed paper's (the left on [t + a, t']) coincide. (With a window from a > 0 they do not:
+    RTAMT asks the left side from t, the seed paper from t + a.)
     """
     if depth == 0 or rng.random() < 0.15:
         c = round(float(rng.uniform(-1.0, 1.0)), 2)
@@ -204,8 +205,8 @@ def _random_formula(rng, depth: int) -> tuple[str, str]:
         word = "always" if kind == "G" else "eventually"
         return f"{kind}[{lo}, {hi}] ({h})", f"{word}[{lo}:{hi}]({r})"
     if kind == "U":
-        lo = int(rng.integers(0, 10))
-        hi = lo + int(rng.integers(0, 30))
+        lo = 0  # where the two untils coincide (above)
+        hi = int(rng.integers(1, 40))
         c1 = round(float(rng.uniform(-1.0, 0.5)), 2)
         c2 = round(c1 + float(rng.uniform(0.05, 1.0)), 2)
         return (f"((a.x >= {c1}) U[{lo}, {hi}] (a.x >= {c2}))",

@@ -985,6 +985,30 @@ class _Search:
 SEARCH_FROM = 2**26
 
 
+def _trace_set_arguments(prefix: Sequence[Quantifier], body: Formula, traces) -> np.ndarray:
+    """``traces`` as a float64 ``(n, T, nx)`` array, refused (ValueError) unless the prefix, the body and
+    the traces fit: at least one trace, known quantifier kinds, enough samples, no position past the prefix."""
+    traces = np.asarray(traces, dtype=np.float64)
+    if traces.ndim != 3:
+        raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
+    n, T, _ = traces.shape
+    if n == 0:
+        raise ValueError("the trace set is empty: quantifiers need at least one trace")
+    for q in prefix:
+        if not isinstance(q.kind, QuantifierKind):
+            raise ValueError(f"unknown quantifier kind {q.kind!r}: expected a core.QuantifierKind")
+    d = depth(body)
+    if T - 1 < d:
+        raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
+    used = traces_used(body)
+    if used and max(used) >= len(prefix):
+        raise ValueError(
+            f"the body refers to trace position {max(used)}, but the prefix has only "
+            f"{len(prefix)} quantifier(s)"
+        )
+    return traces
+
+
 def evaluate_trace_set(
     prefix: Sequence[Quantifier],
     body: Formula,
@@ -1021,24 +1045,10 @@ def evaluate_trace_set(
     """
     if method not in ("prune", "grid"):
         raise ValueError(f"unknown method {method!r}: expected 'prune' or 'grid'")
-    traces = np.asarray(traces, dtype=np.float64)
-    if traces.ndim != 3:
-        raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
-    n, T, _ = traces.shape
-    if n == 0:
-        raise ValueError("the trace set is empty: quantifiers need at least one trace")
-    for q in prefix:
-        if not isinstance(q.kind, QuantifierKind):
-            raise ValueError(f"unknown quantifier kind {q.kind!r}: expected a core.QuantifierKind")
+    traces = _trace_set_arguments(prefix, body, traces)
+    n = traces.shape[0]
     d = depth(body)
-    if T - 1 < d:
-        raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
     used = traces_used(body)
-    if used and max(used) >= len(prefix):
-        raise ValueError(
-            f"the body refers to trace position {max(used)}, but the prefix has only "
-            f"{len(prefix)} quantifier(s)"
-        )
     if outer is not None and not (outer.step == 1 and 0 <= outer.start < outer.stop <= n):
         raise ValueError(f"outer must be a non-empty range of step 1 within 0..{n}, got {outer}")
     # The value at t = 0 looks at samples 0 .. depth only.
@@ -1120,20 +1130,11 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
     The outermost position is evaluated in chunks of about ``memory_budget`` array elements;
     min and max are exact, so the chunks give the unchunked result.
     """
-    traces = np.asarray(traces, dtype=np.float64)
-    if traces.ndim != 3:
-        raise ValueError(f"traces must have shape (n, T, nx), got {traces.shape}")
+    traces = _trace_set_arguments(prefix, body, traces)
     n, T, _ = traces.shape
-    if n == 0:
-        raise ValueError("the trace set is empty: quantifiers need at least one trace")
     d = depth(body)
-    if T - 1 < d:
-        raise ValueError(f"formula depth {d} needs traces of at least {d + 1} samples, got T = {T}")
     k = len(prefix)
     used = traces_used(body)
-    if used and max(used) >= k:
-        raise ValueError(f"the body refers to trace position {max(used)}, but the prefix has only {k}"
-                         " quantifier(s)")
     L = T - d
     m = [n if q in used else 1 for q in range(k)]
     values = math.prod(m) * L
