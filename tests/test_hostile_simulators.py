@@ -392,3 +392,96 @@ def test_the_deadline_interrupts_a_call_in_progress():
     assert time.monotonic() - t0 < 5
     assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)  # the timer is disarmed
     assert signal.getsignal(signal.SIGALRM) == before  # and the handler put back
+
+
+# ---------------------------------------------------------------- found in review: process handling
+
+
+@pytest.mark.slow  # two worker processes and a whole falsification: about 1.5 CPU s
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)], ids=["SIGTERM", "SIGHUP"])
+def test_a_signal_to_the_whole_process_group_ends_a_parallel_search(place, sig, code):
+    # timeout(1), a closed terminal and systemd signal the whole group: the parallel workers must not
+    # die holding their queue's lock (the pool could then never shut down); the parent answers.
+    tmp, spec = place
+    proc = subprocess.Popen([sys.executable, "-m", "hypercheck", "falsify", str(spec("good")), "--json",
+                             "--allow-python", "-j", "2", "--budget", "100000000"], cwd=tmp, env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(3)
+    os.killpg(proc.pid, sig)
+    try:
+        stdout, stderr = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("the run hung after the signal to its process group")
+    assert proc.returncode == code, stderr
+    assert json.loads(stdout)["command"] == "falsify"
+
+
+@pytest.mark.slow  # two worker processes: about 1 CPU s
+def test_an_in_process_simulator_that_ends_a_parallel_worker_is_an_unknown_with_the_reason(place):
+    tmp, spec = place
+    out = _run(["falsify", str(spec("exits_process")), "--allow-python", "--in-process", "-j", "2",
+                "--budget", "50"], tmp, timeout=60)
+    assert out.returncode == 3, out.stderr
+    assert "worker process of the parallel search" in out.stderr and "--in-process" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_an_isolated_call_cut_short_by_any_exception_never_answers_the_next_one(tmp_path):
+    # A Ctrl-C (KeyboardInterrupt) inside an isolated call: the worker may still answer it later, so
+    # it is ended, and the next call gets its own traces, not the late answer.
+    (tmp_path / "slow_api.py").write_text(HOSTILE + "\ndef slow(x0, u):\n    time.sleep(0.4)\n    return good(x0, u)\n")
+    spec = api.loads(SPEC.replace("hostile:", "slow_api:").format(name="slow", bound=100), "x.hstl",
+                     allow_python=True, isolate=True, folder=tmp_path)
+    from hypercheck.semantics import blackbox
+
+    bound = spec.system.bound_simulator
+    x0 = np.zeros((1, 2))
+
+    def ctrl_c(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, ctrl_c)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.1)
+        with pytest.raises(KeyboardInterrupt):
+            blackbox._call(bound, x0, np.full((1, 3, 1), 0.5))
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    time.sleep(0.5)  # the first call's answer would be in the pipe by now
+    x = blackbox._call(bound, x0, np.full((1, 3, 1), -0.25))
+    assert x[0, :, 0].tolist() == _closed_form(0, 0, [-0.25] * 3)
+    bound.close()
+
+
+def test_a_deadline_due_at_once_still_ends_the_call():
+    # The call is marked running before the timer starts: an alarm due in microseconds is not lost.
+    from hypercheck.semantics import blackbox
+
+    bound = blackbox.Bound("m:sleeps", None, lambda x0, u: time.sleep(5))
+    for _ in range(20):
+        t0 = time.monotonic()
+        with blackbox.time_bound(time.monotonic() + 2e-5, "out of time"):
+            with pytest.raises(blackbox.Interrupted):
+                blackbox._call(bound, np.zeros((1, 2)), np.zeros((1, 3, 1)))
+        assert time.monotonic() - t0 < 1
+
+
+def test_a_timer_of_the_caller_survives_a_guarded_call():
+    from hypercheck.semantics import blackbox
+
+    bound = blackbox.Bound("m:quick", None, lambda x0, u: np.zeros((1, 4, 2)))
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda s, f: fired.append(s))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        with blackbox.time_bound(time.monotonic() + 60, "out of time"):
+            blackbox._call(bound, np.zeros((1, 2)), np.zeros((1, 3, 1)))
+        assert signal.getitimer(signal.ITIMER_REAL)[0] > 0  # re-armed with what was left
+        time.sleep(0.5)
+        assert fired == [signal.SIGALRM]
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)

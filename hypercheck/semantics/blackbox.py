@@ -52,6 +52,7 @@ import signal
 import sys
 import threading
 import time
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -174,28 +175,75 @@ def _flush_c_stdio() -> None:
             libc.fflush(None)
 
 
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 @contextlib.contextmanager
-def _stdout_to_stderr():
-    """Standard output goes to standard error inside: Python's ``print`` and file descriptor 1 alike."""
-    with contextlib.suppress(Exception):
-        sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-        os.dup2(2, 1)
-    except OSError:  # no descriptor 1 or 2: nothing that could reach the answer
-        saved = None
-    python_stdout = sys.stdout
-    sys.stdout = sys.stderr
+def _signals_held():
+    """The stop signals wait (blocked, then delivered) while the body runs: for the few steps that
+    must not be cut in two (swapping file descriptors, forking). Nothing to hold where there is no
+    ``pthread_sigmask``."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
     try:
         yield
     finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+class _Redirect:
+    """Standard output sent to standard error, shared by the calls in progress (threads may overlap):
+    the first to enter swaps, the last to leave restores."""
+
+    lock = threading.Lock()
+    depth = 0
+    saved: int | None = None
+    python_stdout = None
+
+
+def _redirect_enter() -> None:
+    with _Redirect.lock, _signals_held():
+        if _Redirect.depth == 0:
+            with contextlib.suppress(Exception):
+                sys.stdout.flush()
+            try:
+                _Redirect.saved = os.dup(1)
+                os.dup2(2, 1)
+            except OSError:  # no descriptor 1 or 2: nothing that could reach the answer
+                _Redirect.saved = None
+            _Redirect.python_stdout = sys.stdout
+            sys.stdout = sys.stderr
+        _Redirect.depth += 1
+
+
+def _redirect_leave() -> None:
+    with _Redirect.lock, _signals_held():
+        _Redirect.depth -= 1
+        if _Redirect.depth:
+            return
         with contextlib.suppress(Exception):
             sys.stderr.flush()
-        sys.stdout = python_stdout
-        if saved is not None:
+        sys.stdout = _Redirect.python_stdout
+        if _Redirect.saved is not None:
             _flush_c_stdio()
-            os.dup2(saved, 1)
-            os.close(saved)
+            os.dup2(_Redirect.saved, 1)
+            os.close(_Redirect.saved)
+            _Redirect.saved = None
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Standard output goes to standard error inside: Python's ``print`` and file descriptor 1 alike.
+
+    The swap and its undoing hold the stop signals, so a Ctrl-C cannot leave descriptor 1 on
+    standard error (it arrives just after)."""
+    _redirect_enter()
+    try:
+        yield
+    finally:
+        _redirect_leave()
 
 
 @contextlib.contextmanager
@@ -204,7 +252,8 @@ def guarded(redirect: bool = True):
     stop signal or the deadline of :func:`time_bound` ends it with :class:`Interrupted`.
 
     The deadline needs the main thread (SIGALRM); elsewhere a call is bounded only by the stop
-    flag its caller checks between calls.
+    flag its caller checks between calls. A timer of the caller's (``signal.setitimer``,
+    ``alarm``) is put back afterwards with what is left of it.
     """
     main = threading.current_thread() is threading.main_thread()
     alarm = main and _GUARD.deadline is not None and hasattr(signal, "setitimer")
@@ -215,18 +264,31 @@ def guarded(redirect: bool = True):
     with contextlib.ExitStack() as stack:
         if redirect:
             stack.enter_context(_stdout_to_stderr())
-        if alarm:
-            previous = signal.signal(signal.SIGALRM, _on_alarm)
-            stack.callback(signal.signal, signal.SIGALRM, previous)
-            stack.callback(signal.setitimer, signal.ITIMER_REAL, 0)
-            signal.setitimer(signal.ITIMER_REAL, left)
         was = _GUARD.active
         if main:
-            _GUARD.active = True
+            _GUARD.active = True  # before the timer: an alarm due at once must find the call active
         try:
+            if alarm:
+                previous = signal.signal(signal.SIGALRM, _on_alarm)
+                stack.callback(signal.signal, signal.SIGALRM, previous)
+                started = time.monotonic()
+                left = _GUARD.deadline - started  # type: ignore[operator]
+                if left <= 0:
+                    raise Interrupted(_GUARD.reason)
+                # At least 10 us: setitimer rounds to whole microseconds, and 0 would disarm it.
+                theirs = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-5))
+                stack.callback(_restore_timer, theirs, started)
             yield
         finally:
             _GUARD.active = was  # first: a signal from here on only sets the stop flag
+
+
+def _restore_timer(theirs: tuple[float, float], started: float) -> None:
+    """Disarms the deadline's timer and re-arms the caller's, less the time the call took."""
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    delay, interval = theirs
+    if delay > 0:
+        signal.setitimer(signal.ITIMER_REAL, max(delay - (time.monotonic() - started), 1e-6), interval)
 
 
 @contextlib.contextmanager
@@ -390,23 +452,28 @@ def run(system: System, x0: np.ndarray, inputs: np.ndarray, labels=None) -> tupl
 # ---------------------------------------------------------------- the isolated mode
 
 
-def worker_signals() -> None:
-    """For a worker process of hypercheck's: its parent decides when it ends.
+def worker_signals(parent: int | None = None, from_main_thread: bool = True) -> None:
+    """For a worker process of hypercheck's: its parent decides when it ends, and it ends with it.
 
-    SIGTERM (how a parent ends its workers) and SIGHUP end it; SIGINT is ignored, since a
-    Ctrl-C reaches the whole process group and is the parent's to answer. The parent's own
-    handlers, which fork copies, would only set a stop flag here.
+    The stop signals are ignored: a Ctrl-C, a SIGTERM or a SIGHUP to the whole process group is
+    the parent's to answer, and the parent ends its workers with SIGKILL (a worker killed by a
+    group signal while it held a queue's lock would leave its pool unable to shut down). The
+    parent's own handlers, which fork copies, would only set a stop flag here. ``parent``: the
+    parent's pid, read before the fork (:func:`_end_with_parent`).
     """
-    for name, how in (("SIGINT", signal.SIG_IGN), ("SIGTERM", signal.SIG_DFL), ("SIGHUP", signal.SIG_DFL)):
-        if hasattr(signal, name):
-            signal.signal(getattr(signal, name), how)
+    for sig in _STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
     _GUARD.active, _GUARD.deadline = False, None
+    _end_with_parent(os.getppid() if parent is None else parent, from_main_thread)
 
 
-def _serve(conn, reference: str, folder: str | None) -> None:
-    """The worker process: imports the simulator, then answers calls until the pipe closes."""
-    worker_signals()
-    _end_with_parent()
+def _serve(conn, reference: str, folder: str | None, parent: int, from_main_thread: bool,
+           setup: bool = True) -> None:
+    """The worker process: imports the simulator, then answers calls until the pipe closes.
+
+    ``setup``: set its signals first (a forked worker has, before its parent's signals reached it)."""
+    if setup:
+        worker_signals(parent, from_main_thread)
     with contextlib.suppress(OSError):
         os.dup2(2, 1)  # everything the simulator prints goes to standard error
     sys.stdout = sys.stderr
@@ -434,17 +501,21 @@ def _serve(conn, reference: str, folder: str | None) -> None:
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _end_with_parent() -> None:
-    """The worker ends when the process that started it does, even inside a call that never returns.
+def _end_with_parent(parent: int, from_main_thread: bool = True) -> None:
+    """The worker ends when ``parent`` (its parent's pid, read before the fork) does, even inside a
+    call that never returns.
 
     A parent killed outright (SIGKILL, or SIGTERM to one of falsify's parallel workers) runs no
-    clean-up; on Linux the kernel then kills this process (prctl), elsewhere a thread watches
+    clean-up; on Linux the kernel then kills this process (prctl), when the fork was made by the
+    parent's main thread (the kernel watches the thread that forked); otherwise a thread watches
     for the parent to change (it cannot run while a call holds the GIL).
     """
-    parent = os.getppid()
+    if os.getppid() != parent:  # the parent ended before we looked
+        os._exit(1)
     libc = _libc()
     prctl = getattr(libc, "prctl", None) if libc is not None else None  # Linux only
-    if prctl is not None and hasattr(signal, "SIGKILL") and prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0:
+    if (from_main_thread and prctl is not None and hasattr(signal, "SIGKILL")
+            and prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0):
         if os.getppid() != parent:  # the parent ended before the request took effect
             os._exit(1)
         return
@@ -469,19 +540,35 @@ def _ended(exitcode: int | None) -> str:
     return f"ended its worker process with exit code {exitcode}"
 
 
-_LIVE: set[int] = set()  # the pids of the workers this process started and has not reaped
+_WORKERS: "weakref.WeakSet[_Worker]" = weakref.WeakSet()  # the workers this process started, live or not
+_AT_EXIT: list[bool] = []
 
 
 def _reap_all() -> None:
-    for pid in list(_LIVE):
+    for w in list(_WORKERS):
+        w.kill()
+
+
+def _kill_pid(pid: int) -> int | None:
+    """Kills and reaps the child ``pid``; its exit code, or None when it is not (or no longer) our child.
+
+    It is killed only while it is our unreaped child, so its pid cannot have been reused."""
+    try:
+        done, status = os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return None
+    if not done:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        _LIVE.discard(pid)
+        try:
+            done, status = os.waitpid(pid, 0)
+        except ChildProcessError:
+            return None
+    return os.waitstatus_to_exitcode(status)
 
 
 class _Worker:
-    """An isolated simulator: a process of its own, spoken to over a pipe.
+    """An isolated simulator: a process of its own, spoken to over a pipe, one call at a time.
 
     Started by ``os.fork``: in milliseconds, with hypercheck and numpy already imported, and
     from any process (falsify's parallel workers are daemonic, and multiprocessing lets those
@@ -494,19 +581,32 @@ class _Worker:
         self.reference = reference
         self.owner = os.getpid()
         self._status: int | None = None  # the exit code once reaped (negative: killed by that signal)
+        self._reaped = False
+        self._lock = threading.Lock()
         self._proc = None
         self._conn, child = multiprocessing.Pipe()
+        parent = os.getpid()
+        main = threading.current_thread() is threading.main_thread()
         if hasattr(os, "fork"):
             for stream in (sys.stdout, sys.stderr):  # nothing buffered is copied into the child
                 with contextlib.suppress(Exception):
                     stream.flush()
             _flush_c_stdio()
-            pid = os.fork()
-            if pid == 0:  # the worker: it never returns into the code that started it
-                code = 0
+            with _signals_held():  # a signal now would run the parent's handler in the child
+                pid = os.fork()
+                if pid == 0:  # the worker: it never returns into the code that started it
+                    code = 0
+                    try:
+                        worker_signals(parent, main)  # before the signals are let through
+                        for other in list(_WORKERS):  # the pipes of the other workers are not ours
+                            with contextlib.suppress(Exception):
+                                other._conn.close()
+                        self._conn.close()
+                    except BaseException:  # noqa: BLE001
+                        os._exit(1)
+            if pid == 0:
                 try:
-                    self._conn.close()
-                    _serve(child, reference, folder)
+                    _serve(child, reference, folder, parent, main, setup=False)
                 except BaseException:  # noqa: BLE001 - the parent reads the end of the pipe as the failure
                     code = 1
                 finally:
@@ -514,14 +614,16 @@ class _Worker:
             self._pid = pid
         else:  # pragma: no cover - platforms without fork
             self._proc = multiprocessing.get_context("spawn").Process(
-                target=_serve, args=(child, reference, folder), name=f"hypercheck simulator {reference}")
+                target=_serve, args=(child, reference, folder, parent, main), name=f"hypercheck simulator {reference}")
             self._proc.start()
             self._pid = self._proc.pid
-        if not _LIVE:
+        if not _AT_EXIT:
             import atexit
 
             atexit.register(_reap_all)
-        _LIVE.add(self._pid)
+            _AT_EXIT.append(True)
+        _WORKERS.add(self)
+        weakref.finalize(self, _kill_pid, self._pid)
         child.close()
         try:
             reply = self._receive()
@@ -535,19 +637,18 @@ class _Worker:
     def _poll(self, wait: float) -> bool:
         """Whether the worker has ended (reaped, its status kept), waiting up to ``wait`` seconds."""
         end = time.monotonic() + wait
-        while self._status is None:
+        while not self._reaped:
             try:
                 pid, status = os.waitpid(self._pid, os.WNOHANG)
             except ChildProcessError:  # reaped elsewhere
-                self._status = 0
+                self._status, self._reaped = None, True
                 break
             if pid:
-                self._status = os.waitstatus_to_exitcode(status)
+                self._status, self._reaped = os.waitstatus_to_exitcode(status), True
                 break
             if time.monotonic() >= end:
                 return False
             time.sleep(0.01)
-        _LIVE.discard(self._pid)
         return True
 
     def alive(self) -> bool:
@@ -563,18 +664,24 @@ class _Worker:
         try:
             with guarded(redirect=False):
                 return self._conn.recv()
-        except Interrupted:
-            self.kill()  # it may be running still, in a call that never returns
-            raise
         except (EOFError, OSError):
             raise self._gone() from None
+        except BaseException:
+            # Interrupted, a KeyboardInterrupt, anything: the worker may still be running the call,
+            # and its late answer would be read as the next call's. It is ended, never reused.
+            self.kill()
+            raise
 
     def call(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
-        try:
-            self._conn.send((x0, u))
-        except (EOFError, OSError):
-            raise self._gone() from None
-        reply = self._receive()
+        with self._lock:
+            try:
+                self._conn.send((x0, u))
+            except (EOFError, OSError):
+                raise self._gone() from None
+            except BaseException:
+                self.kill()  # a request half sent: the pipe is no longer in step
+                raise
+            reply = self._receive()
         if reply[0] == "ok":
             return reply[1]
         raise _Invalid(reply[1])
@@ -582,7 +689,7 @@ class _Worker:
     def kill(self) -> None:
         with contextlib.suppress(Exception):
             self._conn.close()
-        if self._status is None:
-            with contextlib.suppress(OSError):
-                os.kill(self._pid, signal.SIGKILL)
-            self._poll(5.0)
+        if not self._reaped:
+            status = _kill_pid(self._pid)
+            self._status = status if self._status is None else self._status
+            self._reaped = True

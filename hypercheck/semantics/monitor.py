@@ -1127,8 +1127,9 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
     own (:func:`robustness`, :func:`satisfaction`). Unlike the value at 0, which prunes, every
     tuple is evaluated at every time: the work is ``n^k (T - depth)`` for ``k`` quantifiers whose
     positions the body uses, refused beyond :data:`SIGNAL_MAX_VALUES` (:class:`SignalTooLarge`).
-    The outermost position is evaluated in chunks of about ``memory_budget`` array elements;
-    min and max are exact, so the chunks give the unchunked result.
+    The outermost position the body uses is evaluated in chunks of about ``memory_budget`` array
+    elements (at least one of its traces each); min and max are exact, so the chunks give the
+    unchunked result.
     """
     traces = _trace_set_arguments(prefix, body, traces)
     n, T, _ = traces.shape
@@ -1143,6 +1144,8 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
             f"the robustness signal needs the formula at {L:,} times over {math.prod(m):,} tuples of traces"
             f" ({values:.3g} values, more than {SIGNAL_MAX_VALUES:.0e})")
 
+    first = min(used) if used else None  # the position evaluated in chunks: the outermost one used
+
     def evaluate(sl: slice | None) -> tuple[np.ndarray, np.ndarray]:
         sigs: list[np.ndarray | None] = []
         shape: list[int] = []
@@ -1151,7 +1154,7 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
                 sigs.append(None)
                 shape.append(1)
                 continue
-            sub = traces[sl] if q == 0 and sl is not None else traces
+            sub = traces[sl] if q == first and sl is not None else traces
             sigs.append(sub.reshape((1,) * q + (len(sub),) + (1,) * (k - q - 1) + sub.shape[1:]))
             shape.append(len(sub))
         sig = _Signals(sigs, T)
@@ -1169,17 +1172,19 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
             B = B.any(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else B.all(axis=q)
         return R, np.asarray(B, dtype=bool)
 
-    if k == 0 or 0 not in used:
+    if first is None:
         R, B = evaluate(None)
         return np.array(np.broadcast_to(R, (L,))), np.array(np.broadcast_to(B, (L,)))
-    per_trace = max(1, _footprint(body, [1] + m[1:], T)[0])
+    # Chunks of the outermost position used (the positions outside it are unused: their axes have
+    # length 1), so its quantifier combines the chunks. At least one of its traces per chunk.
+    per_trace = max(1, _footprint(body, [1 if q == first else m[q] for q in range(k)], T)[0])
     chunk = max(1, min(n, memory_budget // per_trace))
     R = B = None
     for start in range(0, n, chunk):
         r, b = evaluate(slice(start, start + chunk))
         if R is None:
             R, B = r, b
-        elif prefix[0].kind is QuantifierKind.EXISTS:
+        elif prefix[first].kind is QuantifierKind.EXISTS:
             R, B = np.maximum(R, r), B | b
         else:
             R, B = np.minimum(R, r), B & b

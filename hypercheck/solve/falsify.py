@@ -24,6 +24,7 @@ import numpy as np
 from .. import core as C
 # INTERPOLATIONS: the command's words, which the engine checks from here.
 from ..options import FALSIFY_CONTROL_POINTS, FALSIFY_INTERPOLATION, INTERPOLATIONS  # noqa: F401
+from ..errors import SolverError
 from ..semantics.blackbox import Interrupted, guarded, worker_signals
 from ..semantics.monitor import robustness as monitor_robustness
 from ..semantics.monitor import satisfaction as monitor_satisfaction
@@ -224,8 +225,8 @@ def _score(system: C.System, body: C.Formula, u: np.ndarray, x0: np.ndarray):
 _WORKER: dict[str, tuple[C.System, C.Formula]] = {}
 
 
-def _init_worker(system: C.System, body: C.Formula) -> None:
-    worker_signals()  # search() ends its workers with terminate (SIGTERM)
+def _init_worker(system: C.System, body: C.Formula, parent: int) -> None:
+    worker_signals(parent)  # search() ends its workers (SIGKILL); they end with it
     _WORKER["ctx"] = (system, body)
 
 
@@ -306,8 +307,18 @@ class _Objective:
         chunks = [c for c in np.array_split(np.arange(len(u)), self.jobs) if len(c)]
         # The wait for the workers is guarded as a simulator call is: a signal or the time limit
         # ends it (and search() then ends the workers, which may be inside a call that hangs).
-        with guarded(redirect=False):
-            parts = self.pool.starmap(_score_chunk, [(u[c], x0[c]) for c in chunks])
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            with guarded(redirect=False):
+                parts = list(self.pool.map(_score_chunk, [u[c] for c in chunks], [x0[c] for c in chunks]))
+        except BrokenProcessPool:
+            system = self.spec.system
+            cause = (f'its simulator "{system.simulator}" runs in-process there, and a simulator that ends its'
+                     " process or crashes ends the worker (without --in-process a crash fails only its rollouts)"
+                     if system.simulator is not None else "it ran out of memory or was killed")
+            raise SolverError(f"a worker process of the parallel search (-j {self.jobs}) ended during a batch:"
+                              f" {cause}") from None
         return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), tuple(q for p in parts for q in p[4]))
 
 
@@ -328,8 +339,11 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
     pool = None
     if jobs > 1:
         import multiprocessing
+        import os
+        from concurrent.futures import ProcessPoolExecutor
 
-        pool = multiprocessing.get_context().Pool(jobs, initializer=_init_worker, initargs=(sysm, spec.body))
+        earlier_children = set(multiprocessing.active_children())
+        pool = ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=(sysm, spec.body, os.getpid()))
     obj = _Objective(spec, par, budget, stop, pool, jobs, on_progress)
     # Small populations: with budgets of hundreds of simulations, more generations beat a wider
     # spread (measured on the known-answer walkers of tests/test_falsify_cmd.py).
@@ -369,8 +383,11 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
                 break  # halted, or an optimiser that ends without evaluating anything
     finally:
         if pool is not None:
-            pool.terminate()  # nothing is pending, and after a stop a worker may be in a call that never returns
-            pool.join()
+            # Nothing is pending; after a stop a worker may be inside a call that never returns, and
+            # the workers ignore the stop signals (the parent answers them): they are killed.
+            for p in set(multiprocessing.active_children()) - earlier_children:
+                p.kill()
+            pool.shutdown(wait=True, cancel_futures=True)
     if obj.failed:
         warnings.append(f"{obj.failed} of {obj.simulations} rollout(s) could not be simulated (the simulator got them"
                         f" wrong, or the dynamics overflow); they are not traces and were skipped (the first:"
