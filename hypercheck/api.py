@@ -270,7 +270,7 @@ def falsify(spec: C.Spec, *, budget: int = O.FALSIFY_BUDGET, time_limit: float |
 
 
 def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None, signal: bool = False,
-            signal_of: bool = False) -> MonitorOutcome:
+            signal_of: bool | str = False) -> MonitorOutcome:
     """Evaluate the spec's formula over ``traces`` (each quantifier ranges over all of them).
 
     ``traces`` is a :class:`SignalSet` (as read from CSV or .npz) or an array of states of shape
@@ -282,8 +282,9 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None, sign
 
     ``signal=True`` also gives the robustness signal (``outcome.signal``): the quantified
     formula's robustness and truth at every ``t = 0 .. T-1-depth`` (docs/language.md §9);
-    ``signal_of=True`` adds that of each top-level conjunct of the body, under the same
-    quantifiers. Its value at 0 is checked against the outcome's.
+    ``signal_of=True`` (or ``"all"``) adds that of each top-level conjunct of the body, under the
+    same quantifiers, and ``signal_of="NAME"`` that of the conjuncts that call the definition
+    NAME (or are written NAME). Its value at 0 is checked against the outcome's.
     """
     if not isinstance(traces, SignalSet):
         arr = np.asarray(traces, dtype=float)
@@ -335,18 +336,38 @@ def monitor(spec: C.Spec, traces: SignalSet | np.ndarray, *, evaluate=None, sign
                           choices=tuple(res.choices), warnings=warnings, seconds=seconds, signal=sig)
 
 
-def _signal(spec: C.Spec, traces: SignalSet, robustness: float, satisfied: bool, parts: bool):
-    """The robustness signal of ``spec``'s formula over ``traces``, checked at 0 against the monitor's value."""
+def signal_parts(spec: C.Spec, which: bool | str) -> tuple[tuple[str, C.Formula], ...]:
+    """``(text, formula)`` of the body's top-level conjuncts that ``which`` asks for: all of them
+    (True, ``"all"``), those that call the definition NAME or are written NAME (``"NAME"``), or none.
+    A name that picks none is a :class:`UsageError` that lists the conjuncts."""
     from .present.summary import formula_text
+
+    if not which or spec.body is None:
+        return ()
+    body = spec.body
+    formulas = body.args if isinstance(body, C.And) else (body,)
+    texts = spec.conjuncts if len(spec.conjuncts) == len(formulas) else tuple(formula_text(g) for g in formulas)
+    pairs = tuple(zip(texts, formulas))
+    if which is True or which == "all":
+        return pairs
+    chosen = tuple((t, g) for t, g in pairs if t == which or t.startswith(f"{which}("))
+    if not chosen:
+        raise UsageError(f"no top-level conjunct of the formula is {which!r} or a call of it; they are: "
+                         + "; ".join(texts), None, "give --signal-of all, or the name of a definition the"
+                                                        " formula's top level calls")
+    return chosen
+
+
+def _signal(spec: C.Spec, traces: SignalSet, robustness: float, satisfied: bool, parts: bool | str):
+    """The robustness signal of ``spec``'s formula over ``traces``, checked at 0 against the monitor's value."""
     from .semantics.monitor import SignalTooLarge, trace_set_signal
     from .solve.outcome import MonitorSignal, SignalPart
 
     assert spec.body is not None
+    chosen = signal_parts(spec, parts)
     try:
         R, B = trace_set_signal(spec.prefix, spec.body, traces.values)
-        conjuncts = spec.body.args if isinstance(spec.body, C.And) and parts else ((spec.body,) if parts else ())
-        pieces = tuple(SignalPart(formula_text(g), *trace_set_signal(spec.prefix, g, traces.values))
-                       for g in conjuncts)
+        pieces = tuple(SignalPart(text, *trace_set_signal(spec.prefix, g, traces.values)) for text, g in chosen)
     except SignalTooLarge as e:
         raise _data_error(traces, f"{e}: monitor without the signal, or over fewer traces") from None
     same = (R[0] == robustness or (math.isnan(R[0]) and math.isnan(robustness))) and bool(B[0]) == satisfied

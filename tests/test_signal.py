@@ -215,3 +215,41 @@ def test_the_plot_draws_the_signal_under_the_traces():
 
     plt.close(fig)
     plt.close(plain)
+
+
+DEFINED = SPEC.replace("horizon 9\n", "horizon 9\ndefine task(r) = F[0, 2] (r.x >= 2)\ndefine safe(r) = G[0, 1] (r.x <= 3)\n")
+
+
+def test_signal_of_a_definition_by_name():
+    spec = api.loads(DEFINED.format(formula="forall a. task(a) & safe(a)"), "s.hstl")
+    assert spec.conjuncts == ("task(a)", "safe(a)")
+    out = api.monitor(spec, _traces(), signal_of="safe")
+    (part,) = out.signal.parts
+    up = [0, 1, 2, 3, 2, 1, 0, -1, 0, 1]
+    slow = [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]
+    assert part.formula == "safe(a)"
+    assert part.robustness.tolist() == [min(min(3 - v for v in up[t:t + 2]), min(3 - v for v in slow[t:t + 2]))
+                                        for t in range(9)]
+    assert [p.formula for p in api.monitor(spec, _traces(), signal_of="all").signal.parts] == ["task(a)", "safe(a)"]
+
+
+def test_signal_of_a_name_no_conjunct_calls_is_refused_with_the_conjuncts(tmp_path, capsys):
+    from hypercheck.errors import UsageError
+
+    spec = api.loads(DEFINED.format(formula="forall a. task(a) & safe(a)"), "s.hstl")
+    with pytest.raises(UsageError, match="task\\(a\\); safe\\(a\\)"):
+        api.monitor(spec, _traces(), signal_of="tsak")
+    path = tmp_path / "s.hstl"
+    path.write_text(DEFINED.format(formula="forall a. task(a) & safe(a)"))
+    code = main(["monitor", str(path), "--traces", str(tmp_path / "absent.csv"), "--signal",
+                 str(tmp_path / "s.csv"), "--signal-of", "tsak"])
+    err = capsys.readouterr().err
+    assert code == 2 and "tsak" in err and "absent.csv" not in err  # refused before the traces are read
+
+
+def test_a_body_that_is_not_a_conjunction_is_its_one_conjunct():
+    spec = api.loads(DEFINED.format(formula="forall a. task(a) | safe(a)"), "s.hstl")
+    assert spec.conjuncts == ("task(a) | safe(a)",)
+    out = api.monitor(spec, _traces(), signal_of="all")
+    assert [p.formula for p in out.signal.parts] == ["task(a) | safe(a)"]
+    assert out.signal.parts[0].robustness.tolist() == out.signal.robustness.tolist()

@@ -171,8 +171,9 @@ def _monitor_args(m) -> None:
     m.add_argument("--signal", metavar="FILE",
                    help="write the robustness signal, the formula's robustness and truth at every t where it is"
                         " defined (.csv: columns t, robustness, holds; .npz; or .json)")
-    m.add_argument("--signal-of", choices=["all"], metavar="all",
-                   help="with --signal: also the signal of each top-level conjunct of the formula")
+    m.add_argument("--signal-of", metavar="all|NAME",
+                   help="with --signal: also the signal of each top-level conjunct of the formula (all), or of"
+                        " those that call the definition NAME")
     m.add_argument("-v", "--verbose", action="store_true", help="also print the phase timings")
     m.add_argument("-j", "--jobs", type=_positive_int, default=1, metavar="N",
                    help="with --scheduler local: N worker processes (default: one per CPU)")
@@ -399,6 +400,8 @@ def _cmd_monitor(args) -> int:
                              f" not {args.signal!r}")
     _check_outputs({"--plot": args.plot, "--signal": args.signal}, [args.spec, *args.traces])
     spec, _ = _load(args)
+    if args.signal_of:
+        api.signal_parts(spec, args.signal_of)  # a name that picks no conjunct: refused before any work
     if args.jobs > 1 and args.scheduler != "local":
         raise UsageError("-j sets the number of local worker processes of --scheduler local"
                          + (": a Dask cluster at an address has the workers it has (drop -j, or use"
@@ -410,9 +413,9 @@ def _cmd_monitor(args) -> int:
 
         with distributed.connect(args.scheduler, args.jobs if args.jobs > 1 else None) as client:
             out = api.monitor(spec, traces, evaluate=distributed.trace_set_evaluator(client),
-                              signal=bool(args.signal), signal_of=bool(args.signal_of))
+                              signal=bool(args.signal), signal_of=args.signal_of or False)
     else:
-        out = api.monitor(spec, traces, signal=bool(args.signal), signal_of=bool(args.signal_of))
+        out = api.monitor(spec, traces, signal=bool(args.signal), signal_of=args.signal_of or False)
     if args.signal:
         from ..present.results import write_signal
 

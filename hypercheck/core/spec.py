@@ -215,6 +215,9 @@ class Spec:
     horizon_span: Span | None = field(default=None, compare=False)  # where the horizon is declared
     # Seconds spent reading the spec: {"parse": ..., "check": ...} (filled by api.loads).
     front_seconds: dict = field(default_factory=dict, compare=False)
+    # The body's top-level conjuncts as written (a definition's call by its name and arguments),
+    # one per argument of ``body`` when it is an And, else one; () when not known. For reports.
+    conjuncts: tuple[str, ...] = field(default=(), compare=False)
 
     @property
     def trace_names(self) -> tuple[str, ...]:

@@ -128,7 +128,21 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
     return C.Spec(system=checked_system, horizon=horizon, tolerance=scope.tolerance, prefix=tuple(prefix), body=body,
                   objective=checked_objective, options=checked_options, expect=expect,
                   regions=tuple(scope.regions.values()), warnings=tuple(scope.warnings), path=scope.path,
-                  horizon_span=hz[0].value.span if hz else None)
+                  horizon_span=hz[0].value.span if hz else None, conjuncts=_conjuncts(fd, body))
+
+
+def _conjuncts(fd, body: C.Formula | None) -> tuple[str, ...]:
+    """The text of the body's top-level conjuncts as written, where they map one to one onto the core
+    body's (an ``&`` of the syntax is an And of its arguments' formulas, in order); () otherwise."""
+    from ..printer import expr_text
+
+    if fd is None or body is None:
+        return ()
+    items = fd.body.args if isinstance(fd.body, A.And) else (fd.body,)
+    count = len(body.args) if isinstance(body, C.And) and isinstance(fd.body, A.And) else 1
+    if len(items) != count:
+        return ()
+    return tuple(expr_text(n) for n in items)
 
 
 def too_deep_at(scope: Scope, span, fn, *args):
