@@ -167,6 +167,7 @@ def test_falsify_json_is_one_document_whatever_the_simulator_prints(place, isola
 # ---------------------------------------------------------------- hangs: the time limit and signals
 
 
+@pytest.mark.slow  # a whole falsification in a fresh process, then a second of waiting: about 1 CPU s
 def test_time_limit_ends_a_simulator_call_that_hangs(place):
     tmp, spec = place
     t0 = time.monotonic()
@@ -201,6 +202,7 @@ def _start_and_signal(args: list[str], cwd: Path, sig: int) -> tuple[subprocess.
     return subprocess.CompletedProcess(args, proc.returncode, stdout, stderr), time.monotonic() - t0
 
 
+@pytest.mark.slow  # a whole falsification in a fresh process: about 1-1.5 CPU s
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_ends_a_simulator_call_within_a_second_and_keeps_the_best(place, sig, code):
     tmp, spec = place
@@ -242,6 +244,7 @@ def _gone(pid: int) -> bool:
     return stat.exists() and stat.read_text().split()[2] == "Z"
 
 
+@pytest.mark.slow  # a whole falsification in a fresh process, then a second of waiting: about 1 CPU s
 def test_isolated_a_call_that_swallows_every_exception_is_ended_by_the_time_limit(place):
     tmp, spec = place
     t0 = time.monotonic()
@@ -252,6 +255,7 @@ def test_isolated_a_call_that_swallows_every_exception_is_ended_by_the_time_limi
     assert worker != 0 and _gone(worker), "the worker process outlived the run"
 
 
+@pytest.mark.slow  # a whole falsification in a fresh process: about 1 CPU s
 def test_isolated_a_signal_ends_a_call_that_swallows_every_exception(place):
     tmp, spec = place
     out, took = _start_and_signal(["falsify", str(spec("hangs_swallowing")), "--json", "--allow-python"], tmp,
