@@ -197,7 +197,7 @@ def test_the_signal_agrees_with_rtamt_where_both_are_defined(ours, theirs):
     L = len(out.signal.robustness)
     # RTAMT's offline monitor also gives values where the windows run past the end of the trace
     # (its own end-of-trace rule); where both are defined, the values agree exactly.
-    assert out.signal.robustness.tolist() == pytest.approx(theirs_signal[:L], abs=1e-12)
+    assert out.signal.robustness.tolist() == theirs_signal[:L]  # exactly: the same subtractions, min and max
 
 
 def test_the_plot_draws_the_signal_under_the_traces():

@@ -203,47 +203,38 @@ class _Redirect:
     python_stdout = None
 
 
-def _redirect_enter() -> None:
-    with _Redirect.lock, _signals_held():
-        if _Redirect.depth == 0:
-            with contextlib.suppress(Exception):
-                sys.stdout.flush()
-            try:
-                _Redirect.saved = os.dup(1)
-                os.dup2(2, 1)
-            except OSError:  # no descriptor 1 or 2: nothing that could reach the answer
-                _Redirect.saved = None
-            _Redirect.python_stdout = sys.stdout
-            sys.stdout = sys.stderr
-        _Redirect.depth += 1
-
-
-def _redirect_leave() -> None:
-    with _Redirect.lock, _signals_held():
-        _Redirect.depth -= 1
-        if _Redirect.depth:
-            return
-        with contextlib.suppress(Exception):
-            sys.stderr.flush()
-        sys.stdout = _Redirect.python_stdout
-        if _Redirect.saved is not None:
-            _flush_c_stdio()
-            os.dup2(_Redirect.saved, 1)
-            os.close(_Redirect.saved)
-            _Redirect.saved = None
-
-
 @contextlib.contextmanager
 def _stdout_to_stderr():
     """Standard output goes to standard error inside: Python's ``print`` and file descriptor 1 alike.
 
     The swap and its undoing hold the stop signals, so a Ctrl-C cannot leave descriptor 1 on
     standard error (it arrives just after)."""
-    _redirect_enter()
+    R = _Redirect
+    with R.lock, _signals_held():
+        if R.depth == 0:
+            with contextlib.suppress(Exception):
+                sys.stdout.flush()
+            try:
+                R.saved = os.dup(1)
+                os.dup2(2, 1)
+            except OSError:  # no descriptor 1 or 2: nothing that could reach the answer
+                R.saved = None
+            R.python_stdout, sys.stdout = sys.stdout, sys.stderr
+        R.depth += 1
     try:
         yield
     finally:
-        _redirect_leave()
+        with R.lock, _signals_held():
+            R.depth -= 1
+            if R.depth == 0:
+                with contextlib.suppress(Exception):
+                    sys.stderr.flush()
+                sys.stdout = R.python_stdout
+                if R.saved is not None:
+                    _flush_c_stdio()
+                    os.dup2(R.saved, 1)
+                    os.close(R.saved)
+                    R.saved = None
 
 
 @contextlib.contextmanager
@@ -257,10 +248,6 @@ def guarded(redirect: bool = True):
     """
     main = threading.current_thread() is threading.main_thread()
     alarm = main and _GUARD.deadline is not None and hasattr(signal, "setitimer")
-    if alarm:
-        left = _GUARD.deadline - time.monotonic()  # type: ignore[operator]
-        if left <= 0:
-            raise Interrupted(_GUARD.reason)
     with contextlib.ExitStack() as stack:
         if redirect:
             stack.enter_context(_stdout_to_stderr())
@@ -541,12 +528,6 @@ def _ended(exitcode: int | None) -> str:
 
 
 _WORKERS: "weakref.WeakSet[_Worker]" = weakref.WeakSet()  # the workers this process started, live or not
-_AT_EXIT: list[bool] = []
-
-
-def _reap_all() -> None:
-    for w in list(_WORKERS):
-        w.kill()
 
 
 def _kill_pid(pid: int) -> int | None:
@@ -617,13 +598,8 @@ class _Worker:
                 target=_serve, args=(child, reference, folder, parent, main), name=f"hypercheck simulator {reference}")
             self._proc.start()
             self._pid = self._proc.pid
-        if not _AT_EXIT:
-            import atexit
-
-            atexit.register(_reap_all)
-            _AT_EXIT.append(True)
         _WORKERS.add(self)
-        weakref.finalize(self, _kill_pid, self._pid)
+        weakref.finalize(self, _kill_pid, self._pid)  # when it is dropped, and at exit
         child.close()
         try:
             reply = self._receive()

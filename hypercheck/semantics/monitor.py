@@ -76,18 +76,6 @@ __all__ = [
 # Sliding windows
 
 
-def _extremes(dtype: np.dtype) -> tuple[object, object]:
-    """``(bottom, top)``: the identities of max and min for ``dtype``."""
-    if dtype == np.bool_:
-        return False, True
-    if np.issubdtype(dtype, np.floating):
-        return -np.inf, np.inf
-    if np.issubdtype(dtype, np.integer):
-        info = np.iinfo(dtype)
-        return info.min, info.max
-    raise TypeError(f"sliding windows need a real or boolean array, not {dtype}")
-
-
 def _check_interval(lo: int, hi: int) -> None:
     if not (isinstance(lo, (int, np.integer)) and isinstance(hi, (int, np.integer))):
         raise ValueError(f"interval bounds must be integers, got [{lo!r}, {hi!r}]")
@@ -95,7 +83,7 @@ def _check_interval(lo: int, hi: int) -> None:
         raise ValueError(f"interval [{lo}, {hi}] must satisfy 0 <= lo <= hi")
 
 
-def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.ndarray:
+def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc) -> np.ndarray:
     """``out[..., t] = op-reduction of x[..., t+lo .. t+hi]``, length ``L - hi``.
 
     By doubling: the windows of 2s samples are ``op`` of two overlapping windows of s, so
@@ -104,11 +92,13 @@ def _sliding(x: np.ndarray, lo: int, hi: int, op: np.ufunc, pad: object) -> np.n
     idempotent: the overlap counts once). ``O(L log w)`` elementwise work in a few large numpy
     operations, in place after the first; faster at every window than van Herk / Gil-Werman's
     ``O(L)`` with its two scans over short blocks (0.17 against 0.96 ms for ``w = 50`` at 1e5
-    samples, 0.42 against 0.87 for ``w = 10,001``). ``pad`` is unused (kept for the callers).
+    samples, 0.42 against 0.87 for ``w = 10,001``). Needs no identity of ``op``: no padding.
     """
     _check_interval(lo, hi)
     if x.ndim == 0:
         raise ValueError("sliding window over a 0-d array")
+    if not (x.dtype == np.bool_ or np.issubdtype(x.dtype, np.integer) or np.issubdtype(x.dtype, np.floating)):
+        raise TypeError(f"sliding windows need a real or boolean array, not {x.dtype}")
     L = x.shape[-1]
     m = L - hi
     if m < 0:
@@ -138,7 +128,7 @@ def sliding_max(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
     integer and bool arrays (max of bools is "any").
     """
     x = np.asarray(x)
-    return _sliding(x, lo, hi, np.maximum, _extremes(x.dtype)[0])
+    return _sliding(x, lo, hi, np.maximum)
 
 
 def sliding_min(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
@@ -148,7 +138,7 @@ def sliding_min(x: np.ndarray, lo: int, hi: int) -> np.ndarray:
     integer and bool arrays (min of bools is "all").
     """
     x = np.asarray(x)
-    return _sliding(x, lo, hi, np.minimum, _extremes(x.dtype)[1])
+    return _sliding(x, lo, hi, np.minimum)
 
 
 # ---------------------------------------------------------------------------
@@ -190,7 +180,7 @@ def _until(r1: np.ndarray, r2: np.ndarray, a: int, b: int) -> np.ndarray:
         raise ValueError(f"until interval [{a}, {b}] needs at least {b} samples, got {L}")
     r1 = r1[..., :L]
     r2 = r2[..., :L]
-    F = _sliding(r2, a, b, np.maximum, _extremes(r2.dtype)[0])
+    F = _sliding(r2, a, b, np.maximum)
     # S is only needed from s = a on, and S(s) depends on samples >= s only.
     x1 = r1[..., a:]
     x2 = r2[..., a:]
@@ -312,10 +302,10 @@ def _eval(f: Formula, sig: _Signals, boolean: bool, need: int | None = None, kno
             return acc
         case Eventually(lo, hi, arg):
             r = _eval(arg, sig, boolean, need + hi, known)
-            return _sliding(r, lo, hi, np.maximum, _extremes(r.dtype)[0])
+            return _sliding(r, lo, hi, np.maximum)
         case Always(lo, hi, arg):
             r = _eval(arg, sig, boolean, need + hi, known)
-            return _sliding(r, lo, hi, np.minimum, _extremes(r.dtype)[1])
+            return _sliding(r, lo, hi, np.minimum)
         case Until(lo, hi, left, right):
             r1 = _eval(left, sig, boolean, need + hi, known)
             r2 = _eval(right, sig, boolean, need + hi, known)
