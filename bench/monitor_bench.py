@@ -220,15 +220,17 @@ def _random_formula(rng, depth: int) -> tuple[str, str]:
 
 
 _PEAK = """
-import resource, subprocess, sys
+import resource, subprocess, sys, time
+t0 = time.perf_counter()
 code = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
+wall = time.perf_counter() - t0
 use = resource.getrusage(resource.RUSAGE_CHILDREN)
-print(use.ru_utime + use.ru_stime, use.ru_maxrss / 1024, code)
+print(use.ru_utime + use.ru_stime, use.ru_maxrss / 1024, code, wall)
 """
 
 
-def _cli_cpu_peak(args: list[str], runs: int) -> tuple[float, float]:
-    """Median CPU seconds (user + system) and peak MiB of a whole ``hypercheck`` process."""
+def _cli_cpu_peak(args: list[str], runs: int) -> tuple[float, float, float]:
+    """Median CPU seconds (user + system), peak MiB and median wall seconds of a whole ``hypercheck`` process."""
     import os
     import subprocess
     import sys
@@ -236,14 +238,15 @@ def _cli_cpu_peak(args: list[str], runs: int) -> tuple[float, float]:
 
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ, "PYTHONPATH": str(root)}
-    cpu, peak = [], []
+    cpu, peak, wall = [], [], []
     for _ in range(runs + 1):  # the first run warms the file system
         out = subprocess.run([sys.executable, "-c", _PEAK, sys.executable, "-m", "hypercheck", *args], cwd=root,
                              env=env, check=True, capture_output=True, text=True).stdout.split()
         assert out[2] in ("0", "1"), f"hypercheck {' '.join(args)} exited {out[2]}"
         cpu.append(float(out[0]))
         peak.append(float(out[1]))
-    return statistics.median(cpu[1:]), max(peak[1:])
+        wall.append(float(out[3]))
+    return statistics.median(cpu[1:]), max(peak[1:]), statistics.median(wall[1:])
 
 
 def cli_rows(quick: bool = False) -> str:
@@ -261,20 +264,26 @@ def cli_rows(quick: bool = False) -> str:
             x = _signal(n)
             spec = Path(tmp) / "spec.hstl"
             spec.write_text(SYSTEM + f"horizon {n - 1}\nformula exists a. {body}\n")
-            for ext in ("npz", "csv"):
-                if ext == "csv" and n > 1_000_000:
-                    continue
+            for ext, digits, out_ext in (("npz", None, "npz"), ("csv", None, "npz"), ("csv", 6, "npz"),
+                                         ("csv", None, "csv")):
                 traces = Path(tmp) / f"x.{ext}"
-                write_signals(traces, SignalSet(("0",), ("x",), x[None, :, None]))
-                out = Path(tmp) / "signal.npz"
-                cpu, peak = _cli_cpu_peak(["monitor", str(spec), "--traces", str(traces), "--signal", str(out),
-                                           "-q"], 1 if quick or n >= 10_000_000 else 3)
-                rows.append(f"| {n:,} | .{ext} | {cpu:.3f} | {peak:.0f} |")
+                if ext == "csv" and digits is not None:  # a logger's six decimals: the reader's exact fast path
+                    traces.write_text("trace,t,x\n" + "".join(f"0,{t},{v:.{digits}f}\n" for t, v in enumerate(x.tolist())))
+                else:  # repr's 17 digits (what hypercheck writes): the long-double path
+                    write_signals(traces, SignalSet(("0",), ("x",), x[None, :, None]))
+                size = traces.stat().st_size
+                out = Path(tmp) / f"signal.{out_ext}"
+                cpu, peak, wall = _cli_cpu_peak(["monitor", str(spec), "--traces", str(traces), "--signal", str(out),
+                                                 "-q"], 1 if quick or n >= 10_000_000 else 3)
+                what = "." + ext + ("" if ext == "npz" else f", {'6 decimals' if digits else 'repr'}")
+                rows.append(f"| {n:,} | {what} | {size / 2**20:.0f} | .{out_ext} | {wall:.2f} | {cpu:.2f} | {peak:.0f} |")
     return "\n".join([
-        f"### The command line: `hypercheck monitor --traces FILE --signal signal.npz` on `{label}`", "",
-        "Whole processes (start-up, reading the trace file, the monitor, writing the signal), median CPU seconds"
-        " (user + system) of 3 runs after a warm-up (1 at 1e7) and the peak resident memory.", "",
-        "| samples | trace file | CPU s | peak MiB |", "|---|---|---|---|", *rows])
+        f"### The command line: `hypercheck monitor --traces FILE --signal OUT` on `{label}`", "",
+        "Whole processes (start-up, reading the trace file, the monitor, writing the signal): median wall and CPU"
+        " seconds (user + system) of 3 runs after a warm-up (1 at 1e7), and the peak resident memory. A CSV is read"
+        " a block of 1 MiB at a time, scanned with numpy (`hypercheck/csvblocks.py`); the signal is evaluated over"
+        " spans of time that overlap by the formula's depth, and written a block at a time.", "",
+        "| samples | trace file | MiB | signal | wall s | CPU s | peak MiB |", "|---|---|---|---|---|---|---|", *rows])
 
 
 def random_formulas(quick: bool = False, count: int = 12, big: int = 6) -> str:

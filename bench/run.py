@@ -30,6 +30,7 @@ import casestudy_bench  # noqa: E402
 import falsification_vs_psy  # noqa: E402
 import falsify_bench  # noqa: E402
 import isolation_bench  # noqa: E402
+import kernel_bench  # noqa: E402
 import monitor_bench  # noqa: E402
 import plan_bench  # noqa: E402
 import proof_bench  # noqa: E402
@@ -69,6 +70,7 @@ SECTIONS = [
     ("scaling", scaling_bench.run),
     ("proofs", proof_bench.run),
     ("monitor", monitor_bench.run),
+    ("compiled kernels", lambda quick: "## Compiled kernels: numpy's windows against numba\n\n" + kernel_bench.run(quick)),
     ("planning", plan_bench.run),
     ("falsification", falsify_bench.run),
     ("falsification vs PSY-TaLiRo", falsification_vs_psy.run),

@@ -116,12 +116,12 @@ def _mib(n: int) -> str:
     return f"{n / (1 << 20):g} MiB"
 
 
-def read_bounded(path: str | Path, limit: int) -> bytes:
-    """The bytes of the regular file at ``path``; raises :class:`UnreadableFile` past ``limit`` bytes, or OSError.
+@contextlib.contextmanager
+def _opened(path: str | Path, limit: int) -> Iterator[Any]:
+    """The regular file at ``path``, open for reading; :class:`UnreadableFile` if it is not one or is over ``limit``.
 
-    Opened without blocking, so a FIFO with no writer is refused rather than
-    waited on; a device such as /dev/zero is not a regular file; and at most
-    ``limit + 1`` bytes are ever read, in case the file grows meanwhile.
+    Opened without blocking, so a FIFO with no writer is refused rather than waited on; a
+    device such as /dev/zero is not a regular file.
     """
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     with os.fdopen(fd, "rb") as f:
@@ -130,19 +130,78 @@ def read_bounded(path: str | Path, limit: int) -> bytes:
             raise UnreadableFile("not a regular file")
         if st.st_size > limit:
             raise UnreadableFile(f"it has {st.st_size:,} bytes, more than the limit of {_mib(limit)}")
+        yield f
+
+
+def read_bounded(path: str | Path, limit: int) -> bytes:
+    """The bytes of the regular file at ``path``; raises :class:`UnreadableFile` past ``limit`` bytes, or OSError.
+
+    At most ``limit + 1`` bytes are ever read, in case the file grows meanwhile.
+    """
+    with _opened(path, limit) as f:
+        size = os.fstat(f.fileno()).st_size
         # As many bytes as the file has (not a buffer of the limit's size), then whatever it grew by.
-        data = f.read(st.st_size + 1)
-        if len(data) > st.st_size:
+        data = f.read(size + 1)
+        if len(data) > size:
             data += f.read(limit + 1 - len(data))
     if len(data) > limit:
         raise UnreadableFile(f"it has more than the limit of {_mib(limit)}")
     return data
 
 
+# A CSV file is read a block of whole lines at a time and kept as compact arrays, never whole as
+# text: some 12 bytes a row beside 8 a value (a million rows of one column in 20 MB). So it may be
+# larger than the other data files.
+MAX_CSV_BYTES = 1 << 30  # 1 GiB
+_BLOCK = 1 << 20
+_BOM = b"\xef\xbb\xbf"
+
+
+def _blocks(f, limit: int) -> Iterator[bytes]:
+    """The bytes of ``f`` in blocks of whole lines, each cut just after a line feed (the last block
+    may end without one); :class:`UnreadableFile` once more than ``limit`` bytes have come."""
+    block = _BLOCK
+    pieces: list[bytes] = []  # the start of a line longer than a block, until its end comes
+    total = 0
+    while chunk := f.read(block):
+        total += len(chunk)
+        if total > limit:
+            raise UnreadableFile(f"it has more than the limit of {_mib(limit)}")
+        cut = chunk.rfind(b"\n") + 1
+        if not cut:
+            pieces.append(chunk)
+            continue
+        yield b"".join([*pieces, chunk[:cut]]) if pieces else chunk[:cut]
+        pieces = [chunk[cut:]] if cut < len(chunk) else []
+    if pieces:
+        yield b"".join(pieces)
+
+
+def _quote_at(path: str, line: int) -> str | None:
+    """Line ``line`` of the CSV file at ``path`` as the reader numbers them, read again for an error message."""
+    try:
+        with _opened(path, MAX_CSV_BYTES) as f:
+            first = 1
+            for k, blk in enumerate(_blocks(f, MAX_CSV_BYTES)):
+                if k == 0 and blk.startswith(_BOM):
+                    blk = blk[len(_BOM):]
+                text = _normalised(blk.decode("utf-8", "replace"))
+                n = text.count("\n")
+                if line < first + n or not text.endswith("\n"):
+                    return _line_of(text, line - first + 1)
+                first += n
+    except (OSError, UnreadableFile):
+        pass
+    return None
+
+
 def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> SignalSet:
-    """The signals in a CSV or .npz file, with exactly ``columns`` (in that order)."""
+    """The signals in a CSV, .npz or .json file, with exactly ``columns`` (in that order)."""
     path = Path(path)
     try:
+        if path.suffix not in (".npz", ".json"):
+            with _opened(path, MAX_CSV_BYTES) as f:
+                return _CsvRows(str(path), columns, kind).read(_blocks(f, MAX_CSV_BYTES))
         data = read_bounded(path, MAX_DATA_BYTES)
     except UnreadableFile as e:
         raise DataFileError(str(path), f"cannot read {kind} file: {e.reason}") from None
@@ -152,17 +211,22 @@ def read_signals(path: str | Path, columns: tuple[str, ...], kind: str) -> Signa
         return _read_npz(path, data, columns, kind)
     text = _decode(str(path), data, kind)
     del data  # the text is all that is needed from here: a 128 MiB file is not held twice
-    if path.suffix == ".json":
-        return _read_json(str(path), text, columns, kind)
-    return _read_csv(str(path), text, columns, kind)
+    return _read_json(str(path), text, columns, kind)
 
 
-def _decode(path: str, data: bytes, kind: str) -> str:
-    """The UTF-8 text of a data file, a leading byte-order mark dropped, line ends as text mode reads them."""
+def _normalised(text: str) -> str:
+    """``text`` with its line ends as text mode reads them."""
+    return text.replace("\r\n", "\n").replace("\r", "\n") if "\r" in text else text
+
+
+def _decode(path: str, data: bytes, kind: str, line: int = 1) -> str:
+    """The UTF-8 text of a data file (or of a block of its lines, the first numbered ``line``), a leading
+    byte-order mark dropped, line ends as text mode reads them."""
     try:
-        text = data.decode("utf-8-sig")  # a spreadsheet's "CSV UTF-8" starts with a BOM
+        # A spreadsheet's "CSV UTF-8" starts with a BOM.
+        text = data.decode("utf-8-sig" if line == 1 else "utf-8")
     except UnicodeDecodeError as e:
-        line = data.count(b"\n", 0, e.start) + 1
+        line = line + data.count(b"\n", 0, e.start)
         start = data.rfind(b"\n", 0, e.start) + 1
         end = data.find(b"\n", e.start)
         row = data[start:end if end >= 0 else len(data)].decode("utf-8", "replace")
@@ -173,9 +237,7 @@ def _decode(path: str, data: bytes, kind: str) -> str:
                             "save it as UTF-8 (a spreadsheet's 'CSV UTF-8'); a file of another encoding"
                             " (Latin-1, UTF-16) or a binary file is not read", column=column,
                             quote=row if quotable else None) from None
-    if "\r" in text:
-        text = text.replace("\r\n", "\n").replace("\r", "\n")
-    return text
+    return _normalised(text)
 
 
 _DOCUMENT = "hypercheck-result/1"
@@ -447,109 +509,216 @@ def _field(text: str, width: int = 40) -> str:
     return repr(text) if len(text) <= width else repr(text[:width]) + f"... ({len(text):,} characters)"
 
 
-def _read_csv(path: str, text: str, columns, kind) -> SignalSet:
-    """The signals of a CSV file, read row by row into compact arrays, then checked as a whole with numpy.
+class _CsvRows:
+    """The rows of a CSV file of signals, read a block of whole lines at a time, then checked as a whole.
 
-    Memory is a few tens of bytes a row beyond the text: a file at the size limit is read, not a
-    MemoryError.  Errors found while reading (a field that is not a number) are reported at the
-    first offending row; duplicates, gaps and uneven lengths are found once all rows are in.
+    A block in the plain form (:mod:`hypercheck.csvblocks`) is split with numpy; any other block
+    is read row by row with the ``csv`` module, which gives the same rows or words the error,
+    at the first offending row in file order. Once a block holds a quote (a quoted field may
+    hold a line break, and so run into the next block), the rest of the file is read row by row.
+    Only compact arrays are kept: the trace number and the step of each row, and its values.
+    Duplicates, gaps and uneven lengths are found once all rows are in, with numpy.
     """
-    from array import array
 
-    reader = csv.reader(_lines(text))
-    rows = iter(reader)
-    try:
-        first = next(rows, None)
-        if first is None or not any(c.strip() for c in first):
-            raise DataFileError(path, f"the {kind} file is empty", text=text)
-        header = [c.strip() for c in first]
-        need = [*LABEL_COLUMNS, *columns]
-        twice = [c for c in need if header.count(c) > 1]  # which of them would be read is a guess
-        if twice:
-            raise DataFileError(path, f"column(s) {', '.join(twice)} appear more than once in the header", 1,
-                                text=text)
-        missing = [c for c in need if c not in header]
-        if missing:
-            raise DataFileError(path, f"missing column(s) {', '.join(missing)}", 1,
-                                f"the header must name: {', '.join(need)}", text)
-        pos = {c: header.index(c) for c in need}
-        vpos = [pos[c] for c in columns]
-        index: dict[str, int] = {}  # trace label -> its number, in order of first appearance
-        # A 128 MiB file has fewer than 2^31 rows and traces: their numbers fit in 32 bits.
-        trace_of, step_of, line_of = array("i"), array("q"), array("i")
-        vals = array("d")
+    def __init__(self, path: str, columns: tuple[str, ...], kind: str):
+        self.path, self.columns, self.kind = path, tuple(columns), kind
+        self.index: dict[str, int] = {}  # trace label -> its number, in order of first appearance
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (trace, step, values) per piece
+        # Where each piece starts: its first row, its first line, and its rows' lines where they
+        # are not consecutive (a piece read row by row skips blank lines, and a field may span lines).
+        self.starts: list[tuple[int, int, np.ndarray | None]] = []
+        self.rows = 0
         # A trace has one more state than inputs, so the last row of a plan file (states and inputs,
         # as synth --out writes it) has blank inputs: read as inputs, such a row is the end of its trace.
-        blank_end: dict[str, tuple[int, int, str]] = {}
-        for row in rows:
-            lineno = reader.line_num
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) < len(header):
-                raise DataFileError(path, f"row has {len(row)} fields but the header has {len(header)}", lineno,
-                                    text=text)
-            tid = row[pos["trace"]].strip()
+        self.blank_end: dict[str, tuple[int, int, str]] = {}
+
+    def fail(self, message: str, line: int | None = None, hint: str | None = None) -> DataFileError:
+        return DataFileError(self.path, message, line, hint,
+                             quote=_quote_at(self.path, line) if line else None)
+
+    def read(self, blocks: Iterator[bytes]) -> SignalSet:
+        from itertools import chain
+
+        from .csvblocks import scan
+
+        first = next(blocks, b"")
+        if first.startswith(_BOM):
+            first = first[len(_BOM):]
+        if not first.isascii():  # a binary file is told so before anything about its header
+            _decode(self.path, first, self.kind)
+        end = first.find(b"\n") + 1 or len(first)
+        head, rest = first[:end], first[end:]
+        if b'"' in head or b"\r" in head.replace(b"\r\n", b""):  # the header may run past its line
+            return self._by_rows(chain([first], blocks), 1, header=True)
+        try:
+            self._header(next(csv.reader([_decode(self.path, head, self.kind)]), []))
+        except csv.Error as e:  # a header over csv's field limit
+            raise self.fail(f"the {self.kind} file is not valid CSV: {e}", 1) from None
+        line = 2  # the number of the next line
+        for blk in chain([rest] if rest else [], blocks):
+            if b'"' in blk:
+                return self._by_rows(chain([blk], blocks), line, header=False)
+            plain = blk.replace(b"\r\n", b"\n") if b"\r" in blk else blk
+            got = scan(plain if plain.endswith(b"\n") else plain + b"\n", len(self.header), self.pos["trace"],
+                       self.pos["t"], self.vpos)
+            if got is None:
+                text = _decode(self.path, blk, self.kind, line)
+                self._rows(csv.reader(_lines(text)), line)
+                line += text.count("\n")
+            else:
+                self._fast(got, line)
+                line += len(got.steps)
+        return self._finish()
+
+    def _header(self, first: list[str]) -> None:
+        if not first or not any(c.strip() for c in first):
+            raise self.fail(f"the {self.kind} file is empty")
+        header = [c.strip() for c in first]
+        need = [*LABEL_COLUMNS, *self.columns]
+        twice = [c for c in need if header.count(c) > 1]  # which of them would be read is a guess
+        if twice:
+            raise self.fail(f"column(s) {', '.join(twice)} appear more than once in the header", 1)
+        missing = [c for c in need if c not in header]
+        if missing:
+            raise self.fail(f"missing column(s) {', '.join(missing)}", 1, f"the header must name: {', '.join(need)}")
+        self.header = header
+        self.pos = {c: header.index(c) for c in need}
+        self.vpos = [self.pos[c] for c in self.columns]
+
+    def _by_rows(self, blocks: Iterator[bytes], line: int, header: bool) -> SignalSet:
+        """The rest of the file, from line ``line``, row by row (its header too, if ``header``)."""
+        def lines() -> Iterator[str]:
+            at = line
+            for blk in blocks:
+                text = _decode(self.path, blk, self.kind, at)
+                at += text.count("\n")
+                yield from _lines(text)
+
+        reader = csv.reader(lines())
+        if header:
             try:
-                t = int(_plain(row[pos["t"]]))
-            except ValueError:
-                raise DataFileError(path, f"time step {_field(row[pos['t']])} is not a whole number", lineno,
-                                    text=text) from None
-            if kind == "inputs" and all(not row[k].strip() for k in vpos):
-                blank_end.setdefault(tid, (t, lineno, columns[0]))
-                continue
-            for c, k in zip(columns, vpos):
+                self._header(next(reader, []))
+            except csv.Error as e:
+                raise self.fail(f"the {self.kind} file is not valid CSV: {e}", reader.line_num or None) from None
+        self._rows(reader, line)
+        return self._finish()
+
+    def _fast(self, got, line: int) -> None:
+        numbers = []
+        for r, tid in enumerate(got.labels):
+            if tid not in self.index:
+                if fault := _label_fault(tid):
+                    raise self.fail(fault, line + int(np.flatnonzero(got.label_of == r)[0]))
+                self.index[tid] = len(self.index)
+            numbers.append(self.index[tid])
+        trace = np.asarray(numbers, dtype=np.intc)[got.label_of]
+        self.starts.append((self.rows, line, None))
+        self.parts.append((trace, got.steps, got.values))
+        self.rows += len(trace)
+
+    def _rows(self, reader, line: int) -> None:
+        """The rows ``reader`` gives, its first line numbered ``line``."""
+        from array import array
+
+        path, kind, columns, header, pos, vpos = self.path, self.kind, self.columns, self.header, self.pos, self.vpos
+        index, blank_end = self.index, self.blank_end
+        base = line - 1
+        # A 1 GiB file has fewer than 2^31 rows and traces: their numbers fit in 32 bits.
+        trace_of, step_of, line_of = array("i"), array("q"), array("i")
+        vals = array("d")
+        try:
+            for row in reader:
+                lineno = base + reader.line_num
+                if not row or all(not c.strip() for c in row):
+                    continue
+                if len(row) < len(header):
+                    raise self.fail(f"row has {len(row)} fields but the header has {len(header)}", lineno)
+                tid = row[pos["trace"]].strip()
                 try:
-                    v = float(_plain(row[k]))
+                    t = int(_plain(row[pos["t"]]))
                 except ValueError:
-                    raise DataFileError(path, f"value {_field(row[k])} of column '{c}' is not a number", lineno,
-                                        text=text) from None
-                if not math.isfinite(v):
-                    raise DataFileError(path, f"value {_field(row[k].strip())} of column '{c}' is not finite", lineno,
-                                        text=text)
-                vals.append(v)
-            if tid not in index and (fault := _label_fault(tid)):
-                raise DataFileError(path, fault, lineno, text=text)
-            trace_of.append(index.setdefault(tid, len(index)))
-            step_of.append(t)
-            line_of.append(lineno)
-    except csv.Error as e:  # a field over csv's size limit, a NUL byte: not a CSV file of signals
-        raise DataFileError(path, f"the {kind} file is not valid CSV: {e}", reader.line_num or None,
-                            text=text) from None
-    except OverflowError:  # a time step past 2^63
-        raise DataFileError(path, "a time step is too large (steps must run 0, 1, 2, ...)", reader.line_num,
-                            text=text) from None
-    if not index:
-        raise DataFileError(path, f"the {kind} file has a header but no rows", text=text)
-    order = list(index)
-    tr, ln = np.frombuffer(trace_of, dtype=np.intc), np.frombuffer(line_of, dtype=np.intc)
-    st = np.frombuffer(step_of, dtype=np.int64)
-    values = np.frombuffer(vals, dtype=float).reshape(len(tr), len(columns))
-    # Rows sorted by trace, then step; among equal keys in file order (a stable sort).
-    by = np.lexsort((st, tr))
-    tr, st, ln, values = tr[by], st[by], ln[by], values[by]
-    del by, trace_of, step_of, line_of, vals
-    same = (tr[1:] == tr[:-1]) & (st[1:] == st[:-1])
-    if same.any():  # the earliest row that repeats a step, as a reading in file order meets it
-        i = 1 + np.flatnonzero(same)[np.argmin(ln[1:][same])]
-        raise DataFileError(path, f"trace {order[tr[i]]} has time step {st[i]} twice", int(ln[i]), text=text)
-    starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]])  # where each trace's rows begin
-    lengths = np.diff(np.r_[starts, len(tr)])
-    expected = np.arange(len(tr)) - np.repeat(starts, lengths)  # 0, 1, 2, ... within each trace
-    for tid, (t, lineno, c) in blank_end.items():
-        if tid in index and st[starts[index[tid]] + lengths[index[tid]] - 1] > t:
-            # blank inputs before the end: not a plan's last row
-            raise DataFileError(path, f"value '' of column '{c}' is not a number", lineno, text=text)
-    off = st != expected
-    if off.any():
-        i = int(np.flatnonzero(off)[0])  # the first trace (in order of appearance) with a gap, at its first
-        raise DataFileError(path, f"trace {order[tr[i]]} is missing time step {expected[i]} (steps must run"
-                                  " 0, 1, 2, ...)", int(ln[i]), text=text)
-    if (lengths != lengths[0]).any():
-        desc = ", ".join(f"{order[k]}: {lengths[k]}" for k in range(min(5, len(order))))
-        odd = int(np.flatnonzero(lengths != lengths[0])[0])
-        last = int(ln[starts[odd] + lengths[odd] - 1])
-        raise DataFileError(path, f"traces have different lengths ({desc})", last, text=text)
-    return SignalSet(tuple(order), tuple(columns), values.reshape(len(order), -1, len(columns)), path)
+                    raise self.fail(f"time step {_field(row[pos['t']])} is not a whole number", lineno) from None
+                if kind == "inputs" and all(not row[k].strip() for k in vpos):
+                    blank_end.setdefault(tid, (t, lineno, columns[0]))
+                    continue
+                for c, k in zip(columns, vpos):
+                    try:
+                        v = float(_plain(row[k]))
+                    except ValueError:
+                        raise self.fail(f"value {_field(row[k])} of column '{c}' is not a number", lineno) from None
+                    if not math.isfinite(v):
+                        raise self.fail(f"value {_field(row[k].strip())} of column '{c}' is not finite", lineno)
+                    vals.append(v)
+                if tid not in index and (fault := _label_fault(tid)):
+                    raise self.fail(fault, lineno)
+                trace_of.append(index.setdefault(tid, len(index)))
+                step_of.append(t)
+                line_of.append(lineno)
+        except csv.Error as e:  # a field over csv's size limit, a NUL byte: not a CSV file of signals
+            raise self.fail(f"the {kind} file is not valid CSV: {e}", (base + reader.line_num) or None) from None
+        except OverflowError:  # a time step past 2^63
+            raise self.fail("a time step is too large (steps must run 0, 1, 2, ...)", base + reader.line_num) from None
+        if trace_of:
+            self.starts.append((self.rows, line, np.frombuffer(line_of, dtype=np.intc)))
+            self.parts.append((np.frombuffer(trace_of, dtype=np.intc), np.frombuffer(step_of, dtype=np.int64),
+                               np.frombuffer(vals, dtype=float).reshape(len(trace_of), len(columns))))
+            self.rows += len(trace_of)
+
+    def _line(self, row: int) -> int:
+        """The line of row ``row`` (in file order)."""
+        from bisect import bisect_right
+
+        first, line, lines = self.starts[bisect_right([s[0] for s in self.starts], row) - 1]
+        return int(lines[row - first]) if lines is not None else line + row - first
+
+    def _finish(self) -> SignalSet:
+        index, columns, path = self.index, self.columns, self.path
+        if not index:
+            raise self.fail(f"the {self.kind} file has a header but no rows")
+        order = list(index)
+        if len(self.parts) == 1:
+            tr, st, values = self.parts[0]
+        else:
+            tr, st, values = (np.concatenate([p[k] for p in self.parts]) for k in range(3))
+        self.parts = []
+        # Rows sorted by trace, then step; among equal keys in file order (a stable sort). A file of
+        # one trace after another, each in order, is sorted already: no copy.
+        later = (tr[1:] > tr[:-1]) | ((tr[1:] == tr[:-1]) & (st[1:] > st[:-1]))
+        if later.all():
+            by = None
+        else:
+            by = np.lexsort((st, tr))
+            tr, st, values = tr[by], st[by], values[by]
+        del later
+
+        def row(i) -> int:  # the file row of sorted row i
+            return int(i if by is None else by[i])
+
+        same = (tr[1:] == tr[:-1]) & (st[1:] == st[:-1])
+        if same.any():  # the earliest row that repeats a step, as a reading in file order meets it
+            at = np.flatnonzero(same) + 1
+            i = int(at[np.argmin(by[at])]) if by is not None else int(at[0])
+            raise self.fail(f"trace {order[tr[i]]} has time step {st[i]} twice", self._line(row(i)))
+        del same
+        starts = np.flatnonzero(np.r_[True, tr[1:] != tr[:-1]])  # where each trace's rows begin
+        lengths = np.diff(np.r_[starts, len(tr)])
+        for tid, (t, lineno, c) in self.blank_end.items():
+            if tid in index and st[starts[index[tid]] + lengths[index[tid]] - 1] > t:
+                # blank inputs before the end: not a plan's last row
+                raise self.fail(f"value '' of column '{c}' is not a number", lineno)
+        # The steps run 0, 1, 2, ... within each trace.
+        off = st != np.arange(len(tr)) - np.repeat(starts, lengths)
+        if off.any():
+            i = int(np.flatnonzero(off)[0])  # the first trace (in order of appearance) with a gap, at its first
+            expected = i - int(starts[tr[i]])
+            raise self.fail(f"trace {order[tr[i]]} is missing time step {expected} (steps must run 0, 1, 2, ...)",
+                            self._line(row(i)))
+        del off
+        if (lengths != lengths[0]).any():
+            desc = ", ".join(f"{order[k]}: {lengths[k]}" for k in range(min(5, len(order))))
+            odd = int(np.flatnonzero(lengths != lengths[0])[0])
+            raise self.fail(f"traces have different lengths ({desc})", self._line(row(starts[odd] + lengths[odd] - 1)))
+        return SignalSet(tuple(order), columns, values.reshape(len(order), -1, len(columns)), path)
 
 
 class OutputFileError(UsageError):
@@ -667,22 +836,42 @@ def write_signals(path: str | Path, sig: SignalSet, extra: SignalSet | None = No
         with replacing(path) as tmp:
             np.savez(tmp, **arrays)
         return
-    write_text(path, format_csv(sig, extra))
+    with replacing(path) as tmp, open(tmp, "wb") as f:
+        for block in _csv_blocks(sig, extra):
+            f.write(block)
 
 
 def format_csv(sig: SignalSet, extra: SignalSet | None = None) -> str:
     """``sig`` (and ``extra``'s columns, blank where it is shorter) as CSV text."""
+    return b"".join(_csv_blocks(sig, extra)).decode("utf-8")
+
+
+def _csv_field(text: str) -> bytes:
+    """``text`` as one CSV field, quoted as ``csv.writer`` quotes it (a comma, a quote, a line break)."""
+    if not text:
+        return b""  # csv.writer writes a lone empty field as "", but an empty field among others as nothing
     buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
+    csv.writer(buf, lineterminator="\n").writerow([text])
+    return buf.getvalue()[:-1].encode("utf-8")
+
+
+def _csv_blocks(sig: SignalSet, extra: SignalSet | None = None, rows: int = 1 << 16) -> Iterator[bytes]:
+    """The CSV of :func:`format_csv`, a block of at most ``rows`` lines at a time: a trace's label, its
+    step and its values (as ``repr`` writes them) on each line, the traces one after another."""
+    from .csvblocks import float_text, int_text, join_rows
+
     cols = list(sig.columns) + (list(extra.columns) if extra is not None else [])
-    w.writerow([*LABEL_COLUMNS, *cols])
+    yield b",".join(_csv_field(c) for c in [*LABEL_COLUMNS, *cols]) + b"\n"
+    T = sig.values.shape[1]
     for i, tid in enumerate(sig.ids):
-        for t in range(sig.values.shape[1]):
-            row = [tid, t, *(repr(float(v)) for v in sig.values[i, t])]
+        label = _csv_field(tid)
+        for start in range(0, T, rows):
+            stop = min(T, start + rows)
+            fields = [np.full(stop - start, label, dtype=f"S{max(1, len(label))}"), int_text(np.arange(start, stop))]
+            fields += [float_text(sig.values[i, start:stop, c]) for c in range(len(sig.columns))]
             if extra is not None:
-                if t < extra.values.shape[1]:
-                    row += [repr(float(v)) for v in extra.values[i, t]]
-                else:
-                    row += [""] * len(extra.columns)
-            w.writerow(row)
-    return buf.getvalue()
+                have = max(0, min(stop, extra.values.shape[1]) - start)  # the inputs end a step before the states
+                blank = np.zeros(stop - start - have, dtype="S1")
+                fields += [np.concatenate([float_text(extra.values[i, start:start + have, c]), blank])
+                           for c in range(len(extra.columns))]
+            yield join_rows(fields)

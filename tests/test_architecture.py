@@ -21,12 +21,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "hypercheck"
 
-# Lowest first.  errors.py, traceio.py, tolerances.py and options.py are the foundation every room
+# Lowest first.  errors.py, traceio.py, csvblocks.py, tolerances.py and options.py are the foundation every room
 # may use; api.py is the facade over present/ and solve/; the package's own __init__/__main__
 # stand above everything.
 LAYERS = ["foundation", "core", "lang", "semantics", "solve", "present", "api", "cli", "package"]
 RANK = {name: i for i, name in enumerate(LAYERS)}
-FOUNDATION = {"hypercheck.errors", "hypercheck.traceio", "hypercheck.tolerances", "hypercheck.options"}
+FOUNDATION = {"hypercheck.errors", "hypercheck.traceio", "hypercheck.csvblocks", "hypercheck.tolerances",
+              "hypercheck.options"}
 
 
 def layer_of(module: str) -> str | None:

@@ -367,7 +367,7 @@ def test_traces_over_a_lowered_size_limit_are_refused(capsys, monkeypatch):
     from hypercheck import traceio
 
     size = GOOD_TRACES.stat().st_size
-    monkeypatch.setattr(traceio, "MAX_DATA_BYTES", size - 1)
+    monkeypatch.setattr(traceio, "MAX_CSV_BYTES", size - 1)
     rc, out, err = run_inprocess(capsys, ["monitor", str(GOOD_WALKER), "--traces", str(GOOD_TRACES)])
     assert rc == 2 and out == "", err
     assert err.startswith(f"{GOOD_TRACES}: error: cannot read traces file: it has {size:,} bytes, more than the"
@@ -555,12 +555,12 @@ def test_traces_fifo_is_refused(capsys, tmp_path):
 
 
 def test_inputs_over_the_size_limit_is_refused(capsys, tmp_path):
-    from hypercheck.traceio import MAX_DATA_BYTES
+    from hypercheck.traceio import MAX_CSV_BYTES
 
-    big = _sparse(tmp_path, "inputs.csv", MAX_DATA_BYTES + 1)
+    big = _sparse(tmp_path, "inputs.csv", MAX_CSV_BYTES + 1)
     rc, out, err = run_inprocess(capsys, ["simulate", str(GOOD_WALKER), "--inputs", str(big)])
     assert rc == 2 and out == "", err
-    assert err.startswith(f"{big}: error: cannot read inputs file: it has {MAX_DATA_BYTES + 1:,} bytes"), err
+    assert err.startswith(f"{big}: error: cannot read inputs file: it has {MAX_CSV_BYTES + 1:,} bytes"), err
 
 
 def test_npz_that_decompresses_past_the_limit_is_refused(capsys, tmp_path):

@@ -75,6 +75,27 @@ def test_chunks_give_the_unchunked_signal(problem):
     assert tiny[1].tolist() == whole[1].tolist()
 
 
+@settings(max_examples=lanes.examples(60), deadline=None)
+@given(problems(max_k=2, max_n=3), st.integers(0, 2**32 - 1), st.integers(0, 30))
+def test_spans_of_time_give_the_whole_signal(problem, seed, extra):
+    """Time in spans of four times the depth (the least), overlapping by the depth: the same signal as
+    the whole trace at once and as the definition, at every span's boundary too."""
+    prefix, body, traces = problem
+    n, _, nx = traces.shape
+    d = depth(body)
+    rng = np.random.default_rng(seed)
+    # Several spans' worth, of the trace's own values (so ties and zeros stay as common).
+    more = rng.choice(traces.reshape(-1), size=(n, 8 * (d + 1) + extra, nx))
+    traces = np.concatenate([traces, more], axis=1)
+    whole = trace_set_signal(prefix, body, traces)
+    spans = trace_set_signal(prefix, body, traces, time_budget=1, memory_budget=1)
+    assert_same(spans[0], whole[0])
+    assert spans[1].tolist() == whole[1].tolist()
+    ref_R, ref_B = reference_signal(prefix, body, traces)
+    assert_same(spans[0], ref_R)
+    assert spans[1].tolist() == ref_B.tolist()
+
+
 def test_a_signal_too_large_is_refused_before_it_is_evaluated(monkeypatch):
     from hypercheck.semantics import monitor as M
 

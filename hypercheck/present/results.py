@@ -7,6 +7,7 @@ field is removed or changes meaning (new fields may be added within a version).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 from ..solve.outcome import FalsifyOutcome, MonitorOutcome, SimulationOutcome, SynthOutcome, VerifyOutcome
 
@@ -226,23 +227,26 @@ def signal_columns(sig) -> list[tuple[str, object, object]]:
                                                  for i, p in enumerate(sig.parts, 1)]
 
 
-def signal_csv(sig) -> str:
-    """One row per t (the longest signal's times), the columns ``t, robustness, holds`` and, for
-    each part, ``robustness N, holds N``; a cell is blank where its signal is not defined."""
-    import csv
-    import io
+def signal_csv(sig, rows: int = 1 << 16) -> Iterator[bytes]:
+    """The signal as CSV, a block of ``rows`` lines at a time: one row per t (the longest signal's
+    times), the columns ``t, robustness, holds`` and, for each part, ``robustness N, holds N``; a
+    cell is blank where its signal is not defined. Numbers are written as ``repr`` writes them."""
+    import numpy as np
+
+    from ..csvblocks import float_text, int_text, join_rows
 
     cols = signal_columns(sig)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["t"] + [x for s, _, _ in cols for x in (f"robustness{s}", f"holds{s}")])
+    yield ",".join(["t"] + [x for s, _, _ in cols for x in (f"robustness{s}", f"holds{s}")]).encode() + b"\n"
     length = max(len(r) for _, r, _ in cols)
-    for t in range(length):
-        row: list[object] = [t]
+    for start in range(0, length, rows):
+        stop = min(length, start + rows)
+        fields = [int_text(np.arange(start, stop))]
         for _, r, h in cols:
-            row += [repr(float(r[t])), _bool_word(h[t])] if t < len(r) else ["", ""]
-        w.writerow(row)
-    return buf.getvalue()
+            r, h = np.asarray(r[start:stop]), np.asarray(h[start:stop], dtype=bool)
+            blank = np.zeros(stop - start - len(r), dtype="S1")  # past this signal's end
+            fields += [np.concatenate([float_text(r), blank]) if len(r) else blank,
+                       np.concatenate([np.where(h, b"true", b"false"), blank]) if len(h) else blank]
+        yield join_rows(fields)
 
 
 def signal_document(sig) -> dict:
@@ -266,7 +270,9 @@ def write_signal(path: str, sig) -> None:
 
     suffix = Path(path).suffix
     if suffix == ".csv":
-        write_text(path, signal_csv(sig))
+        with replacing(path) as tmp, open(tmp, "wb") as f:
+            for block in signal_csv(sig):
+                f.write(block)
     elif suffix == ".json":
         write_text(path, json.dumps(signal_document(sig), indent=1))
     else:

@@ -1107,7 +1107,7 @@ class SignalTooLarge(ValueError):
 
 
 def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.ndarray, *,
-                     memory_budget: int = 2**27) -> tuple[np.ndarray, np.ndarray]:
+                     memory_budget: int = 2**27, time_budget: int = 2**20) -> tuple[np.ndarray, np.ndarray]:
     """``(robustness, truth)`` of ``prefix . body`` at every ``t = 0 .. T-1-depth(body)``.
 
     At each ``t`` the quantifiers are taken over the traces' values at ``t``, innermost first
@@ -1118,7 +1118,9 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
     tuple is evaluated at every time: the work is ``n^k (T - depth)`` for ``k`` quantifiers whose
     positions the body uses, refused beyond :data:`SIGNAL_MAX_VALUES` (:class:`SignalTooLarge`).
     The outermost position the body uses is evaluated in chunks of about ``memory_budget`` array
-    elements (at least one of its traces each); min and max are exact, so the chunks give the
+    elements (at least one of its traces each), and time in spans of about ``time_budget``
+    elements (at least four times the depth) that overlap by the depth; min and max are exact,
+    and the signal at ``t`` reads the samples ``t .. t + depth`` alone, so the chunks give the
     unchunked result.
     """
     traces = _trace_set_arguments(prefix, body, traces)
@@ -1136,7 +1138,8 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
 
     first = min(used) if used else None  # the position evaluated in chunks: the outermost one used
 
-    def evaluate(sl: slice | None) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(sl: slice | None, ts: slice) -> tuple[np.ndarray, np.ndarray]:
+        """The signal at the times ``ts`` leaves room for (its samples, less the depth), over the traces ``sl``."""
         sigs: list[np.ndarray | None] = []
         shape: list[int] = []
         for q in range(k):
@@ -1144,11 +1147,12 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
                 sigs.append(None)
                 shape.append(1)
                 continue
-            sub = traces[sl] if q == first and sl is not None else traces
+            sub = (traces[sl] if q == first and sl is not None else traces)[:, ts]
             sigs.append(sub.reshape((1,) * q + (len(sub),) + (1,) * (k - q - 1) + sub.shape[1:]))
             shape.append(len(sub))
-        sig = _Signals(sigs, T)
-        R = np.broadcast_to(_eval(body, sig, False), tuple(shape) + (L,))
+        Tc = ts.stop - ts.start
+        sig = _Signals(sigs, Tc)
+        R = np.broadcast_to(_eval(body, sig, False), tuple(shape) + (Tc - d,))
         for q in range(k - 1, -1, -1):  # innermost first; position 0's axis is reduced too, per chunk
             R = R.max(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else R.min(axis=q)
         R = np.asarray(R, dtype=np.float64)
@@ -1157,26 +1161,37 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
         # pass runs only for a signal with a boundary case or an undefined value.
         if not (np.isnan(R).any() or (R == 0).any()):
             return R, R > 0
-        B = np.broadcast_to(_eval(body, sig, True), tuple(shape) + (L,))
+        B = np.broadcast_to(_eval(body, sig, True), tuple(shape) + (Tc - d,))
         for q in range(k - 1, -1, -1):
             B = B.any(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else B.all(axis=q)
         return R, np.asarray(B, dtype=bool)
 
     if first is None:
-        R, B = evaluate(None)
+        R, B = evaluate(None, slice(0, T))
         return np.array(np.broadcast_to(R, (L,))), np.array(np.broadcast_to(B, (L,)))
     # Chunks of the outermost position used (the positions outside it are unused: their axes have
-    # length 1), so its quantifier combines the chunks. At least one of its traces per chunk.
+    # length 1), so its quantifier combines the chunks. At least one of its traces per chunk. And
+    # chunks of time: the signal at t reads the samples t .. t + depth alone (every operator looks
+    # ahead, boundedly), so times t0 .. t1 - 1 come from the samples t0 .. t1 - 1 + depth, and a
+    # chunk overlaps the next by the depth. A chunk is at least four times the depth long, so the
+    # overlap costs at most a fifth more work.
     per_trace = max(1, _footprint(body, [1 if q == first else m[q] for q in range(k)], T)[0])
     chunk = max(1, min(n, memory_budget // per_trace))
-    R = B = None
-    for start in range(0, n, chunk):
-        r, b = evaluate(slice(start, start + chunk))
-        if R is None:
-            R, B = r, b
-        elif prefix[first].kind is QuantifierKind.EXISTS:
-            R, B = np.maximum(R, r), B | b
-        else:
-            R, B = np.minimum(R, r), B & b
-    assert R is not None and B is not None
-    return R, B
+    per_time = max(1, _footprint(body, [chunk if q == first else m[q] for q in range(k)], T)[0] // T)
+    span = max(4 * (d + 1), time_budget // per_time)
+    R_all = np.empty(L)
+    B_all = np.empty(L, dtype=bool)
+    for t0 in range(0, L, span):
+        t1 = min(L, t0 + span)
+        R = B = None
+        for start in range(0, n, chunk):
+            r, b = evaluate(slice(start, start + chunk), slice(t0, t1 + d))
+            if R is None:
+                R, B = r, b
+            elif prefix[first].kind is QuantifierKind.EXISTS:
+                R, B = np.maximum(R, r), B | b
+            else:
+                R, B = np.minimum(R, r), B & b
+        assert R is not None and B is not None
+        R_all[t0:t1], B_all[t0:t1] = R, B
+    return R_all, B_all
