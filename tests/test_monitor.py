@@ -952,3 +952,39 @@ def test_an_inner_quantifier_decided_by_a_copy_of_an_outer_trace_is_not_searched
     assert (R, B, path) == (grid.robustness, grid.satisfied, tuple(c.trace for c in grid.choices))
     if kinds[-1] == "exists":
         assert search.nodes <= 3 * n  # pair by pair: 1 + n + n^2 = 1,641
+
+
+def _until_by_definition(r1, r2, a, b):
+    """max over k in a..b of min(r2(t+k), min over j in 0..k of r1(t+j))... from s = t + a, as _until's docstring."""
+    L = min(len(r1), len(r2))
+    out = []
+    for t in range(L - b):
+        s = t + a
+        out.append(max(min(r2[s + k], min(r1[s:s + k + 1])) for k in range(b - a + 1)))
+    return out
+
+
+@settings(max_examples=lanes.examples(200), deadline=None)
+@given(st.integers(0, 5), st.integers(0, 40), st.integers(0, 30), st.integers(0, 2**32 - 1), st.booleans())
+def test_until_windows_by_doubling_are_the_definition(a, width, extra, seed, boolean):
+    """Windows of every length up to 41 clamps (the spec strategies stop at 3): each doubling level
+    and the final overlapping pair, on values with many ties, and on booleans, batched."""
+    from hypercheck.semantics.monitor import _until
+
+    b = a + width
+    rng = np.random.default_rng(seed)
+    L = b + 1 + extra
+    # r1 mostly high, with rare dips: the running minimum P stays up over long windows, so the
+    # until's value depends on the window's far end (with r1 and r2 uniform, a window's first few
+    # samples decide it nearly always, and a window cut short would pass).
+    # And r2 mostly low, with rare spikes: the value is a spike's, wherever in the window it is.
+    r1 = np.where(rng.random((2, L)) < 0.03, rng.integers(-3, 1, size=(2, L)), rng.integers(4, 6, size=(2, L)))
+    r1 = r1.astype(float)
+    L2 = L + int(rng.integers(0, 3))
+    r2 = np.where(rng.random((2, L2)) < 0.1, rng.integers(1, 4, size=(2, L2)), rng.integers(-3, 1, size=(2, L2)))
+    r2 = r2.astype(float)
+    if boolean:
+        r1, r2 = r1 > 0, r2 > 0
+    got = _until(r1, r2, a, b)
+    for i in range(2):
+        assert got[i].tolist() == _until_by_definition(r1[i].tolist(), r2[i].tolist(), a, b)

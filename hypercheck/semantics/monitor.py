@@ -151,57 +151,53 @@ def _until(r1: np.ndarray, r2: np.ndarray, a: int, b: int) -> np.ndarray:
     With ``s = t + a`` and ``w = b - a``::
 
         U(s) = max_{k in 0..w} min(r2(s+k), P_s(k)),   P_s(k) = min_{j in 0..k} r1(s+j)
-             = min(F(s), S(s)),                        F(s) = max_{k in 0..w} r2(s+k)
 
-    where ``S(s)`` is the same max over *all* ``k >= 0`` with ``s+k <= L-1``
-    (the until unbounded to the end of the signal).  Proof: ``U <= F`` and
-    ``U <= S`` term by term.  Conversely let ``k2`` attain ``S``; if ``k2 <= w``
-    then ``S <= U``.  Otherwise let ``k1 <= w`` attain ``F``; ``P_s`` is
-    non-increasing, so the ``k1`` term ``min(F, P_s(k1)) >= min(F, P_s(k2))
-    >= min(F, S)``, hence ``U >= min(F, S)``.
-
-    ``S`` satisfies ``S(s) = min(r1(s), max(r2(s), S(s+1)))`` with
-    ``S(L) = -inf``; that step is the clamp ``x -> min(max(x, lo_s), hi_s)``
-    with ``lo_s = min(r1(s), r2(s)) <= hi_s = r1(s)`` (when ``r2 > r1`` both
-    sides are ``r1``).  Clamps are closed under composition::
+    which unrolls the recursion ``U_j(s) = min(r1(s), max(r2(s), U_{j-1}(s+1)))`` from
+    ``U_{-1} = -inf``, ``w + 1`` times. Each step is the clamp ``x -> min(max(x, lo_s), hi_s)``
+    with ``lo_s = min(r1(s), r2(s)) <= hi_s = r1(s)`` (when ``r2 > r1`` both sides are ``r1``),
+    so ``U(s) = (c_s o c_{s+1} o ... o c_{s+w})(-inf)``, the composed clamp's ``lo``. Clamps
+    are closed under composition::
 
         c_{l1,h1} o c_{l2,h2} = c_{c1(l2), c1(h2)}
 
-    (``c2`` maps ``x`` into ``[l2, h2]`` monotonically, and ``c1`` restricted
-    there is the clamp to ``[c1(l2), c1(h2)]``), so the suffix compositions
-    ``C_s = c_s o c_{s+1} o ... o c_{L-1}`` come from a Hillis--Steele doubling
-    scan in ceil(log2 L) vectorised passes, and ``S(s) = C_s(-inf)`` is simply
-    the composed ``lo``.  Booleans work unchanged (clamp on {False, True}).
+    (``c2`` maps ``x`` into ``[l2, h2]`` monotonically, and ``c1`` restricted there is the
+    clamp to ``[c1(l2), c1(h2)]``), and a clamp is idempotent (``c o c = c``), so two
+    compositions that overlap compose to the one over their union: ``(A o B) o (B o C) =
+    A o B o C``. So the windows of ``w + 1`` clamps come by doubling, as
+    :func:`_sliding`'s windows do: ``floor(log2(w + 1))`` passes, then one for the two
+    windows of a power of two at the ends. Booleans work unchanged (clamp on {False, True}).
     """
     _check_interval(a, b)
     L = min(r1.shape[-1], r2.shape[-1])
     m = L - b
     if m < 0:
         raise ValueError(f"until interval [{a}, {b}] needs at least {b} samples, got {L}")
-    r1 = r1[..., :L]
-    r2 = r2[..., :L]
-    F = _sliding(r2, a, b, np.maximum)
-    # S is only needed from s = a on, and S(s) depends on samples >= s only.
-    x1 = r1[..., a:]
-    x2 = r2[..., a:]
+    x1 = r1[..., a:L]
+    x2 = r2[..., a:L]
+    w = b - a + 1  # clamps per window
     lo = np.minimum(x1, x2)
+    if w == 1 or m == 0:
+        return lo[..., :m]
     hi = np.array(np.broadcast_to(x1, lo.shape))
-    n = L - a
-    d = 1
-    while d < n:
-        # C[s] covers s .. s+d-1; compose with C[s+d] (the next d steps).
-        # Entries with s+d >= n already reach the end: they compose with the
-        # identity, i.e. stay.  Compute both new arrays before writing either.
-        l1, h1 = lo[..., :-d], hi[..., :-d]
-        new_lo = np.minimum(np.maximum(lo[..., d:], l1), h1)
-        if 2 * d < n:  # the last pass only needs lo
-            new_hi = np.minimum(np.maximum(hi[..., d:], l1), h1)
-            hi[..., :-d] = new_hi
-            del new_hi
-        lo[..., :-d] = new_lo
-        del new_lo, l1, h1
-        d *= 2
-    return np.minimum(F, lo[..., :m])
+    size = 1
+    while 2 * size <= w:
+        # Windows of 2 size: C[s] (size clamps) then C[s + size] (the next size).
+        # hi first, into a new array, while lo still holds the old windows; then lo in place
+        # (numpy buffers the overlapping operands).
+        if 2 * size < w:  # a later step reads hi (another doubling, or the final pair)
+            new_hi = np.maximum(hi[..., size:], lo[..., :-size])
+            np.minimum(new_hi, hi[..., :-size], out=new_hi)
+        else:
+            new_hi = hi[..., :-size]
+        np.maximum(lo[..., size:], lo[..., :-size], out=lo[..., :-size])
+        np.minimum(lo[..., :-size], hi[..., :-size], out=lo[..., :-size])
+        lo, hi = lo[..., :-size], new_hi
+        size *= 2
+    if size == w:
+        return lo[..., :m]
+    off = w - size  # the first window covers s .. s+size-1, the second s+off .. s+w-1
+    out = np.maximum(lo[..., off:off + m], lo[..., :m])
+    return np.minimum(out, hi[..., :m], out=out)
 
 
 # ---------------------------------------------------------------------------
@@ -1152,19 +1148,24 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
             shape.append(len(sub))
         Tc = ts.stop - ts.start
         sig = _Signals(sigs, Tc)
-        R = np.broadcast_to(_eval(body, sig, False), tuple(shape) + (Tc - d,))
-        for q in range(k - 1, -1, -1):  # innermost first; position 0's axis is reduced too, per chunk
-            R = R.max(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else R.min(axis=q)
+        R = reduce(_eval(body, sig, False), shape, Tc - d, np.max, np.min)
         R = np.asarray(R, dtype=np.float64)
         # Where the robustness is neither 0 nor nan its sign is the truth (min, max and negation keep
         # 'r > 0 => true, r < 0 => false' from the atoms up, quantifiers included): the exact Boolean
-        # pass runs only for a signal with a boundary case or an undefined value.
-        if not (np.isnan(R).any() or (R == 0).any()):
+        # pass runs only for a signal with a boundary case or an undefined value. (Two passes without
+        # temporaries: a nan makes the sum nan, and so, harmlessly, do +inf and -inf together.)
+        if np.count_nonzero(R) == R.size and not np.isnan(R.sum()):
             return R, R > 0
-        B = np.broadcast_to(_eval(body, sig, True), tuple(shape) + (Tc - d,))
-        for q in range(k - 1, -1, -1):
-            B = B.any(axis=q) if prefix[q].kind is QuantifierKind.EXISTS else B.all(axis=q)
+        B = reduce(_eval(body, sig, True), shape, Tc - d, np.any, np.all)
         return R, np.asarray(B, dtype=bool)
+
+    def reduce(values: np.ndarray, shape: list[int], length: int, exists, forall) -> np.ndarray:
+        """The quantifiers over the tuple axes, innermost first; an axis of length 1 is dropped, not reduced."""
+        V = np.broadcast_to(values, tuple(shape) + (length,))
+        for q in range(k - 1, -1, -1):
+            V = V[(slice(None),) * q + (0,)] if V.shape[q] == 1 else (
+                exists if prefix[q].kind is QuantifierKind.EXISTS else forall)(V, axis=q)
+        return V
 
     if first is None:
         R, B = evaluate(None, slice(0, T))
@@ -1179,8 +1180,8 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
     chunk = max(1, min(n, memory_budget // per_trace))
     per_time = max(1, _footprint(body, [chunk if q == first else m[q] for q in range(k)], T)[0] // T)
     span = max(4 * (d + 1), time_budget // per_time)
-    R_all = np.empty(L)
-    B_all = np.empty(L, dtype=bool)
+    R_all = np.empty(L) if span < L else None
+    B_all = np.empty(L, dtype=bool) if span < L else None
     for t0 in range(0, L, span):
         t1 = min(L, t0 + span)
         R = B = None
@@ -1193,5 +1194,8 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
             else:
                 R, B = np.minimum(R, r), B & b
         assert R is not None and B is not None
+        if R_all is None:  # one span: the whole signal (a copy where it is the traces' own memory)
+            R, B = (np.array(v) if np.may_share_memory(v, traces) else np.ascontiguousarray(v) for v in (R, B))
+            return R, B
         R_all[t0:t1], B_all[t0:t1] = R, B
     return R_all, B_all
