@@ -526,11 +526,30 @@ def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
     assert rows and all(len(ln) <= 80 for ln in rows)
     for ln in rows:
         cells = [c.strip() for c in ln.strip("│").split("│")]
+        if not any(cells[1:]):  # the rest of a long spec path, folded onto the next line
+            continue
         if cells[0].startswith("specs/examples/blackbox"):  # a black box has no 'expect': skipped, in full
             assert cells[-1] == "skipped", cells
             continue
         assert cells[1] in ("synth", "verify") and cells[-1] == "pass", cells
         assert cells[2] in ("sat", "holds", "violated") and cells[3] == cells[2], cells
+
+
+def test_the_regression_table_shows_whole_paths_and_why_a_spec_is_skipped(tmp_path, capsys):
+    """In a pipe (80 columns) a long spec path is folded, not cut ('specs/paper/distinguisha...'), a
+    skipped row says why, and text with square brackets reaches the terminal as written (rich reads
+    '[a, b]' as markup)."""
+    d = tmp_path / ("a_directory_with_a_name_long_enough_to_pass_eighty_columns_" + "x" * 30)
+    d.mkdir()
+    (d / "no_expectation.hstl").write_text(WALKER + "formula exists a. F[0, 3] (a.x >= 1)\n")
+    (d / "broken[a, b].hstl").write_text("system s\n  state x in [0]\nend\n")  # the hint ends in '[a, b]'
+    assert main(["test", str(d)]) == 1
+    out = capsys.readouterr().out
+    folded = "".join(ln.strip("│").split("│")[0].strip() for ln in out.splitlines() if ln.startswith("│"))
+    assert str(d / "no_expectation.hstl") in folded, out
+    flat = "".join(out.split())  # the console wraps a long line at 80 columns
+    assert "".join(f"skipped {d / 'no_expectation.hstl'}: no 'expect' clause".split()) in flat, out
+    assert "broken[a,b].hstl" in flat and "upperbound:[a,b]" in flat, out
 
 
 @pytest.mark.parametrize("argv, code", [

@@ -427,7 +427,7 @@ def _cmd_monitor(args) -> int:
     else:
         R.monitor_report(out, _console(args), verbose=args.verbose)
         if args.plot:
-            _console(args).print(f"wrote {args.plot}")
+            _console(args).print(f"wrote {R.escape(args.plot)}")
     return EXIT_OK if out.satisfied else EXIT_VIOLATED
 
 
@@ -526,12 +526,14 @@ def _deliver(args, out, console, stopped, code: int, *, writable: bool, json_onl
         print(json.dumps(document(out), indent=2))
     else:
         R.report(out, console, verbose=args.verbose, wrote=written)
+        esc = R.escape
         if written:
-            console.print(f"wrote {written}")
+            console.print(f"wrote {esc(str(written))}")
         if skipped_out:
-            console.print(f"[yellow]note:[/] {args.out} not written: {json_only_note}")
+            console.print(f"[yellow]note:[/] {esc(args.out)} not written: {esc(json_only_note)}")
         if args.plot:
-            console.print(f"wrote {wrote}" if wrote else f"[yellow]note:[/] no traces to plot; {args.plot} not written")
+            console.print(f"wrote {esc(str(wrote))}" if wrote
+                          else f"[yellow]note:[/] no traces to plot; {esc(args.plot)} not written")
     if stopped:
         print(f"hypercheck: stopped by {stopped[0]}", file=sys.stderr)
         return EXIT_SIGNAL[stopped[0]]

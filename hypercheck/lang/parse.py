@@ -386,10 +386,66 @@ def _stl_word(e: lark.UnexpectedInput, text: str) -> str | None:
     return words[-1] if words and words[-1] in A.STL_SPELLINGS else None
 
 
+@functools.lru_cache(maxsize=1)
+def _keywords() -> frozenset[str]:
+    """The grammar's words ('state', 'exists', 'horizon', ...): its literal terminals that look like names."""
+    out = set()
+    for t in _parser().terminals:
+        pat = t.pattern
+        if type(pat).__name__ == "PatternStr" and pat.value.isidentifier():
+            out.add(pat.value)
+    return frozenset(out)
+
+
+def _word_before(text: str, line: int, col: int) -> str | None:
+    rows = text.split("\n")
+    if not 1 <= line <= len(rows):
+        return None
+    words = re.findall(r"[A-Za-z_][A-Za-z_0-9]*", rows[line - 1][:max(col - 1, 0)])
+    return words[-1] if words else None
+
+
+def _typo_hint(e: lark.UnexpectedToken, text: str) -> str | None:
+    """'did you mean' for a misspelt keyword: the unexpected word itself, near a keyword the parser
+    expected there ('stat x in ...' -> 'state'), or the word just before it, near any keyword
+    ('exsts a.' -> 'exists', which the parser read as a name)."""
+    import difflib
+
+    keywords = _keywords()
+    names = {x.name for x in _parser().terminals}
+    expected = {getattr(_parser().get_terminal(t).pattern, "value", None) for t in (e.accepts or e.expected)
+                if t in names}
+    word = str(e.token)
+    if e.token.type == "NAME" and word not in keywords:
+        near = difflib.get_close_matches(word, sorted(k for k in expected if k in keywords), n=1, cutoff=0.75)
+        if near:
+            return f"'{word}' is not a keyword: did you mean '{near[0]}'?"
+    before = _word_before(text, e.line, e.column) if isinstance(e.line, int) and isinstance(e.column, int) else None
+    if before and len(before) >= 3 and before not in keywords:
+        near = difflib.get_close_matches(before, sorted(keywords), n=1, cutoff=0.8)
+        if near:
+            return f"'{before}' is not a keyword: did you mean '{near[0]}'?"
+    return None
+
+
+def _doubled(e: lark.UnexpectedToken, text: str) -> str | None:
+    """'&&' and '||', as C and other STL tools write them."""
+    ch = str(e.token)
+    start = e.token.start_pos
+    if ch in ("&", "|") and isinstance(start, int) and start > 0 and text[start - 1] == ch:
+        word = "and" if ch == "&" else "or"
+        return f"write '{ch}' for '{word}': one '{ch}', not '{ch}{ch}'"
+    return None
+
+
 def _hint_for(e: lark.UnexpectedInput, text: str) -> str | None:
     word = _stl_word(e, text)
     if word is not None:
         return A.stl_hint(word)
+    if isinstance(e, lark.UnexpectedToken):
+        hint = _doubled(e, text) or _typo_hint(e, text)
+        if hint:
+            return hint
     if isinstance(e, lark.UnexpectedCharacters):
         assert e.pos_in_stream is not None  # a character lark could not lex has its position
         ch = text[e.pos_in_stream] if 0 <= e.pos_in_stream < len(text) else ""

@@ -6,6 +6,7 @@ import contextlib
 import time
 
 from rich.console import Console
+from rich.markup import escape
 from rich.panel import Panel
 from rich.table import Table
 
@@ -60,7 +61,7 @@ def check_report(spec: C.Spec, console: Console) -> None:
     s = spec.system
     time = "discrete" if s.time == "discrete" else f"continuous, step {s.step:g}, {s.method or 'simulator'}"
     rows = [
-        ("spec", spec.path),
+        ("spec", escape(spec.path)),
         ("system", f"{s.name} ({time})"),
         *([("simulator", f"{s.simulator} (Python, runs only with --allow-python)"
                          + ("" if s.update else "; no equations: synth and verify refuse it"))]
@@ -137,7 +138,7 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
     sig = outcome.traces
     verdict = f"[{_VERIFY_STYLE[outcome.verdict]}]{outcome.verdict}[/]"
     rows = [
-        ("spec", spec.path),
+        ("spec", escape(spec.path)),
         ("formula", prefix_text(spec.prefix) + " ..."),
         ("traces", f"{len(sig.ids)} traces of {sig.values.shape[1]} samples"),
         ("verdict", verdict + " (exact: Boolean semantics over the given traces)"),
@@ -146,17 +147,17 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
     console.print(Panel(_kv_table(rows), title="hypercheck monitor", expand=False))
     note = boundary_note(outcome)
     if note:
-        console.print(f"[yellow]note:[/] {note}")
+        console.print(f"[yellow]note:[/] {escape(note)}")
     if outcome.choices:
         t = Table(title="critical path of the quantifiers")
         t.add_column("quantifier")
         t.add_column("trace")
         t.add_column("role")
         for c in outcome.choices:
-            t.add_row(f"{c.quantifier.kind.value} {c.quantifier.name}", sig.ids[c.trace], c.role)
+            t.add_row(f"{c.quantifier.kind.value} {c.quantifier.name}", escape(sig.ids[c.trace]), c.role)
         console.print(t)
     for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"[yellow]warning:[/] {escape(w)}")
     if verbose:
         console.print(timings_table(outcome.seconds))
 
@@ -172,9 +173,9 @@ def boundary_note(outcome: MonitorOutcome) -> str | None:
 def simulate_report(outcome, out_path: str | None, console: Console, verbose: bool = False) -> None:
     """Print what was simulated and where it went (verbose: also the phase timings)."""
     n, T, _ = outcome.traces.values.shape
-    console.print(f"simulated {n} trace(s) of {T - 1} steps" + (f"; wrote {out_path}" if out_path else ""))
+    console.print(f"simulated {n} trace(s) of {T - 1} steps" + (f"; wrote {escape(out_path)}" if out_path else ""))
     for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"[yellow]warning:[/] {escape(w)}")
     if verbose and outcome.seconds:
         console.print(timings_table(outcome.seconds))
 
@@ -195,7 +196,7 @@ def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
     """The summary rows a synth and a verify report share: what was run, on what."""
     spec = outcome.spec
     return [
-        ("spec", spec.path),
+        ("spec", escape(spec.path)),
         ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
         ("prefix", prefix_text(spec.prefix)),
         ("horizon", str(spec.horizon)),
@@ -205,9 +206,9 @@ def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
 def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -> None:
     """Why the answer is not exact, the warnings, and the CEGIS rounds, below the summary."""
     for r in outcome.reasons:
-        console.print(f"[yellow]note:[/] {r}")
+        console.print(f"[yellow]note:[/] {escape(r)}")
     for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"[yellow]warning:[/] {escape(w)}")
     if outcome.rounds:
         console.print(_rounds_table(outcome.rounds))
 
@@ -367,7 +368,7 @@ def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = Fa
     low = "none (no trace of the system reached)" if outcome.robustness is None else _fmt(outcome.robustness)
     search = (f"{_OPTIMIZER_NAMES.get(outcome.optimizer, outcome.optimizer)}, seed {outcome.seed},"
               f" {outcome.control_points} control point(s) per input, {outcome.interpolation}")
-    rows = [("spec", spec.path), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
+    rows = [("spec", escape(spec.path)), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
             ("horizon", str(spec.horizon)),
             ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
             ("certainty", _FALSIFY_CERTAINTY.get(outcome.certainty, outcome.certainty)),
@@ -379,9 +380,9 @@ def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = Fa
             ("time", f"{outcome.seconds['total']:.3f} s")]
     console.print(Panel(_kv_table(rows), title="hypercheck falsify", expand=False))
     for r in outcome.reasons:
-        console.print(f"[yellow]note:[/] {r}")
+        console.print(f"[yellow]note:[/] {escape(r)}")
     for w in outcome.warnings:
-        console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"[yellow]warning:[/] {escape(w)}")
     if verbose:
         t = Table(title="lowest robustness by simulations")
         t.add_column("simulations", justify="right")
@@ -511,17 +512,22 @@ def regression_report(results, console: Console, quiet: bool = False, wall: floa
     cols = (("cmd", "left"), ("got", "left"), ("expected", "left"), ("time", "right"), ("status", "left"))
     widths = [max([len(col)] + [len(c[k]) for c in cells]) for k, (col, _) in enumerate(cols)]
     room = console.width - sum(widths) - 3 * (len(cols) + 1) - 1  # each column has a border and padding
-    t.add_column("spec", no_wrap=True, overflow="ellipsis", max_width=max(room, 12), min_width=min(longest, 12))
+    # A long path folds onto a second line rather than being cut: the spec column is what a reader
+    # looks for (a pipe is 80 columns to rich).
+    t.add_column("spec", overflow="fold", max_width=max(room, 12), min_width=min(longest, 12))
     for (col, just), width in zip(cols, widths):
         t.add_column(col, justify=just, no_wrap=True, min_width=width)
     for r, c in zip(shown, cells):
         st = _STATUS_STYLE.get(r.status, "white")
-        t.add_row(r.path, *c[:4], f"[{st}]{c[4]}[/]")
+        t.add_row(escape(r.path), *(escape(x) for x in c[:4]), f"[{st}]{c[4]}[/]")
     if t.rows:
         console.print(t)
     for r in results:
         if r.status is RunStatus.ERROR or (r.status is RunStatus.FAIL and r.message):
-            console.print(f"[bold red]{r.status}[/] {r.path}: {r.message}", markup=True, highlight=False)
+            console.print(f"[bold red]{r.status}[/] {escape(r.path)}: {escape(r.message)}", markup=True,
+                          highlight=False)
+        elif r.status is RunStatus.SKIPPED and r.message and not quiet:
+            console.print(f"[dim]{r.status}[/] {escape(r.path)}: {escape(r.message)}", markup=True, highlight=False)
     n = {k: sum(r.status is k for r in results) for k in RunStatus}
     ok = n[RunStatus.FAIL] == 0 and n[RunStatus.ERROR] == 0
     verdict = "[green]all as expected[/]" if ok else "[bold red]MISMATCH[/]"
