@@ -1152,9 +1152,9 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
         R = np.asarray(R, dtype=np.float64)
         # Where the robustness is neither 0 nor nan its sign is the truth (min, max and negation keep
         # 'r > 0 => true, r < 0 => false' from the atoms up, quantifiers included): the exact Boolean
-        # pass runs only for a signal with a boundary case or an undefined value. (Two passes without
-        # temporaries: a nan makes the sum nan, and so, harmlessly, do +inf and -inf together.)
-        if np.count_nonzero(R) == R.size and not np.isnan(R.sum()):
+        # pass runs only for a signal with a boundary case or an undefined value. (A nan makes the
+        # sum nan, and so, harmlessly, do +inf and -inf together: one pass without a temporary.)
+        if not (R == 0).any() and not np.isnan(R.sum()):
             return R, R > 0
         B = reduce(_eval(body, sig, True), shape, Tc - d, np.any, np.all)
         return R, np.asarray(B, dtype=bool)
