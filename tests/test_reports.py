@@ -301,6 +301,28 @@ def test_monitor_and_test_documents_follow_the_schema(capsys):
     assert code == 0 and _check(doc, SCHEMA) == [] and doc["counts"]["pass"] == 1
 
 
+def test_verify_reports_the_counterexamples_robustness(tmp_path, capsys):
+    """As falsify does. The walker's only counterexample is u = -1, -1, -1: x = 0, -1, -2, -3, so
+    min over t of x + 2.5 is -0.5. And the verdict's word is not said twice ('violated: violated')."""
+    spec = tmp_path / "v.hstl"
+    spec.write_text(VERIFY_SPEC)
+    assert main(["verify", str(spec)]) == 1
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if "robustness" in ln)
+    assert "-0.5 (the counterexample's" in row, out
+    assert "violated: violated" not in out and "plan: plan" not in out
+
+
+def test_check_gives_a_result_document_like_the_others(capsys):
+    """check --json had no schema or command field and no place in docs/json.md."""
+    code, doc = _json(["check", "specs/paper/pre_opacity.hstl"], capsys)
+    assert code == 0 and _check(doc, SCHEMA) == [], _check(doc, SCHEMA)
+    assert doc["schema"] == "hypercheck-result/1" and doc["command"] == "check" and doc["verdict"] == "ok"
+    assert doc["prefix"][0] == {"quantifier": "exists", "trace": "a"} and doc["summary"]["formula"]["quantifiers"] >= 2
+    code, doc = _json(["check", "tests/bad/stl_and.hstl"], capsys)
+    assert code == 2 and doc["command"] == "check" and doc["verdict"] == "error" and _check(doc, SCHEMA) == []
+
+
 def _enums_of(schema, key):
     """The ``enum`` lists of every property ``key`` in ``schema``."""
     if isinstance(schema, dict):

@@ -92,7 +92,7 @@ def solve_example(f: Path) -> list[str]:
     if name not in SOLVES:
         return [f"{rel}: not in SOLVES of docs/examples/check_doc.py: add what solving it gives, and why"]
     command, code, why = SOLVES[name]
-    summary = json.loads(hypercheck("check", "--json", str(f)).stdout)
+    summary = json.loads(hypercheck("check", "--json", str(f)).stdout)["summary"]
     if command is None:
         return [f"{rel}: has a formula now: solve it (SOLVES says: {why})"] if "formula" in summary else []
     exists_first = summary.get("formula", {}).get("prefix", "").startswith("exists")

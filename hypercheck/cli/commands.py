@@ -355,9 +355,9 @@ def _same_file(a: str, b: str) -> bool:
 def _cmd_check(args) -> int:
     spec, _ = _load(args)
     if args.json:
-        from ..present.summary import spec_summary
+        from ..present.results import check_document
 
-        print(json.dumps({"status": "ok", **spec_summary(spec)}, indent=2))
+        print(json.dumps(check_document(spec), indent=2))
     else:
         from ..present import report as R
 

@@ -47,6 +47,14 @@ def _fmt(v: float) -> str:
     return f"{v + 0.0:.6g}"  # + 0.0 turns -0.0 into 0.0
 
 
+def _verdict_text(verdict: str, style: str, message: str) -> str:
+    """The verdict in its colour, then the message, the verdict's word not said twice: 'plan found',
+    not 'plan: plan found'; 'infeasible: proved ...', not 'infeasible: infeasible: proved ...'."""
+    if message.startswith(verdict) and message[len(verdict):len(verdict) + 1] in ("", " ", ":", ","):
+        return f"[{style}]{verdict}[/]{escape(message[len(verdict):])}"
+    return f"[{style}]{verdict}[/]: {escape(message)}"
+
+
 def _kv_table(rows: list[tuple[str, str]]) -> Table:
     t = Table.grid(padding=(0, 2))
     t.add_column(style="bold")
@@ -246,7 +254,7 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
     style = _VERDICT_STYLE.get(outcome.status, "white")
     size = outcome.milp_size
     rows = _run_rows(outcome) + [
-        ("verdict", f"[{style}]{outcome.status}[/]: {outcome.message}"),
+        ("verdict", _verdict_text(str(outcome.status), style, outcome.message)),
         ("how", _HOW.get(outcome.how, outcome.how)),
     ]
     if outcome.robustness is not None:
@@ -332,8 +340,10 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
     """Print the model-checking verdict, how certain it is, and the witness or counterexample."""
     style = _VERIFY_STYLE.get(outcome.verdict, "white")
     rows = _run_rows(outcome) + [
-        ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
+        ("verdict", _verdict_text(str(outcome.verdict), style, outcome.message)),
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
+        *([("robustness", f"{_fmt(outcome.counterexample_robustness)} (the counterexample's, true dynamics,"
+                          " monitor)")] if outcome.counterexample_robustness is not None else []),
         ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.rounds)} CEGIS round(s)"),
         ("time", f"{outcome.seconds['total']:.3f} s"),
     ]
@@ -370,7 +380,7 @@ def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = Fa
               f" {outcome.control_points} control point(s) per input, {outcome.interpolation}")
     rows = [("spec", escape(spec.path)), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
             ("horizon", str(spec.horizon)),
-            ("verdict", f"[{style}]{outcome.verdict}[/]: {outcome.message}"),
+            ("verdict", _verdict_text(str(outcome.verdict), style, outcome.message)),
             ("certainty", _FALSIFY_CERTAINTY.get(outcome.certainty, outcome.certainty)),
             ("robustness", f"{low} ({'of the counterexample' if outcome.falsified else 'the lowest reached'})"),
             ("simulations", f"{outcome.simulations} of {outcome.budget}"

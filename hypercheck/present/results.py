@@ -56,6 +56,25 @@ def _head(out, command: str) -> dict:
     }
 
 
+def check_document(spec) -> dict:
+    """The document of ``hypercheck check --json``: the spec's head, as every document has it, and its summary."""
+    from .summary import spec_summary
+
+    summary = spec_summary(spec)
+    del summary["path"]  # the head's "spec"
+    return {
+        "schema": SCHEMA,
+        "command": "check",
+        "spec": spec.path,
+        "system": spec.system.name,
+        "prefix": [{"quantifier": q.kind.value, "trace": q.name} for q in spec.prefix],
+        "horizon": spec.horizon,
+        "expect": spec.expect,
+        "verdict": "ok",
+        "summary": summary,
+    }
+
+
 def _milp(out) -> dict | None:
     size = out.milp_size
     if not size:

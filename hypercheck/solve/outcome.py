@@ -207,6 +207,17 @@ class VerifyOutcome:
         """For a violated verdict, the step at which the counterexample traces fail the body (for pictures)."""
         return _violation_step(self.spec, self.traces) if self.verdict is Verdict.VIOLATED else None
 
+    @cached_property
+    def counterexample_robustness(self) -> float | None:
+        """For a violated verdict whose traces fill every position of the prefix (no trace of the
+        formula is left to range over), the body's robustness at 0 on them, by the monitor; else None."""
+        if (self.verdict is not Verdict.VIOLATED or self.spec.body is None or self.traces is None
+                or len(self.traces) != len(self.spec.prefix)):
+            return None
+        from ..semantics.monitor import robustness  # the monitor: only when a report asks
+
+        return float(robustness(self.spec.body, list(self.traces))[0])
+
     @property
     def milp_size(self) -> dict:
         return self.solves[-1].size if self.solves else {}
