@@ -44,7 +44,10 @@ def _traces(out) -> dict:
 
 
 def _head(out, command: str) -> dict:
-    spec = out.spec
+    return _spec_head(out.spec, command)
+
+
+def _spec_head(spec, command: str) -> dict:
     return {
         "schema": SCHEMA,
         "command": command,
@@ -62,17 +65,7 @@ def check_document(spec) -> dict:
 
     summary = spec_summary(spec)
     del summary["path"]  # the head's "spec"
-    return {
-        "schema": SCHEMA,
-        "command": "check",
-        "spec": spec.path,
-        "system": spec.system.name,
-        "prefix": [{"quantifier": q.kind.value, "trace": q.name} for q in spec.prefix],
-        "horizon": spec.horizon,
-        "expect": spec.expect,
-        "verdict": "ok",
-        "summary": summary,
-    }
+    return {**_spec_head(spec, "check"), "verdict": "ok", "summary": summary}
 
 
 def _milp(out) -> dict | None:

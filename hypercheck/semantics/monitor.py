@@ -1175,7 +1175,7 @@ def trace_set_signal(prefix: Sequence[Quantifier], body: Formula, traces: np.nda
     # chunks of time: the signal at t reads the samples t .. t + depth alone (every operator looks
     # ahead, boundedly), so times t0 .. t1 - 1 come from the samples t0 .. t1 - 1 + depth, and a
     # chunk overlaps the next by the depth. A chunk is at least four times the depth long, so the
-    # overlap costs at most a fifth more work.
+    # overlap costs less than a quarter more work.
     per_trace = max(1, _footprint(body, [1 if q == first else m[q] for q in range(k)], T)[0])
     chunk = max(1, min(n, memory_budget // per_trace))
     per_time = max(1, _footprint(body, [chunk if q == first else m[q] for q in range(k)], T)[0] // T)
