@@ -646,6 +646,8 @@ def test_run_all_in_worker_processes_needs_the_main_guard_and_says_so(tmp_path):
     run = lambda p: subprocess.run([sys.executable, str(p)], cwd=ROOT, capture_output=True, text=True, timeout=120)  # noqa: E731
     bad = run(bare)
     assert bad.returncode != 0 and "if __name__ ==" in bad.stderr and "UsageError" in bad.stderr
+    # Once, from the parent: the workers used to print a traceback each first.
+    assert bad.stderr.count("Traceback") == 1 and "bootstrapping" not in bad.stderr, bad.stderr
     good = run(guarded)
     assert good.returncode == 0 and good.stdout.strip() == "2", good.stderr
 

@@ -109,6 +109,12 @@ def run_all(files: list[str], jobs: int = 1, time_limit: float | None = None,
         from concurrent.futures import ProcessPoolExecutor, as_completed
         from concurrent.futures.process import BrokenProcessPool
 
+        if getattr(mp.current_process(), "_inheriting", False):
+            # A worker re-importing a script that calls run_all without the main guard: leave
+            # quietly (multiprocessing would print a traceback in every worker); the parent sees
+            # its pool broken and says why, once.
+            raise SystemExit(1)
+
         # 'spawn': workers start clean (no copy of this process's threads or solver state).
         try:
             with ProcessPoolExecutor(max_workers=min(jobs, len(files)), mp_context=mp.get_context("spawn")) as pool:
