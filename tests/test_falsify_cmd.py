@@ -296,3 +296,48 @@ def test_the_report_says_what_was_found_and_how_many_simulations_it_took():
     out = api.falsify(walk(7), budget=300, seed=0)
     text = " ".join(api.report(out, width=200).split())
     assert "violated: falsified" in text and f"({out.simulations_to_falsify} to the counterexample)" in text
+
+
+_LEAVES = """system jump{source}
+  state x in [0, 1]
+  input u in [0, 1]
+{next}  init x = 0
+end
+horizon 4
+formula forall a. G[0, 4] (a.x <= 0.5)
+"""
+
+
+def test_when_every_rollout_leaves_the_bounds_falsify_says_where(tmp_path, capsys):
+    """x jumps by 5 + u at the first step, past its bound of 1: no rollout is a trace of the system.
+    The report used to say 'robustness none (no trace of the system reached)' and the JSON had no
+    warning; now the warning names the trace, the state, the step and the value, and says to widen."""
+    spec = tmp_path / "jump.hstl"
+    spec.write_text(_LEAVES.format(source="", next="  next x = x + 5 + u\n"))
+    code = main(["falsify", str(spec), "--budget", "60", "--seed", "1", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 3 and doc["verdict"] == "unknown" and doc["robustness"] is None, doc  # not falsified, not proved
+    (w,) = [w for w in doc["warnings"] if "stayed in the state bounds" in w]
+    assert "trace a, state x at step 1: " in w and "> 1" in w and "widen the bounds" in w, w
+    value = float(w.split("step 1: ")[1].split(" >")[0])
+    assert 5 <= value <= 6, w  # x = 0 + 5 + u with u in [0, 1]
+
+
+def test_a_black_box_is_not_sent_to_verify(tmp_path, capsys):
+    """verify refuses a black box, so falsify's 'not proved' does not point there for one."""
+    (tmp_path / "jumpy.py").write_text(
+        "import numpy as np\n"
+        "def jump(x0, u):\n"
+        "    n, N, _ = u.shape\n"
+        "    x = np.empty((n, N + 1, 1)); x[:, 0] = x0\n"
+        "    for t in range(N):\n"
+        "        x[:, t + 1] = x[:, t] + 5 + u[:, t]\n"
+        "    return x\n")
+    spec = tmp_path / "jump.hstl"
+    spec.write_text(_LEAVES.format(source=' from "jumpy:jump"', next="  step 1\n"))
+    code = main(["falsify", str(spec), "--budget", "30", "--seed", "1", "--allow-python"])
+    out = capsys.readouterr().out
+    assert code == 3, out  # a black box's search that finds nothing is not a verdict
+    out = " ".join(out.replace("│", " ").split())
+    assert "a black box cannot be verified" in out and "'hypercheck verify' can prove it" not in out, out
+    assert "stayed in the state bounds" in out, out

@@ -367,6 +367,14 @@ _FALSIFY_CERTAINTY = {
     Certainty.WITNESS: "shown by a counterexample re-simulated on the system and checked by the monitor",
     Certainty.NOT_PROVED: "NOT proved: no counterexample found within the budget; 'hypercheck verify' can prove it",
 }
+def _falsify_certainty(outcome: FalsifyOutcome) -> str:
+    if outcome.certainty is Certainty.NOT_PROVED and outcome.spec.system.simulator is not None and \
+            not outcome.spec.system.update:
+        # verify refuses a black box: it has no equations to encode
+        return "NOT proved: no counterexample found within the budget (a black box cannot be verified)"
+    return _FALSIFY_CERTAINTY.get(outcome.certainty, str(outcome.certainty))
+
+
 _OPTIMIZER_NAMES = {"de": "differential evolution", "dual_annealing": "dual annealing",
                     "random": "uniform random search", "cma": "CMA-ES"}
 
@@ -375,13 +383,14 @@ def falsify_report(outcome: FalsifyOutcome, console: Console, verbose: bool = Fa
     """Print the falsification's answer, the lowest robustness and simulations, and the counterexample."""
     spec = outcome.spec
     style = _VERIFY_STYLE.get(outcome.verdict, "white")
-    low = "none (no trace of the system reached)" if outcome.robustness is None else _fmt(outcome.robustness)
+    low = ("none (no rollout was a trace of the system: see the warning)" if outcome.robustness is None
+           else _fmt(outcome.robustness))
     search = (f"{_OPTIMIZER_NAMES.get(outcome.optimizer, outcome.optimizer)}, seed {outcome.seed},"
               f" {outcome.control_points} control point(s) per input, {outcome.interpolation}")
     rows = [("spec", escape(spec.path)), ("system", spec.system.name), ("prefix", prefix_text(spec.prefix)),
             ("horizon", str(spec.horizon)),
             ("verdict", _verdict_text(str(outcome.verdict), style, outcome.message)),
-            ("certainty", _FALSIFY_CERTAINTY.get(outcome.certainty, outcome.certainty)),
+            ("certainty", _falsify_certainty(outcome)),
             ("robustness", f"{low} ({'of the counterexample' if outcome.falsified else 'the lowest reached'})"),
             ("simulations", f"{outcome.simulations} of {outcome.budget}"
                             + (f" ({outcome.simulations_to_falsify} to the counterexample)"

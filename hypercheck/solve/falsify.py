@@ -250,6 +250,7 @@ class _Objective:
         self.reason: str | None = None
         self.failed = 0  # rollouts the simulator got wrong (skipped: not traces)
         self.first_problem: str | None = None
+        self.first_outside: str | None = None  # where the first rollout that left the state bounds left them
 
     def _room(self) -> int:
         """Candidates the budget still allows, keeping one candidate's rollouts for the confirmation."""
@@ -277,6 +278,8 @@ class _Objective:
         values = np.full(S, np.inf)
         values[:take] = np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
         ok = np.nonzero(viol == 0)[0]
+        if self.first_outside is None and self.lowest is None and not len(ok):
+            self.first_outside = _first_outside(self.spec.system, tr[:take], self.spec.prefix)
         if len(ok):
             i = int(ok[np.argmin(r[ok])])
             if self.lowest is None or r[i] < self.lowest:
@@ -320,6 +323,24 @@ class _Objective:
             raise SolverError(f"a worker process of the parallel search (-j {self.jobs}) ended during a batch:"
                               f" {cause}") from None
         return (*(np.concatenate([p[k] for p in parts]) for k in range(4)), tuple(q for p in parts for q in p[4]))
+
+
+def _first_outside(system: C.System, tr: np.ndarray, prefix) -> str | None:
+    """Where the first of ``tr`` (candidates ``(S, m, N + 1, nx)``) that leaves a state bound leaves it first."""
+    from ..semantics.traces import outside_state_bounds
+
+    with np.errstate(invalid="ignore"):
+        out = outside_state_bounds(system, tr)
+    for c in range(len(tr)):
+        hits = np.argwhere(out[c])  # (trace, step, state), in that order
+        if not len(hits):
+            continue
+        q, t, k = (int(v) for v in hits[np.lexsort((hits[:, 0], hits[:, 1]))[0]])  # the earliest step
+        st, v = system.states[k], float(tr[c, q, t, k])
+        where = ("not finite" if not np.isfinite(v) else f"{v:.6g} < {st.lo:g}" if v < st.lo
+                 else f"{v:.6g} > {st.hi:g}")
+        return f"trace {prefix[q].name}, state {st.name} at step {t}: {where}"
+    return None
 
 
 def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, interpolation: str, seed: int,
@@ -388,6 +409,10 @@ def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, in
             for p in set(multiprocessing.active_children()) - earlier_children:
                 p.kill()
             pool.shutdown(wait=True, cancel_futures=True)
+    if obj.lowest is None and obj.simulations and obj.first_outside is not None:
+        warnings.append(f"none of the {obj.simulations} rollout(s) stayed in the state bounds, so none is a trace of"
+                        f" the system and nothing was falsified (the first to leave: {obj.first_outside}); widen"
+                        " the bounds if the system may go there")
     if obj.failed:
         warnings.append(f"{obj.failed} of {obj.simulations} rollout(s) could not be simulated (the simulator got them"
                         f" wrong, or the dynamics overflow); they are not traces and were skipped (the first:"
