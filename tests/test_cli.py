@@ -34,9 +34,10 @@ def test_check_prints_a_summary(capsys):
 def test_check_json(capsys):
     code, out, _ = run(capsys, "check", ROOT / "specs/paper/distinguishability.hstl", "--json")
     doc = json.loads(out)
-    assert code == 0 and doc["status"] == "ok"
-    assert doc["formula"]["prefix"] == "exists a. forall b." and doc["formula"]["alternations"] == 1
-    assert doc["system"]["states"][2] == {"name": "th", "bounds": [-np.pi, np.pi]}
+    assert code == 0 and doc["command"] == "check" and doc["verdict"] == "ok" and doc["system"] == "unicycle"
+    summary = doc["summary"]
+    assert summary["formula"]["prefix"] == "exists a. forall b." and summary["formula"]["alternations"] == 1
+    assert summary["system"]["states"][2] == {"name": "th", "bounds": [-np.pi, np.pi]}
 
 
 def test_check_every_shipped_spec(capsys):

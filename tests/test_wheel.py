@@ -75,4 +75,4 @@ def test_wheel_installs_and_parses_outside_the_checkout(tmp_path):
     cli = subprocess.run([str(bindir / "hypercheck"), "check", str(spec), "--json"], cwd=work,
                          capture_output=True, text=True)
     assert cli.returncode == 0, cli.stderr
-    assert '"status": "ok"' in cli.stdout
+    assert '"command": "check"' in cli.stdout and '"verdict": "ok"' in cli.stdout
