@@ -438,7 +438,18 @@ def _doubled(e: lark.UnexpectedToken, text: str) -> str | None:
     return None
 
 
+def _glued_not(e: lark.UnexpectedInput, text: str) -> str | None:
+    """'x nothin A': the parser took 'not' and then met 'hin'."""
+    pos = getattr(e, "pos_in_stream", None)
+    if not isinstance(pos, int) or pos < 3 or text[pos - 3:pos] != "not" or not (text[pos:pos + 1].isalnum()):
+        return None
+    return "keywords are whole words: write 'not in' (two words) for a negated membership, '!' for a negation"
+
+
 def _hint_for(e: lark.UnexpectedInput, text: str) -> str | None:
+    glued = _glued_not(e, text)
+    if glued is not None:
+        return glued
     word = _stl_word(e, text)
     if word is not None:
         return A.stl_hint(word)
@@ -523,6 +534,9 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
         tree = parser.parse(text)
     except lark.UnexpectedInput as e:
         raise _syntax_error(e, text, parser) from None
+    glued = _glued_keyword(tree, text)
+    if glued is not None:
+        raise glued
     deep = _too_deep(tree)
     if deep is not None:
         raise SpecSyntaxError(f"the spec nests more than {MAX_NESTING} levels deep here", _sp(deep.meta),
@@ -543,6 +557,40 @@ def parse(text: str, path: str = "<spec>") -> A.SpecFile:
         raise _too_deep_error(tree) from None
     finally:
         sys.setrecursionlimit(old_limit)
+
+
+def _span_at(text: str, start: int, end: int) -> Span:
+    line = text.count("\n", 0, start) + 1
+    col = start - (text.rfind("\n", 0, start) + 1) + 1
+    return Span(line, col, line, col + (end - start))
+
+
+def _glued_keyword(tree: lark.Tree, text: str) -> SpecSyntaxError | None:
+    """Keywords are whole words. The parser takes a keyword wherever it is the only word that can come,
+    so 'x notin A' read as 'x not in A', and 'x inA' as 'x in A', while 'x nothin A' was an error:
+    now 'notin' and 'inA' are errors too, with the spelling to write. (The membership tests are where
+    a keyword meets a name; elsewhere a name may come and 'existsa' reads as the name it is.)"""
+    found: list[tuple[int, SpecSyntaxError]] = []
+    for node in tree.iter_subtrees():
+        if node.data not in ("member", "not_member") or len(node.children) != 2:
+            continue
+        left, right = node.children
+        lm, rm = getattr(left, "meta", left), getattr(right, "meta", right)
+        a, b = getattr(lm, "end_pos", None), getattr(rm, "start_pos", None)
+        if not isinstance(a, int) or not isinstance(b, int):
+            continue
+        between = text[a:b]
+        m = re.search(r"not(?=in)", between)
+        if m:
+            at = a + m.start()
+            found.append((at, SpecSyntaxError("'notin' is not a keyword: keywords are whole words",
+                                              _span_at(text, at, at + 5), "write 'not in', two words")))
+        elif between.endswith("in") and (text[b:b + 1].isalnum() or text[b:b + 1] == "_"):
+            end = b + len(re.match(r"\w*", text[b:])[0])
+            found.append((b - 2, SpecSyntaxError(f"'in{text[b:end]}' is not a keyword and 'in' must stand apart from"
+                                                 " the region's name", _span_at(text, b - 2, end),
+                                                 f"write 'in {text[b:end]}'")))
+    return min(found, key=lambda f: f[0])[1] if found else None  # the first in the text
 
 
 def _stack_depth() -> int:
