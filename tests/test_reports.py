@@ -313,6 +313,21 @@ def test_verify_reports_the_counterexamples_robustness(tmp_path, capsys):
     assert "violated: violated" not in out and "plan: plan" not in out
 
 
+def test_a_plan_at_the_robustness_floor_says_what_that_means(tmp_path, capsys):
+    """The cheapest plan to reach x >= 1 with u in [-1, 1] ends at x = 1 + 1e-6, on the floor: the
+    report says the path may touch a region's edge between samples and points to --min-robustness,
+    which, given, gives the margin asked for and no note."""
+    spec = tmp_path / "floor.hstl"
+    spec.write_text(WALKER.replace("input u in int [-1, 1]", "input u in [-1, 1]")
+                    + "formula exists a. F[0, 3] (a.x >= 1)\nminimize effort(a)\n")
+    assert main(["synth", str(spec)]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "at the floor plans are held to" in out and "--min-robustness R asks for a margin" in out, out
+    assert main(["synth", str(spec), "--min-robustness", "0.25"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "at the floor" not in out and "robustness 0.25" in out, out
+
+
 def test_check_gives_a_result_document_like_the_others(capsys):
     """check --json had no schema or command field and no place in docs/json.md."""
     code, doc = _json(["check", "specs/paper/pre_opacity.hstl"], capsys)

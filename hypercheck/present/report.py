@@ -170,6 +170,18 @@ def monitor_report(outcome, console: Console, verbose: bool = False) -> None:
         console.print(timings_table(outcome.seconds))
 
 
+def floor_note(outcome: SynthOutcome) -> str | None:
+    """A plan whose robustness sits at the floor the planner holds plans to (no margin was asked for)."""
+    from ..tolerances import MARGIN
+
+    if (outcome.status is not SynthStatus.PLAN or outcome.robustness is None or outcome.min_robustness
+            or not 0 < outcome.robustness <= 10 * MARGIN):
+        return None
+    return (f"the plan's robustness is {_fmt(outcome.robustness)}, at the floor plans are held to: the formula"
+            " holds at every sample, barely, and between samples (the semantics is discrete-time) the path"
+            " may touch or cut across a region's edge; --min-robustness R asks for a margin of R")
+
+
 def boundary_note(outcome: MonitorOutcome) -> str | None:
     """A warning when the verdict does not have a robust margin (robustness 0 or of the other sign)."""
     if outcome.robust:
@@ -272,6 +284,9 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
                            + (f", {len(outcome.rounds)} CEGIS round(s)" if outcome.rounds else "")))
     rows.append(("time", f"{outcome.seconds['total']:.3f} s"))
     console.print(Panel(_kv_table(rows), title="hypercheck synth", expand=False))
+    note = floor_note(outcome)
+    if note:
+        console.print(f"[yellow]note:[/] {escape(note)}")
     _notes_and_rounds(outcome, console)
     if verbose:
         t = Table(title="solves")
