@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from hypercheck import csvblocks, traceio
 from hypercheck.errors import InputDataError
+import lanes
 
 
 def _reference(block: bytes, fields: int, label: int, step: int, value_fields):
@@ -68,7 +69,7 @@ _FIELD = st.one_of(
 )
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=lanes.examples(400), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.lists(_FIELD, min_size=3, max_size=4), min_size=1, max_size=6))
 def test_a_scanned_block_is_what_the_row_by_row_reading_gives(rows):
     block = "".join(",".join(r) + "\n" for r in rows).encode()
@@ -78,7 +79,7 @@ def test_a_scanned_block_is_what_the_row_by_row_reading_gives(rows):
     _check(block, 4, 2, 0, [1, 3])
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=lanes.examples(200), deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(["a", "b", "trace7", "0", "12"]), st.integers(0, 10**6),
                           st.floats(-1e9, 1e9, allow_nan=False), st.integers(-10**6, 10**6), st.integers(0, 9)),
                 min_size=1, max_size=40))
@@ -138,7 +139,7 @@ _ROW = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=lanes.examples(300), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rows=st.lists(_ROW, max_size=30), block=st.integers(8, 80), eol=st.sampled_from(["\n", "\r\n"]),
        header=st.sampled_from(["trace,t,x", "t,trace,x,y", "\ufefftrace,t,x"]),
        kind=st.sampled_from(["traces", "inputs"]))
@@ -212,7 +213,7 @@ def test_the_long_path_rounds_as_float_does():
 
 # -- writing ------------------------------------------------------------------------------------------
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=lanes.examples(150), deadline=None)
 @given(st.lists(st.one_of(st.floats(), st.sampled_from([0.0, -0.0, 1.0, -1.0])), min_size=1, max_size=60),
        st.integers(0, 10**12))
 def test_written_rows_read_back_with_the_csv_module(values, t0):
@@ -248,7 +249,7 @@ def test_signal_csv_in_blocks_is_the_csv_modules_table():
     assert b"".join(signal_csv(sig, rows=7)).decode() == buf.getvalue()
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=lanes.examples(60), deadline=None)
 @given(st.lists(st.text(st.characters(blacklist_categories=("Cs", "Cc", "Cf")), max_size=5), min_size=1, max_size=3,
                 unique=True),
        st.integers(1, 9), st.booleans(), st.integers(0, 2**32 - 1))

@@ -341,3 +341,19 @@ def test_a_black_box_is_not_sent_to_verify(tmp_path, capsys):
     out = " ".join(out.replace("│", " ").split())
     assert "a black box cannot be verified" in out and "'hypercheck verify' can prove it" not in out, out
     assert "stayed in the state bounds" in out, out
+
+
+def test_the_first_bound_violation_is_the_earliest_step_over_the_traces():
+    from hypercheck.semantics.traces import first_bound_violation
+
+    spec = api.loads(_LEAVES.format(source="", next="  next x = x + 5 + u\n").replace(
+        "state x in [0, 1]", "state x in [0, 1], y in [-2, 2]").replace("next x", "next y = y\n  next x").replace(
+        "init x = 0", "init x = 0, y = 0"), "two.hstl")
+    s = np.zeros((2, 5, 2))
+    assert first_bound_violation(spec.system, s, ["a", "b"]) is None
+    s[0, 3, 0] = 7.5  # a leaves at step 3 ...
+    s[1, 2, 1] = -3.0  # ... b earlier, at step 2, below its bound
+    assert first_bound_violation(spec.system, s, ["a", "b"]) == "trace b, state y at step 2: -3 < -2"
+    s[1, 2, 1] = 0.0
+    s[0, 1, 1] = np.nan
+    assert first_bound_violation(spec.system, s, ["a", "b"]) == "trace a, state y at step 1: not finite"

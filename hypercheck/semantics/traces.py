@@ -50,6 +50,22 @@ def outside_state_bounds(system: System, states: np.ndarray, tol: float = TOLERA
         return ~np.isfinite(x) | (x < lo - tol) | (x > hi + tol)
 
 
+def first_bound_violation(system: System, states: np.ndarray, names) -> str | None:
+    """Where traces ``states (m, T, nx)`` (named ``names``) first leave a state bound, in words, or None.
+
+    The earliest step over all traces (then the first trace, then the first state): 'trace a,
+    state x at step 1: 5.51 > 1'."""
+    with np.errstate(invalid="ignore"):
+        out = outside_state_bounds(system, states)
+    hits = np.argwhere(out)  # (trace, step, state)
+    if not len(hits):
+        return None
+    q, t, k = (int(v) for v in hits[np.lexsort((hits[:, 2], hits[:, 0], hits[:, 1]))[0]])
+    st, v = system.states[k], float(states[q, t, k])
+    where = ("not finite" if not np.isfinite(v) else f"{v:.6g} < {st.lo:g}" if v < st.lo else f"{v:.6g} > {st.hi:g}")
+    return f"trace {names[q]}, state {st.name} at step {t}: {where}"
+
+
 def value_range(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The least and greatest value of each state over all entries of ``states (..., nx)``: two ``(nx,)`` arrays.
 

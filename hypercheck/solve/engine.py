@@ -91,6 +91,12 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings = notes + (_vacuity(spec, blocks, d.traces) if d.truth is Truth.SAT else ()) + _wall_warning(wall)
+    if words.undecided and traces is not None:
+        from ..semantics.traces import first_bound_violation
+
+        where = first_bound_violation(spec.system, traces, names)
+        if where:  # a linearised step's candidate: the MILP's model of the dynamics, not the true one
+            warnings += (f"the candidate leaves the state bounds ({where}): it is not a trace of the system",)
     roles = trace_roles(_kinds(spec, names), synth=True, undecided=words.undecided)
     # The objective of the traces shown (with alternation the planner's own figure is over its
     # instance copies of the later traces, which are not the ones reported).

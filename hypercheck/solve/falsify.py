@@ -327,20 +327,10 @@ class _Objective:
 
 def _first_outside(system: C.System, tr: np.ndarray, prefix) -> str | None:
     """Where the first of ``tr`` (candidates ``(S, m, N + 1, nx)``) that leaves a state bound leaves it first."""
-    from ..semantics.traces import outside_state_bounds
+    from ..semantics.traces import first_bound_violation
 
-    with np.errstate(invalid="ignore"):
-        out = outside_state_bounds(system, tr)
-    for c in range(len(tr)):
-        hits = np.argwhere(out[c])  # (trace, step, state), in that order
-        if not len(hits):
-            continue
-        q, t, k = (int(v) for v in hits[np.lexsort((hits[:, 0], hits[:, 1]))[0]])  # the earliest step
-        st, v = system.states[k], float(tr[c, q, t, k])
-        where = ("not finite" if not np.isfinite(v) else f"{v:.6g} < {st.lo:g}" if v < st.lo
-                 else f"{v:.6g} > {st.hi:g}")
-        return f"trace {prefix[q].name}, state {st.name} at step {t}: {where}"
-    return None
+    names = [q.name for q in prefix]
+    return next((w for c in range(len(tr)) if (w := first_bound_violation(system, tr[c], names))), None)
 
 
 def search(spec: C.Spec, *, budget: int, optimizer: str, control_points: int, interpolation: str, seed: int,
