@@ -7,7 +7,7 @@ needs encoding.
 
 from __future__ import annotations
 
-from .expr import Unary
+from .expr import Binary, Unary
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
 from .walk import fold, transform
 
@@ -88,3 +88,80 @@ def _simplify_node(f: Formula) -> Formula:
 def simplify(f: Formula) -> Formula:
     """``f`` with constants folded and nested conjunctions/disjunctions flattened."""
     return transform(f, _simplify_node)
+
+
+# -- abs in a comparison, exactly --------------------------------------------------------------------
+
+_MAX_ABS_SPLITS = 3  # convex rows split per atom: 2^3 disjuncts at most
+
+
+def _has_abs(e) -> bool:
+    match e:
+        case Unary(op, arg):
+            return op == "abs" or _has_abs(arg)
+        case Binary(_, left, right):
+            return _has_abs(left) or _has_abs(right)
+    return False
+
+
+def _abs_split(row):
+    """``row`` as ``(kind, a, b)`` with ``row == min(a, b)`` (kind 'min') or ``max(a, b)`` ('max'), exactly
+    as floating-point numbers, where an ``abs`` of it stands alone with a sign; else None.
+
+    ``X - |e| = min(X - e, X + e)``, ``|e| - X = max(e - X, -e - X)``, ``|e| + X = max(e + X, X - e)``,
+    ``|e| = max(e, -e)``, and ``-|e| = min(-e, e)``: the absolute value is the max of its argument
+    and its negation, and negation and the one subtraction round as the original does.
+    """
+    match row:
+        case Unary("abs", e):
+            return "max", e, Unary("neg", e)
+        case Unary("neg", Unary("abs", e)):
+            return "min", Unary("neg", e), e
+        case Binary("-", x, Unary("abs", e)) if not _has_abs(x):
+            return "min", Binary("-", x, e), Binary("+", x, e)
+        case Binary("-", Unary("abs", e), x) if not _has_abs(x):
+            return "max", Binary("-", e, x), Binary("-", Unary("neg", e), x)
+        case Binary("+", Unary("abs", e), x) if not _has_abs(x):
+            return "max", Binary("+", e, x), Binary("-", x, e)
+        case Binary("+", x, Unary("abs", e)) if not _has_abs(x):
+            return "max", Binary("+", x, e), Binary("-", x, e)
+    return None
+
+
+def _split_atom(a: Atom) -> Formula:
+    rows: list = []
+    choices: list[tuple] = []  # the convex rows: each is max(a, b), a disjunction over the atom
+    work = list(a.rows)
+    while work:
+        r = work.pop(0)
+        s = _abs_split(r) if _has_abs(r) else None
+        if s is None:
+            rows.append(r)
+        elif s[0] == "min":
+            work[:0] = [s[1], s[2]]  # a row each; either may hold another abs
+        elif len(choices) < _MAX_ABS_SPLITS:
+            choices.append((s[1], s[2]))
+        else:
+            rows.append(r)
+    if not choices and len(rows) == len(a.rows) and rows == list(a.rows):
+        return a
+    if not choices:
+        return Atom(a.kind, tuple(rows), a.strict, a.label, a.span)
+    options: list[list] = [[]]
+    for pair in choices:
+        options = [o + [side] for o in options for side in pair]
+    parts = tuple(_split_atom(Atom(a.kind, tuple(rows + o), a.strict, a.label, a.span)) for o in options)
+    return Or(parts)
+
+
+def split_abs(f: Formula) -> Formula:
+    """``f`` with each comparison in which ``abs`` stands alone with a sign (``abs(e) <= c``,
+    ``abs(e) >= c``, ``c - abs(e) >= 0``, ...) written without it: a concave ``abs`` as two rows of
+    its atom, a convex one as a disjunction of two atoms. Robustness and truth are exactly the same
+    (equal floating-point numbers; a zero may come back as -0.0); what was a nonlinear row is then affine where ``e`` is, so the
+    encoder states it exactly instead of linearising it. Other uses of ``abs`` are left as they are."""
+
+    def rewrite(node: Formula) -> Formula:
+        return _split_atom(node) if isinstance(node, Atom) and node.kind is AtomKind.COMPARE else node
+
+    return transform(f, rewrite)

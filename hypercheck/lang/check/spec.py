@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from ... import core as C
+from ...core.normal import split_abs
 from ...errors import SpecErrors, SpecWarning
 from ...options import OPTIONS, Option, Place
 from .. import syntax as A
@@ -106,6 +107,9 @@ def check_spec(scope: Scope, tree: A.SpecFile) -> C.Spec:
                           "a chain of definitions nests as deep as all of them together: flatten some of them")
             body = None
         if body is not None:
+            # abs standing alone in a comparison ('abs(r.px - s.px) <= d') as the rows or the
+            # disjunction it is: the same robustness, and affine, so it is solved exactly.
+            body = split_abs(body)
             d = C.depth(body)
             if horizon and d > horizon:
                 scope.attempt(scope.fail, f"the formula looks {d} steps ahead but the horizon is {horizon}"
