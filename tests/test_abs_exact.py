@@ -33,8 +33,12 @@ def _expr(draw, depth=0):
 def _row(draw):
     e, x = _expr(draw), _expr(draw)
     a = Unary("abs", e)
-    shapes = [a, Unary("neg", a), Binary("-", x, a), Binary("-", a, x), Binary("+", a, x), Binary("+", x, a),
-              Binary("*", Const(2.0), a), x]  # the last two stay as they are
+    c = draw(st.sampled_from([2.0, 0.5, 0.0, -0.0, -1.5, -3.0]))
+    scaled = draw(st.sampled_from([Binary("*", Const(c), a), Binary("*", a, Const(c))]))
+    terms = [a, Unary("neg", a), scaled]
+    term = draw(st.sampled_from(terms))
+    shapes = [term, Binary("-", x, term), Binary("-", term, x), Binary("+", term, x), Binary("+", x, term),
+              Binary("*", x, a), x]  # the last two stay as they are
     return draw(st.sampled_from(shapes))
 
 

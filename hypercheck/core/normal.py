@@ -7,7 +7,7 @@ needs encoding.
 
 from __future__ import annotations
 
-from .expr import Binary, Unary
+from .expr import Binary, Const, Unary
 from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula, Not, Or, Until
 from .walk import fold, transform
 
@@ -104,27 +104,50 @@ def _has_abs(e) -> bool:
     return False
 
 
+def _abs_term(t):
+    """``t`` as ``(s, y)`` with ``t == s * abs(y)`` exactly (``s`` is +1 or -1), where ``t`` is an ``abs``
+    alone, negated, or scaled by a constant on either side (``c * abs(e) == abs(c * e)`` for ``c >= 0``,
+    and ``-abs(c * e)`` for ``c < 0``: a product's magnitude does not depend on the signs); else None."""
+    match t:
+        case Unary("abs", e):
+            return 1, e
+        case Unary("neg", Unary("abs", e)):
+            return -1, e
+        case Binary("*", Const(c), Unary("abs", e)) if not _has_abs(e):
+            return (1 if c >= 0 else -1), Binary("*", Const(c), e)
+        case Binary("*", Unary("abs", e), Const(c)) if not _has_abs(e):
+            return (1 if c >= 0 else -1), Binary("*", e, Const(c))
+    return None
+
+
 def _abs_split(row):
     """``row`` as ``(kind, a, b)`` with ``row == min(a, b)`` (kind 'min') or ``max(a, b)`` ('max'), exactly
-    as floating-point numbers, where an ``abs`` of it stands alone with a sign; else None.
+    as floating-point numbers, where an ``abs`` term of it stands alone with a sign; else None.
 
-    ``X - |e| = min(X - e, X + e)``, ``|e| - X = max(e - X, -e - X)``, ``|e| + X = max(e + X, X - e)``,
-    ``|e| = max(e, -e)``, and ``-|e| = min(-e, e)``: the absolute value is the max of its argument
-    and its negation, and negation and the one subtraction round as the original does.
+    With ``T = s * abs(y)`` and ``X`` free of ``abs``: ``X - abs(y) = min(X - y, X + y)``, ``abs(y) - X =
+    max(y - X, -y - X)``, ``abs(y) + X = max(y + X, X - y)``, ``abs(y) = max(y, -y)``, and their negatives
+    the other way: the absolute value is the max of its argument and its negation, and on each side
+    the one addition or subtraction rounds as the original's does (``x - y`` is ``x + (-y)``).
     """
-    match row:
-        case Unary("abs", e):
-            return "max", e, Unary("neg", e)
-        case Unary("neg", Unary("abs", e)):
-            return "min", Unary("neg", e), e
-        case Binary("-", x, Unary("abs", e)) if not _has_abs(x):
-            return "min", Binary("-", x, e), Binary("+", x, e)
-        case Binary("-", Unary("abs", e), x) if not _has_abs(x):
-            return "max", Binary("-", e, x), Binary("-", Unary("neg", e), x)
-        case Binary("+", Unary("abs", e), x) if not _has_abs(x):
-            return "max", Binary("+", e, x), Binary("-", x, e)
-        case Binary("+", x, Unary("abs", e)) if not _has_abs(x):
-            return "max", Binary("+", x, e), Binary("-", x, e)
+    t = _abs_term(row)
+    if t is not None:
+        s, y = t
+        return ("max", y, Unary("neg", y)) if s > 0 else ("min", Unary("neg", y), y)
+    if not isinstance(row, Binary) or row.op not in "+-":
+        return None
+    left, right = _abs_term(row.left), _abs_term(row.right)
+    if left is not None and not _has_abs(row.right):
+        (s, y), x = left, row.right
+        if row.op == "+":  # s|y| + x
+            a, b = Binary("+", y, x), Binary("-", x, y)
+            return ("max", a, b) if s > 0 else ("min", b, a)
+        a, b = Binary("-", y, x), Binary("-", Unary("neg", y), x)  # s|y| - x
+        return ("max", a, b) if s > 0 else ("min", b, a)
+    if right is not None and not _has_abs(row.left):
+        x, (s, y) = row.left, right
+        sign = s if row.op == "+" else -s  # x + s|y|, or x - s|y|
+        a, b = Binary("+", x, y), Binary("-", x, y)
+        return ("max", a, b) if sign > 0 else ("min", b, a)
     return None
 
 
