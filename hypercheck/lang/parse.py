@@ -375,15 +375,8 @@ def _stl_word(e: lark.UnexpectedInput, text: str) -> str | None:
     tok = getattr(e, "token", None)
     if tok is not None and str(tok) in A.STL_SPELLINGS:
         return str(tok)
-    line = getattr(e, "line", None)
-    col = getattr(e, "column", None)
-    if not isinstance(line, int) or not isinstance(col, int) or line < 1:
-        return None
-    rows = text.split("\n")
-    if line > len(rows):
-        return None
-    words = re.findall(r"[A-Za-z_][A-Za-z_0-9]*", rows[line - 1][:max(col - 1, 0)])
-    return words[-1] if words and words[-1] in A.STL_SPELLINGS else None
+    word = _word_before(text, getattr(e, "line", None), getattr(e, "column", None))
+    return word if word in A.STL_SPELLINGS else None
 
 
 @functools.lru_cache(maxsize=1)
@@ -397,7 +390,10 @@ def _keywords() -> frozenset[str]:
     return frozenset(out)
 
 
-def _word_before(text: str, line: int, col: int) -> str | None:
+def _word_before(text: str, line, col) -> str | None:
+    """The word just before line ``line``, column ``col`` (1-based), or None."""
+    if not isinstance(line, int) or not isinstance(col, int):
+        return None
     rows = text.split("\n")
     if not 1 <= line <= len(rows):
         return None
@@ -420,7 +416,7 @@ def _typo_hint(e: lark.UnexpectedToken, text: str) -> str | None:
         near = difflib.get_close_matches(word, sorted(k for k in expected if k in keywords), n=1, cutoff=0.75)
         if near:
             return f"'{word}' is not a keyword: did you mean '{near[0]}'?"
-    before = _word_before(text, e.line, e.column) if isinstance(e.line, int) and isinstance(e.column, int) else None
+    before = _word_before(text, e.line, e.column)
     if before and len(before) >= 3 and before not in keywords:
         near = difflib.get_close_matches(before, sorted(keywords), n=1, cutoff=0.8)
         if near:
