@@ -202,6 +202,63 @@ def linear_form(e: Expr) -> tuple[dict[Var, float], float] | None:
     raise TypeError(f"not a core expression: {e!r}")
 
 
+@dataclass(frozen=True)
+class Piecewise:
+    """``sum(coefs[v] * v) + const + sum(c * |arg| for c, arg in abs_terms)``: an affine
+    expression plus constant multiples of absolute values of such expressions (nested to any
+    depth). What the encoder states exactly with one auxiliary column per ``abs`` (and a binary
+    where its sign is not fixed), instead of linearising it."""
+
+    coefs: dict
+    const: float
+    abs_terms: tuple = ()  # ((c, Piecewise), ...)
+
+
+def _pw_scale(p: Piecewise, k: float) -> Piecewise:
+    return Piecewise({v: k * c for v, c in p.coefs.items() if k * c != 0.0}, k * p.const,
+                     tuple((k * c, a) for c, a in p.abs_terms if k * c != 0.0))
+
+
+def piecewise_form(e: Expr) -> Piecewise | None:
+    """``e`` as a :class:`Piecewise` (affine, or sums, differences, negations and constant
+    multiples or quotients of ``abs`` of such), or None when it is anything else. Affine
+    expressions give ``abs_terms == ()`` and the coefficients of :func:`linear_form`."""
+    lf = linear_form(e)
+    if lf is not None:
+        return Piecewise(lf[0], lf[1])
+    match e:
+        case Unary("abs", a):
+            pa = piecewise_form(a)
+            return None if pa is None else Piecewise({}, 0.0, ((1.0, pa),))
+        case Unary("neg", a):
+            pa = piecewise_form(a)
+            return None if pa is None else _pw_scale(pa, -1.0)
+        case Binary("+" | "-" as op, a, b):
+            pa, pb = piecewise_form(a), piecewise_form(b)
+            if pa is None or pb is None:
+                return None
+            if op == "-":
+                pb = _pw_scale(pb, -1.0)
+            coefs = dict(pa.coefs)
+            for w, c in pb.coefs.items():
+                coefs[w] = coefs.get(w, 0.0) + c
+            return Piecewise({v: c for v, c in coefs.items() if c != 0.0}, pa.const + pb.const,
+                             pa.abs_terms + pb.abs_terms)
+        case Binary("*", a, b):
+            for k, other in ((a, b), (b, a)):
+                if not variables(k):
+                    po = piecewise_form(other)
+                    return None if po is None else _pw_scale(po, evaluate_const(k))
+            return None
+        case Binary("/", a, b):
+            if variables(b):
+                return None
+            d = evaluate_const(b)
+            pa = piecewise_form(a)
+            return None if pa is None or d == 0.0 or not np.isfinite(1.0 / d) else _pw_scale(pa, 1.0 / d)
+    return None
+
+
 def substitute(e: Expr, f: Callable[[Var], Expr]) -> Expr:
     """``e`` with each variable ``v`` replaced by the expression ``f(v)``."""
     match e:

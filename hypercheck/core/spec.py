@@ -77,6 +77,7 @@ class System:
     method: Literal["euler", "rk4", "zoh"] | None = None  # None for a black box without 'der' equations
     simulator: str | None = None  # "module.path:attribute" of a black-box system's Python simulator
     simulator_span: Span | None = field(default=None, compare=False)  # the quoted reference in the spec
+    update_spans: tuple[Span | None, ...] = field(default=(), compare=False)  # where each update is written
     bound_simulator: object = field(default=None, compare=False, repr=False)  # semantics.blackbox.Bound
 
     @property

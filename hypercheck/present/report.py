@@ -218,9 +218,23 @@ def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
     return [
         ("spec", escape(spec.path)),
         ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
+        *((("linearised by", _linearised_by(outcome)),) if outcome.linearised_by else ()),
         ("prefix", prefix_text(spec.prefix)),
         ("horizon", str(spec.horizon)),
     ]
+
+
+LINEARISED_BY_SHOWN = 3  # the updates and predicates named in the report; the JSON lists them all
+
+
+def _linearised_by(outcome: SynthOutcome | VerifyOutcome) -> str:
+    """``path:line:col what`` of each (the first few) update or predicate that is not affine."""
+    parts = outcome.linearised_by
+    path = outcome.spec.path
+    shown = [escape(f"{path}:{p.span.line}:{p.span.column} {p.what}" if p.span else f"{path} {p.what}")
+             for p in parts[:LINEARISED_BY_SHOWN]]
+    more = len(parts) - LINEARISED_BY_SHOWN
+    return "; ".join(shown) + (f"; and {more} more (--json lists them)" if more > 0 else "")
 
 
 def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -> None:

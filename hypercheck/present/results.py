@@ -81,6 +81,8 @@ def _solver_fields(out) -> dict:
     """The fields synth and verify documents share: how the run went and the traces it gives."""
     return {
         "linearised": out.linearised,
+        "linearised_by": [{"line": p.span.line if p.span else None, "column": p.span.column if p.span else None,
+                           "what": p.what} for p in out.linearised_by],
         "milp": _milp(out),
         "solves": [_solve(r) for r in out.solves],
         "iterations": [_round(it) for it in out.rounds],

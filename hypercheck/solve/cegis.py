@@ -38,7 +38,7 @@ from .backends import SolverBackend
 from .falsify import first_counterexample
 from .limits import Limits
 from .answer import Answer, SolveRecord
-from .plan import Carry, is_nonlinear
+from .plan import Carry, is_nonlinear, nonlinear_parts
 from .portfolio import solve_instances
 from .problem import Decision, Fixed, Instance, Problem
 from .progress import Event, emit
@@ -127,6 +127,7 @@ class Cegis:
         # Whether any solve of this spec linearises (the negated body is affine iff the body is).
         assert spec.body is not None  # synthesise and verify refuse a spec without a formula first
         self.linearised = is_nonlinear(spec, spec.body, spec.objective)
+        self.linearised_by = nonlinear_parts(spec, spec.body, spec.objective) if self.linearised else ()
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends
         # with an exact answer; the cap only guards against the unexpected.
         self.finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point

@@ -116,7 +116,8 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         reasons=tuple(d.reasons) + ((d.not_optimal,) if plan and d.not_optimal else ()),
                         warnings=warnings, optimal=optimal, gap=d.gap if plan else None,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
-                        min_robustness=limits.min_robustness, wall_clock_limited=wall)
+                        min_robustness=limits.min_robustness, wall_clock_limited=wall,
+                        linearised_by=eng.linearised_by)
 
 
 @_quiet_overflow
@@ -150,7 +151,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
                          names=names, roles=roles, inputs=inputs, traces=traces, solves=tuple(eng.solves),
                          linearised=eng.linearised, seconds=_timings(spec, eng, total),
                          rounds=tuple(eng.rounds), reasons=tuple(d.reasons), warnings=warnings,
-                         wall_clock_limited=wall)
+                         wall_clock_limited=wall, linearised_by=eng.linearised_by)
 
 
 @_quiet_overflow

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import core as C
+from ..errors import Span
 from ..tolerances import margin_floor
 from ..traceio import SignalSet
 from .verdict import Certainty, How, SynthStatus, TraceRole, Verdict
@@ -78,6 +79,15 @@ def _table(spec: C.Spec, names, inputs, traces, name: str | None) -> dict[str, n
     return out
 
 
+@dataclass(frozen=True)
+class NonlinearPart:
+    """What made a run linearise: an update or a predicate that is not affine (nor affine with
+    ``abs``), and where it is written (None: the spec is not from a file, or was built in Python)."""
+
+    span: Span | None
+    what: str  # "next px", "predicate 'dist(a, b) <= 1'"
+
+
 @dataclass(frozen=True, repr=False, kw_only=True)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
@@ -119,6 +129,7 @@ class SynthOutcome:
     robustness_floor: float | None = None  # with "samples": proved over every universal trace
     min_robustness: float = 0.0
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
+    linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
     # The plan's proved gap (absolute) between its cost and a lower bound on every plan's, when its
     # objective has convex norm terms and the plan is an exact solve's (None otherwise).
     gap: float | None = None
@@ -201,6 +212,7 @@ class VerifyOutcome:
     reasons: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
+    linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
 
     @cached_property
     def violation_step(self) -> int | None:

@@ -22,6 +22,8 @@ import numpy as np
 from .. import core as C
 from .. import tolerances
 from ..errors import SolverError
+from ..core.expr import linear_form, piecewise_form
+from ..core.walk import atoms
 from ..semantics.plans import judge
 from ..semantics.simulate import discrete_affine_model, rollout
 from ..semantics.traces import stack
@@ -29,6 +31,7 @@ from .answer import Answer, SolveRecord
 from .backends import Confirmed, Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import EXACT, Encoding, Mode, convex, encode, formula_is_affine
 from .limits import Limits, stop_requested
+from .outcome import NonlinearPart
 from .problem import Decision, Fixed, Instance, Judged, Problem
 from .progress import Event, emit
 from .verdict import RecordStatus, Truth
@@ -373,6 +376,31 @@ class Planner:
 
 def relabelled(rec: SolveRecord, prefix: str) -> SolveRecord:
     return dataclasses.replace(rec, phase=f"{prefix.rstrip(': ')}: {rec.phase}")
+
+
+def nonlinear_parts(spec: C.Spec, body: C.Formula, objective: C.Objective | None = None) -> tuple[NonlinearPart, ...]:
+    """The updates and predicates that make planning linearise (:func:`is_nonlinear`), in the
+    order they are written, each once: the reason a report gives for a linearised encoding."""
+    parts: list[NonlinearPart] = []
+    system = spec.system
+    if discrete_affine_model(system) is None:
+        word = "der" if system.time == "continuous" else "next"
+        for i, e in enumerate(system.update):
+            if linear_form(e) is None:
+                span = system.update_spans[i] if i < len(system.update_spans) else None
+                parts.append(NonlinearPart(span, f"{word} {system.states[i].name}"))
+        if not parts:  # not reached: affine updates give an affine model
+            parts.append(NonlinearPart(None, "the dynamics"))
+    subs = [t.formula for t in objective.terms if t.formula is not None] if objective is not None else []
+    seen: set = set()
+    for f in (body, *subs):
+        for a in atoms(f):
+            key = (a.span, a.label)
+            if key not in seen and any(piecewise_form(r) is None for r in a.rows):
+                seen.add(key)
+                parts.append(NonlinearPart(a.span, f"predicate '{a.label}'"))
+    order = {id(p): k for k, p in enumerate(parts)}
+    return tuple(sorted(parts, key=lambda p: ((p.span.line, p.span.column) if p.span else (1 << 30, 0), order[id(p)])))
 
 
 def is_nonlinear(spec: C.Spec, body: C.Formula, objective: C.Objective | None = None) -> bool:

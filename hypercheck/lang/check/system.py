@@ -130,6 +130,7 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
         outputs=tuple(C.Output(k, v) for k, v in scope.outputs.items()),
         time="continuous" if continuous else "discrete", step=h, method=method,  # type: ignore[arg-type]  # a name of METHODS: any other was an error, and no system is made
         simulator=simulator, simulator_span=sd.simulator.span if sd.simulator is not None else None,
+        update_spans=() if black_box else tuple(updates[i][1].span for i in range(len(state_decls))),
     )
 
 

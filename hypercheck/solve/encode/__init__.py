@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ... import core as C
-from ...core.expr import linear_form
+from ...core.expr import linear_form, piecewise_form
 from ...core.walk import atoms
 from ...semantics.traces import snap_inputs
 from ..milp import MILP
@@ -168,5 +168,7 @@ def encode(problem: Problem, *, mode: Mode = EXACT, margins: Margins = Margins()
 
 
 def formula_is_affine(f: C.Formula) -> bool:
-    """True when every atom row of ``f`` is affine in the states."""
-    return all(linear_form(r) is not None for a in atoms(f) for r in a.rows)
+    """True when every atom row of ``f`` is encoded exactly: affine in the states, or affine with
+    ``abs`` of affine terms (:func:`~hypercheck.core.expr.piecewise_form`: an auxiliary column per
+    ``abs``, a binary where its sign matters), so no row of ``f`` needs a linearisation."""
+    return all(piecewise_form(r) is not None for a in atoms(f) for r in a.rows)

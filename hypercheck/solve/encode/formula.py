@@ -20,7 +20,7 @@ from typing import NamedTuple, cast
 import numpy as np
 
 from ... import core as C
-from ...core.expr import derivative, evaluate, linear_form, variables
+from ...core.expr import Piecewise, derivative, evaluate, linear_form, piecewise_form, variables
 from ...core.normal import nnf, simplify
 from ...core.walk import children
 from ...errors import EncodingError, Span
@@ -748,8 +748,97 @@ class _FormulaEncoder:
             return self.ref.x[src.index][t, v.index]
         return src.states[t, v.index]
 
+    def _affine(self, coefs: dict, c0: float, t, inst: Instance):
+        """An affine expression over the requests ``t``: its decision columns, coefficients and
+        bounds (lists of (n,) arrays), and its constant with the fixed traces' values folded in."""
+        n, st = len(t), self.states
+        const = np.full(n, c0)
+        cols, vals, lo, hi = [], [], [], []
+        for v, c in coefs.items():
+            assert v.trace is not None  # a formula's variables name their trace
+            src = inst.sources[v.trace]
+            if isinstance(src, Decision):
+                cols.append(st.x[src.index][t, v.index])
+                vals.append(np.full(n, c))
+                lo.append(st.lo[src.index][t, v.index])
+                hi.append(st.hi[src.index][t, v.index])
+            else:
+                const = const + c * src.states[t, v.index]
+        return cols, vals, lo, hi, const
+
+    @staticmethod
+    def _range(vals, lo, hi, const):
+        """Where ``sum vals * x + const`` lies over the bounds of ``x`` (NaN widened to infinity)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            r_lo = const + sum((np.minimum(v * a, v * b) for v, a, b in zip(vals, lo, hi)), np.zeros_like(const))
+            r_hi = const + sum((np.maximum(v * a, v * b) for v, a, b in zip(vals, lo, hi)), np.zeros_like(const))
+        return np.where(np.isnan(r_lo), -np.inf, r_lo), np.where(np.isnan(r_hi), np.inf, r_hi)
+
+    def _piecewise(self, pw: Piecewise, t, inst: Instance, sign: int):
+        """``pw`` over the requests ``t`` as an affine expression in the decision columns and one
+        new column per ``abs`` term (its value ``|arg|``), with the rows that tie each new column
+        to its argument: ``s >= arg`` and ``s >= -arg`` always, and ``s <= |arg|`` (by one binary
+        and the bounds of ``arg``, or one row where the bounds fix its sign) unless ``sign`` says
+        that a larger ``s`` can only hurt: ``sign`` is +1 when the whole must be large (a row
+        ``>= margin``), -1 when it must be small, 0 when both (an equality, or inside an ``abs``).
+        Every such choice is exact: the rows hold for some ``s`` exactly when they hold for
+        ``s = |arg|``."""
+        b = self.ctx.builder
+        cols, vals, lo, hi, const = self._affine(pw.coefs, pw.const, t, inst)
+        n = len(t)
+        for c, arg in pw.abs_terms:
+            a_cols, a_vals, a_lo, a_hi, a_const = self._piecewise(arg, t, inst, 0)
+            if not a_cols:  # a constant (fixed traces only)
+                const = const + c * np.abs(a_const)
+                continue
+            L, U = self._range(a_vals, a_lo, a_hi, a_const)
+            s_lo = np.maximum(0.0, np.maximum(L, -U))
+            s_hi = np.maximum(np.abs(L), np.abs(U))
+            s = b.add_vars(n, s_lo, s_hi)
+            ac = np.stack(a_cols, axis=1)
+            av = np.stack(a_vals, axis=1)
+            both = np.concatenate([s[:, None], ac], axis=1)
+            b.add_rows(both, np.concatenate([np.ones((n, 1)), -av], axis=1), a_const, np.inf)  # s >= arg
+            b.add_rows(both, np.concatenate([np.ones((n, 1)), av], axis=1), -a_const, np.inf)  # s >= -arg
+            if sign * c < 0:  # the whole gains nothing from a larger s: s >= |arg| is exact
+                pass
+            else:
+                pos, neg = L >= 0, (U <= 0) & ~(L >= 0)
+                mix = ~pos & ~neg
+                if pos.any():  # s <= arg
+                    b.add_rows(both[pos], np.concatenate([np.ones((int(pos.sum()), 1)), -av[pos]], axis=1),
+                               -np.inf, a_const[pos])
+                if neg.any():  # s <= -arg
+                    b.add_rows(both[neg], np.concatenate([np.ones((int(neg.sum()), 1)), av[neg]], axis=1),
+                               -np.inf, -a_const[neg])
+                if mix.any():  # z = 1: arg >= 0 and s <= arg; z = 0: arg <= 0 and s <= -arg
+                    k = int(mix.sum())
+                    z = b.binaries(k)
+                    m1, m2 = -2.0 * L[mix], 2.0 * U[mix]
+                    wz = np.concatenate([both[mix], z[:, None]], axis=1)
+                    b.add_rows(wz, np.concatenate([np.ones((k, 1)), -av[mix], m1[:, None]], axis=1),
+                               -np.inf, a_const[mix] + m1)  # s - arg <= m1 (1 - z)
+                    b.add_rows(wz, np.concatenate([np.ones((k, 1)), av[mix], -m2[:, None]], axis=1),
+                               -np.inf, -a_const[mix])  # s + arg <= m2 z
+                    b.note_big_m(np.concatenate([m1, m2]))
+            cols.append(s)
+            vals.append(np.full(n, c))
+            lo.append(s_lo)
+            hi.append(s_hi)
+        return cols, vals, lo, hi, const
+
     def _row(self, row: C.Expr, t, ind, inst: Instance, equal: bool, strict: bool) -> RowBlock:
         lf = linear_form(row)
+        pw = piecewise_form(row) if lf is None else None
+        if pw is not None:
+            cols_l, vals_l, lo_l, hi_l, const = self._piecewise(pw, t, inst, 0 if equal else 1)
+            n = len(t)
+            if not cols_l:
+                z = np.zeros((n, 0))
+                return RowBlock(z.astype(np.int64), z, const, const.copy(), const.copy(), ind.copy(), equal, strict)
+            lo, hi = self._range(vals_l, lo_l, hi_l, const)
+            return RowBlock(np.stack(cols_l, axis=1), np.stack(vals_l, axis=1), const, lo, hi, ind.copy(),
+                            equal, strict)
         # Sorted: a set's order follows the process's hash seed, and the column order of a row is
         # part of the model HiGHS sees (the same spec must give the same MILP in every run).
         free_vars = sorted((v for v in variables(row)
