@@ -156,6 +156,31 @@ def test_the_confirmation_is_counted(monkeypatch):
     assert out.simulations > out.simulations_to_falsify  # the confirmation rollout came after it
 
 
+@pytest.mark.parametrize("optimizer", ["de", "random", "cma"])
+def test_a_requirement_every_input_violates_ends_after_one_candidate_and_its_confirmation(monkeypatch, optimizer):
+    """The first population is rolled out a candidate at a time, doubling: with x[0] = 0 > -1 the
+    first candidate violates, so the run costs 2 rollouts (it was the whole population, 10, and the
+    confirmation: 11), counted in the simulator."""
+    if optimizer == "cma":
+        pytest.importorskip("cma")
+    counter = _Counter(monkeypatch)
+    out = api.falsify(walk(-1), optimizer=optimizer, budget=100, seed=0)
+    assert out.falsified and out.simulations_to_falsify == 1 and counter.n == out.simulations == 2
+
+
+def test_an_easy_requirement_costs_a_few_rollouts_not_a_population():
+    """x <= 2 throughout: most inputs violate it, not all. The first batches of 1, 2, 4 find a
+    counterexample within a handful of rollouts at the median over seeds (a whole first population
+    of 10 cost 11 each time), and never more than the population and its confirmation."""
+    text = WALK.format(c=2)
+    sims = []
+    for seed in range(12):
+        out = api.falsify(api.loads(text), optimizer="de", budget=200, seed=seed)
+        if out.falsified:
+            sims.append(out.simulations)
+    assert len(sims) == 12 and sorted(sims)[len(sims) // 2] <= 6 and max(sims) <= 11, sims
+
+
 def test_a_budget_below_one_candidate_and_its_confirmation_is_refused(capsys, tmp_path):
     f = tmp_path / "pair.hstl"
     f.write_text(PAIR.format(c=30))

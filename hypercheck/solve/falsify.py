@@ -257,6 +257,19 @@ class _Objective:
         return max(0, (self.budget - self.m - self.simulations) // self.m)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        """The values of the candidates ``X`` (S, D). The first population is rolled out in batches
+        of 1, 2, 4, ... candidates, each after the last found nothing: an easy requirement (one
+        that most inputs violate) ends after a simulation or two, as a sequential search would,
+        instead of the whole population; the later populations go to the simulator whole."""
+        if self.simulations == 0 and len(X) > 1:
+            out, a, k = [], 0, 1
+            while a < len(X):
+                out.append(self._batch(X[a:a + k]))
+                a, k = a + k, 2 * k
+            return np.concatenate(out)
+        return self._batch(X)
+
+    def _batch(self, X: np.ndarray) -> np.ndarray:
         from .backends.optimizers import Halt
 
         room = self._room()
