@@ -21,12 +21,12 @@ from .formula import Always, And, Atom, AtomKind, BoolConst, Eventually, Formula
 from .spec import (EXPECT_VALUES, Expect, InitSet, InputDecl, Objective, ObjectiveTerm, ObjectiveTermKind, Options,
                    Output, Quantifier, QuantifierKind, Region, Spec, StateDecl, System, Word, SOLVERS, WITNESSES,
                    WORD_OPTIONS, NODE_LIMIT_MAX, SEED_MAX)
-from .walk import depth, nesting, traces_used
+from .walk import depth, nesting, region_polarity, traces_used
 
 __all__ = [
     "BINARY_OPS", "UNARY_OPS", "Binary", "Const", "Expr", "Unary", "Var",
     "Always", "And", "Atom", "AtomKind", "BoolConst", "Eventually", "Formula", "Not", "Or", "Until",
-    "depth", "nesting", "traces_used",
+    "depth", "nesting", "region_polarity", "traces_used",
     "EXPECT_VALUES", "Expect", "Word", "InitSet", "InputDecl", "Objective", "ObjectiveTerm", "ObjectiveTermKind",
     "Options", "Output", "Quantifier", "QuantifierKind", "Region", "Spec", "StateDecl", "System",
     "SOLVERS", "WITNESSES", "WORD_OPTIONS", "NODE_LIMIT_MAX", "SEED_MAX",

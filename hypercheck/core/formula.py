@@ -28,7 +28,9 @@ class Atom(CachedHash):
 
     Robustness is ``min_k e_k``; Boolean truth is every row non-negative
     (positive when strict).  ``label`` is the source text and ``span`` where it is
-    written (a comparison's), for reports and messages only.
+    written (a comparison's), for reports and messages only; so is ``region``, the
+    name of the declared region a membership atom tests (pictures colour a region
+    by how the formula uses it).
     """
 
     kind: AtomKind
@@ -36,6 +38,7 @@ class Atom(CachedHash):
     strict: bool = False
     label: str = field(default="", compare=False)
     span: Span | None = field(default=None, compare=False, repr=False)
+    region: str = field(default="", compare=False, repr=False)
 
 
 @cached_hash

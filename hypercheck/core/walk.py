@@ -152,6 +152,27 @@ def nesting(f: Formula) -> int:
     return deepest
 
 
+def region_polarity(f: Formula) -> dict[str, frozenset[bool]]:
+    """The declared regions whose membership ``f`` tests, each with the polarities it is tested in.
+
+    ``True``: under an even number of negations (the formula asks for the membership),
+    ``False``: under an odd number (it asks for its absence); a union's members are named.
+    """
+
+    def combine(node: Formula, kids: tuple[dict[str, frozenset[bool]], ...]) -> dict[str, frozenset[bool]]:
+        if isinstance(node, Atom):
+            return {node.region: frozenset((True,))} if node.region else {}
+        out: dict[str, frozenset[bool]] = {}
+        for k in kids:
+            for name, ps in k.items():
+                out[name] = out.get(name, frozenset()) | ps
+        if isinstance(node, Not):
+            out = {name: frozenset(not p for p in ps) for name, ps in out.items()}
+        return out
+
+    return fold(f, combine)
+
+
 def formula_variables(f: Formula) -> frozenset[Var]:
     """Every variable occurring in the rows of ``f``'s atoms."""
     return frozenset(v for a in atoms(f) for r in a.rows for v in variables(r))

@@ -28,8 +28,10 @@ PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#0
 _ROLE_COLOUR = {"plan": "#0072B2", "counterexample": "#D55E00", "witness": "#009E73", "sample": "#CC79A7",
                 "candidate": "#E69F00", "closest": "#E69F00"}
 # Role -> line style: the plan bold and solid, witnesses dashed, counterexamples dotted, samples dash-dotted.
+# The plan lies under the other highlighted traces: a companion on or beside its path stays visible on
+# top of it, with a white edge where it crosses the plan's colour.
 _LINE = {
-    "plan": dict(lw=2.6, ls="-", zorder=5),
+    "plan": dict(lw=2.6, ls="-", zorder=3),
     "witness": dict(lw=1.6, ls="--", zorder=4),
     "counterexample": dict(lw=1.8, ls=":", zorder=4),
     "sample": dict(lw=1.3, ls="-.", zorder=3),
@@ -61,6 +63,10 @@ def _style(roles, colours, i) -> dict:
     st = dict(_LINE[roles[i]], color=colours[i])
     if roles[i] == "candidate" and any(r == "candidate" for r in roles[:i]):
         st["lw"] = 1.4
+    if st["zorder"] > _LINE["plan"]["zorder"]:
+        from matplotlib import patheffects
+
+        st["path_effects"] = [patheffects.withStroke(linewidth=st["lw"] + 1.6, foreground="white", alpha=0.9)]
     return st
 
 
@@ -154,33 +160,70 @@ def _regions_for(spec: C.Spec, output: str, dim: int):
     return [r for r in spec.regions if (r.output == output or (r.output is None and r.dim == dim))]
 
 
-def _draw_region(ax, r: C.Region, box, color, label_it=True):
+def _draw_region(ax, r: C.Region, box, role: str, label_it=True):
+    """Draw the region filled as its role asks; gives back its name as a movable note (or None)."""
     from matplotlib.patches import Polygon, Rectangle
 
     if r.kind == "union":
         for m in r.members:
-            _draw_region(ax, m, box, color, label_it=False)
-        return
+            _draw_region(ax, m, box, role, label_it=False)
+        return None
+    fill = dict(_ROLE_FILL[role], alpha=0.35, lw=0.9, zorder=1, gid=f"region:{r.name}")
     if r.kind == "box":
         lo, hi = np.clip(r.lo[:2], [box[0][0], box[1][0]], [box[0][1], box[1][1]]), \
             np.clip(r.hi[:2], [box[0][0], box[1][0]], [box[0][1], box[1][1]])
-        ax.add_patch(Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], facecolor=color, edgecolor="#555555",
-                               alpha=0.35, lw=0.8, zorder=1, gid=f"region:{r.name}"))
+        patch = ax.add_patch(Rectangle(lo, hi[0] - lo[0], hi[1] - lo[1], **fill))
         anchor = (lo[0], hi[1])
     else:
         poly = _polygon(r.A, r.b, box)
         if poly is None:
-            return
-        ax.add_patch(Polygon(poly, closed=True, facecolor=color, edgecolor="#555555", alpha=0.35, lw=0.8,
-                             zorder=1, gid=f"region:{r.name}"))
+            return None
+        patch = ax.add_patch(Polygon(poly, closed=True, **fill))
         anchor = (poly[:, 0].min(), poly[:, 1].max())
-    if label_it:
-        # In the region's top-left corner, where traces ending in the region rarely cover it.
-        ax.annotate(r.name, anchor, textcoords="offset points", xytext=(3, -3), ha="left", va="top", fontsize=9,
-                    zorder=6, color="#222222", weight="bold")
+    if not label_it:
+        return None
+    # In the region's top-left corner at first; _place_names moves it off the traces' markers.
+    a = ax.annotate(r.name, anchor, textcoords="offset points", xytext=(3, -3), ha="left", va="top", fontsize=9,
+                    zorder=6, color="#222222", weight="bold", gid=f"name:{r.name}")
+
+    def corners(renderer):
+        ext = patch.get_window_extent(renderer)
+        to_data = ax.transData.inverted()
+        return [(tuple(to_data.transform(p)), off, ha, va) for p, off, ha, va in [
+            ((ext.x0, ext.y1), (3, -3), "left", "top"), ((ext.x1, ext.y1), (-3, -3), "right", "top"),
+            ((ext.x0, ext.y0), (3, 3), "left", "bottom"), ((ext.x1, ext.y0), (-3, 3), "right", "bottom")]]
+
+    return a, corners
 
 
-_REGION_COLOURS = ("#f4d35e", "#9ad1d4", "#f7a072", "#b5e48c", "#cdb4db", "#ffd6a5", "#a0c4ff", "#e9c46a")
+# A region's fill says how the formula uses it, the same in every picture: a goal (its membership
+# is only ever asked for), an obstacle (only ever refused: grey and hatched), or any other region.
+_ROLE_FILL = {
+    "goal": dict(facecolor="#7fcdaa", edgecolor="#1d6b4a"),
+    "obstacle": dict(facecolor="#a8a8a8", edgecolor="#3c3c3c", hatch="///"),
+    "region": dict(facecolor="#f0dc8c", edgecolor="#7a6a2a"),
+}
+_ROLE_LEGEND = {"goal": "goal region", "obstacle": "obstacle", "region": "region"}
+
+
+def region_roles(spec: C.Spec) -> dict[str, str]:
+    """Each region's role in the formula: "goal", "obstacle" or "region" (both, neither, or a union's mix).
+
+    A goal is a region whose membership the formula tests only positively (under an even
+    number of negations), an obstacle one it tests only negated.
+    """
+    uses = C.region_polarity(spec.body) if spec.body is not None else {}
+
+    def polarity(r: C.Region) -> frozenset[bool]:
+        if r.kind == "union":
+            return frozenset().union(*(polarity(m) for m in r.members))
+        return uses.get(r.name, frozenset())
+
+    out = {}
+    for r in spec.regions:
+        ps = polarity(r)
+        out[r.name] = "goal" if ps == {True} else "obstacle" if ps == {False} else "region"
+    return out
 
 
 def same_paths(names, ys, roles) -> dict[int, list[str]]:
@@ -240,31 +283,41 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
     same = same_paths(names, ys, roles)
     legend = _legend_labels(names, roles, labels, same)
     comp = _component_names(spec, out_name, exprs)
+    role_of = region_roles(spec)
+    shown_roles: set[str] = set()
+    notes: list = []  # (annotation, its candidate places) for _place_names
     if len(exprs) >= 2:
         box = _view_box(spec, ys)
-        for k, r in enumerate(_regions_for(spec, out_name, len(exprs))):
+        for r in _regions_for(spec, out_name, len(exprs)):
             if r.kind == "union" and all(any(m.name == s.name for s in spec.regions) for m in r.members):
                 continue  # drawn through its members already
-            _draw_region(ax, r, box, _REGION_COLOURS[k % len(_REGION_COLOURS)])
+            note = _draw_region(ax, r, box, role_of[r.name])
+            if note is not None:
+                notes.append(note)
+            shown_roles.add(role_of[r.name])
         # One-dimensional regions over a plotted component are bands across the picture.
-        for k, r in enumerate(r for r in spec.regions if r.dim == 1 and r.kind == "box" and r.output in comp[:2]):
-            colour = _REGION_COLOURS[(k + 3) % len(_REGION_COLOURS)]
+        for r in (r for r in spec.regions if r.dim == 1 and r.kind == "box" and r.output in comp[:2]):
+            fill = dict(_ROLE_FILL[role_of[r.name]], alpha=0.3, lw=0, zorder=0, gid=f"region:{r.name}")
+            shown_roles.add(role_of[r.name])
             if r.output == comp[0]:
-                ax.axvspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
+                ax.axvspan(r.lo[0], r.hi[0], **fill)
                 ax.annotate(r.name, (r.lo[0], box[1][1]), textcoords="offset points", xytext=(3, -3), ha="left",
                             va="top", fontsize=9, weight="bold", color="#222222")
             else:
-                ax.axhspan(r.lo[0], r.hi[0], color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
+                ax.axhspan(r.lo[0], r.hi[0], **fill)
                 ax.annotate(r.name, (box[0][0], r.hi[0]), textcoords="offset points", xytext=(3, -3), ha="left",
                             va="top", fontsize=9, weight="bold", color="#222222")
+        # A comparison of one plotted component with a constant (v <= 12): a line across the picture.
+        for k, name in enumerate(comp[:2]):
+            notes += _draw_thresholds(ax, spec, exprs[k], name, vertical=k == 0, within=box[k])
         for i in order:
             y, st = ys[i], _style(roles, colours, i)
             ax.plot(y[:, 0], y[:, 1], label=legend[i], gid=f"trace:{names[i]}", **st)
             if roles[i] != "trace":
                 ax.plot(y[:, 0], y[:, 1], "o", ms=2.6 if roles[i] in ("plan", "candidate") else 2.0, color=st["color"],
                         zorder=st["zorder"])
-                ax.plot(y[0, 0], y[0, 1], "s", ms=6, color=st["color"], zorder=7)
-                ax.plot(y[-1, 0], y[-1, 1], "*", ms=9, color=st["color"], zorder=7)
+                ax.plot(y[0, 0], y[0, 1], "s", ms=6, color=st["color"], zorder=7, gid=f"start:{names[i]}")
+                ax.plot(y[-1, 0], y[-1, 1], "*", ms=9, color=st["color"], zorder=7, gid=f"end:{names[i]}")
         if violation is not None:
             for i in (i for i, r in enumerate(roles) if r == "counterexample" and violation < len(ys[i])):
                 ax.plot(ys[i][violation, 0], ys[i][violation, 1], "X", ms=10, color=colours[i], mec="white",
@@ -277,8 +330,8 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         ax.set_ylabel(comp[1])
     else:
         t = np.arange(ys[0].shape[0]) if ys else np.arange(1)
-        _draw_bands(ax, spec, out_name, comp[0])
-        _draw_thresholds(ax, spec, exprs[0])
+        shown_roles |= _draw_bands(ax, spec, out_name, comp[0], role_of)
+        _draw_thresholds(ax, spec, exprs[0], comp[0])
         for i in order:
             st = _style(roles, colours, i)
             ax.plot(t, ys[i][:, 0], marker="o" if roles[i] != "trace" else None, ms=2.5, label=legend[i],
@@ -298,6 +351,7 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         handles, texts = ax.get_legend_handles_labels()
         key = {f"trace:{n}": k for k, n in enumerate(names)}
         pairs = sorted(zip(handles, texts), key=lambda hl: key.get(hl[0].get_gid(), len(names)))
+        pairs += _role_patches(shown_roles)
         leg = ax.legend([h for h, _ in pairs], [t for _, t in pairs], loc="best", fontsize=8, framealpha=0.85)
     if title:
         ax.set_title(title + (f"\n{subtitle}" if subtitle else ""), fontsize=10)
@@ -308,9 +362,11 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         fig.canvas.draw()  # the layout and the legend's place are fixed before step labels are placed
         if leg is not None:
             _freeze_legend(ax, leg, fig.canvas.get_renderer())
+        marks = _marks(ax, [ys[i] if roles[i] != "trace" else None for i in range(len(ys))])
+        _place_names(fig, ax, marks, notes)
         skip = set(same)  # a trace on an earlier one's path: its labels would sit on that one's
         _mark_steps(fig, ax, [ys[i] if i not in skip and roles[i] != "trace" else None for i in range(len(ys))],
-                    names, colours)
+                    names, colours, marks)
     return fig
 
 
@@ -350,20 +406,34 @@ def _interval(r: C.Region) -> tuple[float, float] | None:
     return (lo, hi) if lo <= hi else None
 
 
-def _draw_bands(ax, spec: C.Spec, out_name: str, comp: str) -> None:
-    """The one-dimensional regions over the plotted value as horizontal bands across time, each named."""
+def _draw_bands(ax, spec: C.Spec, out_name: str, comp: str, role_of: dict[str, str]) -> set[str]:
+    """The one-dimensional regions over the plotted value as horizontal bands across time, each named.
+
+    Gives back the roles of the regions drawn (for the legend).
+    """
     regions = [r for r in spec.regions if r.dim == 1 and r.output in (out_name or None, comp, None)]
-    for k, r in enumerate(regions):
-        colour = _REGION_COLOURS[k % len(_REGION_COLOURS)]
+    drawn = set()
+    for r in regions:
+        fill = dict(_ROLE_FILL[role_of[r.name]], alpha=0.3, lw=0, zorder=0, gid=f"region:{r.name}")
         for m in (r.members if r.kind == "union" else (r,)):
             span = _interval(m)
             if span is None:
                 continue
             lo, hi = (float(np.clip(v, -1e300, 1e300)) for v in span)
-            ax.axhspan(lo, hi, color=colour, alpha=0.3, zorder=0, gid=f"region:{r.name}")
+            ax.axhspan(lo, hi, **fill)
+            drawn.add(role_of[r.name])
             if np.isfinite(span[1]):
                 ax.annotate(r.name, (0, hi), xycoords=("axes fraction", "data"), textcoords="offset points",
                             xytext=(3, -2), ha="left", va="top", fontsize=8, weight="bold", color="#222222")
+    return drawn
+
+
+def _role_patches(roles: set[str]) -> list:
+    """Legend entries (handle, text) for the region roles a picture shows, in a fixed order."""
+    from matplotlib.patches import Patch
+
+    return [(Patch(**_ROLE_FILL[r], alpha=0.35, gid=f"role:{r}"), _ROLE_LEGEND[r])
+            for r in ("goal", "obstacle", "region") if r in roles]
 
 
 def thresholds(spec: C.Spec, e: C.Expr) -> list[tuple[float, list[str]]]:
@@ -404,11 +474,31 @@ def thresholds(spec: C.Spec, e: C.Expr) -> list[tuple[float, list[str]]]:
     return sorted(found.items())
 
 
-def _draw_thresholds(ax, spec: C.Spec, e: C.Expr) -> None:
-    for value, texts in thresholds(spec, e):
-        ax.axhline(value, color="#444444", lw=0.9, ls=(0, (4, 3)), zorder=1, gid=f"threshold:{value:g}")
-        ax.annotate(f"{value:g}", (1, value), xycoords=("axes fraction", "data"), textcoords="offset points",
-                    xytext=(-3, 2), ha="right", va="bottom", fontsize=7, color="#444444")
+def _draw_thresholds(ax, spec: C.Spec, e: C.Expr, name: str, vertical: bool = False, within=None) -> list:
+    """A dashed line at each threshold of ``e`` (:func:`thresholds`), named "v = 12" at one of its ends.
+
+    Horizontal (the value on the y axis) unless ``vertical``; only those inside ``within`` (lo, hi) if given.
+    Gives back the names as movable notes (see :func:`_place_names`).
+    """
+    notes: list = []
+    for value, _ in thresholds(spec, e):
+        if within is not None and not within[0] <= value <= within[1]:
+            continue
+        text = f"{name} = {value:g}"
+        line = dict(color="#444444", lw=0.9, ls=(0, (4, 3)), zorder=1, gid=f"threshold:{value:g}")
+        note = dict(textcoords="offset points", fontsize=7, color="#444444", zorder=6, gid=f"name:{text}")
+        if vertical:
+            ax.axvline(value, **line)
+            ends = [((value, 1), (2, -3), "left", "top"), ((value, 0), (2, 3), "left", "bottom")]
+            a = ax.annotate(text, ends[0][0], xycoords=("data", "axes fraction"), xytext=ends[0][1], ha="left",
+                            va="top", rotation=90, **note)
+        else:
+            ax.axhline(value, **line)
+            ends = [((1, value), (-3, 2), "right", "bottom"), ((0, value), (3, 2), "left", "bottom")]
+            a = ax.annotate(text, ends[0][0], xycoords=("axes fraction", "data"), xytext=ends[0][1], ha="right",
+                            va="bottom", **note)
+        notes.append((a, lambda renderer, ends=ends: ends))
+    return notes
 
 
 def _view_box(spec, ys):
@@ -435,26 +525,95 @@ def _freeze_legend(ax, leg, renderer) -> None:
         leg._loc = (x0, y0)
 
 
+def _marks(ax, ys) -> tuple[np.ndarray, np.ndarray]:
+    """What a label must not cover, in display pixels as rows (x, y, radius).
+
+    First the markers of each highlighted trace (``ys[i]``; None: a plain trace): its samples, and
+    its start square and end star, which are larger; then points 2 pixels apart along its line
+    and along each threshold line.
+    """
+    markers, lines = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    for y in ys:
+        if y is None or not len(y):
+            continue
+        pix = ax.transData.transform(y[:, :2])
+        r = np.full((len(pix), 1), 3.0)
+        r[0] = r[-1] = 7.0
+        markers.append(np.hstack([pix, r]))
+        for a, b in zip(pix[:-1], pix[1:]):
+            n = max(int(np.hypot(*(b - a)) // 2.0), 1)
+            t = np.linspace(0.0, 1.0, n + 1)[:, None]
+            lines.append(np.hstack([a + t * (b - a), np.full((n + 1, 1), 1.5)]))
+    box = ax.get_window_extent()
+    for ln in (ln for ln in ax.lines if (ln.get_gid() or "").startswith("threshold:")):
+        (x0, y0), (x1, y1) = ln.get_transform().transform(np.column_stack([ln.get_xdata(), ln.get_ydata()])[[0, -1]])
+        n = max(int(max(box.width, box.height) // 2.0), 1)
+        t = np.linspace(0.0, 1.0, n + 1)
+        lines.append(np.column_stack([x0 + t * (x1 - x0), y0 + t * (y1 - y0), np.full(n + 1, 1.5)]))
+    return np.vstack(markers), np.vstack(lines)
+
+
+def _covers(bb, pts: np.ndarray) -> int:
+    """How many of ``pts`` (rows x, y, radius) the display box ``bb`` comes within their radius of."""
+    if not len(pts):
+        return 0
+    x, y, r = pts[:, 0], pts[:, 1], pts[:, 2]
+    return int(np.count_nonzero((x >= bb.x0 - r) & (x <= bb.x1 + r) & (y >= bb.y0 - r) & (y <= bb.y1 + r)))
+
+
+def _place_names(fig, ax, marks, notes) -> None:
+    """Put each note (a region's name, a threshold's) where it covers the fewest markers, then lines.
+
+    ``notes``: (annotation, places) with ``places(renderer)`` its candidate (xy, offset, ha, va),
+    preferred first; a note covering an earlier one or the legend is placed elsewhere if it can be.
+    """
+    renderer = fig.canvas.get_renderer()
+    markers, lines = marks
+    placed = [] if ax.get_legend() is None else [ax.get_legend().get_window_extent(renderer).padded(2)]
+    for a, places in notes:
+        best = None
+        for k, (xy, off, ha, va) in enumerate(places(renderer)):
+            a.xy, a.xyann = xy, off
+            a.set_horizontalalignment(ha)
+            a.set_verticalalignment(va)
+            bb = a.get_window_extent(renderer)
+            score = (sum(bb.overlaps(o) for o in placed), _covers(bb, markers), _covers(bb, lines), k)
+            if best is None or score < best[0]:
+                best = (score, xy, off, ha, va)
+            if score[:3] == (0, 0, 0):
+                break
+        _, a.xy, a.xyann, ha, va = best
+        a.set_horizontalalignment(ha)
+        a.set_verticalalignment(va)
+        placed.append(a.get_window_extent(renderer).padded(1))
+
+
 # Where a step label may sit around its point (offset points, then alignment), nearest first.
 _SLOTS = [((4, 4), "left", "bottom"), ((4, -4), "left", "top"), ((-4, 4), "right", "bottom"),
           ((-4, -4), "right", "top"), ((0, 6), "center", "bottom"), ((0, -6), "center", "top"),
           ((7, 0), "left", "center"), ((-7, 0), "right", "center")]
 _SLOTS += [((2 * dx, 2 * dy), ha, va) for (dx, dy), ha, va in _SLOTS]
 _STEP = 5  # every fifth step is labelled
+_SHARED = "#222222"  # a step label shared by traces that are at those steps on one spot
 
 
-def _mark_steps(fig, ax, ys, names, colours) -> None:
+def _mark_steps(fig, ax, ys, names, colours, marks) -> None:
     """Label every fifth step of each highlighted trace (``ys[i]`` None: no labels), no two labels overlapping.
 
-    Steps of one trace that fall on the same spot share one label ("5, 10"); each label takes the
-    first free place around its point that stays inside the axes and clear of the legend, the
-    region names and every label placed before; a label with no free place is left out.
+    Steps of one trace that fall on the same spot share one label ("5, 10"), and traces at the
+    same steps on the same spot (a common start) share one, in dark grey. Each label takes the
+    first place around its point that stays inside the axes, clear of the legend, the region
+    names and every label placed before, and clear of the traces' markers and lines; failing
+    that, one that covers a line but no marker; failing that, any place clear of text; a label
+    with no such place is left out.
     """
     renderer = fig.canvas.get_renderer()
     inside = ax.get_window_extent(renderer)
     taken = [t.get_window_extent(renderer).padded(1) for t in ax.texts]
     if ax.get_legend() is not None:
         taken.append(ax.get_legend().get_window_extent(renderer).padded(2))
+    markers, lines = marks
+    labels: list[tuple[list[int], list[int], np.ndarray]] = []  # (traces, steps, point in data)
     for i, y in enumerate(ys):
         if y is None:
             continue
@@ -467,16 +626,39 @@ def _mark_steps(fig, ax, ys, names, colours) -> None:
             else:
                 g.append(k)
         for g in groups:
-            text = ", ".join(map(str, g))
+            twin = next((lab for lab in labels if lab[1] == g and i not in lab[0]
+                         and np.hypot(*(ax.transData.transform(lab[2]) - pix[g[0]])) < 4.0), None)
+            if twin is not None:
+                twin[0].append(i)
+            else:
+                labels.append(([i], g, y[g[0], :2]))
+    for owners, steps, point in labels:
+        text = ", ".join(map(str, steps))
+        colour = colours[owners[0]] if len(owners) == 1 else _SHARED
+        gid = "step:" + "+".join(names[i] for i in owners)
+        a = ax.annotate(text, point, textcoords="offset points", xytext=_SLOTS[0][0], ha=_SLOTS[0][1],
+                        va=_SLOTS[0][2], fontsize=6.5, color=colour, zorder=8, gid=gid)
+        found = None
+        for strict in (2, 1, 0):  # clear of markers and lines; of markers; of text only
             for off, ha, va in _SLOTS:
-                a = ax.annotate(text, y[g[0], :2], textcoords="offset points", xytext=off, ha=ha, va=va,
-                                fontsize=6.5, color=colours[i], zorder=8, gid=f"step:{names[i]}")
+                a.xyann = off
+                a.set_horizontalalignment(ha)
+                a.set_verticalalignment(va)
                 bb = a.get_window_extent(renderer)
-                if (bb.x0 >= inside.x0 and bb.x1 <= inside.x1 and bb.y0 >= inside.y0 and bb.y1 <= inside.y1
-                        and not any(bb.overlaps(o) for o in taken)):
-                    taken.append(bb.padded(1))
-                    break
-                a.remove()
+                if not (bb.x0 >= inside.x0 and bb.x1 <= inside.x1 and bb.y0 >= inside.y0 and bb.y1 <= inside.y1):
+                    continue
+                if any(bb.overlaps(o) for o in taken):
+                    continue
+                if strict >= 1 and _covers(bb, markers) or strict == 2 and _covers(bb, lines):
+                    continue
+                found = bb
+                break
+            if found is not None:
+                break
+        if found is None:
+            a.remove()
+        else:
+            taken.append(found.padded(1))
 
 
 def _component_names(spec, out_name, exprs):

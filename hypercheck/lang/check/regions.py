@@ -107,7 +107,7 @@ def region_atom(vec: tuple[C.Expr, ...], region: C.Region, subj: str) -> C.Formu
             rows = []
             for y, lo, hi in zip(vec, region.lo, region.hi):
                 rows += [C.Binary("-", y, C.Const(lo)), C.Binary("-", C.Const(hi), y)]
-            return C.Atom(C.AtomKind.REGION, tuple(rows), False, label)
+            return C.Atom(C.AtomKind.REGION, tuple(rows), False, label, region=region.name)
         case "polytope":
             rows = []
             for a, b in zip(region.A, region.b):
@@ -119,7 +119,7 @@ def region_atom(vec: tuple[C.Expr, ...], region: C.Region, subj: str) -> C.Formu
                     ay = term if ay is None else C.Binary("+", ay, term)
                 assert ay is not None  # a polytope's row has a non-zero coefficient (_unit_row)
                 rows.append(C.Binary("-", C.Const(b), ay))
-            return C.Atom(C.AtomKind.REGION, tuple(rows), False, label)
+            return C.Atom(C.AtomKind.REGION, tuple(rows), False, label, region=region.name)
         case "union":
             return C.Or(tuple(region_atom(vec, m, subj) for m in region.members))
     raise TypeError(region.kind)
