@@ -65,14 +65,16 @@ def test_splitting_abs_keeps_robustness_and_truth_exactly(f, seed):
     assert np.array_equal(satisfaction(g, sig), satisfaction(f, sig))
 
 
-SPEC = """system pair
+PAIR = """system pair
   state x in [0, 10], y in [0, 10]
   input u in [-1, 1], v in [-1, 1]
   next x = x + u
   next y = y + v
-  init x = 0, y = 5
+  init x = 0, y = {y0}
 end
-horizon 8
+"""
+
+SPEC = PAIR.format(y0=5) + """horizon 8
 param d = 1
 {defs}
 formula exists a. F[2, 8] close(a) & G[0, 8] apart(a)
@@ -157,14 +159,7 @@ def test_abs_in_sums_and_nested_is_encoded_exactly(pw, larger):
     assert sign * f(x, y) >= rho - 1e-5 * (1 + abs(rho))  # and no margin is claimed that the point lacks
 
 
-L1 = """system pair
-  state x in [0, 10], y in [0, 10]
-  input u in [-1, 1], v in [-1, 1]
-  next x = x + u
-  next y = y + v
-  init x = 0, y = 0
-end
-horizon 10
+L1 = PAIR.format(y0=0) + """horizon 10
 formula exists a. F[0, 10] ({goal}) & G[0, 10] ({avoid})
 minimize effort(a, 1)
 """

@@ -177,17 +177,7 @@ def test_an_identical_trace_is_named_as_on_the_same_path(figures):
 
 # ------------------------------------------------------------------ regions by role, names, companions
 
-ROLES = """
-system plane
-  state px in [0, 10], py in [0, 10]
-  input vx in [-1, 1], vy in [-1, 1]
-  next px = px + vx
-  next py = py + vy
-  init px = 0, py = 0
-  output pos = (px, py)
-end
-horizon 20
-"""
+ROLES = PLANE[:PLANE.index("region GOAL")]  # the plane without its region and formula
 
 
 def _fills(ax) -> dict[str, tuple]:
