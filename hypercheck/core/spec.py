@@ -25,6 +25,10 @@ class InputDecl:
 
     ``real``: the whole interval; ``int``: the integers in it; ``set``: exactly
     ``values`` (sorted, and ``lo``/``hi`` are their min and max).
+
+    A *disturbance* is an input column too (simulations, trace files and universal
+    traces treat it as one), but the plan does not choose it: a plan must hold for every
+    value nature picks (``docs/language.md``, disturbances).
     """
 
     name: str
@@ -32,6 +36,7 @@ class InputDecl:
     hi: float
     domain: Literal["real", "int", "set"] = "real"
     values: tuple[float, ...] = ()
+    disturbance: bool = False  # declared with 'disturbance': nature picks it, not the plan
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +97,16 @@ class System:
     @property
     def input_names(self) -> tuple[str, ...]:
         return tuple(u.name for u in self.inputs)
+
+    @property
+    def controls(self) -> tuple[int, ...]:
+        """The input columns a plan chooses (every input that is not a disturbance)."""
+        return tuple(k for k, u in enumerate(self.inputs) if not u.disturbance)
+
+    @property
+    def disturbances(self) -> tuple[int, ...]:
+        """The input columns nature picks (declared with ``disturbance``)."""
+        return tuple(k for k, u in enumerate(self.inputs) if u.disturbance)
 
 
 class QuantifierKind(Enum):

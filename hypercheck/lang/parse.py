@@ -75,6 +75,9 @@ class _ToAst(Transformer):
     def input_decl(self, meta, ch):
         return A.InputDecl(tuple(ch), span=_sp(meta))
 
+    def disturbance_decl(self, meta, ch):
+        return A.InputDecl(tuple(ch), span=_sp(meta), disturbance=True)
+
     def input_real(self, meta, ch):
         return A.InputItem(_name(ch[0]), "real", ch[1], span=_sp(meta))
 

@@ -144,7 +144,7 @@ def _system_item(it) -> str:
     match it:
         case A.StateDecl(items):
             return "state " + ", ".join(f"{s.name.id} in {interval_text(s.interval)}" for s in items)
-        case A.InputDecl(items):
+        case A.InputDecl(items=items, disturbance=disturbance):
             parts = []
             for u in items:
                 if u.domain == "real":
@@ -155,7 +155,7 @@ def _system_item(it) -> str:
                     parts.append(f"{u.name.id} in int {interval_text(u.interval)}")
                 else:
                     parts.append(f"{u.name.id} in {{{', '.join(expr_text(v) for v in u.values)}}}")
-            return "input " + ", ".join(parts)
+            return ("disturbance " if disturbance else "input ") + ", ".join(parts)
         case A.ParamDecl(items):
             return "param " + ", ".join(f"{p.name.id} = {expr_text(p.value)}" for p in items)
         case A.Update(name, value, cont):

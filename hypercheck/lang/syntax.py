@@ -261,8 +261,11 @@ class StateDecl:
 
 @dataclass(frozen=True, slots=True)
 class InputDecl:
+    """``input ...`` or, with ``disturbance``, ``disturbance ...`` (values nature picks)."""
+
     items: tuple[InputItem, ...]
     span: Span | None = _span()
+    disturbance: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -220,8 +220,22 @@ def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
         ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
         *((("linearised by", _linearised_by(outcome)),) if outcome.linearised_by else ()),
         ("prefix", prefix_text(spec.prefix)),
+        *((("disturbances", _disturbed(outcome)),) if outcome.disturbed is not None else ()),
         ("horizon", str(spec.horizon)),
     ]
+
+
+def _disturbed(outcome: SynthOutcome | VerifyOutcome) -> str:
+    """Whose disturbances nature picks, what the plan's shown run has, and the scenarios it was re-solved against."""
+    d = outcome.disturbed
+    assert d is not None  # only asked of outcomes with disturbances
+    name = outcome.spec.prefix[0].name
+    nominal = ", ".join(f"{n} = {v:g}" for n, v in zip(d.disturbances, d.nominal))
+    text = (f"{', '.join(d.disturbances)} of {name}: nature picks them after {name}'s inputs; {name} is shown"
+            f" with {nominal}")
+    if d.scenarios:
+        text += f"; re-solved against {d.scenarios} disturbance sequence(s)"
+    return escape(text)
 
 
 LINEARISED_BY_SHOWN = 3  # the updates and predicates named in the report; the JSON lists them all
@@ -250,7 +264,12 @@ def _notes_and_rounds(outcome: SynthOutcome | VerifyOutcome, console: Console) -
 def _robustness_row(outcome: SynthOutcome) -> str:
     """The plan's robustness, labelled for what it is."""
     text = f"{_fmt(outcome.robustness)} (true dynamics, monitor"
-    if outcome.robustness_of == "samples":
+    if outcome.disturbed is not None:
+        text += ", in the nominal run shown" + (" with the universal traces shown" if len(outcome.spec.prefix) > 1
+                                                 else "")
+        if outcome.robustness_floor is not None:
+            text += f"; at least {_fmt(outcome.robustness_floor)} under every disturbance (proved)"
+    elif outcome.robustness_of == "samples":
         text += ", against the universal traces shown only"
         if outcome.robustness_floor is not None:
             text += f"; at least {_fmt(outcome.robustness_floor)} against every one (proved)"

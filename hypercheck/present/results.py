@@ -83,6 +83,9 @@ def _solver_fields(out) -> dict:
         "linearised": out.linearised,
         "linearised_by": [{"line": p.span.line if p.span else None, "column": p.span.column if p.span else None,
                            "what": p.what} for p in out.linearised_by],
+        "disturbed": (None if out.disturbed is None else
+                      {"disturbances": list(out.disturbed.disturbances), "scenarios": out.disturbed.scenarios,
+                       "nominal": list(out.disturbed.nominal)}),
         "milp": _milp(out),
         "solves": [_solve(r) for r in out.solves],
         "iterations": [_round(it) for it in out.rounds],

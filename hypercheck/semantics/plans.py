@@ -32,11 +32,12 @@ class Judgement:
 
 def judge(system: C.System, body: C.Formula, objective: C.Objective | None, traces: Iterable[Trace],
           copies: Iterable[list[np.ndarray]], by_position: dict[int, Trace],
-          known: dict[int, np.ndarray]) -> Judgement:
+          known: dict[int, np.ndarray], unbounded=()) -> Judgement:
     """A plan's true ``traces`` judged on ``body``, once per copy (the states of each prefix position in it).
 
     The robustness is the least over the copies; the plan satisfies the body only if every
-    copy holds and its traces are traces of the system. The objective is read on the
+    copy holds and its traces are traces of the system (those of ``unbounded``, runs of it:
+    :func:`~.traces.are_traces`). The objective is read on the
     first copy's positions: ``by_position`` (the plan's traces) and ``known`` (fixed states).
     """
     rob, sat = np.inf, True
@@ -46,7 +47,7 @@ def judge(system: C.System, body: C.Formula, objective: C.Objective | None, trac
         r = float(monitor_robustness(body, [s[None] for s in sigs])[0, 0])
         b = bool(monitor_satisfaction(body, [s[None] for s in sigs])[0, 0])
         rob, sat = min(rob, r), sat and b
-    sat = sat and are_traces(system, list(traces)) and not np.isnan(rob)
+    sat = sat and are_traces(system, list(traces), unbounded) and not np.isnan(rob)
     return Judgement(rob, sat, objective_value(objective, by_position, rob, known))
 
 

@@ -170,6 +170,18 @@ def is_trace(system: System, trace: Trace) -> bool:
     return not any(mask.any() for _, _, mask in input_problems(system, trace.inputs))
 
 
-def are_traces(system: System, traces) -> bool:
-    """True iff every one of ``traces`` is a trace of the system."""
-    return all(is_trace(system, t) for t in traces)
+def are_traces(system: System, traces, unbounded=()) -> bool:
+    """True iff every one of ``traces`` is a trace of the system.
+
+    ``unbounded``: indices of traces that need only be runs of it (a start in the initial set,
+    inputs in their domains) whatever their states: a robust plan's run under a disturbance
+    that may leave the state bounds, which is a counterexample in its own right.
+    """
+    return all(is_run(system, t) if k in unbounded else is_trace(system, t) for k, t in enumerate(traces))
+
+
+def is_run(system: System, trace: Trace) -> bool:
+    """True iff ``trace`` starts in the initial set and its inputs are in their domains (states unchecked)."""
+    if outside_initial_set(system, trace.x0).any():
+        return False
+    return not any(mask.any() for _, _, mask in input_problems(system, trace.inputs))

@@ -25,6 +25,7 @@ Every answer records whether it is exact, and why not when it is not.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -32,7 +33,11 @@ import numpy as np
 
 from .. import core as C
 from .. import tolerances
-from ..semantics.traces import Trace
+from ..core.expr import linear_form
+from ..core.walk import atoms
+from ..semantics.simulate import discrete_affine_model
+from ..semantics.traces import TOLERANCE as TRACE_TOLERANCE, Trace
+from .strategies.exact import integer_states
 from . import backends
 from .backends import SolverBackend
 from .falsify import first_counterexample
@@ -40,11 +45,15 @@ from .limits import Limits
 from .answer import Answer, SolveRecord
 from .plan import Carry, is_nonlinear, nonlinear_parts
 from .portfolio import solve_instances
-from .problem import Decision, Fixed, Instance, Problem
+from .problem import Decision, Fixed, Instance, Pin, Problem, Share
 from .progress import Event, emit
 from .verdict import CheckSource, Truth
 
 MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
+STAY_SLACK = 2.0 ** -24  # how far a robust plan's real-valued run may pass a state bound (Cegis._stays)
+assert STAY_SLACK < TRACE_TOLERANCE
+_TUBE_NOT_OPTIMAL = ("not proved optimal: this robust plan was found with a margin that covers every disturbance"
+                     " (a restriction); a cheaper robust plan may exist")
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
 
 
@@ -62,9 +71,25 @@ class Tied:
     position: int
 
 
+@dataclass(frozen=True, eq=False)
+class Driven:
+    """In an instance description: the plan's own run under the disturbance sequence ``w`` nature picked.
+
+    The decision trace of ``position`` (its controls and its start), with its disturbance
+    columns ``w`` ``(N, number of disturbances)``: one scenario of a robust plan.
+    """
+
+    position: int
+    w: np.ndarray
+
+
+PLAN = 0  # the plan's position: nature picks its disturbances after its inputs (docs/language.md)
+
+
 def _resolve(instance: dict, traces: dict[int, Trace]) -> dict[int, Trace]:
-    """An instance description's concrete traces, its ties read from ``traces`` (a candidate's)."""
-    return {q: traces[v.position] if isinstance(v, Tied) else v for q, v in instance.items()}
+    """An instance description's concrete traces, its ties read from ``traces`` (a candidate's); no scenarios."""
+    return {q: traces[v.position] if isinstance(v, Tied) else v for q, v in instance.items()
+            if not isinstance(v, Driven)}
 
 
 def _generalise(cex: dict[int, Trace], candidate: dict[int, Trace]) -> dict[int, Trace | Tied]:
@@ -80,6 +105,13 @@ def _generalise(cex: dict[int, Trace], candidate: dict[int, Trace]) -> dict[int,
 class Block:
     kind: C.QuantifierKind
     positions: tuple[int, ...]
+
+
+def _nominal(u: C.InputDecl) -> float:
+    """A disturbance's nominal value: 0 when it is allowed, else the allowed value nearest to 0."""
+    if u.domain == "set":
+        return min(u.values, key=lambda v: (abs(v), v))
+    return min(max(0.0, u.lo), u.hi)  # an integer disturbance's bounds are integers
 
 
 def blocks_of(prefix: tuple[C.Quantifier, ...]) -> list[Block]:
@@ -131,6 +163,13 @@ class Cegis:
         # Finite input spaces have finitely many counterexamples (none repeats), so the loop ends
         # with an exact answer; the cap only guards against the unexpected.
         self.finite = all(u.domain in ("int", "set") for u in spec.system.inputs) and spec.system.init.is_point
+        # Disturbances of an exists-prefixed spec: the plan's are nature's, picked after its inputs
+        # (a universal block of their own); every other trace's go with its inputs, as its quantifier says.
+        sysm = spec.system
+        self.nature = sysm.disturbances if spec.prefix[0].kind is C.QuantifierKind.EXISTS else ()
+        self.controls = sysm.controls
+        self.nominal = np.array([_nominal(sysm.inputs[k]) for k in self.nature])
+        self.scenarios = 0  # disturbance sequences the last robust plan was re-solved against
         self.max_iterations = 100_000 if self.finite else limits.max_iterations
         self.rounds: list[Round] = []
         self.solves: list[SolveRecord] = []
@@ -140,19 +179,37 @@ class Cegis:
     # ------------------------------------------------------------ building blocks
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
-               carry: Carry | None = None, restriction: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
+               carry: Carry | None = None, restriction: bool = False,
+               pins: dict[int, Trace] | None = None) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
-        trace for that instance) or to :class:`Tied` (the decision trace of a position in
-        ``free``); positions in ``free`` are shared decisions.
+        trace for that instance), to :class:`Tied` (the decision trace of a position in
+        ``free``) or to :class:`Driven` (a fresh decision trace with the controls and start of
+        a position in ``free`` and a disturbance sequence of its own); positions in ``free``
+        are shared decisions. ``pins``: free positions whose controls and start are a given
+        trace's (nature's search for a disturbance that breaks a candidate plan). The plan's
+        own decision trace, when free and not pinned, has the nominal disturbance.
         """
         n_dec = len(free)
         insts = []
+        pins = pins or {}
+        pin_list: list[Pin] = []
+        shares: list[Share] = []
+        for q, t in pins.items():
+            pin_list.append(Pin(free.index(q), self.controls, t.inputs[:, list(self.controls)], t.states[0]))
+        if self.nature and PLAN in free and PLAN not in pins:
+            pin_list.append(Pin(free.index(PLAN), self.nature, self._nominal_w()))
         for inst in instances:
             src: list[Decision | Fixed] = []
             for q in range(len(self.spec.prefix)):
-                if q in free:
+                if isinstance(inst.get(q), Driven):
+                    drv = inst[q]
+                    shares.append(Share(n_dec, free.index(drv.position), self.controls))
+                    pin_list.append(Pin(n_dec, self.nature, drv.w))
+                    src.append(Decision(n_dec))
+                    n_dec += 1
+                elif q in free:
                     src.append(Decision(free.index(q)))
                 elif inst.get(q) == COPY:
                     src.append(Decision(n_dec))
@@ -168,13 +225,89 @@ class Cegis:
         # counterexamples so far) keep the full margin.
         cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
         problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
-                          restriction=restriction,
-                          prove_first=prove_first)
+                          restriction=restriction, prove_first=prove_first, pins=tuple(pin_list),
+                          shares=tuple(shares), unbounded=tuple(free.index(q) for q in pins))
         out = solve_instances(problem, self.limits, self.backend, start=start, carry=carry)
         self.solves.extend(out.solves)
         if out.refinements is not None and out.truth is Truth.UNSAT:
             self.relaxation_proofs.append(out.refinements)
         return out, tuple(insts)
+
+    def _robust_blocks(self, blocks: list[Block]) -> tuple[list[Block], list[Block]]:
+        """``[E plan]`` and the blocks its check decides: nature's pick of the plan's disturbance, then the rest.
+
+        The plan's own position is universal in the check (its controls and start pinned, its
+        disturbance free), in one block with the next universal block when the plan is alone
+        in the first block; the other traces of the first block come after it, in order.
+        """
+        E, A = C.QuantifierKind.EXISTS, C.QuantifierKind.FORALL
+        with_plan = tuple(q for q in blocks[0].positions if q != PLAN)
+        tail = blocks[1:]
+        if with_plan:
+            check = [Block(A, (PLAN,)), Block(E, with_plan)] + tail
+        elif tail:
+            check = [Block(A, (PLAN,) + tail[0].positions)] + tail[1:]
+        else:
+            check = [Block(A, (PLAN,))]
+        return [Block(E, (PLAN,))], check
+
+    def _tube(self, body: C.Formula) -> float | None:
+        """How far any disturbance can move a row of ``body`` or a state bound on the plan's trace (None: not known).
+
+        For affine dynamics the plan's deviation from its nominal run at step t is
+        ``sum_k A^(t-1-k) E (w_k - nominal)``, at most ``sum_j |A^j E| r`` per state (``E`` the
+        disturbance columns of ``B``, ``r`` the largest deviation each disturbance allows); a row
+        ``sum_i c_i x_i + c`` of the plan's states moves by at most ``sum_i |c_i| dev_i``. The
+        monitor's robustness is 1-Lipschitz in the rows, so a nominal run with a margin above the
+        largest such move satisfies the body and keeps the bounds under every disturbance. None for
+        nonlinear dynamics or rows that are not affine.
+        """
+        sysm = self.spec.system
+        model = discrete_affine_model(sysm)
+        if model is None:
+            return None
+        A, B, _ = model
+        E = B[:, list(self.nature)]
+        r = np.array([max(sysm.inputs[k].hi - v, v - sysm.inputs[k].lo) for k, v in zip(self.nature, self.nominal)])
+        S, P = np.zeros_like(E), E.copy()
+        for _ in range(self.spec.horizon):
+            S, P = S + np.abs(P), A @ P
+        dev = S @ r  # the largest deviation of each state, over the horizon (the sums only grow)
+        worst = float(dev.max(initial=0.0))  # a state bound's row
+        for a in atoms(body):
+            for row in a.rows:
+                lf = linear_form(row)
+                if lf is None:
+                    return None
+                move = sum(abs(c) * dev[v.index] for v, c in lf[0].items() if v.trace == PLAN and v.kind == "x")
+                worst = max(worst, float(move))
+        return worst if np.isfinite(worst) else None
+
+    def _stays(self, q: int) -> C.Formula:
+        """``G[0, N]`` trace ``q`` within every finite state bound: what a robust plan keeps, whatever nature does.
+
+        Real-valued states may pass a bound by :data:`STAY_SLACK`, above the solvers' feasibility
+        tolerance (a scenario the MILP keeps at a bound is not refuted again by that bound) and
+        below a trace's (``traces.TOLERANCE``: a run that leaves by more is no trace). Integer
+        states leave a bound by 1 or not at all, so their rows are exact (and on the lattice).
+        """
+        rows = []
+        slack = 0.0 if integer_states(self.spec.system) else STAY_SLACK
+        for i, s in enumerate(self.spec.system.states):
+            x = C.Var("x", i, q)
+            if np.isfinite(s.lo):
+                rows.append(C.Binary("-", x, C.Const(s.lo - slack)))
+            if np.isfinite(s.hi):
+                rows.append(C.Binary("-", C.Const(s.hi + slack), x))
+        if not rows:
+            return C.BoolConst(True)
+        name = self.spec.prefix[q].name
+        inside = C.Atom(C.AtomKind.COMPARE, tuple(rows), False, f"{name} within its state bounds")
+        return C.Always(0, self.spec.horizon, inside)
+
+    def _nominal_w(self) -> np.ndarray:
+        """The nominal disturbance sequence ``(N, number of disturbances)`` (see :func:`_nominal`)."""
+        return np.broadcast_to(self.nominal, (self.spec.horizon, len(self.nature))).copy()
 
     @staticmethod
     def _carry(solved: tuple[Answer, tuple[Instance, ...]]) -> Carry | None:
@@ -214,15 +347,38 @@ class Cegis:
 
     # ------------------------------------------------------------ exists
     def exists(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
-               objective: C.Objective | None = None, min_robustness: float = 0.0, restriction: bool = False) -> Answer:
+               objective: C.Objective | None = None, min_robustness: float = 0.0, restriction: bool = False,
+               pins: dict[int, Trace] | None = None) -> Answer:
         """Decide ``E blocks[0] . blocks[1:] . body`` with ``fixed`` traces for earlier positions.
 
-        ``objective`` and ``min_robustness`` (synth's) apply to the plans of ``blocks[0]``.
+        ``objective`` and ``min_robustness`` (synth's) apply to the plans of ``blocks[0]``;
+        ``pins``: positions of ``blocks[0]`` whose controls and start are given (see ``_solve``).
+        With disturbances, the top level plans robustly: the plan's inputs first, then
+        nature's disturbance of the plan (a universal block with the next one), then the
+        rest of the prefix in order (:meth:`_robust_blocks`).
         """
+        pins = pins or {}
+        check_blocks, check_pins = blocks[1:], {}
+        robust = bool(self.nature) and level == 0 and PLAN in blocks[0].positions and PLAN not in pins
+        if robust and not restriction:
+            tube = self._tube(body)
+            if tube is not None and tube > min_robustness:
+                # A first try on a restriction: a nominal plan whose margin (with the state bounds)
+                # exceeds what any disturbance can move a row (``_tube``) holds under every one, so
+                # nature's check usually refutes nothing; only its plans count.
+                tight = self.exists(blocks, fixed, C.And((body, self._stays(PLAN))), level, objective, tube,
+                                    restriction=True, pins=pins)
+                if tight.truth is Truth.SAT:
+                    return dataclasses.replace(tight, optimal=False, gap=None, not_optimal=_TUBE_NOT_OPTIMAL
+                                               if objective is not None else "")
+                if self.limits.stop_reason() is not None:
+                    return tight
+        if robust:
+            blocks, check_blocks = self._robust_blocks(blocks)
         b0 = list(blocks[0].positions)
-        if len(blocks) == 1:
+        if len(blocks) == 1 and not robust:
             solved = self._solve(body, b0, [dict(fixed)], objective, min_robustness=min_robustness,
-                                 restriction=restriction)
+                                 restriction=restriction, pins=pins)
             out = solved[0]
             if out.truth is Truth.SAT:
                 return Answer(truth=Truth.SAT, exact=True, traces=self._traces(solved, b0), optimal=out.optimal,
@@ -234,12 +390,14 @@ class Cegis:
             if out.judged is None:
                 return Answer(truth=Truth.UNKNOWN, exact=False, reasons=out.reasons)
             return Answer(truth=Truth.UNKNOWN, exact=False, traces=self._traces(solved, b0), reasons=out.reasons)
-        b1 = list(blocks[1].positions)
-        later = [q for b in blocks[2:] for q in b.positions]
+        b1 = list(check_blocks[0].positions)
+        later = [q for b in check_blocks[1:] for q in b.positions]
         t0 = time.perf_counter()
-        # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula).
-        solved = self._solve(body, b0 + b1 + later, [dict(fixed)], objective, min_robustness=min_robustness,
-                             restriction=restriction)
+        # Line 1 of Algorithm 2: every quantifier relaxed to 'exists' (implied by the formula);
+        # nature's part of the plan relaxed to its nominal disturbance.
+        others = [q for q in b1 if q not in b0]
+        solved = self._solve(body, b0 + others + later, [dict(fixed)], objective, min_robustness=min_robustness,
+                             restriction=restriction, pins=pins)
         first = solved[0]
         # A boundary candidate (best robustness 0, not decided) still asks the right question
         # of the universal traces: if none refutes it, it is a witness; if they do, their
@@ -252,8 +410,14 @@ class Cegis:
                 return Answer(truth=Truth.UNSAT, exact=first.exact, reasons=() if first.exact else first.reasons)
             return Answer(truth=Truth.UNKNOWN, exact=False, reasons=first.reasons)
         candidate = self._traces(solved, b0)
-        companions = self._traces(solved, b1 + later)
-        domain: list[dict[int, Trace | Tied]] = [{q: companions[q] for q in b1}]
+        companions = self._traces(solved, others + later)
+        domain: list[dict[int, Trace | Tied | Driven]] = [{q: companions[q] for q in others}]
+        if robust:  # the nominal scenario first: the plan as it runs without disturbance
+            domain[0][PLAN] = Driven(PLAN, self._nominal_w())
+            check_pins = {PLAN: candidate[PLAN]}
+        # The instance whose companions are reported: a robust plan is shown in its nominal
+        # scenario (the first), an alternation with the last counterexample's.
+        shown = 0 if robust else None
         exact = True
         reasons: tuple[str, ...] = ()
         assert first.judged is not None  # a plan, or a boundary that goes on, carries its candidate
@@ -272,7 +436,9 @@ class Cegis:
             if stop is not None:
                 return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate, reasons=reasons + (stop,))
             t0 = time.perf_counter()
-            check = self.forall(blocks[1:], {**fixed, **candidate}, body, level + 1)
+            given = {q: t for q, t in candidate.items() if q not in check_pins}
+            check = self.forall(check_blocks, {**fixed, **given}, body, level + 1,
+                                pins={q: candidate[q] for q in check_pins})
             if check.truth is Truth.UNKNOWN:
                 self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
                                    counterexample_robustness=None, source=CheckSource.NONE,
@@ -286,27 +452,31 @@ class Cegis:
                                    counterexample_robustness=None, source=check.source,
                                    seconds=time.perf_counter() - t0,
                                    note="no counterexample" + ("" if check.exact else " found (not proved)")))
+                self.scenarios = len(domain) if robust else 0
                 return Answer(truth=Truth.SAT, exact=exact, traces={**candidate, **companions}, reasons=reasons,
                               optimal=exact and optimal, gap=gap if exact else None, not_optimal=not_optimal)
             cex = {q: check.traces[q] for q in b1}
+            # The plan's run in a counterexample stands for nature's disturbance sequence alone.
+            scenario = {q: Driven(q, cex.pop(q).inputs[:, list(self.nature)]) for q in check_pins}
             self._record(Round(level=level, round=rnd, candidate_robustness=cand_rob,
                                counterexample_robustness=check.robustness, source=check.source,
                                seconds=time.perf_counter() - t0))
-            if any(all(cex[q].same_as(c[q]) for q in b1) for c in (_resolve(u, candidate) for u in domain)):
+            if any(all(cex[q].same_as(c[q]) for q in others)
+                   and all(np.array_equal(scenario[q].w, u[q].w) for q in scenario)
+                   for u, c in ((u, _resolve(u, candidate)) for u in domain)):
                 # With more than one alternation after this block the relaxed re-solve cannot
                 # exclude a counterexample it has seen: stop rather than loop.
                 return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate,
                               reasons=("a counterexample repeated: the candidate solve relaxes the quantifiers"
                                        " after the next block, so it cannot exclude it",))
             # A counterexample that copies the candidate stands for every candidate (Tied).
-            domain.append(_generalise(cex, candidate))
+            domain.append({**_generalise(cex, candidate), **scenario})
             # Re-solve: one copy of the body per counterexample, later traces copied per instance.
             instances = [{**fixed, **u, **{q: COPY for q in later}} for u in domain]
             # From the second re-solve on, the last one's instances are this one's first ones.
             carry = self._carry(solved) if rnd > 1 else None
             solved = self._solve(body, b0, instances, objective, robust=True, min_robustness=min_robustness,
-                                 restriction=restriction,
-                                 carry=carry)
+                                 restriction=restriction, carry=carry, pins=pins)
             nxt = solved[0]
             if nxt.truth is Truth.UNSAT:
                 return Answer(truth=Truth.UNSAT, exact=exact and nxt.exact,
@@ -314,7 +484,8 @@ class Cegis:
             if nxt.truth is not Truth.SAT and not _goes_on(nxt):
                 return Answer(truth=Truth.UNKNOWN, exact=False, traces=candidate, reasons=reasons + nxt.reasons)
             candidate = self._traces(solved, b0)
-            companions = {**_resolve(domain[-1], candidate), **self._traces(solved, later, instance=len(domain) - 1)}
+            k = len(domain) - 1 if shown is None else shown
+            companions = {**_resolve(domain[k], candidate), **self._traces(solved, later, instance=k)}
             assert nxt.judged is not None  # a plan, or a boundary that goes on, carries its candidate
             cand_rob = nxt.judged.robustness
             optimal = nxt.optimal and by_cost
@@ -324,11 +495,19 @@ class Cegis:
                                " (option max_iterations)",))
 
     # ------------------------------------------------------------ forall
-    def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0) -> Answer:
-        """Decide ``A blocks[0] . blocks[1:] . body``; when false, ``traces`` is a counterexample."""
+    def forall(self, blocks: list[Block], fixed: dict[int, Trace], body: C.Formula, level: int = 0,
+               pins: dict[int, Trace] | None = None) -> Answer:
+        """Decide ``A blocks[0] . blocks[1:] . body``; when false, ``traces`` is a counterexample.
+
+        ``pins``: positions of ``blocks[0]`` whose controls and start are given: the search
+        is over their disturbances (nature's check of a robust candidate).
+        """
+        pins = pins or {}
         b0 = list(blocks[0].positions)
+        if pins:  # nature wins too where the plan's run leaves the state bounds
+            body = C.And((body,) + tuple(self._stays(q) for q in pins))
         if len(blocks) > 1:
-            d = self.exists(_dual(blocks), fixed, C.Not(body), level)
+            d = self.exists(_dual(blocks), fixed, C.Not(body), level, pins=pins)
             if d.truth is Truth.UNKNOWN:
                 return Answer(truth=Truth.UNKNOWN, exact=False, reasons=d.reasons)
             return Answer(truth=d.truth.negated, exact=d.exact, traces=d.traces if d.truth is Truth.SAT else {},
@@ -336,8 +515,9 @@ class Cegis:
         # CountCheck: the most violating assignment of the universal block.
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
+        pinned = {b0.index(q): (self.controls, t.inputs[:, list(self.controls)], t.states[0]) for q, t in pins.items()}
         found = first_counterexample(self.spec, body, fixed_states, b0, seed=self.limits.seed,
-                                     stop=self.limits.stop_reason).counterexample
+                                     stop=self.limits.stop_reason, pinned=pinned).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))
@@ -349,7 +529,7 @@ class Cegis:
         if fixed and self.linearised:
             first = fixed[min(fixed)]
             start = np.repeat(first.inputs[None], len(b0), axis=0)
-        solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start)
+        solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start, pins=pins)
         out = solved[0]
         source = (CheckSource.RELAXED_MILP if out.refinements is not None
                   else CheckSource.LINEARISED_MILP if out.linearised else CheckSource.MILP)

@@ -23,7 +23,7 @@ from .backends import Confirmed, SolverBackend
 from .answer import Answer
 from .cegis import Block, Cegis, blocks_of
 from .limits import Limits, stop_requested
-from .outcome import FalsifyOutcome, SynthOutcome, VerifyOutcome
+from .outcome import FalsifyOutcome, RobustNote, SynthOutcome, VerifyOutcome
 from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
@@ -85,9 +85,10 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.traces)
     rob = _body_robustness(spec, d.traces) if d.traces else None
-    alternating = len(blocks) > 1
+    alternating = len(blocks) > 1 or bool(eng.nature)  # nature's disturbances are a universal block
     words = synth_words(d, alternating=alternating, linearised=eng.linearised, robustness=rob,
                         nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
+    words = _robust_words(words, eng, d)
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings = notes + (_vacuity(spec, blocks, d.traces) if d.truth is Truth.SAT else ()) + _wall_warning(wall)
@@ -117,7 +118,27 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         warnings=warnings, optimal=optimal, gap=d.gap if plan else None,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall,
-                        linearised_by=eng.linearised_by)
+                        linearised_by=eng.linearised_by, disturbed=_robust_note(eng, d))
+
+
+def _robust_words(words, eng: Cegis, d: Answer):
+    """A plan made for every disturbance says so: its proof covers nature's choices too."""
+    if not eng.nature or d.truth is not Truth.SAT:
+        return words
+    names = ", ".join(eng.spec.system.inputs[k].name for k in eng.nature)
+    message = words.message.replace(": no counterexample exists", "")
+    said = f": robust, it holds for every value of the disturbances {names} in their bounds"
+    return dataclasses.replace(words, message=message + said)
+
+
+def _robust_note(eng: Cegis, d: Answer) -> RobustNote | None:
+    """What a plan's robustness to disturbances rests on (None: its spec has none for the plan)."""
+    if not eng.nature:
+        return None
+    sysm = eng.spec.system
+    return RobustNote(disturbances=tuple(sysm.inputs[k].name for k in eng.nature),
+                      scenarios=eng.scenarios if d.truth is Truth.SAT else None,
+                      nominal=tuple(float(v) for v in eng.nominal))
 
 
 @_quiet_overflow
@@ -138,7 +159,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.traces)
-    words = check_words(d, starts_exists=starts_exists, alternating=len(blocks) > 1)
+    words = check_words(d, starts_exists=starts_exists, alternating=len(blocks) > 1 or bool(eng.nature))
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings: tuple[str, ...] = ()
@@ -151,7 +172,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
                          names=names, roles=roles, inputs=inputs, traces=traces, solves=tuple(eng.solves),
                          linearised=eng.linearised, seconds=_timings(spec, eng, total),
                          rounds=tuple(eng.rounds), reasons=tuple(d.reasons), warnings=warnings,
-                         wall_clock_limited=wall, linearised_by=eng.linearised_by)
+                         wall_clock_limited=wall, linearised_by=eng.linearised_by, disturbed=_robust_note(eng, d))
 
 
 @_quiet_overflow

@@ -114,22 +114,32 @@ def _trace_penalty(system: C.System, traces: np.ndarray, x0: np.ndarray) -> tupl
 
 def first_counterexample(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndarray], free: list[int], *,
                          seed: int = 0, generations: int = GENERATIONS,
-                         stop: Callable[[], object] | None = None) -> Falsification:
+                         stop: Callable[[], object] | None = None, pinned: dict | None = None) -> Falsification:
     """A search for an assignment of the ``free`` positions that makes ``body`` false.
 
     ``fixed`` maps the other prefix positions to their state trajectories; the search ends
     early when ``stop()`` is truthy (the run's budget is spent).  A counterexample
     is only returned confirmed: its traces (the free positions', in the order of ``free``) are
     traces of the system and the body is false on them on the true dynamics.
+    ``pinned`` maps an index into ``free`` to ``(columns, values (N, k), x0)``: those input
+    columns and the start are given, the rest searched (nature's disturbances of a plan).
     """
     sysm, N = spec.system, spec.horizon
     n_pos = len(spec.prefix)
     par = _Param(sysm, N, len(free))
     if par.D == 0:
         return Falsification(None, 0)
+    pinned = pinned or {}
+
+    def decode(X):
+        u, x0 = par.decode(X)
+        for f, (cols, values, start) in pinned.items():
+            u[:, f][:, :, list(cols)] = values
+            x0[:, f] = start
+        return u, x0
 
     def rollout_population(X):
-        u, x0 = par.decode(X)
+        u, x0 = decode(X)
         S = u.shape[0]
         tr = simulate(sysm, x0.reshape(S * len(free), -1), u.reshape(S * len(free), N, -1))
         return u, x0, tr.reshape(S, len(free), N + 1, -1)
@@ -145,11 +155,14 @@ def first_counterexample(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndar
 
     evaluations = 0  # simulations run (scipy's nfev counts the vectorised calls instead)
 
+    bounded = [f for f in range(len(free)) if f not in pinned]  # a pinned run may leave the bounds
+
     def value(X):
         nonlocal evaluations
         evaluations += X.shape[1]
         _, x0, tr = rollout_population(X)
-        clean, viol = _trace_penalty(sysm, tr, x0)
+        clean, _ = _trace_penalty(sysm, tr, x0)
+        _, viol = _trace_penalty(sysm, tr[:, bounded], x0[:, bounded])
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(clean))[:, 0]
         return np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)
@@ -161,12 +174,12 @@ def first_counterexample(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndar
     # Integer and set inputs are rounded in decode(); DE itself searches a box.
     x_best, _, _ = minimise_de(value, bounds, init=init, maxiter=generations, seed=seed, stop_below=0.0,
                                   stop=stop)
-    u, x0 = par.decode(x_best[:, None])
+    u, x0 = decode(x_best[:, None])
     traces = rollout(sysm, x0[0], u[0])
     sig = signals(np.stack([t.states for t in traces])[None])
     r = float(monitor_robustness(body, sig)[0, 0])
     holds = bool(monitor_satisfaction(body, sig)[0, 0])
-    if holds or not are_traces(sysm, traces):
+    if holds or not are_traces(sysm, traces, unbounded=tuple(pinned)):
         return Falsification(None, evaluations)
     return Falsification(Judged(traces, r, False), evaluations)
 

@@ -88,6 +88,20 @@ class NonlinearPart:
     what: str  # "next px", "predicate 'dist(a, b) <= 1'"
 
 
+@dataclass(frozen=True)
+class RobustNote:
+    """A spec whose plan has disturbances: the plan is made for every value nature picks in their bounds.
+
+    ``scenarios``: the disturbance sequences the plan was finally re-solved against (nature's
+    counterexamples and the nominal one; None when no plan was found); ``nominal``: each
+    disturbance's value in the plan's trace as shown (0, or the allowed value nearest to it).
+    """
+
+    disturbances: tuple[str, ...]
+    scenarios: int | None
+    nominal: tuple[float, ...]
+
+
 @dataclass(frozen=True, repr=False, kw_only=True)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
@@ -130,6 +144,7 @@ class SynthOutcome:
     min_robustness: float = 0.0
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
     linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
+    disturbed: RobustNote | None = None  # the plan's disturbances (None: it has none)
     # The plan's proved gap (absolute) between its cost and a lower bound on every plan's, when its
     # objective has convex norm terms and the plan is an exact solve's (None otherwise).
     gap: float | None = None
@@ -213,6 +228,7 @@ class VerifyOutcome:
     warnings: tuple[str, ...] = ()
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
     linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
+    disturbed: RobustNote | None = None  # the plan's disturbances (None: it has none)
 
     @cached_property
     def violation_step(self) -> int | None:

@@ -32,7 +32,7 @@ from .backends import Confirmed, Hint, MILPResult, SolverBackend, SolveStatus
 from .encode import EXACT, Encoding, Mode, convex, encode, formula_is_affine
 from .limits import Limits, stop_requested
 from .outcome import NonlinearPart
-from .problem import Decision, Fixed, Instance, Judged, Problem
+from .problem import Decision, Fixed, Instance, Judged, Problem, project
 from .progress import Event, emit
 from .verdict import RecordStatus, Truth
 
@@ -102,13 +102,14 @@ def instances_of(spec: C.Spec, fixed: dict[int, np.ndarray] | None) -> tuple[int
 def evaluate_plan(problem: Problem, inputs: np.ndarray, x0: np.ndarray) -> Judged:
     """True rollouts of the decision inputs and the monitor's verdict over every instance (``semantics.plans``)."""
     spec = problem.spec
+    inputs, x0 = project(inputs, x0, problem.pins, problem.shares)
     traces = rollout(spec.system, x0, inputs)
     states = stack(traces)[2]
     first = problem.instances[0].sources
     by_position = {q: traces[s.index] for q, s in enumerate(first) if isinstance(s, Decision)}
     known = {q: s.states for q, s in enumerate(first) if isinstance(s, Fixed)}
     j = judge(spec.system, problem.body, problem.objective, traces,
-              (inst.signals(states) for inst in problem.instances), by_position, known)
+              (inst.signals(states) for inst in problem.instances), by_position, known, problem.unbounded)
     return Judged(traces, j.robustness, j.satisfied, j.cost)
 
 

@@ -59,6 +59,54 @@ class Tie:
     until: int
 
 
+@dataclass(frozen=True, eq=False)
+class Pin:
+    """Input columns ``columns`` of decision trace ``trace`` are fixed to ``values`` ``(N, len(columns))``.
+
+    ``x0``, when given, fixes the initial state as well. A robust plan's check pins the
+    candidate's controls and start and searches nature's disturbances; a scenario of the
+    plan pins its disturbance sequence (``solve.cegis``).
+    """
+
+    trace: int
+    columns: tuple[int, ...]
+    values: np.ndarray
+    x0: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Share:
+    """Decision trace ``trace`` has the input columns ``columns`` and the initial state of decision trace ``leader``.
+
+    The same variables: a robust plan's scenarios are the plan's run (its controls and its
+    start), each under a disturbance of its own.
+    """
+
+    trace: int
+    leader: int
+    columns: tuple[int, ...]
+
+
+def project(inputs: np.ndarray, x0: np.ndarray, pins: tuple[Pin, ...],
+            shares: tuple[Share, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``inputs (n, N, nu)`` and ``x0 (n, nx)`` with every pin and share applied exactly (copies when any applies).
+
+    Whatever a strategy proposes, the traces judged are the ones the problem means: pinned
+    columns at their values, shared columns and starts equal to their leader's.
+    """
+    if not pins and not shares:
+        return inputs, x0
+    u, x = np.array(inputs, dtype=float), np.array(x0, dtype=float)
+    for p in pins:
+        u[p.trace][:, list(p.columns)] = p.values
+        if p.x0 is not None:
+            x[p.trace] = p.x0
+    for s in shares:  # a leader is never itself a sharing trace (the encoder's rule): one pass suffices
+        u[s.trace][:, list(s.columns)] = u[s.leader][:, list(s.columns)]
+        x[s.trace] = x[s.leader]
+    return u, x
+
+
 @dataclass(frozen=True)
 class Problem:
     """SolvePlan's question: inputs for ``n_decision`` traces satisfying ``body`` in every instance.
@@ -69,7 +117,8 @@ class Problem:
     ``min_robustness`` is the least robustness a plan must have (0: any plan that holds);
     ``prove_first`` says that a proof that no plan exists is the likely answer (a
     counterexample search after falsification found none), so nonlinear dynamics try
-    their sound relaxation before the linearisation.
+    their sound relaxation before the linearisation. ``pins`` and ``shares`` tie input
+    columns of decision traces to values or to another trace's (robust plans).
     """
 
     spec: C.Spec
@@ -84,6 +133,11 @@ class Problem:
     # A restriction of the question (only its plans count: a caller falls back to the whole
     # body when it has none), so a proof that it has no plan is worth nothing and is not sought.
     restriction: bool = False
+    pins: tuple[Pin, ...] = ()  # input columns of decision traces fixed to values
+    shares: tuple[Share, ...] = ()  # input columns of decision traces that are another's
+    # Decision traces whose states may leave the state bounds (a robust plan's run under nature's
+    # search: leaving them is a counterexample, which the body then says): no bound rows for them.
+    unbounded: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)

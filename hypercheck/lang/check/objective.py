@@ -134,13 +134,18 @@ def objective_term(scope: Scope, n, coef, env, body) -> C.ObjectiveTerm:
 def signal_term(scope: Scope, kind, arg, coef, norm, env) -> C.ObjectiveTerm:
     K = C.ObjectiveTermKind
     if kind == "effort":
+        # A plan's effort is over the inputs it chooses: a disturbance is nature's, not a cost it can lower.
+        controls = {n: i for n, i in scope.inputs.items() if scope.declared[n][0] == "input"}
         if isinstance(arg, A.Name):
             t = trace_of(scope, arg, env)
-            return C.ObjectiveTerm(coef, K.EFFORT, t.index, norm, inputs=tuple(range(len(scope.inputs))))
+            return C.ObjectiveTerm(coef, K.EFFORT, t.index, norm, inputs=tuple(sorted(controls.values())))
         if isinstance(arg, A.TraceRef):
             t = trace_of(scope, arg.trace, env)
+            if arg.field.id in scope.inputs and arg.field.id not in controls:
+                scope.fail(f"'{arg.field.id}' is a disturbance: nature picks it, so it has no effort to minimise",
+                           arg.field.span, "effort(...) sums the inputs a plan chooses")
             if arg.field.id not in scope.inputs:
-                scope.fail(f"'{arg.field.id}' is not an input", arg.field.span, _suggest(arg.field.id, scope.inputs))
+                scope.fail(f"'{arg.field.id}' is not an input", arg.field.span, _suggest(arg.field.id, controls))
             return C.ObjectiveTerm(coef, K.EFFORT, t.index, norm, inputs=(scope.inputs[arg.field.id],))
         scope.fail("effort(...) takes a trace variable or one of its inputs, e.g. effort(a) or effort(a.v)",
                    arg.span)

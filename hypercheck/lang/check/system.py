@@ -31,9 +31,11 @@ def system(scope: Scope, sd: A.SystemDecl) -> C.System | None:
                     scope.states[s.name.id] = len(state_decls)
                     state_decls.append(C.StateDecl(s.name.id, lo, hi))
         elif isinstance(it, A.InputDecl):
+            kind = "disturbance" if it.disturbance else "input"
             for u in it.items:
-                if scope.declare(u.name, "input"):
-                    decl = scope.attempt(input_item, scope, u, default=C.InputDecl(u.name.id, 0.0, 0.0))
+                if scope.declare(u.name, kind):
+                    decl = scope.attempt(input_item, scope, u, kind,
+                                         default=C.InputDecl(u.name.id, 0.0, 0.0, disturbance=it.disturbance))
                     scope.inputs[u.name.id] = len(input_decls)
                     input_decls.append(decl)
         elif isinstance(it, A.ParamDecl):
@@ -152,18 +154,20 @@ def simulator_reference(scope: Scope, ref: A.SimulatorRef) -> str:
     return text
 
 
-def input_item(scope: Scope, u: A.InputItem) -> C.InputDecl:
+def input_item(scope: Scope, u: A.InputItem, kind: str = "input") -> C.InputDecl:
+    """An input's (or, ``kind`` "disturbance", a disturbance's) declaration: its domain and bounds."""
     name = u.name.id
+    nature = kind == "disturbance"
     if u.domain == "set":
-        vals = sorted({const(scope, v, f"a value of input '{name}'") for v in u.values})
-        return C.InputDecl(name, vals[0], vals[-1], "set", tuple(vals))
+        vals = sorted({const(scope, v, f"a value of {kind} '{name}'") for v in u.values})
+        return C.InputDecl(name, vals[0], vals[-1], "set", tuple(vals), disturbance=nature)
     assert u.interval is not None  # the parser gives a real or an integer input its interval
-    lo, hi = interval(scope, u.interval, f"input '{name}'")
+    lo, hi = interval(scope, u.interval, f"{kind} '{name}'")
     if u.domain == "int":
         if math.ceil(lo) > math.floor(hi):
-            scope.fail(f"integer input '{name}' has no integer value in [{lo:g}, {hi:g}]", u.interval.span)
-        return C.InputDecl(name, float(math.ceil(lo)), float(math.floor(hi)), "int")
-    return C.InputDecl(name, lo, hi, "real")
+            scope.fail(f"integer {kind} '{name}' has no integer value in [{lo:g}, {hi:g}]", u.interval.span)
+        return C.InputDecl(name, float(math.ceil(lo)), float(math.floor(hi)), "int", disturbance=nature)
+    return C.InputDecl(name, lo, hi, "real", disturbance=nature)
 
 
 def param_decl(scope: Scope, pd: A.ParamDecl) -> None:

@@ -155,11 +155,12 @@ def encode(problem: Problem, *, mode: Mode = EXACT, margins: Margins = Margins()
     nodes: tuple = ()
     reference = mode.reference if isinstance(mode, Linearised) else None
     if isinstance(mode, Relaxed):
-        if problem.ties:
-            raise ValueError("a relaxation has no ties")
+        if problem.ties or problem.pins or problem.shares:
+            raise ValueError("a relaxation has no ties, pins or shares")
         states, nodes = add_relaxed_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, mode.splits)
     else:
-        states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties)
+        states = add_dynamics(ctx, spec.system, spec.horizon, problem.n_decision, reference, problem.ties,
+                              problem.pins, problem.shares, problem.unbounded)
     blocks = add_formula(ctx, problem.body, problem.instances, states, reference, cuts=cuts)
     add_margins(ctx, blocks, margins)
     add_objective(ctx, problem.objective, phase_one, problem.instances[0], states, spec.horizon, reference)

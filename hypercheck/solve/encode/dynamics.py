@@ -9,7 +9,7 @@ import numpy as np
 from ... import core as C
 from ...semantics.linearise import linearise_rollout
 from ...semantics.simulate import discrete_affine_model
-from ..problem import Tie
+from ..problem import Pin, Share, Tie
 from .context import SLACK, Context, NeedsLinearisation, Reference
 
 
@@ -28,17 +28,30 @@ class StateVars:
 
 
 def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
-                 reference: Reference | None, ties: tuple[Tie, ...] = ()) -> StateVars:
+                 reference: Reference | None, ties: tuple[Tie, ...] = (), pins: tuple[Pin, ...] = (),
+                 shares: tuple[Share, ...] = (), unbounded: tuple[int, ...] = ()) -> StateVars:
     """Variables and dynamics rows for ``n_decision`` traces (linearised around ``reference`` when nonlinear).
 
     A tied trace takes its leader's columns for the states of steps ``0..until`` and the
     inputs of steps ``0..until-1``, and has variables and dynamics rows of its own after.
+    A pinned trace's pinned input columns (and start) have equal lower and upper bounds;
+    a sharing trace takes its leader's columns for the shared inputs and the start. The
+    states of an ``unbounded`` trace are bounded by the propagated intervals alone.
     """
     tie_of = {t.trace: t for t in ties}
     for given in ties:  # not t: t is a step below
         if not (given.leader < given.trace < n_decision and given.leader not in tie_of
                 and 0 <= given.until <= horizon):
             raise ValueError(f"bad tie {given}: the leader must be an earlier, untied trace, within the horizon")
+    share_of = {s.trace: s for s in shares}
+    pins_of: dict[int, list[Pin]] = {}
+    for p in pins:
+        pins_of.setdefault(p.trace, []).append(p)
+    for s in shares:
+        if not (s.leader < s.trace < n_decision and s.leader not in share_of and s.trace not in tie_of):
+            raise ValueError(f"bad share {s}: the leader must be an earlier trace that shares nothing itself")
+    if any(p.trace in tie_of or not 0 <= p.trace < n_decision for p in pins):
+        raise ValueError("a pinned trace must be an untied decision trace")
     nx, nu, N = len(system.states), len(system.inputs), horizon
     model = discrete_affine_model(system)
     if model is None and reference is None:
@@ -52,6 +65,7 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
     los: list[np.ndarray]
     his: list[np.ndarray]
     xs, us, los, his = [], [], [], []
+    u_bounds: list[tuple[np.ndarray, np.ndarray]] = []  # each trace's input bounds per step
     init = system.init
     b = ctx.builder
     for d in range(n_decision):
@@ -68,16 +82,28 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             rad = np.broadcast_to(reference.radius, reference.u.shape)[d]
             ulo_t = np.maximum(ulo_t, reference.u[d] - rad)
             uhi_t = np.minimum(uhi_t, reference.u[d] + rad)
+        for pin in pins_of.get(d, ()):  # after the trust region: a pinned value is the value
+            cols = list(pin.columns)
+            ulo_t[:, cols] = uhi_t[:, cols] = pin.values
+        share = share_of.get(d)
+        if share is not None:
+            cols = list(share.columns)
+            ulo_t[:, cols], uhi_t[:, cols] = u_bounds[share.leader][0][:, cols], u_bounds[share.leader][1][:, cols]
         # Interval reachability through the (linearised) dynamics, intersected with the state bounds:
         # tighter bounds for the first steps, and so smaller big-Ms.
         tie = tie_of.get(d)
         T = 0 if tie is None else tie.until  # the first step with dynamics rows of this trace's own
         lo = np.zeros((N + 1, nx))
         hi = np.zeros((N + 1, nx))
-        if tie is None:
+        if share is not None:
+            lo[0], hi[0] = los[share.leader][0], his[share.leader][0]
+        elif tie is None:
             lo[0], hi[0] = np.maximum(init.lo, s_lo), np.minimum(init.hi, s_hi)
         else:
             lo[:T + 1], hi[:T + 1] = los[tie.leader][:T + 1], his[tie.leader][:T + 1]
+        for pin in pins_of.get(d, ()):
+            if pin.x0 is not None:
+                lo[0] = hi[0] = pin.x0
         if reference is not None and reference.state_radius is not None:
             # The linearisation is only trusted near the reference: states that enter the
             # dynamics nonlinearly stay within the trust region (from step 1 on).
@@ -85,6 +111,9 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             centre = np.clip(reference.x[d], s_lo, s_hi)
             s_lo_t = np.maximum(s_lo, centre - reference.state_radius)
             s_hi_t = np.minimum(s_hi, centre + reference.state_radius)
+        elif d in unbounded:
+            s_lo_t = np.full((N + 1, nx), -np.inf)
+            s_hi_t = np.full((N + 1, nx), np.inf)
         else:
             s_lo_t = np.broadcast_to(s_lo, (N + 1, nx))
             s_hi_t = np.broadcast_to(s_hi, (N + 1, nx))
@@ -125,7 +154,13 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
                                    + (" (under the linearisation)" if model is None else ""))
             hi = np.maximum(hi, lo)
         with b.section(("trace", d)):  # this trace's own variables (a tied trace's after its tie)
-            if tie is None:
+            if share is not None:  # the leader's start and shared input columns, variables of its own for the rest
+                own_x = b.add_vars((N, nx), lo[1:], hi[1:])
+                xc = np.concatenate([xs[share.leader][:1], own_x])
+                uc = _input_vars(ctx, system, N, ulo_t, uhi_t).copy()
+                uc[:, list(share.columns)] = us[share.leader][:, list(share.columns)]
+                b.groups[f"x{d}"], b.groups[f"u{d}"] = xc, uc
+            elif tie is None:
                 xc = b.add_vars((N + 1, nx), lo, hi, name=f"x{d}")
                 uc = _input_vars(ctx, system, N, ulo_t, uhi_t, name=f"u{d}")
             else:
@@ -153,7 +188,8 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             vals = np.concatenate(val_parts, axis=2).reshape(n_own * nx, -1)
             rhs = np.asarray(c)[T:].reshape(-1)
             b.add_rows(cols, vals, rhs, rhs)
-        if init.A and tie is None:
+        u_bounds.append((ulo_t, uhi_t))
+        if init.A and tie is None and share is None:
             Ai = np.array(init.A)
             b.add_rows(np.broadcast_to(xc[0], Ai.shape), Ai, -np.inf, np.array(init.b))
     return StateVars(tuple(xs), tuple(us), tuple(los), tuple(his))

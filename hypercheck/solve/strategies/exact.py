@@ -36,17 +36,9 @@ def _dyadic(v: float) -> bool:
     return bool(np.isfinite(v)) and Fraction(float(v)).denominator <= LATTICE_DENOMINATOR
 
 
-def on_lattice(problem: Problem) -> bool:
-    """Every trace of the problem has integer states and every atom row is ``c . x + d`` with dyadic data.
-
-    Then every row value is a multiple of ``2^-16`` computed exactly in floating point, so
-    the monitor's Boolean semantics is the rational one, and a strict row that holds holds
-    by at least ``2^-16``, far above the solver's tolerance: a margin of 0 over the strict
-    rows (within the tolerance) proves that none of the plans makes them all hold.
-    Discrete affine dynamics with integer coefficients, integer inputs (``int`` or a set of
-    integers) and an integer initial point keep the states integer.
-    """
-    sysm = problem.spec.system
+def integer_states(sysm) -> bool:
+    """Every trace of the system has integer states (of moderate size): discrete affine dynamics with
+    integer coefficients, integer inputs (``int`` or a set of integers), an integer initial point."""
     model = discrete_affine_model(sysm)
     if model is None or sysm.time != "discrete":
         return False
@@ -58,7 +50,20 @@ def on_lattice(problem: Problem) -> bool:
     for u in sysm.inputs:
         if u.domain == "real" or (u.domain == "set" and not all(float(v).is_integer() for v in u.values)):
             return False
-    if not all(abs(x.lo) <= LATTICE_MAGNITUDE and abs(x.hi) <= LATTICE_MAGNITUDE for x in sysm.states):
+    return all(abs(x.lo) <= LATTICE_MAGNITUDE and abs(x.hi) <= LATTICE_MAGNITUDE for x in sysm.states)
+
+
+def on_lattice(problem: Problem) -> bool:
+    """Every trace of the problem has integer states and every atom row is ``c . x + d`` with dyadic data.
+
+    Then every row value is a multiple of ``2^-16`` computed exactly in floating point, so
+    the monitor's Boolean semantics is the rational one, and a strict row that holds holds
+    by at least ``2^-16``, far above the solver's tolerance: a margin of 0 over the strict
+    rows (within the tolerance) proves that none of the plans makes them all hold.
+    Discrete affine dynamics with integer coefficients, integer inputs (``int`` or a set of
+    integers) and an integer initial point keep the states integer.
+    """
+    if not integer_states(problem.spec.system):
         return False
     for inst in problem.instances:
         for src in inst.sources:

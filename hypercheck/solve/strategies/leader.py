@@ -58,7 +58,7 @@ def by_leader(pl: Planner, iterations: int) -> Answer | None:
     Ties and the restriction are restrictions: every plan they give is a plan of the body.
     """
     problem = pl.problem
-    if problem.n_decision < 2 or len(problem.instances) != 1:
+    if problem.n_decision < 2 or len(problem.instances) != 1 or problem.pins or problem.shares:
         return None
     src = problem.instances[0].sources
     leader = next(q for q, s in enumerate(src) if s == Decision(0))

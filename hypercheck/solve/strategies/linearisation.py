@@ -347,7 +347,7 @@ def _seed(pl: Planner, iterations: int, x0: np.ndarray) -> np.ndarray | None:
     problem is then linearised around it and its result validated as always.
     """
     problem = pl.problem
-    if problem.n_decision < 2 or len(problem.instances) != 1:
+    if problem.n_decision < 2 or len(problem.instances) != 1 or problem.pins or problem.shares:
         return None
     body = problem.body
     conj = body.args if isinstance(body, C.And) else (body,)

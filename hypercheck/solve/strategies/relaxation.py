@@ -29,6 +29,9 @@ def relaxed(pl: Planner) -> Answer | None:
     and the MILP solved again, up to ``RELAX_REFINEMENTS`` times.
     """
     problem = pl.problem
+    if problem.pins or problem.shares:
+        pl.relax_note = "the sound relaxation does not take a robust plan's scenarios or checks yet"
+        return None
     if problem.ties or not formula_is_affine(problem.body):
         pl.relax_note = "the sound relaxation needs affine predicates"
         return None
