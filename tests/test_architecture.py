@@ -54,11 +54,11 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def imports(source: str, module: str, is_package: bool) -> list[tuple[int, str]]:
-    """``(line, imported module)`` for every import in ``source``, relative ones resolved."""
+def imports(source: str | ast.Module, module: str, is_package: bool) -> list[tuple[int, str]]:
+    """``(line, imported module)`` for every import in ``source`` (text or its tree), relative ones resolved."""
     package = module.split(".") if is_package else module.split(".")[:-1]
     out = []
-    for node in ast.walk(ast.parse(source)):
+    for node in ast.walk(ast.parse(source) if isinstance(source, str) else source):
         if isinstance(node, ast.Import):
             out += [(node.lineno, a.name) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -80,7 +80,7 @@ def _is_module(dotted: str) -> bool:
     return (ROOT / rel).with_suffix(".py").is_file() or (ROOT / rel / "__init__.py").is_file()
 
 
-def layering_violations(source: str, module: str, is_package: bool = False) -> list[str]:
+def layering_violations(source: str | ast.Module, module: str, is_package: bool = False) -> list[str]:
     here = layer_of(module)
     bad = []
     for line, target in imports(source, module, is_package):
@@ -122,7 +122,7 @@ def test_every_module_is_in_a_room():
 def test_lower_rooms_never_import_higher_ones():
     bad = []
     for f in package_files():
-        bad += layering_violations(f.read_text(), module_name(f), f.name == "__init__.py")
+        bad += layering_violations(_parsed(f), module_name(f), f.name == "__init__.py")
     assert not bad, "\n".join(bad)
 
 
@@ -137,10 +137,13 @@ def test_the_layering_check_catches_an_upward_import():
     assert not layering_violations("from . import linearisation\n", "hypercheck.solve.strategies.leader")
 
 
-@functools.cache
+# Each package file is parsed once, when this module is collected (the checks only read the trees):
+# parsing the whole package costs most of a CPU second, which no single check should be charged.
+_TREES = {f: ast.parse(f.read_text()) for f in package_files()}
+
+
 def _parsed(f: Path) -> ast.Module:
-    """Each package file is parsed once for the whole module (the checks only read the trees)."""
-    return ast.parse(f.read_text())
+    return _TREES[f] if f in _TREES else ast.parse(f.read_text())
 
 
 @functools.cache
