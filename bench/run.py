@@ -36,6 +36,7 @@ import plan_bench  # noqa: E402
 import proof_bench  # noqa: E402
 import quadratic_bench  # noqa: E402
 import reliability_bench  # noqa: E402
+import robust_bench  # noqa: E402
 import scaling_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
@@ -69,6 +70,7 @@ SECTIONS = [
     ("acceptance", acceptance_bench.run),
     ("scaling", scaling_bench.run),
     ("proofs", proof_bench.run),
+    ("robust plans", robust_bench.run),
     ("monitor", monitor_bench.run),
     ("compiled kernels", lambda quick: "## Compiled kernels: numpy's windows against numba\n\n" + kernel_bench.run(quick)),
     ("planning", plan_bench.run),

@@ -18,7 +18,7 @@ import pytest
 from hypercheck import api
 from hypercheck.core import QuantifierKind
 from hypercheck.errors import HypercheckError
-from hypercheck.semantics.monitor import evaluate_trace_set, satisfaction
+from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfaction
 from hypercheck.semantics.simulate import simulate
 from hypercheck.semantics.traces import outside_state_bounds
 
@@ -132,6 +132,45 @@ def test_robust_synth_agrees_with_enumeration(text):
         assert out.disturbed is not None and out.disturbed.disturbances
         # The plan's trace is shown in its nominal run: every disturbance at 0 (allowed here).
         assert np.all(out.inputs[0][:, list(spec.system.disturbances)] == 0.0)
+
+
+@pytest.mark.family
+@pytest.mark.parametrize("text", lanes.family([c for c in _cases(200, 99) if "dwalk" in c.id],
+                                              "test_robust_optimum_agrees_with_enumeration"))
+def test_the_optimum_of_a_robust_plan_agrees_with_enumeration(text):
+    # effort(a) = sum |u| over the plan's controls. An optimum is claimed among plans of robustness
+    # at least the floor (1e-6) under every disturbance: the least cost over those, by enumeration.
+    spec = api.loads(text + "minimize effort(a)\n")
+    sysm, N = spec.system, spec.horizon
+    traces = all_traces(spec)
+    per_step = list(itertools.product(*(_domain(sysm.inputs[k]) for k in sysm.controls)))
+    plans = [(float(np.abs(np.array(c)).sum()), _worst_margin(spec, np.array(c, dtype=float), traces))
+             for c in itertools.product(per_step, repeat=N) if _robust(spec, np.array(c, dtype=float), traces)]
+    out = api.synth(spec)
+    if not plans:
+        assert out.status == "infeasible", out.message
+        return
+    assert out.status == "plan", (out.message, out.reasons)
+    assert out.objective >= min(c for c, _ in plans) - 1e-6
+    robust = [c for c, m in plans if m >= 1e-6]
+    if out.optimal:
+        assert robust and out.objective == pytest.approx(min(robust), abs=1e-6)
+    elif robust:
+        assert out.how != "proved" or out.robustness == 0, out.reasons  # a proved robust plan claims its optimum
+
+
+def _worst_margin(spec, controls: np.ndarray, traces: np.ndarray) -> float:
+    """The least, over every disturbance sequence, of the robustness of the rest of the prefix (runs in bounds)."""
+    rest = spec.prefix[1:]
+    worst = np.inf
+    for run in _runs(spec, controls):
+        if len(rest) == 0:
+            r = float(robustness(spec.body, [run[None]])[0, 0])
+        else:  # one more trace (the cases have two at most): max or min over it
+            vals = robustness(spec.body, [np.repeat(run[None], len(traces), axis=0), traces])[:, 0]
+            r = float(vals.max() if rest[0].kind is QuantifierKind.EXISTS else vals.min())
+        worst = min(worst, r)
+    return worst
 
 
 @pytest.mark.family

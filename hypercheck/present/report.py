@@ -75,7 +75,9 @@ def check_report(spec: C.Spec, console: Console) -> None:
                          + ("" if s.update else "; no equations: synth and verify refuse it"))]
           if s.simulator is not None else []),
         ("states", ", ".join(f"{x.name} in [{_fmt(x.lo)}, {_fmt(x.hi)}]" for x in s.states)),
-        ("inputs", ", ".join(_input_text(u) for u in s.inputs) or "none"),
+        ("inputs", ", ".join(_input_text(u) for u in s.inputs if not u.disturbance) or "none"),
+        *([("disturbances", ", ".join(_input_text(u) for u in s.inputs if u.disturbance)
+            + " (nature picks them: docs/language.md, Section 9)")] if s.disturbances else []),
         ("init", _init_text(spec)),
     ]
     if s.outputs:
@@ -349,8 +351,8 @@ def _plan_table(spec, name, inputs, verbose: bool, what: str) -> Table:
     title = f"inputs of {name} ({what})" if len(what) <= 14 else f"inputs of {name}"
     t = Table(title=title, caption="; ".join(notes) or None, min_width=len(title) + 2)
     t.add_column("t", justify="right")
-    for n in names:
-        t.add_column(n, justify="right")
+    for n, u in zip(names, spec.system.inputs):
+        t.add_column(f"{n} (nominal)" if u.disturbance else n, justify="right")
     # The solver's values carry its tolerance (1e-9 relative to the model); a value that small
     # against the input's range is noise, shown as 0 (the true rollout used the value itself).
     noise = [INPUT_NOISE * max(1.0, abs(u.hi - u.lo)) for u in spec.system.inputs]

@@ -72,8 +72,8 @@ def spec_summary(spec: C.Spec) -> dict:
             "time": s.time if s.time == "discrete" else f"continuous (step {s.step:g}, {s.method or 'simulator'})",
             "states": [{"name": x.name, "bounds": [x.lo, x.hi]} for x in s.states],
             "inputs": [
-                {"name": u.name, "domain": u.domain, "bounds": [u.lo, u.hi], **({"values": list(u.values)}
-                                                                                 if u.domain == "set" else {})}
+                {"name": u.name, "domain": u.domain, "bounds": [u.lo, u.hi], "disturbance": u.disturbance,
+                 **({"values": list(u.values)} if u.domain == "set" else {})}
                 for u in s.inputs
             ],
             "outputs": {o.name: len(o.exprs) for o in s.outputs},

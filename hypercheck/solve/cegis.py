@@ -52,8 +52,6 @@ from .verdict import CheckSource, Truth
 MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
 STAY_SLACK = 2.0 ** -24  # how far a robust plan's real-valued run may pass a state bound (Cegis._stays)
 assert STAY_SLACK < TRACE_TOLERANCE
-_TUBE_NOT_OPTIMAL = ("not proved optimal: this robust plan was found with a margin that covers every disturbance"
-                     " (a restriction); a cheaper robust plan may exist")
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
 
 
@@ -180,7 +178,7 @@ class Cegis:
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
                carry: Carry | None = None, restriction: bool = False,
-               pins: dict[int, Trace] | None = None) -> tuple[Answer, tuple[Instance, ...]]:
+               pins: dict[int, Trace] | None = None, worst: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -189,7 +187,8 @@ class Cegis:
         a position in ``free`` and a disturbance sequence of its own); positions in ``free``
         are shared decisions. ``pins``: free positions whose controls and start are a given
         trace's (nature's search for a disturbance that breaks a candidate plan). The plan's
-        own decision trace, when free and not pinned, has the nominal disturbance.
+        own decision trace, when free and not pinned, has the nominal disturbance. ``worst``:
+        the full margin, not any solution (nature's most violating disturbance).
         """
         n_dec = len(free)
         insts = []
@@ -223,7 +222,7 @@ class Cegis:
         # most robust one: proving a margin optimal is where the time goes when margins tie.
         # Plans for synth (an objective) and candidates on continuous inputs (robust to the
         # counterexamples so far) keep the full margin.
-        cap = MARGIN_CAP if objective is None and not (robust and not self.finite) else None
+        cap = MARGIN_CAP if objective is None and not (robust and not self.finite) and not worst else None
         problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
                           restriction=restriction, prove_first=prove_first, pins=tuple(pin_list),
                           shares=tuple(shares), unbounded=tuple(free.index(q) for q in pins))
@@ -360,17 +359,18 @@ class Cegis:
         pins = pins or {}
         check_blocks, check_pins = blocks[1:], {}
         robust = bool(self.nature) and level == 0 and PLAN in blocks[0].positions and PLAN not in pins
-        if robust and not restriction:
+        costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
+        if robust and not restriction and not costs:
             tube = self._tube(body)
             if tube is not None and tube > min_robustness:
                 # A first try on a restriction: a nominal plan whose margin (with the state bounds)
                 # exceeds what any disturbance can move a row (``_tube``) holds under every one, so
-                # nature's check usually refutes nothing; only its plans count.
+                # nature's check usually refutes nothing; only its plans count. Not with a cost to
+                # minimise: the margin costs more than robustness needs (the loop finds the optimum).
                 tight = self.exists(blocks, fixed, C.And((body, self._stays(PLAN))), level, objective, tube,
                                     restriction=True, pins=pins)
                 if tight.truth is Truth.SAT:
-                    return dataclasses.replace(tight, optimal=False, gap=None, not_optimal=_TUBE_NOT_OPTIMAL
-                                               if objective is not None else "")
+                    return dataclasses.replace(tight, optimal=False, gap=None)
                 if self.limits.stop_reason() is not None:
                     return tight
         if robust:
@@ -516,8 +516,12 @@ class Cegis:
         fixed_states = {q: t.states for q, t in fixed.items()}
         t_de = time.perf_counter()
         pinned = {b0.index(q): (self.controls, t.inputs[:, list(self.controls)], t.states[0]) for q, t in pins.items()}
-        found = first_counterexample(self.spec, body, fixed_states, b0, seed=self.limits.seed,
-                                     stop=self.limits.stop_reason, pinned=pinned).counterexample
+        # Nature's check over linear dynamics skips the falsifier: the MILP's most violating
+        # disturbance (a corner, mostly) refutes more candidates as a scenario than the first
+        # violating one the falsifier meets.
+        worst = bool(pins) and not self.linearised
+        found = None if worst else first_counterexample(self.spec, body, fixed_states, b0, seed=self.limits.seed,
+                                                        stop=self.limits.stop_reason, pinned=pinned).counterexample
         self.falsify_seconds += time.perf_counter() - t_de
         if found is not None:
             witness = dict(zip(b0, found.traces))
@@ -529,7 +533,8 @@ class Cegis:
         if fixed and self.linearised:
             first = fixed[min(fixed)]
             start = np.repeat(first.inputs[None], len(b0), axis=0)
-        solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start, pins=pins)
+        solved = self._solve(C.Not(body), b0, [dict(fixed)], None, prove_first=True, start=start, pins=pins,
+                             worst=worst)
         out = solved[0]
         source = (CheckSource.RELAXED_MILP if out.refinements is not None
                   else CheckSource.LINEARISED_MILP if out.linearised else CheckSource.MILP)
