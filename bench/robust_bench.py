@@ -70,7 +70,7 @@ def _rate(k: int, m: int) -> str:
     """``k/m (lo-hi%)``: the Clopper-Pearson 95% interval of a rate."""
     lo = 0.0 if k == 0 else beta.ppf(0.025, k, m - k + 1)
     hi = 1.0 if k == m else beta.ppf(0.975, k + 1, m - k)
-    return f"{k}/{m} ({100 * lo:.1f}-{100 * hi:.1f}%)"
+    return f"{k}/{m} ({100 * lo:.2f}-{100 * hi:.2f}%)"
 
 
 def run(quick: bool = False, seed: int | None = None) -> str:

@@ -168,6 +168,7 @@ class Cegis:
         self.controls = sysm.controls
         self.nominal = np.array([_nominal(sysm.inputs[k]) for k in self.nature])
         self.scenarios = 0  # disturbance sequences the last robust plan was re-solved against
+        self._tube_try = False  # inside the tube's first try (its rounds say so)
         self.max_iterations = 100_000 if self.finite else limits.max_iterations
         self.rounds: list[Round] = []
         self.solves: list[SolveRecord] = []
@@ -359,6 +360,7 @@ class Cegis:
         pins = pins or {}
         check_blocks, check_pins = blocks[1:], {}
         robust = bool(self.nature) and level == 0 and PLAN in blocks[0].positions and PLAN not in pins
+        tube_try = robust and restriction and min_robustness > 0 and self._tube_try
         costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
         if robust and not restriction and not costs:
             tube = self._tube(body)
@@ -367,8 +369,12 @@ class Cegis:
                 # exceeds what any disturbance can move a row (``_tube``) holds under every one, so
                 # nature's check usually refutes nothing; only its plans count. Not with a cost to
                 # minimise: the margin costs more than robustness needs (the loop finds the optimum).
-                tight = self.exists(blocks, fixed, C.And((body, self._stays(PLAN))), level, objective, tube,
-                                    restriction=True, pins=pins)
+                self._tube_try = True
+                try:
+                    tight = self.exists(blocks, fixed, C.And((body, self._stays(PLAN))), level, objective, tube,
+                                        restriction=True, pins=pins)
+                finally:
+                    self._tube_try = False
                 if tight.truth is Truth.SAT:
                     return dataclasses.replace(tight, optimal=False, gap=None)
                 if self.limits.stop_reason() is not None:
@@ -405,7 +411,8 @@ class Cegis:
         if first.truth is not Truth.SAT and not _goes_on(first):
             self._record(Round(level=level, round=0, candidate_robustness=None, counterexample_robustness=None,
                                source=CheckSource.NONE, seconds=time.perf_counter() - t0,
-                               note="relaxed problem: " + ("infeasible" if first.truth is Truth.UNSAT else "unknown")))
+                               note=("tube (a margin no disturbance uses up): " if tube_try else "relaxed problem: ")
+                               + ("infeasible" if first.truth is Truth.UNSAT else "unknown")))
             if first.truth is Truth.UNSAT:
                 return Answer(truth=Truth.UNSAT, exact=first.exact, reasons=() if first.exact else first.reasons)
             return Answer(truth=Truth.UNKNOWN, exact=False, reasons=first.reasons)
