@@ -72,6 +72,9 @@ def _rest_holds(spec, run: np.ndarray, traces: np.ndarray) -> bool:
     """The prefix after the plan, over every trace of the system, with the plan's position fixed to ``run``."""
     rest = spec.prefix[1:]
     n = len(traces)
+    if len(rest) == 1:  # one more trace: every choice of it in one monitor call
+        vals = satisfaction(spec.body, [np.repeat(run[None], n, axis=0), traces])[:, 0]
+        return bool(vals.any() if rest[0].kind is QuantifierKind.EXISTS else vals.all())
     memo = {}
 
     def value(level: int, chosen: tuple) -> bool:
