@@ -104,7 +104,8 @@ def _robust_plan_exists(spec) -> bool:
     return any(_robust(spec, np.array(c, dtype=float), traces) for c in itertools.product(per_step, repeat=N))
 
 
-def _cases(n_cases: int, seed: int):
+def _cases(n_cases: int, seed: int, first: str = "exists"):
+    """Random specs over the disturbed systems, the prefix starting with ``first``."""
     rng = random.Random(seed)
     out = []
     for i in range(n_cases):
@@ -114,7 +115,7 @@ def _cases(n_cases: int, seed: int):
         horizon = 2 if dim == 2 else rng.choice([2, 3])
         traces = ["a", "b"][:n]
         body = FormulaGen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 5))
-        prefix = "exists a." + "".join(f" {rng.choice(['exists', 'forall'])} {t}." for t in traces[1:])
+        prefix = f"{first} a." + "".join(f" {rng.choice(['exists', 'forall'])} {t}." for t in traces[1:])
         spec = text + f"horizon {horizon}\ntolerance 0.5\nformula {prefix} {body}\n"
         out.append(pytest.param(spec, id=f"{i}-{name}-{n}"))
     return out
@@ -185,24 +186,8 @@ def test_robust_verify_agrees_with_enumeration(text):
     assert out.certainty == "proved"
 
 
-def _forall_cases(n_cases: int, seed: int):
-    rng = random.Random(seed)
-    out = []
-    for i in range(n_cases):
-        name = rng.choice(sorted(DISTURBED))
-        text, states, dim = DISTURBED[name]
-        n = 1 if dim == 2 else rng.choice([1, 2])
-        horizon = 2 if dim == 2 else 3
-        traces = ["a", "b"][:n]
-        body = FormulaGen(rng, traces, states, dim, horizon).formula(horizon, rng.randint(1, 5))
-        prefix = "forall a." + "".join(f" {rng.choice(['exists', 'forall'])} {t}." for t in traces[1:])
-        out.append(pytest.param(text + f"horizon {horizon}\ntolerance 0.5\nformula {prefix} {body}\n",
-                                id=f"{i}-{name}-{n}"))
-    return out
-
-
 @pytest.mark.family
-@pytest.mark.parametrize("text", lanes.family(_forall_cases(120, 7), "test_forall_verify_ranges_over_disturbances"))
+@pytest.mark.parametrize("text", lanes.family(_cases(120, 7, "forall"), "test_forall_verify_ranges_over_disturbances"))
 def test_forall_verify_ranges_over_disturbances_as_over_inputs(text):
     # A universal first trace is every behaviour of the system: its disturbances are inputs like any other.
     spec = api.loads(text)
