@@ -89,7 +89,9 @@ def scalar(scope: Scope, n: A.Node, env: dict[str, Value], allow: frozenset[str]
                 where = "here" if not trace_ok else "without a trace variable"
                 scope.fail(f"{what} '{i}' cannot be used {where}", n.span, hint)
             if i in scope.inputs:
-                scope.fail(f"input '{i}' cannot be used here", n.span)
+                kind = scope.declared[i][0] if i in scope.declared else "input"  # "input" or "disturbance"
+                scope.fail(f"{kind} '{i}' cannot be used here", n.span,
+                           f"{'an' if kind == 'input' else 'a'} {kind} can appear in 'next' and 'der' equations only")
             if i in scope.regions:
                 scope.fail(f"'{i}' is a region, not a number", n.span)
             known = list(scope.params) + list(CONSTANTS) + list(env)
@@ -179,6 +181,9 @@ def trace_vector(scope: Scope, ref: A.TraceRef, env: dict[str, Value]) -> tuple[
         q = v.index  # the trace's position, for every output row (a lambda default mypy cannot type)
         return tuple(substitute(e, lambda var: C.Var(var.kind, var.index, q)) for e in scope.outputs[f])
     if f in scope.inputs:
+        if scope.declared.get(f, ("input",))[0] == "disturbance":
+            scope.fail(f"disturbance '{f}' cannot be used in a predicate; predicates are over states and outputs",
+                       ref.field.span, "a disturbance can appear in 'next' and 'der' equations only")
         scope.fail(
             f"input '{f}' cannot be used in a predicate; predicates are over states and outputs",
             ref.field.span,
