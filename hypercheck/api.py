@@ -202,8 +202,13 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
           iterations: int | None = None, max_iterations: int | None = None, solver: str | None = None,
           non_vacuous: bool | None = None, min_robustness: float | None = None,
           confirm: bool | str | None = None, solve_time_limit: float | None = None,
-          node_limit: int | None = None, max_size: int | None = None) -> SynthOutcome:
+          node_limit: int | None = None, max_size: int | None = None, chance: float | None = None,
+          confidence: float = 0.999) -> SynthOutcome:
     """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
+
+    With disturbances the plan holds for every disturbance sequence in their bounds (robust);
+    ``chance=p`` asks instead for a plan that holds with probability at least ``p`` over the
+    plan's random disturbances, certified by sampling at ``confidence`` (``docs/language.md``).
 
     The keyword arguments override the spec's options (``time_limit``: seconds for the whole
     run, after which the answer is ``unknown`` with the best candidate reached;
@@ -223,7 +228,7 @@ def synth(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | Non
     with deep_stack("solved"):
         return engine.synthesise(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
                                                witness, min_robustness, confirm, solve_time_limit, node_limit,
-                                               max_size))
+                                               max_size), chance=chance, confidence=confidence)
 
 
 def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | None = None,

@@ -104,6 +104,17 @@ class _Flag:
 _FLAG = {name: _Flag(option) for name, option in OPTIONS.items() if option.kind != "word"}
 
 
+def _probability(text: str) -> float:
+    """A probability strictly between 0 and 1 (--chance, --confidence)."""
+    try:
+        p = float(_plain(text))
+    except ValueError:
+        p = None
+    if p is None or not 0.0 < p < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability strictly between 0 and 1, not {text!r}")
+    return p
+
+
 def scheduler_option(sp) -> None:
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="run on a Dask cluster: the scheduler's address (tcp://host:8786), or 'local' for a"
@@ -188,6 +199,11 @@ def _synth_args(y) -> None:
                    help="ask that every top-level implication's premise hold at least once (option witness)")
     y.add_argument("--min-robustness", type=_FLAG["min_robustness"], metavar="R",
                    help="the least robustness the plan must have (overrides option min_robustness; default 0)")
+    y.add_argument("--chance", type=_probability, metavar="P",
+                   help="a plan that holds with probability at least P over its random disturbances, certified"
+                        " by sampling (never proved)")
+    y.add_argument("--confidence", type=_probability, default=0.999, metavar="C",
+                   help="with --chance: the confidence of the certificate (default 0.999)")
     _solver_options(y)
 
 
@@ -490,6 +506,8 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
         kw["non_vacuous"] = True
     if getattr(args, "min_robustness", None) is not None:
         kw["min_robustness"] = args.min_robustness
+    if getattr(args, "chance", None) is not None:
+        kw["chance"], kw["confidence"] = args.chance, args.confidence
     with R.live_progress(console, enabled=not (args.json or args.quiet)), _stoppable() as stopped:
         try:
             out = solve(spec, **kw)

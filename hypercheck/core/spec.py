@@ -37,6 +37,8 @@ class InputDecl:
     domain: Literal["real", "int", "set"] = "real"
     values: tuple[float, ...] = ()
     disturbance: bool = False  # declared with 'disturbance': nature picks it, not the plan
+    # A random disturbance's distribution: ("normal", mean, standard deviation) or ("uniform", lo, hi).
+    law: tuple[str, float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

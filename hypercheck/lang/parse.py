@@ -75,6 +75,9 @@ class _ToAst(Transformer):
     def input_decl(self, meta, ch):
         return A.InputDecl(tuple(ch), span=_sp(meta))
 
+    def input_law(self, meta, ch):
+        return A.InputItem(_name(ch[0]), "law", None, tuple(ch[2:]), span=_sp(meta), law=_name(ch[1]))
+
     def disturbance_decl(self, meta, ch):
         return A.InputDecl(tuple(ch), span=_sp(meta), disturbance=True)
 

@@ -153,6 +153,9 @@ def _system_item(it) -> str:
                 elif u.domain == "int":
                     assert u.interval is not None  # the parser gives an integer input its interval
                     parts.append(f"{u.name.id} in int {interval_text(u.interval)}")
+                elif u.domain == "law":
+                    assert u.law is not None  # the parser gives a law its name
+                    parts.append(f"{u.name.id} ~ {u.law.id}({', '.join(expr_text(v) for v in u.values)})")
                 else:
                     parts.append(f"{u.name.id} in {{{', '.join(expr_text(v) for v in u.values)}}}")
             return ("disturbance " if disturbance else "input ") + ", ".join(parts)

@@ -240,10 +240,11 @@ class StateItem:
 @dataclass(frozen=True, slots=True)
 class InputItem:
     name: Name
-    domain: str  # "real" | "int" | "set"
+    domain: str  # "real" | "int" | "set" | "law" (a disturbance's distribution: ``values`` its arguments)
     interval: Interval | None = None
     values: tuple[Node, ...] = ()
     span: Span | None = _span()
+    law: Name | None = None  # "law": the distribution's name (normal, uniform)
 
 
 @dataclass(frozen=True, slots=True)

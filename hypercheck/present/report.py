@@ -210,6 +210,7 @@ _HOW = {
                 " nonlinear dynamics)",
     How.LINEARISATION: "sequential linearisation found no plan: not a proof",
     How.NOT_PROVED: "NOT proved: falsification/linearisation found no counterexample to the plan",
+    How.CERTIFIED: "certified by sampling (the chance row): not a proof",
     How.UNKNOWN: "unknown",
 }
 
@@ -235,9 +236,22 @@ def _disturbed(outcome: SynthOutcome | VerifyOutcome) -> str:
     nominal = ", ".join(f"{n} = {v:g}" for n, v in zip(d.disturbances, d.nominal))
     text = (f"{', '.join(d.disturbances)} of {name}: nature picks them after {name}'s inputs; {name} is shown"
             f" with {nominal}")
-    if d.scenarios:
+    c = getattr(outcome, "chance", None)
+    if c is not None:
+        text += (f"; planned against {c.scenarios} sampled disturbance sequence(s) (the scenario approach),"
+                 f" in {c.rounds} round(s)")
+    elif d.scenarios:
         text += f"; re-solved against {d.scenarios} disturbance sequence(s)"
     return escape(text)
+
+
+def _chance_row(outcome: SynthOutcome) -> str:
+    """A chance plan's certificate: the bound on its violation probability and what it rests on."""
+    c = outcome.chance
+    assert c is not None  # only asked of chance outcomes
+    return (f"violation probability at most {c.epsilon:.4g} with confidence {c.confidence:g} (asked: at least"
+            f" {c.chance:g} to hold): {c.violations} violation(s) in {c.samples} fresh samples, exact"
+            " Clopper-Pearson bound")
 
 
 LINEARISED_BY_SHOWN = 3  # the updates and predicates named in the report; the JSON lists them all
@@ -306,6 +320,8 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
     ]
     if outcome.robustness is not None:
         rows.append(("robustness", _robustness_row(outcome)))
+    if outcome.chance is not None:
+        rows.append(("chance", _chance_row(outcome)))
     if outcome.objective is not None:
         rows.append(("objective", f"{_fmt(outcome.objective)}"
                                   f" ({'maximised' if spec.objective.sense_was_max else 'minimised'}"
@@ -382,6 +398,7 @@ _CERTAINTY = {
                       " relaxation of nonlinear dynamics)",
     Certainty.WITNESS: "shown by traces re-simulated on the true dynamics and checked by the monitor",
     Certainty.NOT_PROVED: "NOT proved: falsification or linearisation found no counterexample",
+    Certainty.CERTIFIED: "certified by sampling, at a confidence: not a proof",
     Certainty.UNKNOWN: "undecided",
 }
 

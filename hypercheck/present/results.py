@@ -117,6 +117,10 @@ def synth_document(out) -> dict:
         "relative_gap": _num(out.relative_gap),
         "cuts": out.cuts,
         "min_robustness": out.min_robustness,
+        "chance": (None if out.chance is None else
+                   {"samples": out.chance.samples, "violations": out.chance.violations,
+                    "epsilon": out.chance.epsilon, "confidence": out.chance.confidence,
+                    "asked": out.chance.chance, "scenarios": out.chance.scenarios, "rounds": out.chance.rounds}),
         "plan": ({"trace": out.names[0], "inputs": out.inputs[0].tolist()} if out.inputs is not None else None),
         **_solver_fields(out),
     })

@@ -106,7 +106,9 @@ class Block:
 
 
 def _nominal(u: C.InputDecl) -> float:
-    """A disturbance's nominal value: 0 when it is allowed, else the allowed value nearest to 0."""
+    """A disturbance's nominal value: a normal one's mean; else 0 when it is allowed, else the allowed value nearest 0."""
+    if u.law is not None and u.law[0] == "normal":
+        return u.law[1]
     if u.domain == "set":
         return min(u.values, key=lambda v: (abs(v), v))
     return min(max(0.0, u.lo), u.hi)  # an integer disturbance's bounds are integers
@@ -179,7 +181,8 @@ class Cegis:
     def _solve(self, body, free: list[int], instances: list[dict], objective, robust: bool = False,
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
                carry: Carry | None = None, restriction: bool = False,
-               pins: dict[int, Trace] | None = None, worst: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
+               pins: dict[int, Trace] | None = None, worst: bool = False,
+               margin_cap: float | None = None) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -189,7 +192,8 @@ class Cegis:
         are shared decisions. ``pins``: free positions whose controls and start are a given
         trace's (nature's search for a disturbance that breaks a candidate plan). The plan's
         own decision trace, when free and not pinned, has the nominal disturbance. ``worst``:
-        the full margin, not any solution (nature's most violating disturbance).
+        the full margin, not any solution (nature's most violating disturbance); ``margin_cap``:
+        else the margin's cap (None: the full margin).
         """
         n_dec = len(free)
         insts = []
@@ -223,7 +227,7 @@ class Cegis:
         # most robust one: proving a margin optimal is where the time goes when margins tie.
         # Plans for synth (an objective) and candidates on continuous inputs (robust to the
         # counterexamples so far) keep the full margin.
-        cap = MARGIN_CAP if objective is None and not (robust and not self.finite) and not worst else None
+        cap = MARGIN_CAP if objective is None and not (robust and not self.finite) and not worst else margin_cap
         problem = Problem(self.spec, body, n_dec, tuple(insts), objective, cap, min_robustness=min_robustness,
                           restriction=restriction, prove_first=prove_first, pins=tuple(pin_list),
                           shares=tuple(shares), unbounded=tuple(free.index(q) for q in pins))
@@ -251,7 +255,7 @@ class Cegis:
             check = [Block(A, (PLAN,))]
         return [Block(E, (PLAN,))], check
 
-    def _tube(self, body: C.Formula) -> float | None:
+    def _tube(self, body: C.Formula, spread: np.ndarray | None = None) -> float | None:
         """How far any disturbance can move a row of ``body`` or a state bound on the plan's trace (None: not known).
 
         For affine dynamics the plan's deviation from its nominal run at step t is
@@ -260,7 +264,8 @@ class Cegis:
         ``sum_i c_i x_i + c`` of the plan's states moves by at most ``sum_i |c_i| dev_i``. The
         monitor's robustness is 1-Lipschitz in the rows, so a nominal run with a margin above the
         largest such move satisfies the body and keeps the bounds under every disturbance. None for
-        nonlinear dynamics or rows that are not affine.
+        nonlinear dynamics or rows that are not affine. ``spread``: each disturbance's deviation from
+        its nominal value to use instead of the bounds' (chance mode: a random one's typical spread).
         """
         sysm = self.spec.system
         model = discrete_affine_model(sysm)
@@ -268,7 +273,8 @@ class Cegis:
             return None
         A, B, _ = model
         E = B[:, list(self.nature)]
-        r = np.array([max(sysm.inputs[k].hi - v, v - sysm.inputs[k].lo) for k, v in zip(self.nature, self.nominal)])
+        r = spread if spread is not None else np.array(
+            [max(sysm.inputs[k].hi - v, v - sysm.inputs[k].lo) for k, v in zip(self.nature, self.nominal)])
         S, P = np.zeros_like(E), E.copy()
         for _ in range(self.spec.horizon):
             S, P = S + np.abs(P), A @ P
@@ -469,7 +475,7 @@ class Cegis:
                                counterexample_robustness=check.robustness, source=check.source,
                                seconds=time.perf_counter() - t0))
             if any(all(cex[q].same_as(c[q]) for q in others)
-                   and all(np.array_equal(scenario[q].w, u[q].w) for q in scenario)
+                   and all(isinstance(v := u[q], Driven) and np.array_equal(scenario[q].w, v.w) for q in scenario)
                    for u, c in ((u, _resolve(u, candidate)) for u in domain)):
                 # With more than one alternation after this block the relaxed re-solve cannot
                 # exclude a counterexample it has seen: stop rather than loop.

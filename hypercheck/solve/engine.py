@@ -28,8 +28,8 @@ from ..semantics.plans import objective_value
 from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit
-from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, Truth, check_words,
-                      falsify_words, synth_words, trace_roles)
+from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, Truth, chance_words,
+                      check_words, falsify_words, synth_words, trace_roles)
 
 
 def _quiet_overflow(run):
@@ -49,8 +49,14 @@ def _quiet_overflow(run):
 
 
 @_quiet_overflow
-def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None) -> SynthOutcome:
-    """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper)."""
+def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = None, *,
+               chance: float | None = None, confidence: float = 0.999) -> SynthOutcome:
+    """A control plan for an exists-prefixed formula (Algorithm 2 of the seed paper).
+
+    ``chance``: a plan whose body holds with at least this probability over the plan's random
+    disturbances, certified at ``confidence`` (``solve.chance``); None: a plan for every
+    disturbance in its bounds (robust), or for the nominal system when there are none.
+    """
     spec = _with_equations(spec, "synth")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to plan for")
@@ -58,6 +64,14 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         raise UnsupportedSpec(
             "synth plans for exists-prefixed formulas; this one starts with 'forall'", None,
             "use 'hypercheck verify' to check whether the system satisfies it")
+    if chance is not None:
+        from .chance import refuse_unless_certifiable
+
+        _probability("--chance", chance)
+        _probability("--confidence", confidence)
+        refuse_unless_certifiable(spec)
+    else:
+        _bounded_disturbances(spec, "synth")
     check_model_size(spec, limits)
     t0 = time.perf_counter()
     limits = limits.started()
@@ -65,10 +79,15 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     blocks = blocks_of(spec.prefix)
     notes: tuple[str, ...]
     body, notes = spec.body, ()
-    if limits.witness == "nonvacuous":
+    certificate = None
+    d: Answer | None = None
+    if chance is not None:
+        from .chance import plan as chance_plan
+
+        d, certificate = chance_plan(eng, chance, confidence, spec.objective, limits.min_robustness)
+    elif limits.witness == "nonvacuous":
         body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
         notes = (_NONVACUOUS_NONE,) if not added else ()
-    d: Answer | None = None
     if body is not spec.body and eng.linearised:
         # A linearised solve settles in the first local solution it meets; asking for the
         # premise at its last time first gives it one that leaves the companions room (the
@@ -77,18 +96,22 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
         d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness,
                        restriction=True)
-    if d is None or (d.truth is not Truth.SAT and limits.stop_reason() is None):
+    if chance is None and (d is None or (d.truth is not Truth.SAT and limits.stop_reason() is None)):
         d = eng.exists(blocks, {}, body, objective=spec.objective, min_robustness=limits.min_robustness)
+    assert d is not None  # the chance plan, or the exists decision
     cut = _cut(d, limits)
     wall = _wall_clock_limited(eng, cut is not d and not stop_requested())  # a signal is not a limit
     d = cut
     total = time.perf_counter() - t0
     names, inputs, traces = _arrays(spec, d.traces)
     rob = _body_robustness(spec, d.traces) if d.traces else None
-    alternating = len(blocks) > 1 or bool(eng.nature)  # nature's disturbances are a universal block
-    words = synth_words(d, alternating=alternating, linearised=eng.linearised, robustness=rob,
-                        nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
-    words = _robust_words(words, eng, d)
+    alternating = (len(blocks) > 1 or bool(eng.nature)) and chance is None  # nature's is a universal block
+    if chance is not None:
+        words = chance_words(d, certificate)
+    else:
+        words = synth_words(d, alternating=alternating, linearised=eng.linearised, robustness=rob,
+                            nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
+        words = _robust_words(words, eng, d)
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings = notes + (_vacuity(spec, blocks, d.traces) if d.truth is Truth.SAT else ()) + _wall_warning(wall)
@@ -106,7 +129,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         cost = objective_value(spec.objective, d.traces, rob if rob is not None else 0.0)
     big_m = eng.solves[-1].big_m if eng.solves else (0.0, 0.0)
     plan = words.status is SynthStatus.PLAN
-    optimal = (plan and d.optimal) if spec.objective is not None else None
+    optimal = (plan and d.optimal and chance is None) if spec.objective is not None else None
     # With alternation the body's robustness is against the universal traces shown; over all of
     # them it is at least 0 when no counterexample exists (proved), and otherwise not known.
     floor = 0.0 if alternating and plan and words.how is How.PROVED else None
@@ -118,7 +141,23 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         warnings=warnings, optimal=optimal, gap=d.gap if plan else None,
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall,
-                        linearised_by=eng.linearised_by, disturbed=_robust_note(eng, d))
+                        linearised_by=eng.linearised_by, disturbed=_robust_note(eng, d, certificate),
+                        chance=certificate)
+
+
+def _probability(flag: str, p: float) -> None:
+    if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0.0 < p < 1.0:
+        raise UsageError(f"{flag} is a probability strictly between 0 and 1, not {p!r}")
+
+
+def _bounded_disturbances(spec: C.Spec, command: str) -> None:
+    """A disturbance without bounds (a normal law) is refused where every value must be ranged over."""
+    for u in spec.system.inputs:
+        if u.disturbance and not (np.isfinite(u.lo) and np.isfinite(u.hi)):
+            raise UnsupportedSpec(
+                f"disturbance '{u.name}' is normal, with no bounds: {command} would range over every real value",
+                None, "plan for a probability with 'hypercheck synth --chance P', or give it bounds"
+                      f" ('{u.name} in [lo, hi]' or '{u.name} ~ uniform(lo, hi)')")
 
 
 def _robust_words(words, eng: Cegis, d: Answer):
@@ -131,13 +170,14 @@ def _robust_words(words, eng: Cegis, d: Answer):
     return dataclasses.replace(words, message=message + said)
 
 
-def _robust_note(eng: Cegis, d: Answer) -> RobustNote | None:
+def _robust_note(eng: Cegis, d: Answer, certificate=None) -> RobustNote | None:
     """What a plan's robustness to disturbances rests on (None: its spec has none for the plan)."""
     if not eng.nature:
         return None
     sysm = eng.spec.system
+    scenarios = certificate.scenarios if certificate is not None else eng.scenarios
     return RobustNote(disturbances=tuple(sysm.inputs[k].name for k in eng.nature),
-                      scenarios=eng.scenarios if d.truth is Truth.SAT else None,
+                      scenarios=scenarios if d.truth is Truth.SAT else None,
                       nominal=tuple(float(v) for v in eng.nominal))
 
 
@@ -147,6 +187,7 @@ def model_check(spec: C.Spec, limits: Limits, backend: SolverBackend | None = No
     spec = _with_equations(spec, "verify")
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to verify")
+    _bounded_disturbances(spec, "verify")
     check_model_size(spec, limits)
     t0 = time.perf_counter()
     limits = limits.started()
@@ -185,6 +226,7 @@ def falsification(spec: C.Spec, limits: Limits, *, budget: int = O.FALSIFY_BUDGE
 
     if spec.body is None:
         raise UnsupportedSpec("the spec has no formula to falsify")
+    _bounded_disturbances(spec, "falsify")
     kinds = [q.kind for q in spec.prefix]
     if C.QuantifierKind.EXISTS in kinds:
         first = "starts with 'exists'" if kinds[0] is C.QuantifierKind.EXISTS else "has 'exists' after its 'forall's"

@@ -102,6 +102,21 @@ class RobustNote:
     nominal: tuple[float, ...]
 
 
+@dataclass(frozen=True)
+class ChanceNote:
+    """The certificate of a chance plan: ``violations`` of ``samples`` fresh sequences, the upper bound
+    ``epsilon`` on the violation probability at ``confidence``; the plan was solved against ``scenarios``
+    sampled sequences in ``rounds`` round(s); ``chance`` is what was asked (at least this probability)."""
+
+    chance: float
+    confidence: float
+    samples: int
+    violations: int
+    epsilon: float
+    scenarios: int
+    rounds: int
+
+
 @dataclass(frozen=True, repr=False, kw_only=True)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
@@ -145,6 +160,7 @@ class SynthOutcome:
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
     linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
     disturbed: RobustNote | None = None  # the plan's disturbances (None: it has none)
+    chance: ChanceNote | None = None  # synth --chance: the plan's certificate (None: not asked)
     # The plan's proved gap (absolute) between its cost and a lower bound on every plan's, when its
     # objective has convex norm terms and the plan is an exact solve's (None otherwise).
     gap: float | None = None

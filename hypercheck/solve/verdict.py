@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Truth", "Certainty", "CheckSource", "Expect", "How", "RecordStatus", "RunStatus", "SynthStatus", "TraceRole",
            "Verdict", "SynthWords", "CheckWords", "synth_words", "check_words", "falsify_words", "command_for",
-           "expect_word", "plan_status", "synth_certainty", "trace_roles"]
+           "expect_word", "plan_status", "synth_certainty", "trace_roles", "chance_words"]
 
 
 class Truth(Word):
@@ -80,6 +80,7 @@ class How(Word):
     BOUNDARY = "boundary"  # validated, but with robustness 0 (not robust)
     LINEARISATION = "linearisation"  # the linearisation found no plan: not a proof
     NOT_PROVED = "no counterexample found"  # a plan no counterexample was found against: not a proof
+    CERTIFIED = "certified"  # a chance plan: its violation probability bounded by sampling (never a proof)
     UNKNOWN = "unknown"
 
 
@@ -97,6 +98,7 @@ class Certainty(Word):
     PROVED = "proved"  # exact MILP decisions throughout
     WITNESS = "witness"  # shown by concrete traces, re-simulated and re-checked
     NOT_PROVED = "no counterexample found"  # falsification or linearisation only
+    CERTIFIED = "certified"  # synth --chance: the violation probability bounded by sampling, at a confidence
     UNKNOWN = "unknown"
     EXACT = "exact"  # the monitor over a given trace set
 
@@ -221,6 +223,17 @@ def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustn
     return SynthWords(status, how, synth_certainty(status, how), message, undecided)
 
 
+def chance_words(answer: Decided, note) -> SynthWords:
+    """The words of a chance plan (``solve.chance``): certified with its bound, or undecided (never proved)."""
+    if answer.truth is Truth.SAT:
+        message = (f"plan found: it holds with probability at least {1 - note.epsilon:.4g} (confidence"
+                   f" {note.confidence:g}; {note.samples} samples, {note.violations} violation(s)): certified by"
+                   " sampling, not proved")
+        return SynthWords(SynthStatus.PLAN, How.CERTIFIED, synth_certainty(SynthStatus.PLAN, How.CERTIFIED),
+                          message, False)
+    return SynthWords(SynthStatus.UNKNOWN, How.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + answer.message, True)
+
+
 def check_words(answer: Decided, *, starts_exists: bool, alternating: bool) -> CheckWords:
     """The words of a model check whose first block answered ``answer`` (its truth, exact or not)."""
     why, exact = answer.message, answer.exact
@@ -275,6 +288,8 @@ def synth_certainty(status: SynthStatus | str, how: How | str) -> Certainty:
     if status is SynthStatus.INFEASIBLE:
         return Certainty.PROVED
     if status is SynthStatus.PLAN:
+        if how is How.CERTIFIED:  # sampled, with a confidence: not proved, not shown by the traces alone
+            return Certainty.CERTIFIED
         return Certainty.PROVED if how is How.PROVED else Certainty.WITNESS
     return Certainty.NOT_PROVED if how is How.NOT_PROVED else Certainty.UNKNOWN
 

@@ -158,6 +158,8 @@ def input_item(scope: Scope, u: A.InputItem, kind: str = "input") -> C.InputDecl
     """An input's (or, ``kind`` "disturbance", a disturbance's) declaration: its domain and bounds."""
     name = u.name.id
     nature = kind == "disturbance"
+    if u.domain == "law":
+        return _law(scope, u)
     if u.domain == "set":
         vals = sorted({const(scope, v, f"a value of {kind} '{name}'") for v in u.values})
         return C.InputDecl(name, vals[0], vals[-1], "set", tuple(vals), disturbance=nature)
@@ -168,6 +170,31 @@ def input_item(scope: Scope, u: A.InputItem, kind: str = "input") -> C.InputDecl
             scope.fail(f"integer {kind} '{name}' has no integer value in [{lo:g}, {hi:g}]", u.interval.span)
         return C.InputDecl(name, float(math.ceil(lo)), float(math.floor(hi)), "int", disturbance=nature)
     return C.InputDecl(name, lo, hi, "real", disturbance=nature)
+
+
+LAWS = {"normal": ("mean", "standard deviation"), "uniform": ("lower bound", "upper bound")}
+
+
+def _law(scope: Scope, u: A.InputItem) -> C.InputDecl:
+    """A random disturbance ``w ~ normal(mean, sd)`` or ``w ~ uniform(lo, hi)``."""
+    name, law = u.name.id, u.law
+    assert law is not None  # the parser gives a law its name
+    if law.id not in LAWS:
+        scope.fail(f"unknown distribution '{law.id}' for disturbance '{name}'", law.span,
+                   _suggest(law.id, list(LAWS)) or "write normal(mean, sd) or uniform(lo, hi)")
+    args = LAWS[law.id]
+    if len(u.values) != len(args):
+        scope.fail(f"{law.id}(...) takes {len(args)} arguments ({', '.join(args)}), not {len(u.values)}",
+                   u.span)
+    a, b = (const(scope, v, f"the {what} of disturbance '{name}'") for v, what in zip(u.values, args))
+    if law.id == "normal":
+        if not b > 0:
+            scope.fail(f"the standard deviation of disturbance '{name}' must be positive, not {b:g}", u.values[1].span)
+        return C.InputDecl(name, -math.inf, math.inf, "real", disturbance=True, law=("normal", a, b))
+    if not a < b:
+        scope.fail(f"uniform({a:g}, {b:g}) for disturbance '{name}' is empty or a point: the lower bound must be"
+                   " below the upper", u.span)
+    return C.InputDecl(name, a, b, "real", disturbance=True, law=("uniform", a, b))
 
 
 def param_decl(scope: Scope, pd: A.ParamDecl) -> None:

@@ -83,12 +83,13 @@ def add_dynamics(ctx: Context, system: C.System, horizon: int, n_decision: int,
             ulo_t = np.maximum(ulo_t, reference.u[d] - rad)
             uhi_t = np.minimum(uhi_t, reference.u[d] + rad)
         for pin in pins_of.get(d, ()):  # after the trust region: a pinned value is the value
-            cols = list(pin.columns)
-            ulo_t[:, cols] = uhi_t[:, cols] = pin.values
+            pinned = list(pin.columns)
+            ulo_t[:, pinned] = uhi_t[:, pinned] = pin.values
         share = share_of.get(d)
         if share is not None:
-            cols = list(share.columns)
-            ulo_t[:, cols], uhi_t[:, cols] = u_bounds[share.leader][0][:, cols], u_bounds[share.leader][1][:, cols]
+            shared = list(share.columns)
+            ulo_t[:, shared] = u_bounds[share.leader][0][:, shared]
+            uhi_t[:, shared] = u_bounds[share.leader][1][:, shared]
         # Interval reachability through the (linearised) dynamics, intersected with the state bounds:
         # tighter bounds for the first steps, and so smaller big-Ms.
         tie = tie_of.get(d)
