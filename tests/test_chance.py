@@ -15,6 +15,7 @@ from hypercheck.semantics.traces import outside_state_bounds
 from hypercheck.solve.chance import clopper_pearson_upper
 
 import lanes
+from systems import ROOT
 
 
 def _upper_by_bisection(k: int, m: int, beta: float) -> float:
@@ -112,23 +113,9 @@ def test_the_certificate_holds_over_many_plans():
     assert misses <= 1
 
 
-DI = """
-system di
-  state px in [0, 10], py in [0, 10], vx in [-2, 2], vy in [-2, 2]
-  input ax in [-1, 1], ay in [-1, 1]
-  disturbance wx ~ normal(0, 0.01), wy ~ normal(0, 0.01)
-  next px = px + vx
-  next py = py + vy
-  next vx = vx + ax + wx
-  next vy = vy + ay + wy
-  init px = 1, py = 2, vx = 0, vy = 0
-  output pos = (px, py)
-end
-horizon 10
-region G = box(pos: [6, 9] x [7, 10])
-region O = box(pos: [3, 5] x [4, 6])
-formula exists a. F[0, 10] (a.pos in G) & G[0, 10] (a.pos not in O)
-"""
+# The shipped robust spec with normal disturbances of the issue's sigma instead of its bounds.
+DI = (ROOT / "specs/examples/robust_reach_avoid.hstl").read_text().replace("expect sat\n", "").replace(
+    "disturbance wx in [-0.01, 0.01], wy in [-0.01, 0.01]", "disturbance wx ~ normal(0, 0.01), wy ~ normal(0, 0.01)")
 
 
 @pytest.mark.slow

@@ -22,7 +22,7 @@ from hypercheck.semantics.monitor import evaluate_trace_set, robustness, satisfa
 from hypercheck.semantics.simulate import simulate
 from hypercheck.semantics.traces import outside_state_bounds
 
-from systems import FormulaGen, all_traces
+from systems import ROOT, FormulaGen, all_traces
 import lanes
 
 DISTURBED = {
@@ -198,23 +198,8 @@ def test_forall_verify_ranges_over_disturbances_as_over_inputs(text):
 
 # ------------------------------------------------------------------ the double integrator of the issue
 
-DI = """
-system di
-  state px in [0, 10], py in [0, 10], vx in [-2, 2], vy in [-2, 2]
-  input ax in [-1, 1], ay in [-1, 1]
-  disturbance wx in [-0.01, 0.01], wy in [-0.01, 0.01]
-  next px = px + vx
-  next py = py + vy
-  next vx = vx + ax + wx
-  next vy = vy + ay + wy
-  init px = 1, py = 2, vx = 0, vy = 0
-  output pos = (px, py)
-end
-horizon 10
-region G = box(pos: [6, 9] x [7, 10])
-region O = box(pos: [3, 5] x [4, 6])
-formula exists a. F[0, 10] (a.pos in G) & G[0, 10] (a.pos not in O)
-"""
+# The shipped spec of the issue's target (without its expect clause).
+DI = (ROOT / "specs/examples/robust_reach_avoid.hstl").read_text().replace("expect sat\n", "")
 
 
 def _violations(spec, inputs: np.ndarray, W: np.ndarray) -> int:
