@@ -131,7 +131,7 @@ def plan(eng, chance: float, confidence: float, objective: C.Objective | None,
         grow = min(len(scenarios), SCENARIOS_MAX - len(instances))
         scenarios = np.concatenate([scenarios, W[bad][:grow // 2 or 1],
                                     sample_disturbances(sysm, eng.nature, (grow - grow // 2, N), rng)])
-    assert note is not None and cand is not None  # at least one round certified a plan
+    assert note is not None and cand is not None  # every round that gets here found a plan and checked it
     return Answer(truth=Truth.UNKNOWN, exact=False, traces={PLAN: cand},
                   reasons=(f"no certified plan: the last plan's violation probability is at most {note.epsilon:.4g}"
                            f" ({note.violations} violations in {note.samples} samples), above the {eps:.4g} asked,"
