@@ -557,8 +557,10 @@ def test_solver_noise_in_an_input_table_is_shown_as_zero():
 
 
 def test_the_regression_table_keeps_its_words_in_a_pipe(capsys):
-    # Piped into a file or less (80 columns), the status column read 'pas' and 'sy...'.
-    assert main(["test", "specs/unicycle", "specs/examples"]) == 0
+    # Piped into a file or less (80 columns), the status column read 'pas' and 'sy...'. Synth and verify
+    # rows, and a skipped one (the cheap specs: the table is what is checked, under 1 CPU s).
+    assert main(["test", "specs/unicycle", "specs/examples/blackbox_car.hstl",
+                 "specs/examples/double_integrator.hstl"]) == 0
     rows = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("│")]
     assert rows and all(len(ln) <= 80 for ln in rows)
     for ln in rows:

@@ -632,33 +632,46 @@ def _mark_steps(fig, ax, ys, names, colours, marks) -> None:
                 twin[0].append(i)
             else:
                 labels.append(([i], g, y[g[0], :2]))
+    from matplotlib.transforms import Bbox
+
+    points = fig.dpi / 72.0  # pixels per point of offset
     for owners, steps, point in labels:
         text = ", ".join(map(str, steps))
         colour = colours[owners[0]] if len(owners) == 1 else _SHARED
         gid = "step:" + "+".join(names[i] for i in owners)
-        a = ax.annotate(text, point, textcoords="offset points", xytext=_SLOTS[0][0], ha=_SLOTS[0][1],
-                        va=_SLOTS[0][2], fontsize=6.5, color=colour, zorder=8, gid=gid)
+        a = ax.annotate(text, point, textcoords="offset points", xytext=(0, 0), ha="left", va="bottom",
+                        fontsize=6.5, color=colour, zorder=8, gid=gid)
+        # The text is laid out once; its box at each slot is that box moved (offset and alignment).
+        first = a.get_window_extent(renderer)
+        w, h = first.width, first.height
+        x, y = first.x0, first.y0
+
+        def slot_box(off, ha, va):
+            x0 = x + off[0] * points - (w if ha == "right" else w / 2 if ha == "center" else 0.0)
+            y0 = y + off[1] * points - (h if va == "top" else h / 2 if va == "center" else 0.0)
+            return Bbox.from_bounds(x0, y0, w, h)
+
         found = None
         for strict in (2, 1, 0):  # clear of markers and lines; of markers; of text only
             for off, ha, va in _SLOTS:
-                a.xyann = off
-                a.set_horizontalalignment(ha)
-                a.set_verticalalignment(va)
-                bb = a.get_window_extent(renderer)
+                bb = slot_box(off, ha, va)
                 if not (bb.x0 >= inside.x0 and bb.x1 <= inside.x1 and bb.y0 >= inside.y0 and bb.y1 <= inside.y1):
                     continue
                 if any(bb.overlaps(o) for o in taken):
                     continue
                 if strict >= 1 and _covers(bb, markers) or strict == 2 and _covers(bb, lines):
                     continue
-                found = bb
+                found = (bb, off, ha, va)
                 break
             if found is not None:
                 break
         if found is None:
             a.remove()
         else:
-            taken.append(found.padded(1))
+            bb, a.xyann, ha, va = found
+            a.set_horizontalalignment(ha)
+            a.set_verticalalignment(va)
+            taken.append(bb.padded(1))
 
 
 def _component_names(spec, out_name, exprs):
