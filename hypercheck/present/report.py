@@ -105,6 +105,8 @@ def check_report(spec: C.Spec, console: Console) -> None:
 
 
 def _input_text(u: C.InputDecl) -> str:
+    if u.law is not None:
+        return f"{u.name} ~ {u.law[0]}({_fmt(u.law[1])}, {_fmt(u.law[2])})"
     if u.domain == "set":
         return f"{u.name} in {{{', '.join(_fmt(v) for v in u.values)}}}"
     kind = "int " if u.domain == "int" else ""

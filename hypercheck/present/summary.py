@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from .. import core as C
 from ..core.walk import fold
 
@@ -72,8 +74,10 @@ def spec_summary(spec: C.Spec) -> dict:
             "time": s.time if s.time == "discrete" else f"continuous (step {s.step:g}, {s.method or 'simulator'})",
             "states": [{"name": x.name, "bounds": [x.lo, x.hi]} for x in s.states],
             "inputs": [
-                {"name": u.name, "domain": u.domain, "bounds": [u.lo, u.hi], "disturbance": u.disturbance,
-                 **({"values": list(u.values)} if u.domain == "set" else {})}
+                {"name": u.name, "domain": u.domain,
+                 "bounds": [u.lo, u.hi] if math.isfinite(u.lo) and math.isfinite(u.hi) else None,
+                 "disturbance": u.disturbance, **({"values": list(u.values)} if u.domain == "set" else {}),
+                 **({"law": {"name": u.law[0], "args": [u.law[1], u.law[2]]}} if u.law is not None else {})}
                 for u in s.inputs
             ],
             "outputs": {o.name: len(o.exprs) for o in s.outputs},
