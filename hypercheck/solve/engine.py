@@ -110,8 +110,8 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
         words = chance_words(d, certificate)
     else:
         words = synth_words(d, alternating=alternating, linearised=eng.linearised, robustness=rob,
-                            nonvacuous=body is not spec.body, min_robustness=limits.min_robustness)
-        words = _robust_words(words, eng, d)
+                            nonvacuous=body is not spec.body, min_robustness=limits.min_robustness,
+                            disturbances=tuple(spec.system.inputs[k].name for k in eng.nature))
     if words.certainty is Certainty.PROVED:
         words = dataclasses.replace(words, message=words.message + _relaxed(eng))
     warnings = notes + (_vacuity(spec, blocks, d.traces) if d.truth is Truth.SAT else ()) + _wall_warning(wall)
@@ -158,16 +158,6 @@ def _bounded_disturbances(spec: C.Spec, command: str) -> None:
                 f"disturbance '{u.name}' is normal, with no bounds: {command} would range over every real value",
                 None, "plan for a probability with 'hypercheck synth --chance P', or give it bounds"
                       f" ('{u.name} in [lo, hi]' or '{u.name} ~ uniform(lo, hi)')")
-
-
-def _robust_words(words, eng: Cegis, d: Answer):
-    """A plan made for every disturbance says so: its proof covers nature's choices too."""
-    if not eng.nature or d.truth is not Truth.SAT:
-        return words
-    names = ", ".join(eng.spec.system.inputs[k].name for k in eng.nature)
-    message = words.message.replace(": no counterexample exists", "")
-    said = f": robust, it holds for every value of the disturbances {names} in their bounds"
-    return dataclasses.replace(words, message=message + said)
 
 
 def _robust_note(eng: Cegis, d: Answer, certificate=None) -> RobustNote | None:

@@ -161,8 +161,9 @@ def first_counterexample(spec: C.Spec, body: C.Formula, fixed: dict[int, np.ndar
         nonlocal evaluations
         evaluations += X.shape[1]
         _, x0, tr = rollout_population(X)
-        clean, _ = _trace_penalty(sysm, tr, x0)
-        _, viol = _trace_penalty(sysm, tr[:, bounded], x0[:, bounded])
+        clean, viol = _trace_penalty(sysm, tr, x0)
+        if pinned:  # only the traces that must stay within the bounds are penalised for leaving them
+            _, viol = _trace_penalty(sysm, tr[:, bounded], x0[:, bounded])
         with np.errstate(all="ignore"):
             r = monitor_robustness(body, signals(clean))[:, 0]
         return np.where(viol > 0, np.maximum(r, 0.0) + 1.0 + viol, r)

@@ -183,20 +183,22 @@ class CheckWords:
 
 
 def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustness: float | None,
-                nonvacuous: bool = False, min_robustness: float = 0.0) -> SynthWords:
+                nonvacuous: bool = False, min_robustness: float = 0.0,
+                disturbances: tuple[str, ...] = ()) -> SynthWords:
     """The words of ``E ... body`` answered ``answer`` (its truth, exact or not, and its reasons), for a plan.
 
     ``robustness`` is the body's on the plan and its companions (None when not every trace
     is known); a plan at robustness 0 holds only on a boundary.  ``nonvacuous``: the body
     was strengthened to ask every top-level premise to hold once, so "infeasible" is about
     non-vacuous plans only; with ``min_robustness`` > 0, it is about plans of at least that robustness.
+    ``disturbances``: the plan's, which nature picks (a plan holds for every value of them).
     """
     why, exact = answer.message, answer.exact
     status = plan_status(answer)  # exact sat: a plan; exact unsat: infeasible; anything else: unknown
     if answer.truth is Truth.SAT:
         if exact:
             how = How.PROVED if alternating else How.WITNESS
-            message = "plan found" + (": no counterexample exists" if alternating else "")
+            message = "plan found" + (": no counterexample exists" if alternating and not disturbances else "")
         else:
             how = How.NOT_PROVED
             message = "candidate plan: no counterexample found, but that is not a proof"
@@ -214,6 +216,8 @@ def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustn
     else:
         how = How.LINEARISATION if linearised else How.UNKNOWN
         message = "no verdict: " + why
+    if answer.truth is Truth.SAT and disturbances:
+        message += f": robust, it holds for every value of the disturbances {', '.join(disturbances)} in their bounds"
     if answer.truth is Truth.SAT and nonvacuous:
         message += " (non-vacuous: every top-level premise holds at least once)"
     if status is SynthStatus.PLAN and robustness is not None and robustness <= 0:
