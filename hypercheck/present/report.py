@@ -216,6 +216,9 @@ _HOW = {
     How.UNKNOWN: "unknown",
 }
 
+_SHARED_HOW = ("proved: shared drift (the nominal runs, validated on the true dynamics, keep every predicate's margin"
+               " against what the disturbances can move it, each companion taking the plan's disturbance)")
+
 
 def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
     """The summary rows a synth and a verify report share: what was run, on what."""
@@ -242,6 +245,9 @@ def _disturbed(outcome: SynthOutcome | VerifyOutcome) -> str:
     if c is not None:
         text += (f"; planned against {c.scenarios} sampled disturbance sequence(s) (the scenario approach),"
                  f" in {c.rounds} round(s)")
+    elif d.shared:
+        text += ("; proved by shared drift: each companion takes the plan's disturbance, and every predicate"
+                 " keeps the margin the disturbances can use up by the step it is read at")
     elif d.scenarios:
         text += f"; re-solved against {d.scenarios} disturbance sequence(s)"
     return escape(text)
@@ -318,7 +324,8 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
     size = outcome.milp_size
     rows = _run_rows(outcome) + [
         ("verdict", _verdict_text(str(outcome.status), style, outcome.message)),
-        ("how", _HOW.get(outcome.how, outcome.how)),
+        ("how", _SHARED_HOW if outcome.disturbed is not None and outcome.disturbed.shared
+         else _HOW.get(outcome.how, outcome.how)),
     ]
     if outcome.robustness is not None:
         rows.append(("robustness", _robustness_row(outcome)))

@@ -85,7 +85,7 @@ def _solver_fields(out) -> dict:
                            "what": p.what} for p in out.linearised_by],
         "disturbed": (None if out.disturbed is None else
                       {"disturbances": list(out.disturbed.disturbances), "scenarios": out.disturbed.scenarios,
-                       "nominal": list(out.disturbed.nominal)}),
+                       "nominal": list(out.disturbed.nominal), "shared_drift": out.disturbed.shared}),
         "milp": _milp(out),
         "solves": [_solve(r) for r in out.solves],
         "iterations": [_round(it) for it in out.rounds],

@@ -38,7 +38,7 @@ from ..core.walk import atoms
 from ..semantics.simulate import discrete_affine_model
 from ..semantics.traces import TOLERANCE as TRACE_TOLERANCE, Trace
 from .strategies.exact import integer_states
-from . import backends
+from . import backends, tube as tubes
 from .backends import SolverBackend
 from .falsify import first_counterexample
 from .limits import Limits
@@ -52,6 +52,7 @@ from .verdict import CheckSource, Truth
 MARGIN_CAP = tolerances.ANY_SOLUTION_CAP  # see Cegis._solve
 STAY_SLACK = 2.0 ** -24  # how far a robust plan's real-valued run may pass a state bound (Cegis._stays)
 assert STAY_SLACK < TRACE_TOLERANCE
+SPOT_DRAWS = 256  # disturbance sequences a shared-drift plan is checked under by the monitor (Cegis._shared_drift)
 COPY = "copy"  # in an instance description: a fresh decision trace for this instance alone
 
 
@@ -170,6 +171,7 @@ class Cegis:
         self.controls = sysm.controls
         self.nominal = np.array([_nominal(sysm.inputs[k]) for k in self.nature])
         self.scenarios = 0  # disturbance sequences the last robust plan was re-solved against
+        self.shared_drift = False  # the last robust plan was proved by shared drift (solve/tube.py)
         self._tube_try = False  # inside the tube's first try (its rounds say so)
         self.max_iterations = 100_000 if self.finite else limits.max_iterations
         self.rounds: list[Round] = []
@@ -182,7 +184,7 @@ class Cegis:
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
                carry: Carry | None = None, restriction: bool = False,
                pins: dict[int, Trace] | None = None, worst: bool = False,
-               margin_cap: float | None = None) -> tuple[Answer, tuple[Instance, ...]]:
+               margin_cap: float | None = None, calm: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -193,7 +195,8 @@ class Cegis:
         trace's (nature's search for a disturbance that breaks a candidate plan). The plan's
         own decision trace, when free and not pinned, has the nominal disturbance. ``worst``:
         the full margin, not any solution (nature's most violating disturbance); ``margin_cap``:
-        else the margin's cap (None: the full margin).
+        else the margin's cap (None: the full margin). ``calm``: every free position that is not
+        pinned has the nominal disturbance, not only the plan's (the shared drift's nominal runs).
         """
         n_dec = len(free)
         insts = []
@@ -204,6 +207,8 @@ class Cegis:
             pin_list.append(Pin(free.index(q), self.controls, t.inputs[:, list(self.controls)], t.states[0]))
         if self.nature and PLAN in free and PLAN not in pins:
             pin_list.append(Pin(free.index(PLAN), self.nature, self._nominal_w()))
+        if calm:
+            pin_list += [Pin(free.index(q), self.nature, self._nominal_w()) for q in free if q != PLAN and q not in pins]
         for inst in instances:
             src: list[Decision | Fixed] = []
             for q in range(len(self.spec.prefix)):
@@ -289,17 +294,75 @@ class Cegis:
                 worst = max(worst, float(move))
         return worst if np.isfinite(worst) else None
 
-    def _stays(self, q: int) -> C.Formula:
+    def _shared_drift(self, block: Block, fixed: dict[int, Trace], body: C.Formula, objective,
+                      min_robustness: float) -> Answer | None:
+        """A robust plan of ``E block . body`` proved by shared drift (:mod:`.tube`), or None (no such plan found).
+
+        The nominal runs (every trace at its nominal disturbance) must satisfy the body and the
+        state bounds with every row lowered by what the disturbances can move it when each
+        companion takes the plan's disturbance; then every disturbed run has companions. The
+        plan is checked again by the monitor under sampled disturbances before it counts.
+        """
+        sysm = self.spec.system
+        drift = tubes.drift_of(sysm, self.nature, self.nominal, self.spec.horizon)
+        if drift is None:
+            return None
+        qs = list(block.positions)
+        # The states no disturbance reaches run as in the nominal runs, which keep their bounds.
+        full = C.And((body,) + tuple(self._stays(q, drift.drifting) for q in qs))
+        tight = tubes.tighten(full, drift, frozenset(qs), len(sysm.states))
+        if tight is None:
+            return None
+        t0 = time.perf_counter()
+        # The nominal runs: the same spec with every disturbance held at its nominal value (an
+        # input of one value), so that every strategy of the portfolio plans them as usual.
+        calm_inputs = tuple(dataclasses.replace(u, lo=float(v), hi=float(v), domain="set", values=(float(v),),
+                                                disturbance=False, law=None) if k in self.nature else u
+                            for k, u in enumerate(sysm.inputs) for v in [self.nominal[list(self.nature).index(k)]
+                                                                          if k in self.nature else 0.0])
+        calm = Cegis(dataclasses.replace(self.spec, system=dataclasses.replace(sysm, inputs=calm_inputs)),
+                     self.limits, self.backend)
+        out = calm.exists([block], fixed, tight, 0, objective, min_robustness)  # its "infeasible" proves nothing here
+        self.solves.extend(calm.solves)
+        self.rounds.extend(calm.rounds)
+        self.falsify_seconds += calm.falsify_seconds
+        note = "shared drift (each companion takes the plan's disturbance; margins from the tube): "
+        if out.truth is not Truth.SAT:
+            self._record(Round(level=0, round=0, candidate_robustness=None, counterexample_robustness=None,
+                               source=CheckSource.NONE, seconds=time.perf_counter() - t0,
+                               note=note + ("no plan with these margins" if out.truth is Truth.UNSAT
+                                            else "no plan found")))
+            return None
+        traces = {q: out.traces[q] for q in qs}
+        bad = tubes.spot_check(self.spec, full, traces, self.nature, self.nominal, SPOT_DRAWS, self.limits.seed)
+        self._record(Round(level=0, round=0, candidate_robustness=None,
+                           counterexample_robustness=None, source=CheckSource.TUBE,
+                           seconds=time.perf_counter() - t0,
+                           note=note + (f"proved; {SPOT_DRAWS} sampled disturbance sequences checked" if not bad
+                                        else f"{bad} of {SPOT_DRAWS} sampled sequences break it: not used")))
+        if bad:  # the argument's conclusion fails on a concrete run: never report it
+            return None
+        # The proof is the nominal runs' margins; no relaxation decided anything of this plan.
+        self.shared_drift, self.scenarios, self.relaxation_proofs = True, 0, []
+        costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
+        return Answer(truth=Truth.SAT, exact=True, traces=traces, optimal=False, gap=None,
+                      not_optimal=("not proved optimal: the plan is the best with the margins shared drift needs,"
+                                   " and a plan with other companions may cost less") if costs else "")
+
+    def _stays(self, q: int, only: frozenset[int] | None = None) -> C.Formula:
         """``G[0, N]`` trace ``q`` within every finite state bound: what a robust plan keeps, whatever nature does.
 
         Real-valued states may pass a bound by :data:`STAY_SLACK`, above the solvers' feasibility
         tolerance (a scenario the MILP keeps at a bound is not refuted again by that bound) and
         below a trace's (``traces.TOLERANCE``: a run that leaves by more is no trace). Integer
         states leave a bound by 1 or not at all, so their rows are exact (and on the lattice).
+        ``only``: the bounds of these states alone.
         """
         rows = []
         slack = 0.0 if integer_states(self.spec.system) else STAY_SLACK
         for i, s in enumerate(self.spec.system.states):
+            if only is not None and i not in only:
+                continue
             x = C.Var("x", i, q)
             if np.isfinite(s.lo):
                 rows.append(C.Binary("-", x, C.Const(s.lo - slack)))
@@ -368,6 +431,14 @@ class Cegis:
         robust = bool(self.nature) and level == 0 and PLAN in blocks[0].positions and PLAN not in pins
         tube_try = robust and restriction and min_robustness > 0 and self._tube_try
         costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
+        if robust and len(blocks) == 1 and self.linearised and not self._tube_try:
+            # Over nonlinear dynamics nature's check is linearised (it proves nothing); companions
+            # that take the plan's own disturbance give a proof when the deviation is affine.
+            shared = self._shared_drift(blocks[0], fixed, body, objective, min_robustness)
+            if shared is not None:
+                return shared
+            if self.limits.stop_reason() is not None:
+                return Answer(truth=Truth.UNKNOWN, exact=False, reasons=(self.limits.stop_reason() or "",))
         if robust and not restriction and not costs:
             tube = self._tube(body)
             if tube is not None and tube > min_robustness:

@@ -88,11 +88,13 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
     elif limits.witness == "nonvacuous":
         body, added = nonvacuous(spec.body, frozenset(blocks[0].positions))
         notes = (_NONVACUOUS_NONE,) if not added else ()
-    if body is not spec.body and eng.linearised:
+    if body is not spec.body and eng.linearised and not eng.nature:
         # A linearised solve settles in the first local solution it meets; asking for the
         # premise at its last time first gives it one that leaves the companions room (the
         # seed paper's pre-opacity picture, and cheaper plans). It is a restriction, so only
-        # its plans count; anything else falls back to the premise at any time.
+        # its plans count; anything else falls back to the premise at any time. Not for a
+        # robust plan: the margins its predicates keep grow with the step (solve/tube.py), so
+        # the last time is where the premise is hardest to ask for.
         latest, _ = nonvacuous(spec.body, frozenset(blocks[0].positions), latest=True)
         d = eng.exists(blocks, {}, latest, objective=spec.objective, min_robustness=limits.min_robustness,
                        restriction=True)
@@ -168,6 +170,7 @@ def _robust_note(eng: Cegis, d: Answer, certificate=None) -> RobustNote | None:
     scenarios = certificate.scenarios if certificate is not None else eng.scenarios
     return RobustNote(disturbances=tuple(sysm.inputs[k].name for k in eng.nature),
                       scenarios=scenarios if d.truth is Truth.SAT else None,
+                      shared=d.truth is Truth.SAT and eng.shared_drift,
                       nominal=tuple(float(v) for v in eng.nominal))
 
 

@@ -94,12 +94,15 @@ class RobustNote:
 
     ``scenarios``: the disturbance sequences the plan was finally re-solved against (nature's
     counterexamples and the nominal one; None when no plan was found); ``nominal``: each
-    disturbance's value in the plan's trace as shown (0, or the allowed value nearest to it).
+    disturbance's value in the plan's trace as shown (0, or the allowed value nearest to it);
+    ``shared``: the plan was proved by shared drift (its companions take its disturbance, and
+    every predicate keeps the margin the disturbances can use up), not by scenarios.
     """
 
     disturbances: tuple[str, ...]
     scenarios: int | None
     nominal: tuple[float, ...]
+    shared: bool = False  # proved by shared drift: each companion takes the plan's disturbance (solve/tube.py)
 
 
 @dataclass(frozen=True)

@@ -135,6 +135,7 @@ class CheckSource(Enum):
     RELAXED_MILP = "relaxed MILP"  # the sound relaxation of nonlinear dynamics
     LINEARISED_MILP = "linearised MILP"  # sequential linearisation (nonlinear dynamics): "none found" proves nothing
     RECURSION = "recursion"  # a deeper alternation, decided by duality
+    TUBE = "tube"  # shared drift: the plan's margins cover every disturbance (solve/tube.py)
     NONE = "none"  # nothing decided the check (or the round had none)
 
 
