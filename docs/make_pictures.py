@@ -25,6 +25,7 @@ SPECS = [
     ("specs/paper/pre_opacity.hstl", {}, None),
     ("specs/paper/pre_opacity.hstl", {"non_vacuous": True}, "pre_opacity_nonvacuous"),
     ("specs/paper/pre_opacity_visit.hstl", {}, None),
+    ("specs/examples/robust_pre_opacity.hstl", {}, None),
     ("specs/paper/anonymity3.hstl", {}, None),
     ("specs/paper/distinguishability.hstl", {}, None),
     ("specs/paper/distinguishability_reach.hstl", {}, None),
