@@ -235,8 +235,17 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
            iterations: int | None = None, max_iterations: int | None = None,
            solver: str | None = None, confirm: bool | str | None = None,
            solve_time_limit: float | None = None, node_limit: int | None = None,
-           max_size: int | None = None) -> VerifyOutcome:
+           max_size: int | None = None, chance: bool = False, confidence: float = 0.99,
+           prob_at_least: float | None = None, indifference: float = 0.01, samples: int | None = None,
+           width: float = 0.01) -> VerifyOutcome:
     """Model checking: does every behaviour of the system satisfy the formula (any prefix)?
+
+    ``chance=True``: statistical model checking instead (a forall-prefixed formula over a system
+    whose inputs are all random disturbances): the probability that the body holds of
+    independently sampled traces, estimated from ``samples`` samples (default: enough for a
+    half-width ``width`` at ``confidence``) with its exact Clopper-Pearson interval, or, with
+    ``prob_at_least=p``, decided by Wald's sequential test of ``P >= p + indifference`` against
+    ``P <= p - indifference`` with both errors at most ``1 - confidence`` (``docs/language.md``).
 
     The keyword arguments override the spec's options, as for :func:`synth` (``time_limit``
     is the whole run's budget, ``solve_time_limit`` that of one MILP solve, ``node_limit`` its
@@ -245,6 +254,10 @@ def verify(spec: C.Spec, *, time_limit: float | None = None, mip_gap: float | No
     """
     from .solve import engine
 
+    if chance:
+        return engine.statistical_check(spec, _limits(spec, time_limit, None, None, None, None),
+                                        confidence=confidence, prob_at_least=prob_at_least,
+                                        indifference=indifference, samples=samples, width=width)
     with deep_stack("solved"):
         return engine.model_check(spec, _limits(spec, time_limit, mip_gap, iterations, max_iterations, solver,
                                                 confirm=confirm, solve_time_limit=solve_time_limit,

@@ -211,6 +211,19 @@ def _verify_args(v) -> None:
     _common(v)
     v.add_argument("--out", metavar="FILE",
                    help="write the witness or counterexample traces (.csv, .npz or .json)")
+    v.add_argument("--chance", action="store_true", default=None,
+                   help="statistical model checking: the probability that the formula holds of sampled traces"
+                        " (every input random), estimated with its confidence interval; never a proof")
+    v.add_argument("--prob-at-least", type=_probability, metavar="P",
+                   help="with --chance: decide 'probability at least P' by a sequential probability ratio test")
+    v.add_argument("--indifference", type=_probability, default=0.01, metavar="D",
+                   help="with --prob-at-least: the test's indifference half-width around P (default 0.01)")
+    v.add_argument("--confidence", type=_probability, default=0.99, metavar="C",
+                   help="with --chance: the interval's confidence, or 1 minus each error of the test (default 0.99)")
+    v.add_argument("--samples", type=_positive_int, metavar="N",
+                   help="with --chance: the estimate's samples (default: enough for --width)")
+    v.add_argument("--width", type=_probability, default=0.01, metavar="W",
+                   help="with --chance: the estimate's half-width by the Chernoff-Hoeffding bound (default 0.01)")
     _solver_options(v)
 
 
@@ -508,6 +521,11 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
         kw["min_robustness"] = args.min_robustness
     if getattr(args, "chance", None) is not None:
         kw["chance"], kw["confidence"] = args.chance, args.confidence
+        if args.command == "verify":
+            kw.update(prob_at_least=args.prob_at_least, indifference=args.indifference, samples=args.samples,
+                      width=args.width)
+    elif args.command == "verify" and (args.prob_at_least is not None or args.samples is not None):
+        raise UsageError("--prob-at-least and --samples ask for statistical model checking: add --chance")
     with R.live_progress(console, enabled=not (args.json or args.quiet)), _stoppable() as stopped:
         try:
             out = solve(spec, **kw)
@@ -605,7 +623,7 @@ def _cmd_verify(args) -> int:
     from ..solve.verdict import Verdict
 
     return _run_solver(args, api.verify, lambda o: o.verdict,
-                       {Verdict.HOLDS: EXIT_OK, Verdict.VIOLATED: EXIT_VIOLATED})
+                       {Verdict.HOLDS: EXIT_OK, Verdict.VIOLATED: EXIT_VIOLATED, Verdict.ESTIMATED: EXIT_OK})
 
 
 def _cmd_synth(args) -> int:

@@ -225,7 +225,9 @@ def _run_rows(outcome: SynthOutcome | VerifyOutcome) -> list[tuple[str, str]]:
     spec = outcome.spec
     return [
         ("spec", escape(spec.path)),
-        ("system", f"{spec.system.name}, {'linearised' if outcome.linearised else 'exact linear'} encoding"),
+        ("system", f"{spec.system.name}, " + ("sampled (statistical model checking)"
+                                               if getattr(outcome, "probability", None) is not None
+                                               else f"{'linearised' if outcome.linearised else 'exact linear'} encoding")),
         *((("linearised by", _linearised_by(outcome)),) if outcome.linearised_by else ()),
         ("prefix", prefix_text(spec.prefix)),
         *((("disturbances", _disturbed(outcome)),) if outcome.disturbed is not None else ()),
@@ -420,7 +422,8 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
         ("certainty", _CERTAINTY.get(outcome.certainty, outcome.certainty)),
         *([("robustness", f"{_fmt(outcome.counterexample_robustness)} (the counterexample's, true dynamics,"
                           " monitor)")] if outcome.counterexample_robustness is not None else []),
-        ("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.rounds)} CEGIS round(s)"),
+        *([("probability", _probability_row(outcome))] if outcome.probability is not None else
+          [("solves", f"{len(outcome.solves)} MILP solve(s), {len(outcome.rounds)} CEGIS round(s)")]),
         ("time", f"{outcome.seconds['total']:.3f} s"),
     ]
     size = outcome.milp_size
@@ -437,6 +440,24 @@ def verify_report(outcome: VerifyOutcome, console: Console, verbose: bool = Fals
         if verbose and outcome.inputs is not None:
             for n, u, r in zip(outcome.names, outcome.inputs, roles):
                 console.print(_plan_table(outcome.spec, n, u, True, r))
+
+
+def _probability_row(outcome: VerifyOutcome) -> str:
+    """verify --chance: what was sampled, and the interval or the test."""
+    p = outcome.probability
+    assert p is not None  # only asked of statistical outcomes
+    text = (f"{p.holds} of {p.samples} sampled trace tuple(s) satisfy the body (every trace of the prefix drawn"
+            f" apart, seed {p.seed})")
+    if p.asked is None:
+        text += (f"; estimate {p.estimate:.4g}, exact Clopper-Pearson interval [{p.lower:.4g}, {p.upper:.4g}]"
+                 f" at confidence {p.confidence:g}")
+    else:
+        text += (f"; Wald's sequential test of P >= {p.asked + p.indifference:g} against P <= "
+                 f"{p.asked - p.indifference:g}, each error at most {1 - p.confidence:.3g}: "
+                 + {"at least": "the first accepted", "below": "the second accepted"}.get(p.decision or "", "undecided"))
+    if p.out_of_bounds:
+        text += f"; {p.out_of_bounds} left the state bounds (counted as failures)"
+    return escape(text)
 
 
 _FALSIFY_CERTAINTY = {
@@ -513,7 +534,7 @@ def report(outcome: SynthOutcome | VerifyOutcome | FalsifyOutcome | MonitorOutco
             raise TypeError(f"not an outcome: {type(outcome).__name__}")
 
 
-_PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "monitor", "simulate", "other")
+_PHASES = ("parse", "check", "encode", "solve", "validate", "falsify", "sample", "monitor", "simulate", "other")
 
 
 def timings_table(seconds: dict) -> Table:

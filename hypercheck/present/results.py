@@ -131,8 +131,17 @@ def verify_document(out) -> dict:
     """The JSON document of a verification outcome."""
     doc = _head(out, "verify")
     doc.update({"verdict": out.verdict, "certainty": out.certainty, "message": out.message,
-                **_solver_fields(out)})
+                **_solver_fields(out), "probability": _probability(out.probability)})
     return doc
+
+
+def _probability(p) -> dict | None:
+    """verify --chance's measurement (None for a model check)."""
+    if p is None:
+        return None
+    return {"samples": p.samples, "holds": p.holds, "out_of_bounds": p.out_of_bounds, "estimate": _num(p.estimate),
+            "confidence": p.confidence, "lower": _num(p.lower), "upper": _num(p.upper), "asked": p.asked,
+            "indifference": p.indifference, "decision": p.decision, "seed": p.seed}
 
 
 def falsify_document(out) -> dict:

@@ -29,6 +29,7 @@ from .restrict import nonvacuous
 from .size import check_model_size
 from .progress import Event, emit
 from .verdict import (Certainty, How, RecordStatus, SynthStatus, TraceRole, Verdict, Truth, chance_words,
+                      probability_words,
                       check_words, falsify_words, synth_words, trace_roles)
 
 
@@ -172,6 +173,46 @@ def _robust_note(eng: Cegis, d: Answer, certificate=None) -> RobustNote | None:
                       scenarios=scenarios if d.truth is Truth.SAT else None,
                       shared=d.truth is Truth.SAT and eng.shared_drift,
                       nominal=tuple(float(v) for v in eng.nominal))
+
+
+@_quiet_overflow
+def statistical_check(spec: C.Spec, limits: Limits, *, confidence: float, prob_at_least: float | None = None,
+                      indifference: float = 0.01, samples: int | None = None, width: float = 0.01) -> VerifyOutcome:
+    """verify --chance: the probability of a forall-prefixed formula over sampled traces (solve/statistical.py)."""
+    from . import statistical as S
+
+    spec = _with_equations(spec, "verify --chance")
+    if spec.body is None:
+        raise UnsupportedSpec("the spec has no formula to verify")
+    _probability("--confidence", confidence)
+    if prob_at_least is not None:
+        _probability("--prob-at-least", prob_at_least)
+        _probability("--indifference", indifference)
+    else:
+        _probability("--width", width)
+    S.refuse_unless_sampleable(spec)
+    t0 = time.perf_counter()
+    limits = limits.started()
+    if prob_at_least is None:
+        n = samples if samples is not None else S.okamoto_samples(width, confidence)
+        if n < 1:
+            raise UsageError(f"--samples is a positive number of samples, not {n}")
+        p = S.estimate(spec, n, confidence, limits.seed, limits.stop_reason)
+    else:
+        p = S.sprt(spec, prob_at_least, indifference, confidence, limits.seed, limits.stop_reason)
+    total = time.perf_counter() - t0
+    words = probability_words(p)
+    reasons: tuple[str, ...] = ()
+    stop = limits.stop_reason()
+    if stop is not None and (p.asked is None and p.samples < (samples or 0) or p.asked is not None and p.decision is None):
+        reasons = (f"sampling stopped after {p.samples} samples: {stop}",)
+    front = spec.front_seconds
+    seconds = {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0), "encode": 0.0, "solve": 0.0,
+               "validate": 0.0, "falsify": 0.0, "sample": total,
+               "other": 0.0, "total": front.get("parse", 0.0) + front.get("check", 0.0) + total}
+    return VerifyOutcome(spec=spec, verdict=words.verdict, certainty=words.certainty, message=words.message,
+                         names=(), roles=(), inputs=None, traces=None, solves=(), linearised=False, seconds=seconds,
+                         reasons=reasons, probability=p)
 
 
 @_quiet_overflow

@@ -120,6 +120,30 @@ class ChanceNote:
     rounds: int
 
 
+@dataclass(frozen=True)
+class Probability:
+    """What ``verify --chance`` measured (``solve/statistical.py``): ``holds`` of ``samples`` sampled tuples satisfied the body
+    (``out_of_bounds`` of the others left the state bounds), the estimate, and the interval or test.
+
+    ``lower``/``upper``: the exact two-sided Clopper-Pearson interval at ``confidence`` (an estimate;
+    None after a sequential test, whose stopping rule such an interval does not account for);
+    ``asked``/``indifference``: the sequential test's ``p`` and ``d`` (None for an estimate);
+    ``decision``: ``"at least"`` (H0 accepted), ``"below"`` (H1 accepted) or None (undecided, or an
+    estimate)."""
+
+    samples: int
+    holds: int
+    out_of_bounds: int
+    estimate: float
+    confidence: float
+    lower: float | None = None
+    upper: float | None = None
+    asked: float | None = None
+    indifference: float | None = None
+    decision: str | None = None
+    seed: int = 0
+
+
 @dataclass(frozen=True, repr=False, kw_only=True)
 class SynthOutcome:
     """A plan (validated on the true dynamics), a proof of infeasibility, or an honest 'unknown'.
@@ -248,6 +272,7 @@ class VerifyOutcome:
     wall_clock_limited: bool = False  # a wall-clock time limit cut the run: another load may answer otherwise
     linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
     disturbed: RobustNote | None = None  # the plan's disturbances (None: it has none)
+    probability: Probability | None = None  # verify --chance: the estimate or the sequential test
 
     @cached_property
     def violation_step(self) -> int | None:

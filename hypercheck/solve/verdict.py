@@ -89,6 +89,7 @@ class Verdict(Word):
 
     HOLDS = "holds"
     VIOLATED = "violated"
+    ESTIMATED = "estimated"  # verify --chance without a threshold: a probability estimated, with its interval
     UNKNOWN = "unknown"
 
 
@@ -237,6 +238,25 @@ def chance_words(answer: Decided, note) -> SynthWords:
         return SynthWords(SynthStatus.PLAN, How.CERTIFIED, synth_certainty(SynthStatus.PLAN, How.CERTIFIED),
                           message, False)
     return SynthWords(SynthStatus.UNKNOWN, How.UNKNOWN, Certainty.UNKNOWN, "no verdict: " + answer.message, True)
+
+
+def probability_words(p) -> CheckWords:
+    """The words of ``verify --chance`` (a :class:`~.outcome.Probability`): an estimate, or a sequential test's decision."""
+    bounds = (f"; {p.out_of_bounds} sampled run(s) left the state bounds and count as failures"
+              if p.out_of_bounds else "")
+    if p.asked is None:
+        return CheckWords(Verdict.ESTIMATED, Certainty.CERTIFIED,
+                          f"the formula holds with probability {p.estimate:.4g}, in [{p.lower:.4g}, {p.upper:.4g}]"
+                          f" with confidence {p.confidence:g} ({p.holds} of {p.samples} samples){bounds}", False)
+    test = (f"sequential probability ratio test of P >= {p.asked:g} (indifference {p.indifference:g}, each error"
+            f" at most {1 - p.confidence:.3g}): {p.holds} of {p.samples} samples hold{bounds}")
+    if p.decision == "at least":
+        return CheckWords(Verdict.HOLDS, Certainty.CERTIFIED, f"the formula holds with probability at least"
+                          f" {p.asked:g} (accepted by the {test}); certified by sampling, not proved", False)
+    if p.decision == "below":
+        return CheckWords(Verdict.VIOLATED, Certainty.CERTIFIED, f"the formula holds with probability below"
+                          f" {p.asked:g} (accepted by the {test}); certified by sampling, not proved", False)
+    return CheckWords(Verdict.UNKNOWN, Certainty.UNKNOWN, f"no verdict: the {test}; undecided", True)
 
 
 def check_words(answer: Decided, *, starts_exists: bool, alternating: bool) -> CheckWords:
