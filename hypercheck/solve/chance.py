@@ -77,11 +77,16 @@ def refuse_unless_certifiable(spec: C.Spec) -> None:
     if not sysm.disturbances:
         raise UnsupportedSpec("synth --chance needs random disturbances, and the system declares none", None,
                               "declare e.g. 'disturbance w ~ normal(0, 0.01)' and use it in a 'next' equation")
+    refuse_lawless(sysm, "synth --chance")
+
+
+def refuse_lawless(sysm: C.System, command: str) -> None:
+    """Sampling needs a law for every disturbance: a bounded one without it is refused, with the law to write."""
     for k in sysm.disturbances:
         u = sysm.inputs[k]
         if u.law is None:
             raise UnsupportedSpec(
-                f"synth --chance samples the disturbances, and '{u.name}' has bounds but no distribution", None,
+                f"{command} samples the disturbances, and '{u.name}' has bounds but no distribution", None,
                 f"write e.g. 'disturbance {u.name} ~ uniform({u.lo:g}, {u.hi:g})'")
 
 

@@ -32,7 +32,7 @@ from ..errors import UnsupportedSpec
 from ..semantics.monitor import satisfaction
 from ..semantics.simulate import simulate
 from ..semantics.traces import outside_state_bounds
-from .chance import sample_disturbances
+from .chance import refuse_lawless, sample_disturbances
 from .outcome import Probability
 
 BATCH = 4096  # sampled tuples simulated and monitored at once
@@ -71,12 +71,7 @@ def refuse_unless_sampleable(spec: C.Spec) -> None:
             f" {'is' if len(controls) == 1 else 'are'} chosen, not random: the probability is not defined",
             None, f"declare it as a random disturbance, e.g. 'disturbance {controls[0]} ~ uniform(lo, hi)',"
                   " or verify for every choice without --chance")
-    for k in sysm.disturbances:
-        u = sysm.inputs[k]
-        if u.law is None:
-            raise UnsupportedSpec(
-                f"verify --chance samples the disturbances, and '{u.name}' has bounds but no distribution", None,
-                f"write e.g. 'disturbance {u.name} ~ uniform({u.lo:g}, {u.hi:g})'")
+    refuse_lawless(sysm, "verify --chance")
     if not sysm.init.is_point:
         raise UnsupportedSpec("verify --chance samples runs from one start, and the initial set is not a point",
                               None, "give every state one initial value")
