@@ -184,7 +184,7 @@ class Cegis:
                min_robustness: float = 0.0, prove_first: bool = False, start: np.ndarray | None = None,
                carry: Carry | None = None, restriction: bool = False,
                pins: dict[int, Trace] | None = None, worst: bool = False,
-               margin_cap: float | None = None, calm: bool = False) -> tuple[Answer, tuple[Instance, ...]]:
+               margin_cap: float | None = None) -> tuple[Answer, tuple[Instance, ...]]:
         """SolvePlan over decision traces ``free`` (positions, shared by all instances) and per-instance data.
 
         Each instance maps positions to a Trace (fixed), to :data:`COPY` (a fresh decision
@@ -195,8 +195,7 @@ class Cegis:
         trace's (nature's search for a disturbance that breaks a candidate plan). The plan's
         own decision trace, when free and not pinned, has the nominal disturbance. ``worst``:
         the full margin, not any solution (nature's most violating disturbance); ``margin_cap``:
-        else the margin's cap (None: the full margin). ``calm``: every free position that is not
-        pinned has the nominal disturbance, not only the plan's (the shared drift's nominal runs).
+        else the margin's cap (None: the full margin).
         """
         n_dec = len(free)
         insts = []
@@ -207,8 +206,6 @@ class Cegis:
             pin_list.append(Pin(free.index(q), self.controls, t.inputs[:, list(self.controls)], t.states[0]))
         if self.nature and PLAN in free and PLAN not in pins:
             pin_list.append(Pin(free.index(PLAN), self.nature, self._nominal_w()))
-        if calm:
-            pin_list += [Pin(free.index(q), self.nature, self._nominal_w()) for q in free if q != PLAN and q not in pins]
         for inst in instances:
             src: list[Decision | Fixed] = []
             for q in range(len(self.spec.prefix)):
