@@ -331,3 +331,22 @@ def test_a_region_role_follows_negations_and_implications():
     roles = region_roles(spec)
     # N is a premise (negated in "!p | q"), so only ever refused: an obstacle. U mixes a goal and an obstacle.
     assert roles == {"G": "goal", "O": "obstacle", "N": "obstacle", "U": "region"}
+
+
+def test_a_robust_plan_is_drawn_with_its_runs_under_sampled_disturbances():
+    walk = ("system w\n  state x in [-5, 5]\n  input u in [0, 1]\n{}  next x = x + u{}\n  init x = 0\nend\n"
+            "horizon 3\nformula exists a. F[3, 3] (a.x >= 2)\n")
+    out = api.synth(api.loads(walk.format("  disturbance d in [-0.1, 0.1]\n", " + d")))
+    assert out.status == "plan" and out.how == "proved" and out.drifted is not None
+    fig = figure_of(out)
+    drift = [ln for ln in fig.axes[0].lines if (ln.get_gid() or "").startswith("drift:")]
+    assert len(drift) == out.drifted.shape[1] == 24
+    # Each is the plan's inputs re-simulated under one sampled disturbance sequence: from the
+    # plan's start, within 0.1 a step of the nominal run, and at least one away from it.
+    plan = out.traces[0][:, 0]
+    gaps = [np.abs(ln.get_data()[1] - plan) for ln in drift]
+    assert all(g[0] == 0 and (g <= 0.1 * np.arange(4) + 1e-9).all() for g in gaps) and max(g.max() for g in gaps) > 0
+    plt.close(fig)
+    # Without disturbances there is nothing to sample.
+    nominal = api.synth(api.loads(walk.format("", "")))
+    assert nominal.status == "plan" and nominal.drifted is None

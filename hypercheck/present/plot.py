@@ -254,13 +254,30 @@ def _legend_labels(names, roles, labels, same) -> list[str | None]:
     return out
 
 
+def _draw_drifted(ax, spec: C.Spec, names, colours, drifted, exprs, xy) -> None:
+    """Each trace's sampled disturbed runs, thin and faint in its colour, one legend entry for them all."""
+    if drifted is None:
+        return
+    labelled = False
+    for i, runs in enumerate(drifted):
+        if not np.isfinite(runs).all():
+            continue
+        for k, run in enumerate(runs):
+            first = not labelled
+            ax.plot(*xy(output_values(exprs, run)), color=colours[i], lw=0.6, alpha=0.35, zorder=1,
+                    gid=f"drift:{names[i]}", label=f"{len(runs)} sampled disturbance sequences" if first else None)
+            labelled = True
+
+
 def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle: str = "",
-                  labels: dict | None = None, violation: int | None = None, signal=None):
+                  labels: dict | None = None, violation: int | None = None, signal=None, drifted=None):
     """The matplotlib figure of the traces (``states[i]`` of shape (T, nx), role per trace) over the spec's regions.
 
     ``labels`` maps a trace index to its legend text (default: "name (role)").
     ``violation``: the step at which the traces violate the formula, marked when given.
     ``signal``: a monitor's robustness signal (``MonitorSignal``), drawn under the traces.
+    ``drifted``: sampled runs of the traces under the plan's disturbances, ``(len(names), M, T, nx)``
+    with NaN for a trace that takes none: thin lines of the trace's colour under it.
     """
     labels = labels or {}
     plt = _pyplot()
@@ -310,6 +327,7 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         # A comparison of one plotted component with a constant (v <= 12): a line across the picture.
         for k, name in enumerate(comp[:2]):
             notes += _draw_thresholds(ax, spec, exprs[k], name, vertical=k == 0, within=box[k])
+        _draw_drifted(ax, spec, names, colours, drifted, exprs, lambda y: (y[:, 0], y[:, 1]))
         for i in order:
             y, st = ys[i], _style(roles, colours, i)
             ax.plot(y[:, 0], y[:, 1], label=legend[i], gid=f"trace:{names[i]}", **st)
@@ -332,6 +350,7 @@ def figure_traces(spec: C.Spec, names, states, roles, title: str = "", subtitle:
         t = np.arange(ys[0].shape[0]) if ys else np.arange(1)
         shown_roles |= _draw_bands(ax, spec, out_name, comp[0], role_of)
         _draw_thresholds(ax, spec, exprs[0], comp[0])
+        _draw_drifted(ax, spec, names, colours, drifted, exprs, lambda y: (np.arange(len(y)), y[:, 0]))
         for i in order:
             st = _style(roles, colours, i)
             ax.plot(t, ys[i][:, 0], marker="o" if roles[i] != "trace" else None, ms=2.5, label=legend[i],
@@ -773,7 +792,9 @@ def figure_of(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOut
     labels = {}
     if isinstance(out, SynthOutcome) and out.how is How.NOT_PROVED:
         labels[0] = f"{out.names[0]} (plan, not proved)"
-    return figure_traces(spec, list(out.names), out.traces, roles, Path(spec.path).name, sub, labels, violation)
+    drifted = out.drifted if isinstance(out, SynthOutcome) else None
+    return figure_traces(spec, list(out.names), out.traces, roles, Path(spec.path).name, sub, labels, violation,
+                         drifted=drifted)
 
 
 def plot_outcome(out: SynthOutcome | VerifyOutcome | MonitorOutcome | SimulationOutcome, path) -> Path:

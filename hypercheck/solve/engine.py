@@ -145,7 +145,7 @@ def synthesise(spec: C.Spec, limits: Limits, backend: SolverBackend | None = Non
                         robustness_of="samples" if alternating else "plan", robustness_floor=floor,
                         min_robustness=limits.min_robustness, wall_clock_limited=wall,
                         linearised_by=eng.linearised_by, disturbed=_robust_note(eng, d, certificate),
-                        chance=certificate)
+                        chance=certificate, drifted=_drifted(eng, d, plan, chance is not None))
 
 
 def _probability(flag: str, p: float) -> None:
@@ -161,6 +161,25 @@ def _bounded_disturbances(spec: C.Spec, command: str) -> None:
                 f"disturbance '{u.name}' is normal, with no bounds: {command} would range over every real value",
                 None, "plan for a probability with 'hypercheck synth --chance P', or give it bounds"
                       f" ('{u.name} in [lo, hi]' or '{u.name} ~ uniform(lo, hi)')")
+
+
+DRIFTED_SHOWN = 24  # sampled disturbed runs a picture of a plan with disturbances draws
+
+
+def _drifted(eng: Cegis, d: Answer, plan: bool, chance: bool) -> np.ndarray | None:
+    """For pictures: the plan's runs under sampled disturbances (from the laws for a chance plan, else
+    half corners and half uniform in the bounds), its companions drifting alike when shared drift proved it."""
+    from .chance import sample_disturbances
+    from .tube import box_draws, drifted_runs
+
+    if not (plan and eng.nature and d.traces):
+        return None
+    spec = eng.spec
+    rng = np.random.default_rng(eng.limits.seed)
+    W = (sample_disturbances(spec.system, eng.nature, (DRIFTED_SHOWN, spec.horizon), rng) if chance
+         else box_draws(spec.system, eng.nature, DRIFTED_SHOWN, spec.horizon, rng))
+    positions = sorted(d.traces) if eng.shared_drift else [0]
+    return drifted_runs(spec, d.traces, positions, eng.nature, eng.nominal, W)
 
 
 def _robust_note(eng: Cegis, d: Answer, certificate=None) -> RobustNote | None:

@@ -188,6 +188,9 @@ class SynthOutcome:
     linearised_by: tuple[NonlinearPart, ...] = ()  # what made the run linearise (empty when it did not)
     disturbed: RobustNote | None = None  # the plan's disturbances (None: it has none)
     chance: ChanceNote | None = None  # synth --chance: the plan's certificate (None: not asked)
+    # For pictures: sampled runs of the traces shown under the plan's disturbances (n_traces, M, T, nx),
+    # NaN for traces that do not take them (None: no plan, or no disturbances).
+    drifted: np.ndarray | None = None
     # The plan's proved gap (absolute) between its cost and a lower bound on every plan's, when its
     # objective has convex norm terms and the plan is an exact solve's (None otherwise).
     gap: float | None = None

@@ -194,6 +194,28 @@ def tighten(body: C.Formula, drift: Drift, sharing: frozenset[int], nx: int) -> 
     return None if bad else out
 
 
+def _drifted(spec: C.Spec, traces: dict[int, Trace], positions, nature: tuple[int, ...], nominal: np.ndarray,
+             W: np.ndarray) -> dict[int, np.ndarray]:
+    """The runs ``(M, N+1, nx)`` of each trace of ``positions`` with its disturbance moved by ``W - nominal``."""
+    out = {}
+    for q in positions:
+        t = traces[q]
+        u = np.repeat(t.inputs[None], len(W), axis=0)
+        u[:, :, list(nature)] = t.inputs[None, :, list(nature)] + (W - nominal)
+        out[q] = simulate(spec.system, t.states[0], u)
+    return out
+
+
+def box_draws(system: C.System, nature: tuple[int, ...], draws: int, horizon: int,
+              rng: np.random.Generator) -> np.ndarray:
+    """``draws`` disturbance sequences within the bounds: half of them corners (every value at a bound), half uniform."""
+    lo = np.array([system.inputs[k].lo for k in nature])
+    hi = np.array([system.inputs[k].hi for k in nature])
+    corners = rng.integers(0, 2, size=(draws // 2, horizon, len(nature))).astype(bool)
+    return np.concatenate([np.where(corners, hi, lo),
+                           rng.uniform(lo, hi, size=(draws - draws // 2, horizon, len(nature)))])
+
+
 def spot_check(spec: C.Spec, body: C.Formula, traces: dict[int, Trace], nature: tuple[int, ...],
                nominal: np.ndarray, draws: int, seed: int) -> int:
     """How many of ``draws`` disturbance sequences (corners, then uniform draws) break ``body`` or a state
@@ -202,20 +224,20 @@ def spot_check(spec: C.Spec, body: C.Formula, traces: dict[int, Trace], nature: 
     Not the proof (that is :func:`tighten`'s argument) but the monitor's check of its conclusion on
     concrete runs: the proof's plans must pass it, every time.
     """
-    sysm, N = spec.system, spec.horizon
-    rng = np.random.default_rng(seed)
-    lo = np.array([sysm.inputs[k].lo for k in nature])
-    hi = np.array([sysm.inputs[k].hi for k in nature])
-    corners = rng.integers(0, 2, size=(draws // 2, N, len(nature))).astype(bool)
-    W = np.concatenate([np.where(corners, hi, lo), rng.uniform(lo, hi, size=(draws - draws // 2, N, len(nature)))])
-    signals = []
+    W = box_draws(spec.system, nature, draws, spec.horizon, np.random.default_rng(seed))
+    runs = _drifted(spec, traces, range(len(spec.prefix)), nature, nominal, W)
     bad = np.zeros(draws, dtype=bool)
-    for q in range(len(spec.prefix)):
-        t = traces[q]
-        u = np.repeat(t.inputs[None], draws, axis=0)
-        u[:, :, list(nature)] = t.inputs[None, :, list(nature)] + (W - nominal)
-        x = simulate(sysm, t.states[0], u)
-        bad |= outside_state_bounds(sysm, x).any(axis=(1, 2))
-        signals.append(x)
-    bad |= ~satisfaction(body, signals)[:, 0]
+    for x in runs.values():
+        bad |= outside_state_bounds(spec.system, x).any(axis=(1, 2))
+    bad |= ~satisfaction(body, [runs[q] for q in range(len(spec.prefix))])[:, 0]
     return int(bad.sum())
+
+
+def drifted_runs(spec: C.Spec, traces: dict[int, Trace], positions, nature: tuple[int, ...],
+                 nominal: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """For pictures: ``(len(traces), M, N+1, nx)``, the runs of the traces ``positions`` under the
+    disturbance sequences ``W`` (drifting alike), NaN for the other traces."""
+    order = sorted(traces)
+    runs = _drifted(spec, traces, positions, nature, nominal, W)
+    nx = len(spec.system.states)
+    return np.stack([runs[q] if q in runs else np.full((len(W), spec.horizon + 1, nx), np.nan) for q in order])
