@@ -113,6 +113,65 @@ def run(quick: bool = False, seed: int | None = None) -> str:
         " | CPU ratio | robust cost | scenarios | robust violations |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
+    ]) + "\n\n" + _pre_opacity(runs, draws, rng, seed)
+
+
+PRE_NOMINAL = ROOT / "specs" / "paper" / "pre_opacity.hstl"
+PRE_ROBUST = ROOT / "specs" / "examples" / "robust_pre_opacity.hstl"
+
+
+def _shared_violations(spec, out, W: np.ndarray) -> int:
+    """Runs of the plan and its companion, both drifting by ``W`` (M, N, 2), that break the body or a bound."""
+    sysm = spec.system
+    signals, bad = [], np.zeros(len(W), dtype=bool)
+    for i in range(2):
+        u = np.repeat(out.inputs[i][None, :, list(sysm.controls)], len(W), axis=0)
+        full = np.zeros((len(W), spec.horizon, len(sysm.inputs)))
+        full[:, :, list(sysm.controls)] = u
+        full[:, :, list(sysm.disturbances)] = W
+        tr = simulate(sysm, out.traces[i][0], full)
+        bad |= outside_state_bounds(sysm, tr).any(axis=(1, 2))
+        signals.append(tr)
+    return int((bad | ~satisfaction(spec.body, signals)[:, 0]).sum())
+
+
+def _pre_opacity(runs: int, draws: int, rng, seed: int) -> str:
+    """The paper's pre-opacity on the unicycle: the nominal plan against the robust one under +-0.01 drift."""
+    robust_spec = api.load(PRE_ROBUST)
+    rows = []
+    outs = {}
+    for name, path, kw in (("nominal", PRE_NOMINAL, {"non_vacuous": True}), ("robust", PRE_ROBUST, {})):
+        walls, cpus = [], []
+        for _ in range(runs):
+            w0, c0 = time.perf_counter(), time.process_time()
+            outs[name] = api.synth(api.load(path), time_limit=TIME_LIMIT, **kw)
+            walls.append(time.perf_counter() - w0)
+            cpus.append(time.process_time() - c0)
+        outs[name + "_t"] = (statistics.median(cpus), statistics.median(walls))
+    W = np.concatenate([rng.uniform(-0.01, 0.01, size=(draws // 2, robust_spec.horizon, 2)),
+                        rng.choice([-0.01, 0.01], size=(draws - draws // 2, robust_spec.horizon, 2))])
+    for name in ("nominal", "robust"):
+        o = outs[name]
+        cpu, wall = outs[name + "_t"]
+        k = _shared_violations(robust_spec, o, W) if o.status == "plan" else None
+        rows.append(f"| {name} | {o.status} ({o.how}) | {cpu:.2f} / {wall:.2f} | "
+                    f"{'-' if o.objective is None else f'{o.objective:.3f}'} | "
+                    f"{_rate(k, draws) if k is not None else '-'} |")
+    return "\n".join([
+        "## Robust plans with a companion: pre-opacity under drift (issue 35)",
+        "",
+        f"The seed paper's pre-opacity on the unicycle, non-vacuous (`{PRE_NOMINAL.relative_to(ROOT)}`"
+        " with `--non-vacuous`), against the same spec with a drift of +-0.01 per step on px and py"
+        f" (`{PRE_ROBUST.relative_to(ROOT)}`, proved by shared drift). CPU / wall seconds: medians over"
+        f" {runs} run(s), both measured in the same run. Violations: of {draws} drift sequences (half uniform,"
+        f" half at the bounds at every step; seed {seed}, the same for both plans), those under which the plan"
+        " and its companion, the companion taking the plan's drift, break the formula or a state bound, with a"
+        " Clopper-Pearson 95% interval. For the nominal plan that is an upper bound on its true violation rate"
+        " (another companion might explain some of those runs); for the robust one the proof says 0.",
+        "",
+        "| plan | answer | CPU / wall s | cost | violations with the companion drifting alike |",
+        "|---|---|---|---|---|",
+        *rows,
     ])
 
 

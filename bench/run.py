@@ -37,6 +37,7 @@ import proof_bench  # noqa: E402
 import quadratic_bench  # noqa: E402
 import reliability_bench  # noqa: E402
 import robust_bench  # noqa: E402
+import smc_bench  # noqa: E402
 import scaling_bench  # noqa: E402
 import startup_bench  # noqa: E402
 import stlpy_bench  # noqa: E402
@@ -71,6 +72,7 @@ SECTIONS = [
     ("scaling", scaling_bench.run),
     ("proofs", proof_bench.run),
     ("robust plans", robust_bench.run),
+    ("statistical model checking", smc_bench.run),
     ("monitor", monitor_bench.run),
     ("compiled kernels", lambda quick: "## Compiled kernels: numpy's windows against numba\n\n" + kernel_bench.run(quick)),
     ("planning", plan_bench.run),

@@ -102,12 +102,30 @@ def test_a_row_between_two_traces_drifting_alike_does_not_move_and_others_move_b
     assert drift is not None
     tight = tighten(spec.body, drift, frozenset({0, 1}), 2)
 
-    def at_zero(f):  # the first row of the atom under f's unary chain, at every state 0
+    def at_zero(f):  # the first row of the first atom under f, at every state 0
         while not isinstance(f, C.Atom):
-            f = f.arg
+            f = f.args[0] if isinstance(f, (C.And, C.Or)) else f.arg
         return evaluate(f.rows[0], lambda v: 0.0)
 
     diff, reach, avoid = tight.args
-    assert at_zero(diff) == 1.0  # 1 - (a.x - b.x): the same drift on both, no move
+    # G[0, 3] written out step by step (F[0, 0], ..., F[3, 3]); 1 - (a.x - b.x): the same drift on
+    # both, no move at any step.
+    assert isinstance(diff, C.And) and [g.lo for g in diff.args] == [0, 1, 2, 3]
+    assert all(at_zero(g) == 1.0 for g in diff.args)
     assert at_zero(reach) == pytest.approx(-1.0 - 1.0, abs=1e-8)  # a.x - 1 read at step 1: one step of drift
     assert at_zero(avoid) == pytest.approx(-2.0 + 2.0, abs=1e-8)  # b.x - 2 under a negation, read at step 2: raised by 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("b", [0.03, 0.04])
+def test_the_double_integrator_at_wider_bounds_is_proved_step_by_step_and_survives_sampling(b):
+    # One margin for every step ruled these bounds out (a start near a bound, or a loop ending on a
+    # boundary); the step-by-step margins of shared drift prove them.
+    from test_disturbance import DI, _violations
+
+    spec = api.loads(DI.replace("[-0.01, 0.01]", f"[-{b}, {b}]"), "di.hstl")
+    out = api.synth(spec)
+    assert out.status == "plan" and out.how == "proved" and out.disturbed.shared, out.message
+    rng = np.random.default_rng(lanes.seed())
+    W = np.concatenate([rng.uniform(-b, b, size=(5000, 10, 2)), rng.choice([-b, b], size=(5000, 10, 2))])
+    assert _violations(spec, out.inputs[0], W) == 0

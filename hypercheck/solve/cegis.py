@@ -428,9 +428,11 @@ class Cegis:
         robust = bool(self.nature) and level == 0 and PLAN in blocks[0].positions and PLAN not in pins
         tube_try = robust and restriction and min_robustness > 0 and self._tube_try
         costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
-        if robust and len(blocks) == 1 and self.linearised and not self._tube_try:
-            # Over nonlinear dynamics nature's check is linearised (it proves nothing); companions
-            # that take the plan's own disturbance give a proof when the deviation is affine.
+        if robust and len(blocks) == 1 and (self.linearised or not costs) and not self._tube_try:
+            # Companions that take the plan's own disturbance give a proof when the deviation is
+            # affine: over nonlinear dynamics the only one (nature's check is linearised there, it
+            # proves nothing); over linear dynamics a first try without a cost (with one, the loop's
+            # plan is optimal among robust plans, and this one need not be).
             shared = self._shared_drift(blocks[0], fixed, body, objective, min_robustness)
             if shared is not None:
                 return shared

@@ -146,6 +146,21 @@ def _row_move(pw: Piecewise, drift: Drift, sharing: frozenset[int], nx: int, t: 
     return m + sum(abs(c) * _row_move(arg, drift, sharing, nx, t) for c, arg in pw.abs_terms)
 
 
+EXPAND = 64  # an F or G over a non-temporal formula is written out step by step below this many steps
+
+
+def _flat(f: C.Formula) -> bool:
+    """Whether ``f`` has no temporal operator."""
+    match f:
+        case C.Eventually() | C.Always() | C.Until():
+            return False
+        case C.Not(arg):
+            return _flat(arg)
+        case C.And(args) | C.Or(args):
+            return all(_flat(g) for g in args)
+    return True
+
+
 def tighten(body: C.Formula, drift: Drift, sharing: frozenset[int], nx: int) -> C.Formula | None:
     """``body`` with every atom row moved against it by its move (None: a row is not piecewise affine, so
     its move is not known). See the module's docstring for why it is sound.
@@ -154,10 +169,15 @@ def tighten(body: C.Formula, drift: Drift, sharing: frozenset[int], nx: int) -> 
     ``-e > 0``, are then lowered): the same as lowering every row of the negation normal form, with
     the body's shape kept (the planner's strategies read implications and equalities off it). Each
     occurrence is moved by the move at the last step it can be read at: the body is read at step
-    0, and ``F[a, b]``, ``G[a, b]`` and ``U[a, b]`` read their operands up to ``b`` steps later.
+    0, and ``F[a, b]``, ``G[a, b]`` and ``U[a, b]`` read their operands up to ``b`` steps later. An
+    ``F`` or ``G`` over a formula without temporal operators (``F[0, 10] (a.pos in G)``) is written
+    out one step at a time (a disjunction or conjunction of ``F[k, k]``), so each step's read is
+    moved by that step's move, when no temporal operator encloses it; a window of :data:`EXPAND`
+    steps or more, one over a temporal formula or inside one (shapes the planner's strategies
+    read: an implication's premise and its companion's branch), is moved by its last step's.
     """
     bad: list[C.Expr] = []
-    memo: dict[tuple[int, int, bool], C.Formula] = {}
+    memo: dict[tuple[int, int, bool, bool], C.Formula] = {}
 
     def atom(a: C.Atom, last: int, positive: bool) -> C.Formula:
         rows = []
@@ -170,8 +190,8 @@ def tighten(body: C.Formula, drift: Drift, sharing: frozenset[int], nx: int) -> 
             rows.append(r if m == 0 else Binary("-", r, Const(m)) if positive else Binary("+", r, Const(m)))
         return dataclasses.replace(a, rows=tuple(rows))
 
-    def walk(f: C.Formula, last: int, positive: bool) -> C.Formula:
-        key = (id(f), last, positive)
+    def walk(f: C.Formula, last: int, positive: bool, outer: bool) -> C.Formula:
+        key = (id(f), last, positive, outer)
         if key not in memo:
             match f:
                 case C.Atom():
@@ -179,18 +199,24 @@ def tighten(body: C.Formula, drift: Drift, sharing: frozenset[int], nx: int) -> 
                 case C.BoolConst():
                     memo[key] = f
                 case C.Not(arg):
-                    memo[key] = C.Not(walk(arg, last, not positive))
+                    memo[key] = C.Not(walk(arg, last, not positive, outer))
                 case C.And(args) | C.Or(args):
-                    memo[key] = dataclasses.replace(f, args=tuple(walk(g, last, positive) for g in args))
+                    memo[key] = dataclasses.replace(f, args=tuple(walk(g, last, positive, outer) for g in args))
+                case C.Eventually(lo, hi, arg) | C.Always(lo, hi, arg) if outer and hi - lo < EXPAND and _flat(arg):
+                    # One step at a time: each read of the operand moved by its own step's move.
+                    parts = tuple(type(f)(k, k, walk(arg, last + k, positive, False)) for k in range(lo, hi + 1))
+                    memo[key] = parts[0] if len(parts) == 1 else (C.Or(parts) if isinstance(f, C.Eventually)
+                                                                  else C.And(parts))
                 case C.Eventually(lo, hi, arg) | C.Always(lo, hi, arg):
-                    memo[key] = dataclasses.replace(f, arg=walk(arg, last + hi, positive))
+                    memo[key] = dataclasses.replace(f, arg=walk(arg, last + hi, positive, False))
                 case C.Until(lo, hi, left, right):
-                    memo[key] = C.Until(lo, hi, walk(left, last + hi, positive), walk(right, last + hi, positive))
+                    memo[key] = C.Until(lo, hi, walk(left, last + hi, positive, False),
+                                        walk(right, last + hi, positive, False))
                 case _:
                     raise TypeError(f"not a core formula: {f!r}")
         return memo[key]
 
-    out = walk(body, 0, True)
+    out = walk(body, 0, True, True)
     return None if bad else out
 
 

@@ -218,7 +218,7 @@ def synth_words(answer: Decided, *, alternating: bool, linearised: bool, robustn
     else:
         how = How.LINEARISATION if linearised else How.UNKNOWN
         message = "no verdict: " + why
-    if answer.truth is Truth.SAT and disturbances:
+    if answer.truth is Truth.SAT and exact and disturbances:
         message += f": robust, it holds for every value of the disturbances {', '.join(disturbances)} in their bounds"
     if answer.truth is Truth.SAT and nonvacuous:
         message += " (non-vacuous: every top-level premise holds at least once)"
