@@ -265,8 +265,10 @@ def test_regression_on_the_cluster_equals_the_local_run(cluster, tmp_path, capsy
     code, doc = remote
     assert code == 1  # the bad spec is an error row
     statuses = [r["status"] for r in doc["results"]]
-    # specs/examples/blackbox_car.hstl has no 'expect' (a black box is neither synthesised nor verified): skipped
-    assert statuses == ["skipped", "pass", "pass", "pass", "pass", "pass", "pass", "skipped", "error"]
+    # specs/examples/blackbox_car.hstl has no 'expect' (a black box is neither synthesised nor verified), nor
+    # has drift_walk.hstl (its question is a probability, verify --chance): skipped
+    assert statuses == ["skipped", "pass", "skipped", "pass", "pass", "pass", "pass", "pass", "pass", "skipped",
+                        "error"]
     assert "log(0)" in doc["results"][-1]["message"]
     # Every spec as expected: 0 on both.
     assert main(["test", str(ROOT / "specs/examples"), "-q", "--scheduler", address]) == 0

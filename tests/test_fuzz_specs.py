@@ -82,11 +82,16 @@ def _load(text: str):
 
 
 def _rollouts(spec, rng: np.random.Generator, count: int):
-    """``count`` rollouts of uniformly random inputs within their declared bounds."""
+    """``count`` rollouts of uniformly random inputs within their declared bounds (a normal disturbance,
+    which has none, from its law)."""
     sys_ = spec.system
-    lo = np.array([d.lo for d in sys_.inputs], dtype=float)
-    hi = np.array([d.hi for d in sys_.inputs], dtype=float)
-    return api.simulate(spec, lo + (hi - lo) * rng.random((count, spec.horizon, len(lo))))
+    u = np.empty((count, spec.horizon, len(sys_.inputs)))
+    for k, d in enumerate(sys_.inputs):
+        if d.law is not None and d.law[0] == "normal":
+            u[:, :, k] = rng.normal(d.law[1], d.law[2], size=(count, spec.horizon))
+        else:
+            u[:, :, k] = d.lo + (d.hi - d.lo) * rng.random((count, spec.horizon))
+    return api.simulate(spec, u)
 
 
 @pytest.mark.slow
