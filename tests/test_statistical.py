@@ -166,3 +166,11 @@ def test_the_docking_estimate_agrees_with_a_simulation_written_apart():
 def lanes_root():
     from systems import ROOT
     return ROOT
+
+
+def test_a_time_limit_ends_the_sampling_and_says_so():
+    spec = _walk("forall a. F[4, 4] (a.x <= 1)")
+    out = api.verify(spec, chance=True, samples=10_000_000, time_limit=0.2)
+    p = out.probability
+    assert 0 < p.samples < 10_000_000 and out.reasons and "stopped after" in out.reasons[0]
+    assert p.lower <= p.estimate <= p.upper

@@ -212,10 +212,10 @@ def statistical_check(spec: C.Spec, limits: Limits, *, confidence: float, prob_a
     S.refuse_unless_sampleable(spec)
     t0 = time.perf_counter()
     limits = limits.started()
+    n = samples if samples is not None else S.okamoto_samples(width, confidence)
+    if n < 1:
+        raise UsageError(f"--samples is a positive number of samples, not {n}")
     if prob_at_least is None:
-        n = samples if samples is not None else S.okamoto_samples(width, confidence)
-        if n < 1:
-            raise UsageError(f"--samples is a positive number of samples, not {n}")
         p = S.estimate(spec, n, confidence, limits.seed, limits.stop_reason)
     else:
         p = S.sprt(spec, prob_at_least, indifference, confidence, limits.seed, limits.stop_reason)
@@ -223,8 +223,10 @@ def statistical_check(spec: C.Spec, limits: Limits, *, confidence: float, prob_a
     words = probability_words(p)
     reasons: tuple[str, ...] = ()
     stop = limits.stop_reason()
-    if stop is not None and (p.asked is None and p.samples < (samples or 0) or p.asked is not None and p.decision is None):
-        reasons = (f"sampling stopped after {p.samples} samples: {stop}",)
+    if stop is not None and (p.samples < n if p.asked is None else p.decision is None):
+        # A stop that does not look at the samples leaves the interval of those drawn valid.
+        reasons = (f"sampling stopped after {p.samples} of {n if p.asked is None else S.SAMPLES_MAX} samples:"
+                   f" {stop}",)
     front = spec.front_seconds
     seconds = {"parse": front.get("parse", 0.0), "check": front.get("check", 0.0), "encode": 0.0, "solve": 0.0,
                "validate": 0.0, "falsify": 0.0, "sample": total,
