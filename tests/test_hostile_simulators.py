@@ -489,3 +489,36 @@ def test_a_timer_of_the_caller_survives_a_guarded_call():
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.slow
+def test_a_deadline_ends_the_call_while_other_threads_run():
+    # The timer's SIGALRM is the process's, and with other threads running the kernel may hand it to
+    # one of them (a solver's, a pool's): the main thread's sleep then went on to its end (seen on a
+    # loaded machine, in about 1 of 150 calls with two busy threads; a quiet one rarely shows it). The
+    # deadline now also signals the main thread itself.
+    import threading
+
+    from hypercheck.semantics import blackbox
+
+    stop = threading.Event()
+
+    def busy():
+        while not stop.is_set():
+            pass
+
+    threads = [threading.Thread(target=busy, daemon=True) for _ in range(2)]
+    for t in threads:
+        t.start()
+    bound = blackbox.Bound("m:sleeps", None, lambda x0, u: time.sleep(5))
+    slow = 0
+    try:
+        for _ in range(400):
+            t0 = time.monotonic()
+            with blackbox.time_bound(time.monotonic() + 2e-5, "out of time"):
+                with pytest.raises(blackbox.Interrupted):
+                    blackbox._call(bound, np.zeros((1, 2)), np.zeros((1, 3, 1)))
+            slow += time.monotonic() - t0 >= 1
+    finally:
+        stop.set()
+    assert slow == 0

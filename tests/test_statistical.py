@@ -92,8 +92,8 @@ def test_a_run_that_leaves_the_state_bounds_counts_as_a_failure():
 @pytest.mark.parametrize("p0, truth, expected", [(0.60, norm.cdf(0.5), "holds"), (0.78, norm.cdf(0.5), "violated")])
 def test_the_sequential_test_errs_at_most_at_its_error_rate(p0, truth, expected):
     # The truth lies outside the indifference region [p0 - 0.02, p0 + 0.02]: the test must
-    # answer `expected` but in at most 5% of runs (Wald: alpha / (1 - beta) of 0.05), up to the
-    # binomial's spread over the runs.
+    # answer `expected` but in at most 5% of runs (its bounds 1/alpha and beta keep each error
+    # within 0.05), up to the binomial's spread over the runs.
     from hypercheck.solve import statistical as S
     spec = _walk("forall a. F[4, 4] (a.x <= 1)")
     rng = np.random.default_rng(lanes.seed() + 1)
@@ -103,7 +103,7 @@ def test_the_sequential_test_errs_at_most_at_its_error_rate(p0, truth, expected)
         p = S.sprt(spec, p0, 0.02, 0.95, int(s))
         assert p.decision is not None
         wrong += ("holds" if p.decision == "at least" else "violated") != expected
-    assert wrong <= binom.ppf(0.999, runs, 0.05 / 0.95), wrong
+    assert wrong <= binom.ppf(0.999, runs, 0.05), wrong
 
 
 def test_the_sequential_test_through_the_command_line(capsys):
@@ -129,9 +129,24 @@ def test_what_has_no_probability_is_refused(text, message):
         api.verify(api.loads(text), chance=True)
 
 
-def test_the_test_options_without_chance_are_refused(capsys):
-    assert cli(["verify", "specs/examples/drift_walk.hstl", "--prob-at-least", "0.5"]) == 2
-    assert "add --chance" in capsys.readouterr().err
+@pytest.mark.parametrize("args, message", [
+    (["--prob-at-least", "0.5"], "add --chance"),
+    (["--width", "0.02"], "add --chance"),
+    (["--confidence", "0.9"], "add --chance"),
+    (["--chance", "--prob-at-least", "0.5", "--samples", "100"], "--samples does nothing with --prob-at-least"),
+    (["--chance", "--indifference", "0.02"], "--indifference does nothing without --prob-at-least"),
+])
+def test_options_that_would_do_nothing_are_refused(capsys, args, message):
+    assert cli(["verify", "specs/examples/drift_walk.hstl", *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_run_cut_before_any_sample_is_unknown():
+    from hypercheck.solve.outcome import Probability
+    from hypercheck.solve.verdict import probability_words
+
+    words = probability_words(Probability(0, 0, 0, float("nan"), 0.99, 0.0, 1.0))
+    assert words.verdict == "unknown" and "no sample" in words.message
 
 
 def test_the_docking_estimate_agrees_with_a_simulation_written_apart():

@@ -111,7 +111,8 @@ def test_a_row_between_two_traces_drifting_alike_does_not_move_and_others_move_b
     # G[0, 3] written out step by step (F[0, 0], ..., F[3, 3]); 1 - (a.x - b.x): the same drift on
     # both, no move at any step.
     assert isinstance(diff, C.And) and [g.lo for g in diff.args] == [0, 1, 2, 3]
-    assert all(at_zero(g) == 1.0 for g in diff.args)
+    # (only a reserve of 1e-9 from step 1 on, for the two runs' own rounding)
+    assert all(at_zero(g) == pytest.approx(1.0, abs=2e-9) for g in diff.args)
     assert at_zero(reach) == pytest.approx(-1.0 - 1.0, abs=1e-8)  # a.x - 1 read at step 1: one step of drift
     assert at_zero(avoid) == pytest.approx(-2.0 + 2.0, abs=1e-8)  # b.x - 2 under a negation, read at step 2: raised by 2
 

@@ -216,13 +216,13 @@ def _verify_args(v) -> None:
                         " (every input random), estimated with its confidence interval; never a proof")
     v.add_argument("--prob-at-least", type=_probability, metavar="P",
                    help="with --chance: decide 'probability at least P' by a sequential probability ratio test")
-    v.add_argument("--indifference", type=_probability, default=0.01, metavar="D",
+    v.add_argument("--indifference", type=_probability, metavar="D",
                    help="with --prob-at-least: the test's indifference half-width around P (default 0.01)")
-    v.add_argument("--confidence", type=_probability, default=0.99, metavar="C",
+    v.add_argument("--confidence", type=_probability, metavar="C",
                    help="with --chance: the interval's confidence, or 1 minus each error of the test (default 0.99)")
     v.add_argument("--samples", type=_positive_int, metavar="N",
                    help="with --chance: the estimate's samples (default: enough for --width)")
-    v.add_argument("--width", type=_probability, default=0.01, metavar="W",
+    v.add_argument("--width", type=_probability, metavar="W",
                    help="with --chance: the estimate's half-width by the Chernoff-Hoeffding bound (default 0.01)")
     _solver_options(v)
 
@@ -519,13 +519,10 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
         kw["non_vacuous"] = True
     if getattr(args, "min_robustness", None) is not None:
         kw["min_robustness"] = args.min_robustness
-    if getattr(args, "chance", None) is not None:
+    if args.command == "verify":
+        kw.update(_statistical_options(args))
+    elif getattr(args, "chance", None) is not None:
         kw["chance"], kw["confidence"] = args.chance, args.confidence
-        if args.command == "verify":
-            kw.update(prob_at_least=args.prob_at_least, indifference=args.indifference, samples=args.samples,
-                      width=args.width)
-    elif args.command == "verify" and (args.prob_at_least is not None or args.samples is not None):
-        raise UsageError("--prob-at-least and --samples ask for statistical model checking: add --chance")
     with R.live_progress(console, enabled=not (args.json or args.quiet)), _stoppable() as stopped:
         try:
             out = solve(spec, **kw)
@@ -540,6 +537,29 @@ def _run_solver(args, solve, verdict_of, exits) -> int:
                     writable=out.inputs is not None, json_only=keep_in_json,
                     json_only_note="no plan, only candidates that do not satisfy the formula (use a .json file to"
                                    " keep them, marked as candidates)")
+
+
+def _statistical_options(args) -> dict:
+    """verify's keyword arguments for --chance, each option refused where it has no effect."""
+    given = {flag: v for flag, v in (("--prob-at-least", args.prob_at_least), ("--indifference", args.indifference),
+                                     ("--confidence", args.confidence), ("--samples", args.samples),
+                                     ("--width", args.width)) if v is not None}
+    if not args.chance:
+        if given:
+            raise UsageError(f"{', '.join(given)} {'asks' if len(given) == 1 else 'ask'} for statistical model"
+                             " checking: add --chance")
+        return {}
+    test = args.prob_at_least is not None
+    for flag in (("--samples", "--width") if test else ("--indifference",)):
+        if flag in given:
+            raise UsageError(f"{flag} does nothing {'with' if test else 'without'} --prob-at-least: "
+                             + ("the sequential test draws samples until it decides" if test
+                                else "it is the sequential test's indifference half-width"))
+    kw: dict = {"chance": True, "prob_at_least": args.prob_at_least, "samples": args.samples}
+    for name, v in (("confidence", args.confidence), ("indifference", args.indifference), ("width", args.width)):
+        if v is not None:
+            kw[name] = v
+    return kw
 
 
 def _deliver(args, out, console, stopped, code: int, *, writable: bool, json_only: bool, json_only_note: str) -> int:

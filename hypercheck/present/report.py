@@ -327,7 +327,7 @@ def synth_report(outcome: SynthOutcome, console: Console, verbose: bool = False)
     rows = _run_rows(outcome) + [
         ("verdict", _verdict_text(str(outcome.status), style, outcome.message)),
         ("how", _SHARED_HOW if outcome.disturbed is not None and outcome.disturbed.shared
-         else _HOW.get(outcome.how, outcome.how)),
+         and outcome.how is How.PROVED else _HOW.get(outcome.how, outcome.how)),
     ]
     if outcome.robustness is not None:
         rows.append(("robustness", _robustness_row(outcome)))

@@ -265,9 +265,49 @@ def guarded(redirect: bool = True):
                 # At least 10 us: setitimer rounds to whole microseconds, and 0 would disarm it.
                 theirs = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-5))
                 stack.callback(_restore_timer, theirs, started)
+                if hasattr(signal, "pthread_kill"):
+                    stack.enter_context(_nudged(max(left, 1e-5)))
             yield
         finally:
             _GUARD.active = was  # first: a signal from here on only sets the stop flag
+
+
+NUDGE = 0.05  # seconds between the deadline's own signals to the main thread (_nudged)
+
+
+@contextlib.contextmanager
+def _nudged(after: float):
+    """From ``after`` seconds on, SIGALRM sent to the main thread itself every :data:`NUDGE` s until the body ends.
+
+    The timer's SIGALRM is the process's: the kernel may hand it to another thread (a solver's, a
+    pool's), and then a blocking call of the main thread (a sleep, a read) goes on to its end. A
+    signal sent to the main thread interrupts it there. The lock keeps a signal from being sent
+    once the body has ended (the handler put back after it may be the default, which would end
+    the process).
+    """
+    lock = threading.Lock()
+    ended = threading.Event()
+    main = threading.main_thread().ident
+    assert main is not None  # the main thread has started: this runs in it
+
+    def nudge():
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})  # the timer's signal is not for this thread
+        if ended.wait(after + NUDGE):
+            return
+        while True:
+            with lock:
+                if ended.is_set():
+                    return
+                signal.pthread_kill(main, signal.SIGALRM)
+            if ended.wait(NUDGE):
+                return
+
+    threading.Thread(target=nudge, name="hypercheck-deadline", daemon=True).start()
+    try:
+        yield
+    finally:
+        with lock:
+            ended.set()
 
 
 def _restore_timer(theirs: tuple[float, float], started: float) -> None:

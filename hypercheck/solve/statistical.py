@@ -4,8 +4,8 @@ The probability asked about is that of the body on independently sampled traces:
 draws, for every trace of the (``forall``) prefix, a disturbance sequence from the laws
 (``w ~ normal(m, s)``, ``w ~ uniform(a, b)``), simulates it from the start, and asks the monitor
 whether the body holds of the tuple at step 0. A sampled run that leaves the state bounds is no
-trace of the system; it counts as a sample where the formula fails (and is reported apart), so
-the probability is never overstated. Every input must be random and the start one point:
+trace of the system, so the probability measured is that of the runs staying within the bounds
+and satisfying the body: such a sample counts as a failure (and is reported apart). Every input must be random and the start one point:
 otherwise the probability is not defined (a control or a start set has no distribution).
 
 * **Estimate** (``verify --chance``): ``n`` samples, ``k`` where the body holds, the estimate
@@ -13,9 +13,10 @@ otherwise the probability is not defined (a control or a start set has no distri
   ``--samples``, ``n`` is the Okamoto (Chernoff-Hoeffding) bound ``ln(2 / alpha) / (2 w^2)`` for a
   half-width ``w`` (the interval reported is the exact one, no wider than about ``w``).
 * **Sequential test** (``verify --chance --prob-at-least p``): Wald's SPRT of ``H0: P >= p + d``
-  against ``H1: P <= p - d`` (``d`` the indifference half-width), both error probabilities at most
-  ``1 - confidence``: "holds" accepts H0, "violated" accepts H1, each certified at that error rate;
-  in the indifference region either may be accepted. Samples are drawn in batches and the test
+  against ``H1: P <= p - d`` (``d`` the indifference half-width), with the bounds ``1 / e`` and
+  ``e`` (``e = 1 - confidence``), so that each error probability is at most ``e``: "holds" accepts
+  H0 (wrong with probability at most ``e`` when ``P <= p - d``), "violated" accepts H1 (likewise
+  when ``P >= p + d``); in the indifference region either may come. Samples are drawn in batches and the test
   stops at the first sample that crosses a bound.
 
 Neither is a proof: the certainty is ``certified``.
@@ -113,7 +114,9 @@ def sprt(spec: C.Spec, p: float, indifference: float, confidence: float, seed: i
                               f" p - d and p + d must lie strictly between 0 and 1", None,
                               "ask a smaller --indifference")
     err = 1.0 - confidence
-    accept_h1, accept_h0 = math.log((1 - err) / err), math.log(err / (1 - err))
+    # Wald's bounds A = 1 / err and B = err: each error probability is then at most err (Wald's
+    # inequalities, alpha <= 1 / A and beta <= B), not only about it.
+    accept_h1, accept_h0 = math.log(1.0 / err), math.log(err)
     step_hold, step_fail = math.log(p_lo / p_hi), math.log((1 - p_lo) / (1 - p_hi))
     rng = np.random.default_rng(seed)
     llr, k, oob, done = 0.0, 0, 0, 0

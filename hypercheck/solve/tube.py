@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class Drift:
         m = float(np.abs(np.einsum("n,jnd->jd", coefs, self.reach[:t])).sum(axis=0) @ self.spread)
         return m + MOVE_SLACK * (1.0 + m) if m > 0 else 0.0
 
-    @property
+    @cached_property
     def drifting(self) -> frozenset[int]:
         """The states a disturbance reaches (the others run exactly as in the nominal run)."""
         return frozenset(int(i) for i in np.nonzero(np.abs(self.reach).sum(axis=(0, 2)) > 0)[0])
@@ -139,10 +140,14 @@ def _row_move(pw: Piecewise, drift: Drift, sharing: frozenset[int], nx: int, t: 
     """How far ``pw``'s value can move by step ``t`` when the traces ``sharing`` drift alike (``abs`` terms by
     the triangle rule)."""
     coefs = np.zeros(nx)
+    touched = False  # a drifting state of some trace is read (its drift may cancel in the sum)
     for v, c in pw.coefs.items():
         if v.kind == "x" and v.trace in sharing:
             coefs[v.index] += c
+            touched = touched or (c != 0 and v.index in drift.drifting)
     m = drift.move(coefs, t) if coefs.any() else 0.0
+    if touched and m == 0 and t > 0:
+        m = MOVE_SLACK  # the same drift on two runs, each rounded in its own simulation
     return m + sum(abs(c) * _row_move(arg, drift, sharing, nx, t) for c, arg in pw.abs_terms)
 
 

@@ -244,18 +244,25 @@ def probability_words(p) -> CheckWords:
     """The words of ``verify --chance`` (a :class:`~.outcome.Probability`): an estimate, or a sequential test's decision."""
     bounds = (f"; {p.out_of_bounds} sampled run(s) left the state bounds and count as failures"
               if p.out_of_bounds else "")
+    if p.samples == 0:
+        return CheckWords(Verdict.UNKNOWN, Certainty.UNKNOWN, "no verdict: no sample was drawn", True)
     if p.asked is None:
         return CheckWords(Verdict.ESTIMATED, Certainty.CERTIFIED,
                           f"the formula holds with probability {p.estimate:.4g}, in [{p.lower:.4g}, {p.upper:.4g}]"
                           f" with confidence {p.confidence:g} ({p.holds} of {p.samples} samples){bounds}", False)
-    test = (f"sequential probability ratio test of P >= {p.asked:g} (indifference {p.indifference:g}, each error"
-            f" at most {1 - p.confidence:.3g}): {p.holds} of {p.samples} samples hold{bounds}")
+    lo, hi, e = p.asked - p.indifference, p.asked + p.indifference, 1 - p.confidence
+    test = (f"sequential probability ratio test of P >= {hi:g} against P <= {lo:g}: {p.holds} of {p.samples}"
+            f" samples hold{bounds}")
     if p.decision == "at least":
         return CheckWords(Verdict.HOLDS, Certainty.CERTIFIED, f"the formula holds with probability at least"
-                          f" {p.asked:g} (accepted by the {test}); certified by sampling, not proved", False)
+                          f" {p.asked:g}, by the {test} (were P <= {lo:g}, this answer would come with probability"
+                          f" at most {e:.3g}; within {p.asked:g} +- {p.indifference:g} either may); certified by"
+                          " sampling, not proved", False)
     if p.decision == "below":
         return CheckWords(Verdict.VIOLATED, Certainty.CERTIFIED, f"the formula holds with probability below"
-                          f" {p.asked:g} (accepted by the {test}); certified by sampling, not proved", False)
+                          f" {p.asked:g}, by the {test} (were P >= {hi:g}, this answer would come with probability"
+                          f" at most {e:.3g}; within {p.asked:g} +- {p.indifference:g} either may); certified by"
+                          " sampling, not proved", False)
     return CheckWords(Verdict.UNKNOWN, Certainty.UNKNOWN, f"no verdict: the {test}; undecided", True)
 
 
