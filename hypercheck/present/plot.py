@@ -262,10 +262,9 @@ def _draw_drifted(ax, spec: C.Spec, names, colours, drifted, exprs, xy) -> None:
     for i, runs in enumerate(drifted):
         if not np.isfinite(runs).all():
             continue
-        for k, run in enumerate(runs):
-            first = not labelled
+        for run in runs:
             ax.plot(*xy(output_values(exprs, run)), color=colours[i], lw=0.6, alpha=0.35, zorder=1,
-                    gid=f"drift:{names[i]}", label=f"{len(runs)} sampled disturbance sequences" if first else None)
+                    gid=f"drift:{names[i]}", label=None if labelled else f"{len(runs)} sampled disturbance sequences")
             labelled = True
 
 

@@ -292,7 +292,7 @@ class Cegis:
         return worst if np.isfinite(worst) else None
 
     def _shared_drift(self, block: Block, fixed: dict[int, Trace], body: C.Formula, objective,
-                      min_robustness: float) -> Answer | None:
+                      min_robustness: float, costs: bool) -> Answer | None:
         """A robust plan of ``E block . body`` proved by shared drift (:mod:`.tube`), or None (no such plan found).
 
         The nominal runs (every trace at its nominal disturbance) must satisfy the body and the
@@ -313,10 +313,10 @@ class Cegis:
         t0 = time.perf_counter()
         # The nominal runs: the same spec with every disturbance held at its nominal value (an
         # input of one value), so that every strategy of the portfolio plans them as usual.
-        calm_inputs = tuple(dataclasses.replace(u, lo=float(v), hi=float(v), domain="set", values=(float(v),),
-                                                disturbance=False, law=None) if k in self.nature else u
-                            for k, u in enumerate(sysm.inputs) for v in [self.nominal[list(self.nature).index(k)]
-                                                                          if k in self.nature else 0.0])
+        nominal = {k: float(v) for k, v in zip(self.nature, self.nominal)}
+        calm_inputs = tuple(dataclasses.replace(u, lo=nominal[k], hi=nominal[k], domain="set", values=(nominal[k],),
+                                                disturbance=False, law=None) if k in nominal else u
+                            for k, u in enumerate(sysm.inputs))
         calm = Cegis(dataclasses.replace(self.spec, system=dataclasses.replace(sysm, inputs=calm_inputs)),
                      self.limits, self.backend)
         out = calm.exists([block], fixed, tight, 0, objective, min_robustness)  # its "infeasible" proves nothing here
@@ -341,7 +341,6 @@ class Cegis:
             return None
         # The proof is the nominal runs' margins; no relaxation decided anything of this plan.
         self.shared_drift, self.scenarios, self.relaxation_proofs = True, 0, []
-        costs = objective is not None and any(t.kind is not C.ObjectiveTermKind.ROBUSTNESS for t in objective.terms)
         return Answer(truth=Truth.SAT, exact=True, traces=traces, optimal=False, gap=None,
                       not_optimal=("not proved optimal: the plan is the best with the margins shared drift needs,"
                                    " and a plan with other companions may cost less") if costs else "")
@@ -433,11 +432,12 @@ class Cegis:
             # affine: over nonlinear dynamics the only one (nature's check is linearised there, it
             # proves nothing); over linear dynamics a first try without a cost (with one, the loop's
             # plan is optimal among robust plans, and this one need not be).
-            shared = self._shared_drift(blocks[0], fixed, body, objective, min_robustness)
+            shared = self._shared_drift(blocks[0], fixed, body, objective, min_robustness, costs)
             if shared is not None:
                 return shared
-            if self.limits.stop_reason() is not None:
-                return Answer(truth=Truth.UNKNOWN, exact=False, reasons=(self.limits.stop_reason() or "",))
+            stop = self.limits.stop_reason()
+            if stop is not None:
+                return Answer(truth=Truth.UNKNOWN, exact=False, reasons=(stop,))
         if robust and not restriction and not costs:
             tube = self._tube(body)
             if tube is not None and tube > min_robustness:
